@@ -1,0 +1,1 @@
+"""Automatic annotation: footsteps, prompts, masks and refined labels."""

@@ -1,0 +1,167 @@
+"""The walker's future footsteps in each frame (paper eq. 1-2).
+
+For a frame at time t, every trajectory pose in [t, t + T'] is moved down the world's up direction by
+the camera height H (the ground under the camera), transformed into the frame's camera and projected.
+Footsteps behind the camera (or nearer than `min_depth`) and outside the image are dropped; of the rest,
+`prompts` are chosen by farthest point sampling, because projected footsteps crowd together far away.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+from rich.progress import track
+
+from egotrav.camera import CameraModel
+from egotrav.config import FootstepsConfig, dump_config
+from egotrav.errors import InputError
+from egotrav.geometry import farthest_point_sampling, invert_pose, transform_points
+from egotrav.io.calibration import read_calibration
+from egotrav.io.trajectory import Trajectory, read_trajectory
+from egotrav.io.video import open_frames
+
+
+@dataclass(frozen=True)
+class FrameFootsteps:
+    """Footsteps visible in one frame, in time order, and the prompts chosen from them."""
+
+    frame: int
+    timestamp: float
+    pixels: np.ndarray  # K x 2, image pixels (u right, v down)
+    depths: np.ndarray  # K, camera-frame z in metres
+    times: np.ndarray  # K, trajectory time of each footstep
+    prompts: np.ndarray  # P x 2, a subset of pixels
+
+    def to_json(self) -> dict:
+        return {
+            "frame": self.frame,
+            "timestamp": self.timestamp,
+            "pixels": np.round(self.pixels, 3).tolist(),
+            "depths": np.round(self.depths, 4).tolist(),
+            "prompts": np.round(self.prompts, 3).tolist(),
+        }
+
+
+def footsteps_in_frame(
+    trajectory: Trajectory, camera: CameraModel, frame: int, timestamp: float, config: FootstepsConfig
+) -> FrameFootsteps:
+    """Project the footsteps of [timestamp, timestamp + horizon] into the camera at `timestamp`.
+
+    `trajectory` is the camera's own (apply any body-to-camera offset before) and must cover `timestamp`.
+    """
+    _require_height(config)
+    up = np.asarray(config.up, float) if config.up is not None else trajectory.up
+    up = up / np.linalg.norm(up)
+    world_from_camera = trajectory.interpolate([timestamp])[0]
+    ahead = (trajectory.timestamps >= timestamp) & (trajectory.timestamps <= timestamp + config.horizon)
+    ground = trajectory.positions[ahead] - config.height * up
+    in_camera = transform_points(invert_pose(world_from_camera), ground)
+    pixels, in_front = camera.project(in_camera, min_depth=config.min_depth)
+    visible = in_front & camera.in_image(pixels)
+    pixels = pixels[visible]
+    prompts = pixels[farthest_point_sampling(pixels, config.prompts)] if len(pixels) else np.zeros((0, 2))
+    return FrameFootsteps(frame, timestamp, pixels, in_camera[visible, 2], trajectory.timestamps[ahead][visible], prompts)
+
+
+def _require_height(config: FootstepsConfig) -> None:
+    if config.height is None:
+        raise InputError("the camera height is needed for footsteps: pass --height H (metres)")
+
+
+def check_image_size(camera: CameraModel, width: int, height: int, calibration_name: str) -> CameraModel:
+    """The camera with the frames' size; a calibration made for another image size is refused."""
+    if camera.width is None or camera.height is None:
+        return camera.with_size(width, height)
+    if (camera.width, camera.height) != (width, height):
+        raise InputError(
+            f"the calibration {calibration_name} is for {camera.width}x{camera.height} images "
+            f"but the frames are {width}x{height}"
+        )
+    return camera
+
+
+def write_footsteps(
+    frames,
+    trajectory: Trajectory,
+    camera: CameraModel,
+    config: FootstepsConfig,
+    out: str | Path,
+    overlays: str | Path | None = None,
+) -> dict:
+    """Footsteps for every frame the trajectory covers, one JSON line per frame, streamed to `out`.
+
+    Lines are flushed as they are written, so a killed run keeps every frame it finished. Without
+    overlays only the frame timestamps are read, never the images. Returns the run's counts.
+    """
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if overlays is not None:
+        from egotrav.viz import draw_footsteps
+
+        Path(overlays).mkdir(parents=True, exist_ok=True)
+        items = ((f.index, f.timestamp, f.image) for f in frames)
+    else:
+        items = ((i, float(t), None) for i, t in enumerate(frames.timestamps()))
+    counts = {"frames": 0, "with_pose": 0, "skipped_no_pose": 0, "without_visible_footsteps": 0, "footsteps": 0}
+    with out.open("w") as stream:
+        for index, timestamp, image in track(items, description="footsteps", transient=True):
+            counts["frames"] += 1
+            if not trajectory.covers(timestamp):
+                counts["skipped_no_pose"] += 1
+                continue
+            result = footsteps_in_frame(trajectory, camera, index, timestamp, config)
+            counts["with_pose"] += 1
+            counts["footsteps"] += len(result.pixels)
+            counts["without_visible_footsteps"] += int(len(result.pixels) == 0)
+            stream.write(json.dumps(result.to_json()) + "\n")
+            stream.flush()
+            if image is not None:
+                picture = draw_footsteps(image, result, config.horizon)
+                cv2.imwrite(str(Path(overlays) / f"frame_{index:06d}.png"), picture)
+    return counts
+
+
+def read_footsteps(path: str | Path) -> list[dict]:
+    """The records of a footsteps.jsonl file."""
+    return [json.loads(line) for line in Path(path).read_text().splitlines() if line.strip()]
+
+
+def run_footsteps(
+    frames: Path,
+    trajectory: Path,
+    calib: Path,
+    out: Path,
+    config: FootstepsConfig,
+    trajectory_format: str = "tum",
+    times: Path | None = None,
+    calib_format: str | None = None,
+    camera_index: int = 0,
+    overlays: Path | None = None,
+    fps: float | None = None,
+    image_topic: str | None = None,
+) -> dict:
+    """The footsteps stage from files: read everything, check it agrees, write footsteps.jsonl and its config.
+
+    ORB-SLAM3 inertial trajectories track the IMU and KITTI's track camera 0, so for those two formats the
+    calibration's body-to-camera offset is applied; a TUM trajectory is taken to be the camera's own.
+    """
+    _require_height(config)
+    calibration = read_calibration(calib, calib_format, camera_index)
+    up = np.asarray(config.up) if config.up is not None else None
+    track = read_trajectory(trajectory, trajectory_format, times, up)
+    if trajectory_format in ("orbslam3", "kitti"):
+        track = track.with_body_from_camera(calibration.body_from_camera)
+    source = open_frames(frames, times, fps, image_topic)
+    camera = check_image_size(calibration.camera, source.width, source.height, str(calib))
+    counts = write_footsteps(source, track, camera, config, out, overlays)
+    dump_config(config, Path(out).with_name(Path(out).stem + ".config.yaml"))
+    if counts["with_pose"] == 0:
+        raise InputError(
+            f"the trajectory ({track.timestamps[0]:.3f} to {track.timestamps[-1]:.3f} s) covers none of the "
+            f"{counts['frames']} frames: check that both use the same clock"
+        )
+    return counts

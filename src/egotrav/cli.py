@@ -1,0 +1,102 @@
+"""The `egotrav` command line: one verb per stage. Parsing only; each verb calls one stage function."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from egotrav.errors import InputError
+
+app = typer.Typer(no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False,
+                  help="Semantic traversability from egocentric walking video, with automatic labels.")
+console = Console(stderr=True)
+
+
+def _table(title: str, numbers: dict) -> None:
+    table = Table(title=title, show_header=False)
+    for key, value in numbers.items():
+        table.add_row(key, str(value))
+    Console().print(table)
+
+
+@app.command()
+def footsteps(
+    frames: Annotated[Path, typer.Option(help="Video file, image folder or ROS bag.")],
+    trajectory: Annotated[Path, typer.Option(help="Camera trajectory file.")],
+    calib: Annotated[Path, typer.Option(help="Calibration file.")],
+    out: Annotated[Path, typer.Option(help="Output footsteps.jsonl, one JSON object per frame.")],
+    trajectory_format: Annotated[str, typer.Option(help="tum | kitti | orbslam3")] = "tum",
+    times: Annotated[Optional[Path], typer.Option(help="Timestamps file (KITTI times.txt; image folders).")] = None,
+    calib_format: Annotated[Optional[str], typer.Option(help="orbslam3 | opencv | kitti (default: from content).")] = None,
+    camera: Annotated[int, typer.Option(help="KITTI camera 0..3 (P0..P3).")] = 0,
+    height: Annotated[Optional[float], typer.Option(help="Camera height H above the ground, metres.")] = None,
+    horizon: Annotated[Optional[float], typer.Option(help="Seconds of future trajectory T' (profile: urban 3, field 4.5).")] = None,
+    up: Annotated[Optional[str], typer.Option(help="World up direction x,y,z (default z; KITTI -y).")] = None,
+    prompts: Annotated[Optional[int], typer.Option(help="Prompts chosen by farthest point sampling.")] = None,
+    overlays: Annotated[Optional[Path], typer.Option(help="Folder for one PNG per frame with footsteps drawn.")] = None,
+    fps: Annotated[Optional[float], typer.Option(help="Frame rate of an image folder without a times file.")] = None,
+    image_topic: Annotated[Optional[str], typer.Option(help="Image topic when --frames is a ROS bag.")] = None,
+    profile: Annotated[str, typer.Option(help="Config profile name (urban, field) or YAML file.")] = "urban",
+) -> None:
+    """Project the walker's future footsteps into every frame (paper eq. 1-2)."""
+    from egotrav.annotate.footsteps import run_footsteps
+    from egotrav.config import load_profile
+    from egotrav.io.trajectory import parse_up
+
+    up_vector = parse_up(up) if up else None
+    overrides = {"height": height, "horizon": horizon, "prompts": prompts,
+                 "up": tuple(up_vector) if up_vector is not None else None}
+    base = load_profile(profile).footsteps
+    config = type(base).model_validate({**base.model_dump(), **{k: v for k, v in overrides.items() if v is not None}})
+    counts = run_footsteps(frames, trajectory, calib, out, config, trajectory_format=trajectory_format, times=times,
+                           calib_format=calib_format, camera_index=camera, overlays=overlays, fps=fps,
+                           image_topic=image_topic)
+    _table(f"footsteps -> {out}", counts)
+
+
+@app.command()
+def telemetry(
+    video: Annotated[Path, typer.Argument(help="GoPro MP4 with its GPMF telemetry track.")],
+    out: Annotated[Path, typer.Option(help="Folder for imu.csv, gps.csv, frames.csv and the summary.")],
+) -> None:
+    """Extract GoPro IMU, gravity, orientation and GPS telemetry, timed on the video clock."""
+    from egotrav.io.gopro import run_telemetry
+
+    summary = run_telemetry(video, out)
+    _table(f"telemetry of {video.name}", summary)
+
+
+@app.command()
+def demo(
+    out: Annotated[Path, typer.Option(help="Folder for every output and report.md.")] = Path("out/demo"),
+    data: Annotated[Optional[Path], typer.Option(help="Bundled sample data folder (default: the repository's data/).")] = None,
+) -> None:
+    """Run egotrav end to end on the bundled samples and write a report."""
+    from egotrav.demo import run_demo
+
+    report = run_demo(out, data)
+    Console().print(f"report: {report}")
+
+
+def main() -> None:
+    """Entry point: bad input ends with one sentence on stderr and exit status 2, never a traceback.
+
+    Typer reports usage errors itself; egotrav's own InputError and unreadable files are caught here.
+    """
+    try:
+        app()
+    except InputError as error:
+        console.print(f"[bold red]egotrav:[/] {error}", highlight=False, soft_wrap=True)
+        sys.exit(2)
+    except OSError as error:
+        console.print(f"[bold red]egotrav:[/] {error.strerror or error}: {error.filename or ''}", highlight=False)
+        sys.exit(2)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,63 @@
+"""Typed configuration for every stage. Every threshold lives here, with its meaning and unit.
+
+Profiles (configs/urban.yaml, configs/field.yaml) set the paper's values; command-line flags override a
+profile field by field, and each command writes the resolved config beside its outputs.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from egotrav.errors import InputError
+
+PROFILE_DIR = Path(__file__).parent / "configs"
+
+
+class FootstepsConfig(BaseModel):
+    """Where the walker's future footsteps fall in each frame (paper eq. 1-2)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    height: float | None = Field(None, gt=0, description="H: camera height above the ground, metres. No default: "
+                                 "a wrong height moves every footstep.")
+    horizon: float = Field(3.0, gt=0, description="T': seconds of future trajectory after each frame whose "
+                           "positions become footsteps (urban 3 s, field 4.5 s).")
+    prompts: int = Field(3, ge=1, description="n_p: footsteps chosen by farthest point sampling as prompts.")
+    min_depth: float = Field(0.3, gt=0, description="Footsteps nearer than this many metres in front of the "
+                             "camera (or behind it) are dropped.")
+    up: tuple[float, float, float] | None = Field(None, description="World up direction; None takes the "
+                                                  "trajectory's own (z, or -y for KITTI).")
+
+
+class Profile(BaseModel):
+    """One named set of stage configs, as in configs/*.yaml."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    name: str = "urban"
+    footsteps: FootstepsConfig = FootstepsConfig()
+
+
+def load_profile(name_or_path: str | Path = "urban") -> Profile:
+    """A shipped profile by name (urban, field) or a YAML file of the same shape."""
+    path = Path(name_or_path)
+    if not path.suffix:
+        path = PROFILE_DIR / f"{name_or_path}.yaml"
+        if not path.is_file():
+            shipped = ", ".join(sorted(p.stem for p in PROFILE_DIR.glob("*.yaml")))
+            raise InputError(f"no profile named {name_or_path!r} (shipped: {shipped})")
+    if not path.is_file():
+        raise InputError(f"config file {path} does not exist")
+    try:
+        return Profile.model_validate(yaml.safe_load(path.read_text()) or {})
+    except (yaml.YAMLError, ValidationError) as error:
+        first = str(error).splitlines()
+        raise InputError(f"{path} is not a valid egotrav config: {' '.join(first[:3])}") from None
+
+
+def dump_config(model: BaseModel, path: str | Path) -> None:
+    """Write a resolved config as YAML so the run can be repeated exactly."""
+    Path(path).write_text(yaml.safe_dump(model.model_dump(mode="json"), sort_keys=False))

@@ -1,0 +1,1 @@
+"""Readers and writers for the recordings egotrav consumes: frames, telemetry, calibrations, trajectories."""

@@ -1,0 +1,188 @@
+"""Calibration files: ORB-SLAM3 settings YAML (0.x and 1.0 styles), OpenCV YAML, KITTI calib.txt.
+
+ORB-SLAM3 and OpenCV both write OpenCV FileStorage YAML (`%YAML:1.0`, `!!opencv-matrix`), which the
+standard YAML parser rejects, so both are read with OpenCV's own reader.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from egotrav.camera import CameraModel
+from egotrav.errors import InputError
+
+FORMATS = ("orbslam3", "opencv", "kitti")
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """A camera model and its pose in the body frame that a trajectory tracks.
+
+    `body_from_camera` is identity when the trajectory is the camera's own; ORB-SLAM3's inertial modes
+    track the IMU body (its `IMU.T_b_c1` / `Tbc`), and KITTI's poses track camera 0 (P1..P3 sit on a
+    stereo baseline from it).
+    """
+
+    camera: CameraModel
+    body_from_camera: np.ndarray = field(default_factory=lambda: np.eye(4))
+    source: str = ""
+
+
+def read_calibration(path: str | Path, fmt: str | None = None, camera_index: int = 0) -> Calibration:
+    """Read a calibration file; `fmt` is one of FORMATS or None to tell from the content."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"calibration file {path} does not exist")
+    fmt = fmt or _guess_format(path)
+    if fmt == "kitti":
+        return read_kitti_calib(path, camera_index)
+    if fmt not in FORMATS:
+        raise InputError(f"unknown calibration format {fmt!r}; use one of {', '.join(FORMATS)}")
+    storage = _open_storage(path)
+    try:
+        return read_orbslam3(storage, path) if fmt == "orbslam3" else read_opencv(storage, path)
+    finally:
+        storage.release()
+
+
+def _guess_format(path: Path) -> str:
+    text = path.read_text(errors="replace")
+    if text.lstrip().startswith("P0:") or "\nP0:" in text:
+        return "kitti"
+    if "camera_matrix" in text:
+        return "opencv"
+    if "Camera.fx" in text or "Camera1.fx" in text:
+        return "orbslam3"
+    raise InputError(f"{path} is not a calibration egotrav knows (ORB-SLAM3 settings, OpenCV YAML, KITTI calib.txt)")
+
+
+def _open_storage(path: Path) -> cv2.FileStorage:
+    try:
+        storage = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    except cv2.error as error:
+        raise InputError(f"{path} is not valid OpenCV YAML: {str(error).strip().splitlines()[-1]}") from None
+    if not storage.isOpened():
+        raise InputError(f"{path} could not be opened as OpenCV YAML")
+    return storage
+
+
+def _number(storage: cv2.FileStorage, key: str, path: Path, default: float | None = None) -> float:
+    node = storage.getNode(key)
+    if node.empty():
+        if default is None:
+            raise InputError(f"{path} has no {key}")
+        return default
+    return float(node.real())
+
+
+def _size(storage: cv2.FileStorage, width_key: str, height_key: str) -> tuple[int | None, int | None]:
+    width, height = storage.getNode(width_key), storage.getNode(height_key)
+    if width.empty() or height.empty():
+        return None, None
+    return int(width.real()), int(height.real())
+
+
+def read_orbslam3(storage: cv2.FileStorage, path: Path) -> Calibration:
+    """ORB-SLAM3 settings: the 1.0 style (`File.version: "1.0"`, `Camera1.fx`) or the 0.x style (`Camera.fx`)."""
+    version = storage.getNode("File.version")
+    prefix = "Camera1." if (not version.empty() and version.string() == "1.0") else "Camera."
+    camera_type = storage.getNode("Camera.type")
+    kind = camera_type.string() if not camera_type.empty() else "PinHole"
+    intrinsics = [_number(storage, prefix + name, path) for name in ("fx", "fy", "cx", "cy")]
+    if kind == "KannalaBrandt8":
+        model, distortion = "kannala_brandt", tuple(_number(storage, f"{prefix}k{i}", path) for i in range(1, 5))
+    elif kind == "PinHole":
+        distortion = tuple(_number(storage, prefix + n, path, 0.0) for n in ("k1", "k2", "p1", "p2", "k3"))
+        if distortion[4] == 0.0:
+            distortion = distortion[:4]
+        model = "radtan" if any(distortion) else "pinhole"
+        distortion = distortion if model == "radtan" else ()
+    else:
+        raise InputError(f"{path}: camera type {kind!r} is not supported (PinHole or KannalaBrandt8)")
+    width, height = _size(storage, "Camera.width", "Camera.height")
+    transform = storage.getNode("IMU.T_b_c1" if prefix == "Camera1." else "Tbc")
+    body_from_camera = np.eye(4) if transform.empty() else np.asarray(transform.mat(), dtype=float)
+    if body_from_camera.shape != (4, 4):
+        raise InputError(f"{path}: the IMU-camera transform must be a 4 x 4 matrix")
+    camera = CameraModel(*intrinsics, model=model, distortion=distortion, width=width, height=height)
+    return Calibration(camera, body_from_camera, f"orbslam3:{path}")
+
+
+def read_opencv(storage: cv2.FileStorage, path: Path) -> Calibration:
+    """OpenCV calibration output: `camera_matrix`, `distortion_coefficients`, `image_width`/`image_height`.
+
+    `distortion_model: fisheye` (OpenCV's cv::fisheye, four coefficients) reads as Kannala-Brandt.
+    """
+    matrix_node = storage.getNode("camera_matrix")
+    if matrix_node.empty():
+        raise InputError(f"{path} has no camera_matrix")
+    matrix = np.asarray(matrix_node.mat(), dtype=float)
+    coefficients_node = storage.getNode("distortion_coefficients")
+    coefficients = () if coefficients_node.empty() else tuple(np.asarray(coefficients_node.mat(), float).ravel())
+    model_node = storage.getNode("distortion_model")
+    fisheye = not model_node.empty() and model_node.string().lower() in ("fisheye", "equidistant", "kannala_brandt")
+    if fisheye:
+        model = "kannala_brandt"
+    elif len(coefficients) > 5 and any(coefficients[5:]):
+        raise InputError(f"{path}: the rational distortion model (k4..k6) is not supported; use k1 k2 p1 p2 k3")
+    else:
+        coefficients = coefficients[:5]
+        model = "radtan" if any(coefficients) else "pinhole"
+        coefficients = coefficients if model == "radtan" else ()
+    width, height = _size(storage, "image_width", "image_height")
+    try:
+        camera = CameraModel(matrix[0, 0], matrix[1, 1], matrix[0, 2], matrix[1, 2], model, coefficients, width, height)
+    except ValueError as error:
+        raise InputError(f"{path}: {error}") from None
+    return Calibration(camera, np.eye(4), f"opencv:{path}")
+
+
+def read_kitti_calib(path: Path, camera_index: int = 0) -> Calibration:
+    """KITTI odometry calib.txt: rectified projection matrices P0..P3 (`--camera` picks one).
+
+    P_i = K [I | K^-1 p_i] maps camera-0 coordinates into camera i, so camera i's centre is at -K^-1 p_i
+    in camera 0's frame; that offset becomes `body_from_camera`, camera 0 being what KITTI's poses track.
+    """
+    if camera_index not in range(4):
+        raise InputError(f"KITTI has cameras 0 to 3, not {camera_index}")
+    rows = {}
+    for line in Path(path).read_text().splitlines():
+        key, _, values = line.partition(":")
+        if values.strip():
+            try:
+                rows[key.strip()] = np.array([float(v) for v in values.split()])
+            except ValueError:
+                raise InputError(f"{path}: the row {key.strip()} holds something that is not a number") from None
+    key = f"P{camera_index}"
+    if key not in rows or rows[key].size != 12:
+        raise InputError(f"{path} has no 12-number row {key}")
+    projection = rows[key].reshape(3, 4)
+    intrinsics = projection[:, :3]
+    offset = np.linalg.solve(intrinsics, projection[:, 3])  # camera_i = camera_0 + offset
+    body_from_camera = np.eye(4)
+    body_from_camera[:3, 3] = -offset
+    camera = CameraModel(intrinsics[0, 0], intrinsics[1, 1], intrinsics[0, 2], intrinsics[1, 2])
+    return Calibration(camera, body_from_camera, f"kitti:{path}:P{camera_index}")
+
+
+def write_orbslam3(path: str | Path, calibration: Calibration, fps: float | None = None) -> None:
+    """Write ORB-SLAM3 1.0 settings for the camera (PinHole or KannalaBrandt8), readable by read_orbslam3."""
+    camera = calibration.camera
+    kind = "KannalaBrandt8" if camera.model == "kannala_brandt" else "PinHole"
+    names = ("k1", "k2", "k3", "k4") if camera.model == "kannala_brandt" else ("k1", "k2", "p1", "p2", "k3")
+    lines = ["%YAML:1.0", "---", 'File.version: "1.0"', f'Camera.type: "{kind}"']
+    lines += [f"Camera1.{name}: {value!r}" for name, value in zip(("fx", "fy", "cx", "cy"), (camera.fx, camera.fy, camera.cx, camera.cy))]
+    lines += [f"Camera1.{name}: {float(value)!r}" for name, value in zip(names, camera.distortion)]
+    if camera.width is not None:
+        lines += [f"Camera.width: {camera.width}", f"Camera.height: {camera.height}"]
+    if fps is not None:
+        lines.append(f"Camera.fps: {fps!r}")
+    lines.append("Camera.RGB: 1")
+    if not np.allclose(calibration.body_from_camera, np.eye(4)):
+        data = ", ".join(repr(float(v)) for v in calibration.body_from_camera.ravel())
+        lines += ["IMU.T_b_c1: !!opencv-matrix", "   rows: 4", "   cols: 4", "   dt: d", f"   data: [{data}]"]
+    Path(path).write_text("\n".join(lines) + "\n")

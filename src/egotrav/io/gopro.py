@@ -1,0 +1,193 @@
+"""GoPro GPMF telemetry read from the MP4 itself with GoPro's own parser (py-gpmf-parser).
+
+Axes. py-gpmf-parser returns ACCL and GYRO in m/s^2 and rad/s, channels in the order the stream's ORIO
+tag names in GoPro's camera axes (the MAX writes "ZXY"; a lower-case letter is a negated axis). GoPro's
+axes relate to OpenCV's camera axes (x right, y down, z forward) by x = -X, y = -Z, z = -Y. That relation
+was measured on the bundled GoPro MAX walk: with it the gyroscope explains the change of the per-frame
+gravity vector (d g / dt = -w x g) to a residual of a quarter of the signal, and every other signed axis
+permutation does at least five times worse (tests/io/test_gopro.py repeats the check). The gravity vector
+GRAV is already in OpenCV camera axes, pointing down.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from egotrav.errors import InputError
+from egotrav.io.imu import ImuSamples, write_imu_csv
+from egotrav.io.video import VideoFrames
+
+#: OpenCV camera axes as signed GoPro axes: x = -X, y = -Z, z = -Y.
+_GOPRO_TO_OPENCV = {"X": (0, -1.0), "Z": (1, -1.0), "Y": (2, -1.0)}
+_DEFAULT_ORIO = "ZXY"
+
+
+@dataclass(frozen=True)
+class GpsTrack:
+    """GPS5 samples: time (s, video clock), latitude and longitude (deg), altitude (m), 2D speed (m/s)."""
+
+    t: np.ndarray
+    lat: np.ndarray
+    lon: np.ndarray
+    alt: np.ndarray
+    speed: np.ndarray
+    fix: int  # 0 none, 2 2D, 3 3D (GPSF, the best seen)
+    dop: float  # dilution of precision (GPSP / 100, the median)
+
+
+@dataclass(frozen=True)
+class GoProTelemetry:
+    camera: str
+    imu: ImuSamples
+    gravity_t: np.ndarray
+    gravity: np.ndarray  # unit vectors, OpenCV camera axes, pointing down
+    orientation_t: np.ndarray
+    orientation: np.ndarray  # GoPro CORI quaternions (w, x, y, z) as written, relative to the start
+    gps: GpsTrack | None
+    frame_times: np.ndarray
+    fps: float
+    channel_order: str  # the ORIO tag used for the axes (or the default when the stream has none)
+
+
+def channels_to_camera(order: str) -> np.ndarray:
+    """3 x 3 matrix taking ACCL/GYRO channels in `order` (e.g. "ZXY") to OpenCV camera axes."""
+    if sorted(order.upper()) != ["X", "Y", "Z"]:
+        raise InputError(f"unexpected GoPro channel order {order!r}")
+    matrix = np.zeros((3, 3))
+    for channel, letter in enumerate(order):
+        row, sign = _GOPRO_TO_OPENCV[letter.upper()]
+        matrix[row, channel] = sign * (1.0 if letter.isupper() else -1.0)
+    return matrix
+
+
+@contextlib.contextmanager
+def _quiet_stdout():
+    """The C parser prints progress to stdout; keep the CLI's output clean."""
+    saved = os.dup(1)
+    with open(os.devnull, "w") as devnull:
+        os.dup2(devnull.fileno(), 1)
+    try:
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
+def read_gopro_telemetry(path: str | Path) -> GoProTelemetry:
+    """Read IMU, gravity, orientation and GPS from a GoPro MP4, all timed on the video clock."""
+    from py_gpmf_parser import pgfp
+    from py_gpmf_parser.gopro_telemetry_extractor import GoProTelemetryExtractor
+
+    path = Path(path)
+    video = VideoFrames(path)  # validates that the file is a readable video first
+    extractor = GoProTelemetryExtractor(str(path))
+    extractor.open_source()
+    if not extractor.handle:
+        raise InputError(f"{path} has no GoPro telemetry (GPMF) track")
+    try:
+        with _quiet_stdout():
+            accel, accel_t = extractor.extract_data("ACCL")
+            gyro, gyro_t = extractor.extract_data("GYRO")
+            gravity, gravity_t = extractor.extract_data("GRAV")
+            orientation, orientation_t = extractor.extract_data("CORI")
+            gps, gps_t = extractor.extract_data("GPS5")
+            fix, _ = extractor.extract_data("GPSF")
+            precision, _ = extractor.extract_data("GPSP")
+            order = _first_string(pgfp, extractor.handle, "ORIO") or _DEFAULT_ORIO
+            camera = _first_string(pgfp, extractor.handle, "MINF") or "GoPro"
+    finally:
+        extractor.close()
+    if len(accel) == 0 or len(gyro) == 0:
+        raise InputError(f"{path} has a GoPro telemetry track without accelerometer or gyroscope data")
+    count = min(len(accel), len(gyro))
+    to_camera = channels_to_camera(order)
+    imu = ImuSamples(accel_t[:count], accel[:count] @ to_camera.T, gyro[:count] @ to_camera.T)
+    if len(gravity):
+        gravity = gravity / np.linalg.norm(gravity, axis=1, keepdims=True)
+    track = None
+    if len(gps):
+        track = GpsTrack(gps_t, gps[:, 0], gps[:, 1], gps[:, 2], gps[:, 3],
+                         int(fix.max()) if len(fix) else 0, float(np.median(precision)) / 100 if len(precision) else float("nan"))
+    return GoProTelemetry(camera, imu, gravity_t, gravity, orientation_t, orientation, track,
+                          video.timestamps(), video.fps or 0.0, order)
+
+
+def _first_string(pgfp, handle, key: str) -> str | None:
+    """The first string value stored under `key` (e.g. ORIO, MINF) in the telemetry, if any."""
+    for index in range(pgfp.GetNumberPayloads(handle)):
+        size = pgfp.GetPayloadSize(handle, index)
+        resource = pgfp.GetPayloadResource(handle, 0, size)
+        payload = pgfp.GetPayload(handle, resource, index, size)
+        ok, stream = pgfp.GPMF_Init(payload, size)
+        if ok != pgfp.GPMF_ERROR.GPMF_OK:
+            continue
+        if pgfp.GPMF_FindNext(stream, pgfp.Str2FourCC(key), pgfp.GPMF_RECURSE_LEVELS_AND_TOLERANT) == pgfp.GPMF_ERROR.GPMF_OK:
+            raw = pgfp.GPMF_RawData(stream)
+            return (raw if isinstance(raw, bytes) else bytes(raw)).split(b"\0")[0].decode("ascii", "replace").strip()
+    return None
+
+
+def write_telemetry(telemetry: GoProTelemetry, out: str | Path) -> dict:
+    """Write imu.csv, gps.csv, frames.csv, gravity.csv and orientation.csv; return the summary numbers."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_imu_csv(out / "imu.csv", telemetry.imu)
+    frames = np.column_stack([np.arange(len(telemetry.frame_times)), telemetry.frame_times])
+    np.savetxt(out / "frames.csv", frames, delimiter=",", header="index,t", comments="", fmt=["%d", "%.9f"])
+    if len(telemetry.gravity):
+        np.savetxt(out / "gravity.csv", np.column_stack([telemetry.gravity_t, telemetry.gravity]),
+                   delimiter=",", header="t,x,y,z", comments="", fmt="%.9g")
+    if len(telemetry.orientation):
+        np.savetxt(out / "orientation.csv", np.column_stack([telemetry.orientation_t, telemetry.orientation]),
+                   delimiter=",", header="t,qw,qx,qy,qz", comments="", fmt="%.9g")
+    gps = telemetry.gps
+    rows = np.column_stack([gps.t, gps.lat, gps.lon, gps.alt, gps.speed]) if gps else np.zeros((0, 5))
+    np.savetxt(out / "gps.csv", rows, delimiter=",", header="t,lat,lon,alt,speed", comments="", fmt="%.9f")
+    return summarise(telemetry)
+
+
+def summarise(telemetry: GoProTelemetry) -> dict:
+    """The numbers a person checks first: duration, frame rate, IMU rate, GPS fix and distance walked."""
+    imu, gps = telemetry.imu, telemetry.gps
+    summary = {
+        "camera": telemetry.camera,
+        "duration_s": float(telemetry.frame_times[-1] - telemetry.frame_times[0]) if len(telemetry.frame_times) else 0.0,
+        "frames": int(len(telemetry.frame_times)),
+        "fps": round(telemetry.fps, 3),
+        "imu_samples": int(len(imu.t)),
+        "imu_rate_hz": round(imu.rate, 1),
+        "imu_axes": f"OpenCV camera axes from GoPro channel order {telemetry.channel_order}",
+        "gravity_samples": int(len(telemetry.gravity)),
+        "mean_gravity_camera": [round(float(v), 4) for v in telemetry.gravity.mean(axis=0)] if len(telemetry.gravity) else None,
+        "gps_samples": 0,
+    }
+    if gps is not None:
+        north = np.radians(gps.lat - gps.lat[0]) * 6_371_000.0
+        east = np.radians(gps.lon - gps.lon[0]) * 6_371_000.0 * np.cos(np.radians(gps.lat[0]))
+        summary.update({
+            "gps_samples": int(len(gps.t)),
+            "gps_rate_hz": round((len(gps.t) - 1) / (gps.t[-1] - gps.t[0]), 1) if len(gps.t) > 1 else 0.0,
+            "gps_fix": {0: "none", 2: "2D", 3: "3D"}.get(gps.fix, str(gps.fix)),
+            "gps_dop": round(gps.dop, 2),
+            "gps_path_m": round(float(np.sum(np.hypot(np.diff(north), np.diff(east)))), 2),
+            "gps_mean_speed_mps": round(float(np.mean(gps.speed)), 2),
+        })
+    return summary
+
+
+def run_telemetry(video: str | Path, out: str | Path) -> dict:
+    """The telemetry stage: CSV files, a summary (telemetry.json) and a picture (telemetry.png) in `out`."""
+    from egotrav.viz import plot_telemetry
+
+    out = Path(out)
+    telemetry = read_gopro_telemetry(video)
+    summary = write_telemetry(telemetry, out)
+    plot_telemetry(telemetry, out / "telemetry.png")
+    (out / "telemetry.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary

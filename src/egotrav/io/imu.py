@@ -1,0 +1,38 @@
+"""IMU samples and their CSV form (`t,ax,ay,az,gx,gy,gz`: seconds, m/s^2, rad/s)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+IMU_HEADER = "t,ax,ay,az,gx,gy,gz"
+
+
+@dataclass(frozen=True)
+class ImuSamples:
+    """Timestamps (N, s), specific force (N x 3, m/s^2) and angular rate (N x 3, rad/s) in `frame` axes.
+
+    Specific force is what an accelerometer reads: at rest it points up, away from gravity.
+    """
+
+    t: np.ndarray
+    accel: np.ndarray
+    gyro: np.ndarray
+    frame: str = "camera (OpenCV: x right, y down, z forward)"
+
+    @property
+    def rate(self) -> float:
+        """Mean sample rate in Hz."""
+        return (len(self.t) - 1) / (self.t[-1] - self.t[0]) if len(self.t) > 1 else 0.0
+
+
+def write_imu_csv(path: str | Path, imu: ImuSamples) -> None:
+    table = np.column_stack([imu.t, imu.accel, imu.gyro])
+    np.savetxt(path, table, delimiter=",", header=IMU_HEADER, comments="", fmt="%.9g")
+
+
+def read_imu_csv(path: str | Path) -> ImuSamples:
+    table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return ImuSamples(table[:, 0], table[:, 1:4], table[:, 4:7])

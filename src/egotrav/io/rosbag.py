@@ -1,0 +1,92 @@
+"""Images and IMU samples from ROS 1 (.bag) and ROS 2 (folder with metadata.yaml) bags, with no ROS install.
+
+Uses the rosbags library, which reads both generations and knows the standard message types.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from egotrav.errors import InputError
+from egotrav.io.imu import ImuSamples
+from egotrav.io.video import Frame
+
+IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
+
+
+def is_bag(path: Path) -> bool:
+    return (path.is_file() and path.suffix == ".bag") or (path.is_dir() and (path / "metadata.yaml").is_file())
+
+
+def _messages(path: Path, topic: str, types: tuple[str, ...]):
+    from rosbags.highlevel import AnyReader
+
+    try:
+        reader = AnyReader([path])
+        reader.open()
+    except Exception as error:  # rosbags raises its own error classes per format
+        raise InputError(f"{path} is not a readable ROS bag ({error})") from None
+    with reader:
+        connections = [c for c in reader.connections if c.topic == topic]
+        if not connections:
+            topics = ", ".join(sorted({c.topic for c in reader.connections})) or "none"
+            raise InputError(f"{path} has no topic {topic} (its topics: {topics})")
+        if connections[0].msgtype not in types:
+            raise InputError(f"{topic} in {path} holds {connections[0].msgtype}, not {' or '.join(types)}")
+        for connection, _, raw in reader.messages(connections=connections):
+            yield connection.msgtype, reader.deserialize(raw, connection.msgtype)
+
+
+def _stamp(message) -> float:
+    return message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
+
+
+def _image(msgtype: str, message) -> np.ndarray:
+    if msgtype.endswith("CompressedImage"):
+        image = cv2.imdecode(np.asarray(message.data, dtype=np.uint8), cv2.IMREAD_COLOR)
+        if image is None:
+            raise InputError("a compressed image in the bag could not be decoded")
+        return image
+    channels = {"mono8": 1, "bgr8": 3, "rgb8": 3, "bgra8": 4, "rgba8": 4}
+    if message.encoding not in channels:
+        raise InputError(f"image encoding {message.encoding!r} is not supported ({', '.join(channels)})")
+    pixels = np.asarray(message.data, dtype=np.uint8).reshape(message.height, message.step)
+    pixels = pixels[:, : message.width * channels[message.encoding]].reshape(message.height, message.width, -1)
+    convert = {"mono8": cv2.COLOR_GRAY2BGR, "rgb8": cv2.COLOR_RGB2BGR, "bgra8": cv2.COLOR_BGRA2BGR, "rgba8": cv2.COLOR_RGBA2BGR}
+    return cv2.cvtColor(pixels, convert[message.encoding]) if message.encoding in convert else pixels.copy()
+
+
+class BagFrames:
+    """Frames of one image topic; timestamps from each message's header stamp."""
+
+    def __init__(self, path: str | Path, topic: str):
+        self.path, self.topic = Path(path), topic
+        first = next(iter(self), None)
+        if first is None:
+            raise InputError(f"{topic} in {path} holds no images")
+        self.height, self.width = first.image.shape[:2]
+        self.fps = None
+
+    def __iter__(self) -> Iterator[Frame]:
+        for index, (msgtype, message) in enumerate(_messages(self.path, self.topic, IMAGE_TYPES)):
+            yield Frame(index, _stamp(message), _image(msgtype, message))
+
+    def timestamps(self) -> np.ndarray:
+        return np.array([_stamp(m) for _, m in _messages(self.path, self.topic, IMAGE_TYPES)])
+
+
+def read_bag_imu(path: str | Path, topic: str) -> ImuSamples:
+    """sensor_msgs/Imu messages of one topic, in the IMU's own frame (its header frame_id)."""
+    rows, frame_id = [], ""
+    for _, message in _messages(Path(path), topic, ("sensor_msgs/msg/Imu",)):
+        a, w = message.linear_acceleration, message.angular_velocity
+        rows.append((_stamp(message), a.x, a.y, a.z, w.x, w.y, w.z))
+        frame_id = message.header.frame_id
+    if not rows:
+        raise InputError(f"{topic} in {path} holds no IMU messages")
+    table = np.array(rows)
+    return ImuSamples(table[:, 0], table[:, 1:4], table[:, 4:7], frame=f"IMU frame {frame_id!r}")

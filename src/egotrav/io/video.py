@@ -1,0 +1,141 @@
+"""Frames with exact presentation timestamps, streamed one at a time from a video, an image folder or a bag.
+
+No source ever holds more than one decoded frame: a long walk must not need its size in memory.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import av
+import cv2
+import numpy as np
+
+from egotrav.errors import InputError
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One decoded frame: 0-based index in the source, presentation time in seconds, BGR uint8 image."""
+
+    index: int
+    timestamp: float
+    image: np.ndarray
+
+
+class VideoFrames:
+    """Frames of a video file decoded by PyAV (FFmpeg); timestamps are presentation times on the video clock."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        container = _open_video(self.path)
+        stream = container.streams.video[0]
+        self.width, self.height = stream.codec_context.width, stream.codec_context.height
+        self.fps = float(stream.average_rate) if stream.average_rate else None
+        self.declared_frames = stream.frames or None
+        container.close()
+
+    def __iter__(self) -> Iterator[Frame]:
+        container = _open_video(self.path)
+        index = 0
+        try:
+            stream = container.streams.video[0]
+            stream.thread_type = "AUTO"
+            for decoded in container.decode(stream):
+                yield Frame(index, float(decoded.pts * stream.time_base), decoded.to_ndarray(format="bgr24"))
+                index += 1
+        except av.FFmpegError as error:
+            raise InputError(f"{self.path} is damaged: decoding stopped after {index} frames ({error.strerror})") from None
+        finally:
+            container.close()
+
+    def timestamps(self) -> np.ndarray:
+        """Presentation times of every frame, read from the packets without decoding any image."""
+        container = _open_video(self.path)
+        try:
+            stream = container.streams.video[0]
+            time_base = float(stream.time_base)
+            pts = [packet.pts for packet in container.demux(stream) if packet.pts is not None]
+        except av.FFmpegError as error:
+            raise InputError(f"{self.path} is damaged: {error.strerror}") from None
+        finally:
+            container.close()
+        return np.sort(np.array(pts, dtype=float)) * time_base
+
+
+def _open_video(path: Path) -> av.container.InputContainer:
+    if not path.is_file():
+        raise InputError(f"video {path} does not exist")
+    try:
+        container = av.open(str(path))
+    except av.FFmpegError:
+        raise InputError(f"{path} is not a readable video (truncated, or not a video file)") from None
+    if not container.streams.video:
+        container.close()
+        raise InputError(f"{path} has no video stream")
+    return container
+
+
+class ImageFolderFrames:
+    """Images of a folder sorted by file name; timestamps from a times file (one per image) or a fixed fps."""
+
+    def __init__(self, folder: str | Path, times: str | Path | None = None, fps: float | None = None):
+        self.path = Path(folder)
+        self.files = sorted(p for p in self.path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+        if not self.files:
+            raise InputError(f"{self.path} holds no images ({', '.join(IMAGE_SUFFIXES)})")
+        times = Path(times) if times is not None else (self.path / "times.txt" if (self.path / "times.txt").is_file() else None)
+        if times is not None:
+            self._timestamps = _read_times(times)
+            if len(self._timestamps) != len(self.files):
+                raise InputError(f"{times} has {len(self._timestamps)} timestamps for {len(self.files)} images in {self.path}")
+        elif fps is not None and fps > 0:
+            self._timestamps = np.arange(len(self.files)) / fps
+        else:
+            raise InputError(f"the images in {self.path} need timestamps: pass --times FILE or --fps N")
+        first = self._read(0)
+        self.height, self.width = first.shape[:2]
+        self.fps = fps
+
+    def _read(self, index: int) -> np.ndarray:
+        image = cv2.imread(str(self.files[index]), cv2.IMREAD_COLOR)
+        if image is None:
+            raise InputError(f"{self.files[index]} is not a readable image")
+        return image
+
+    def timestamps(self) -> np.ndarray:
+        return self._timestamps.copy()
+
+    def __iter__(self) -> Iterator[Frame]:
+        for index, timestamp in enumerate(self._timestamps):
+            yield Frame(index, float(timestamp), self._read(index))
+
+
+def _read_times(path: Path) -> np.ndarray:
+    if not path.is_file():
+        raise InputError(f"times file {path} does not exist")
+    try:
+        values = [float(line.split()[0]) for line in path.read_text().splitlines() if line.strip() and not line.startswith("#")]
+    except ValueError:
+        raise InputError(f"{path} holds a line that is not a timestamp in seconds") from None
+    return np.array(values)
+
+
+def open_frames(path: str | Path, times: str | Path | None = None, fps: float | None = None, topic: str | None = None):
+    """A frame source for a video file, an image folder or a ROS bag (which needs its image `topic`)."""
+    path = Path(path)
+    if not path.exists():
+        raise InputError(f"{path} does not exist")
+    from egotrav.io.rosbag import BagFrames, is_bag
+
+    if is_bag(path):
+        if topic is None:
+            raise InputError(f"{path} is a ROS bag: pass --image-topic to say which images to use")
+        return BagFrames(path, topic)
+    if path.is_dir():
+        return ImageFolderFrames(path, times, fps)
+    return VideoFrames(path)

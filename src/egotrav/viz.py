@@ -1,0 +1,59 @@
+"""Pictures shared by every stage: overlays of footsteps (and later labels) on frames."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+
+def draw_footsteps(image: np.ndarray, footsteps, horizon: float) -> np.ndarray:
+    """The frame with its footsteps coloured from near (yellow) to far in time (purple), prompts ringed."""
+    picture = image.copy() if image.ndim == 3 else cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
+    scale = max(1, round(max(picture.shape[:2]) / 640))
+    if len(footsteps.pixels):
+        ahead = np.clip((footsteps.times - footsteps.timestamp) / horizon, 0, 1)
+        colours = cv2.applyColorMap((255 * (1 - ahead)).astype(np.uint8).reshape(-1, 1), cv2.COLORMAP_PLASMA)[:, 0]
+        for (u, v), colour in zip(footsteps.pixels, colours):
+            cv2.circle(picture, (round(u), round(v)), 3 * scale, tuple(int(c) for c in colour), -1, cv2.LINE_AA)
+    for number, (u, v) in enumerate(footsteps.prompts, start=1):
+        centre = (round(u), round(v))
+        cv2.circle(picture, centre, 8 * scale, (255, 255, 255), 2 * scale, cv2.LINE_AA)
+        cv2.putText(picture, str(number), (centre[0] + 9 * scale, centre[1] - 9 * scale),
+                    cv2.FONT_HERSHEY_SIMPLEX, 0.5 * scale, (255, 255, 255), scale, cv2.LINE_AA)
+    caption = f"frame {footsteps.frame}  t={footsteps.timestamp:.2f}s  {len(footsteps.pixels)} footsteps, {len(footsteps.prompts)} prompts"
+    cv2.rectangle(picture, (0, 0), (picture.shape[1], 22 * scale), (0, 0, 0), -1)
+    cv2.putText(picture, caption, (6, 16 * scale), cv2.FONT_HERSHEY_SIMPLEX, 0.5 * scale, (255, 255, 255), scale, cv2.LINE_AA)
+    return picture
+
+
+def plot_telemetry(telemetry, path) -> None:
+    """One picture of a GoPro recording: accelerometer, gyroscope and the GPS track."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    imu = telemetry.imu
+    figure, axes = plt.subplots(1, 3, figsize=(15, 4), constrained_layout=True)
+    for column, name in enumerate("xyz"):
+        axes[0].plot(imu.t, imu.accel[:, column], lw=0.8, label=f"a{name}")
+        axes[1].plot(imu.t, imu.gyro[:, column], lw=0.8, label=f"g{name}")
+    axes[0].set(title="accelerometer (camera axes)", xlabel="video time (s)", ylabel="m/s²")
+    axes[1].set(title="gyroscope (camera axes)", xlabel="video time (s)", ylabel="rad/s")
+    for axis in axes[:2]:
+        axis.legend(loc="upper right", fontsize=8)
+        axis.grid(alpha=0.3)
+    gps = telemetry.gps
+    if gps is not None:
+        north = np.radians(gps.lat - gps.lat[0]) * 6_371_000.0
+        east = np.radians(gps.lon - gps.lon[0]) * 6_371_000.0 * np.cos(np.radians(gps.lat[0]))
+        points = axes[2].scatter(east, north, c=gps.t, s=8, cmap="viridis")
+        figure.colorbar(points, ax=axes[2], label="video time (s)")
+        axes[2].set(title=f"GPS track ({gps.fix}D fix)" if gps.fix else "GPS track (no fix)",
+                    xlabel="east (m)", ylabel="north (m)", aspect="equal")
+        axes[2].grid(alpha=0.3)
+    else:
+        axes[2].set_axis_off()
+        axes[2].text(0.5, 0.5, "no GPS in this recording", ha="center", va="center")
+    figure.savefig(path, dpi=100)
+    plt.close(figure)
