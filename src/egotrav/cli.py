@@ -61,13 +61,21 @@ def footsteps(
 
 @app.command()
 def telemetry(
-    video: Annotated[Path, typer.Argument(help="GoPro MP4 with its GPMF telemetry track.")],
+    video: Annotated[Path, typer.Argument(help="GoPro MP4 with its GPMF telemetry track, or a ROS bag.")],
     out: Annotated[Path, typer.Option(help="Folder for imu.csv, gps.csv, frames.csv and the summary.")],
+    imu_topic: Annotated[Optional[str], typer.Option(help="IMU topic when VIDEO is a ROS bag.")] = None,
+    image_topic: Annotated[Optional[str], typer.Option(help="Image topic for frames.csv when VIDEO is a ROS bag.")] = None,
 ) -> None:
-    """Extract GoPro IMU, gravity, orientation and GPS telemetry, timed on the video clock."""
+    """Extract GoPro IMU, gravity, orientation and GPS telemetry, timed on the video clock (or a bag's IMU)."""
     from egotrav.io.gopro import run_telemetry
+    from egotrav.io.rosbag import is_bag, run_bag_telemetry
 
-    summary = run_telemetry(video, out)
+    if is_bag(video):
+        if imu_topic is None:
+            raise InputError(f"{video} is a ROS bag: pass --imu-topic to say which IMU to read")
+        summary = run_bag_telemetry(video, out, imu_topic, image_topic)
+    else:
+        summary = run_telemetry(video, out)
     _table(f"telemetry of {video.name}", summary)
 
 

@@ -92,17 +92,17 @@ def read_orbslam3(storage: cv2.FileStorage, path: Path) -> Calibration:
     prefix = "Camera1." if (not version.empty() and version.string() == "1.0") else "Camera."
     camera_type = storage.getNode("Camera.type")
     kind = camera_type.string() if not camera_type.empty() else "PinHole"
+    if kind not in ("PinHole", "KannalaBrandt8"):
+        raise InputError(f"{path}: camera type {kind!r} is not supported (PinHole or KannalaBrandt8)")
     intrinsics = [_number(storage, prefix + name, path) for name in ("fx", "fy", "cx", "cy")]
     if kind == "KannalaBrandt8":
         model, distortion = "kannala_brandt", tuple(_number(storage, f"{prefix}k{i}", path) for i in range(1, 5))
-    elif kind == "PinHole":
+    else:
         distortion = tuple(_number(storage, prefix + n, path, 0.0) for n in ("k1", "k2", "p1", "p2", "k3"))
         if distortion[4] == 0.0:
             distortion = distortion[:4]
         model = "radtan" if any(distortion) else "pinhole"
         distortion = distortion if model == "radtan" else ()
-    else:
-        raise InputError(f"{path}: camera type {kind!r} is not supported (PinHole or KannalaBrandt8)")
     width, height = _size(storage, "Camera.width", "Camera.height")
     transform = storage.getNode("IMU.T_b_c1" if prefix == "Camera1." else "Tbc")
     body_from_camera = np.eye(4) if transform.empty() else np.asarray(transform.mat(), dtype=float)

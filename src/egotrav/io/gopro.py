@@ -3,10 +3,11 @@
 Axes. py-gpmf-parser returns ACCL and GYRO in m/s^2 and rad/s, channels in the order the stream's ORIO
 tag names in GoPro's camera axes (the MAX writes "ZXY"; a lower-case letter is a negated axis). GoPro's
 axes relate to OpenCV's camera axes (x right, y down, z forward) by x = -X, y = -Z, z = -Y. That relation
-was measured on the bundled GoPro MAX walk: with it the gyroscope explains the change of the per-frame
-gravity vector (d g / dt = -w x g) to a residual of a quarter of the signal, and every other signed axis
-permutation does at least five times worse (tests/io/test_gopro.py repeats the check). The gravity vector
-GRAV is already in OpenCV camera axes, pointing down.
+was measured on the bundled GoPro MAX walk: with it the gyroscope explains the turning of the per-frame
+gravity vector (d g / dt = -w x g, see gyro_gravity_residual): residual 0.23 of the signal, against 0.90
+for the best other right-handed signed axis permutation (tests/io/test_gopro.py repeats the check); the
+mean specific force points against gravity. Turning about the gravity axis itself leaves g unchanged, so
+that axis's sign rests on handedness (the only left-handed rival, y negated, scores 0.33). The gravity vector GRAV is already in OpenCV camera axes, pointing down.
 """
 
 from __future__ import annotations
@@ -133,6 +134,18 @@ def _first_string(pgfp, handle, key: str) -> str | None:
     return None
 
 
+def gyro_gravity_residual(imu: ImuSamples, gravity_t: np.ndarray, gravity: np.ndarray) -> float:
+    """How well the gyroscope explains the turning of the gravity vector, as a fraction of that turning.
+
+    Gravity is fixed in the world, so in the camera it turns as d g / dt = -w x g. A right axis mapping
+    leaves a small residual (GoPro's GRAV is filtered, so not zero); a wrong one is of the order of 1.
+    """
+    rate = np.gradient(gravity, gravity_t, axis=0)
+    w = np.column_stack([np.interp(gravity_t, imu.t, imu.gyro[:, i]) for i in range(3)])
+    residual = rate + np.cross(w, gravity)
+    return float(np.linalg.norm(residual, axis=1).mean() / np.linalg.norm(rate, axis=1).mean())
+
+
 def write_telemetry(telemetry: GoProTelemetry, out: str | Path) -> dict:
     """Write imu.csv, gps.csv, frames.csv, gravity.csv and orientation.csv; return the summary numbers."""
     out = Path(out)
@@ -165,6 +178,8 @@ def summarise(telemetry: GoProTelemetry) -> dict:
         "imu_axes": f"OpenCV camera axes from GoPro channel order {telemetry.channel_order}",
         "gravity_samples": int(len(telemetry.gravity)),
         "mean_gravity_camera": [round(float(v), 4) for v in telemetry.gravity.mean(axis=0)] if len(telemetry.gravity) else None,
+        "gyro_gravity_residual": round(gyro_gravity_residual(imu, telemetry.gravity_t, telemetry.gravity), 3)
+        if len(telemetry.gravity) > 2 else None,
         "gps_samples": 0,
     }
     if gps is not None:

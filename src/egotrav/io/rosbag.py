@@ -5,6 +5,7 @@ Uses the rosbags library, which reads both generations and knows the standard me
 
 from __future__ import annotations
 
+import json
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -30,7 +31,7 @@ def _messages(path: Path, topic: str, types: tuple[str, ...]):
         reader.open()
     except Exception as error:  # rosbags raises its own error classes per format
         raise InputError(f"{path} is not a readable ROS bag ({error})") from None
-    with reader:
+    try:
         connections = [c for c in reader.connections if c.topic == topic]
         if not connections:
             topics = ", ".join(sorted({c.topic for c in reader.connections})) or "none"
@@ -39,6 +40,8 @@ def _messages(path: Path, topic: str, types: tuple[str, ...]):
             raise InputError(f"{topic} in {path} holds {connections[0].msgtype}, not {' or '.join(types)}")
         for connection, _, raw in reader.messages(connections=connections):
             yield connection.msgtype, reader.deserialize(raw, connection.msgtype)
+    finally:
+        reader.close()
 
 
 def _stamp(message) -> float:
@@ -90,3 +93,22 @@ def read_bag_imu(path: str | Path, topic: str) -> ImuSamples:
         raise InputError(f"{topic} in {path} holds no IMU messages")
     table = np.array(rows)
     return ImuSamples(table[:, 0], table[:, 1:4], table[:, 4:7], frame=f"IMU frame {frame_id!r}")
+
+
+def run_bag_telemetry(bag: str | Path, out: str | Path, imu_topic: str, image_topic: str | None = None) -> dict:
+    """imu.csv (in the IMU's own axes) and, given an image topic, frames.csv from a bag; returns a summary."""
+    from egotrav.io.imu import write_imu_csv
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    imu = read_bag_imu(bag, imu_topic)
+    write_imu_csv(out / "imu.csv", imu)
+    summary = {"imu_samples": int(len(imu.t)), "imu_rate_hz": round(imu.rate, 1), "imu_axes": imu.frame,
+               "duration_s": round(float(imu.t[-1] - imu.t[0]), 3)}
+    if image_topic is not None:
+        times = BagFrames(bag, image_topic).timestamps()
+        np.savetxt(out / "frames.csv", np.column_stack([np.arange(len(times)), times]), delimiter=",",
+                   header="index,t", comments="", fmt=["%d", "%.9f"])
+        summary.update({"frames": int(len(times)), "fps": round((len(times) - 1) / (times[-1] - times[0]), 3) if len(times) > 1 else 0.0})
+    (out / "telemetry.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary

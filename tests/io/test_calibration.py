@@ -1,0 +1,137 @@
+import cv2
+import numpy as np
+import pytest
+
+from egotrav.camera import CameraModel
+from egotrav.errors import InputError
+from egotrav.io.calibration import Calibration, read_calibration, write_orbslam3
+
+ORBSLAM3_V1_FISHEYE = """%YAML:1.0
+---
+File.version: "1.0"
+Camera.type: "KannalaBrandt8"
+Camera1.fx: 190.978477
+Camera1.fy: 190.973307
+Camera1.cx: 254.931706
+Camera1.cy: 256.897442
+Camera1.k1: 0.003482389402
+Camera1.k2: 0.000715034845
+Camera1.k3: -0.002053236141
+Camera1.k4: 0.000202936736
+Camera.width: 512
+Camera.height: 512
+Camera.fps: 20
+IMU.T_b_c1: !!opencv-matrix
+   rows: 4
+   cols: 4
+   dt: f
+   data: [-0.99952504, 0.00750192, -0.02989013, 0.04557484,
+           0.02961534, -0.03439736, -0.99896935, -0.07116180,
+          -0.00852233, -0.99938008, 0.03415885, -0.04468125,
+           0.0, 0.0, 0.0, 1.0]
+"""
+
+ORBSLAM3_V0_PINHOLE = """%YAML:1.0
+Camera.type: "PinHole"
+Camera.fx: 458.654
+Camera.fy: 457.296
+Camera.cx: 367.215
+Camera.cy: 248.375
+Camera.k1: -0.28340811
+Camera.k2: 0.07395907
+Camera.p1: 0.00019359
+Camera.p2: 1.76187114e-05
+Camera.width: 752
+Camera.height: 480
+Tbc: !!opencv-matrix
+   rows: 4
+   cols: 4
+   dt: f
+   data: [1.0, 0.0, 0.0, 0.1, 0.0, 1.0, 0.0, 0.2, 0.0, 0.0, 1.0, 0.3, 0.0, 0.0, 0.0, 1.0]
+"""
+
+
+def test_orbslam3_v1_kannala_brandt(tmp_path):
+    path = tmp_path / "euroc_fisheye.yaml"
+    path.write_text(ORBSLAM3_V1_FISHEYE)
+    calibration = read_calibration(path)
+    camera = calibration.camera
+    assert camera.model == "kannala_brandt"
+    assert (camera.fx, camera.cy, camera.width, camera.height) == (190.978477, 256.897442, 512, 512)
+    assert camera.distortion == pytest.approx((0.003482389402, 0.000715034845, -0.002053236141, 0.000202936736))
+    assert calibration.body_from_camera[0, 3] == pytest.approx(0.04557484)
+
+
+def test_orbslam3_v0_pinhole_with_tbc(tmp_path):
+    path = tmp_path / "euroc.yaml"
+    path.write_text(ORBSLAM3_V0_PINHOLE)
+    calibration = read_calibration(path, "orbslam3")
+    assert calibration.camera.model == "radtan"
+    assert calibration.camera.distortion == pytest.approx((-0.28340811, 0.07395907, 0.00019359, 1.76187114e-05))
+    assert calibration.body_from_camera[:3, 3] == pytest.approx([0.1, 0.2, 0.3])
+
+
+def test_opencv_yaml_written_by_opencv(tmp_path):
+    path = tmp_path / "opencv.yaml"
+    storage = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+    storage.write("image_width", 848)
+    storage.write("image_height", 480)
+    storage.write("camera_matrix", np.array([[420.0, 0, 424.5], [0, 421.0, 239.5], [0, 0, 1]]))
+    storage.write("distortion_coefficients", np.array([[-0.25, 0.06, 0.001, -0.002, -0.005]]))
+    storage.release()
+    camera = read_calibration(path).camera
+    assert camera.model == "radtan"
+    assert (camera.fx, camera.fy, camera.cx, camera.cy) == (420.0, 421.0, 424.5, 239.5)
+    assert camera.distortion == pytest.approx((-0.25, 0.06, 0.001, -0.002, -0.005))
+    assert (camera.width, camera.height) == (848, 480)
+
+
+def test_opencv_fisheye_model_reads_as_kannala_brandt(tmp_path):
+    path = tmp_path / "fisheye.yaml"
+    storage = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+    storage.write("distortion_model", "fisheye")
+    storage.write("camera_matrix", np.array([[300.0, 0, 424], [0, 300.0, 240], [0, 0, 1]]))
+    storage.write("distortion_coefficients", np.array([0.05, -0.01, 0.003, -0.0007]))
+    storage.release()
+    assert read_calibration(path, "opencv").camera.model == "kannala_brandt"
+
+
+def test_kitti_calib_picks_the_camera_and_its_baseline(kitti_dir):
+    left = read_calibration(kitti_dir / "calib.txt", "kitti", 0)
+    assert left.camera.fx == pytest.approx(707.0912)
+    assert left.camera.cx == pytest.approx(601.8873)
+    assert np.allclose(left.body_from_camera, np.eye(4))
+    right = read_calibration(kitti_dir / "calib.txt", "kitti", 1)
+    # P1's fourth column is -fx * baseline: the right grey camera sits 0.537 m to the right of camera 0.
+    assert right.body_from_camera[0, 3] == pytest.approx(379.8145 / 707.0912, rel=1e-6)
+    with pytest.raises(InputError, match="cameras 0 to 3"):
+        read_calibration(kitti_dir / "calib.txt", "kitti", 4)
+
+
+@pytest.mark.parametrize("camera", [
+    CameraModel(400, 401, 320, 240, "radtan", (-0.2, 0.05, 0.001, 0.002, -0.01), 640, 480),
+    CameraModel(300, 300, 424, 240, "kannala_brandt", (0.05, -0.01, 0.003, -0.0007), 848, 480),
+    CameraModel(500, 500, 300, 200, width=600, height=400),
+])
+def test_orbslam3_writer_round_trips(tmp_path, camera):
+    body_from_camera = np.eye(4)
+    body_from_camera[:3, 3] = [0.01, -0.02, 0.03]
+    path = tmp_path / "camera.yaml"
+    write_orbslam3(path, Calibration(camera, body_from_camera), fps=29.97)
+    again = read_calibration(path)
+    assert again.camera == camera
+    assert np.allclose(again.body_from_camera, body_from_camera)
+
+
+def test_bad_calibrations_get_one_sentence(tmp_path):
+    with pytest.raises(InputError, match="does not exist"):
+        read_calibration(tmp_path / "missing.yaml")
+    (tmp_path / "junk.txt").write_text("hello: world\n")
+    with pytest.raises(InputError, match="not a calibration egotrav knows"):
+        read_calibration(tmp_path / "junk.txt")
+    (tmp_path / "double_sphere.yaml").write_text('%YAML:1.0\nCamera.type: "DoubleSphere"\nCamera.fx: 1.0\n')
+    with pytest.raises(InputError, match="not supported"):
+        read_calibration(tmp_path / "double_sphere.yaml")
+    (tmp_path / "no_cy.yaml").write_text('%YAML:1.0\nCamera.fx: 1.0\nCamera.fy: 1.0\nCamera.cx: 1.0\n')
+    with pytest.raises(InputError, match="has no Camera.cy"):
+        read_calibration(tmp_path / "no_cy.yaml")

@@ -1,0 +1,79 @@
+import itertools
+
+import numpy as np
+import pytest
+
+from egotrav.errors import InputError
+from egotrav.io.gopro import channels_to_camera, gyro_gravity_residual, read_gopro_telemetry, run_telemetry
+from egotrav.io.imu import ImuSamples, read_imu_csv
+
+from .test_video import write_plain_video
+
+
+@pytest.fixture(scope="module")
+def telemetry(gopro_video):
+    return read_gopro_telemetry(gopro_video)
+
+
+def test_rates_and_gps_of_the_bundled_walk(telemetry):
+    assert telemetry.channel_order == "ZXY"
+    assert 190 < telemetry.imu.rate < 205
+    assert len(telemetry.frame_times) == 315
+    assert telemetry.gps.fix == 3
+    assert 17 < (len(telemetry.gps.t) - 1) / (telemetry.gps.t[-1] - telemetry.gps.t[0]) < 19
+    assert telemetry.gps.lat.mean() == pytest.approx(33.1267, abs=1e-3)
+
+
+def test_units_are_si(telemetry):
+    # Walking: the mean specific force is gravity's size, and the gyroscope reads a few tenths of rad/s
+    # (in deg/s its standard deviation would be near 10).
+    assert np.linalg.norm(telemetry.imu.accel.mean(axis=0)) == pytest.approx(9.81, abs=0.3)
+    assert 0.05 < telemetry.imu.gyro.std(axis=0).max() < 0.5
+
+
+def test_accelerometer_points_against_the_gravity_vector(telemetry):
+    accel = telemetry.imu.accel.mean(axis=0)
+    gravity = telemetry.gravity.mean(axis=0)
+    cosine = accel @ gravity / np.linalg.norm(accel) / np.linalg.norm(gravity)
+    assert cosine < -0.999
+    # Camera looking forward and slightly down: gravity mostly along +y (down), a little along +z.
+    assert gravity[1] > 0.95 and 0.05 < gravity[2] < 0.3
+
+
+def test_gyroscope_axes_explain_the_gravity_vector_best(telemetry):
+    ours = gyro_gravity_residual(telemetry.imu, telemetry.gravity_t, telemetry.gravity)
+    rivals = []
+    for permutation in itertools.permutations(range(3)):
+        for signs in itertools.product((1, -1), repeat=3):
+            mapping = np.zeros((3, 3))
+            mapping[range(3), permutation] = signs
+            if np.allclose(mapping, np.eye(3)) or np.linalg.det(mapping) < 0:
+                continue
+            imu = ImuSamples(telemetry.imu.t, telemetry.imu.accel, telemetry.imu.gyro @ mapping.T)
+            rivals.append(gyro_gravity_residual(imu, telemetry.gravity_t, telemetry.gravity))
+    assert ours < 0.3
+    assert min(rivals) > 3 * ours
+
+
+def test_channel_order_maps_to_a_rotation():
+    mapping = channels_to_camera("ZXY")
+    assert np.allclose(mapping, [[0, -1, 0], [-1, 0, 0], [0, 0, -1]])
+    assert np.linalg.det(mapping) == pytest.approx(1.0)
+    assert np.allclose(channels_to_camera("zXY")[:, 0], -mapping[:, 0])
+
+
+def test_run_telemetry_writes_the_files(gopro_video, tmp_path):
+    summary = run_telemetry(gopro_video, tmp_path)
+    assert (tmp_path / "imu.csv").read_text().splitlines()[0] == "t,ax,ay,az,gx,gy,gz"
+    assert (tmp_path / "gps.csv").read_text().splitlines()[0] == "t,lat,lon,alt,speed"
+    assert (tmp_path / "frames.csv").read_text().splitlines()[:2] == ["index,t", "0,0.000000000"]
+    assert len(read_imu_csv(tmp_path / "imu.csv").t) == summary["imu_samples"] == 2082
+    assert summary["gps_fix"] == "3D"
+    assert 10 < summary["gps_path_m"] < 16  # 10.5 s at a walking pace
+    assert (tmp_path / "telemetry.png").stat().st_size > 10_000
+
+
+def test_a_video_without_telemetry_is_refused(tmp_path):
+    write_plain_video(tmp_path / "phone.mp4")
+    with pytest.raises(InputError, match="no GoPro telemetry"):
+        read_gopro_telemetry(tmp_path / "phone.mp4")

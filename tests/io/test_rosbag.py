@@ -1,0 +1,89 @@
+"""Bags written here with the same library (rosbags), ROS 1 and ROS 2, with images and IMU."""
+
+import numpy as np
+import pytest
+from rosbags.typesys import Stores, get_typestore
+
+from egotrav.errors import InputError
+from egotrav.io.rosbag import read_bag_imu
+from egotrav.io.video import open_frames
+
+IMAGES = [np.random.default_rng(i).integers(0, 255, (6, 8, 3), dtype=np.uint8) for i in range(3)]
+
+
+def messages(store):
+    Header, Time = store.types["std_msgs/msg/Header"], store.types["builtin_interfaces/msg/Time"]
+    Image, Imu = store.types["sensor_msgs/msg/Image"], store.types["sensor_msgs/msg/Imu"]
+    Vector3, Quaternion = store.types["geometry_msgs/msg/Vector3"], store.types["geometry_msgs/msg/Quaternion"]
+
+    def header(t, frame):
+        stamp = Time(sec=int(t), nanosec=int(round((t % 1) * 1e9)))
+        ros1 = {"seq": 0} if "seq" in Header.__dataclass_fields__ else {}  # ROS 1 headers carry a sequence number
+        return Header(stamp=stamp, frame_id=frame, **ros1)
+
+    for index, rgb in enumerate(IMAGES):
+        t = 100.0 + 0.1 * index
+        yield "/camera/image", Image.__msgtype__, t, Image(
+            header=header(t, "camera"), height=6, width=8, encoding="rgb8", is_bigendian=0, step=24,
+            data=rgb.ravel())
+    for index in range(5):
+        t = 100.0 + 0.05 * index
+        yield "/imu", Imu.__msgtype__, t, Imu(
+            header=header(t, "imu_link"), orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0),
+            orientation_covariance=np.zeros(9), angular_velocity=Vector3(x=0.1 * index, y=0.0, z=0.0),
+            angular_velocity_covariance=np.zeros(9), linear_acceleration=Vector3(x=0.0, y=0.0, z=9.81),
+            linear_acceleration_covariance=np.zeros(9))
+
+
+def write_bag(path, generation):
+    if generation == 2:
+        from rosbags.rosbag2 import Writer
+        store, serialize = get_typestore(Stores.ROS2_HUMBLE), "serialize_cdr"
+        writer = Writer(path, version=8)
+    else:
+        from rosbags.rosbag1 import Writer
+        store, serialize = get_typestore(Stores.ROS1_NOETIC), "serialize_ros1"
+        writer = Writer(path)
+    with writer:
+        connections = {}
+        for topic, msgtype, t, message in messages(store):
+            if topic not in connections:
+                connections[topic] = writer.add_connection(topic, msgtype, typestore=store)
+            writer.write(connections[topic], int(t * 1e9), getattr(store, serialize)(message, msgtype))
+
+
+@pytest.mark.parametrize("generation", [1, 2])
+def test_images_and_imu_from_a_bag(tmp_path, generation):
+    bag = tmp_path / ("walk.bag" if generation == 1 else "walk")
+    write_bag(bag, generation)
+    frames = open_frames(bag, topic="/camera/image")
+    assert (frames.width, frames.height) == (8, 6)
+    decoded = list(frames)
+    assert [f.index for f in decoded] == [0, 1, 2]
+    assert np.allclose([f.timestamp for f in decoded], [100.0, 100.1, 100.2])
+    assert np.array_equal(decoded[1].image[..., ::-1], IMAGES[1])  # BGR out, RGB in
+    imu = read_bag_imu(bag, "/imu")
+    assert np.allclose(imu.gyro[:, 0], [0, 0.1, 0.2, 0.3, 0.4])
+    assert np.allclose(imu.accel[:, 2], 9.81)
+    assert "imu_link" in imu.frame
+
+
+def test_bag_errors_name_the_topics(tmp_path):
+    write_bag(tmp_path / "walk", 2)
+    with pytest.raises(InputError, match="--image-topic"):
+        open_frames(tmp_path / "walk")
+    with pytest.raises(InputError, match=r"no topic /cam \(its topics: /camera/image, /imu\)"):
+        open_frames(tmp_path / "walk", topic="/cam")
+    with pytest.raises(InputError, match="not sensor_msgs/msg/Imu"):
+        read_bag_imu(tmp_path / "walk", "/camera/image")
+
+
+def test_bag_telemetry_writes_imu_and_frames(tmp_path):
+    from egotrav.io.imu import read_imu_csv
+    from egotrav.io.rosbag import run_bag_telemetry
+
+    write_bag(tmp_path / "walk", 2)
+    summary = run_bag_telemetry(tmp_path / "walk", tmp_path / "out", "/imu", "/camera/image")
+    assert summary["imu_samples"] == 5 and summary["frames"] == 3
+    assert np.allclose(read_imu_csv(tmp_path / "out/imu.csv").gyro[:, 0], [0, 0.1, 0.2, 0.3, 0.4])
+    assert (tmp_path / "out/frames.csv").read_text().splitlines()[0] == "index,t"

@@ -1,0 +1,81 @@
+import types
+
+import av
+import cv2
+import numpy as np
+import pytest
+
+from egotrav.errors import InputError
+from egotrav.io.video import ImageFolderFrames, VideoFrames, open_frames
+
+
+def test_gopro_video_frames_have_exact_presentation_times(gopro_video):
+    video = VideoFrames(gopro_video)
+    assert (video.width, video.height) == (848, 480)
+    times = video.timestamps()
+    assert len(times) == 315
+    assert np.allclose(times, np.arange(315) * 1001 / 30000, atol=1e-9)
+
+
+def test_decoding_streams_and_indexes_frames_from_zero(gopro_video, data_dir):
+    frames = iter(VideoFrames(gopro_video))
+    assert isinstance(frames, types.GeneratorType)
+    decoded = {}
+    for frame in frames:
+        if frame.index in (59, 60, 61):
+            decoded[frame.index] = frame
+        if frame.index == 61:
+            break
+    # The hand-labelled image frame_060.png is the 61st decoded frame: it matches frame 60, not its neighbours.
+    labelled = cv2.imread(str(data_dir / "gopro_max_walk/labels/images/frame_060.png")).astype(float)
+    error = {index: np.abs(f.image.astype(float) - labelled).mean() for index, f in decoded.items()}
+    assert error[60] < 1.0 and error[60] < 0.5 * min(error[59], error[61])
+    assert decoded[60].timestamp == pytest.approx(60 * 1001 / 30000)
+
+
+def test_image_folder_times_from_file_or_fps(kitti_dir, tmp_path):
+    frames = ImageFolderFrames(kitti_dir / "image_0", times=kitti_dir / "times.txt")
+    assert (frames.width, frames.height) == (1226, 370)
+    assert frames.timestamps()[1] == pytest.approx(0.1044989)
+    first = next(iter(frames))
+    assert first.index == 0 and first.image.shape == (370, 1226, 3)
+    assert ImageFolderFrames(kitti_dir / "image_0", fps=10).timestamps()[-1] == pytest.approx(1.0)
+    with pytest.raises(InputError, match="--times FILE or --fps"):
+        ImageFolderFrames(kitti_dir / "image_0")
+    (tmp_path / "short_times.txt").write_text("0\n0.1\n")
+    with pytest.raises(InputError, match="2 timestamps for 11 images"):
+        ImageFolderFrames(kitti_dir / "image_0", times=tmp_path / "short_times.txt")
+
+
+def test_bad_videos_get_one_sentence(gopro_video, tmp_path):
+    truncated = tmp_path / "truncated.mp4"
+    truncated.write_bytes(gopro_video.read_bytes()[:1_000_000])
+    with pytest.raises(InputError, match="not a readable video"):
+        VideoFrames(truncated)
+    (tmp_path / "notes.mp4").write_text("not a video")
+    with pytest.raises(InputError, match="not a readable video"):
+        VideoFrames(tmp_path / "notes.mp4")
+    with pytest.raises(InputError, match="does not exist"):
+        open_frames(tmp_path / "missing.mp4")
+    with pytest.raises(InputError, match="holds no images"):
+        open_frames(tmp_path)
+
+
+def write_plain_video(path, frames=5, size=(64, 48)) -> None:
+    """An MP4 with no telemetry track, as a phone or a webcam writes."""
+    with av.open(str(path), "w") as container:
+        stream = container.add_stream("mpeg4", rate=10)
+        stream.width, stream.height, stream.pix_fmt = size[0], size[1], "yuv420p"
+        for index in range(frames):
+            image = np.full((size[1], size[0], 3), 40 * index, np.uint8)
+            for packet in stream.encode(av.VideoFrame.from_ndarray(image, format="rgb24")):
+                container.mux(packet)
+        for packet in stream.encode():
+            container.mux(packet)
+
+
+def test_a_plain_video_decodes_every_frame(tmp_path):
+    write_plain_video(tmp_path / "plain.mp4")
+    frames = list(VideoFrames(tmp_path / "plain.mp4"))
+    assert [f.index for f in frames] == [0, 1, 2, 3, 4]
+    assert np.allclose([f.timestamp for f in frames], np.arange(5) / 10)

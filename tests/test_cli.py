@@ -1,0 +1,84 @@
+"""The command line as a user meets it: help on every verb, real runs, and one sentence for bad input."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from egotrav.synthetic import SyntheticWalk
+
+from .io.test_video import write_plain_video
+
+VERBS = ["footsteps", "telemetry", "demo"]
+
+
+def egotrav(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "egotrav.cli", *map(str, args)], capture_output=True, text=True, cwd=cwd)
+
+
+@pytest.mark.parametrize("verb", VERBS)
+def test_every_verb_has_help(verb):
+    result = egotrav(verb, "--help")
+    assert result.returncode == 0
+    assert "--out" in result.stdout
+
+
+def test_footsteps_on_kitti(kitti_dir, tmp_path):
+    result = egotrav("footsteps", "--frames", kitti_dir / "image_0", "--trajectory", kitti_dir / "poses.txt",
+                     "--trajectory-format", "kitti", "--times", kitti_dir / "times.txt", "--calib", kitti_dir / "calib.txt",
+                     "--calib-format", "kitti", "--camera", 0, "--height", 1.65, "--horizon", 3, "--up", "0,-1,0",
+                     "--prompts", 3, "--out", tmp_path / "footsteps.jsonl", "--overlays", tmp_path / "overlays")
+    assert result.returncode == 0, result.stderr
+    records = [json.loads(line) for line in (tmp_path / "footsteps.jsonl").read_text().splitlines()]
+    assert len(records) == 11 and len(records[0]["prompts"]) == 3
+    assert len(list((tmp_path / "overlays").glob("*.png"))) == 11
+
+
+@pytest.fixture(scope="module")
+def walk_folder(tmp_path_factory):
+    return SyntheticWalk(duration=0.5).write(tmp_path_factory.mktemp("walk"))
+
+
+def footsteps_args(folder, **changes):
+    args = {"--frames": folder / "images", "--trajectory": folder / "trajectory.tum", "--calib": folder / "camera.yaml",
+            "--times": folder / "times.txt", "--height": 1.36, "--out": folder / "out.jsonl"}
+    args.update(changes)
+    return [item for key, value in args.items() if value is not None for item in (key, value)]
+
+
+def assert_one_sentence(result, *words):
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr + result.stdout
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, result.stderr
+    for word in words:
+        assert word in lines[0]
+
+
+def test_bad_input_ends_in_one_sentence(walk_folder, tmp_path, gopro_video):
+    nan = tmp_path / "nan.tum"
+    nan.write_text("0 0 0 0 0 0 0 1\n0.1 nan 0 0 0 0 0 1\n")
+    assert_one_sentence(egotrav("footsteps", *footsteps_args(walk_folder, **{"--trajectory": nan})), "non-finite")
+    assert_one_sentence(egotrav("footsteps", *footsteps_args(walk_folder, **{"--frames": tmp_path / "nothing"})),
+                        "does not exist")
+    assert_one_sentence(egotrav("footsteps", *footsteps_args(walk_folder, **{"--height": None})), "--height")
+    small = SyntheticWalk(duration=0.2, width=160, height=120).write(tmp_path / "small")
+    assert_one_sentence(egotrav("footsteps", *footsteps_args(walk_folder, **{"--calib": small / "camera.yaml"})),
+                        "160x120", "320x240")
+    (tmp_path / "notes.mp4").write_text("hello")
+    assert_one_sentence(egotrav("telemetry", tmp_path / "notes.mp4", "--out", tmp_path / "t"), "not a readable video")
+    truncated = tmp_path / "truncated.mp4"
+    truncated.write_bytes(gopro_video.read_bytes()[:2_000_000])
+    assert_one_sentence(egotrav("telemetry", truncated, "--out", tmp_path / "t"), "truncated")
+    write_plain_video(tmp_path / "phone.mp4")
+    assert_one_sentence(egotrav("telemetry", tmp_path / "phone.mp4", "--out", tmp_path / "t"), "no GoPro telemetry")
+
+
+def test_telemetry_prints_a_summary(gopro_video, tmp_path):
+    result = egotrav("telemetry", gopro_video, "--out", tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert "imu_rate_hz" in result.stdout and "3D" in result.stdout
+    summary = json.loads((tmp_path / "telemetry.json").read_text())
+    assert np.isclose(summary["fps"], 29.97)
