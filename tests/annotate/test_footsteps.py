@@ -123,3 +123,22 @@ def test_a_trajectory_on_another_clock_is_refused(walk, tmp_path):
     with pytest.raises(InputError, match="covers none of the 5 frames"):
         run_footsteps(folder / "images", tmp_path / "late.tum", folder / "camera.yaml", tmp_path / "f.jsonl",
                       FootstepsConfig(height=1.36), times=folder / "times.txt")
+
+
+def test_up_comes_from_the_gopro_gravity_vector_when_the_video_has_one(gopro_video, tmp_path):
+    from egotrav.camera import CameraModel
+    from egotrav.geometry import make_pose
+    from egotrav.io.calibration import Calibration, write_orbslam3
+    from egotrav.io.trajectory import Trajectory
+
+    # A world that is the first camera frame, walking straight ahead: up must come out near -y (camera up).
+    times = np.linspace(0.0, 10.4, 53)
+    poses = make_pose(np.tile(np.eye(3), (len(times), 1, 1)), np.column_stack([0 * times, 0 * times, 1.2 * times]))
+    write_tum(tmp_path / "walk.tum", Trajectory(times, poses))
+    write_orbslam3(tmp_path / "camera.yaml", Calibration(CameraModel(420.0, 420.0, 424.0, 240.0, width=848, height=480)))
+    counts = run_footsteps(gopro_video, tmp_path / "walk.tum", tmp_path / "camera.yaml", tmp_path / "f.jsonl",
+                           FootstepsConfig(height=1.7))
+    assert "GoPro gravity" in counts["up"]
+    up = np.array(json.loads(counts["up"].split(" from ")[0]))
+    assert up[1] < -0.98 and up[2] < -0.05  # camera up, tilted back: the camera looks slightly down
+    assert counts["with_pose"] == 312 and counts["skipped_no_pose"] == 3

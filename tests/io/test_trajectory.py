@@ -72,3 +72,19 @@ def test_parse_up():
     for text in ("0,0", "a,b,c", "0,0,0"):
         with pytest.raises(InputError, match="--up"):
             parse_up(text)
+
+
+def test_up_from_gravity_recovers_a_tilted_world():
+    from egotrav.io.trajectory import up_from_gravity
+    from egotrav.synthetic import SyntheticWalk
+
+    walk = SyntheticWalk(duration=2.0)
+    truth = walk.trajectory()
+    tilt = Rotation.from_rotvec([0.4, -0.3, 1.0]).as_matrix()  # an SfM world with no notion of up
+    tilted = Trajectory(truth.timestamps, np.einsum("ij,njk->nik", make_pose(tilt, np.zeros(3)), truth.poses))
+    gravity = np.einsum("nji,j->ni", truth.poses[:, :3, :3], [0.0, 0.0, -1.0])  # down, in each camera
+    up, spread = up_from_gravity(tilted, truth.timestamps, gravity)
+    assert np.allclose(up, tilt @ [0.0, 0.0, 1.0], atol=1e-9)
+    assert spread < 1e-6
+    with pytest.raises(InputError, match="do not overlap"):
+        up_from_gravity(tilted, truth.timestamps + 100, gravity)

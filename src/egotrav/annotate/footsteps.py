@@ -21,8 +21,8 @@ from egotrav.config import FootstepsConfig, dump_config
 from egotrav.errors import InputError
 from egotrav.geometry import farthest_point_sampling, invert_pose, transform_points
 from egotrav.io.calibration import read_calibration
-from egotrav.io.trajectory import Trajectory, read_trajectory
-from egotrav.io.video import open_frames
+from egotrav.io.trajectory import Trajectory, read_trajectory, up_from_gravity
+from egotrav.io.video import VideoFrames, open_frames
 
 
 @dataclass(frozen=True)
@@ -148,6 +148,8 @@ def run_footsteps(
 
     ORB-SLAM3 inertial trajectories track the IMU and KITTI's track camera 0, so for those two formats the
     calibration's body-to-camera offset is applied; a TUM trajectory is taken to be the camera's own.
+    The world's up comes from `config.up` (--up) when set, else from the video's GoPro gravity vector when
+    it has one, else from the trajectory format's convention; the counts say which.
     """
     _require_height(config)
     calibration = read_calibration(calib, calib_format, camera_index)
@@ -157,7 +159,15 @@ def run_footsteps(
         track = track.with_body_from_camera(calibration.body_from_camera)
     source = open_frames(frames, times, fps, image_topic)
     camera = check_image_size(calibration.camera, source.width, source.height, str(calib))
+    up_source = "--up" if config.up is not None else f"{trajectory_format} convention"
+    if config.up is None and isinstance(source, VideoFrames):
+        gravity = _gopro_gravity(source.path)
+        if gravity is not None:
+            up, spread = up_from_gravity(track, *gravity)
+            track = Trajectory(track.timestamps, track.poses, up, track.source)
+            up_source = f"GoPro gravity (spread {spread:.1f} deg)"
     counts = write_footsteps(source, track, camera, config, out, overlays)
+    counts["up"] = f"{np.round(track.up if config.up is None else np.asarray(config.up), 4).tolist()} from {up_source}"
     dump_config(config, Path(out).with_name(Path(out).stem + ".config.yaml"))
     if counts["with_pose"] == 0:
         raise InputError(
@@ -165,3 +175,14 @@ def run_footsteps(
             f"{counts['frames']} frames: check that both use the same clock"
         )
     return counts
+
+
+def _gopro_gravity(video: Path) -> tuple[np.ndarray, np.ndarray] | None:
+    """GoPro's per-frame gravity vector (times, camera-axes directions), or None for other videos."""
+    from egotrav.io.gopro import read_gopro_telemetry
+
+    try:
+        telemetry = read_gopro_telemetry(video)
+    except InputError:
+        return None
+    return (telemetry.gravity_t, telemetry.gravity) if len(telemetry.gravity) else None

@@ -83,6 +83,25 @@ class Trajectory:
         return Trajectory(self.timestamps, self.poses @ body_from_camera, self.up, self.source)
 
 
+def up_from_gravity(trajectory: Trajectory, times: np.ndarray, gravity_in_camera: np.ndarray) -> tuple[np.ndarray, float]:
+    """The world's up direction from gravity measured in the camera (e.g. GoPro's GRAV), and its spread.
+
+    Each sample gives up = -R_wc(t) g_c(t); the samples inside the trajectory are averaged. The spread (the
+    mean angle in degrees between a sample and the average) says how well trajectory and gravity agree: a
+    few degrees from walking dynamics, tens of degrees for clocks or axes that do not match.
+    """
+    inside = trajectory.covers(times)
+    if not np.any(inside):
+        raise InputError("the gravity samples do not overlap the trajectory in time")
+    rotations = trajectory.interpolate(np.asarray(times)[inside])[:, :3, :3]
+    ups = -np.einsum("nij,nj->ni", rotations, gravity_in_camera[inside])
+    ups /= np.linalg.norm(ups, axis=1, keepdims=True)
+    up = ups.mean(axis=0)
+    up /= np.linalg.norm(up)
+    spread = float(np.degrees(np.arccos(np.clip(ups @ up, -1.0, 1.0))).mean())
+    return up, spread
+
+
 def read_trajectory(
     path: str | Path, fmt: str = "tum", times: str | Path | None = None, up: np.ndarray | None = None
 ) -> Trajectory:
