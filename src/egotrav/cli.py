@@ -60,6 +60,36 @@ def footsteps(
 
 
 @app.command()
+def poses(
+    source: Annotated[Path, typer.Argument(metavar="INPUT", help="Video file or image folder.")],
+    out: Annotated[Path, typer.Option(help="Folder for trajectory.tum, camera.yaml, points.ply, poses.json, trajectory.png.")],
+    calib: Annotated[Optional[Path], typer.Option(help="Calibration file (held fixed); without it the camera is estimated.")] = None,
+    calib_format: Annotated[Optional[str], typer.Option(help="orbslam3 | opencv | kitti (default: from content).")] = None,
+    camera: Annotated[int, typer.Option(help="KITTI camera 0..3 (P0..P3).")] = 0,
+    height: Annotated[Optional[float], typer.Option(help="Camera height above the ground, metres (for --scale height).")] = None,
+    keyframes_per_second: Annotated[Optional[float], typer.Option(help="Keyframes per second of video.")] = None,
+    scale: Annotated[str, typer.Option(help="auto | height | imu | gps")] = "auto",
+    up: Annotated[Optional[str], typer.Option(help="Up direction x,y,z in the reconstruction's own frame (rarely known); default: GoPro gravity, else the ground plane.")] = None,
+    times: Annotated[Optional[Path], typer.Option(help="Timestamps file for an image folder.")] = None,
+    fps: Annotated[Optional[float], typer.Option(help="Frame rate of an image folder without a times file.")] = None,
+    profile: Annotated[str, typer.Option(help="Config profile name (urban, field) or YAML file.")] = "urban",
+) -> None:
+    """Metric, gravity-aligned keyframe poses and a camera model from a raw video (COLMAP, no ORB-SLAM3)."""
+    from egotrav.config import load_profile
+    from egotrav.io.trajectory import parse_up
+    from egotrav.poses.pipeline import run_poses
+
+    base = load_profile(profile).poses
+    overrides = {"keyframes_per_second": keyframes_per_second} if keyframes_per_second is not None else {}
+    config = type(base).model_validate({**base.model_dump(), **overrides})
+    report = run_poses(source, out, config, calib, calib_format, camera, height, scale,
+                       parse_up(up) if up else None, times, fps)
+    shown = {k: v for k, v in report.items() if not isinstance(v, dict)}
+    shown.update({f"scale from {k}": f"{v:.4f} m/unit" for k, v in report["scale_estimates_m_per_unit"].items()})
+    _table(f"poses -> {out}", shown)
+
+
+@app.command()
 def telemetry(
     video: Annotated[Path, typer.Argument(help="GoPro MP4 with its GPMF telemetry track, or a ROS bag.")],
     out: Annotated[Path, typer.Option(help="Folder for imu.csv, gps.csv, frames.csv and the summary.")],

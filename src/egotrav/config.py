@@ -32,6 +32,31 @@ class FootstepsConfig(BaseModel):
                                                   "trajectory's own (z, or -y for KITTI).")
 
 
+class PosesConfig(BaseModel):
+    """Keyframes, structure from motion (COLMAP), gravity and metric scale for `egotrav poses`."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    keyframes_per_second: float = Field(5.0, gt=0, description="Keyframes taken per second of video (at most).")
+    min_parallax_px: float = Field(1.0, ge=0, description="A candidate keyframe whose median optical flow from "
+                                   "the last keyframe is below this many pixels (standing still) is skipped.")
+    camera_model: str = Field("RADIAL_FISHEYE", description="COLMAP camera model estimated without --calib. "
+                              "The fisheye models fit action-camera lenses (measured on the bundled GoPro walk); "
+                              "SIMPLE_RADIAL suits phones.")
+    focal_prior: float = Field(0.44, gt=0, description="Starting focal length as a fraction of the image width "
+                               "(0.44 for a GoPro's wide mode; about 0.8 for a phone).")
+    sequential_overlap: int = Field(10, ge=1, description="Each keyframe is matched with this many following ones.")
+    init_min_tri_angle: float = Field(4.0, gt=0, description="Degrees of triangulation angle the initial pair "
+                                      "needs; COLMAP's default (16) rejects short walking clips.")
+    min_model_size: int = Field(5, ge=3, description="Smallest number of registered keyframes kept as a model.")
+    ground_image_fraction: float = Field(0.4, gt=0, le=1, description="Points seen in this bottom fraction of "
+                                         "the images are the ground candidates for the plane fit.")
+    ground_inlier_fraction: float = Field(0.02, gt=0, description="RANSAC inlier distance for the ground plane, "
+                                          "as a fraction of the camera's median height above it.")
+    scale_tolerance: float = Field(0.15, gt=0, description="Relative disagreement between scale sources above "
+                                   "which poses.json marks them inconsistent.")
+
+
 class Profile(BaseModel):
     """One named set of stage configs, as in configs/*.yaml."""
 
@@ -39,6 +64,7 @@ class Profile(BaseModel):
 
     name: str = "urban"
     footsteps: FootstepsConfig = FootstepsConfig()
+    poses: PosesConfig = PosesConfig()
 
 
 def load_profile(name_or_path: str | Path = "urban") -> Profile:

@@ -57,3 +57,24 @@ def plot_telemetry(telemetry, path) -> None:
         axes[2].text(0.5, 0.5, "no GPS in this recording", ha="center", va="center")
     figure.savefig(path, dpi=100)
     plt.close(figure)
+
+
+def plot_trajectory(trajectory, gps_xy, path) -> None:
+    """Top view of a metric trajectory (x, y in metres), with the GPS track beside it when there is one."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, axis = plt.subplots(figsize=(6, 6), constrained_layout=True)
+    xy = trajectory.positions[:, :2]
+    if gps_xy is not None:
+        axis.plot(gps_xy[:, 0], gps_xy[:, 1], ".", color="0.6", ms=3, label="GPS (rigidly aligned)")
+    points = axis.scatter(xy[:, 0], xy[:, 1], c=trajectory.timestamps, s=14, cmap="viridis", label="keyframes")
+    figure.colorbar(points, ax=axis, label="video time (s)")
+    axis.set(xlabel="x (m)", ylabel="y (m)", title="camera trajectory, top view")
+    axis.set_aspect("equal", adjustable="datalim")
+    axis.grid(alpha=0.3)
+    axis.legend(loc="best", fontsize=8)
+    figure.savefig(path, dpi=100)
+    plt.close(figure)

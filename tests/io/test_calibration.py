@@ -135,3 +135,10 @@ def test_bad_calibrations_get_one_sentence(tmp_path):
     (tmp_path / "no_cy.yaml").write_text('%YAML:1.0\nCamera.fx: 1.0\nCamera.fy: 1.0\nCamera.cx: 1.0\n')
     with pytest.raises(InputError, match="has no Camera.cy"):
         read_calibration(tmp_path / "no_cy.yaml")
+
+
+def test_writer_takes_numpy_numbers(tmp_path):
+    camera = CameraModel(np.float64(374.5), np.float64(374.5), np.float64(424.0), np.float64(240.0), "kannala_brandt",
+                         tuple(np.array([0.05, -0.001, 0.0, 0.0])), 848, 480)
+    write_orbslam3(tmp_path / "camera.yaml", Calibration(camera), fps=np.float64(29.97))
+    assert read_calibration(tmp_path / "camera.yaml").camera == camera

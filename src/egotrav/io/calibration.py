@@ -175,12 +175,12 @@ def write_orbslam3(path: str | Path, calibration: Calibration, fps: float | None
     kind = "KannalaBrandt8" if camera.model == "kannala_brandt" else "PinHole"
     names = ("k1", "k2", "k3", "k4") if camera.model == "kannala_brandt" else ("k1", "k2", "p1", "p2", "k3")
     lines = ["%YAML:1.0", "---", 'File.version: "1.0"', f'Camera.type: "{kind}"']
-    lines += [f"Camera1.{name}: {value!r}" for name, value in zip(("fx", "fy", "cx", "cy"), (camera.fx, camera.fy, camera.cx, camera.cy))]
+    lines += [f"Camera1.{name}: {float(value)!r}" for name, value in zip(("fx", "fy", "cx", "cy"), (camera.fx, camera.fy, camera.cx, camera.cy))]
     lines += [f"Camera1.{name}: {float(value)!r}" for name, value in zip(names, camera.distortion)]
     if camera.width is not None:
         lines += [f"Camera.width: {camera.width}", f"Camera.height: {camera.height}"]
     if fps is not None:
-        lines.append(f"Camera.fps: {fps!r}")
+        lines.append(f"Camera.fps: {float(fps)!r}")
     lines.append("Camera.RGB: 1")
     if not np.allclose(calibration.body_from_camera, np.eye(4)):
         data = ", ".join(repr(float(v)) for v in calibration.body_from_camera.ravel())

@@ -12,9 +12,7 @@ that axis's sign rests on handedness (the only left-handed rival, y negated, sco
 
 from __future__ import annotations
 
-import contextlib
 import json
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,6 +21,7 @@ import numpy as np
 from egotrav.errors import InputError
 from egotrav.io.imu import ImuSamples, write_imu_csv
 from egotrav.io.video import VideoFrames
+from egotrav.logs import output_to
 
 #: OpenCV camera axes as signed GoPro axes: x = -X, y = -Z, z = -Y.
 _GOPRO_TO_OPENCV = {"X": (0, -1.0), "Z": (1, -1.0), "Y": (2, -1.0)}
@@ -67,19 +66,6 @@ def channels_to_camera(order: str) -> np.ndarray:
     return matrix
 
 
-@contextlib.contextmanager
-def _quiet_stdout():
-    """The C parser prints progress to stdout; keep the CLI's output clean."""
-    saved = os.dup(1)
-    with open(os.devnull, "w") as devnull:
-        os.dup2(devnull.fileno(), 1)
-    try:
-        yield
-    finally:
-        os.dup2(saved, 1)
-        os.close(saved)
-
-
 def read_gopro_telemetry(path: str | Path) -> GoProTelemetry:
     """Read IMU, gravity, orientation and GPS from a GoPro MP4, all timed on the video clock."""
     from py_gpmf_parser import pgfp
@@ -92,7 +78,7 @@ def read_gopro_telemetry(path: str | Path) -> GoProTelemetry:
     if not extractor.handle:
         raise InputError(f"{path} has no GoPro telemetry (GPMF) track")
     try:
-        with _quiet_stdout():
+        with output_to():  # the C parser prints progress
             accel, accel_t = extractor.extract_data("ACCL")
             gyro, gyro_t = extractor.extract_data("GYRO")
             gravity, gravity_t = extractor.extract_data("GRAV")

@@ -1,0 +1,59 @@
+"""Keyframes from a video: at most a fixed rate, and only where the camera moved (optical-flow parallax)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+from rich.progress import track
+
+#: Frames are compared at this width: parallax in pixels is measured at this scale.
+_FLOW_WIDTH = 424
+
+
+@dataclass(frozen=True)
+class Keyframe:
+    index: int  # frame index in the source
+    timestamp: float
+    name: str  # image file name in the keyframe folder
+
+
+def _grey(image: np.ndarray) -> np.ndarray:
+    scale = _FLOW_WIDTH / image.shape[1]
+    return cv2.resize(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+
+
+def median_flow(previous: np.ndarray, current: np.ndarray) -> float:
+    """Median optical-flow length (pixels at the flow width) of corners tracked from previous to current."""
+    corners = cv2.goodFeaturesToTrack(previous, 300, 0.01, 8)
+    if corners is None:
+        return 0.0
+    moved, status, _ = cv2.calcOpticalFlowPyrLK(previous, current, corners, None)
+    tracked = status[:, 0] == 1
+    if not tracked.any():
+        return float("inf")  # nothing tracks: the view changed completely
+    return float(np.median(np.linalg.norm((moved - corners)[tracked, 0], axis=1)))
+
+
+def select_keyframes(frames, out: Path, per_second: float, min_parallax_px: float) -> list[Keyframe]:
+    """Write keyframe images to `out` (PNG, named by frame index) and return them in time order.
+
+    A frame is a candidate once 1 / per_second has passed since the last keyframe; it is kept if the
+    camera moved (median flow at least min_parallax_px), so standing still adds no keyframes.
+    """
+    out.mkdir(parents=True, exist_ok=True)
+    keyframes: list[Keyframe] = []
+    last_time, last_grey = -np.inf, None
+    for frame in track(frames, description="keyframes", transient=True):
+        if frame.timestamp - last_time < 1.0 / per_second - 1e-6:
+            continue
+        grey = _grey(frame.image)
+        if last_grey is not None and median_flow(last_grey, grey) < min_parallax_px:
+            continue
+        name = f"{frame.index:06d}.png"
+        cv2.imwrite(str(out / name), frame.image)
+        keyframes.append(Keyframe(frame.index, frame.timestamp, name))
+        last_time, last_grey = frame.timestamp, grey
+    return keyframes

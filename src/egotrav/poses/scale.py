@@ -1,0 +1,176 @@
+"""Gravity and metric scale for a structure-from-motion trajectory, which has neither.
+
+Every estimator works on plain arrays, so each is tested on the synthetic walk with exact answers:
+- the ground plane under the walk (RANSAC on points seen low in the images), which gives up when nothing
+  else does, and the camera's height above the ground;
+- `height`: a known camera height over the fitted plane;
+- `gps`: a horizontal similarity fit of the trajectory to the GPS track;
+- `imu`: the accelerometer against the trajectory's motion, solving for scale, keyframe velocities and the
+  accelerometer bias in one linear least-squares problem (the visual-inertial alignment of VINS-Mono).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+from egotrav.errors import InputError
+from egotrav.io.imu import ImuSamples
+
+GRAVITY = 9.81
+EARTH_RADIUS = 6_371_000.0
+
+
+@dataclass(frozen=True)
+class Plane:
+    """n . x + d = 0 with the unit normal n pointing to the side the cameras are on."""
+
+    normal: np.ndarray
+    offset: float
+    inliers: int
+
+    def height(self, points: np.ndarray) -> np.ndarray:
+        return points @ self.normal + self.offset
+
+
+def fit_ground_plane(points: np.ndarray, cameras: np.ndarray, up: np.ndarray | None = None,
+                     inlier_fraction: float = 0.02, max_tilt_deg: float = 25.0, iterations: int = 1000,
+                     seed: int = 0) -> Plane:
+    """The ground under the walk: the plane below the cameras that most points lie on.
+
+    The inlier distance scales with each candidate's median camera height, so no unit is assumed; with
+    `up`, planes tilted more than max_tilt_deg from it are ignored (walls, cars).
+    """
+    if len(points) < 3:
+        raise InputError("too few reconstructed points low in the images to fit the ground plane")
+    rng = np.random.default_rng(seed)
+    best, best_count = None, 0
+    for _ in range(iterations):
+        a, b, c = points[rng.choice(len(points), 3, replace=False)]
+        normal = np.cross(b - a, c - a)
+        if np.linalg.norm(normal) < 1e-12:
+            continue
+        normal /= np.linalg.norm(normal)
+        offset = -normal @ a
+        heights = cameras @ normal + offset
+        if np.median(heights) < 0:
+            normal, offset, heights = -normal, -offset, -heights
+        if np.median(heights) <= 0 or (up is not None and normal @ up < np.cos(np.radians(max_tilt_deg))):
+            continue
+        count = int(np.sum(np.abs(points @ normal + offset) < inlier_fraction * np.median(heights)))
+        if count > best_count:
+            best, best_count = (normal, offset), count
+    if best is None:
+        raise InputError("no ground plane below the camera path fits the reconstructed points")
+    normal, offset = best
+    heights = cameras @ normal + offset
+    inliers = points[np.abs(points @ normal + offset) < inlier_fraction * np.median(heights)]
+    centre = inliers.mean(axis=0)
+    normal = np.linalg.svd(inliers - centre)[2][-1]  # least-squares refit on the inliers
+    normal = normal if (cameras - centre).mean(axis=0) @ normal > 0 else -normal
+    return Plane(normal, float(-normal @ centre), len(inliers))
+
+
+def scale_from_height(height: float, plane: Plane, cameras: np.ndarray) -> float:
+    """Metres per unit: the known camera height over the cameras' median height above the plane."""
+    return height / float(np.median(plane.height(cameras)))
+
+
+def gps_to_local(lat: np.ndarray, lon: np.ndarray) -> np.ndarray:
+    """Latitude and longitude (degrees) to east-north metres around the first fix (tangent plane)."""
+    north = np.radians(lat - lat[0]) * EARTH_RADIUS
+    east = np.radians(lon - lon[0]) * EARTH_RADIUS * np.cos(np.radians(lat[0]))
+    return np.column_stack([east, north])
+
+
+def similarity_2d(source: np.ndarray, target: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """Umeyama's least-squares similarity target ~ s R source + t for 2D point sets: (s, R, t)."""
+    mean_s, mean_t = source.mean(axis=0), target.mean(axis=0)
+    centred_s, centred_t = source - mean_s, target - mean_t
+    u, d, vt = np.linalg.svd(centred_t.T @ centred_s / len(source))
+    sign = np.diag([1.0, np.sign(np.linalg.det(u) * np.linalg.det(vt))])
+    rotation = u @ sign @ vt
+    scale = float(np.trace(np.diag(d) @ sign) / np.mean(np.sum(centred_s**2, axis=1)))
+    return scale, rotation, mean_t - scale * rotation @ mean_s
+
+
+def scale_from_gps(times: np.ndarray, positions: np.ndarray, gps_t: np.ndarray, lat: np.ndarray,
+                   lon: np.ndarray) -> float:
+    """Metres per unit from the horizontal shape of the path (positions in a z-up world) against GPS."""
+    inside = (times >= gps_t[0]) & (times <= gps_t[-1])
+    if inside.sum() < 3:
+        raise InputError("the GPS track does not overlap the trajectory in time")
+    local = gps_to_local(lat, lon)
+    target = np.column_stack([np.interp(times[inside], gps_t, local[:, i]) for i in range(2)])
+    return similarity_2d(positions[inside, :2], target)[0]
+
+
+@dataclass(frozen=True)
+class ImuScale:
+    scale: float
+    accel_bias: np.ndarray  # camera axes, m/s^2
+    residual: float  # RMS of the alignment equations, m (positions) and m/s (velocities) together
+    intervals: int
+
+
+def scale_from_imu(times: np.ndarray, world_from_camera: np.ndarray, imu: ImuSamples) -> ImuScale:
+    """Metres per unit by aligning the accelerometer with the trajectory (z-up world, gravity -z).
+
+    Between keyframes k and k+1 (dt apart), with a(t) = R(t) (f(t) - b) the world acceleration from the
+    specific force f, rotations R SLERPed between keyframes, and gravity g:
+        s (p[k+1] - p[k]) - v[k] dt = g dt^2 / 2 + double integral of a
+        v[k+1] - v[k]               = g dt       + integral of a
+    which is linear in the scale s, the velocities v and the bias b.
+    """
+    inside = (imu.t >= times[0]) & (imu.t <= times[-1])
+    if inside.sum() < 10 or len(times) < 3:
+        raise InputError("the IMU samples do not cover the trajectory")
+    t = imu.t[inside]
+    rotations = Slerp(times, Rotation.from_matrix(world_from_camera[:, :3, :3]))(t).as_matrix()
+    world_force = np.einsum("nij,nj->ni", rotations, imu.accel[inside])
+    positions = world_from_camera[:, :3, 3]
+    gravity = np.array([0.0, 0.0, -GRAVITY])
+    count = len(times)
+    unknowns = 1 + 3 * count + 3  # scale, velocities, bias
+    rows, rhs = [], []
+    for k in range(count - 1):
+        window = (t >= times[k]) & (t <= times[k + 1])
+        if window.sum() < 2:
+            continue
+        tau = np.concatenate([[times[k]], t[window], [times[k + 1]]])
+        force = np.vstack([world_force[window][:1], world_force[window], world_force[window][-1:]])
+        rot = np.concatenate([rotations[window][:1], rotations[window], rotations[window][-1:]])
+        dt = times[k + 1] - times[k]
+        single, double = _integrals(tau, force)
+        rot_single, rot_double = _integrals(tau, rot.reshape(len(rot), 9))
+        rot_single, rot_double = rot_single.reshape(3, 3), rot_double.reshape(3, 3)
+        # Position equation.
+        block = np.zeros((3, unknowns))
+        block[:, 0] = positions[k + 1] - positions[k]
+        block[:, 1 + 3 * k:4 + 3 * k] = -dt * np.eye(3)
+        block[:, -3:] = rot_double  # + double integral of R b moves to the left
+        rows.append(block)
+        rhs.append(0.5 * gravity * dt**2 + double)
+        # Velocity equation.
+        block = np.zeros((3, unknowns))
+        block[:, 1 + 3 * (k + 1):4 + 3 * (k + 1)] = np.eye(3)
+        block[:, 1 + 3 * k:4 + 3 * k] = -np.eye(3)
+        block[:, -3:] = rot_single
+        rows.append(block)
+        rhs.append(gravity * dt + single)
+    system, target = np.vstack(rows), np.concatenate(rhs)
+    solution, *_ = np.linalg.lstsq(system, target, rcond=None)
+    residual = float(np.sqrt(np.mean((system @ solution - target) ** 2)))
+    if solution[0] <= 0:
+        raise InputError("the IMU alignment gave a negative scale: the IMU and the video do not agree")
+    return ImuScale(float(solution[0]), solution[-3:], residual, len(rows) // 2)
+
+
+def _integrals(tau: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Trapezoid integral of values over tau, and the integral of that running integral (both from tau[0])."""
+    steps = np.diff(tau)[:, None]
+    running = np.vstack([np.zeros(values.shape[1]), np.cumsum(0.5 * (values[1:] + values[:-1]) * steps, axis=0)])
+    double = np.sum(0.5 * (running[1:] + running[:-1]) * steps, axis=0)
+    return running[-1], double

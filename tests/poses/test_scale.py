@@ -1,0 +1,80 @@
+"""Gravity and scale estimators on the synthetic walk, where every answer is known exactly."""
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from egotrav.errors import InputError
+from egotrav.geometry import make_pose
+from egotrav.poses.scale import (
+    EARTH_RADIUS,
+    fit_ground_plane,
+    gps_to_local,
+    scale_from_gps,
+    scale_from_height,
+    scale_from_imu,
+    similarity_2d,
+)
+from egotrav.synthetic import SIDEWALK_TOP, SyntheticWalk
+
+SCALE = 0.37  # SfM units are arbitrary: the synthetic walk is shrunk by this much, then recovered
+
+
+@pytest.fixture(scope="module")
+def walk():
+    return SyntheticWalk(duration=6.0, fps=5.0)
+
+
+def sidewalk_points(count=400, seed=0):
+    rng = np.random.default_rng(seed)
+    ground = np.column_stack([rng.uniform(-1, 12, count), rng.uniform(-0.9, 1.9, count), np.full(count, SIDEWALK_TOP)])
+    clutter = rng.uniform([-1, -5, 0.5], [12, 6, 3], (count // 4, 3))  # walls, cars, trees above the ground
+    return np.vstack([ground, clutter])
+
+
+def test_ground_plane_and_height_scale_are_exact(walk):
+    trajectory = walk.trajectory()
+    tilt = Rotation.from_rotvec([0.2, -0.5, 0.9]).as_matrix()  # an SfM world with no notion of up
+    cameras = SCALE * trajectory.positions @ tilt.T
+    plane = fit_ground_plane(SCALE * sidewalk_points() @ tilt.T, cameras)
+    assert np.allclose(plane.normal, tilt @ [0, 0, 1], atol=1e-9)
+    heights = trajectory.positions[:, 2] - SIDEWALK_TOP  # the camera height with its 2 cm bob
+    assert scale_from_height(walk.camera_height, plane, cameras) == pytest.approx(
+        walk.camera_height / (SCALE * np.median(heights)), rel=1e-9)
+    assert scale_from_height(walk.camera_height, plane, cameras) == pytest.approx(1 / SCALE, rel=0.01)
+
+
+def test_ground_plane_refuses_without_points():
+    with pytest.raises(InputError, match="too few"):
+        fit_ground_plane(np.zeros((2, 3)), np.ones((5, 3)))
+
+
+def test_gps_scale_recovers_the_factor_whatever_the_heading(walk):
+    trajectory = walk.trajectory()
+    heading = Rotation.from_rotvec([0, 0, 2.1]).as_matrix()
+    east_north = (trajectory.positions @ heading.T)[:, :2]
+    lat0, lon0 = 33.1, -117.3
+    lat = lat0 + np.degrees(east_north[:, 1] / EARTH_RADIUS)
+    lon = lon0 + np.degrees(east_north[:, 0] / (EARTH_RADIUS * np.cos(np.radians(lat0))))
+    assert np.allclose(gps_to_local(lat, lon), east_north - east_north[0], atol=1e-3)
+    scale = scale_from_gps(trajectory.timestamps, SCALE * trajectory.positions, trajectory.timestamps, lat, lon)
+    assert scale == pytest.approx(1 / SCALE, rel=1e-4)
+
+
+def test_similarity_2d_inverts_a_known_transform():
+    source = np.random.default_rng(3).normal(size=(30, 2))
+    rotation = Rotation.from_rotvec([0, 0, -0.7]).as_matrix()[:2, :2]
+    scale, found, shift = similarity_2d(source, 2.5 * source @ rotation.T + [4.0, -1.0])
+    assert scale == pytest.approx(2.5) and np.allclose(found, rotation) and np.allclose(shift, [4, -1])
+
+
+def test_imu_scale_and_bias_from_the_exact_imu(walk):
+    trajectory = walk.trajectory()
+    imu = walk.imu()
+    bias = np.array([0.05, -0.1, 0.08])
+    biased = type(imu)(imu.t, imu.accel + bias, imu.gyro)
+    shrunk = make_pose(trajectory.poses[:, :3, :3], SCALE * trajectory.positions)
+    result = scale_from_imu(trajectory.timestamps, shrunk, biased)
+    assert result.scale == pytest.approx(1 / SCALE, rel=0.01)
+    assert np.allclose(result.accel_bias, bias, atol=0.02)
+    assert result.intervals == len(trajectory.timestamps) - 1
