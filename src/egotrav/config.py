@@ -49,6 +49,12 @@ class PosesConfig(BaseModel):
     init_min_tri_angle: float = Field(4.0, gt=0, description="Degrees of triangulation angle the initial pair "
                                       "needs; COLMAP's default (16) rejects short walking clips.")
     min_model_size: int = Field(5, ge=3, description="Smallest number of registered keyframes kept as a model.")
+    mapping_attempts: int = Field(3, ge=1, description="Incremental mapping is seeded and repeated with the next "
+                                  "seed, up to this many times, while its rotations disagree with the video's "
+                                  "gravity vector (when it has one).")
+    max_gravity_spread_deg: float = Field(5.0, gt=0, description="Mean angle between the per-keyframe up "
+                                          "directions (reconstructed rotation times measured gravity) above "
+                                          "which a reconstruction is retried; a good one measures about 2.")
     ground_image_fraction: float = Field(0.4, gt=0, le=1, description="Points seen in this bottom fraction of "
                                          "the images are the ground candidates for the plane fit.")
     ground_inlier_fraction: float = Field(0.02, gt=0, description="RANSAC inlier distance for the ground plane, "

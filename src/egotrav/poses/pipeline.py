@@ -51,11 +51,21 @@ def run_poses(source: Path, out: Path, config: PosesConfig, calib: Path | None =
     if calib is not None:
         camera = check_image_size(read_calibration(calib, calib_format, camera_index).camera, frames.width, frames.height, str(calib))
     keyframes = select_keyframes(frames, out / "keyframes", config.keyframes_per_second, config.min_parallax_px)
-    sfm = reconstruct(out / "keyframes", [k.name for k in keyframes], out / "colmap", config, frames.width, frames.height, camera)
     stamp = {k.name: k.timestamp for k in keyframes}
-    track = Trajectory(np.array([stamp[name] for name in sfm.names]), sfm.world_from_camera, source="COLMAP")
-    cameras = track.positions
     telemetry = _telemetry(frames)
+
+    def as_trajectory(result) -> Trajectory:
+        return Trajectory(np.array([stamp[name] for name in result.names]), result.world_from_camera, source="COLMAP")
+
+    disagreement = None
+    if up is None and telemetry is not None and len(telemetry.gravity):
+        def disagreement(result) -> float:
+            return up_from_gravity(as_trajectory(result), telemetry.gravity_t, telemetry.gravity)[1]
+
+    sfm = reconstruct(out / "keyframes", [k.name for k in keyframes], out / "colmap", config, frames.width,
+                      frames.height, camera, disagreement)
+    track = as_trajectory(sfm)
+    cameras = track.positions
 
     report: dict = {"gravity_spread_deg": None}
     if up is not None:
@@ -107,6 +117,7 @@ def run_poses(source: Path, out: Path, config: PosesConfig, calib: Path | None =
         "path_length_m": path_length,
         "gps_path_length_m": _gps_length(telemetry, trajectory.timestamps),
         "reprojection_error_px": sfm.reprojection_error,
+        "mapping_attempts": sfm.attempts,
         "registered_keyframes": sfm.registered,
         "total_keyframes": sfm.total,
         "camera": {"model": sfm.camera.model, "fx": sfm.camera.fx, "fy": sfm.camera.fy, "cx": sfm.camera.cx,

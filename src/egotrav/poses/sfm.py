@@ -12,6 +12,7 @@ from __future__ import annotations
 import cv2  # noqa: F401  OpenCV's image libraries must load before pycolmap's: the other order crashes PNG writes
 
 import shutil
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,17 +35,22 @@ class SfmResult:
     reprojection_error: float
     registered: int
     total: int
+    attempts: int = 1  # mappings run, each with the next random seed
 
 
 def colmap_camera(camera: CameraModel) -> tuple[str, str]:
     """COLMAP model name and parameter string for an egotrav camera."""
     f = (camera.fx, camera.fy, camera.cx, camera.cy)
     if camera.model == "pinhole":
-        return "PINHOLE", ",".join(map(repr, f))
+        return "PINHOLE", _params(f)
     if camera.model == "kannala_brandt":
-        return "OPENCV_FISHEYE", ",".join(map(repr, (*f, *camera.distortion)))
+        return "OPENCV_FISHEYE", _params((*f, *camera.distortion))
     k = tuple(camera.distortion) + (0.0,) * (5 - len(camera.distortion))
-    return "FULL_OPENCV", ",".join(map(repr, (*f, *k[:4], k[4], 0.0, 0.0, 0.0)))
+    return "FULL_OPENCV", _params((*f, *k[:4], k[4], 0.0, 0.0, 0.0))
+
+
+def _params(values) -> str:
+    return ",".join(repr(float(v)) for v in values)
 
 
 def prior_camera(model: str, width: int, height: int, focal_fraction: float) -> str:
@@ -58,7 +64,7 @@ def prior_camera(model: str, width: int, height: int, focal_fraction: float) -> 
     }
     if model not in params:
         raise InputError(f"camera model {model!r} is not supported; use one of {', '.join(params)}")
-    return ",".join(map(repr, params[model]))
+    return _params(params[model])
 
 
 def egotrav_camera(camera: pycolmap.Camera) -> CameraModel:
@@ -85,25 +91,41 @@ def egotrav_camera(camera: pycolmap.Camera) -> CameraModel:
 
 
 def reconstruct(images: Path, names: list[str], work: Path, config: PosesConfig, width: int, height: int,
-                calibration: CameraModel | None = None) -> SfmResult:
+                calibration: CameraModel | None = None,
+                disagreement: Callable[[SfmResult], float] | None = None) -> SfmResult:
     """Run COLMAP on the keyframe images; with `calibration` the intrinsics stay fixed throughout.
 
-    COLMAP's log goes to work/colmap.log, not the terminal.
+    Mapping is seeded, so a run repeats exactly. With `disagreement` (a reconstruction's mean angle in
+    degrees against independent gravity data), mapping is retried with the next seed while that exceeds
+    `max_gravity_spread_deg`, and the most consistent model is kept. COLMAP's log goes to work/colmap.log.
     """
     if len(names) < config.min_model_size:
         raise InputError(f"only {len(names)} keyframes: a reconstruction needs at least {config.min_model_size} "
                          "(the clip is too short or the camera does not move)")
     if work.exists():
         shutil.rmtree(work)
-    (work / "sparse").mkdir(parents=True)
+    work.mkdir(parents=True)
+    best: tuple[float, SfmResult] | None = None
     with output_to(work / "colmap.log"):
-        reconstruction = _colmap(images, names, work, config, width, height, calibration)
-    return _result(reconstruction, len(names), config.ground_image_fraction)
+        _features_and_matches(images, names, work / "database.db", config, width, height, calibration)
+        for seed in range(config.mapping_attempts):
+            model = _map(images, work, config, calibration, seed)
+            if model is None:
+                continue
+            result = _result(model, len(names), config.ground_image_fraction, seed + 1)
+            score = disagreement(result) if disagreement is not None else 0.0
+            if best is None or score < best[0]:
+                best = (score, result)
+            if score <= config.max_gravity_spread_deg:
+                break
+    if best is None:
+        raise InputError(f"COLMAP could not reconstruct the {len(names)} keyframes (too little motion or texture, "
+                         "or too dark)")
+    return best[1]
 
 
-def _colmap(images: Path, names: list[str], work: Path, config: PosesConfig, width: int, height: int,
-            calibration: CameraModel | None) -> pycolmap.Reconstruction:
-    database = work / "database.db"
+def _features_and_matches(images: Path, names: list[str], database: Path, config: PosesConfig, width: int,
+                          height: int, calibration: CameraModel | None) -> None:
     reader = pycolmap.ImageReaderOptions()
     if calibration is not None:
         reader.camera_model, reader.camera_params = colmap_camera(calibration)
@@ -120,14 +142,21 @@ def _colmap(images: Path, names: list[str], work: Path, config: PosesConfig, wid
     matching.use_gpu = False
     pycolmap.match_sequential(database, matching_options=matching, pairing_options=pairing, device=pycolmap.Device.cpu)
 
+
+def _map(images: Path, work: Path, config: PosesConfig, calibration: CameraModel | None,
+         seed: int) -> pycolmap.Reconstruction | None:
+    """One seeded incremental mapping with the intrinsics fixed, then (if estimated) a refining adjustment."""
+    pycolmap.set_random_seed(seed)
     mapping = pycolmap.IncrementalPipelineOptions()
+    mapping.random_seed = seed
     mapping.min_model_size = config.min_model_size
     mapping.mapper.init_min_tri_angle = config.init_min_tri_angle
     mapping.ba_refine_focal_length = mapping.ba_refine_extra_params = mapping.ba_refine_principal_point = False
-    models = pycolmap.incremental_mapping(database, images, work / "sparse", mapping)
+    output = work / f"sparse_{seed}"
+    output.mkdir()
+    models = pycolmap.incremental_mapping(work / "database.db", images, output, mapping)
     if not models:
-        raise InputError(f"COLMAP could not reconstruct the {len(names)} keyframes (too little motion or texture, "
-                         "or too dark)")
+        return None
     reconstruction = max(models.values(), key=lambda r: r.num_reg_images())
     if calibration is None:
         adjustment = pycolmap.BundleAdjustmentOptions()
@@ -137,7 +166,7 @@ def _colmap(images: Path, names: list[str], work: Path, config: PosesConfig, wid
     return reconstruction
 
 
-def _result(reconstruction: pycolmap.Reconstruction, total: int, ground_fraction: float) -> SfmResult:
+def _result(reconstruction: pycolmap.Reconstruction, total: int, ground_fraction: float, attempts: int) -> SfmResult:
     images = sorted(reconstruction.images.values(), key=lambda image: image.name)
     camera = egotrav_camera(next(iter(reconstruction.cameras.values())))
     poses = []
@@ -156,4 +185,4 @@ def _result(reconstruction: pycolmap.Reconstruction, total: int, ground_fraction
             if point.has_point3D() and point.xy[1] >= bottom:
                 ground[position[point.point3D_id]] = True
     return SfmResult([i.name for i in images], np.array(poses), camera, points, colors, ground,
-                     float(reconstruction.compute_mean_reprojection_error()), len(images), total)
+                     float(reconstruction.compute_mean_reprojection_error()), len(images), total, attempts)
