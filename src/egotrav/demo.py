@@ -1,7 +1,8 @@
 """`egotrav demo`: the bundled samples through every stage built so far, and a report to read.
 
-Today: footsteps on the KITTI frames with their ground-truth poses, and the GoPro walk's telemetry.
-Later stages (poses from the video, labels, training, evaluation, map and plan) join as they land.
+Today: footsteps on the KITTI frames with their ground-truth poses; the GoPro walk's telemetry, poses
+from the raw video (COLMAP, IMU scale) and its footsteps. Later stages (labels, training, evaluation,
+map and plan) join as they land.
 """
 
 from __future__ import annotations
@@ -11,9 +12,10 @@ import time
 from pathlib import Path
 
 from egotrav.annotate.footsteps import run_footsteps
-from egotrav.config import FootstepsConfig
+from egotrav.config import FootstepsConfig, PosesConfig
 from egotrav.errors import InputError
 from egotrav.io.gopro import run_telemetry
+from egotrav.poses.pipeline import run_poses
 
 #: The repository's bundled sample data (see data/README.md for sources and licences).
 DEFAULT_DATA = Path(__file__).resolve().parents[2] / "data"
@@ -40,13 +42,26 @@ def run_demo(out: Path, data: Path | None = None) -> Path:
     summary = run_telemetry(gopro, out / "gopro" / "telemetry")
     timings["telemetry (GoPro walk)"] = time.perf_counter() - started
 
+    started = time.perf_counter()
+    poses = run_poses(gopro, out / "gopro" / "poses", PosesConfig())
+    timings["poses (GoPro walk, COLMAP, IMU scale)"] = time.perf_counter() - started
+
+    started = time.perf_counter()
+    walk_config = FootstepsConfig(height=poses["camera_height_for_footsteps_m"], horizon=3.0)
+    walk_counts = run_footsteps(gopro, out / "gopro" / "poses" / "trajectory.tum", out / "gopro" / "poses" / "camera.yaml",
+                                out / "gopro" / "footsteps.jsonl", walk_config, overlays=out / "gopro" / "overlays")
+    timings["footsteps (GoPro walk, 315 frames)"] = time.perf_counter() - started
+
     report = out / "report.md"
-    report.write_text(_report(counts, summary, timings))
-    (out / "demo.json").write_text(json.dumps({"footsteps": counts, "telemetry": summary, "seconds": timings}, indent=2) + "\n")
+    report.write_text(_report(counts, summary, poses, walk_counts, timings))
+    results = {"footsteps_kitti": counts, "telemetry": summary, "poses": poses, "footsteps_gopro": walk_counts,
+               "seconds": timings}
+    (out / "demo.json").write_text(json.dumps(results, indent=2) + "\n")
     return report
 
 
-def _report(counts: dict, summary: dict, timings: dict) -> str:
+def _report(counts: dict, summary: dict, poses: dict, walk_counts: dict, timings: dict) -> str:
+    lengths = poses["path_length_m_by_source"]
     lines = [
         "# egotrav demo report",
         "",
@@ -70,6 +85,23 @@ def _report(counts: dict, summary: dict, timings: dict) -> str:
         "",
         "![telemetry](gopro/telemetry/telemetry.png)",
         "",
+        "## GoPro walk: poses from the raw video, and its footsteps",
+        "",
+        f"COLMAP registered {poses['registered_keyframes']} of {poses['total_keyframes']} keyframes with no calibration "
+        f"(estimated {poses['camera']['model']} lens, f = {poses['camera']['fx']:.1f} px); up from the "
+        f"{poses['gravity_source']} ({poses['gravity_vs_ground_deg']:.1f} deg from the fitted ground plane). "
+        f"Metric scale from {poses['scale_source']}: the walk is {poses['path_length_m']:.2f} m "
+        f"(every source: " + ", ".join(f"{k} {v:.2f} m" for k, v in lengths.items()) + f"; the raw GPS track "
+        f"{poses['gps_path_length_m']:.2f} m), and the camera is {poses['camera_height_m']:.2f} m above the ground.",
+        "",
+        "![trajectory](gopro/poses/trajectory.png)",
+        "",
+        f"{walk_counts['footsteps']} footsteps over {walk_counts['with_pose']} frames, with that measured height:",
+        "",
+        "![footsteps on GoPro frame 60](gopro/overlays/frame_000060.png)",
+        "",
+        "![footsteps on GoPro frame 200](gopro/overlays/frame_000200.png)",
+        "",
         "## Run time (this machine)",
         "",
         "| stage | seconds |",
@@ -77,7 +109,8 @@ def _report(counts: dict, summary: dict, timings: dict) -> str:
         *[f"| {stage} | {seconds:.2f} |" for stage, seconds in timings.items()],
         "",
         "Repeat on your own data: `egotrav footsteps --frames DIR_OR_VIDEO --trajectory poses.tum --calib camera.yaml "
-        "--height 1.4 --horizon 3 --out footsteps.jsonl --overlays overlays/` and `egotrav telemetry VIDEO.MP4 --out DIR`.",
+        "--height 1.4 --horizon 3 --out footsteps.jsonl --overlays overlays/`, `egotrav telemetry VIDEO.MP4 --out DIR` "
+        "and `egotrav poses VIDEO.MP4 --out DIR` (add `--height H` where the video has no IMU or GPS).",
         "",
     ]
     return "\n".join(lines)

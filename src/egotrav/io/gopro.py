@@ -7,7 +7,8 @@ was measured on the bundled GoPro MAX walk: with it the gyroscope explains the t
 gravity vector (d g / dt = -w x g, see gyro_gravity_residual): residual 0.23 of the signal, against 0.90
 for the best other right-handed signed axis permutation (tests/io/test_gopro.py repeats the check); the
 mean specific force points against gravity. Turning about the gravity axis itself leaves g unchanged, so
-that axis's sign rests on handedness (the only left-handed rival, y negated, scores 0.33). The gravity vector GRAV is already in OpenCV camera axes, pointing down.
+that axis's sign rests on handedness (the only left-handed rival, y negated, scores 0.33). The gravity
+vector GRAV is already in OpenCV camera axes, pointing down.
 """
 
 from __future__ import annotations
@@ -43,7 +44,6 @@ class GpsTrack:
 
 @dataclass(frozen=True)
 class GoProTelemetry:
-    camera: str
     imu: ImuSamples
     gravity_t: np.ndarray
     gravity: np.ndarray  # unit vectors, OpenCV camera axes, pointing down
@@ -87,7 +87,6 @@ def read_gopro_telemetry(path: str | Path) -> GoProTelemetry:
             fix, _ = extractor.extract_data("GPSF")
             precision, _ = extractor.extract_data("GPSP")
             order = _first_string(pgfp, extractor.handle, "ORIO") or _DEFAULT_ORIO
-            camera = _first_string(pgfp, extractor.handle, "MINF") or "GoPro"
     finally:
         extractor.close()
     if len(accel) == 0 or len(gyro) == 0:
@@ -101,12 +100,12 @@ def read_gopro_telemetry(path: str | Path) -> GoProTelemetry:
     if len(gps):
         track = GpsTrack(gps_t, gps[:, 0], gps[:, 1], gps[:, 2], gps[:, 3],
                          int(fix.max()) if len(fix) else 0, float(np.median(precision)) / 100 if len(precision) else float("nan"))
-    return GoProTelemetry(camera, imu, gravity_t, gravity, orientation_t, orientation, track,
+    return GoProTelemetry(imu, gravity_t, gravity, orientation_t, orientation, track,
                           video.timestamps(), video.fps or 0.0, order)
 
 
 def _first_string(pgfp, handle, key: str) -> str | None:
-    """The first string value stored under `key` (e.g. ORIO, MINF) in the telemetry, if any."""
+    """The first string value stored under `key` (e.g. ORIO) in the telemetry, if any."""
     for index in range(pgfp.GetNumberPayloads(handle)):
         size = pgfp.GetPayloadSize(handle, index)
         resource = pgfp.GetPayloadResource(handle, 0, size)
@@ -155,7 +154,6 @@ def summarise(telemetry: GoProTelemetry) -> dict:
     """The numbers a person checks first: duration, frame rate, IMU rate, GPS fix and distance walked."""
     imu, gps = telemetry.imu, telemetry.gps
     summary = {
-        "camera": telemetry.camera,
         "duration_s": float(telemetry.frame_times[-1] - telemetry.frame_times[0]) if len(telemetry.frame_times) else 0.0,
         "frames": int(len(telemetry.frame_times)),
         "fps": round(telemetry.fps, 3),
