@@ -77,3 +77,14 @@ def test_a_video_without_telemetry_is_refused(tmp_path):
     write_plain_video(tmp_path / "phone.mp4")
     with pytest.raises(InputError, match="no GoPro telemetry"):
         read_gopro_telemetry(tmp_path / "phone.mp4")
+
+
+def test_stabilisation_turns_imu_and_gravity_by_a_few_degrees(telemetry):
+    from egotrav.io.gopro import gravity_of, in_image_axes
+
+    turned = in_image_axes(telemetry)
+    assert len(telemetry.image_orientation) == len(telemetry.gravity)
+    assert np.allclose(np.linalg.norm(turned.imu.accel, axis=1), np.linalg.norm(telemetry.imu.accel, axis=1))
+    angles = np.degrees(np.arccos(np.clip(np.sum(turned.gravity * telemetry.gravity, axis=1), -1, 1)))
+    assert 0.1 < angles.mean() < 5
+    assert gravity_of(turned)[1] is turned.gravity

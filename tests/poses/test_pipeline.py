@@ -87,7 +87,8 @@ def test_gopro_walk_gets_an_imu_scaled_gravity_aligned_trajectory(gopro_poses):
     lengths = report["path_length_m_by_source"]
     assert abs(lengths["imu"] / lengths["gps"] - 1) < 0.10
     assert 1.4 < report["camera_height_m"] < 1.9  # cadence and GPS suggest about 1.7 m
-    assert report["gravity_spread_deg"] < 5 and report["gravity_vs_ground_deg"] < 5
+    # Gravity turned by the stabilisation (IORI) agrees with the reconstruction to about 0.6 degrees (1.7 without).
+    assert report["gravity_spread_deg"] < 1.2 and report["gravity_vs_ground_deg"] < 3
     camera = read_calibration(out / "camera.yaml").camera
     assert camera.model == "kannala_brandt" and 340 < camera.fx < 410
 

@@ -178,11 +178,10 @@ def run_footsteps(
 
 
 def _gopro_gravity(video: Path) -> tuple[np.ndarray, np.ndarray] | None:
-    """GoPro's per-frame gravity vector (times, camera-axes directions), or None for other videos."""
-    from egotrav.io.gopro import read_gopro_telemetry
+    """A GoPro video's gravity directions (times, stabilised image axes), or None for other videos."""
+    from egotrav.io.gopro import gravity_of, in_image_axes, read_gopro_telemetry
 
     try:
-        telemetry = read_gopro_telemetry(video)
+        return gravity_of(in_image_axes(read_gopro_telemetry(video)))
     except InputError:
         return None
-    return (telemetry.gravity_t, telemetry.gravity) if len(telemetry.gravity) else None

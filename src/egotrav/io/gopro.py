@@ -9,18 +9,27 @@ for the best other right-handed signed axis permutation (tests/io/test_gopro.py 
 mean specific force points against gravity. Turning about the gravity axis itself leaves g unchanged, so
 that axis's sign rests on handedness (the only left-handed rival, y negated, scores 0.33). The gravity
 vector GRAV is already in OpenCV camera axes, pointing down.
+
+Stabilisation. GoPro's electronic stabilisation turns each frame; the IORI quaternion is that turn, taking
+the camera's axes to the stabilised image's. Anything compared with what the video shows (a structure-
+from-motion trajectory) must be turned by it first (`in_image_axes`): measured on the bundled walk, the
+gravity vector's disagreement with the reconstructed rotations drops from 1.7 to 0.6 degrees, and the
+residual of the IMU scale alignment to a quarter.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from scipy.spatial.transform import Rotation, Slerp
+
 from egotrav.errors import InputError
-from egotrav.io.imu import ImuSamples, write_imu_csv
+from egotrav.io.imu import ImuSamples, gravity_from_accelerometer, write_imu_csv
 from egotrav.io.video import VideoFrames
 from egotrav.logs import output_to
 
@@ -49,6 +58,8 @@ class GoProTelemetry:
     gravity: np.ndarray  # unit vectors, OpenCV camera axes, pointing down
     orientation_t: np.ndarray
     orientation: np.ndarray  # GoPro CORI quaternions (w, x, y, z) as written, relative to the start
+    image_orientation_t: np.ndarray
+    image_orientation: np.ndarray  # GoPro IORI quaternions (w, x, y, z): camera axes to stabilised image axes
     gps: GpsTrack | None
     frame_times: np.ndarray
     fps: float
@@ -83,6 +94,7 @@ def read_gopro_telemetry(path: str | Path) -> GoProTelemetry:
             gyro, gyro_t = extractor.extract_data("GYRO")
             gravity, gravity_t = extractor.extract_data("GRAV")
             orientation, orientation_t = extractor.extract_data("CORI")
+            image_orientation, image_orientation_t = extractor.extract_data("IORI")
             gps, gps_t = extractor.extract_data("GPS5")
             fix, _ = extractor.extract_data("GPSF")
             precision, _ = extractor.extract_data("GPSP")
@@ -100,8 +112,32 @@ def read_gopro_telemetry(path: str | Path) -> GoProTelemetry:
     if len(gps):
         track = GpsTrack(gps_t, gps[:, 0], gps[:, 1], gps[:, 2], gps[:, 3],
                          int(fix.max()) if len(fix) else 0, float(np.median(precision)) / 100 if len(precision) else float("nan"))
-    return GoProTelemetry(imu, gravity_t, gravity, orientation_t, orientation, track,
+    return GoProTelemetry(imu, gravity_t, gravity, orientation_t, orientation, image_orientation_t,
+                          image_orientation, track,
                           video.timestamps(), video.fps or 0.0, order)
+
+
+def in_image_axes(telemetry: GoProTelemetry) -> GoProTelemetry:
+    """The telemetry with IMU and gravity turned into the stabilised image's axes (unchanged without IORI)."""
+    if len(telemetry.image_orientation) < 2:
+        return telemetry
+    slerp = Slerp(telemetry.image_orientation_t, Rotation.from_quat(telemetry.image_orientation[:, [1, 2, 3, 0]]))
+
+    def turn(times: np.ndarray, vectors: np.ndarray) -> np.ndarray:
+        inside = np.clip(times, telemetry.image_orientation_t[0], telemetry.image_orientation_t[-1])
+        return slerp(inside).apply(vectors)
+
+    imu = telemetry.imu
+    turned = ImuSamples(imu.t, turn(imu.t, imu.accel), turn(imu.t, imu.gyro), "stabilised image (OpenCV axes)")
+    gravity = turn(telemetry.gravity_t, telemetry.gravity) if len(telemetry.gravity) else telemetry.gravity
+    return dataclasses.replace(telemetry, imu=turned, gravity=gravity)
+
+
+def gravity_of(telemetry: GoProTelemetry) -> tuple[np.ndarray, np.ndarray]:
+    """Gravity directions over time: GoPro's own GRAV, or the averaged accelerometer where it has none."""
+    if len(telemetry.gravity):
+        return telemetry.gravity_t, telemetry.gravity
+    return gravity_from_accelerometer(telemetry.imu)
 
 
 def _first_string(pgfp, handle, key: str) -> str | None:
@@ -132,7 +168,8 @@ def gyro_gravity_residual(imu: ImuSamples, gravity_t: np.ndarray, gravity: np.nd
 
 
 def write_telemetry(telemetry: GoProTelemetry, out: str | Path) -> dict:
-    """Write imu.csv, gps.csv, frames.csv, gravity.csv and orientation.csv; return the summary numbers."""
+    """Write imu.csv, gps.csv, frames.csv, gravity.csv, orientation.csv (CORI) and image_orientation.csv
+    (IORI), all in the camera's own axes; return the summary numbers."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     write_imu_csv(out / "imu.csv", telemetry.imu)
@@ -141,9 +178,11 @@ def write_telemetry(telemetry: GoProTelemetry, out: str | Path) -> dict:
     if len(telemetry.gravity):
         np.savetxt(out / "gravity.csv", np.column_stack([telemetry.gravity_t, telemetry.gravity]),
                    delimiter=",", header="t,x,y,z", comments="", fmt="%.9g")
-    if len(telemetry.orientation):
-        np.savetxt(out / "orientation.csv", np.column_stack([telemetry.orientation_t, telemetry.orientation]),
-                   delimiter=",", header="t,qw,qx,qy,qz", comments="", fmt="%.9g")
+    for name, t, quaternions in (("orientation", telemetry.orientation_t, telemetry.orientation),
+                                 ("image_orientation", telemetry.image_orientation_t, telemetry.image_orientation)):
+        if len(quaternions):
+            np.savetxt(out / f"{name}.csv", np.column_stack([t, quaternions]), delimiter=",",
+                       header="t,qw,qx,qy,qz", comments="", fmt="%.9g")
     gps = telemetry.gps
     rows = np.column_stack([gps.t, gps.lat, gps.lon, gps.alt, gps.speed]) if gps else np.zeros((0, 5))
     np.savetxt(out / "gps.csv", rows, delimiter=",", header="t,lat,lon,alt,speed", comments="", fmt="%.9f")

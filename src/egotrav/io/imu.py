@@ -36,3 +36,18 @@ def write_imu_csv(path: str | Path, imu: ImuSamples) -> None:
 def read_imu_csv(path: str | Path) -> ImuSamples:
     table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
     return ImuSamples(table[:, 0], table[:, 1:4], table[:, 4:7])
+
+
+def gravity_from_accelerometer(imu: ImuSamples, window_s: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Gravity's direction in the IMU's axes over time: the specific force averaged over `window_s`, negated.
+
+    Walking accelerations average out over a step or two while gravity does not; for cameras that write
+    no gravity vector of their own (GoPro before HERO8, most IMUs). Returns (times, unit vectors).
+    """
+    rate = imu.rate
+    width = max(1, int(round(window_s * rate)))
+    kernel = np.ones(width) / width
+    smooth = np.column_stack([np.convolve(imu.accel[:, i], kernel, mode="same") for i in range(3)])
+    valid = slice(width // 2, len(imu.t) - width // 2) if len(imu.t) > width else slice(None)
+    down = -smooth[valid]
+    return imu.t[valid], down / np.linalg.norm(down, axis=1, keepdims=True)

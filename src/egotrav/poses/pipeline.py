@@ -17,6 +17,7 @@ from egotrav.config import PosesConfig, dump_config
 from egotrav.errors import InputError
 from egotrav.geometry import make_pose, rotation_between
 from egotrav.io.calibration import Calibration, read_calibration, write_orbslam3
+from egotrav.io.gopro import gravity_of
 from egotrav.io.trajectory import Trajectory, up_from_gravity, write_tum
 from egotrav.io.video import VideoFrames, open_frames
 from egotrav.poses.keyframes import select_keyframes
@@ -27,13 +28,13 @@ SCALE_SOURCES = ("auto", "height", "imu", "gps")
 
 
 def _telemetry(frames):
-    """The GoPro telemetry of a video source, or None (image folders, other cameras)."""
-    from egotrav.io.gopro import read_gopro_telemetry
+    """The GoPro telemetry of a video source in its stabilised image's axes, or None (image folders, other cameras)."""
+    from egotrav.io.gopro import in_image_axes, read_gopro_telemetry
 
     if not isinstance(frames, VideoFrames):
         return None
     try:
-        return read_gopro_telemetry(frames.path)
+        return in_image_axes(read_gopro_telemetry(frames.path))
     except InputError:
         return None
 
@@ -57,10 +58,12 @@ def run_poses(source: Path, out: Path, config: PosesConfig, calib: Path | None =
     def as_trajectory(result) -> Trajectory:
         return Trajectory(np.array([stamp[name] for name in result.names]), result.world_from_camera, source="COLMAP")
 
-    disagreement = None
-    if up is None and telemetry is not None and len(telemetry.gravity):
+    disagreement, gravity = None, None
+    if up is None and telemetry is not None:
+        gravity = gravity_of(telemetry)
+
         def disagreement(result) -> float:
-            return up_from_gravity(as_trajectory(result), telemetry.gravity_t, telemetry.gravity)[1]
+            return up_from_gravity(as_trajectory(result), *gravity)[1]
 
     sfm = reconstruct(out / "keyframes", [k.name for k in keyframes], out / "colmap", config, frames.width,
                       frames.height, camera, disagreement)
@@ -70,9 +73,9 @@ def run_poses(source: Path, out: Path, config: PosesConfig, calib: Path | None =
     report: dict = {"gravity_spread_deg": None}
     if up is not None:
         up_vector, report["gravity_source"] = np.asarray(up, float) / np.linalg.norm(up), "--up"
-    elif telemetry is not None and len(telemetry.gravity):
-        up_vector, report["gravity_spread_deg"] = up_from_gravity(track, telemetry.gravity_t, telemetry.gravity)
-        report["gravity_source"] = "GoPro gravity vector (GRAV)"
+    elif gravity is not None:
+        up_vector, report["gravity_spread_deg"] = up_from_gravity(track, *gravity)
+        report["gravity_source"] = "GoPro gravity vector (GRAV)" if len(telemetry.gravity) else "accelerometer"
     else:
         up_vector = fit_ground_plane(sfm.points[sfm.ground_candidate], cameras, None, config.ground_inlier_fraction).normal
         report["gravity_source"] = "ground plane under the walk"
