@@ -108,3 +108,17 @@ def test_gopro_footsteps_land_on_the_hand_labelled_sidewalk(gopro_poses, gopro_v
         assert np.mean(label[v, u] == 255) >= 0.9
         for pu, pv in records[frame]["prompts"]:
             assert label[round(pv), round(pu)] == 255
+
+
+def test_a_finished_keyframe_selection_is_reused(kitti_dir, tmp_path):
+    from egotrav.io.video import ImageFolderFrames
+    from egotrav.poses.keyframes import select_keyframes
+
+    frames = ImageFolderFrames(kitti_dir / "image_0", times=kitti_dir / "times.txt")
+    first = select_keyframes(frames, tmp_path, 5, 1.0)
+    marker = tmp_path / first[0].name
+    marker.write_bytes(marker.read_bytes())  # a reuse must not rewrite the images
+    stamp = marker.stat().st_mtime_ns
+    assert select_keyframes(frames, tmp_path, 5, 1.0) == first
+    assert marker.stat().st_mtime_ns == stamp
+    assert select_keyframes(frames, tmp_path, 20, 1.0) != first  # other settings: selected again

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import json
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import cv2
@@ -41,8 +42,16 @@ def select_keyframes(frames, out: Path, per_second: float, min_parallax_px: floa
     """Write keyframe images to `out` (PNG, named by frame index) and return them in time order.
 
     A frame is a candidate once 1 / per_second has passed since the last keyframe; it is kept if the
-    camera moved (median flow at least min_parallax_px), so standing still adds no keyframes.
+    camera moved (median flow at least min_parallax_px), so standing still adds no keyframes. The list is
+    saved last as keyframes.json, so a finished selection with the same settings is reused, not redone.
     """
+    index_file = out / "keyframes.json"
+    settings = {"source": str(frames.path), "per_second": per_second, "min_parallax_px": min_parallax_px}
+    if index_file.is_file():
+        saved = json.loads(index_file.read_text())
+        keyframes = [Keyframe(**k) for k in saved["keyframes"]]
+        if saved["settings"] == settings and all((out / k.name).is_file() for k in keyframes):
+            return keyframes
     out.mkdir(parents=True, exist_ok=True)
     keyframes: list[Keyframe] = []
     last_time, last_grey = -np.inf, None
@@ -56,4 +65,7 @@ def select_keyframes(frames, out: Path, per_second: float, min_parallax_px: floa
         cv2.imwrite(str(out / name), frame.image)
         keyframes.append(Keyframe(frame.index, frame.timestamp, name))
         last_time, last_grey = frame.timestamp, grey
+    partial = index_file.with_suffix(".tmp")
+    partial.write_text(json.dumps({"settings": settings, "keyframes": [asdict(k) for k in keyframes]}, indent=1))
+    partial.replace(index_file)
     return keyframes

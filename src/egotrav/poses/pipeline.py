@@ -130,6 +130,9 @@ def run_poses(source: Path, out: Path, config: PosesConfig, calib: Path | None =
         "ground_inliers": plane.inliers,
         "seconds": time.perf_counter() - started,
     })
+    if sfm.registered < sfm.total:
+        report["warning"] = (f"only {sfm.registered} of {sfm.total} keyframes registered: the largest model is kept "
+                             "and the trajectory covers its part of the clip")
     (out / "poses.json").write_text(json.dumps(report, indent=2) + "\n")
     dump_config(config, out / "poses.config.yaml")
     from egotrav.viz import plot_trajectory
