@@ -64,6 +64,7 @@ def test_bad_input_ends_in_one_sentence(walk_folder, tmp_path, gopro_video):
     assert_one_sentence(egotrav("footsteps", *footsteps_args(walk_folder, **{"--frames": tmp_path / "nothing"})),
                         "does not exist")
     assert_one_sentence(egotrav("footsteps", *footsteps_args(walk_folder, **{"--height": None})), "--height")
+    assert_one_sentence(egotrav("footsteps", *footsteps_args(walk_folder, **{"--height": -1})), "--height", "greater than 0")
     small = SyntheticWalk(duration=0.2, width=160, height=120).write(tmp_path / "small")
     assert_one_sentence(egotrav("footsteps", *footsteps_args(walk_folder, **{"--calib": small / "camera.yaml"})),
                         "160x120", "320x240")

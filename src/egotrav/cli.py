@@ -24,6 +24,22 @@ def _table(title: str, numbers: dict) -> None:
     Console().print(table)
 
 
+def _stage_config(profile: str, stage: str, **flags):
+    """A stage's config from the profile, with every flag the user gave (not None) taking precedence."""
+    from pydantic import ValidationError
+
+    from egotrav.config import load_profile
+
+    base = getattr(load_profile(profile), stage)
+    given = {key: value for key, value in flags.items() if value is not None}
+    try:
+        return type(base).model_validate({**base.model_dump(), **given})
+    except ValidationError as error:
+        problem = error.errors()[0]
+        flag = "--" + str(problem["loc"][0]).replace("_", "-")
+        raise InputError(f"{flag} {problem['msg'].lower()} (got {problem.get('input')!r})") from None
+
+
 @app.command()
 def footsteps(
     frames: Annotated[Path, typer.Option(help="Video file, image folder or ROS bag.")],
@@ -45,14 +61,11 @@ def footsteps(
 ) -> None:
     """Project the walker's future footsteps into every frame (paper eq. 1-2)."""
     from egotrav.annotate.footsteps import run_footsteps
-    from egotrav.config import load_profile
     from egotrav.io.trajectory import parse_up
 
     up_vector = parse_up(up) if up else None
-    overrides = {"height": height, "horizon": horizon, "prompts": prompts,
-                 "up": tuple(up_vector) if up_vector is not None else None}
-    base = load_profile(profile).footsteps
-    config = type(base).model_validate({**base.model_dump(), **{k: v for k, v in overrides.items() if v is not None}})
+    config = _stage_config(profile, "footsteps", height=height, horizon=horizon, prompts=prompts,
+                           up=tuple(up_vector) if up_vector is not None else None)
     counts = run_footsteps(frames, trajectory, calib, out, config, trajectory_format=trajectory_format, times=times,
                            calib_format=calib_format, camera_index=camera, overlays=overlays, fps=fps,
                            image_topic=image_topic)
@@ -75,13 +88,10 @@ def poses(
     profile: Annotated[str, typer.Option(help="Config profile name (urban, field) or YAML file.")] = "urban",
 ) -> None:
     """Metric, gravity-aligned keyframe poses and a camera model from a raw video (COLMAP, no ORB-SLAM3)."""
-    from egotrav.config import load_profile
     from egotrav.io.trajectory import parse_up
     from egotrav.poses.pipeline import run_poses
 
-    base = load_profile(profile).poses
-    overrides = {"keyframes_per_second": keyframes_per_second} if keyframes_per_second is not None else {}
-    config = type(base).model_validate({**base.model_dump(), **overrides})
+    config = _stage_config(profile, "poses", keyframes_per_second=keyframes_per_second)
     report = run_poses(source, out, config, calib, calib_format, camera, height, scale,
                        parse_up(up) if up else None, times, fps)
     shown = {k: v for k, v in report.items() if not isinstance(v, dict)}

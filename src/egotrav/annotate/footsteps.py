@@ -167,7 +167,7 @@ def run_footsteps(
             track = Trajectory(track.timestamps, track.poses, up, track.source)
             up_source = f"GoPro gravity (spread {spread:.1f} deg)"
     counts = write_footsteps(source, track, camera, config, out, overlays)
-    counts["up"] = f"{np.round(track.up if config.up is None else np.asarray(config.up), 4).tolist()} from {up_source}"
+    counts["up"] = f"{np.round(track.up, 4).tolist()} from {up_source}"
     dump_config(config, Path(out).with_name(Path(out).stem + ".config.yaml"))
     if counts["with_pose"] == 0:
         raise InputError(
