@@ -11,7 +11,7 @@ from egotrav.synthetic import SyntheticWalk
 
 from .io.test_video import write_plain_video
 
-VERBS = ["poses", "footsteps", "telemetry", "demo"]
+VERBS = ["poses", "footsteps", "prompt", "telemetry", "demo"]
 
 
 def egotrav(*args, cwd=None):
@@ -83,3 +83,13 @@ def test_telemetry_prints_a_summary(gopro_video, tmp_path):
     assert "imu_rate_hz" in result.stdout and "3D" in result.stdout
     summary = json.loads((tmp_path / "telemetry.json").read_text())
     assert np.isclose(summary["fps"], 29.97)
+
+
+def test_prompt_writes_a_mask(data_dir, tmp_path):
+    image = data_dir / "gopro_max_walk/labels/images/frame_200.png"
+    result = egotrav("prompt", image, "--points", "424,470;430,330;427,400", "--out", tmp_path / "mask.png")
+    assert result.returncode == 0, result.stderr
+    import cv2
+
+    mask = cv2.imread(str(tmp_path / "mask.png"), cv2.IMREAD_GRAYSCALE)
+    assert set(np.unique(mask)) == {0, 255} and mask[470, 424] == 255

@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 from typing import Annotated, Optional
 
+import numpy as np
 import typer
 from rich.console import Console
 from rich.table import Table
@@ -97,6 +98,31 @@ def poses(
     shown = {k: v for k, v in report.items() if not isinstance(v, dict)}
     shown.update({f"scale from {k}": f"{v:.4f} m/unit" for k, v in report["scale_estimates_m_per_unit"].items()})
     _table(f"poses -> {out}", shown)
+
+
+@app.command()
+def prompt(
+    image: Annotated[Path, typer.Argument(help="Image file.")],
+    points: Annotated[str, typer.Option(help='Positive prompts "u,v;u,v;u,v" in pixels.')],
+    out: Annotated[Path, typer.Option(help="Output mask PNG (255 inside, 0 outside).")],
+    prompt_model: Annotated[Optional[str], typer.Option(help="'classical' (default) or a SAM model id or folder.")] = None,
+    profile: Annotated[str, typer.Option(help="Config profile name (urban, field) or YAML file.")] = "urban",
+) -> None:
+    """Segment one image from positive point prompts (proposals, area filter, largest contour)."""
+    import cv2
+
+    from egotrav.annotate.prompt import load_segmenter, parse_points, segment
+
+    config = _stage_config(profile, "prompt", model=prompt_model)
+    picture = cv2.imread(str(image), cv2.IMREAD_COLOR)
+    if picture is None:
+        raise InputError(f"{image} is not a readable image")
+    mask = segment(load_segmenter(config), picture, parse_points(points), config)
+    if mask is None:
+        raise InputError(f"no proposal covers more than {config.min_area_fraction:.0%} of the image")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(out), mask.astype(np.uint8) * 255)
+    Console().print(f"mask: {out} ({mask.mean():.1%} of the image)")
 
 
 @app.command()

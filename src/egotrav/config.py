@@ -63,6 +63,24 @@ class PosesConfig(BaseModel):
                                    "which poses.json marks them inconsistent.")
 
 
+class PromptConfig(BaseModel):
+    """Prompt segmentation (paper step 3): proposals from the prompts, then the area and contour filters."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    model: str = Field("classical", description="'classical' (no learned weights) or a Hugging Face SAM id or folder.")
+    working_width: int = Field(424, ge=64, description="The classical segmenter works at this image width "
+                               "(GrabCut's cost grows with the pixel count); masks come back at full size.")
+    seed_radius: float = Field(0.012, gt=0, description="Each prompt marks a disk of sure foreground with this "
+                               "radius, as a fraction of the image width.")
+    grabcut_iterations: int = Field(5, ge=1, description="GrabCut refinement iterations per proposal.")
+    flood_tolerance: int = Field(8, ge=1, description="Grey-level tolerance of the flood-fill proposal.")
+    min_area_fraction: float = Field(0.02, ge=0, lt=1, description="Area filter: a proposal must cover more "
+                                     "than this fraction of the image to be kept.")
+    fill_holes: bool = Field(True, description="Contour filter: fill holes inside the largest contour (True), "
+                             "or keep them (False: a manhole or a leaf on the sidewalk stays unlabelled).")
+
+
 class Profile(BaseModel):
     """One named set of stage configs, as in configs/*.yaml."""
 
@@ -71,6 +89,7 @@ class Profile(BaseModel):
     name: str = "urban"
     footsteps: FootstepsConfig = FootstepsConfig()
     poses: PosesConfig = PosesConfig()
+    prompt: PromptConfig = PromptConfig()
 
 
 def load_profile(name_or_path: str | Path = "urban") -> Profile:

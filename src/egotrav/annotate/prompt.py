@@ -1,0 +1,131 @@
+"""Prompt segmentation (paper step 3): mask proposals from positive points, then the area and contour filters.
+
+The offline default is a classical promptable segmenter with no learned weights. It offers two
+proposals, as SAM offers several granularities:
+1. GrabCut seeded with sure foreground at the prompts, probable foreground inside their convex hull, and
+   sure background along the top rows (sky and far field never hold the walker's next steps);
+2. a flood fill from each prompt over pixels within a grey-level tolerance of the seed.
+GrabCut models foreground and background grey levels as mixtures and cuts along image edges, which suits
+a sidewalk bounded by kerbs and planting. Measured with benchmarks/prompt_segmenter.py (x86_64, 2 cores):
+IoU 0.88 and 0.92 on the two hand-labelled GoPro frames and 0.98-0.99 on the synthetic walk, against
+0.50-0.53 for the flood fill; seeding GrabCut at the prompts alone, without the hull, gave 0.01 on the
+GoPro frames and was dropped. On CamVid's car views, whose narrow, dark pavements look like the road,
+both stay below 0.22 (0.42 once for the flood fill): a classical method is not SAM.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from egotrav.config import PromptConfig
+from egotrav.errors import InputError
+
+
+def parse_points(text: str) -> np.ndarray:
+    """`"u,v;u,v"` to an N x 2 array of pixels."""
+    try:
+        points = np.array([[float(c) for c in pair.split(",")] for pair in text.split(";") if pair.strip()])
+    except ValueError:
+        points = np.zeros((0, 3))
+    if points.ndim != 2 or points.shape[1] != 2 or len(points) == 0:
+        raise InputError(f'--points must look like "u,v;u,v;u,v", got {text!r}')
+    return points
+
+
+class ClassicalSegmenter:
+    """A promptable segmenter without learned weights (see the module docstring)."""
+
+    name = "classical"
+
+    def __init__(self, config: PromptConfig):
+        self.config = config
+
+    def propose(self, image: np.ndarray, points: np.ndarray) -> list[np.ndarray]:
+        """Mask proposals (bool, image size) for a BGR or grey image and N x 2 positive points."""
+        grey = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        height, width = grey.shape
+        inside = (points[:, 0] >= 0) & (points[:, 0] < width) & (points[:, 1] >= 0) & (points[:, 1] < height)
+        if not inside.all():
+            raise InputError(f"prompt {points[~inside][0].tolist()} lies outside the {width}x{height} image")
+        scale = min(1.0, self.config.working_width / width)
+        small = cv2.resize(grey, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA) if scale < 1 else grey
+        seeds = np.clip(np.round(points * scale), 0, [small.shape[1] - 1, small.shape[0] - 1])
+        masks = [self._grabcut(small, seeds), self._flood(small, seeds)]
+        return [cv2.resize(m.astype(np.uint8), (width, height), interpolation=cv2.INTER_NEAREST) > 0 for m in masks]
+
+    def _grabcut(self, grey: np.ndarray, seeds: np.ndarray) -> np.ndarray:
+        height, width = grey.shape
+        labels = np.full((height, width), cv2.GC_PR_BGD, np.uint8)
+        if len(seeds) >= 3:
+            cv2.fillConvexPoly(labels, cv2.convexHull(seeds.astype(np.float32)).astype(np.int32), cv2.GC_PR_FGD)
+        labels[: max(2, height // 20)] = cv2.GC_BGD
+        radius = max(2, round(self.config.seed_radius * width))
+        for u, v in seeds:
+            cv2.circle(labels, (round(u), round(v)), radius, cv2.GC_FGD, -1)
+        background, foreground = np.zeros((1, 65)), np.zeros((1, 65))
+        cv2.setRNGSeed(0)  # GrabCut's mixture initialisation is random: keep proposals repeatable
+        cv2.grabCut(cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR), labels, None, background, foreground,
+                    self.config.grabcut_iterations, cv2.GC_INIT_WITH_MASK)
+        return (labels == cv2.GC_FGD) | (labels == cv2.GC_PR_FGD)
+
+    def _flood(self, grey: np.ndarray, seeds: np.ndarray) -> np.ndarray:
+        smooth = cv2.GaussianBlur(grey, (5, 5), 0)
+        mask = np.zeros((grey.shape[0] + 2, grey.shape[1] + 2), np.uint8)
+        tolerance = (self.config.flood_tolerance,)
+        flags = 4 | cv2.FLOODFILL_MASK_ONLY | cv2.FLOODFILL_FIXED_RANGE | (255 << 8)
+        for u, v in seeds:
+            cv2.floodFill(smooth, mask, (round(u), round(v)), 0, tolerance, tolerance, flags)
+        return mask[1:-1, 1:-1] > 0
+
+
+def area_filter(proposals: list[np.ndarray], min_area_fraction: float) -> np.ndarray | None:
+    """The first proposal (in the segmenter's order of preference) covering more than the threshold."""
+    for mask in proposals:
+        if mask.mean() > min_area_fraction:
+            return mask
+    return None
+
+
+def largest_contour(mask: np.ndarray, fill_holes: bool = True) -> np.ndarray:
+    """Only the largest outer contour of a mask, so small separately segmented pieces are dropped."""
+    contours, hierarchy = cv2.findContours(mask.astype(np.uint8), cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
+    if not contours:
+        return np.zeros_like(mask, dtype=bool)
+    outer = [i for i in range(len(contours)) if hierarchy[0][i][3] < 0]
+    biggest = max(outer, key=lambda i: cv2.contourArea(contours[i]))
+    result = np.zeros(mask.shape, np.uint8)
+    cv2.drawContours(result, contours, biggest, 1, thickness=cv2.FILLED)
+    return result > 0 if fill_holes else (result > 0) & mask.astype(bool)
+
+
+def segment(segmenter, image: np.ndarray, points: np.ndarray, config: PromptConfig) -> np.ndarray | None:
+    """Step 3 whole: proposals, area filter, contour filter; None when no proposal is large enough."""
+    chosen = area_filter(segmenter.propose(image, points), config.min_area_fraction)
+    return None if chosen is None else largest_contour(chosen, config.fill_holes)
+
+
+def load_segmenter(config: PromptConfig):
+    """The prompt segmenter that config.model names. (SAM through transformers arrives with the annotation stage.)"""
+    if config.model == "classical":
+        return ClassicalSegmenter(config)
+    raise InputError(f"prompt model {config.model!r} is not available yet: use 'classical'")
+
+
+def prompts_inside(region: np.ndarray, count: int = 3, margin: int = 4) -> np.ndarray:
+    """`count` prompts spread by farthest point sampling over the largest part of a labelled region,
+    starting from its lowest pixel (nearest the camera, where a walker's first footstep falls).
+
+    For measuring a segmenter against hand labels with prompts a walker could have produced.
+    """
+    from egotrav.geometry import farthest_point_sampling
+
+    eroded = cv2.erode(region.astype(np.uint8), np.ones((2 * margin + 1, 2 * margin + 1), np.uint8))
+    count_parts, parts, stats, _ = cv2.connectedComponentsWithStats(eroded)
+    if count_parts < 2:
+        raise InputError("the region is too small to place prompts inside it")
+    largest = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    v, u = np.nonzero(parts == largest)
+    order = np.argsort(-v, kind="stable")
+    pixels = np.column_stack([u, v])[order].astype(float)
+    return pixels[farthest_point_sampling(pixels, count)]

@@ -1,0 +1,76 @@
+import cv2
+import numpy as np
+import pytest
+
+from egotrav.annotate.footsteps import footsteps_in_frame
+from egotrav.annotate.prompt import (
+    ClassicalSegmenter,
+    area_filter,
+    largest_contour,
+    load_segmenter,
+    parse_points,
+    prompts_inside,
+    segment,
+)
+from egotrav.config import FootstepsConfig, PromptConfig
+from egotrav.errors import InputError
+from egotrav.synthetic import SyntheticWalk
+
+
+def iou(mask, truth, ignore=None):
+    valid = np.ones_like(truth) if ignore is None else ~ignore
+    return (mask & truth & valid).sum() / ((mask | truth) & valid).sum()
+
+
+def test_classical_segmenter_finds_the_synthetic_sidewalk_from_footsteps():
+    walk = SyntheticWalk(duration=3.0, width=424, height=318)
+    t = walk.frame_times[10]
+    frame = walk.render(t)
+    steps = footsteps_in_frame(walk.trajectory(), walk.camera, 10, t, FootstepsConfig(height=walk.camera_height))
+    mask = segment(ClassicalSegmenter(PromptConfig()), frame.rgb, steps.prompts, PromptConfig())
+    assert iou(mask, frame.traversability > 0.5) > 0.95
+
+
+@pytest.mark.parametrize("frame", ["frame_060", "frame_200"])
+def test_classical_segmenter_against_the_gopro_hand_labels(data_dir, frame):
+    image = cv2.imread(str(data_dir / f"gopro_max_walk/labels/images/{frame}.png"))
+    label = cv2.imread(str(data_dir / f"gopro_max_walk/labels/labels/{frame}.png"), cv2.IMREAD_GRAYSCALE)
+    mask = segment(ClassicalSegmenter(PromptConfig()), image, prompts_inside(label == 255), PromptConfig())
+    assert iou(mask, label == 255, label == 128) > 0.85
+
+
+def test_segmentation_repeats_exactly(data_dir):
+    image = cv2.imread(str(data_dir / "gopro_max_walk/labels/images/frame_060.png"))
+    points = np.array([[380.0, 470.0], [395.0, 350.0], [388.0, 410.0]])
+    segmenter = ClassicalSegmenter(PromptConfig())
+    first, second = segmenter.propose(image, points), segmenter.propose(image, points)
+    assert all(np.array_equal(a, b) for a, b in zip(first, second))
+
+
+def test_area_filter_takes_the_first_large_enough_proposal():
+    small, large = np.zeros((10, 10), bool), np.zeros((10, 10), bool)
+    small[0, 0] = True
+    large[:5] = True
+    assert area_filter([small, large], 0.1) is large
+    assert area_filter([small], 0.1) is None
+
+
+def test_contour_filter_keeps_the_largest_piece_and_fills_holes_on_request():
+    mask = np.zeros((40, 40), bool)
+    mask[5:30, 5:30] = True
+    mask[12:16, 12:16] = False  # a manhole
+    mask[35:38, 35:38] = True  # a separate speck
+    filled = largest_contour(mask, fill_holes=True)
+    assert filled[13, 13] and not filled[36, 36] and filled.sum() == 25 * 25
+    kept = largest_contour(mask, fill_holes=False)
+    assert not kept[13, 13] and kept.sum() == 25 * 25 - 16
+
+
+def test_bad_prompts_get_one_sentence():
+    with pytest.raises(InputError, match="--points"):
+        parse_points("10,20;30")
+    with pytest.raises(InputError, match="outside the 64x48 image"):
+        ClassicalSegmenter(PromptConfig()).propose(np.zeros((48, 64), np.uint8), np.array([[70.0, 10.0]]))
+    with pytest.raises(InputError, match="not available yet"):
+        load_segmenter(PromptConfig(model="facebook/sam-vit-base"))
+    assert parse_points("1,2; 3.5,4").tolist() == [[1, 2], [3.5, 4]]
