@@ -81,6 +81,23 @@ class PromptConfig(BaseModel):
                              "or keep them (False: a manhole or a leaf on the sidewalk stays unlabelled).")
 
 
+class RefineConfig(BaseModel):
+    """Semantic refinement and the label rule (paper step 4)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    semantic_model: str = Field("none", description="'none' (the paper's variant without refinement, the "
+                                "offline default) or a Hugging Face Mask2Former / Segformer id or folder.")
+    add_roles: list[str] = Field(["crosswalk"], description="Semantic roles added to the prompt mask.")
+    remove_roles: list[str] = Field(["road"], description="Semantic roles removed from the prompt mask "
+                                    "(urban: road; field: vegetation).")
+    footsteps_inside_fraction: float = Field(0.5, ge=0, le=1, description="If at least this fraction of the "
+                                             "footsteps lies in the refined mask, it is labelled 1; otherwise "
+                                             "the walker used a removed class (the road).")
+    removed_value: float = Field(0.25, ge=0, le=1, description="Label of the removed class inside the prompt "
+                                 "mask when the walker used it.")
+
+
 class Profile(BaseModel):
     """One named set of stage configs, as in configs/*.yaml."""
 
@@ -90,6 +107,7 @@ class Profile(BaseModel):
     footsteps: FootstepsConfig = FootstepsConfig()
     poses: PosesConfig = PosesConfig()
     prompt: PromptConfig = PromptConfig()
+    refine: RefineConfig = RefineConfig()
 
 
 def load_profile(name_or_path: str | Path = "urban") -> Profile:

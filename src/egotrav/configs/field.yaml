@@ -4,3 +4,6 @@ footsteps:
   horizon: 4.5
   prompts: 3
   min_depth: 0.3
+refine:
+  add_roles: []
+  remove_roles: [vegetation]   # the paper's RELLIS-3D change: SAM over-grows into grass and bushes
