@@ -101,6 +101,44 @@ def poses(
 
 
 @app.command()
+def annotate(
+    frames: Annotated[Path, typer.Option(help="Video file, image folder or ROS bag.")],
+    out: Annotated[Path, typer.Option(help="Dataset folder (images/, labels/, manifest.jsonl, config.yaml).")],
+    poses: Annotated[Optional[Path], typer.Option(help="An `egotrav poses` output folder (trajectory, camera, height).")] = None,
+    trajectory: Annotated[Optional[Path], typer.Option(help="Camera trajectory file (instead of --poses).")] = None,
+    calib: Annotated[Optional[Path], typer.Option(help="Calibration file (instead of --poses).")] = None,
+    trajectory_format: Annotated[str, typer.Option(help="tum | kitti | orbslam3")] = "tum",
+    times: Annotated[Optional[Path], typer.Option(help="Timestamps file (KITTI times.txt; image folders).")] = None,
+    calib_format: Annotated[Optional[str], typer.Option(help="orbslam3 | opencv | kitti (default: from content).")] = None,
+    camera: Annotated[int, typer.Option(help="KITTI camera 0..3 (P0..P3).")] = 0,
+    height: Annotated[Optional[float], typer.Option(help="Camera height, metres (default: the one --poses measured).")] = None,
+    up: Annotated[Optional[str], typer.Option(help="World up direction x,y,z.")] = None,
+    profile: Annotated[str, typer.Option(help="Config profile name (urban, field) or YAML file.")] = "urban",
+    prompt_model: Annotated[Optional[str], typer.Option(help="'classical' (default) or a SAM model id or folder.")] = None,
+    semantic_model: Annotated[Optional[str], typer.Option(help="'none' (default) or a Mask2Former/Segformer id or folder.")] = None,
+    select: Annotated[str, typer.Option(help="keyframes | all | every:N | list:FILE")] = "keyframes",
+    overlays: Annotated[bool, typer.Option(help="Write a picture per sample into overlays/.")] = False,
+    fps: Annotated[Optional[float], typer.Option(help="Frame rate of an image folder without a times file.")] = None,
+    image_topic: Annotated[Optional[str], typer.Option(help="Image topic when --frames is a ROS bag.")] = None,
+) -> None:
+    """Label frames automatically: footsteps -> prompts -> mask -> label, resumable, into a dataset folder."""
+    from egotrav.annotate.pipeline import run_annotate
+    from egotrav.config import load_profile
+    from egotrav.io.trajectory import parse_up
+
+    up_vector = parse_up(up) if up else None
+    resolved = load_profile(profile).model_copy(update={
+        "footsteps": _stage_config(profile, "footsteps", height=height, up=tuple(up_vector) if up_vector is not None else None),
+        "prompt": _stage_config(profile, "prompt", model=prompt_model),
+        "refine": _stage_config(profile, "refine", semantic_model=semantic_model),
+    })
+    summary = run_annotate(frames, out, resolved, trajectory, calib, poses, select, overlays,
+                           trajectory_format=trajectory_format, times=times, calib_format=calib_format,
+                           camera_index=camera, fps=fps, image_topic=image_topic)
+    _table(f"annotate -> {out}", summary)
+
+
+@app.command()
 def prompt(
     image: Annotated[Path, typer.Argument(help="Image file.")],
     points: Annotated[str, typer.Option(help='Positive prompts "u,v;u,v;u,v" in pixels.')],

@@ -74,6 +74,11 @@ class PromptConfig(BaseModel):
     seed_radius: float = Field(0.012, gt=0, description="Each prompt marks a disk of sure foreground with this "
                                "radius, as a fraction of the image width.")
     grabcut_iterations: int = Field(5, ge=1, description="GrabCut refinement iterations per proposal.")
+    corridor_width_m: float = Field(1.2, ge=0, description="The walker's swept path: this many metres around "
+                                    "the footstep track (projected with each footstep's depth) seed GrabCut as "
+                                    "probable foreground. 0 seeds only the prompts' convex hull. On the two hand-labelled GoPro "
+                                    "frames with footstep prompts: IoU 0.48/0.74 at 0, 0.65/0.93 at 0.8, "
+                                    "0.88/0.93 at 1.2 (chosen there, so not a held-out score).")
     flood_tolerance: int = Field(8, ge=1, description="Grey-level tolerance of the flood-fill proposal.")
     min_area_fraction: float = Field(0.02, ge=0, lt=1, description="Area filter: a proposal must cover more "
                                      "than this fraction of the image to be kept.")

@@ -78,3 +78,17 @@ def plot_trajectory(trajectory, gps_xy, path) -> None:
     axis.legend(loc="best", fontsize=8)
     figure.savefig(path, dpi=100)
     plt.close(figure)
+
+
+def draw_annotation(image: np.ndarray, footsteps, mask: np.ndarray, label: np.ndarray, horizon: float) -> np.ndarray:
+    """Three panels like the paper's Fig. 3: footsteps and prompts, the prompt mask, the final label."""
+    left = draw_footsteps(image, footsteps, horizon)
+    tinted = image.copy()
+    tinted[mask] = (0.5 * tinted[mask] + np.array([0, 160, 255]) * 0.5).astype(np.uint8)
+    contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    cv2.drawContours(tinted, contours, -1, (0, 160, 255), 2)
+    heat = cv2.applyColorMap(np.round(255 * label).astype(np.uint8), cv2.COLORMAP_VIRIDIS)
+    right = cv2.addWeighted(image, 0.4, heat, 0.6, 0)
+    for panel, text in ((tinted, "prompt mask"), (right, "label (0 purple .. 1 yellow)")):
+        cv2.putText(panel, text, (8, panel.shape[0] - 10), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 2, cv2.LINE_AA)
+    return np.concatenate([left, tinted, right], axis=1)

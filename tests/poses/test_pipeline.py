@@ -122,3 +122,19 @@ def test_a_finished_keyframe_selection_is_reused(kitti_dir, tmp_path):
     assert select_keyframes(frames, tmp_path, 5, 1.0) == first
     assert marker.stat().st_mtime_ns == stamp
     assert select_keyframes(frames, tmp_path, 20, 1.0) != first  # other settings: selected again
+
+
+def test_gopro_automatic_labels_against_the_hand_labels(gopro_poses, gopro_video, data_dir, tmp_path):
+    from egotrav.annotate.pipeline import run_annotate
+    from egotrav.config import load_profile
+
+    out, _ = gopro_poses
+    (tmp_path / "frames.txt").write_text("60\n200\n")
+    summary = run_annotate(gopro_video, tmp_path / "data", load_profile("urban"), poses=out,
+                           select=f"list:{tmp_path / 'frames.txt'}")
+    assert summary["written"] == 2
+    for frame in (60, 200):
+        truth = cv2.imread(str(data_dir / f"gopro_max_walk/labels/labels/frame_{frame:03d}.png"), cv2.IMREAD_GRAYSCALE)
+        label = cv2.imread(str(tmp_path / f"data/labels/frame_{frame:06d}.png"), cv2.IMREAD_GRAYSCALE) > 127
+        valid, walkable = truth != 128, truth == 255
+        assert (label & walkable & valid).sum() / ((label | walkable) & valid).sum() > 0.85

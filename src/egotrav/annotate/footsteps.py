@@ -130,26 +130,15 @@ def read_footsteps(path: str | Path) -> list[dict]:
     return [json.loads(line) for line in Path(path).read_text().splitlines() if line.strip()]
 
 
-def run_footsteps(
-    frames: Path,
-    trajectory: Path,
-    calib: Path,
-    out: Path,
-    config: FootstepsConfig,
-    trajectory_format: str = "tum",
-    times: Path | None = None,
-    calib_format: str | None = None,
-    camera_index: int = 0,
-    overlays: Path | None = None,
-    fps: float | None = None,
-    image_topic: str | None = None,
-) -> dict:
-    """The footsteps stage from files: read everything, check it agrees, write footsteps.jsonl and its config.
+def load_inputs(frames: Path, trajectory: Path, calib: Path, config: FootstepsConfig, trajectory_format: str = "tum",
+                times: Path | None = None, calib_format: str | None = None, camera_index: int = 0,
+                fps: float | None = None, image_topic: str | None = None):
+    """Frames, the camera's trajectory and its model, checked against each other: (source, track, camera, up).
 
     ORB-SLAM3 inertial trajectories track the IMU and KITTI's track camera 0, so for those two formats the
     calibration's body-to-camera offset is applied; a TUM trajectory is taken to be the camera's own.
     The world's up comes from `config.up` (--up) when set, else from the video's GoPro gravity vector when
-    it has one, else from the trajectory format's convention; the counts say which.
+    it has one, else from the trajectory format's convention; `up` says which.
     """
     _require_height(config)
     calibration = read_calibration(calib, calib_format, camera_index)
@@ -166,8 +155,15 @@ def run_footsteps(
             up, spread = up_from_gravity(track, *gravity)
             track = Trajectory(track.timestamps, track.poses, up, track.source)
             up_source = f"GoPro gravity (spread {spread:.1f} deg)"
+    return source, track, camera, f"{np.round(track.up, 4).tolist()} from {up_source}"
+
+
+def run_footsteps(frames: Path, trajectory: Path, calib: Path, out: Path, config: FootstepsConfig,
+                  overlays: Path | None = None, **inputs) -> dict:
+    """The footsteps stage from files (see load_inputs for `inputs`): footsteps.jsonl and its config."""
+    source, track, camera, up = load_inputs(frames, trajectory, calib, config, **inputs)
     counts = write_footsteps(source, track, camera, config, out, overlays)
-    counts["up"] = f"{np.round(track.up, 4).tolist()} from {up_source}"
+    counts["up"] = up
     dump_config(config, Path(out).with_name(Path(out).stem + ".config.yaml"))
     if counts["with_pose"] == 0:
         raise InputError(

@@ -2,8 +2,9 @@
 
 The offline default is a classical promptable segmenter with no learned weights. It offers two
 proposals, as SAM offers several granularities:
-1. GrabCut seeded with sure foreground at the prompts, probable foreground inside their convex hull, and
-   sure background along the top rows (sky and far field never hold the walker's next steps);
+1. GrabCut seeded with sure foreground at the prompts, probable foreground inside their convex hull and
+   (given the footsteps) along the walker's swept corridor, and sure background along the top rows (sky
+   and far field never hold the walker's next steps);
 2. a flood fill from each prompt over pixels within a grey-level tolerance of the seed.
 GrabCut models foreground and background grey levels as mixtures and cuts along image edges, which suits
 a sidewalk bounded by kerbs and planting. Measured with benchmarks/prompt_segmenter.py (x86_64, 2 cores):
@@ -41,8 +42,12 @@ class ClassicalSegmenter:
     def __init__(self, config: PromptConfig):
         self.config = config
 
-    def propose(self, image: np.ndarray, points: np.ndarray) -> list[np.ndarray]:
-        """Mask proposals (bool, image size) for a BGR or grey image and N x 2 positive points."""
+    def propose(self, image: np.ndarray, points: np.ndarray, corridor: np.ndarray | None = None) -> list[np.ndarray]:
+        """Mask proposals (bool, image size) for a BGR or grey image and N x 2 positive points.
+
+        `corridor` (optional, image size) marks pixels that are probably foreground, such as the walker's
+        swept path from `walked_corridor`.
+        """
         grey = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
         height, width = grey.shape
         inside = (points[:, 0] >= 0) & (points[:, 0] < width) & (points[:, 1] >= 0) & (points[:, 1] < height)
@@ -51,12 +56,16 @@ class ClassicalSegmenter:
         scale = min(1.0, self.config.working_width / width)
         small = cv2.resize(grey, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA) if scale < 1 else grey
         seeds = np.clip(np.round(points * scale), 0, [small.shape[1] - 1, small.shape[0] - 1])
-        masks = [self._grabcut(small, seeds), self._flood(small, seeds)]
+        if corridor is not None and scale < 1:
+            corridor = cv2.resize(corridor.astype(np.uint8), small.shape[::-1], interpolation=cv2.INTER_NEAREST) > 0
+        masks = [self._grabcut(small, seeds, corridor), self._flood(small, seeds)]
         return [cv2.resize(m.astype(np.uint8), (width, height), interpolation=cv2.INTER_NEAREST) > 0 for m in masks]
 
-    def _grabcut(self, grey: np.ndarray, seeds: np.ndarray) -> np.ndarray:
+    def _grabcut(self, grey: np.ndarray, seeds: np.ndarray, corridor: np.ndarray | None) -> np.ndarray:
         height, width = grey.shape
         labels = np.full((height, width), cv2.GC_PR_BGD, np.uint8)
+        if corridor is not None:
+            labels[corridor] = cv2.GC_PR_FGD
         if len(seeds) >= 3:
             cv2.fillConvexPoly(labels, cv2.convexHull(seeds.astype(np.float32)).astype(np.int32), cv2.GC_PR_FGD)
         labels[: max(2, height // 20)] = cv2.GC_BGD
@@ -79,6 +88,23 @@ class ClassicalSegmenter:
         return mask[1:-1, 1:-1] > 0
 
 
+def walked_corridor(shape: tuple[int, int], pixels: np.ndarray, depths: np.ndarray, fx: float,
+                    width_m: float) -> np.ndarray | None:
+    """The image region a walker of `width_m` sweeps along the footstep track (each footstep's half width
+    projected at its depth, joined segment by segment); None without footsteps or width."""
+    if width_m <= 0 or len(pixels) == 0:
+        return None
+    region = np.zeros(shape, np.uint8)
+    radii = np.maximum(1, np.round(fx * width_m / 2 / depths)).astype(int)
+    centres = np.round(pixels).astype(int)
+    for i, ((u, v), radius) in enumerate(zip(centres, radii)):
+        cv2.circle(region, (int(u), int(v)), int(radius), 1, -1)
+        if i + 1 < len(centres):
+            thickness = int(max(1, radius + radii[i + 1]))
+            cv2.line(region, (int(u), int(v)), tuple(int(c) for c in centres[i + 1]), 1, thickness)
+    return region > 0
+
+
 def area_filter(proposals: list[np.ndarray], min_area_fraction: float) -> np.ndarray | None:
     """The first proposal (in the segmenter's order of preference) covering more than the threshold."""
     for mask in proposals:
@@ -99,9 +125,10 @@ def largest_contour(mask: np.ndarray, fill_holes: bool = True) -> np.ndarray:
     return result > 0 if fill_holes else (result > 0) & mask.astype(bool)
 
 
-def segment(segmenter, image: np.ndarray, points: np.ndarray, config: PromptConfig) -> np.ndarray | None:
+def segment(segmenter, image: np.ndarray, points: np.ndarray, config: PromptConfig,
+            corridor: np.ndarray | None = None) -> np.ndarray | None:
     """Step 3 whole: proposals, area filter, contour filter; None when no proposal is large enough."""
-    chosen = area_filter(segmenter.propose(image, points), config.min_area_fraction)
+    chosen = area_filter(segmenter.propose(image, points, corridor), config.min_area_fraction)
     return None if chosen is None else largest_contour(chosen, config.fill_holes)
 
 
