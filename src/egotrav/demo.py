@@ -8,11 +8,13 @@ map and plan) join as they land.
 from __future__ import annotations
 
 import json
+import shutil
 import time
 from pathlib import Path
 
 from egotrav.annotate.footsteps import run_footsteps
-from egotrav.config import FootstepsConfig, PosesConfig
+from egotrav.annotate.pipeline import run_annotate
+from egotrav.config import FootstepsConfig, PosesConfig, load_profile
 from egotrav.errors import InputError
 from egotrav.io.gopro import run_telemetry
 from egotrav.poses.pipeline import run_poses
@@ -52,16 +54,26 @@ def run_demo(out: Path, data: Path | None = None) -> Path:
                                 out / "gopro" / "footsteps.jsonl", walk_config, overlays=out / "gopro" / "overlays")
     timings["footsteps (GoPro walk, 315 frames)"] = time.perf_counter() - started
 
+    started = time.perf_counter()
+    shutil.rmtree(out / "gopro" / "dataset", ignore_errors=True)  # labels from an earlier run's poses would be stale
+    labels = run_annotate(gopro, out / "gopro" / "dataset", load_profile("urban"), poses=out / "gopro" / "poses",
+                          overlays=True)
+    timings["automatic labels (GoPro keyframes, classical segmenter)"] = time.perf_counter() - started
+
     report = out / "report.md"
-    report.write_text(_report(counts, summary, poses, walk_counts, timings))
+    report.write_text(_report(counts, summary, poses, walk_counts, labels, out / "gopro" / "dataset", timings))
     results = {"footsteps_kitti": counts, "telemetry": summary, "poses": poses, "footsteps_gopro": walk_counts,
-               "seconds": timings}
+               "labels": labels, "seconds": timings}
     (out / "demo.json").write_text(json.dumps(results, indent=2) + "\n")
     return report
 
 
-def _report(counts: dict, summary: dict, poses: dict, walk_counts: dict, timings: dict) -> str:
+def _report(counts: dict, summary: dict, poses: dict, walk_counts: dict, labels: dict, dataset: Path,
+            timings: dict) -> str:
     lengths = poses["path_length_m_by_source"]
+    overlays = sorted((dataset / "overlays").glob("*.png"))
+    shown = [overlays[len(overlays) // 4], overlays[(3 * len(overlays)) // 4]] if len(overlays) >= 2 else overlays
+    skipped = {k: v for k, v in labels.items() if k not in ("selected", "done_before", "written", "up", "seconds")}
     lines = [
         "# egotrav demo report",
         "",
@@ -102,6 +114,13 @@ def _report(counts: dict, summary: dict, poses: dict, walk_counts: dict, timings
         "",
         "![footsteps on GoPro frame 200](gopro/overlays/frame_000200.png)",
         "",
+        "## Automatic labels (GoPro keyframes)",
+        "",
+        f"{labels.get('written', 0)} of {labels['selected']} keyframes labelled with the classical prompt segmenter "
+        f"and no semantic refinement; skipped: {skipped or 'none'}. Each picture: footsteps and prompts, the "
+        "prompt mask, the label.",
+        "",
+        *[f"![automatic label {p.stem}](gopro/dataset/overlays/{p.name})\n" for p in shown],
         "## Run time (this machine)",
         "",
         "| stage | seconds |",
