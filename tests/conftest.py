@@ -1,6 +1,11 @@
 """Shared fixtures: paths to the bundled sample data (data/, see data/README.md)."""
 
+import os
 from pathlib import Path
+
+# Tests never touch the network: Hugging Face loaders must fail at once on anything not on disk.
+os.environ["HF_HUB_OFFLINE"] = "1"
+os.environ["TRANSFORMERS_OFFLINE"] = "1"
 
 import pytest
 

@@ -93,6 +93,8 @@ class RefineConfig(BaseModel):
 
     semantic_model: str = Field("none", description="'none' (the paper's variant without refinement, the "
                                 "offline default) or a Hugging Face Mask2Former / Segformer id or folder.")
+    class_map: str = Field("auto", description="Class names -> roles: a shipped map (mapillary, cityscapes, "
+                           "ade20k), a YAML file, or 'auto' (the shipped map matching the model's classes best).")
     add_roles: list[str] = Field(["crosswalk"], description="Semantic roles added to the prompt mask.")
     remove_roles: list[str] = Field(["road"], description="Semantic roles removed from the prompt mask "
                                     "(urban: road; field: vegetation).")

@@ -71,6 +71,6 @@ def test_bad_prompts_get_one_sentence():
         parse_points("10,20;30")
     with pytest.raises(InputError, match="outside the 64x48 image"):
         ClassicalSegmenter(PromptConfig()).propose(np.zeros((48, 64), np.uint8), np.array([[70.0, 10.0]]))
-    with pytest.raises(InputError, match="not available yet"):
-        load_segmenter(PromptConfig(model="facebook/sam-vit-base"))
+    with pytest.raises(InputError, match="no SAM model"):
+        load_segmenter(PromptConfig(model="/nonexistent/sam-folder"))
     assert parse_points("1,2; 3.5,4").tolist() == [[1, 2], [3.5, 4]]

@@ -17,6 +17,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from egotrav.annotate.footsteps import footsteps_in_frame, load_inputs
 from egotrav.annotate.prompt import load_segmenter, segment, walked_corridor
 from egotrav.annotate.refine import apply_rule
+from egotrav.annotate.semantic import load_semantic
 from egotrav.config import Profile, dump_config
 from egotrav.errors import InputError
 from egotrav.io.dataset import DatasetWriter
@@ -64,12 +65,11 @@ def run_annotate(frames: Path, out: Path, profile: Profile, trajectory: Path | N
             footsteps = footsteps.model_copy(update={"height": measured})
     if trajectory is None or calib is None:
         raise InputError("annotate needs --poses DIR, or --trajectory FILE with --calib FILE")
-    if profile.refine.semantic_model != "none":
-        raise InputError(f"semantic model {profile.refine.semantic_model!r} is not available yet: use 'none'")
     profile = profile.model_copy(update={"footsteps": footsteps})
     source, track, camera, up = load_inputs(frames, trajectory, calib, footsteps, **inputs)
     chosen = select_frames(select, source.timestamps(), track.timestamps)
     segmenter = load_segmenter(profile.prompt)
+    semantic = load_semantic(profile.refine.semantic_model, profile.refine.class_map)
     writer = DatasetWriter(out)
     dump_config(profile, Path(out) / "config.yaml")
     already = len(chosen & {int(i.split("_")[1]) for i in writer.done})
@@ -83,14 +83,16 @@ def run_annotate(frames: Path, out: Path, profile: Profile, trajectory: Path | N
             if frame.index not in chosen or sample_id in writer.done:
                 continue
             record = {"source": str(frames), "frame": frame.index, "timestamp": frame.timestamp}
-            reason = _label_frame(frame, sample_id, record, track, camera, profile, segmenter, writer, out, overlays)
+            reason = _label_frame(frame, sample_id, record, track, camera, profile, segmenter, semantic, writer,
+                                  out, overlays)
             counts[reason or "written"] += 1
             progress.advance(task)
     return {"selected": len(chosen), "done_before": already, **dict(counts), "up": up,
             "seconds": round(time.perf_counter() - started, 2)}
 
 
-def _label_frame(frame, sample_id, record, track, camera, profile, segmenter, writer, out, overlays) -> str | None:
+def _label_frame(frame, sample_id, record, track, camera, profile, segmenter, semantic, writer, out,
+                 overlays) -> str | None:
     """Label one frame into the dataset; returns the skip reason, or None when a sample was written."""
     if not track.covers(frame.timestamp):
         writer.skip(sample_id, "no pose", record)
@@ -105,7 +107,8 @@ def _label_frame(frame, sample_id, record, track, camera, profile, segmenter, wr
     if mask is None:
         writer.skip(sample_id, "mask below the area threshold", record)
         return "mask below the area threshold"
-    label = apply_rule(mask, steps.pixels, None, profile.refine)
+    roles = semantic.roles(frame.image) if semantic is not None else None
+    label = apply_rule(mask, steps.pixels, roles, profile.refine)
     record.update({"rule": label.rule, "models": {"prompt": profile.prompt.model,
                                                    "semantic": profile.refine.semantic_model}})
     writer.add(sample_id, frame.image, label.values, record)

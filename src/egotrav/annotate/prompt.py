@@ -34,6 +34,16 @@ def parse_points(text: str) -> np.ndarray:
     return points
 
 
+def _grey(image: np.ndarray) -> np.ndarray:
+    return image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+
+
+def _check_inside(points: np.ndarray, width: int, height: int) -> None:
+    inside = (points[:, 0] >= 0) & (points[:, 0] < width) & (points[:, 1] >= 0) & (points[:, 1] < height)
+    if not inside.all():
+        raise InputError(f"prompt {points[~inside][0].tolist()} lies outside the {width}x{height} image")
+
+
 class ClassicalSegmenter:
     """A promptable segmenter without learned weights (see the module docstring)."""
 
@@ -48,11 +58,9 @@ class ClassicalSegmenter:
         `corridor` (optional, image size) marks pixels that are probably foreground, such as the walker's
         swept path from `walked_corridor`.
         """
-        grey = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        grey = _grey(image)
         height, width = grey.shape
-        inside = (points[:, 0] >= 0) & (points[:, 0] < width) & (points[:, 1] >= 0) & (points[:, 1] < height)
-        if not inside.all():
-            raise InputError(f"prompt {points[~inside][0].tolist()} lies outside the {width}x{height} image")
+        _check_inside(points, width, height)
         scale = min(1.0, self.config.working_width / width)
         small = cv2.resize(grey, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA) if scale < 1 else grey
         seeds = np.clip(np.round(points * scale), 0, [small.shape[1] - 1, small.shape[0] - 1])
@@ -132,11 +140,48 @@ def segment(segmenter, image: np.ndarray, points: np.ndarray, config: PromptConf
     return None if chosen is None else largest_contour(chosen, config.fill_holes)
 
 
+class SamSegmenter:
+    """SAM through transformers' SamModel (SAM ViT-B/L/H and checkpoints converted to its format).
+
+    Prompted on the greyscale frame, as the paper does (SAM's masks were too colour-sensitive); one image
+    embedding per frame serves all three multimask proposals, ordered by SAM's predicted IoU.
+    """
+
+    def __init__(self, model: str, device: str | None = None):
+        import torch
+        from transformers import SamModel, SamProcessor, logging
+
+        logging.set_verbosity_error()
+        try:
+            self.model = SamModel.from_pretrained(model).eval()
+            self.processor = SamProcessor.from_pretrained(model)
+        except OSError:
+            raise InputError(f"no SAM model {model!r}: give a Hugging Face model id (with network access) or a "
+                             "local model folder") from None
+        self.name = model
+        self.device = device or ("cuda" if torch.cuda.is_available() else "cpu")
+        self.model.to(self.device)
+
+    def propose(self, image: np.ndarray, points: np.ndarray, corridor: np.ndarray | None = None) -> list[np.ndarray]:
+        """Mask proposals for positive points; SAM takes point prompts only, so `corridor` is not used."""
+        import torch
+
+        grey = _grey(image)
+        _check_inside(points, grey.shape[1], grey.shape[0])
+        inputs = self.processor(images=cv2.cvtColor(grey, cv2.COLOR_GRAY2RGB), input_points=[[points.tolist()]],
+                                return_tensors="pt").to(self.device)
+        with torch.no_grad():
+            embedding = self.model.get_image_embeddings(inputs["pixel_values"])
+            outputs = self.model(image_embeddings=embedding, input_points=inputs["input_points"], multimask_output=True)
+        masks = self.processor.image_processor.post_process_masks(
+            outputs.pred_masks.cpu(), inputs["original_sizes"].cpu(), inputs["reshaped_input_sizes"].cpu())[0][0]
+        order = torch.argsort(outputs.iou_scores[0, 0].cpu(), descending=True)
+        return [masks[i].numpy().astype(bool) for i in order]
+
+
 def load_segmenter(config: PromptConfig):
-    """The prompt segmenter that config.model names. (SAM through transformers arrives with the annotation stage.)"""
-    if config.model == "classical":
-        return ClassicalSegmenter(config)
-    raise InputError(f"prompt model {config.model!r} is not available yet: use 'classical'")
+    """The prompt segmenter config.model names: `classical`, or a SAM model id or folder."""
+    return ClassicalSegmenter(config) if config.model == "classical" else SamSegmenter(config.model)
 
 
 def prompts_inside(region: np.ndarray, count: int = 3, margin: int = 4) -> np.ndarray:

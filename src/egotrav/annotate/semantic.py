@@ -1,0 +1,100 @@
+"""Semantic segmentation for the refinement step: Mask2Former or Segformer from Hugging Face, class names
+mapped to the label rule's roles (crosswalk, road, vegetation, ...) by a class-map file per label set.
+
+A new model needs only a class map; the shipped ones (configs/classmaps/) cover Mapillary Vistas,
+Cityscapes and ADE20K, and `auto` picks the one whose class names the model's labels match best.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from egotrav.errors import InputError
+
+CLASS_MAPS = Path(__file__).resolve().parents[1] / "configs" / "classmaps"
+
+
+def _load_model(name: str):
+    """Model and image processor by Hugging Face id or local folder; the architecture comes from its config."""
+    from transformers import AutoConfig, AutoImageProcessor, logging
+
+    logging.set_verbosity_error()  # processors warn that torchvision is missing and fall back to PIL
+    try:
+        kind = AutoConfig.from_pretrained(name).model_type
+    except OSError:
+        raise InputError(f"no model {name!r}: give a Hugging Face model id (with network access) or a local "
+                         "model folder") from None
+    if kind == "mask2former":
+        from transformers import Mask2FormerForUniversalSegmentation as Model
+    elif kind == "segformer":
+        from transformers import SegformerForSemanticSegmentation as Model
+    else:
+        raise InputError(f"{name} is a {kind} model; the semantic refiner takes Mask2Former or Segformer")
+    return Model.from_pretrained(name).eval(), AutoImageProcessor.from_pretrained(name)
+
+
+def read_class_map(name_or_path: str, class_names: list[str] | None = None) -> dict[str, list[str]]:
+    """Roles -> class names, from a shipped map (mapillary, cityscapes, ade20k), a YAML file, or `auto`."""
+    if name_or_path == "auto":
+        if not class_names:
+            raise InputError("class map 'auto' needs the model's class names")
+        known = {n.lower() for n in class_names}
+        scores = {path.stem: sum(n.lower() in known for names in _read(path).values() for n in names)
+                  for path in sorted(CLASS_MAPS.glob("*.yaml"))}
+        best = max(scores, key=scores.get)
+        if scores[best] == 0:
+            raise InputError("no shipped class map matches the model's class names: pass --class-map FILE")
+        return _read(CLASS_MAPS / f"{best}.yaml")
+    path = Path(name_or_path)
+    if not path.suffix:
+        path = CLASS_MAPS / f"{name_or_path}.yaml"
+    if not path.is_file():
+        raise InputError(f"class map {name_or_path!r} does not exist (shipped: "
+                         f"{', '.join(p.stem for p in sorted(CLASS_MAPS.glob('*.yaml')))})")
+    return _read(path)
+
+
+def _read(path: Path) -> dict[str, list[str]]:
+    data = yaml.safe_load(path.read_text()) or {}
+    if not isinstance(data, dict) or not all(isinstance(v, list) for v in data.values()):
+        raise InputError(f"{path} must map each role to a list of class names")
+    return data
+
+
+class SemanticSegmenter:
+    """Per-pixel classes of a frame and the role masks the label rule needs."""
+
+    def __init__(self, model: str, class_map: str = "auto", device: str | None = None):
+        import torch
+
+        self.name = model
+        self.device = device or ("cuda" if torch.cuda.is_available() else "cpu")
+        self.model, self.processor = _load_model(model)
+        self.model.to(self.device)
+        self.class_names = [self.model.config.id2label[i] for i in sorted(self.model.config.id2label)]
+        roles = read_class_map(class_map, self.class_names)
+        lookup = {n.lower(): i for i, n in enumerate(self.class_names)}
+        self.role_ids = {role: [lookup[n.lower()] for n in names if n.lower() in lookup] for role, names in roles.items()}
+
+    def classes(self, image_bgr: np.ndarray) -> np.ndarray:
+        """H x W class indices into `class_names`."""
+        import torch
+
+        rgb = np.ascontiguousarray(image_bgr[..., ::-1])
+        inputs = self.processor(images=rgb, return_tensors="pt").to(self.device)
+        with torch.no_grad():
+            outputs = self.model(**inputs)
+        size = [image_bgr.shape[:2]]
+        return self.processor.post_process_semantic_segmentation(outputs, target_sizes=size)[0].cpu().numpy()
+
+    def roles(self, image_bgr: np.ndarray) -> dict[str, np.ndarray]:
+        classes = self.classes(image_bgr)
+        return {role: np.isin(classes, ids) for role, ids in self.role_ids.items()}
+
+
+def load_semantic(model: str, class_map: str = "auto") -> SemanticSegmenter | None:
+    """The semantic refiner, or None for `none` (the paper's variant without refinement)."""
+    return None if model == "none" else SemanticSegmenter(model, class_map)
