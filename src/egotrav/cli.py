@@ -118,6 +118,9 @@ def annotate(
     semantic_model: Annotated[Optional[str], typer.Option(help="'none' (default) or a Mask2Former/Segformer id or folder.")] = None,
     select: Annotated[str, typer.Option(help="keyframes | all | every:N | list:FILE")] = "keyframes",
     overlays: Annotated[bool, typer.Option(help="Write a picture per sample into overlays/.")] = False,
+    backend: Annotated[str, typer.Option(help="local (in this process) | ray (Ray actors, one model copy each)")] = "local",
+    workers: Annotated[int, typer.Option(help="Ray actors for --backend ray.")] = 1,
+    class_map: Annotated[Optional[str], typer.Option(help="Semantic class map: auto, mapillary, cityscapes, ade20k or a YAML file.")] = None,
     fps: Annotated[Optional[float], typer.Option(help="Frame rate of an image folder without a times file.")] = None,
     image_topic: Annotated[Optional[str], typer.Option(help="Image topic when --frames is a ROS bag.")] = None,
 ) -> None:
@@ -130,9 +133,9 @@ def annotate(
     resolved = load_profile(profile).model_copy(update={
         "footsteps": _stage_config(profile, "footsteps", height=height, up=tuple(up_vector) if up_vector is not None else None),
         "prompt": _stage_config(profile, "prompt", model=prompt_model),
-        "refine": _stage_config(profile, "refine", semantic_model=semantic_model),
+        "refine": _stage_config(profile, "refine", semantic_model=semantic_model, class_map=class_map),
     })
-    summary = run_annotate(frames, out, resolved, trajectory, calib, poses, select, overlays,
+    summary = run_annotate(frames, out, resolved, trajectory, calib, poses, select, overlays, backend, workers,
                            trajectory_format=trajectory_format, times=times, calib_format=calib_format,
                            camera_index=camera, fps=fps, image_topic=image_topic)
     _table(f"annotate -> {out}", summary)

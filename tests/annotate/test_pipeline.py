@@ -46,25 +46,45 @@ def test_labels_match_the_synthetic_ground_truth(walk_folder, tmp_path):
 
 def test_a_killed_run_resumes_where_it_stopped(walk_folder, tmp_path, monkeypatch):
     calls = []
-    original = pipeline._label_frame
+    original = pipeline.Labeller.label
 
-    def dies_after_three(*args):
+    def dies_after_three(self, frame):
         if len(calls) == 3:
             raise KeyboardInterrupt
-        calls.append(args[1])
-        return original(*args)
+        calls.append(frame.index)
+        return original(self, frame)
 
-    monkeypatch.setattr(pipeline, "_label_frame", dies_after_three)
+    monkeypatch.setattr(pipeline.Labeller, "label", dies_after_three)
     with pytest.raises(KeyboardInterrupt):
         annotate(walk_folder, tmp_path / "data", select="every:2")
-    monkeypatch.setattr(pipeline, "_label_frame", original)
+    monkeypatch.setattr(pipeline.Labeller, "label", original)
     summary = annotate(walk_folder, tmp_path / "data", select="every:2")
     assert summary["done_before"] == 3
     fresh = annotate(walk_folder, tmp_path / "fresh", select="every:2")
-    for name in ("manifest.jsonl", "skips.jsonl"):
-        resumed = sorted((tmp_path / "data" / name).read_text().splitlines())
-        assert resumed == sorted((tmp_path / "fresh" / name).read_text().splitlines())
+    assert_same_dataset(tmp_path / "data", tmp_path / "fresh")
     assert fresh["done_before"] == 0
+
+
+def assert_same_dataset(first, second):
+    for name in ("manifest.jsonl", "skips.jsonl"):
+        assert (first / name).read_text().splitlines() == (second / name).read_text().splitlines()
+    labels = sorted(p.name for p in (first / "labels").glob("*.png"))
+    assert labels == sorted(p.name for p in (second / "labels").glob("*.png"))
+    for name in labels:
+        assert np.array_equal(cv2.imread(str(first / "labels" / name)), cv2.imread(str(second / "labels" / name)))
+
+
+def test_the_ray_backend_writes_the_same_dataset(walk_folder, tmp_path):
+    import ray
+
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        summary = annotate(walk_folder, tmp_path / "ray", select="all", backend="ray", workers=2)
+    finally:
+        ray.shutdown()
+    local = annotate(walk_folder, tmp_path / "local", select="all")
+    assert summary["backend"] == "ray" and summary["written"] == local["written"]
+    assert_same_dataset(tmp_path / "ray", tmp_path / "local")
 
 
 def test_frame_selection():

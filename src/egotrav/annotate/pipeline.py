@@ -1,11 +1,15 @@
 """`egotrav annotate`: footsteps -> prompts -> mask -> label for the selected frames, into a dataset folder.
 
-Resumable: the dataset writer knows which samples are done (written or skipped with a reason), so the
-same command started again after a kill finishes the rest. Skips are recorded, not fatal.
+A Labeller holds the models and turns frames into sample files; the driver owns the manifest. Locally one
+Labeller runs in-process; with `--backend ray` each worker is a Ray actor with its own model copy (GPUs
+assigned by Ray), labelling contiguous chunks of frames, and the driver records the chunks in frame order,
+so both backends write the same dataset. Resumable: the dataset writer knows which samples are done
+(written or skipped with a reason), so the same command started again after a kill finishes the rest.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import time
 from collections import Counter
@@ -15,12 +19,17 @@ import numpy as np
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
 from egotrav.annotate.footsteps import footsteps_in_frame, load_inputs
-from egotrav.annotate.prompt import load_segmenter, segment, walked_corridor
+from egotrav.annotate.prompt import area_filter, largest_contour, load_segmenter, walked_corridor
 from egotrav.annotate.refine import apply_rule
 from egotrav.annotate.semantic import load_semantic
 from egotrav.config import Profile, dump_config
 from egotrav.errors import InputError
-from egotrav.io.dataset import DatasetWriter
+from egotrav.io.dataset import DatasetWriter, write_png, write_sample
+from egotrav.io.video import open_frames
+
+BACKENDS = ("local", "ray")
+#: Frames per Ray task: small enough to balance workers, large enough that decoding up to a chunk is cheap.
+CHUNKS_PER_WORKER = 4
 
 
 def resolve_poses(poses: Path) -> tuple[Path, Path, float | None]:
@@ -55,9 +64,85 @@ def select_frames(how: str, frame_times: np.ndarray, keyframe_times: np.ndarray)
     raise InputError(f"--select must be keyframes, all, every:N or list:FILE, not {how!r}")
 
 
+class Labeller:
+    """Turns frames into sample files (image, label, overlay) and outcomes for the manifest; owns the models."""
+
+    def __init__(self, out: Path, profile: Profile, track, camera, overlays: bool, source_name: str):
+        self.out, self.profile, self.track, self.camera = Path(out), profile, track, camera
+        self.overlays, self.source_name = overlays, source_name
+        self.segmenter = load_segmenter(profile.prompt)
+        self.semantic = load_semantic(profile.refine.semantic_model, profile.refine.class_map)
+        self.seconds: Counter = Counter()  # time spent in each step, for benchmarks/annotate.py
+
+    @contextlib.contextmanager
+    def _step(self, name: str):
+        started = time.perf_counter()
+        yield
+        self.seconds[name] += time.perf_counter() - started
+
+    def label(self, frame) -> dict:
+        """One frame: {"id", "skip" (a reason, or None for a written sample), "record"}."""
+        sample_id = f"frame_{frame.index:06d}"
+        record = {"source": self.source_name, "frame": frame.index, "timestamp": frame.timestamp}
+        if not self.track.covers(frame.timestamp):
+            return {"id": sample_id, "skip": "no pose", "record": record}
+        footsteps, prompt = self.profile.footsteps, self.profile.prompt
+        with self._step("footsteps"):
+            steps = footsteps_in_frame(self.track, self.camera, frame.index, frame.timestamp, footsteps)
+            record.update({"footsteps": np.round(steps.pixels, 2).tolist(), "prompts": np.round(steps.prompts, 2).tolist()})
+        if len(steps.prompts) == 0:
+            return {"id": sample_id, "skip": "no footsteps in view", "record": record}
+        with self._step("prompt model"):
+            corridor = walked_corridor(frame.image.shape[:2], steps.pixels, steps.depths, self.camera.fx,
+                                       prompt.corridor_width_m)
+            proposals = self.segmenter.propose(frame.image, steps.prompts, corridor)
+        with self._step("filters"):
+            chosen = area_filter(proposals, prompt.min_area_fraction)
+            mask = None if chosen is None else largest_contour(chosen, prompt.fill_holes)
+        if mask is None:
+            return {"id": sample_id, "skip": "mask below the area threshold", "record": record}
+        with self._step("semantic model"):
+            roles = self.semantic.roles(frame.image) if self.semantic is not None else None
+        with self._step("rules"):
+            label = apply_rule(mask, steps.pixels, roles, self.profile.refine)
+            record.update({"rule": label.rule, "models": {"prompt": prompt.model, "semantic": self.profile.refine.semantic_model}})
+        with self._step("writing"):
+            write_sample(self.out, sample_id, frame.image, label.values)
+            if self.overlays:
+                from egotrav.viz import draw_annotation
+
+                (self.out / "overlays").mkdir(exist_ok=True)
+                write_png(self.out / "overlays" / f"{sample_id}.png",
+                          draw_annotation(frame.image, steps, mask, label.values, footsteps.horizon))
+        return {"id": sample_id, "skip": None, "record": record}
+
+    def label_chunk(self, frames: Path, inputs: dict, indices: list[int]) -> list[dict]:
+        """Label the given frame indices of a source this worker opens itself."""
+        wanted, outcomes = set(indices), []
+        for frame in open_frames(frames, inputs.get("times"), inputs.get("fps"), inputs.get("image_topic")):
+            if frame.index in wanted:
+                outcomes.append(self.label(frame))
+            if frame.index >= max(indices):
+                break
+        return outcomes
+
+
+def _commit(writer: DatasetWriter, outcome: dict, counts: Counter) -> None:
+    if outcome["skip"] is None:
+        writer.commit(outcome["id"], outcome["record"])
+    else:
+        writer.skip(outcome["id"], outcome["skip"], outcome["record"])
+    counts[outcome["skip"] or "written"] += 1
+
+
 def run_annotate(frames: Path, out: Path, profile: Profile, trajectory: Path | None = None, calib: Path | None = None,
-                 poses: Path | None = None, select: str = "keyframes", overlays: bool = False, **inputs) -> dict:
+                 poses: Path | None = None, select: str = "keyframes", overlays: bool = False, backend: str = "local",
+                 workers: int = 1, **inputs) -> dict:
     started = time.perf_counter()
+    if backend not in BACKENDS:
+        raise InputError(f"--backend must be one of {', '.join(BACKENDS)}, not {backend!r}")
+    if workers < 1:
+        raise InputError("--workers must be at least 1")
     footsteps = profile.footsteps
     if poses is not None:
         trajectory, calib, measured = resolve_poses(Path(poses))
@@ -68,55 +153,45 @@ def run_annotate(frames: Path, out: Path, profile: Profile, trajectory: Path | N
     profile = profile.model_copy(update={"footsteps": footsteps})
     source, track, camera, up = load_inputs(frames, trajectory, calib, footsteps, **inputs)
     chosen = select_frames(select, source.timestamps(), track.timestamps)
-    segmenter = load_segmenter(profile.prompt)
-    semantic = load_semantic(profile.refine.semantic_model, profile.refine.class_map)
     writer = DatasetWriter(out)
     dump_config(profile, Path(out) / "config.yaml")
-    already = len(chosen & {int(i.split("_")[1]) for i in writer.done})
+    remaining = sorted(i for i in chosen if f"frame_{i:06d}" not in writer.done)
     counts: Counter = Counter()
     progress = Progress(TextColumn("annotate"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.speed} fps"),
                         TimeRemainingColumn(), transient=True)
     with progress:
-        task = progress.add_task("annotate", total=len(chosen) - already)
-        for frame in source:
-            sample_id = f"frame_{frame.index:06d}"
-            if frame.index not in chosen or sample_id in writer.done:
-                continue
-            record = {"source": str(frames), "frame": frame.index, "timestamp": frame.timestamp}
-            reason = _label_frame(frame, sample_id, record, track, camera, profile, segmenter, semantic, writer,
-                                  out, overlays)
-            counts[reason or "written"] += 1
-            progress.advance(task)
-    return {"selected": len(chosen), "done_before": already, **dict(counts), "up": up,
-            "seconds": round(time.perf_counter() - started, 2)}
+        task = progress.add_task("annotate", total=len(remaining))
+        if backend == "local":
+            labeller = Labeller(out, profile, track, camera, overlays, str(frames))
+            wanted = set(remaining)
+            for frame in source:
+                if frame.index in wanted:
+                    _commit(writer, labeller.label(frame), counts)
+                    progress.advance(task)
+        elif remaining:
+            for outcomes in _ray_chunks(remaining, workers, (out, profile, track, camera, overlays, str(frames)), frames, inputs):
+                for outcome in outcomes:
+                    _commit(writer, outcome, counts)
+                progress.advance(task, len(outcomes))
+    return {"selected": len(chosen), "done_before": len(chosen) - len(remaining), **dict(counts), "up": up,
+            "backend": backend, "seconds": round(time.perf_counter() - started, 2)}
 
 
-def _label_frame(frame, sample_id, record, track, camera, profile, segmenter, semantic, writer, out,
-                 overlays) -> str | None:
-    """Label one frame into the dataset; returns the skip reason, or None when a sample was written."""
-    if not track.covers(frame.timestamp):
-        writer.skip(sample_id, "no pose", record)
-        return "no pose"
-    steps = footsteps_in_frame(track, camera, frame.index, frame.timestamp, profile.footsteps)
-    record.update({"footsteps": np.round(steps.pixels, 2).tolist(), "prompts": np.round(steps.prompts, 2).tolist()})
-    if len(steps.prompts) == 0:
-        writer.skip(sample_id, "no footsteps in view", record)
-        return "no footsteps in view"
-    corridor = walked_corridor(frame.image.shape[:2], steps.pixels, steps.depths, camera.fx, profile.prompt.corridor_width_m)
-    mask = segment(segmenter, frame.image, steps.prompts, profile.prompt, corridor)
-    if mask is None:
-        writer.skip(sample_id, "mask below the area threshold", record)
-        return "mask below the area threshold"
-    roles = semantic.roles(frame.image) if semantic is not None else None
-    label = apply_rule(mask, steps.pixels, roles, profile.refine)
-    record.update({"rule": label.rule, "models": {"prompt": profile.prompt.model,
-                                                   "semantic": profile.refine.semantic_model}})
-    writer.add(sample_id, frame.image, label.values, record)
-    if overlays:
-        from egotrav.io.dataset import write_png
-        from egotrav.viz import draw_annotation
+def _ray_chunks(indices: list[int], workers: int, labeller_args: tuple, frames: Path, inputs: dict):
+    """Outcomes of contiguous chunks of frames labelled by Ray actors, yielded in frame order."""
+    import ray
+    import torch
 
-        (Path(out) / "overlays").mkdir(exist_ok=True)
-        write_png(Path(out) / "overlays" / f"{sample_id}.png",
-                  draw_annotation(frame.image, steps, mask, label.values, profile.footsteps.horizon))
-    return None
+    started_here = not ray.is_initialized()
+    if started_here:
+        ray.init(include_dashboard=False, log_to_driver=False)
+    try:
+        gpus = 1 if torch.cuda.is_available() else 0
+        actors = [ray.remote(num_gpus=gpus)(Labeller).remote(*labeller_args) for _ in range(workers)]
+        chunks = np.array_split(np.array(indices), min(len(indices), workers * CHUNKS_PER_WORKER))
+        pending = [actors[i % workers].label_chunk.remote(frames, inputs, chunk.tolist()) for i, chunk in enumerate(chunks)]
+        for result in pending:
+            yield ray.get(result)
+    finally:
+        if started_here:
+            ray.shutdown()

@@ -32,6 +32,12 @@ def png_to_label(image: np.ndarray) -> np.ndarray:
     return image.astype(np.float32) / 255
 
 
+def write_sample(root: Path, sample_id: str, image: np.ndarray, label: np.ndarray) -> None:
+    """A sample's image and label files, each written atomically; its manifest line is the writer's job."""
+    write_png(Path(root) / "images" / f"{sample_id}.png", image)
+    write_png(Path(root) / "labels" / f"{sample_id}.png", label_to_png(label))
+
+
 class DatasetWriter:
     """Appends samples to a dataset folder and knows which ones are already done (written or skipped)."""
 
@@ -51,8 +57,13 @@ class DatasetWriter:
         return (self.root / "images" / f"{sample_id}.png").is_file() and (self.root / "labels" / f"{sample_id}.png").is_file()
 
     def add(self, sample_id: str, image: np.ndarray, label: np.ndarray, record: dict) -> None:
-        write_png(self.root / "images" / f"{sample_id}.png", image)
-        write_png(self.root / "labels" / f"{sample_id}.png", label_to_png(label))
+        write_sample(self.root, sample_id, image, label)
+        self.commit(sample_id, record)
+
+    def commit(self, sample_id: str, record: dict) -> None:
+        """Record a sample whose files are already written (by this process or a worker)."""
+        if not self._complete(sample_id):
+            raise OSError(f"the files of sample {sample_id} are missing from {self.root}")
         record = {"id": sample_id, **record}
         _append(self.manifest, record)
         self.records.append(record)
