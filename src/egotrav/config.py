@@ -69,6 +69,8 @@ class PromptConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     model: str = Field("classical", description="'classical' (no learned weights) or a Hugging Face SAM id or folder.")
+    batch_size: int = Field(4, ge=1, description="Frames given to the prompt model at once (SAM embeds them "
+                            "in one forward pass).")
     working_width: int = Field(424, ge=64, description="The classical segmenter works at this image width "
                                "(GrabCut's cost grows with the pixel count); masks come back at full size.")
     seed_radius: float = Field(0.012, gt=0, description="Each prompt marks a disk of sure foreground with this "

@@ -45,21 +45,21 @@ def test_labels_match_the_synthetic_ground_truth(walk_folder, tmp_path):
 
 
 def test_a_killed_run_resumes_where_it_stopped(walk_folder, tmp_path, monkeypatch):
-    calls = []
-    original = pipeline.Labeller.label
+    batches = []
+    original = pipeline.Labeller.label_batch
 
-    def dies_after_three(self, frame):
-        if len(calls) == 3:
+    def dies_in_the_second_batch(self, frames):
+        if batches:
             raise KeyboardInterrupt
-        calls.append(frame.index)
-        return original(self, frame)
+        batches.append(len(frames))
+        return original(self, frames)
 
-    monkeypatch.setattr(pipeline.Labeller, "label", dies_after_three)
+    monkeypatch.setattr(pipeline.Labeller, "label_batch", dies_in_the_second_batch)
     with pytest.raises(KeyboardInterrupt):
         annotate(walk_folder, tmp_path / "data", select="every:2")
-    monkeypatch.setattr(pipeline.Labeller, "label", original)
+    monkeypatch.setattr(pipeline.Labeller, "label_batch", original)
     summary = annotate(walk_folder, tmp_path / "data", select="every:2")
-    assert summary["done_before"] == 3
+    assert summary["done_before"] == batches[0] == profile().prompt.batch_size
     fresh = annotate(walk_folder, tmp_path / "fresh", select="every:2")
     assert_same_dataset(tmp_path / "data", tmp_path / "fresh")
     assert fresh["done_before"] == 0
@@ -101,3 +101,15 @@ def test_annotate_needs_poses_or_a_trajectory(walk_folder, tmp_path):
         run_annotate(walk_folder / "images", tmp_path, profile(), times=walk_folder / "times.txt")
     with pytest.raises(InputError, match="not an `egotrav poses` folder"):
         run_annotate(walk_folder / "images", tmp_path, profile(), poses=tmp_path)
+
+
+def test_an_unreadable_frame_is_a_recorded_skip(walk_folder, tmp_path):
+    import shutil
+
+    folder = tmp_path / "walk"
+    shutil.copytree(walk_folder, folder)
+    (folder / "images" / "000003.png").write_bytes(b"not a png")
+    summary = annotate(folder, tmp_path / "data", select="every:3")
+    assert summary["decode error"] == 1
+    skips = [json.loads(line) for line in (tmp_path / "data/skips.jsonl").read_text().splitlines()]
+    assert {"id": "frame_000003", "reason": "decode error"}.items() <= skips[0].items()

@@ -25,7 +25,7 @@ from egotrav.annotate.semantic import load_semantic
 from egotrav.config import Profile, dump_config
 from egotrav.errors import InputError
 from egotrav.io.dataset import DatasetWriter, write_png, write_sample
-from egotrav.io.video import open_frames
+from egotrav.io.video import ImageFolderFrames, open_frames
 
 BACKENDS = ("local", "ray")
 #: Frames per Ray task: small enough to balance workers, large enough that decoding up to a chunk is cheap.
@@ -82,49 +82,81 @@ class Labeller:
 
     def label(self, frame) -> dict:
         """One frame: {"id", "skip" (a reason, or None for a written sample), "record"}."""
-        sample_id = f"frame_{frame.index:06d}"
-        record = {"source": self.source_name, "frame": frame.index, "timestamp": frame.timestamp}
-        if not self.track.covers(frame.timestamp):
-            return {"id": sample_id, "skip": "no pose", "record": record}
+        return self.label_batch([frame])[0]
+
+    def label_batch(self, frames: list) -> list[dict]:
+        """Outcomes for several frames; the prompt model sees them as one batch (one forward pass for SAM)."""
+        outcomes, pending = [], []
         footsteps, prompt = self.profile.footsteps, self.profile.prompt
-        with self._step("footsteps"):
-            steps = footsteps_in_frame(self.track, self.camera, frame.index, frame.timestamp, footsteps)
-            record.update({"footsteps": np.round(steps.pixels, 2).tolist(), "prompts": np.round(steps.prompts, 2).tolist()})
-        if len(steps.prompts) == 0:
-            return {"id": sample_id, "skip": "no footsteps in view", "record": record}
+        for frame in frames:
+            record = {"source": self.source_name, "frame": frame.index, "timestamp": frame.timestamp}
+            outcome = {"id": f"frame_{frame.index:06d}", "skip": None, "record": record}
+            outcomes.append(outcome)
+            if frame.image is None:
+                outcome["skip"] = "decode error"
+                continue
+            if not self.track.covers(frame.timestamp):
+                outcome["skip"] = "no pose"
+                continue
+            with self._step("footsteps"):
+                steps = footsteps_in_frame(self.track, self.camera, frame.index, frame.timestamp, footsteps)
+                record.update({"footsteps": np.round(steps.pixels, 2).tolist(), "prompts": np.round(steps.prompts, 2).tolist()})
+                corridor = walked_corridor(frame.image.shape[:2], steps.pixels, steps.depths, self.camera.fx,
+                                           prompt.corridor_width_m)
+            if len(steps.prompts) == 0:
+                outcome["skip"] = "no footsteps in view"
+                continue
+            pending.append((frame, outcome, steps, corridor))
+        if not pending:
+            return outcomes
         with self._step("prompt model"):
-            corridor = walked_corridor(frame.image.shape[:2], steps.pixels, steps.depths, self.camera.fx,
-                                       prompt.corridor_width_m)
-            proposals = self.segmenter.propose(frame.image, steps.prompts, corridor)
+            proposals = self.segmenter.propose_batch([p[0].image for p in pending], [p[2].prompts for p in pending],
+                                                     [p[3] for p in pending])
+        for (frame, outcome, steps, _), candidates in zip(pending, proposals):
+            self._finish(frame, outcome, steps, candidates)
+        return outcomes
+
+    def _finish(self, frame, outcome: dict, steps, proposals: list[np.ndarray]) -> None:
+        """Filters, semantic refinement, the label rule and the sample's files for one segmented frame."""
+        footsteps, prompt, record = self.profile.footsteps, self.profile.prompt, outcome["record"]
         with self._step("filters"):
             chosen = area_filter(proposals, prompt.min_area_fraction)
             mask = None if chosen is None else largest_contour(chosen, prompt.fill_holes)
         if mask is None:
-            return {"id": sample_id, "skip": "mask below the area threshold", "record": record}
+            outcome["skip"] = "mask below the area threshold"
+            return
         with self._step("semantic model"):
             roles = self.semantic.roles(frame.image) if self.semantic is not None else None
         with self._step("rules"):
             label = apply_rule(mask, steps.pixels, roles, self.profile.refine)
             record.update({"rule": label.rule, "models": {"prompt": prompt.model, "semantic": self.profile.refine.semantic_model}})
         with self._step("writing"):
-            write_sample(self.out, sample_id, frame.image, label.values)
+            write_sample(self.out, outcome["id"], frame.image, label.values)
             if self.overlays:
                 from egotrav.viz import draw_annotation
 
                 (self.out / "overlays").mkdir(exist_ok=True)
-                write_png(self.out / "overlays" / f"{sample_id}.png",
+                write_png(self.out / "overlays" / f"{outcome['id']}.png",
                           draw_annotation(frame.image, steps, mask, label.values, footsteps.horizon))
-        return {"id": sample_id, "skip": None, "record": record}
+
+    def label_frames(self, frames, wanted: set[int]):
+        """Outcome lists, one per batch of `prompt.batch_size` wanted frames of an iterable of frames."""
+        batch = []
+        for frame in frames:
+            if frame.index in wanted:
+                batch.append(frame)
+            if len(batch) == self.profile.prompt.batch_size or (batch and frame.index >= max(wanted)):
+                yield self.label_batch(batch)
+                batch = []
+            if frame.index >= max(wanted):
+                break
+        if batch:
+            yield self.label_batch(batch)
 
     def label_chunk(self, frames: Path, inputs: dict, indices: list[int]) -> list[dict]:
         """Label the given frame indices of a source this worker opens itself."""
-        wanted, outcomes = set(indices), []
-        for frame in open_frames(frames, inputs.get("times"), inputs.get("fps"), inputs.get("image_topic")):
-            if frame.index in wanted:
-                outcomes.append(self.label(frame))
-            if frame.index >= max(indices):
-                break
-        return outcomes
+        source = open_frames(frames, inputs.get("times"), inputs.get("fps"), inputs.get("image_topic"), tolerant=True)
+        return [outcome for batch in self.label_frames(source, set(indices)) for outcome in batch]
 
 
 def _commit(writer: DatasetWriter, outcome: dict, counts: Counter) -> None:
@@ -152,6 +184,8 @@ def run_annotate(frames: Path, out: Path, profile: Profile, trajectory: Path | N
         raise InputError("annotate needs --poses DIR, or --trajectory FILE with --calib FILE")
     profile = profile.model_copy(update={"footsteps": footsteps})
     source, track, camera, up = load_inputs(frames, trajectory, calib, footsteps, **inputs)
+    if isinstance(source, ImageFolderFrames):
+        source.tolerant = True  # an unreadable image becomes a recorded skip, not the end of the run
     chosen = select_frames(select, source.timestamps(), track.timestamps)
     writer = DatasetWriter(out)
     dump_config(profile, Path(out) / "config.yaml")
@@ -163,11 +197,10 @@ def run_annotate(frames: Path, out: Path, profile: Profile, trajectory: Path | N
         task = progress.add_task("annotate", total=len(remaining))
         if backend == "local":
             labeller = Labeller(out, profile, track, camera, overlays, str(frames))
-            wanted = set(remaining)
-            for frame in source:
-                if frame.index in wanted:
-                    _commit(writer, labeller.label(frame), counts)
-                    progress.advance(task)
+            for outcomes in labeller.label_frames(source, set(remaining)) if remaining else ():
+                for outcome in outcomes:
+                    _commit(writer, outcome, counts)
+                progress.advance(task, len(outcomes))
         elif remaining:
             for outcomes in _ray_chunks(remaining, workers, (out, profile, track, camera, overlays, str(frames)), frames, inputs):
                 for outcome in outcomes:

@@ -69,6 +69,9 @@ class ClassicalSegmenter:
         masks = [self._grabcut(small, seeds, corridor), self._flood(small, seeds)]
         return [cv2.resize(m.astype(np.uint8), (width, height), interpolation=cv2.INTER_NEAREST) > 0 for m in masks]
 
+    def propose_batch(self, images: list, points: list, corridors: list) -> list[list[np.ndarray]]:
+        return [self.propose(i, p, c) for i, p, c in zip(images, points, corridors)]
+
     def _grabcut(self, grey: np.ndarray, seeds: np.ndarray, corridor: np.ndarray | None) -> np.ndarray:
         height, width = grey.shape
         labels = np.full((height, width), cv2.GC_PR_BGD, np.uint8)
@@ -164,19 +167,30 @@ class SamSegmenter:
 
     def propose(self, image: np.ndarray, points: np.ndarray, corridor: np.ndarray | None = None) -> list[np.ndarray]:
         """Mask proposals for positive points; SAM takes point prompts only, so `corridor` is not used."""
+        return self.propose_batch([image], [points], [corridor])[0]
+
+    def propose_batch(self, images: list, points: list, corridors: list | None = None) -> list[list[np.ndarray]]:
+        """Proposals for several frames: their image embeddings in one forward pass, then one mask decoding
+        (three multimask proposals) per frame's prompt set."""
         import torch
 
-        grey = _grey(image)
-        _check_inside(points, grey.shape[1], grey.shape[0])
-        inputs = self.processor(images=cv2.cvtColor(grey, cv2.COLOR_GRAY2RGB), input_points=[[points.tolist()]],
-                                return_tensors="pt").to(self.device)
+        greys = [_grey(image) for image in images]
+        for grey, prompts in zip(greys, points):
+            _check_inside(prompts, grey.shape[1], grey.shape[0])
+        inputs = self.processor.image_processor([cv2.cvtColor(g, cv2.COLOR_GRAY2RGB) for g in greys], return_tensors="pt")
         with torch.no_grad():
-            embedding = self.model.get_image_embeddings(inputs["pixel_values"])
-            outputs = self.model(image_embeddings=embedding, input_points=inputs["input_points"], multimask_output=True)
-        masks = self.processor.image_processor.post_process_masks(
-            outputs.pred_masks.cpu(), inputs["original_sizes"].cpu(), inputs["reshaped_input_sizes"].cpu())[0][0]
-        order = torch.argsort(outputs.iou_scores[0, 0].cpu(), descending=True)
-        return [masks[i].numpy().astype(bool) for i in order]
+            embeddings = self.model.get_image_embeddings(inputs["pixel_values"].to(self.device))
+        results = []
+        for i, prompts in enumerate(points):
+            original, resized = inputs["original_sizes"][i : i + 1], inputs["reshaped_input_sizes"][i : i + 1]
+            scale = float(resized[0, 0]) / float(original[0, 0])  # SAM resizes the longest side, keeping the aspect
+            scaled = torch.tensor(prompts * scale, dtype=torch.float32)[None, None].to(self.device)
+            with torch.no_grad():
+                outputs = self.model(image_embeddings=embeddings[i : i + 1], input_points=scaled, multimask_output=True)
+            masks = self.processor.image_processor.post_process_masks(outputs.pred_masks.cpu(), original, resized)[0][0]
+            order = torch.argsort(outputs.iou_scores[0, 0].cpu(), descending=True)
+            results.append([masks[j].numpy().astype(bool) for j in order])
+        return results
 
 
 def load_segmenter(config: PromptConfig):

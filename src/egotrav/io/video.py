@@ -24,7 +24,7 @@ class Frame:
 
     index: int
     timestamp: float
-    image: np.ndarray
+    image: np.ndarray | None  # None only from a tolerant source, for a frame that could not be decoded
 
 
 class VideoFrames:
@@ -83,8 +83,9 @@ def _open_video(path: Path) -> av.container.InputContainer:
 class ImageFolderFrames:
     """Images of a folder sorted by file name; timestamps from a times file (one per image) or a fixed fps."""
 
-    def __init__(self, folder: str | Path, times: str | Path | None = None, fps: float | None = None):
-        self.path = Path(folder)
+    def __init__(self, folder: str | Path, times: str | Path | None = None, fps: float | None = None,
+                 tolerant: bool = False):
+        self.path, self.tolerant = Path(folder), tolerant
         self.files = sorted(p for p in self.path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
         if not self.files:
             raise InputError(f"{self.path} holds no images ({', '.join(IMAGE_SUFFIXES)})")
@@ -111,8 +112,15 @@ class ImageFolderFrames:
         return self._timestamps.copy()
 
     def __iter__(self) -> Iterator[Frame]:
+        """Frames in name order; with `tolerant`, an unreadable image comes as a frame whose image is None."""
         for index, timestamp in enumerate(self._timestamps):
-            yield Frame(index, float(timestamp), self._read(index))
+            try:
+                image = self._read(index)
+            except InputError:
+                if not self.tolerant:
+                    raise
+                image = None
+            yield Frame(index, float(timestamp), image)
 
 
 def _read_times(path: Path) -> np.ndarray:
@@ -125,8 +133,12 @@ def _read_times(path: Path) -> np.ndarray:
     return np.array(values)
 
 
-def open_frames(path: str | Path, times: str | Path | None = None, fps: float | None = None, topic: str | None = None):
-    """A frame source for a video file, an image folder or a ROS bag (which needs its image `topic`)."""
+def open_frames(path: str | Path, times: str | Path | None = None, fps: float | None = None, topic: str | None = None,
+                tolerant: bool = False):
+    """A frame source for a video file, an image folder or a ROS bag (which needs its image `topic`).
+
+    `tolerant`: an image folder yields unreadable images as None instead of stopping (a video cannot go
+    on past a damaged stretch, so it still stops with one sentence; what was done before is kept)."""
     path = Path(path)
     if not path.exists():
         raise InputError(f"{path} does not exist")
@@ -137,5 +149,5 @@ def open_frames(path: str | Path, times: str | Path | None = None, fps: float | 
             raise InputError(f"{path} is a ROS bag: pass --image-topic to say which images to use")
         return BagFrames(path, topic)
     if path.is_dir():
-        return ImageFolderFrames(path, times, fps)
+        return ImageFolderFrames(path, times, fps, tolerant)
     return VideoFrames(path)
