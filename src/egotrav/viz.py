@@ -80,15 +80,31 @@ def plot_trajectory(trajectory, gps_xy, path) -> None:
     plt.close(figure)
 
 
-def draw_annotation(image: np.ndarray, footsteps, mask: np.ndarray, label: np.ndarray, horizon: float) -> np.ndarray:
-    """Three panels like the paper's Fig. 3: footsteps and prompts, the prompt mask, the final label."""
-    left = draw_footsteps(image, footsteps, horizon)
+#: Overlay colours (BGR) of the label rule's roles in the semantic panel.
+ROLE_COLOURS = {"crosswalk": (80, 220, 80), "road": (60, 60, 230), "vegetation": (40, 160, 40)}
+
+
+def draw_annotation(image: np.ndarray, footsteps, mask: np.ndarray, label: np.ndarray, horizon: float,
+                    roles: dict[str, np.ndarray] | None = None) -> np.ndarray:
+    """Panels like the paper's Fig. 3: footsteps and prompts, the prompt mask, the semantic roles (when a
+    semantic model ran) and the final label."""
+    panels = [draw_footsteps(image, footsteps, horizon)]
     tinted = image.copy()
     tinted[mask] = (0.5 * tinted[mask] + np.array([0, 160, 255]) * 0.5).astype(np.uint8)
     contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     cv2.drawContours(tinted, contours, -1, (0, 160, 255), 2)
+    panels.append(_caption(tinted, "prompt mask"))
+    if roles is not None:
+        semantic = image.copy()
+        for role, region in roles.items():
+            colour = np.array(ROLE_COLOURS.get(role, (200, 200, 0)))
+            semantic[region] = (0.4 * semantic[region] + 0.6 * colour).astype(np.uint8)
+        panels.append(_caption(semantic, "semantic: " + ", ".join(sorted(roles))))
     heat = cv2.applyColorMap(np.round(255 * label).astype(np.uint8), cv2.COLORMAP_VIRIDIS)
-    right = cv2.addWeighted(image, 0.4, heat, 0.6, 0)
-    for panel, text in ((tinted, "prompt mask"), (right, "label (0 purple .. 1 yellow)")):
-        cv2.putText(panel, text, (8, panel.shape[0] - 10), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 2, cv2.LINE_AA)
-    return np.concatenate([left, tinted, right], axis=1)
+    panels.append(_caption(cv2.addWeighted(image, 0.4, heat, 0.6, 0), "label (0 purple .. 1 yellow)"))
+    return np.concatenate(panels, axis=1)
+
+
+def _caption(panel: np.ndarray, text: str) -> np.ndarray:
+    cv2.putText(panel, text, (8, panel.shape[0] - 10), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 2, cv2.LINE_AA)
+    return panel

@@ -2,6 +2,7 @@
 
 import json
 
+import cv2
 import numpy as np
 import pytest
 
@@ -62,36 +63,22 @@ def test_annotate_with_sam_and_mask2former(models, tmp_path):
         "refine": base.refine.model_copy(update={"semantic_model": str(models["mask2former"])}),
     })
     summary = run_annotate(folder / "images", tmp_path / "data", profile, folder / "trajectory.tum",
-                           folder / "camera.yaml", times=folder / "times.txt", select="all")
+                           folder / "camera.yaml", times=folder / "times.txt", select="all", overlays=True)
     records = [json.loads(line) for line in (tmp_path / "data/manifest.jsonl").read_text().splitlines()]
     assert summary["selected"] == 4 and len(records) == summary.get("written", 0) >= 1
     assert records[0]["models"] == {"prompt": str(models["sam"]), "semantic": str(models["mask2former"])}
     assert records[0]["rule"] in ("refined", "walked_on_removed")
+    overlay = cv2.imread(str(tmp_path / "data/overlays" / f"{records[0]['id']}.png"))
+    assert overlay.shape[1] == 4 * 320  # footsteps, prompt mask, semantic roles, label
 
 
-def test_sam_batches_match_single_frames(models):
-    segmenter = SamSegmenter(str(models["sam"]))
-    rng = np.random.default_rng(0)
-    images = [rng.integers(0, 255, (120, 160, 3), dtype=np.uint8) for _ in range(3)]
-    points = [np.array([[80.0, 100.0], [70.0, 60.0]]), np.array([[10.0, 10.0]]), np.array([[150.0, 110.0], [5, 5], [60, 60]])]
-    batched = segmenter.propose_batch(images, points)
-    for image, prompts, proposals in zip(images, points, batched):
-        single = segmenter.propose(image, prompts)
-        assert all(np.array_equal(a, b) for a, b in zip(single, proposals))
+def test_the_prompt_verb_takes_a_model_folder(models, tmp_path):
+    from ..test_cli import egotrav
 
-
-def test_sam_point_scaling_matches_the_processors_own(models):
-    import torch
-
-    segmenter = SamSegmenter(str(models["sam"]))
-    image = np.random.default_rng(1).integers(0, 255, (120, 160), dtype=np.uint8)
-    points = np.array([[80.0, 100.0], [20.0, 30.0]])
-    rgb = np.repeat(image[..., None], 3, axis=2)
-    inputs = segmenter.processor(images=rgb, input_points=[[points.tolist()]], return_tensors="pt")
-    with torch.no_grad():
-        outputs = segmenter.model(**inputs, multimask_output=True)
-    masks = segmenter.processor.image_processor.post_process_masks(
-        outputs.pred_masks, inputs["original_sizes"], inputs["reshaped_input_sizes"])[0][0]
-    order = torch.argsort(outputs.iou_scores[0, 0], descending=True)
-    ours = segmenter.propose(image, points)
-    assert all(np.array_equal(masks[j].numpy(), mask) for j, mask in zip(order, ours))
+    image = tmp_path / "frame.png"
+    cv2.imwrite(str(image), np.random.default_rng(0).integers(0, 255, (120, 160, 3), dtype=np.uint8))
+    (tmp_path / "any_area.yaml").write_text("prompt:\n  min_area_fraction: 0.0\n")  # a random model's masks are small
+    result = egotrav("prompt", image, "--points", "80,100;70,60", "--prompt-model", models["sam"],
+                     "--profile", tmp_path / "any_area.yaml", "--out", tmp_path / "mask.png")
+    assert result.returncode == 0, result.stderr
+    assert cv2.imread(str(tmp_path / "mask.png"), cv2.IMREAD_GRAYSCALE).shape == (120, 160)

@@ -137,7 +137,7 @@ class Labeller:
 
                 (self.out / "overlays").mkdir(exist_ok=True)
                 write_png(self.out / "overlays" / f"{outcome['id']}.png",
-                          draw_annotation(frame.image, steps, mask, label.values, footsteps.horizon))
+                          draw_annotation(frame.image, steps, mask, label.values, footsteps.horizon, roles))
 
     def label_frames(self, frames, wanted: set[int]):
         """Outcome lists, one per batch of `prompt.batch_size` wanted frames of an iterable of frames."""
