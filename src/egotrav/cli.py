@@ -187,6 +187,35 @@ def telemetry(
 
 
 @app.command()
+def train(
+    datasets: Annotated[list[Path], typer.Argument(metavar="DATASET...", help="Dataset folders from egotrav annotate.")],
+    out: Annotated[Path, typer.Option(help="Run folder (checkpoints, metrics.csv, TensorBoard, split).")],
+    init: Annotated[Optional[str], typer.Option(help="scratch, or a Segformer id or folder.")] = None,
+    epochs: Annotated[Optional[int], typer.Option(help="Epochs (paper: 100).")] = None,
+    batch_size: Annotated[Optional[int], typer.Option(help="Global batch size (paper: 48).")] = None,
+    lr: Annotated[Optional[float], typer.Option(help="Learning rate (paper: 1e-5).")] = None,
+    image_size: Annotated[Optional[int], typer.Option(help="Training crop size and shorter side (paper: 512).")] = None,
+    val_fraction: Annotated[Optional[float], typer.Option(help="Validation share (paper: 0.1).")] = None,
+    seed: Annotated[Optional[int], typer.Option(help="Seed of split, order, augmentations and weights.")] = None,
+    loss: Annotated[Optional[str], typer.Option(help="paper | bce")] = None,
+    adaptor: Annotated[Optional[str], typer.Option(help="conv1x1 | unet")] = None,
+    freeze_backbone: Annotated[Optional[bool], typer.Option("--freeze-backbone", help="Train the adaptor only.")] = None,
+    no_augment: Annotated[bool, typer.Option("--no-augment", help="Switch the augmentations off.")] = False,
+    time_budget_s: Annotated[Optional[float], typer.Option(help="Stop after the epoch that passes this many seconds.")] = None,
+    resume: Annotated[bool, typer.Option(help="Continue from the run's last checkpoint, same data order.")] = False,
+    profile: Annotated[str, typer.Option(help="Config profile name (urban, field) or YAML file.")] = "urban",
+) -> None:
+    """Fine-tune the traversability estimator on automatically labelled datasets (torchrun for many processes)."""
+    from egotrav.train.loop import train as run_training
+
+    config = _stage_config(profile, "train", init=init, epochs=epochs, batch_size=batch_size, lr=lr,
+                           image_size=image_size, val_fraction=val_fraction, seed=seed, loss=loss, adaptor=adaptor,
+                           freeze_backbone=freeze_backbone, augment=False if no_augment else None,
+                           time_budget_s=time_budget_s)
+    _table(f"train -> {out}", run_training(datasets, out, config, resume))
+
+
+@app.command()
 def demo(
     out: Annotated[Path, typer.Option(help="Folder for every output and report.md.")] = Path("out/demo"),
     data: Annotated[Optional[Path], typer.Option(help="Bundled sample data folder (default: the repository's data/).")] = None,

@@ -107,6 +107,36 @@ class RefineConfig(BaseModel):
                                  "mask when the walker used it.")
 
 
+class TrainConfig(BaseModel):
+    """Fine-tuning the estimator (paper Section III-C). Flag defaults are the paper's settings."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    init: str = Field("scratch", description="'scratch' (random mit-b0) or a Segformer id or folder (the paper: "
+                      "nvidia/segformer-b0-finetuned-ade-512-512).")
+    adaptor: str = Field("conv1x1", description="conv1x1 (the paper's) or unet (its ablation).")
+    freeze_backbone: bool = Field(False, description="Train the adaptor only (the paper's frozen ablation).")
+    epochs: int = Field(100, ge=1, description="Passes over the training split.")
+    batch_size: int = Field(48, ge=1, description="Global batch size (split over processes under torchrun).")
+    lr: float = Field(1e-5, gt=0, description="AdamW learning rate.")
+    micro_batch_size: int | None = Field(None, ge=1, description="Split each process's batch into micro-batches "
+                                         "whose gradients add up (less memory, same step). None: no split.")
+    image_size: int = Field(512, ge=32, description="Training crops are image_size squared; frames are resized "
+                            "so their shorter side is this long, in training and at prediction.")
+    val_fraction: float = Field(0.1, ge=0, lt=1, description="Share of samples held out for validation.")
+    seed: int = Field(0, description="Seeds the split, the data order, the augmentations and the weights.")
+    loss: str = Field("paper", description="'paper': L2 on non-zero labels plus zero_weight x L1 on zero labels; "
+                      "'bce': binary cross-entropy with the soft labels.")
+    zero_weight: float = Field(0.05, ge=0, description="Weight of the L1 term on zero-labelled pixels (paper loss).")
+    augment: bool = Field(True, description="Flips, rotations, resized crops and colour jitter (kornia).")
+    dropout: bool = Field(True, description="Segformer's dropout and stochastic depth. Off, training is exactly "
+                          "the same on any number of processes (each process draws its own dropout masks).")
+    rotation_deg: float = Field(10.0, ge=0, description="Largest random rotation, degrees.")
+    crop_scale: tuple[float, float] = Field((0.5, 1.0), description="Area range of the random resized crops.")
+    time_budget_s: float | None = Field(None, gt=0, description="Stop after the epoch that passes this many "
+                                        "seconds (None: run every epoch).")
+
+
 class Profile(BaseModel):
     """One named set of stage configs, as in configs/*.yaml."""
 
@@ -117,6 +147,7 @@ class Profile(BaseModel):
     poses: PosesConfig = PosesConfig()
     prompt: PromptConfig = PromptConfig()
     refine: RefineConfig = RefineConfig()
+    train: TrainConfig = TrainConfig()
 
 
 def load_profile(name_or_path: str | Path = "urban") -> Profile:

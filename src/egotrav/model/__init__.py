@@ -1,0 +1,1 @@
+"""The semantic traversability estimator and the baselines it is compared with."""

@@ -1,0 +1,1 @@
+"""Training the estimator on automatically labelled datasets."""
