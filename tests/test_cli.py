@@ -11,7 +11,7 @@ from egotrav.synthetic import SyntheticWalk
 
 from .io.test_video import write_plain_video
 
-VERBS = ["poses", "footsteps", "annotate", "prompt", "telemetry", "demo"]
+VERBS = ["poses", "footsteps", "annotate", "prompt", "train", "predict", "export", "telemetry", "demo"]
 
 
 def egotrav(*args, cwd=None):

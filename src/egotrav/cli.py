@@ -216,6 +216,30 @@ def train(
 
 
 @app.command()
+def predict(
+    model: Annotated[Path, typer.Argument(metavar="RUN_OR_ONNX", help="Training run, model folder or ONNX file.")],
+    source: Annotated[Path, typer.Argument(metavar="IMAGES_OR_VIDEO", help="Image folder or video file.")],
+    out: Annotated[Path, typer.Option(help="Folder for traversability PNGs (255 x p) and overlays/.")],
+) -> None:
+    """Per-pixel traversability for every image or frame, as PNGs and colour overlays."""
+    from egotrav.deploy.predict import run_predict
+
+    _table(f"predict -> {out}", run_predict(model, source, out))
+
+
+@app.command()
+def export(
+    run: Annotated[Path, typer.Argument(help="Training run or model folder.")],
+    out: Annotated[Path, typer.Option(help="Output .onnx file.")],
+    int8: Annotated[bool, typer.Option(help="Quantise the weights to int8 (ONNX Runtime dynamic quantisation).")] = False,
+) -> None:
+    """Export the estimator to ONNX with dynamic height and width."""
+    from egotrav.deploy.export import export_onnx
+
+    Console().print(f"onnx: {export_onnx(run, out, int8)}")
+
+
+@app.command()
 def demo(
     out: Annotated[Path, typer.Option(help="Folder for every output and report.md.")] = Path("out/demo"),
     data: Annotated[Optional[Path], typer.Option(help="Bundled sample data folder (default: the repository's data/).")] = None,

@@ -108,3 +108,9 @@ def draw_annotation(image: np.ndarray, footsteps, mask: np.ndarray, label: np.nd
 def _caption(panel: np.ndarray, text: str) -> np.ndarray:
     cv2.putText(panel, text, (8, panel.shape[0] - 10), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 2, cv2.LINE_AA)
     return panel
+
+
+def draw_traversability(image: np.ndarray, prediction: np.ndarray) -> np.ndarray:
+    """The frame beside itself tinted by predicted traversability (purple 0 .. yellow 1)."""
+    heat = cv2.applyColorMap(np.round(255 * np.clip(prediction, 0, 1)).astype(np.uint8), cv2.COLORMAP_VIRIDIS)
+    return np.concatenate([image, cv2.addWeighted(image, 0.45, heat, 0.55, 0)], axis=1)
