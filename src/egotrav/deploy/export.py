@@ -1,7 +1,9 @@
 """`egotrav export`: the estimator as ONNX with dynamic batch, height and width, optionally int8.
 
 The preprocessing (training size, normalisation) is stored in the file's metadata, so the runtime needs
-nothing else. int8 is ONNX Runtime's dynamic quantisation of the weights (MatMul and Conv).
+nothing else. int8 is ONNX Runtime's dynamic quantisation of the MatMul weights (attention and MLPs):
+measured on this project's 2-core x86_64 machine at 640x360, quantising the convolutions as well made
+inference three times slower (349 ms against 118 ms), MatMul alone runs as fast as fp32.
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ def export_onnx(run: Path, out: Path, int8: bool = False) -> Path:
     if int8:
         from onnxruntime.quantization import QuantType, quantize_dynamic
 
-        quantize_dynamic(str(fp32), str(out), weight_type=QuantType.QInt8, op_types_to_quantize=["MatMul", "Conv"])
+        quantize_dynamic(str(fp32), str(out), weight_type=QuantType.QInt8, op_types_to_quantize=["MatMul"])
         quantized = onnx.load(str(out))
         if not any(p.key == PREPROCESSING_KEY for p in quantized.metadata_props):
             quantized.metadata_props.add(key=PREPROCESSING_KEY, value=json.dumps(preprocessing))
