@@ -125,8 +125,10 @@ class TrainConfig(BaseModel):
                             "so their shorter side is this long, in training and at prediction.")
     val_fraction: float = Field(0.1, ge=0, lt=1, description="Share of samples held out for validation.")
     seed: int = Field(0, description="Seeds the split, the data order, the augmentations and the weights.")
-    loss: str = Field("paper", description="'paper': L2 on non-zero labels plus zero_weight x L1 on zero labels; "
-                      "'bce': binary cross-entropy with the soft labels.")
+    loss: str = Field("bce", description="'paper': L2 on non-zero labels plus zero_weight x L1 on zero labels "
+                      "(the paper's, for long fine-tuning from pretrained weights); 'bce': binary cross-entropy "
+                      "with the soft labels, the default by measurement (benchmarks/loss_choice.py: 90 s from "
+                      "scratch on the GoPro walk's labels, IoU on its hand labels 0.71 paper, 0.87 bce).")
     zero_weight: float = Field(0.05, ge=0, description="Weight of the L1 term on zero-labelled pixels (paper loss).")
     augment: bool = Field(True, description="Flips, rotations, resized crops and colour jitter (kornia).")
     dropout: bool = Field(True, description="Segformer's dropout and stochastic depth. Off, training is exactly "

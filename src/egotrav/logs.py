@@ -25,3 +25,23 @@ def output_to(path: str | Path = os.devnull):
         for fd, copy in zip((1, 2), saved):
             os.dup2(copy, fd)
             os.close(copy)
+
+
+def progress_bar(label: str, rate: bool = False):
+    """A transient progress bar on stderr (count, optional rate, time left), silent when stderr is not a
+    terminal, so logs and CI output stay free of redraw lines."""
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    console = Console(stderr=True)
+    columns = [TextColumn(label), BarColumn(), MofNCompleteColumn()]
+    if rate:
+        columns.append(TextColumn("{task.speed} frames/s"))
+    columns.append(TimeRemainingColumn())
+    return Progress(*columns, console=console, transient=True, disable=not console.is_terminal)
+
+
+def tracked(items, label: str, total: int | None = None):
+    """Iterate `items` under progress_bar."""
+    with progress_bar(label) as bar:
+        yield from bar.track(items, total=total)

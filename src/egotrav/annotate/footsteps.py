@@ -14,7 +14,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from rich.progress import track
+from egotrav.logs import tracked
 
 from egotrav.camera import CameraModel
 from egotrav.config import FootstepsConfig, dump_config
@@ -108,7 +108,7 @@ def write_footsteps(
         items = ((i, float(t), None) for i, t in enumerate(frames.timestamps()))
     counts = {"frames": 0, "with_pose": 0, "skipped_no_pose": 0, "without_visible_footsteps": 0, "footsteps": 0}
     with out.open("w") as stream:
-        for index, timestamp, image in track(items, description="footsteps", transient=True):
+        for index, timestamp, image in tracked(items, "footsteps"):
             counts["frames"] += 1
             if not trajectory.covers(timestamp):
                 counts["skipped_no_pose"] += 1

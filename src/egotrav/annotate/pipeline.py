@@ -16,7 +16,6 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
 from egotrav.annotate.footsteps import footsteps_in_frame, load_inputs
 from egotrav.annotate.prompt import area_filter, largest_contour, load_segmenter, walked_corridor
@@ -26,6 +25,7 @@ from egotrav.config import Profile, dump_config
 from egotrav.errors import InputError
 from egotrav.io.dataset import DatasetWriter, write_png, write_sample
 from egotrav.io.video import ImageFolderFrames, open_frames
+from egotrav.logs import progress_bar
 
 BACKENDS = ("local", "ray")
 #: Frames per Ray task: small enough to balance workers, large enough that decoding up to a chunk is cheap.
@@ -191,8 +191,7 @@ def run_annotate(frames: Path, out: Path, profile: Profile, trajectory: Path | N
     dump_config(profile, Path(out) / "config.yaml")
     remaining = sorted(i for i in chosen if f"frame_{i:06d}" not in writer.done)
     counts: Counter = Counter()
-    progress = Progress(TextColumn("annotate"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.speed} fps"),
-                        TimeRemainingColumn(), transient=True)
+    progress = progress_bar("annotate", rate=True)
     with progress:
         task = progress.add_task("annotate", total=len(remaining))
         if backend == "local":

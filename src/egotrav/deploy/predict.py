@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from rich.progress import track
+from egotrav.logs import tracked
 
 from egotrav.deploy.runtime import TraversabilityRuntime
 from egotrav.errors import InputError
@@ -25,7 +25,7 @@ def run_predict(model: Path, source: Path, out: Path, fps: float = 1.0) -> dict:
     names = [p.stem for p in frames.files] if not isinstance(frames, VideoFrames) else None
     (out / "overlays").mkdir(parents=True, exist_ok=True)
     count, traversable = 0, []
-    for frame in track(frames, description="predict", transient=True):
+    for frame in tracked(frames, "predict"):
         name = names[frame.index] if names else f"frame_{frame.index:06d}"
         prediction = runtime.predict(frame.image)
         write_png(out / f"{name}.png", label_to_png(prediction))

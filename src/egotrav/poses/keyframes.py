@@ -8,7 +8,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from rich.progress import track
+from egotrav.logs import tracked
 
 #: Frames are compared at this width: parallax in pixels is measured at this scale.
 _FLOW_WIDTH = 424
@@ -55,7 +55,7 @@ def select_keyframes(frames, out: Path, per_second: float, min_parallax_px: floa
     out.mkdir(parents=True, exist_ok=True)
     keyframes: list[Keyframe] = []
     last_time, last_grey = -np.inf, None
-    for frame in track(frames, description="keyframes", transient=True):
+    for frame in tracked(frames, "keyframes"):
         if frame.timestamp - last_time < 1.0 / per_second - 1e-6:
             continue
         grey = _grey(frame.image)
