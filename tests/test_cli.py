@@ -11,7 +11,7 @@ from egotrav.synthetic import SyntheticWalk
 
 from .io.test_video import write_plain_video
 
-VERBS = ["poses", "footsteps", "annotate", "prompt", "train", "predict", "export", "telemetry", "demo"]
+VERBS = ["poses", "footsteps", "annotate", "prompt", "train", "predict", "export", "evaluate", "telemetry", "demo"]
 
 
 def egotrav(*args, cwd=None):
@@ -93,3 +93,8 @@ def test_prompt_writes_a_mask(data_dir, tmp_path):
 
     mask = cv2.imread(str(tmp_path / "mask.png"), cv2.IMREAD_GRAYSCALE)
     assert set(np.unique(mask)) == {0, 255} and mask[470, 424] == 255
+
+
+def test_labels_convert_has_help():
+    result = egotrav("labels", "convert", "--help")
+    assert result.returncode == 0 and "--classes" in result.stdout

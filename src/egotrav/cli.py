@@ -239,6 +239,38 @@ def export(
     Console().print(f"onnx: {export_onnx(run, out, int8)}")
 
 
+labels_app = typer.Typer(no_args_is_help=True, help="Human label sets: conversion to the binary evaluation format.")
+app.add_typer(labels_app, name="labels")
+
+
+@labels_app.command("convert")
+def labels_convert(
+    source: Annotated[Path, typer.Argument(metavar="SRC", help="Folder with images/ and class-index labels/.")],
+    destination: Annotated[Path, typer.Argument(metavar="DST", help="Output labelled set (binary labels, 128 = ignore).")],
+    classes: Annotated[str, typer.Option(help="Class map: camvid, rellis, or a YAML file (traversable, ignore).")],
+) -> None:
+    """Convert class-index labels (CamVid, RELLIS, Cityscapes...) to traversable / non-traversable / ignore."""
+    from egotrav.evaluate.labels import convert_labels
+
+    _table(f"labels -> {destination}", convert_labels(source, destination, classes))
+
+
+@app.command()
+def evaluate(
+    data: Annotated[Path, typer.Option(help="Labelled set: images/ and labels/ (0, 255, 128 = ignore).")],
+    out: Annotated[Path, typer.Option(help="Report folder: metrics.json, per_image.csv, report.md, pictures/.")],
+    model: Annotated[Optional[Path], typer.Argument(help="Training run, model folder or ONNX file.")] = None,
+    predictions: Annotated[Optional[Path], typer.Option(help="Folder of prediction PNGs from egotrav predict.")] = None,
+    threshold: Annotated[float, typer.Option(help="Traversable at or above this prediction.")] = 0.5,
+    group_by: Annotated[Optional[Path], typer.Option(help="File of 'stem group' lines, e.g. same / different viewpoint.")] = None,
+) -> None:
+    """Score an estimator or saved predictions against human labels, the paper's way, with a report."""
+    from egotrav.evaluate.report import evaluate as run_evaluation
+
+    summary = run_evaluation(data, out, model, predictions, threshold, group_by)
+    _table(f"evaluate -> {out}", {k: v for k, v in summary.items() if k != "groups"})
+
+
 @app.command()
 def demo(
     out: Annotated[Path, typer.Option(help="Folder for every output and report.md.")] = Path("out/demo"),

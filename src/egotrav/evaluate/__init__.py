@@ -1,0 +1,1 @@
+"""Scoring estimators against human labels, and the report people read."""

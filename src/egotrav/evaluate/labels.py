@@ -1,0 +1,67 @@
+"""`egotrav labels convert`: class-index label images to the binary evaluation set through a class map.
+
+A class map (YAML) lists the `traversable` and the `ignore` class indices; every other class is
+non-traversable. `camvid` and `rellis` ship in configs/labelmaps/ and are chosen by name.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import cv2
+import numpy as np
+import yaml
+
+from egotrav.errors import InputError
+from egotrav.evaluate.metrics import IGNORE, NON_TRAVERSABLE, TRAVERSABLE
+from egotrav.io.dataset import write_png
+from egotrav.io.video import IMAGE_SUFFIXES
+
+LABEL_MAPS = Path(__file__).resolve().parents[1] / "configs" / "labelmaps"
+
+
+def read_label_map(name_or_path: str) -> dict[str, list[int]]:
+    path = Path(name_or_path)
+    if not path.suffix:
+        path = LABEL_MAPS / f"{name_or_path}.yaml"
+    if not path.is_file():
+        shipped = ", ".join(p.stem for p in sorted(LABEL_MAPS.glob("*.yaml")))
+        raise InputError(f"class map {name_or_path!r} does not exist (shipped: {shipped})")
+    data = yaml.safe_load(path.read_text()) or {}
+    if not isinstance(data.get("traversable"), list) or not isinstance(data.get("ignore", []), list):
+        raise InputError(f"{path} must list `traversable` (and optionally `ignore`) class indices")
+    return {"traversable": [int(v) for v in data["traversable"]], "ignore": [int(v) for v in data.get("ignore", [])]}
+
+
+def binary_label(classes: np.ndarray, label_map: dict[str, list[int]]) -> np.ndarray:
+    label = np.full(classes.shape, NON_TRAVERSABLE, np.uint8)
+    label[np.isin(classes, label_map["traversable"])] = TRAVERSABLE
+    label[np.isin(classes, label_map["ignore"])] = IGNORE
+    return label
+
+
+def convert_labels(source: Path, destination: Path, classes: str) -> dict:
+    """SRC/images + SRC/labels (class indices, same stems) to DST/images + DST/labels (0/255/128)."""
+    label_map = read_label_map(classes)
+    images, labels = Path(source) / "images", Path(source) / "labels"
+    if not images.is_dir() or not labels.is_dir():
+        raise InputError(f"{source} must hold images/ and labels/ folders")
+    (Path(destination) / "images").mkdir(parents=True, exist_ok=True)
+    (Path(destination) / "labels").mkdir(parents=True, exist_ok=True)
+    converted, missing = 0, []
+    for image in sorted(p for p in images.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES):
+        candidates = [labels / f"{image.stem}{suffix}" for suffix in (".png", image.suffix)]
+        label_path = next((c for c in candidates if c.is_file()), None)
+        if label_path is None:
+            missing.append(image.stem)
+            continue
+        classes_image = cv2.imread(str(label_path), cv2.IMREAD_UNCHANGED)
+        if classes_image is None or classes_image.ndim != 2:
+            raise InputError(f"{label_path} is not a single-channel class-index image")
+        write_png(Path(destination) / "labels" / f"{image.stem}.png", binary_label(classes_image, label_map))
+        shutil.copy(image, Path(destination) / "images" / image.name)
+        converted += 1
+    if converted == 0:
+        raise InputError(f"no image in {images} has a label in {labels}")
+    return {"converted": converted, "without_label": len(missing)}

@@ -1,0 +1,135 @@
+"""`egotrav evaluate`: scores against a labelled set, per image and in all, with a readable report.
+
+Writes metrics.json (the set; with --group-by also each group), per_image.csv and report.md with
+pictures of the best and the worst images (image, human label, prediction).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from egotrav.errors import InputError
+from egotrav.evaluate.metrics import IGNORE, TRAVERSABLE, Counts
+from egotrav.io.dataset import write_png
+from egotrav.io.video import IMAGE_SUFFIXES
+
+SHOWN = 3  # best and worst images pictured in the report
+
+
+def labelled_pairs(data: Path) -> list[tuple[str, Path, Path]]:
+    images, labels = Path(data) / "images", Path(data) / "labels"
+    if not images.is_dir() or not labels.is_dir():
+        raise InputError(f"{data} is not a labelled set (images/ and labels/)")
+    pairs = [(p.stem, p, labels / f"{p.stem}.png") for p in sorted(images.iterdir()) if p.suffix.lower() in IMAGE_SUFFIXES]
+    pairs = [pair for pair in pairs if pair[2].is_file()]
+    if not pairs:
+        raise InputError(f"no image in {images} has a label in {labels}")
+    return pairs
+
+
+def evaluate(data: Path, out: Path, model: Path | None = None, predictions: Path | None = None,
+             threshold: float = 0.5, group_by: Path | None = None) -> dict:
+    """Score a model (run, model folder or ONNX) or saved prediction PNGs (matched by stem)."""
+    if (model is None) == (predictions is None):
+        raise InputError("evaluate needs a MODEL or --predictions DIR, not both")
+    runtime = None
+    if model is not None:
+        from egotrav.deploy.runtime import TraversabilityRuntime
+
+        runtime = TraversabilityRuntime(model)
+    groups = _read_groups(group_by) if group_by else {}
+    out = Path(out)
+    (out / "pictures").mkdir(parents=True, exist_ok=True)
+    total, by_group, rows, pictures = Counts(), {}, [], {}
+    for stem, image_path, label_path in labelled_pairs(data):
+        image = cv2.imread(str(image_path), cv2.IMREAD_COLOR)
+        label = cv2.imread(str(label_path), cv2.IMREAD_GRAYSCALE)
+        if runtime is not None:
+            prediction = runtime.predict(image)
+        else:
+            saved = cv2.imread(str(Path(predictions) / f"{stem}.png"), cv2.IMREAD_GRAYSCALE)
+            if saved is None:
+                raise InputError(f"no prediction {stem}.png in {predictions}")
+            prediction = saved.astype(np.float32) / 255
+        if prediction.shape != label.shape:
+            raise InputError(f"the prediction for {stem} is {prediction.shape[::-1]} but its label {label.shape[::-1]}")
+        counts = Counts().add(prediction, label, threshold)
+        total += counts
+        group = groups.get(stem)
+        if group is not None:
+            by_group.setdefault(group, Counts())
+            by_group[group] += counts
+        rows.append({"image": stem, "group": group or "", **{k: counts.summary()[k] for k in ("iou", "precision", "recall", "rmse")}})
+        pictures[stem] = _picture(image, label, prediction, threshold)
+    summary = total.summary()
+    if by_group:
+        summary["groups"] = {name: counts.summary() for name, counts in sorted(by_group.items())}
+    (out / "metrics.json").write_text(json.dumps(_nan_to_null(summary), indent=2) + "\n")
+    with (out / "per_image.csv").open("w", newline="") as stream:
+        table = csv.DictWriter(stream, ["image", "group", "iou", "precision", "recall", "rmse"])
+        table.writeheader()
+        table.writerows(rows)
+    ranked = sorted(rows, key=lambda r: (np.nan_to_num(r["iou"], nan=-1.0), r["image"]))
+    shown = {r["image"] for r in ranked[:SHOWN] + ranked[-SHOWN:]}
+    for stem in shown:
+        write_png(out / "pictures" / f"{stem}.png", pictures[stem])
+    (out / "report.md").write_text(_report(summary, ranked, model or predictions, data, threshold))
+    return summary
+
+
+def _nan_to_null(value):
+    """JSON has no NaN: an undefined score (a class never predicted, say) is written as null."""
+    if isinstance(value, dict):
+        return {k: _nan_to_null(v) for k, v in value.items()}
+    return None if isinstance(value, float) and value != value else value
+
+
+def _read_groups(path: Path) -> dict[str, str]:
+    if not Path(path).is_file():
+        raise InputError(f"group file {path} does not exist")
+    groups = {}
+    for line in Path(path).read_text().splitlines():
+        parts = line.replace(",", " ").split()
+        if len(parts) >= 2 and not line.startswith("#"):
+            groups[parts[0]] = parts[1]
+    return groups
+
+
+def _picture(image: np.ndarray, label: np.ndarray, prediction: np.ndarray, threshold: float) -> np.ndarray:
+    """Image | human label (green traversable, grey ignored) | prediction (heat, with the threshold contour)."""
+    truth = image.copy()
+    truth[label == TRAVERSABLE] = (0.4 * truth[label == TRAVERSABLE] + [0, 150, 0]).astype(np.uint8)
+    truth[label == IGNORE] = 128
+    heat = cv2.applyColorMap(np.round(255 * np.clip(prediction, 0, 1)).astype(np.uint8), cv2.COLORMAP_VIRIDIS)
+    predicted = cv2.addWeighted(image, 0.45, heat, 0.55, 0)
+    contours, _ = cv2.findContours((prediction >= threshold).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    cv2.drawContours(predicted, contours, -1, (255, 255, 255), 1)
+    return np.concatenate([image, truth, predicted], axis=1)
+
+
+def _report(summary: dict, ranked: list[dict], source, data: Path, threshold: float) -> str:
+    def number(value):
+        return "-" if value != value else f"{value:.3f}"
+
+    lines = [f"# Evaluation of {source}", "", f"Labelled set: `{data}`, {summary['images']} images, "
+             f"{summary['pixels']} pixels scored; traversable at or above {threshold}.", "",
+             "| set | precision (trav. / non-trav.) | recall (trav. / non-trav.) | IoU | RMSE |", "| --- | --- | --- | --- | --- |"]
+    blocks = [("all", summary)] + list(summary.get("groups", {}).items())
+    for name, s in blocks:
+        lines.append(f"| {name} | {number(s['precision'])} ({number(s['precision_traversable'])} / "
+                     f"{number(s['precision_non_traversable'])}) | {number(s['recall'])} ({number(s['recall_traversable'])} / "
+                     f"{number(s['recall_non_traversable'])}) | {number(s['iou'])} | {number(s['rmse'])} |")
+    lines += ["", "Precision and recall are the mean of the two classes, as in the paper; IoU is the traversable class's.",
+              "", "## Worst images", ""]
+    for row in ranked[:SHOWN]:
+        lines += [f"IoU {number(row['iou'])}: `{row['image']}` (image, human label, prediction)", "",
+                  f"![{row['image']}](pictures/{row['image']}.png)", ""]
+    lines += ["## Best images", ""]
+    for row in reversed(ranked[-SHOWN:]):
+        lines += [f"IoU {number(row['iou'])}: `{row['image']}`", "", f"![{row['image']}](pictures/{row['image']}.png)", ""]
+    return "\n".join(lines)
