@@ -9,10 +9,8 @@ Both train for the same time on the GoPro walk's automatic labels (the demo's da
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
-import shutil
 import tempfile
 from pathlib import Path
 
@@ -21,6 +19,7 @@ import numpy as np
 
 from egotrav.config import TrainConfig
 from egotrav.deploy.runtime import TraversabilityRuntime
+from egotrav.io.dataset import copy_subset
 from egotrav.train.loop import train
 
 LABELS = Path(__file__).resolve().parents[1] / "data" / "gopro_max_walk" / "labels"
@@ -30,18 +29,8 @@ FPS = 30000 / 1001
 def held_out_copy(dataset: Path, work: Path) -> Path:
     """The dataset without samples within 1 s of a hand-labelled frame."""
     labelled = [int(p.stem.split("_")[1]) for p in (LABELS / "labels").glob("*.png")]
-    copy = work / "train_data"
-    (copy / "images").mkdir(parents=True)
-    (copy / "labels").mkdir()
-    kept = []
-    for line in (dataset / "manifest.jsonl").read_text().splitlines():
-        record = json.loads(line)
-        if all(abs(record["frame"] - f) / FPS > 1.0 for f in labelled):
-            for folder in ("images", "labels"):
-                shutil.copy(dataset / folder / f"{record['id']}.png", copy / folder)
-            kept.append(line)
-    (copy / "manifest.jsonl").write_text("\n".join(kept) + "\n")
-    return copy
+    copy_subset(dataset, work / "train_data", lambda r: all(abs(r["frame"] - f) / FPS > 1.0 for f in labelled))
+    return work / "train_data"
 
 
 def iou_on_hand_labels(run: Path) -> list[float]:

@@ -275,11 +275,12 @@ def evaluate(
 def demo(
     out: Annotated[Path, typer.Option(help="Folder for every output and report.md.")] = Path("out/demo"),
     data: Annotated[Optional[Path], typer.Option(help="Bundled sample data folder (default: the repository's data/).")] = None,
+    budget_minutes: Annotated[float, typer.Option(help="Minutes of training from scratch.")] = 2.0,
 ) -> None:
     """Run egotrav end to end on the bundled samples and write a report."""
     from egotrav.demo import run_demo
 
-    report = run_demo(out, data)
+    report = run_demo(out, data, budget_minutes)
     Console().print(f"report: {report}")
 
 

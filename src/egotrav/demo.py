@@ -1,8 +1,9 @@
 """`egotrav demo`: the bundled samples through every stage built so far, and a report to read.
 
-Today: footsteps on the KITTI frames with their ground-truth poses; the GoPro walk's telemetry, poses
-from the raw video (COLMAP, IMU scale) and its footsteps. Later stages (labels, training, evaluation,
-map and plan) join as they land.
+Today: footsteps on the KITTI frames with their ground-truth poses; on the GoPro walk its telemetry,
+poses from the raw video (COLMAP, IMU scale), footsteps, automatic labels, a from-scratch estimator
+trained on them (frames within 1 s of a hand-labelled frame left out), its scores on the hand labels and
+on CamVid, and its ONNX export. The map and the plan join when they land.
 """
 
 from __future__ import annotations
@@ -14,7 +15,12 @@ from pathlib import Path
 
 from egotrav.annotate.footsteps import run_footsteps
 from egotrav.annotate.pipeline import run_annotate
-from egotrav.config import FootstepsConfig, PosesConfig, load_profile
+from egotrav.config import FootstepsConfig, PosesConfig, TrainConfig, load_profile
+from egotrav.deploy.export import export_onnx
+from egotrav.evaluate.labels import convert_labels
+from egotrav.evaluate.report import evaluate
+from egotrav.io.dataset import copy_subset
+from egotrav.train.loop import train
 from egotrav.errors import InputError
 from egotrav.io.gopro import run_telemetry
 from egotrav.poses.pipeline import run_poses
@@ -23,9 +29,13 @@ from egotrav.poses.pipeline import run_poses
 DEFAULT_DATA = Path(__file__).resolve().parents[2] / "data"
 #: KITTI's camera 0 is about 1.65 m above the road (KITTI set-up description).
 KITTI_CAMERA_HEIGHT = 1.65
+#: Training from scratch within the demo's time budget, at this size (the walk is 848x480).
+DEMO_TRAINING = TrainConfig(loss="bce", epochs=1000, batch_size=8, lr=1e-3, image_size=240)
+VIDEO_FPS = 30000 / 1001
 
 
-def run_demo(out: Path, data: Path | None = None) -> Path:
+def run_demo(out: Path, data: Path | None = None, budget_minutes: float = 2.0) -> Path:
+    """Every stage on the bundled samples; training gets `budget_minutes`. Returns report.md's path."""
     data = Path(data) if data is not None else DEFAULT_DATA
     kitti, gopro = data / "kitti06", data / "gopro_max_walk" / "max-heromode.mp4"
     if not kitti.is_dir() or not gopro.is_file():
@@ -60,16 +70,36 @@ def run_demo(out: Path, data: Path | None = None) -> Path:
                           overlays=True)
     timings["automatic labels (GoPro keyframes, classical segmenter)"] = time.perf_counter() - started
 
+    started = time.perf_counter()
+    hand = data / "gopro_max_walk" / "labels"
+    labelled = [int(p.stem.split("_")[1]) for p in (hand / "labels").glob("*.png")]
+    shutil.rmtree(out / "gopro" / "train_data", ignore_errors=True)
+    kept = copy_subset(out / "gopro" / "dataset", out / "gopro" / "train_data",
+                       lambda r: all(abs(r["frame"] - f) / VIDEO_FPS > 1.0 for f in labelled))
+    shutil.rmtree(out / "run", ignore_errors=True)
+    budget = DEMO_TRAINING.model_copy(update={"time_budget_s": 60 * budget_minutes})
+    training = train([out / "gopro" / "train_data"], out / "run", budget)
+    training["train_data_samples"] = kept
+    timings[f"training from scratch (budget {60 * budget_minutes:.0f} s)"] = time.perf_counter() - started
+
+    started = time.perf_counter()
+    convert_labels(data / "camvid", out / "camvid_eval", "camvid")
+    scores = {"GoPro hand labels (same walk, unseen frames)": evaluate(hand, out / "eval_gopro", model=out / "run"),
+              "CamVid (another city, a car's viewpoint)": evaluate(out / "camvid_eval", out / "eval_camvid", model=out / "run")}
+    export_onnx(out / "run", out / "model.onnx")
+    timings["evaluation and ONNX export"] = time.perf_counter() - started
+
     report = out / "report.md"
-    report.write_text(_report(counts, summary, poses, walk_counts, labels, out / "gopro" / "dataset", timings))
+    report.write_text(_report(counts, summary, poses, walk_counts, labels, out / "gopro" / "dataset", timings,
+                              training, scores))
     results = {"footsteps_kitti": counts, "telemetry": summary, "poses": poses, "footsteps_gopro": walk_counts,
-               "labels": labels, "seconds": timings}
+               "labels": labels, "training": training, "scores": scores, "seconds": timings}
     (out / "demo.json").write_text(json.dumps(results, indent=2) + "\n")
     return report
 
 
 def _report(counts: dict, summary: dict, poses: dict, walk_counts: dict, labels: dict, dataset: Path,
-            timings: dict) -> str:
+            timings: dict, training: dict, scores: dict) -> str:
     lengths = poses["path_length_m_by_source"]
     overlays = sorted((dataset / "overlays").glob("*.png"))
     shown = [overlays[len(overlays) // 4], overlays[(3 * len(overlays)) // 4]] if len(overlays) >= 2 else overlays
@@ -121,6 +151,23 @@ def _report(counts: dict, summary: dict, poses: dict, walk_counts: dict, labels:
         "prompt mask, the label.",
         "",
         *[f"![automatic label {p.stem}](gopro/dataset/overlays/{p.name})\n" for p in shown],
+        "## A from-scratch estimator trained on those labels",
+        "",
+        f"Segformer-b0 + 1x1 conv + sigmoid, random initialisation, binary cross-entropy, {training['epochs_run']} epochs "
+        f"within the time budget on {training['train_samples']} samples ({training['val_samples']} for validation; keyframes "
+        "within 1 s of a hand-labelled frame left out). A from-scratch model trained on one 10-second clip is not the "
+        "paper's result: the paper fine-tunes an ADE20K-trained Segformer on 2 h 20 min of video.",
+        "",
+        "![training curve](run/curve.png)",
+        "",
+        "| labelled set | images | precision | recall | IoU | RMSE |",
+        "| --- | --- | --- | --- | --- | --- |",
+        *[f"| {name} | {s['images']} | {s['precision']:.3f} | {s['recall']:.3f} | {s['iou']:.3f} | {s['rmse']:.3f} |"
+          for name, s in scores.items()],
+        "",
+        "Full reports with the best and worst images: [GoPro](eval_gopro/report.md), [CamVid](eval_camvid/report.md). "
+        "The ONNX export is `model.onnx`.",
+        "",
         "## Run time (this machine)",
         "",
         "| stage | seconds |",

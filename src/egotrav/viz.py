@@ -114,3 +114,28 @@ def draw_traversability(image: np.ndarray, prediction: np.ndarray) -> np.ndarray
     """The frame beside itself tinted by predicted traversability (purple 0 .. yellow 1)."""
     heat = cv2.applyColorMap(np.round(255 * np.clip(prediction, 0, 1)).astype(np.uint8), cv2.COLORMAP_VIRIDIS)
     return np.concatenate([image, cv2.addWeighted(image, 0.45, heat, 0.55, 0)], axis=1)
+
+
+def plot_training_curve(metrics_csv, path) -> None:
+    """Training and validation loss, and validation IoU, per epoch from a run's metrics.csv."""
+    import csv
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    with open(metrics_csv) as stream:
+        rows = list(csv.DictReader(stream))
+    epochs = [int(r["epoch"]) for r in rows]
+    figure, (losses, iou) = plt.subplots(1, 2, figsize=(10, 3.5), constrained_layout=True)
+    losses.plot(epochs, [float(r["train_loss"]) for r in rows], label="training loss")
+    losses.plot(epochs, [float(r["val_loss"]) for r in rows], label="validation loss")
+    losses.set(xlabel="epoch", ylabel="loss", title="loss")
+    losses.legend()
+    iou.plot(epochs, [float(r["val_iou"]) for r in rows], color="tab:green")
+    iou.set(xlabel="epoch", ylabel="IoU", title="validation IoU", ylim=(0, 1))
+    for axis in (losses, iou):
+        axis.grid(alpha=0.3)
+    figure.savefig(path, dpi=100)
+    plt.close(figure)

@@ -27,3 +27,13 @@ def test_a_manifest_cut_mid_line_and_a_sample_without_its_line_are_repaired(tmp_
     lines = [json.loads(line) for line in (tmp_path / "manifest.jsonl").read_text().splitlines()]
     assert [r["id"] for r in lines] == ["frame_000001"]
     assert not list(tmp_path.rglob("*.tmp*"))
+
+
+def test_copy_subset_keeps_what_the_predicate_accepts(tmp_path):
+    from egotrav.io.dataset import copy_subset
+
+    writer = DatasetWriter(tmp_path / "all")
+    for frame in range(5):
+        writer.add(f"frame_{frame:06d}", np.zeros((4, 4, 3), np.uint8), np.ones((4, 4)), {"frame": frame})
+    assert copy_subset(tmp_path / "all", tmp_path / "odd", lambda r: r["frame"] % 2 == 1) == 2
+    assert DatasetWriter(tmp_path / "odd").done == {"frame_000001", "frame_000003"}

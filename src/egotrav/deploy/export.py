@@ -9,6 +9,7 @@ inference three times slower (349 ms against 118 ms), MatMul alone runs as fast 
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
 import torch
@@ -30,8 +31,10 @@ def export_onnx(run: Path, out: Path, int8: bool = False) -> Path:
     size = model.config.image_size
     example = torch.zeros(1, 3, size, size)
     axes = {0: "batch", 2: "height", 3: "width"}
-    torch.onnx.export(model, (example,), str(fp32), input_names=["pixel_values"], output_names=["traversability"],
-                      dynamic_axes={"pixel_values": axes, "traversability": axes}, opset_version=OPSET, dynamo=False)
+    with warnings.catch_warnings():  # the tracer warns about Python control flow it freezes; the graph is checked by tests
+        warnings.simplefilter("ignore")
+        torch.onnx.export(model, (example,), str(fp32), input_names=["pixel_values"], output_names=["traversability"],
+                          dynamic_axes={"pixel_values": axes, "traversability": axes}, opset_version=OPSET, dynamo=False)
     graph = onnx.load(str(fp32))
     preprocessing = {"image_size": size, "image_mean": model.config.image_mean, "image_std": model.config.image_std}
     graph.metadata_props.add(key=PREPROCESSING_KEY, value=json.dumps(preprocessing))

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 from pathlib import Path
 
 import cv2
@@ -100,3 +101,17 @@ def _append(path: Path, record: dict) -> None:
         stream.write(json.dumps(record) + "\n")
         stream.flush()
         os.fsync(stream.fileno())
+
+
+def copy_subset(source: Path, destination: Path, keep) -> int:
+    """A new dataset folder with the samples of `source` whose manifest record `keep(record)` accepts."""
+    source, destination = Path(source), Path(destination)
+    writer = DatasetWriter(destination)
+    kept = 0
+    for record in _read_lines(source / "manifest.jsonl"):
+        if keep(record) and record["id"] not in writer.done:
+            for folder in ("images", "labels"):
+                shutil.copy(source / folder / f"{record['id']}.png", destination / folder)
+            writer.commit(record["id"], {k: v for k, v in record.items() if k != "id"})
+            kept += 1
+    return kept

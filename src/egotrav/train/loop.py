@@ -1,7 +1,7 @@
 """`egotrav train`: seeded, resumable fine-tuning, one process or many (torchrun, DDP: NCCL on GPUs, gloo on CPUs).
 
 A run folder holds `split.json` (the train/validation names, so a run can be repeated), `config.yaml`,
-`metrics.csv` and TensorBoard events, `last/` and `best/` (Hugging Face model folders) and
+`metrics.csv` and TensorBoard events, `curve.png`, `last/` and `best/` (Hugging Face model folders) and
 `last/training_state.safetensors` + `last/training_state.json` (optimizer and epoch, for --resume).
 Each epoch reseeds the data order and the augmentations from (seed, epoch), so a resumed run sees the
 same batches as an uninterrupted one.
@@ -138,6 +138,9 @@ def train(datasets: list[Path], out: Path, config: TrainConfig, resume: bool = F
             break
     if writer is not None:
         writer.close()
+        from egotrav.viz import plot_training_curve
+
+        plot_training_curve(out / "metrics.csv", out / "curve.png")
     if dist.is_initialized():
         dist.barrier()
     return {"epochs_run": epoch + 1 - start, "best_val_loss": best, "train_samples": len(train_set),
