@@ -78,3 +78,13 @@ def farthest_point_sampling(points: np.ndarray, count: int) -> np.ndarray:
         chosen.append(index)
         distance = np.minimum(distance, np.linalg.norm(points - points[index], axis=1))
     return np.array(chosen)
+
+
+EARTH_RADIUS = 6_371_000.0  # metres, the mean radius: a tangent plane is exact enough over a walk
+
+
+def gps_to_local(lat: np.ndarray, lon: np.ndarray) -> np.ndarray:
+    """Latitude and longitude (degrees) to east-north metres around the first fix (tangent plane)."""
+    north = np.radians(lat - lat[0]) * EARTH_RADIUS
+    east = np.radians(lon - lon[0]) * EARTH_RADIUS * np.cos(np.radians(lat[0]))
+    return np.column_stack([east, north])

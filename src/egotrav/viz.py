@@ -6,6 +6,16 @@ import cv2
 import numpy as np
 
 
+def _pyplot():
+    """matplotlib's pyplot on the file-only Agg backend (no screen on servers and CI)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
 def draw_footsteps(image: np.ndarray, footsteps, horizon: float) -> np.ndarray:
     """The frame with its footsteps coloured from near (yellow) to far in time (purple), prompts ringed."""
     picture = image.copy() if image.ndim == 3 else cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
@@ -28,11 +38,7 @@ def draw_footsteps(image: np.ndarray, footsteps, horizon: float) -> np.ndarray:
 
 def plot_telemetry(telemetry, path) -> None:
     """One picture of a GoPro recording: accelerometer, gyroscope and the GPS track."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = _pyplot()
     imu = telemetry.imu
     figure, axes = plt.subplots(1, 3, figsize=(15, 4), constrained_layout=True)
     for column, name in enumerate("xyz"):
@@ -45,8 +51,9 @@ def plot_telemetry(telemetry, path) -> None:
         axis.grid(alpha=0.3)
     gps = telemetry.gps
     if gps is not None:
-        north = np.radians(gps.lat - gps.lat[0]) * 6_371_000.0
-        east = np.radians(gps.lon - gps.lon[0]) * 6_371_000.0 * np.cos(np.radians(gps.lat[0]))
+        from egotrav.geometry import gps_to_local
+
+        east, north = gps_to_local(gps.lat, gps.lon).T
         points = axes[2].scatter(east, north, c=gps.t, s=8, cmap="viridis")
         figure.colorbar(points, ax=axes[2], label="video time (s)")
         axes[2].set(title=f"GPS track ({gps.fix}D fix)" if gps.fix else "GPS track (no fix)",
@@ -61,11 +68,7 @@ def plot_telemetry(telemetry, path) -> None:
 
 def plot_trajectory(trajectory, gps_xy, path) -> None:
     """Top view of a metric trajectory (x, y in metres), with the GPS track beside it when there is one."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = _pyplot()
     figure, axis = plt.subplots(figsize=(6, 6), constrained_layout=True)
     xy = trajectory.positions[:, :2]
     if gps_xy is not None:
@@ -120,11 +123,7 @@ def plot_training_curve(metrics_csv, path) -> None:
     """Training and validation loss, and validation IoU, per epoch from a run's metrics.csv."""
     import csv
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = _pyplot()
     with open(metrics_csv) as stream:
         rows = list(csv.DictReader(stream))
     epochs = [int(r["epoch"]) for r in rows]

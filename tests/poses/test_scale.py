@@ -6,10 +6,9 @@ from scipy.spatial.transform import Rotation
 
 from egotrav.errors import InputError
 from egotrav.geometry import make_pose
+from egotrav.geometry import EARTH_RADIUS, gps_to_local
 from egotrav.poses.scale import (
-    EARTH_RADIUS,
     fit_ground_plane,
-    gps_to_local,
     scale_from_gps,
     scale_from_height,
     scale_from_imu,

@@ -29,6 +29,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from egotrav.errors import InputError
+from egotrav.geometry import gps_to_local
 from egotrav.io.imu import ImuSamples, gravity_from_accelerometer, write_imu_csv
 from egotrav.io.video import VideoFrames
 from egotrav.logs import output_to
@@ -206,14 +207,13 @@ def summarise(telemetry: GoProTelemetry) -> dict:
         "gps_samples": 0,
     }
     if gps is not None:
-        north = np.radians(gps.lat - gps.lat[0]) * 6_371_000.0
-        east = np.radians(gps.lon - gps.lon[0]) * 6_371_000.0 * np.cos(np.radians(gps.lat[0]))
+        local = gps_to_local(gps.lat, gps.lon)
         summary.update({
             "gps_samples": int(len(gps.t)),
             "gps_rate_hz": round((len(gps.t) - 1) / (gps.t[-1] - gps.t[0]), 1) if len(gps.t) > 1 else 0.0,
             "gps_fix": {0: "none", 2: "2D", 3: "3D"}.get(gps.fix, str(gps.fix)),
             "gps_dop": round(gps.dop, 2),
-            "gps_path_m": round(float(np.sum(np.hypot(np.diff(north), np.diff(east)))), 2),
+            "gps_path_m": round(float(np.sum(np.linalg.norm(np.diff(local, axis=0), axis=1))), 2),
             "gps_mean_speed_mps": round(float(np.mean(gps.speed)), 2),
         })
     return summary

@@ -15,13 +15,13 @@ import numpy as np
 from egotrav.annotate.footsteps import check_image_size
 from egotrav.config import PosesConfig, dump_config
 from egotrav.errors import InputError
-from egotrav.geometry import make_pose, rotation_between
+from egotrav.geometry import gps_to_local, make_pose, rotation_between
 from egotrav.io.calibration import Calibration, read_calibration, write_orbslam3
 from egotrav.io.gopro import gravity_of
 from egotrav.io.trajectory import Trajectory, up_from_gravity, write_tum
 from egotrav.io.video import VideoFrames, open_frames
 from egotrav.poses.keyframes import select_keyframes
-from egotrav.poses.scale import fit_ground_plane, gps_to_local, scale_from_gps, scale_from_height, scale_from_imu, similarity_2d
+from egotrav.poses.scale import fit_ground_plane, scale_from_gps, scale_from_height, scale_from_imu, similarity_2d
 from egotrav.poses.sfm import reconstruct
 
 SCALE_SOURCES = ("auto", "height", "imu", "gps")

@@ -17,10 +17,10 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from egotrav.errors import InputError
+from egotrav.geometry import gps_to_local
 from egotrav.io.imu import ImuSamples
 
 GRAVITY = 9.81
-EARTH_RADIUS = 6_371_000.0
 
 
 @dataclass(frozen=True)
@@ -76,13 +76,6 @@ def fit_ground_plane(points: np.ndarray, cameras: np.ndarray, up: np.ndarray | N
 def scale_from_height(height: float, plane: Plane, cameras: np.ndarray) -> float:
     """Metres per unit: the known camera height over the cameras' median height above the plane."""
     return height / float(np.median(plane.height(cameras)))
-
-
-def gps_to_local(lat: np.ndarray, lon: np.ndarray) -> np.ndarray:
-    """Latitude and longitude (degrees) to east-north metres around the first fix (tangent plane)."""
-    north = np.radians(lat - lat[0]) * EARTH_RADIUS
-    east = np.radians(lon - lon[0]) * EARTH_RADIUS * np.cos(np.radians(lat[0]))
-    return np.column_stack([east, north])
 
 
 def similarity_2d(source: np.ndarray, target: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
