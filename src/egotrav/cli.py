@@ -259,15 +259,17 @@ def labels_convert(
 def evaluate(
     data: Annotated[Path, typer.Option(help="Labelled set: images/ and labels/ (0, 255, 128 = ignore).")],
     out: Annotated[Path, typer.Option(help="Report folder: metrics.json, per_image.csv, report.md, pictures/.")],
-    model: Annotated[Optional[Path], typer.Argument(help="Training run, model folder or ONNX file.")] = None,
+    model: Annotated[Optional[Path], typer.Argument(help="Training run, model folder, ONNX file, or 'heuristic'.")] = None,
     predictions: Annotated[Optional[Path], typer.Option(help="Folder of prediction PNGs from egotrav predict.")] = None,
     threshold: Annotated[float, typer.Option(help="Traversable at or above this prediction.")] = 0.5,
     group_by: Annotated[Optional[Path], typer.Option(help="File of 'stem group' lines, e.g. same / different viewpoint.")] = None,
+    semantic_model: Annotated[Optional[str], typer.Option(help="For MODEL 'heuristic': a Segformer or Mask2Former id or folder.")] = None,
+    values: Annotated[str, typer.Option(help="For MODEL 'heuristic': value table ade20k, mapillary or a YAML file.")] = "ade20k",
 ) -> None:
-    """Score an estimator or saved predictions against human labels, the paper's way, with a report."""
+    """Score an estimator (or the `heuristic` baseline) or saved predictions against human labels, with a report."""
     from egotrav.evaluate.report import evaluate as run_evaluation
 
-    summary = run_evaluation(data, out, model, predictions, threshold, group_by)
+    summary = run_evaluation(data, out, model, predictions, threshold, group_by, semantic_model, values)
     _table(f"evaluate -> {out}", {k: v for k, v in summary.items() if k != "groups"})
 
 

@@ -33,12 +33,20 @@ def labelled_pairs(data: Path) -> list[tuple[str, Path, Path]]:
 
 
 def evaluate(data: Path, out: Path, model: Path | None = None, predictions: Path | None = None,
-             threshold: float = 0.5, group_by: Path | None = None) -> dict:
-    """Score a model (run, model folder or ONNX) or saved prediction PNGs (matched by stem)."""
+             threshold: float = 0.5, group_by: Path | None = None, semantic_model: str | None = None,
+             values: str = "ade20k") -> dict:
+    """Score a model (run, model folder, ONNX, or `heuristic` with a semantic model and a value table) or
+    saved prediction PNGs (matched by stem)."""
     if (model is None) == (predictions is None):
         raise InputError("evaluate needs a MODEL or --predictions DIR, not both")
     runtime = None
-    if model is not None:
+    if model is not None and str(model) == "heuristic":
+        from egotrav.model.baselines import HeuristicBaseline
+
+        if semantic_model is None:
+            raise InputError("the heuristic baseline needs --semantic-model (a Segformer or Mask2Former id or folder)")
+        runtime = HeuristicBaseline(semantic_model, values)
+    elif model is not None:
         from egotrav.deploy.runtime import TraversabilityRuntime
 
         runtime = TraversabilityRuntime(model)
