@@ -19,7 +19,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 import torch
 from transformers import (Mask2FormerConfig, Mask2FormerForUniversalSegmentation, SegformerConfig,
                           SegformerForSemanticSegmentation, SwinConfig)

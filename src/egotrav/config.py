@@ -152,6 +152,17 @@ class Profile(BaseModel):
     train: TrainConfig = TrainConfig()
 
 
+def shipped_file(name_or_path: str | Path, folder: Path, what: str) -> Path:
+    """A YAML file shipped in `folder` by name (no suffix), or the file given; one sentence if neither exists."""
+    path = Path(name_or_path)
+    if not path.suffix:
+        path = folder / f"{name_or_path}.yaml"
+    if not path.is_file():
+        shipped = ", ".join(p.stem for p in sorted(folder.glob("*.yaml")))
+        raise InputError(f"{what} {str(name_or_path)!r} does not exist (shipped: {shipped})")
+    return path
+
+
 def load_profile(name_or_path: str | Path = "urban") -> Profile:
     """A shipped profile by name (urban, field) or a YAML file of the same shape."""
     path = Path(name_or_path)

@@ -22,7 +22,8 @@ from egotrav.errors import InputError
 from egotrav.geometry import farthest_point_sampling, invert_pose, transform_points
 from egotrav.io.calibration import read_calibration
 from egotrav.io.trajectory import Trajectory, read_trajectory, up_from_gravity
-from egotrav.io.video import VideoFrames, open_frames
+from egotrav.io.gopro import gravity_of, image_axes_telemetry
+from egotrav.io.video import open_frames
 
 
 @dataclass(frozen=True)
@@ -149,12 +150,11 @@ def load_inputs(frames: Path, trajectory: Path, calib: Path, config: FootstepsCo
     source = open_frames(frames, times, fps, image_topic)
     camera = check_image_size(calibration.camera, source.width, source.height, str(calib))
     up_source = "--up" if config.up is not None else f"{trajectory_format} convention"
-    if config.up is None and isinstance(source, VideoFrames):
-        gravity = _gopro_gravity(source.path)
-        if gravity is not None:
-            up, spread = up_from_gravity(track, *gravity)
-            track = Trajectory(track.timestamps, track.poses, up, track.source)
-            up_source = f"GoPro gravity (spread {spread:.1f} deg)"
+    telemetry = image_axes_telemetry(source) if config.up is None else None
+    if telemetry is not None:
+        up, spread = up_from_gravity(track, *gravity_of(telemetry))
+        track = Trajectory(track.timestamps, track.poses, up, track.source)
+        up_source = f"GoPro gravity (spread {spread:.1f} deg)"
     return source, track, camera, f"{np.round(track.up, 4).tolist()} from {up_source}"
 
 
@@ -171,13 +171,3 @@ def run_footsteps(frames: Path, trajectory: Path, calib: Path, out: Path, config
             f"{counts['frames']} frames: check that both use the same clock"
         )
     return counts
-
-
-def _gopro_gravity(video: Path) -> tuple[np.ndarray, np.ndarray] | None:
-    """A GoPro video's gravity directions (times, stabilised image axes), or None for other videos."""
-    from egotrav.io.gopro import gravity_of, in_image_axes, read_gopro_telemetry
-
-    try:
-        return gravity_of(in_image_axes(read_gopro_telemetry(video)))
-    except InputError:
-        return None

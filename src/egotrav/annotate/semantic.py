@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from egotrav.config import shipped_file
 from egotrav.errors import InputError
 
 CLASS_MAPS = Path(__file__).resolve().parents[1] / "configs" / "classmaps"
@@ -48,13 +49,7 @@ def read_class_map(name_or_path: str, class_names: list[str] | None = None) -> d
         if scores[best] == 0:
             raise InputError("no shipped class map matches the model's class names: pass --class-map FILE")
         return _read(CLASS_MAPS / f"{best}.yaml")
-    path = Path(name_or_path)
-    if not path.suffix:
-        path = CLASS_MAPS / f"{name_or_path}.yaml"
-    if not path.is_file():
-        raise InputError(f"class map {name_or_path!r} does not exist (shipped: "
-                         f"{', '.join(p.stem for p in sorted(CLASS_MAPS.glob('*.yaml')))})")
-    return _read(path)
+    return _read(shipped_file(name_or_path, CLASS_MAPS, "class map"))
 
 
 def _read(path: Path) -> dict[str, list[str]]:

@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 import yaml
 
+from egotrav.config import shipped_file
 from egotrav.errors import InputError
 from egotrav.evaluate.metrics import IGNORE, NON_TRAVERSABLE, TRAVERSABLE
 from egotrav.io.dataset import write_png
@@ -22,12 +23,7 @@ LABEL_MAPS = Path(__file__).resolve().parents[1] / "configs" / "labelmaps"
 
 
 def read_label_map(name_or_path: str) -> dict[str, list[int]]:
-    path = Path(name_or_path)
-    if not path.suffix:
-        path = LABEL_MAPS / f"{name_or_path}.yaml"
-    if not path.is_file():
-        shipped = ", ".join(p.stem for p in sorted(LABEL_MAPS.glob("*.yaml")))
-        raise InputError(f"class map {name_or_path!r} does not exist (shipped: {shipped})")
+    path = shipped_file(name_or_path, LABEL_MAPS, "class map")
     data = yaml.safe_load(path.read_text()) or {}
     if not isinstance(data.get("traversable"), list) or not isinstance(data.get("ignore", []), list):
         raise InputError(f"{path} must list `traversable` (and optionally `ignore`) class indices")

@@ -134,6 +134,17 @@ def in_image_axes(telemetry: GoProTelemetry) -> GoProTelemetry:
     return dataclasses.replace(telemetry, imu=turned, gravity=gravity)
 
 
+def image_axes_telemetry(source) -> GoProTelemetry | None:
+    """The telemetry of a GoPro video source in its stabilised image's axes, or None for anything else
+    (image folders, bags, videos without a GPMF track): what is compared with the video itself."""
+    if not isinstance(source, VideoFrames):
+        return None
+    try:
+        return in_image_axes(read_gopro_telemetry(source.path))
+    except InputError:
+        return None
+
+
 def gravity_of(telemetry: GoProTelemetry) -> tuple[np.ndarray, np.ndarray]:
     """Gravity directions over time: GoPro's own GRAV, or the averaged accelerometer where it has none."""
     if len(telemetry.gravity):

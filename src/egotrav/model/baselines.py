@@ -13,6 +13,7 @@ import numpy as np
 import yaml
 
 from egotrav.annotate.semantic import SemanticSegmenter
+from egotrav.config import shipped_file
 from egotrav.errors import InputError
 
 VALUE_TABLES = Path(__file__).resolve().parents[1] / "configs" / "heuristics"
@@ -20,12 +21,7 @@ VALUE_TABLES = Path(__file__).resolve().parents[1] / "configs" / "heuristics"
 
 def read_values(name_or_path: str) -> dict[str, float]:
     """Class name (lower case) -> traversability, from a shipped table or a YAML file {value: [names]}."""
-    path = Path(name_or_path)
-    if not path.suffix:
-        path = VALUE_TABLES / f"{name_or_path}.yaml"
-    if not path.is_file():
-        shipped = ", ".join(p.stem for p in sorted(VALUE_TABLES.glob("*.yaml")))
-        raise InputError(f"value table {name_or_path!r} does not exist (shipped: {shipped})")
+    path = shipped_file(name_or_path, VALUE_TABLES, "value table")
     table = yaml.safe_load(path.read_text()) or {}
     try:
         return {str(name).lower(): float(value) for value, names in table.items() for name in names}

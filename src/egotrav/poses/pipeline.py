@@ -17,26 +17,14 @@ from egotrav.config import PosesConfig, dump_config
 from egotrav.errors import InputError
 from egotrav.geometry import gps_to_local, make_pose, rotation_between
 from egotrav.io.calibration import Calibration, read_calibration, write_orbslam3
-from egotrav.io.gopro import gravity_of
+from egotrav.io.gopro import gravity_of, image_axes_telemetry
 from egotrav.io.trajectory import Trajectory, up_from_gravity, write_tum
-from egotrav.io.video import VideoFrames, open_frames
+from egotrav.io.video import open_frames
 from egotrav.poses.keyframes import select_keyframes
 from egotrav.poses.scale import fit_ground_plane, scale_from_gps, scale_from_height, scale_from_imu, similarity_2d
 from egotrav.poses.sfm import reconstruct
 
 SCALE_SOURCES = ("auto", "height", "imu", "gps")
-
-
-def _telemetry(frames):
-    """The GoPro telemetry of a video source in its stabilised image's axes, or None (image folders, other cameras)."""
-    from egotrav.io.gopro import in_image_axes, read_gopro_telemetry
-
-    if not isinstance(frames, VideoFrames):
-        return None
-    try:
-        return in_image_axes(read_gopro_telemetry(frames.path))
-    except InputError:
-        return None
 
 
 def run_poses(source: Path, out: Path, config: PosesConfig, calib: Path | None = None, calib_format: str | None = None,
@@ -53,7 +41,7 @@ def run_poses(source: Path, out: Path, config: PosesConfig, calib: Path | None =
         camera = check_image_size(read_calibration(calib, calib_format, camera_index).camera, frames.width, frames.height, str(calib))
     keyframes = select_keyframes(frames, out / "keyframes", config.keyframes_per_second, config.min_parallax_px)
     stamp = {k.name: k.timestamp for k in keyframes}
-    telemetry = _telemetry(frames)
+    telemetry = image_axes_telemetry(frames)
 
     def as_trajectory(result) -> Trajectory:
         return Trajectory(np.array([stamp[name] for name in result.names]), result.world_from_camera, source="COLMAP")
