@@ -273,6 +273,58 @@ def evaluate(
     _table(f"evaluate -> {out}", {k: v for k, v in summary.items() if k != "groups"})
 
 
+@app.command("map")
+def map_command(
+    rgbd: Annotated[Path, typer.Option(help="Folder with rgb/ and depth/ images of the same names.")],
+    calib: Annotated[Path, typer.Option(help="Calibration file (ORB-SLAM3, OpenCV, KITTI, 'fx fy cx cy', ORFD cam_K).")],
+    out: Annotated[Path, typer.Option(help="Map folder: map.npz, one PNG per layer, map.png, map.json.")],
+    poses: Annotated[Optional[Path], typer.Option(help="Camera poses, one per frame in name order (needed for several frames).")] = None,
+    poses_format: Annotated[str, typer.Option(help="tum | orbslam3 | kitti")] = "tum",
+    model: Annotated[Optional[Path], typer.Option(help="Estimator (training run, model folder or ONNX) for the semantic layer.")] = None,
+    traversability: Annotated[Optional[Path], typer.Option(help="Folder of per-pixel traversability PNGs (255 x p), same names.")] = None,
+    depth_scale: Annotated[float, typer.Option(help="Depth PNG units per metre: 1000 millimetres, 256 KITTI and ORFD.")] = 1000.0,
+    size: Annotated[Optional[float], typer.Option(help="Map side, metres (profile: 10).")] = None,
+    resolution: Annotated[Optional[float], typer.Option(help="Cell side, metres (profile: 0.025).")] = None,
+    up: Annotated[Optional[str], typer.Option(help="Up in the first camera's frame: x,y,z, or 'ground' for the ground plane in its depth (default 0,-1,0: level).")] = None,
+    calib_format: Annotated[Optional[str], typer.Option(help="Calibration format (default: from content).")] = None,
+    profile: Annotated[str, typer.Option(help="Config profile name (urban, field) or YAML file.")] = "urban",
+) -> None:
+    """Integrate RGB-D frames into a 2.5D grid map with geometric and semantic traversability layers."""
+    from egotrav.deploy.navigate import run_map
+    from egotrav.io.trajectory import parse_up
+
+    config = _stage_config(profile, "map", size=size, resolution=resolution)
+    summary = run_map(rgbd, calib, out, config, poses, model, traversability, depth_scale,
+                      up if up == "ground" else (parse_up(up) if up else None), calib_format, poses_format)
+    _table(f"map -> {out}", {k: v for k, v in summary.items() if k != "layers"})
+
+
+@app.command()
+def navigate(
+    map_dir: Annotated[Path, typer.Option("--map", help="Map folder written by egotrav map.")],
+    out: Annotated[Path, typer.Option(help="Folder for path.csv, plan.json, plan.png.")],
+    goal: Annotated[Optional[str], typer.Option(help="Goal x,y in metres, map frame.")] = None,
+    ahead: Annotated[Optional[float], typer.Option(help="Goal this many metres ahead of the robot (profile: 4).")] = None,
+    yaw: Annotated[float, typer.Option(help="Direction of the --ahead goal, degrees left of the robot's heading.")] = 0.0,
+    time_budget: Annotated[Optional[float], typer.Option(help="Seconds for RRT* (profile: 0.5).")] = None,
+    profile: Annotated[str, typer.Option(help="Config profile name (urban, field) or YAML file.")] = "urban",
+) -> None:
+    """Plan a path on a map with RRT*: path length, geometric and semantic traversability in one cost."""
+    from egotrav.deploy.navigate import run_navigate
+
+    goal_xy = None
+    if goal is not None:
+        try:
+            goal_xy = tuple(float(v) for v in goal.split(","))
+        except ValueError:
+            goal_xy = ()
+        if len(goal_xy) != 2:
+            raise InputError(f"--goal takes x,y in metres, got {goal!r}")
+    config = _stage_config(profile, "plan", time_budget_s=time_budget)
+    result = run_navigate(map_dir, out, config, goal_xy, ahead, yaw)
+    _table(f"navigate -> {out}", {k: v for k, v in result.items() if k != "weights"})
+
+
 @app.command()
 def demo(
     out: Annotated[Path, typer.Option(help="Folder for every output and report.md.")] = Path("out/demo"),

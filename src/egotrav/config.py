@@ -139,6 +139,47 @@ class TrainConfig(BaseModel):
                                         "seconds (None: run every epoch).")
 
 
+class MapConfig(BaseModel):
+    """The robot-centric 2.5D grid map (paper Section III-D) and its geometric traversability."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    size: float = Field(10.0, gt=0, description="Side of the square map, metres (paper: 10 m).")
+    resolution: float = Field(0.025, gt=0, description="Side of one cell, metres (paper: 0.025 m).")
+    min_depth: float = Field(0.3, ge=0, description="Depths nearer than this many metres are ignored.")
+    max_depth: float = Field(40.0, gt=0, description="Depths farther than this many metres are ignored "
+                             "(depth noise grows with range).")
+    footprint_radius: float = Field(0.3, gt=0, description="Radius of the robot's footprint, metres: the "
+                                    "neighbourhood over which slope, step and roughness are measured.")
+    max_slope_deg: float = Field(30.0, gt=0, description="Slope at which a cell becomes untraversable, degrees.")
+    max_step: float = Field(0.2, gt=0, description="Height difference inside the footprint at which a cell "
+                            "becomes untraversable, metres (a kerb is about 0.1-0.15 m).")
+    max_roughness: float = Field(0.05, gt=0, description="Standard deviation of the heights about their local "
+                                 "mean at which a cell becomes untraversable, metres.")
+    unobserved_geometric: float = Field(0.5, ge=0, le=1, description="Geometric traversability of a cell no "
+                                        "depth has reached.")
+    unobserved_semantic: float = Field(0.5, ge=0, le=1, description="Semantic traversability of a cell no "
+                                       "traversability value has reached.")
+
+
+class PlanConfig(BaseModel):
+    """RRT* on the grid map: a motion costs length plus the integrals of (1 - traversability) along it."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    w_length: float = Field(1.0, ge=0, description="Cost per metre of path.")
+    w_geometric: float = Field(2.0, ge=0, description="Cost per metre of (1 - geometric traversability).")
+    w_semantic: float = Field(4.0, ge=0, description="Cost per metre of (1 - semantic traversability).")
+    geometric_limit: float = Field(0.2, ge=0, le=1, description="Cells whose geometric traversability is below "
+                                   "this are obstacles.")
+    ahead: float = Field(4.0, gt=0, description="Default waypoint distance ahead of the robot, metres (paper: 4 m).")
+    time_budget_s: float = Field(0.5, gt=0, description="Seconds RRT* may spend improving its path.")
+    planner_range: float | None = Field(None, gt=0, description="Longest single RRT* motion, metres; None: "
+                                        "OMPL's choice, a fifth of the map's diagonal (shorter ranges converged "
+                                        "slower in benchmarks/planner.py).")
+    seed: int = Field(1, ge=1, description="Seeds OMPL's sampler (OMPL takes a seed once per process, before its first plan).")
+
+
 class Profile(BaseModel):
     """One named set of stage configs, as in configs/*.yaml."""
 
@@ -150,6 +191,8 @@ class Profile(BaseModel):
     prompt: PromptConfig = PromptConfig()
     refine: RefineConfig = RefineConfig()
     train: TrainConfig = TrainConfig()
+    map: MapConfig = MapConfig()
+    plan: PlanConfig = PlanConfig()
 
 
 def shipped_file(name_or_path: str | Path, folder: Path, what: str) -> Path:

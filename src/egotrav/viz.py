@@ -138,3 +138,60 @@ def plot_training_curve(metrics_csv, path) -> None:
         axis.grid(alpha=0.3)
     figure.savefig(path, dpi=100)
     plt.close(figure)
+
+
+#: Colour maps and ranges of the map layers drawn by plot_layer (None: the layer's own range).
+MAP_LAYER_STYLE = {"elevation": ("terrain", None), "elevation_mean": ("terrain", None), "count": ("magma", None),
+                   "semantic": ("RdYlGn", (0, 1)), "semantic_count": ("magma", None), "slope": ("inferno", (0, 45)),
+                   "step": ("inferno", (0, 0.3)), "roughness": ("inferno", (0, 0.1)), "geometric": ("RdYlGn", (0, 1)),
+                   "observed": ("gray", (0, 1))}
+
+
+def _map_axes(axis, layers: dict, name: str, title: str | None = None):
+    """Draw one layer seen from above: forward (x) up the page, left (y) to the left, metres on the axes."""
+    cmap, limits = MAP_LAYER_STYLE.get(name, ("viridis", None))
+    layer = layers[name]
+    resolution, origin = float(layers["resolution"]), np.asarray(layers["origin"], float)
+    far = origin + (layer.shape[0] - 1) * resolution
+    half = resolution / 2
+    extent = (origin[1] - half, far[1] + half, origin[0] - half, far[0] + half)
+    finite = layer[np.isfinite(layer)]
+    vmin, vmax = limits if limits else ((float(finite.min()), float(finite.max())) if finite.size else (0, 1))
+    image = axis.imshow(layer, origin="lower", extent=extent, cmap=cmap, vmin=vmin, vmax=vmax, interpolation="nearest")
+    axis.set_xlim(extent[1], extent[0])  # y points left
+    axis.set(xlabel="y (m, left)", ylabel="x (m, forward)", title=title or name)
+    if "robot" in layers:
+        x, y, heading = layers["robot"]
+        axis.plot([y], [x], marker="o", color="tab:blue", markersize=6)
+        axis.arrow(y, x, 0.8 * np.sin(heading), 0.8 * np.cos(heading), color="tab:blue", width=0.05)
+    return image
+
+
+def plot_layer(layers: dict, name: str, path) -> None:
+    """One map layer as a PNG with its colour bar."""
+    plt = _pyplot()
+    figure, axis = plt.subplots(figsize=(6, 6), constrained_layout=True)
+    figure.colorbar(_map_axes(axis, layers, name), ax=axis, shrink=0.8)
+    figure.savefig(path, dpi=100)
+    plt.close(figure)
+
+
+def plot_map(layers: dict, image_bgr: np.ndarray | None, path, path_xy: np.ndarray | None = None,
+             goal: np.ndarray | None = None) -> None:
+    """The camera frame (when given), elevation, geometric and semantic layers side by side; a planned path
+    and its goal drawn on the traversability layers (the paper's Fig. 6 layout)."""
+    plt = _pyplot()
+    panels = (["frame"] if image_bgr is not None else []) + ["elevation", "geometric", "semantic"]
+    figure, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 5), constrained_layout=True)
+    for axis, name in zip(axes, panels):
+        if name == "frame":
+            axis.imshow(cv2.cvtColor(image_bgr, cv2.COLOR_BGR2RGB))
+            axis.set(title="camera frame", xticks=[], yticks=[])
+            continue
+        figure.colorbar(_map_axes(axis, layers, name), ax=axis, shrink=0.7)
+        if path_xy is not None and len(path_xy) and name != "elevation":
+            axis.plot(path_xy[:, 1], path_xy[:, 0], color="tab:blue", linewidth=2.5)
+        if goal is not None:
+            axis.plot([goal[1]], [goal[0]], marker="*", color="black", markersize=14)
+    figure.savefig(path, dpi=90)
+    plt.close(figure)

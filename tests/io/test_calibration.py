@@ -142,3 +142,13 @@ def test_writer_takes_numpy_numbers(tmp_path):
                          tuple(np.array([0.05, -0.001, 0.0, 0.0])), 848, 480)
     write_orbslam3(tmp_path / "camera.yaml", Calibration(camera), fps=np.float64(29.97))
     assert read_calibration(tmp_path / "camera.yaml").camera == camera
+
+
+def test_plain_intrinsics_and_orfd_calibrations(data_dir, tmp_path):
+    kitti = read_calibration(data_dir / "kitti_depth" / "intrinsics.txt")
+    assert (kitti.camera.fx, kitti.camera.cy) == (707.0493, 180.5066) and kitti.source.startswith("intrinsics")
+    orfd = read_calibration(data_dir / "orfd" / "calib.txt")
+    assert orfd.camera.fx == pytest.approx(1487.752825) and orfd.camera.cy == pytest.approx(376.483801)
+    (tmp_path / "three.txt").write_text("# fx fy cx\n700 700 600\n")
+    with pytest.raises(InputError, match="not a calibration egotrav knows"):
+        read_calibration(tmp_path / "three.txt")

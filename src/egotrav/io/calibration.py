@@ -1,4 +1,5 @@
-"""Calibration files: ORB-SLAM3 settings YAML (0.x and 1.0 styles), OpenCV YAML, KITTI calib.txt.
+"""Calibration files: ORB-SLAM3 settings YAML (0.x and 1.0 styles), OpenCV YAML, KITTI calib.txt, and the
+plain pinhole files that RGB-D datasets ship (a `fx fy cx cy` line; ORFD's `cam_K:` row).
 
 ORB-SLAM3 and OpenCV both write OpenCV FileStorage YAML (`%YAML:1.0`, `!!opencv-matrix`), which the
 standard YAML parser rejects, so both are read with OpenCV's own reader.
@@ -15,7 +16,7 @@ import numpy as np
 from egotrav.camera import CameraModel
 from egotrav.errors import InputError
 
-FORMATS = ("orbslam3", "opencv", "kitti")
+FORMATS = ("orbslam3", "opencv", "kitti", "intrinsics", "orfd")
 
 
 @dataclass(frozen=True)
@@ -40,6 +41,10 @@ def read_calibration(path: str | Path, fmt: str | None = None, camera_index: int
     fmt = fmt or _guess_format(path)
     if fmt == "kitti":
         return read_kitti_calib(path, camera_index)
+    if fmt == "intrinsics":
+        return read_intrinsics(path)
+    if fmt == "orfd":
+        return read_orfd_calib(path)
     if fmt not in FORMATS:
         raise InputError(f"unknown calibration format {fmt!r}; use one of {', '.join(FORMATS)}")
     storage = _open_storage(path)
@@ -57,7 +62,37 @@ def _guess_format(path: Path) -> str:
         return "opencv"
     if "Camera.fx" in text or "Camera1.fx" in text:
         return "orbslam3"
-    raise InputError(f"{path} is not a calibration egotrav knows (ORB-SLAM3 settings, OpenCV YAML, KITTI calib.txt)")
+    if "cam_K:" in text:
+        return "orfd"
+    if len(_number_lines(text)[:1]) == 1 and len(_number_lines(text)[0]) == 4:
+        return "intrinsics"
+    raise InputError(f"{path} is not a calibration egotrav knows (ORB-SLAM3 settings, OpenCV YAML, KITTI calib.txt, "
+                     "a 'fx fy cx cy' line, ORFD cam_K)")
+
+
+def _number_lines(text: str) -> list[list[float]]:
+    """The lines of a text file that hold only numbers, comments (#) left out."""
+    rows = []
+    for line in text.splitlines():
+        line = line.split("#")[0].strip()
+        try:
+            rows.append([float(v) for v in line.split()] if line else None)
+        except ValueError:
+            rows.append(None)
+    return [row for row in rows if row]
+
+
+def _keyed_rows(path: Path) -> dict[str, np.ndarray]:
+    """`key: n n n ...` rows (KITTI calib.txt, ORFD calib files)."""
+    rows = {}
+    for line in Path(path).read_text().splitlines():
+        key, _, values = line.partition(":")
+        if values.strip():
+            try:
+                rows[key.strip()] = np.array([float(v) for v in values.split()])
+            except ValueError:
+                raise InputError(f"{path}: the row {key.strip()} holds something that is not a number") from None
+    return rows
 
 
 def _open_storage(path: Path) -> cv2.FileStorage:
@@ -149,14 +184,7 @@ def read_kitti_calib(path: Path, camera_index: int = 0) -> Calibration:
     """
     if camera_index not in range(4):
         raise InputError(f"KITTI has cameras 0 to 3, not {camera_index}")
-    rows = {}
-    for line in Path(path).read_text().splitlines():
-        key, _, values = line.partition(":")
-        if values.strip():
-            try:
-                rows[key.strip()] = np.array([float(v) for v in values.split()])
-            except ValueError:
-                raise InputError(f"{path}: the row {key.strip()} holds something that is not a number") from None
+    rows = _keyed_rows(path)
     key = f"P{camera_index}"
     if key not in rows or rows[key].size != 12:
         raise InputError(f"{path} has no 12-number row {key}")
@@ -167,6 +195,24 @@ def read_kitti_calib(path: Path, camera_index: int = 0) -> Calibration:
     body_from_camera[:3, 3] = -offset
     camera = CameraModel(intrinsics[0, 0], intrinsics[1, 1], intrinsics[0, 2], intrinsics[1, 2])
     return Calibration(camera, body_from_camera, f"kitti:{path}:P{camera_index}")
+
+
+def read_intrinsics(path: Path) -> Calibration:
+    """A pinhole camera from the first line of four numbers, fx fy cx cy (the bundled KITTI depth frame's)."""
+    rows = _number_lines(Path(path).read_text())
+    if not rows or len(rows[0]) != 4:
+        raise InputError(f"{path} holds no line of four numbers fx fy cx cy")
+    fx, fy, cx, cy = rows[0]
+    return Calibration(CameraModel(fx, fy, cx, cy), np.eye(4), f"intrinsics:{path}")
+
+
+def read_orfd_calib(path: Path) -> Calibration:
+    """ORFD's per-frame calibration: `cam_K:` is the row-major 3 x 3 intrinsic matrix of the rectified image."""
+    rows = _keyed_rows(path)
+    if "cam_K" not in rows or rows["cam_K"].size != 9:
+        raise InputError(f"{path} has no 9-number row cam_K")
+    k = rows["cam_K"].reshape(3, 3)
+    return Calibration(CameraModel(*(float(v) for v in (k[0, 0], k[1, 1], k[0, 2], k[1, 2]))), np.eye(4), f"orfd:{path}")
 
 
 def write_orbslam3(path: str | Path, calibration: Calibration, fps: float | None = None) -> None:

@@ -166,13 +166,14 @@ def read_orbslam3(path: str | Path, up: np.ndarray | None = None) -> Trajectory:
     return trajectory
 
 
-def read_kitti(poses_path: str | Path, times_path: str | Path, up: np.ndarray | None = None) -> Trajectory:
-    """KITTI odometry: one row-major 3 x 4 camera-0-to-world pose per line, timestamps in times.txt.
+def read_kitti(poses_path: str | Path, times_path: str | Path | None, up: np.ndarray | None = None) -> Trajectory:
+    """KITTI odometry: one row-major 3 x 4 camera-0-to-world pose per line, timestamps in times.txt (None:
+    the frame numbers, for uses that pair poses with frames by order).
 
     KITTI's world is its first camera frame (y down), so its up is (0, -1, 0): pass that as `up`.
     """
     rows = _rows(poses_path, 12, "KITTI pose")
-    times = _rows(times_path, 1, "timestamp")[:, 0]
+    times = np.arange(len(rows), dtype=float) if times_path is None else _rows(times_path, 1, "timestamp")[:, 0]
     if len(times) != len(rows):
         raise InputError(f"{poses_path} has {len(rows)} poses but {times_path} has {len(times)} timestamps")
     poses = np.tile(np.eye(4), (len(rows), 1, 1))

@@ -1,0 +1,258 @@
+"""A robot-centric 2.5D grid map: RGB-D frames in, elevation, geometric and semantic traversability out.
+
+The map's world is x forward, y left, z up. Cell [i, j] is centred at `origin + (i, j) * resolution`, so
+the row index runs along x and the column along y. Each frame's valid depths become points through the
+camera model; the points are binned into cells with `np.bincount` (sums, counts) and `np.maximum.at`
+(highest point), which keeps one 640 x 360 frame at a few milliseconds on a CPU. Geometric
+traversability is measured over the robot's footprint with box filters, so it costs the same however
+many points a cell holds.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from egotrav.camera import CameraModel
+from egotrav.config import MapConfig
+from egotrav.errors import InputError
+from egotrav.geometry import rotation_between
+
+#: Layers saved in map.npz; the first five are the accumulated ones, the rest are derived from them.
+LAYERS = ("elevation", "elevation_mean", "count", "semantic", "semantic_count",
+          "slope", "step", "roughness", "geometric", "observed")
+
+#: The camera's optical axes (x right, y down, z forward) in the map's axes (x forward, y left, z up).
+MAP_FROM_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+
+
+def level_camera_pose(up_in_camera: np.ndarray | None = None) -> np.ndarray:
+    """The pose of a camera at the world origin, turned so that `up_in_camera` (default -y) becomes +z.
+
+    The camera's forward direction keeps its heading: a camera looking 10 degrees down puts the ground in
+    front of it at negative z, as it is.
+    """
+    up = np.array([0.0, -1.0, 0.0]) if up_in_camera is None else np.asarray(up_in_camera, float)
+    up = up / np.linalg.norm(up)
+    tilt = rotation_between(MAP_FROM_OPTICAL @ up, np.array([0.0, 0.0, 1.0]))
+    pose = np.eye(4)
+    pose[:3, :3] = tilt @ MAP_FROM_OPTICAL
+    return pose
+
+
+@lru_cache(maxsize=4)
+def _rays(camera: CameraModel, height: int, width: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The x, y and z components (each height * width, float32) of the unit-depth ray through every pixel,
+    computed once per camera; separate arrays make the per-frame gathers and products contiguous."""
+    u, v = np.meshgrid(np.arange(width, dtype=float), np.arange(height, dtype=float))
+    rays = camera.unproject(np.stack([u.ravel(), v.ravel()], axis=1)).astype(np.float32)
+    return tuple(np.ascontiguousarray(rays[:, axis]) for axis in range(3))
+
+
+def ground_up(depth: np.ndarray, camera: CameraModel, samples: int = 5000, seed: int = 0) -> np.ndarray:
+    """The up direction in the camera frame from the ground plane that most of the lower image's depths lie on
+    (RANSAC, planes within 25 degrees of the camera's -y): what levels a camera pitched down at the road."""
+    from egotrav.poses.scale import fit_ground_plane
+
+    height, width = depth.shape
+    lower = np.zeros_like(depth, dtype=bool)
+    lower[height // 2:] = True
+    flat = np.flatnonzero(lower.ravel() & np.isfinite(depth.ravel()))
+    if flat.size < 3:
+        raise InputError("too few valid depths in the lower half of the image to find the ground plane")
+    chosen = np.random.default_rng(seed).choice(flat, min(samples, flat.size), replace=False)
+    rays = np.stack([component[chosen] for component in _rays(camera, height, width)], axis=1)
+    points = rays * depth.ravel()[chosen, None]
+    plane = fit_ground_plane(points, np.zeros((1, 3)), up=np.array([0.0, -1.0, 0.0]), seed=seed)
+    return plane.normal
+
+
+def read_depth(path: str | Path, depth_scale: float = 1000.0) -> np.ndarray:
+    """Depth in metres (float32, NaN where unknown) from a uint16 PNG (`depth_scale` units per metre) or a
+    float image / .npy file already in metres."""
+    path = Path(path)
+    raw = np.load(path) if path.suffix == ".npy" else cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if raw is None or raw.ndim != 2:
+        raise InputError(f"{path} is not a single-channel depth image")
+    depth = raw.astype(np.float32)
+    if np.issubdtype(raw.dtype, np.integer):
+        depth /= depth_scale
+    depth[~(depth > 0)] = np.nan
+    return depth
+
+
+class GridMap:
+    """Named float32 layers over a square grid that follows the robot."""
+
+    def __init__(self, config: MapConfig, center: tuple[float, float] = (0.0, 0.0)):
+        self.config = config
+        self.resolution = config.resolution
+        self.cells = int(round(config.size / config.resolution))
+        if self.cells < 3:
+            raise InputError(f"a {config.size} m map with {config.resolution} m cells has fewer than 3 cells a side")
+        self.origin = np.asarray(center, float) - (self.cells - 1) / 2 * self.resolution
+        shape = (self.cells, self.cells)
+        self.elevation = np.full(shape, -np.inf, np.float32)
+        self.elevation_sum = np.zeros(shape, np.float32)
+        self.count = np.zeros(shape, np.float32)
+        self.semantic_sum = np.zeros(shape, np.float32)
+        self.semantic_count = np.zeros(shape, np.float32)
+
+    # --- positions --------------------------------------------------------------------------------
+
+    @property
+    def center(self) -> np.ndarray:
+        return self.origin + (self.cells - 1) / 2 * self.resolution
+
+    def cell_of(self, xy: np.ndarray) -> np.ndarray:
+        """Integer cell indices (N x 2) of N x 2 world positions; outside cells fall outside 0..cells-1."""
+        return np.floor((np.asarray(xy, float) - self.origin) / self.resolution + 0.5).astype(np.int64)
+
+    def contains(self, xy: np.ndarray) -> np.ndarray:
+        cells = self.cell_of(np.atleast_2d(xy))
+        return np.all((cells >= 0) & (cells < self.cells), axis=1)
+
+    def move_to(self, center: tuple[float, float]) -> None:
+        """Recentre on the robot: shift by whole cells, keep what stays inside, clear what comes in."""
+        shift = np.round((np.asarray(center, float) - self.center) / self.resolution).astype(int)
+        if not shift.any():
+            return
+        self.origin = self.origin + shift * self.resolution
+        for name, empty in (("elevation", -np.inf), ("elevation_sum", 0), ("count", 0),
+                            ("semantic_sum", 0), ("semantic_count", 0)):
+            setattr(self, name, _shifted(getattr(self, name), shift, empty))
+
+    # --- integration ------------------------------------------------------------------------------
+
+    def integrate(self, depth: np.ndarray, camera: CameraModel, world_from_camera: np.ndarray,
+                  semantic: np.ndarray | None = None) -> int:
+        """Add one depth image (metres, NaN unknown) seen from `world_from_camera`; `semantic` is the
+        per-pixel traversability in [0, 1] of the same size. Returns the number of points that fell in."""
+        height, width = depth.shape
+        if semantic is not None and semantic.shape != depth.shape:
+            raise InputError(f"the traversability image is {semantic.shape[1]}x{semantic.shape[0]} but the depth "
+                             f"image is {width}x{height}")
+        flat_depth = depth.ravel()
+        valid = np.flatnonzero((flat_depth > self.config.min_depth) & (flat_depth < self.config.max_depth))
+        d = flat_depth[valid].astype(np.float32)
+        camera_xyz = [component[valid] * d for component in _rays(camera, height, width)]
+        rotation, translation = world_from_camera[:3, :3], world_from_camera[:3, 3]
+        # world = R @ camera + t, one row at a time on contiguous vectors; x and y become cell indices.
+        world = [sum(np.float32(rotation[row, k]) * camera_xyz[k] for k in range(3)) + np.float32(translation[row])
+                 for row in range(3)]
+        scale = np.float32(1 / self.resolution)
+        i = np.floor((world[0] - np.float32(self.origin[0])) * scale + np.float32(0.5)).astype(np.int64)
+        j = np.floor((world[1] - np.float32(self.origin[1])) * scale + np.float32(0.5)).astype(np.int64)
+        inside = (i >= 0) & (i < self.cells) & (j >= 0) & (j < self.cells)
+        index = i[inside] * self.cells + j[inside]
+        z = world[2][inside]
+        size = self.cells * self.cells
+        self.count += np.bincount(index, minlength=size).reshape(self.count.shape).astype(np.float32)
+        self.elevation_sum += np.bincount(index, weights=z, minlength=size).reshape(self.count.shape).astype(np.float32)
+        np.maximum.at(self.elevation.reshape(-1), index, z)
+        if semantic is not None:
+            values = semantic.ravel()[valid[inside]]
+            known = np.isfinite(values)
+            self.semantic_sum += np.bincount(index[known], weights=values[known], minlength=size).reshape(
+                self.count.shape).astype(np.float32)
+            self.semantic_count += np.bincount(index[known], minlength=size).reshape(self.count.shape).astype(np.float32)
+        return int(index.size)
+
+    # --- layers -----------------------------------------------------------------------------------
+
+    def layers(self) -> dict[str, np.ndarray]:
+        """Every layer of LAYERS as a float32 array; NaN marks unobserved elevation, slope, step, roughness."""
+        observed = self.count > 0
+        with np.errstate(invalid="ignore", divide="ignore"):
+            elevation = np.where(observed, self.elevation, np.nan).astype(np.float32)
+            mean = np.where(observed, self.elevation_sum / self.count, np.nan).astype(np.float32)
+        semantic = footprint_mean(self.semantic_sum, self.semantic_count, self.resolution, self.config)
+        geometry = geometric_traversability(mean, self.resolution, self.config)
+        return {"elevation": elevation, "elevation_mean": mean, "count": self.count.copy(), "semantic": semantic,
+                "semantic_count": self.semantic_count.copy(), **geometry, "observed": observed.astype(np.float32)}
+
+    def save(self, path: str | Path, robot: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """Write map.npz: every layer, `resolution`, `origin` (world x, y of cell [0, 0]'s centre) and `robot`
+        (x, y, heading in radians of the last camera pose; what `egotrav navigate` starts from)."""
+        layers = self.layers()
+        robot = np.array([*self.center, 0.0]) if robot is None else np.asarray(robot, float)
+        layers.update(resolution=np.float64(self.resolution), origin=self.origin.copy(), robot=robot)
+        np.savez_compressed(path, **layers)
+        return layers
+
+
+def footprint_mean(total: np.ndarray, count: np.ndarray, resolution: float, config: MapConfig) -> np.ndarray:
+    """Semantic traversability per cell: the mean of the values that fell within the footprint around it.
+
+    Averaging over the footprint, not the cell alone, fills the gaps that sparse depth leaves between
+    observed cells, the same way the geometric layer does; cells with nothing near keep the unobserved value.
+    """
+    window = 2 * max(1, int(round(config.footprint_radius / resolution))) + 1
+    near_total = cv2.boxFilter(total, -1, (window, window), normalize=False, borderType=cv2.BORDER_CONSTANT)
+    near_count = cv2.boxFilter(count, -1, (window, window), normalize=False, borderType=cv2.BORDER_CONSTANT)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(near_count > 0, near_total / near_count, config.unobserved_semantic).astype(np.float32)
+
+
+def geometric_traversability(elevation: np.ndarray, resolution: float, config: MapConfig) -> dict[str, np.ndarray]:
+    """Slope, step and roughness over the footprint (a square of 2 r + 1 cells a side), each scaled by its limit; a cell is as traversable as
+    its worst criterion allows: geometric = 1 - max(slope / max_slope, step / max_step, roughness / max).
+
+    A cell whose footprint holds any observed cell is judged from those: sparse depth (a LiDAR's scan lines)
+    leaves most cells of a fine grid empty, yet the ground between two lines is known well enough.
+    """
+    observed = np.isfinite(elevation)
+    radius = max(1, int(round(config.footprint_radius / resolution)))
+    window = (2 * radius + 1, 2 * radius + 1)
+    z = np.where(observed, elevation, 0).astype(np.float32)
+    weight = cv2.boxFilter(observed.astype(np.float32), -1, window, normalize=False, borderType=cv2.BORDER_CONSTANT)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        local_mean = cv2.boxFilter(z, -1, window, normalize=False, borderType=cv2.BORDER_CONSTANT) / weight
+        grad_x, grad_y = np.gradient(local_mean, resolution)
+        slope = np.degrees(np.arctan(np.hypot(grad_x, grad_y)))
+        residual = np.where(observed, z - local_mean, 0).astype(np.float32)
+        roughness = np.sqrt(cv2.boxFilter(residual * residual, -1, window, normalize=False,
+                                          borderType=cv2.BORDER_CONSTANT) / weight)
+    square = np.ones(window, np.uint8)  # the same square neighbourhood as the box filters
+    highest = cv2.dilate(np.where(observed, elevation, -np.inf).astype(np.float32), square)
+    lowest = cv2.erode(np.where(observed, elevation, np.inf).astype(np.float32), square)
+    known = weight > 0
+    with np.errstate(invalid="ignore", over="ignore"):
+        step = np.where(known, highest - lowest, np.nan)
+        slope = np.where(known, np.nan_to_num(slope, nan=0.0), np.nan)
+        roughness = np.where(known, roughness, np.nan)
+        score = np.fmax(np.fmax(slope / config.max_slope_deg, step / config.max_step), roughness / config.max_roughness)
+    geometric = np.where(known, np.clip(1 - score, 0, 1), config.unobserved_geometric)
+    return {"slope": slope.astype(np.float32), "step": step.astype(np.float32),
+            "roughness": roughness.astype(np.float32), "geometric": geometric.astype(np.float32)}
+
+
+def load_map(path: str | Path) -> dict[str, np.ndarray]:
+    """The layers of a saved map.npz (a folder holding one also works), with `resolution` and `origin`."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / "map.npz"
+    if not path.is_file():
+        raise InputError(f"{path} does not exist: make a map with `egotrav map` first")
+    with np.load(path) as data:
+        layers = {name: data[name] for name in data.files}
+    missing = {"geometric", "semantic", "resolution", "origin"} - set(layers)
+    if missing:
+        raise InputError(f"{path} is not an egotrav map: it lacks {', '.join(sorted(missing))}")
+    return layers
+
+
+def _shifted(layer: np.ndarray, shift: np.ndarray, empty: float) -> np.ndarray:
+    """`layer` moved by -shift cells (the map moved by +shift), new cells set to `empty`."""
+    out = np.full_like(layer, empty)
+    n = layer.shape[0]
+    (di, dj) = shift
+    if abs(di) >= n or abs(dj) >= n:
+        return out
+    src_i, dst_i = (slice(di, n), slice(0, n - di)) if di >= 0 else (slice(0, n + di), slice(-di, n))
+    src_j, dst_j = (slice(dj, n), slice(0, n - dj)) if dj >= 0 else (slice(0, n + dj), slice(-dj, n))
+    out[dst_i, dst_j] = layer[src_i, src_j]
+    return out

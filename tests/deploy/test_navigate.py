@@ -1,0 +1,75 @@
+"""`egotrav map` and `egotrav navigate` on the bundled KITTI RGB-D frame, and their answers to bad input."""
+
+import json
+import shutil
+
+import cv2
+import numpy as np
+import pytest
+
+from egotrav.config import PlanConfig
+from egotrav.deploy.gridmap import load_map
+from egotrav.deploy.planner import plan_path
+
+from ..test_cli import egotrav
+
+
+@pytest.fixture(scope="module")
+def kitti_map(data_dir, tmp_path_factory):
+    folder = data_dir / "kitti_depth"
+    out = tmp_path_factory.mktemp("kitti") / "map"
+    result = egotrav("map", "--rgbd", folder, "--calib", folder / "intrinsics.txt", "--depth-scale", 256,
+                     "--traversability", folder / "traversability", "--size", 30, "--resolution", 0.1, "--out", out)
+    assert result.returncode == 0, result.stderr
+    return out
+
+
+def test_map_writes_layers_and_pictures(kitti_map):
+    layers = load_map(kitti_map)
+    assert layers["geometric"].shape == (300, 300)
+    for name in ("map.npz", "map.png", "elevation.png", "geometric.png", "semantic.png", "step.png", "map.json"):
+        assert (kitti_map / name).is_file(), name
+    summary = json.loads((kitti_map / "map.json").read_text())
+    assert summary["semantic"] == "images" and -1.75 < summary["median_ground_elevation"] < -1.4
+
+
+def test_navigate_writes_path_and_plan(kitti_map, tmp_path):
+    result = egotrav("navigate", "--map", kitti_map, "--goal", "12,0", "--out", tmp_path)
+    assert result.returncode == 0, result.stderr
+    plan = json.loads((tmp_path / "plan.json").read_text())
+    assert plan["solved"] and plan["length"] >= 12.0 and plan["planner"] == "ompl.RRTstar"
+    path = np.loadtxt(tmp_path / "path.csv", delimiter=",", skiprows=1)
+    assert np.allclose(path[0], [0, 0], atol=1e-6) and np.allclose(path[-1], [12, 0], atol=1e-6)
+    assert (tmp_path / "plan.png").is_file()
+
+
+def test_kitti_plan_keeps_to_the_band_the_semantic_layer_prefers(kitti_map):
+    """The real KITTI geometry with a semantic layer that calls the lane beside the robot's the sidewalk."""
+    layers = load_map(kitti_map)
+    y = np.asarray(layers["origin"])[1] + np.arange(300) * 0.1
+    band = (y > 1.5) & (y < 3.0)
+    layers["semantic"] = np.where(band[None, :], 1.0, 0.25).repeat(300, axis=0).astype(np.float32)
+    start, goal = np.array([7.0, 0.0]), np.array([14.0, 0.0])
+    plan = plan_path(layers, start, goal, PlanConfig(time_budget_s=0.5))
+    dense = np.concatenate([np.linspace(a, b, 50) for a, b in zip(plan.path[:-1], plan.path[1:])])
+    assert plan.solved and np.mean((dense[:, 1] > 1.5) & (dense[:, 1] < 3.0)) > 0.5
+
+
+def test_rgb_and_depth_of_different_sizes_are_one_sentence(data_dir, tmp_path):
+    folder = tmp_path / "rgbd"
+    shutil.copytree(data_dir / "kitti_depth", folder)
+    depth = cv2.imread(str(folder / "depth" / "0000000005.png"), cv2.IMREAD_UNCHANGED)
+    cv2.imwrite(str(folder / "depth" / "0000000005.png"), depth[:200])
+    result = egotrav("map", "--rgbd", folder, "--calib", folder / "intrinsics.txt", "--out", tmp_path / "map")
+    assert result.returncode == 2 and "must be pixel-aligned" in result.stderr
+    assert "Traceback" not in result.stderr
+
+
+def test_no_depth_in_the_map_and_goals_outside_it_are_one_sentence(data_dir, kitti_map, tmp_path):
+    folder = data_dir / "kitti_depth"
+    result = egotrav("map", "--rgbd", folder, "--calib", folder / "intrinsics.txt", "--depth-scale", 1e6,
+                     "--out", tmp_path / "map")
+    assert result.returncode == 2 and "no valid depth" in result.stderr
+    result = egotrav("navigate", "--map", kitti_map, "--goal", "40,0", "--out", tmp_path / "plan")
+    assert result.returncode == 2 and "outside the map" in result.stderr
+    assert "Traceback" not in result.stderr
