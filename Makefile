@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: venv demo test clean
+.PHONY: venv demo test docs clean
 
 venv: $(STAMP)
 
@@ -19,6 +19,10 @@ demo: venv
 
 test: venv
 	$(BIN)/python -m pytest -q
+
+# docs/stages/ from the config models (a test fails when they are stale).
+docs: venv
+	$(BIN)/python -m egotrav.reference docs/stages
 
 clean:
 	rm -rf $(VENV) out

@@ -12,7 +12,7 @@ from egotrav.synthetic import SyntheticWalk
 from .io.test_video import write_plain_video
 
 VERBS = ["poses", "footsteps", "annotate", "prompt", "train", "predict", "export", "evaluate", "telemetry", "demo",
-         "map", "navigate"]
+         "map", "navigate", "benchmark"]
 
 
 def egotrav(*args, cwd=None):

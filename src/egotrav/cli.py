@@ -199,6 +199,7 @@ def train(
     seed: Annotated[Optional[int], typer.Option(help="Seed of split, order, augmentations and weights.")] = None,
     loss: Annotated[Optional[str], typer.Option(help="paper | bce")] = None,
     adaptor: Annotated[Optional[str], typer.Option(help="conv1x1 | unet")] = None,
+    backbone: Annotated[Optional[str], typer.Option(help="segformer | sam (the MobileSAM ablation; --init a SAM-format checkpoint).")] = None,
     freeze_backbone: Annotated[Optional[bool], typer.Option("--freeze-backbone", help="Train the adaptor only.")] = None,
     no_augment: Annotated[bool, typer.Option("--no-augment", help="Switch the augmentations off.")] = False,
     time_budget_s: Annotated[Optional[float], typer.Option(help="Stop after the epoch that passes this many seconds.")] = None,
@@ -210,7 +211,7 @@ def train(
 
     config = _stage_config(profile, "train", init=init, epochs=epochs, batch_size=batch_size, lr=lr,
                            image_size=image_size, val_fraction=val_fraction, seed=seed, loss=loss, adaptor=adaptor,
-                           freeze_backbone=freeze_backbone, augment=False if no_augment else None,
+                           backbone=backbone, freeze_backbone=freeze_backbone, augment=False if no_augment else None,
                            time_budget_s=time_budget_s)
     _table(f"train -> {out}", run_training(datasets, out, config, resume))
 
@@ -326,15 +327,36 @@ def navigate(
 
 
 @app.command()
+def benchmark(
+    config: Annotated[Path, typer.Option(help="Benchmark YAML: dataset, labelled set, rows, training, models.")],
+    out: Annotated[Path, typer.Option(help="Folder for table.md, table.json and rows/<row>/ (runs, scores).")],
+    quick: Annotated[bool, typer.Option(help="CI-sized: 8 s of training per row at 96 px, tiny random heuristic models.")] = False,
+    init: Annotated[Optional[str], typer.Option(help="Pretrained Segformer (id or folder) for the trained rows.")] = None,
+    semantic_model: Annotated[Optional[list[str]], typer.Option(help="Segformer (ADE20K) and/or Mask2Former (Mapillary) for the heuristic rows; repeatable.")] = None,
+    fresh: Annotated[bool, typer.Option(help="Rerun rows already done (by default a rerun resumes).")] = False,
+) -> None:
+    """The paper's Table I: ours, point labels, autoencoder, heuristics and ablations on one dataset."""
+    from egotrav.evaluate.benchmark import load_benchmark_config, run_benchmark, semantic_overrides
+
+    settings = load_benchmark_config(config)
+    updates = {"init": init} if init else {}
+    settings = settings.model_copy(update={**updates, **semantic_overrides(semantic_model or [])})
+    table = run_benchmark(settings, out, quick, fresh)
+    Console().print((out / "table.md").read_text())
+    Console().print(f"table: {out / 'table.md'} ({len(table['rows'])} rows)")
+
+
+@app.command()
 def demo(
-    out: Annotated[Path, typer.Option(help="Folder for every output and report.md.")] = Path("out/demo"),
+    out: Annotated[Path, typer.Option(help="Folder for every output, report.html and report.md.")] = Path("out/demo"),
     data: Annotated[Optional[Path], typer.Option(help="Bundled sample data folder (default: the repository's data/).")] = None,
     budget_minutes: Annotated[float, typer.Option(help="Minutes of training from scratch.")] = 2.0,
+    fresh: Annotated[bool, typer.Option(help="Start over instead of reusing the stages a previous run finished.")] = False,
 ) -> None:
-    """Run egotrav end to end on the bundled samples and write a report."""
+    """Run egotrav end to end on the bundled samples and write report.html (and report.md)."""
     from egotrav.demo import run_demo
 
-    report = run_demo(out, data, budget_minutes)
+    report = run_demo(out, data, budget_minutes, fresh)
     Console().print(f"report: {report}")
 
 

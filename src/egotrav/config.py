@@ -115,6 +115,8 @@ class TrainConfig(BaseModel):
     init: str = Field("scratch", description="'scratch' (random mit-b0) or a Segformer id or folder (the paper: "
                       "nvidia/segformer-b0-finetuned-ade-512-512).")
     adaptor: str = Field("conv1x1", description="conv1x1 (the paper's) or unet (its ablation).")
+    backbone: str = Field("segformer", description="segformer (the paper's) or sam (its MobileSAM ablation: a SAM "
+                          "ViT image encoder, MobileSAM-sized from scratch, or a SAM-format checkpoint as init).")
     freeze_backbone: bool = Field(False, description="Train the adaptor only (the paper's frozen ablation).")
     epochs: int = Field(100, ge=1, description="Passes over the training split.")
     batch_size: int = Field(48, ge=1, description="Global batch size (split over processes under torchrun).")
@@ -156,10 +158,10 @@ class MapConfig(BaseModel):
                             "becomes untraversable, metres (a kerb is about 0.1-0.15 m).")
     max_roughness: float = Field(0.05, gt=0, description="Standard deviation of the heights about their local "
                                  "mean at which a cell becomes untraversable, metres.")
-    unobserved_geometric: float = Field(0.5, ge=0, le=1, description="Geometric traversability of a cell no "
-                                        "depth has reached.")
-    unobserved_semantic: float = Field(0.5, ge=0, le=1, description="Semantic traversability of a cell no "
-                                       "traversability value has reached.")
+    unobserved_geometric: float = Field(0.5, ge=0, le=1, description="Geometric traversability of a cell whose "
+                                        "footprint no depth has reached.")
+    unobserved_semantic: float = Field(0.5, ge=0, le=1, description="Semantic traversability of a cell whose "
+                                       "footprint no traversability value has reached.")
 
 
 class PlanConfig(BaseModel):
@@ -178,6 +180,43 @@ class PlanConfig(BaseModel):
                                         "OMPL's choice, a fifth of the map's diagonal (shorter ranges converged "
                                         "slower in benchmarks/planner.py).")
     seed: int = Field(1, ge=1, description="Seeds OMPL's sampler (OMPL takes a seed once per process, before its first plan).")
+
+
+#: The rows of the paper's Table I, in its order: egotrav's names for them.
+BENCHMARK_ROWS = ("ours", "point_labels", "autoencoder", "segformer_heuristic", "mask2former_heuristic",
+                  "no_refinement", "scratch", "frozen_conv1x1", "frozen_unet", "mobilesam")
+
+
+class BenchmarkConfig(BaseModel):
+    """`egotrav benchmark --config FILE`: the comparison table of the paper's Table I on one dataset.
+
+    Relative paths are taken from the config file's folder.
+    """
+
+    model_config = ConfigDict(extra="forbid")
+
+    dataset: Path = Field(description="Annotated dataset (egotrav annotate) every trained row learns from.")
+    labelled: Path = Field(description="Human-labelled evaluation set (images/ and labels/, 128 = ignore).")
+    rows: list[str] = Field(list(BENCHMARK_ROWS), description="Rows to run, by name: " + ", ".join(BENCHMARK_ROWS))
+    train: TrainConfig = Field(TrainConfig(), description="Training settings shared by every trained row; each "
+                               "row changes only what defines it (init, adaptor, freezing, backbone, labels).")
+    init: str = Field("scratch", description="Pretrained Segformer (id or folder) for every row but 'scratch' (the "
+                      "paper: nvidia/segformer-b0-finetuned-ade-512-512). 'scratch' offline; the rows say so.")
+    segformer_semantic: str | None = Field(None, description="ADE20K Segformer for 'segformer_heuristic' (the paper: "
+                                           "nvidia/segformer-b0-finetuned-ade-512-512). None: random weights of the "
+                                           "same architecture, so the row reports time and size only.")
+    mask2former_semantic: str | None = Field(None, description="Mapillary Mask2Former for 'mask2former_heuristic' "
+                                             "(facebook/mask2former-swin-large-mapillary-vistas-semantic or smaller). "
+                                             "None: random Swin-T weights, time and size only.")
+    sam_init: str = Field("scratch", description="SAM-format checkpoint for 'mobilesam' (e.g. a SlimSAM or converted "
+                          "MobileSAM); 'scratch': a MobileSAM-sized random ViT encoder.")
+    point_radius_px: int = Field(30, ge=1, description="Radius of each footstep's disc in the point labels (paper: 30 px).")
+    autoencoder_threshold: float = Field(0.05, gt=0, description="Reconstruction MSE below which a pixel is "
+                                         "traversable (paper: 0.05).")
+    threshold: float = Field(0.5, ge=0, le=1, description="Predictions at or above this are traversable.")
+    latency_width: int = Field(640, ge=32, description="Frame width for the timing column.")
+    latency_height: int = Field(360, ge=32, description="Frame height for the timing column.")
+    latency_repeats: int = Field(10, ge=1, description="Timed runs per row (the median is reported).")
 
 
 class Profile(BaseModel):

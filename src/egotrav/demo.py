@@ -1,9 +1,13 @@
-"""`egotrav demo`: the bundled samples through every stage built so far, and a report to read.
+"""`egotrav demo`: the bundled samples through every stage, and one report to read (report.html, report.md).
 
-Today: footsteps on the KITTI frames with their ground-truth poses; on the GoPro walk its telemetry,
-poses from the raw video (COLMAP, IMU scale), footsteps, automatic labels, a from-scratch estimator
-trained on them (frames within 1 s of a hand-labelled frame left out), its scores on the hand labels and
-on CamVid, and its ONNX export. The map and the plan join when they land.
+Footsteps on the KITTI frames with their ground-truth poses; on the GoPro walk its telemetry, poses from
+the raw video (COLMAP, IMU scale), footsteps, automatic labels, a from-scratch estimator trained on them
+(frames within 1 s of a hand-labelled frame left out), its predictions on those held-out frames, its
+scores on the hand labels and on CamVid, its ONNX export; then a grid map of the bundled KITTI RGB-D frame
+with the estimator's traversability, and a path on it.
+
+Each stage's result is kept in stages/<stage>.json; a second run reuses every stage whose record is there
+(and whose earlier stages were reused too), so it only rewrites the report. `fresh=True` starts over.
 """
 
 from __future__ import annotations
@@ -15,15 +19,18 @@ from pathlib import Path
 
 from egotrav.annotate.footsteps import run_footsteps
 from egotrav.annotate.pipeline import run_annotate
-from egotrav.config import FootstepsConfig, PosesConfig, TrainConfig, load_profile
+from egotrav.config import FootstepsConfig, MapConfig, PlanConfig, PosesConfig, TrainConfig, load_profile
 from egotrav.deploy.export import export_onnx
-from egotrav.evaluate.labels import convert_labels
-from egotrav.evaluate.report import evaluate
-from egotrav.io.dataset import copy_subset
-from egotrav.train.loop import train
+from egotrav.deploy.navigate import run_map, run_navigate
+from egotrav.deploy.predict import run_predict
 from egotrav.errors import InputError
+from egotrav.evaluate.labels import convert_labels
+from egotrav.evaluate.report import evaluate, nan_to_null
+from egotrav.io.dataset import copy_subset
 from egotrav.io.gopro import run_telemetry
+from egotrav.page import write_report
 from egotrav.poses.pipeline import run_poses
+from egotrav.train.loop import train
 
 #: The repository's bundled sample data (see data/README.md for sources and licences).
 DEFAULT_DATA = Path(__file__).resolve().parents[2] / "data"
@@ -32,151 +39,203 @@ KITTI_CAMERA_HEIGHT = 1.65
 #: Training from scratch within the demo's time budget, at this size (the walk is 848x480).
 DEMO_TRAINING = TrainConfig(loss="bce", epochs=1000, batch_size=8, lr=1e-3, image_size=240)
 VIDEO_FPS = 30000 / 1001
+#: The KITTI RGB-D frame's map: a car camera sees the road from about 6 m, so 30 m at 0.1 m cells.
+DEMO_MAP = MapConfig(size=30, resolution=0.1)
+#: A goal on the sidewalk left of the road, 14 m ahead (map frame, metres).
+DEMO_GOAL = (14.0, 8.0)
 
 
-def run_demo(out: Path, data: Path | None = None, budget_minutes: float = 2.0) -> Path:
-    """Every stage on the bundled samples; training gets `budget_minutes`. Returns report.md's path."""
+class _Stages:
+    """Runs each stage at most once: its JSON result is kept, and reused while nothing before it changed."""
+
+    def __init__(self, out: Path, fresh: bool):
+        self.folder = out / "stages"
+        if fresh:
+            shutil.rmtree(self.folder, ignore_errors=True)
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self.timings: list[tuple[str, float, bool]] = []
+        self.reusing = True
+
+    def run(self, key: str, title: str, work):
+        record = self.folder / f"{key}.json"
+        if self.reusing and record.is_file():
+            saved = json.loads(record.read_text())
+            self.timings.append((title, saved["seconds"], True))
+            return saved["result"]
+        self.reusing = False  # every later stage depends on this one's fresh output
+        started = time.perf_counter()
+        result = nan_to_null(work())
+        seconds = time.perf_counter() - started
+        temporary = record.with_suffix(".tmp")
+        temporary.write_text(json.dumps({"result": result, "seconds": seconds}, indent=1))
+        temporary.replace(record)
+        self.timings.append((title, seconds, False))
+        return result
+
+
+def run_demo(out: Path, data: Path | None = None, budget_minutes: float = 2.0, fresh: bool = False) -> Path:
+    """Every stage on the bundled samples; training gets `budget_minutes`. Returns report.html's path."""
     data = Path(data) if data is not None else DEFAULT_DATA
     kitti, gopro = data / "kitti06", data / "gopro_max_walk" / "max-heromode.mp4"
-    if not kitti.is_dir() or not gopro.is_file():
-        raise InputError(f"the bundled samples are not in {data} (expected kitti06/ and gopro_max_walk/)")
+    hand, rgbd = data / "gopro_max_walk" / "labels", data / "kitti_depth"
+    if not kitti.is_dir() or not gopro.is_file() or not rgbd.is_dir():
+        raise InputError(f"the bundled samples are not in {data} (expected kitti06/, gopro_max_walk/, kitti_depth/)")
+    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    timings = {}
+    stages = _Stages(out, fresh)
+    results: dict = {}
 
-    started = time.perf_counter()
-    config = FootstepsConfig(height=KITTI_CAMERA_HEIGHT, horizon=3.0, prompts=3, up=(0.0, -1.0, 0.0))
-    counts = run_footsteps(kitti / "image_0", kitti / "poses.txt", kitti / "calib.txt", out / "kitti" / "footsteps.jsonl",
-                           config, trajectory_format="kitti", times=kitti / "times.txt", calib_format="kitti",
-                           overlays=out / "kitti" / "overlays")
-    timings["footsteps (KITTI, 11 frames)"] = time.perf_counter() - started
+    def kitti_footsteps():
+        config = FootstepsConfig(height=KITTI_CAMERA_HEIGHT, horizon=3.0, prompts=3, up=(0.0, -1.0, 0.0))
+        return run_footsteps(kitti / "image_0", kitti / "poses.txt", kitti / "calib.txt", out / "kitti" / "footsteps.jsonl",
+                             config, trajectory_format="kitti", times=kitti / "times.txt", calib_format="kitti",
+                             overlays=out / "kitti" / "overlays")
 
-    started = time.perf_counter()
-    summary = run_telemetry(gopro, out / "gopro" / "telemetry")
-    timings["telemetry (GoPro walk)"] = time.perf_counter() - started
+    results["footsteps_kitti"] = stages.run("footsteps_kitti", "footsteps (KITTI, 11 frames)", kitti_footsteps)
+    results["telemetry"] = stages.run("telemetry", "telemetry (GoPro walk)",
+                                      lambda: run_telemetry(gopro, out / "gopro" / "telemetry"))
+    results["poses"] = stages.run("poses", "poses (GoPro walk, COLMAP, IMU scale)",
+                                  lambda: run_poses(gopro, out / "gopro" / "poses", PosesConfig()))
+    poses = out / "gopro" / "poses"
 
-    started = time.perf_counter()
-    poses = run_poses(gopro, out / "gopro" / "poses", PosesConfig())
-    timings["poses (GoPro walk, COLMAP, IMU scale)"] = time.perf_counter() - started
+    def walk_footsteps():
+        config = FootstepsConfig(height=results["poses"]["camera_height_for_footsteps_m"], horizon=3.0)
+        return run_footsteps(gopro, poses / "trajectory.tum", poses / "camera.yaml", out / "gopro" / "footsteps.jsonl",
+                             config, overlays=out / "gopro" / "overlays")
 
-    started = time.perf_counter()
-    walk_config = FootstepsConfig(height=poses["camera_height_for_footsteps_m"], horizon=3.0)
-    walk_counts = run_footsteps(gopro, out / "gopro" / "poses" / "trajectory.tum", out / "gopro" / "poses" / "camera.yaml",
-                                out / "gopro" / "footsteps.jsonl", walk_config, overlays=out / "gopro" / "overlays")
-    timings["footsteps (GoPro walk, 315 frames)"] = time.perf_counter() - started
+    results["footsteps_gopro"] = stages.run("footsteps_gopro", "footsteps (GoPro walk, 315 frames)", walk_footsteps)
 
-    started = time.perf_counter()
-    shutil.rmtree(out / "gopro" / "dataset", ignore_errors=True)  # labels from an earlier run's poses would be stale
-    labels = run_annotate(gopro, out / "gopro" / "dataset", load_profile("urban"), poses=out / "gopro" / "poses",
-                          overlays=True)
-    timings["automatic labels (GoPro keyframes, classical segmenter)"] = time.perf_counter() - started
+    def labels():
+        shutil.rmtree(out / "gopro" / "dataset", ignore_errors=True)  # labels from other poses would be stale
+        return run_annotate(gopro, out / "gopro" / "dataset", load_profile("urban"), poses=poses, overlays=True)
 
-    started = time.perf_counter()
-    hand = data / "gopro_max_walk" / "labels"
-    labelled = [int(p.stem.split("_")[1]) for p in (hand / "labels").glob("*.png")]
-    shutil.rmtree(out / "gopro" / "train_data", ignore_errors=True)
-    kept = copy_subset(out / "gopro" / "dataset", out / "gopro" / "train_data",
-                       lambda r: all(abs(r["frame"] - f) / VIDEO_FPS > 1.0 for f in labelled))
-    shutil.rmtree(out / "run", ignore_errors=True)
-    budget = DEMO_TRAINING.model_copy(update={"time_budget_s": 60 * budget_minutes})
-    training = train([out / "gopro" / "train_data"], out / "run", budget)
-    training["train_data_samples"] = kept
-    timings[f"training from scratch (budget {60 * budget_minutes:.0f} s)"] = time.perf_counter() - started
+    results["labels"] = stages.run("labels", "automatic labels (GoPro keyframes, classical segmenter)", labels)
 
-    started = time.perf_counter()
-    convert_labels(data / "camvid", out / "camvid_eval", "camvid")
-    scores = {"GoPro hand labels (same walk, unseen frames)": evaluate(hand, out / "eval_gopro", model=out / "run"),
-              "CamVid (another city, a car's viewpoint)": evaluate(out / "camvid_eval", out / "eval_camvid", model=out / "run")}
-    export_onnx(out / "run", out / "model.onnx")
-    timings["evaluation and ONNX export"] = time.perf_counter() - started
+    def training():
+        labelled = [int(p.stem.split("_")[1]) for p in (hand / "labels").glob("*.png")]
+        shutil.rmtree(out / "gopro" / "train_data", ignore_errors=True)
+        kept = copy_subset(out / "gopro" / "dataset", out / "gopro" / "train_data",
+                           lambda r: all(abs(r["frame"] - f) / VIDEO_FPS > 1.0 for f in labelled))
+        shutil.rmtree(out / "run", ignore_errors=True)
+        budget = DEMO_TRAINING.model_copy(update={"time_budget_s": 60 * budget_minutes})
+        return {**train([out / "gopro" / "train_data"], out / "run", budget), "train_data_samples": kept}
 
-    report = out / "report.md"
-    report.write_text(_report(counts, summary, poses, walk_counts, labels, out / "gopro" / "dataset", timings,
-                              training, scores))
-    results = {"footsteps_kitti": counts, "telemetry": summary, "poses": poses, "footsteps_gopro": walk_counts,
-               "labels": labels, "training": training, "scores": scores, "seconds": timings}
-    (out / "demo.json").write_text(json.dumps(results, indent=2) + "\n")
-    return report
+    results["training"] = stages.run("training", f"training from scratch (budget {60 * budget_minutes:.0f} s)", training)
+    results["predictions"] = stages.run("predict", "prediction on the held-out hand-labelled frames",
+                                        lambda: run_predict(out / "run", hand / "images", out / "predictions"))
+
+    def scores():
+        convert_labels(data / "camvid", out / "camvid_eval", "camvid")
+        return {"GoPro hand labels (same walk, unseen frames)": evaluate(hand, out / "eval_gopro", model=out / "run"),
+                "CamVid (another city, a car's viewpoint)": evaluate(out / "camvid_eval", out / "eval_camvid",
+                                                                     model=out / "run")}
+
+    results["scores"] = stages.run("evaluate", "evaluation (GoPro hand labels, CamVid)", scores)
+    results["onnx"] = stages.run("export", "ONNX export",
+                                 lambda: {"path": str(export_onnx(out / "run", out / "model.onnx"))})
+
+    def mapping():
+        summary = run_map(rgbd, rgbd / "intrinsics.txt", out / "map", DEMO_MAP, model=out / "model.onnx",
+                          depth_scale=256, up="ground")
+        return {"map": summary, "plan": run_navigate(out / "map", out / "plan", PlanConfig(), goal=DEMO_GOAL)}
+
+    results["map"] = stages.run("map", "grid map and RRT* path (KITTI RGB-D frame)", mapping)
+    results["seconds"] = {title: round(seconds, 2) for title, seconds, _ in stages.timings}
+    (out / "demo.json").write_text(json.dumps(nan_to_null(results), indent=2) + "\n")
+    _, page = write_report(_report(results, out, stages.timings), out, "egotrav demo report")
+    return page
 
 
-def _report(counts: dict, summary: dict, poses: dict, walk_counts: dict, labels: dict, dataset: Path,
-            timings: dict, training: dict, scores: dict) -> str:
+def _number(value) -> str:
+    return "-" if value is None else f"{value:.3f}"
+
+
+def _report(results: dict, out: Path, timings: list[tuple[str, float, bool]]) -> list[tuple]:
+    counts, telemetry, poses = results["footsteps_kitti"], results["telemetry"], results["poses"]
+    walk, labels, training = results["footsteps_gopro"], results["labels"], results["training"]
     lengths = poses["path_length_m_by_source"]
-    overlays = sorted((dataset / "overlays").glob("*.png"))
+    overlays = sorted((out / "gopro" / "dataset" / "overlays").glob("*.png"))
     shown = [overlays[len(overlays) // 4], overlays[(3 * len(overlays)) // 4]] if len(overlays) >= 2 else overlays
-    skipped = {k: v for k, v in labels.items() if k not in ("selected", "done_before", "written", "up", "seconds")}
-    lines = [
-        "# egotrav demo report",
-        "",
-        "## Footsteps on KITTI odometry 06 (ground-truth poses)",
-        "",
-        f"Camera 0 at {KITTI_CAMERA_HEIGHT} m above the road, horizon 3 s, 3 prompts by farthest point sampling. "
-        f"{counts['with_pose']} of {counts['frames']} frames have a pose; {counts['footsteps']} footsteps in all; "
-        f"{counts['without_visible_footsteps']} frames (the last ones: no future pose far enough ahead) show none.",
-        "",
-        "![footsteps on KITTI frame 0](kitti/overlays/frame_000000.png)",
-        "",
-        "![footsteps on KITTI frame 5](kitti/overlays/frame_000005.png)",
-        "",
-        "Footsteps are coloured from near in time (yellow) to far (purple); white rings are the prompts.",
-        "",
-        "## GoPro walk telemetry",
-        "",
-        "| quantity | value |",
-        "| --- | --- |",
-        *[f"| {key} | {value} |" for key, value in summary.items()],
-        "",
-        "![telemetry](gopro/telemetry/telemetry.png)",
-        "",
-        "## GoPro walk: poses from the raw video, and its footsteps",
-        "",
-        f"COLMAP registered {poses['registered_keyframes']} of {poses['total_keyframes']} keyframes with no calibration "
-        f"(estimated {poses['camera']['model']} lens, f = {poses['camera']['fx']:.1f} px); up from the "
-        f"{poses['gravity_source']} ({poses['gravity_vs_ground_deg']:.1f} deg from the fitted ground plane). "
-        f"Metric scale from {poses['scale_source']}: the walk is {poses['path_length_m']:.2f} m "
-        f"(every source: " + ", ".join(f"{k} {v:.2f} m" for k, v in lengths.items()) + f"; the raw GPS track "
-        f"{poses['gps_path_length_m']:.2f} m), and the camera is {poses['camera_height_m']:.2f} m above the ground.",
-        "",
-        "![trajectory](gopro/poses/trajectory.png)",
-        "",
-        f"{walk_counts['footsteps']} footsteps over {walk_counts['with_pose']} frames, with that measured height:",
-        "",
-        "![footsteps on GoPro frame 60](gopro/overlays/frame_000060.png)",
-        "",
-        "![footsteps on GoPro frame 200](gopro/overlays/frame_000200.png)",
-        "",
-        "## Automatic labels (GoPro keyframes)",
-        "",
-        f"{labels.get('written', 0)} of {labels['selected']} keyframes labelled with the classical prompt segmenter "
-        f"and no semantic refinement; skipped: {skipped or 'none'}. Each picture: footsteps and prompts, the "
-        "prompt mask, the label.",
-        "",
-        *[f"![automatic label {p.stem}](gopro/dataset/overlays/{p.name})\n" for p in shown],
-        "## A from-scratch estimator trained on those labels",
-        "",
-        f"Segformer-b0 + 1x1 conv + sigmoid, random initialisation, binary cross-entropy, {training['epochs_run']} epochs "
-        f"within the time budget on {training['train_samples']} samples ({training['val_samples']} for validation; keyframes "
-        "within 1 s of a hand-labelled frame left out). A from-scratch model trained on one 10-second clip is not the "
-        "paper's result: the paper fine-tunes an ADE20K-trained Segformer on 2 h 20 min of video.",
-        "",
-        "![training curve](run/curve.png)",
-        "",
-        "| labelled set | images | precision | recall | IoU | RMSE |",
-        "| --- | --- | --- | --- | --- | --- |",
-        *[f"| {name} | {s['images']} | {s['precision']:.3f} | {s['recall']:.3f} | {s['iou']:.3f} | {s['rmse']:.3f} |"
-          for name, s in scores.items()],
-        "",
-        "Full reports with the best and worst images: [GoPro](eval_gopro/report.md), [CamVid](eval_camvid/report.md). "
-        "The ONNX export is `model.onnx`.",
-        "",
-        "## Run time (this machine)",
-        "",
-        "| stage | seconds |",
-        "| --- | --- |",
-        *[f"| {stage} | {seconds:.2f} |" for stage, seconds in timings.items()],
-        "",
-        "Repeat on your own data: `egotrav footsteps --frames DIR_OR_VIDEO --trajectory poses.tum --calib camera.yaml "
-        "--height 1.4 --horizon 3 --out footsteps.jsonl --overlays overlays/`, `egotrav telemetry VIDEO.MP4 --out DIR` "
-        "and `egotrav poses VIDEO.MP4 --out DIR` (add `--height H` where the video has no IMU or GPS).",
-        "",
+    skipped = {k: v for k, v in labels.items() if k not in ("selected", "done_before", "written", "up", "seconds", "backend")}
+    predictions = sorted((out / "predictions" / "overlays").glob("*.png"))
+    plan, built = results["map"]["plan"], results["map"]["map"]
+    blocks = [
+        ("h1", "egotrav demo report"),
+        ("p", "Every stage of egotrav on its bundled samples, on this machine, with no network and no human label "
+              "in training. The estimator is trained from scratch for a few minutes on one 10-second walk: a check "
+              "that the pipeline works end to end, not the paper's result (the paper fine-tunes an ADE20K-trained "
+              "Segformer on 2 h 20 min of video)."),
+        ("h2", "Footsteps on KITTI odometry 06 (ground-truth poses)"),
+        ("p", f"Camera 0 at {KITTI_CAMERA_HEIGHT} m above the road, horizon 3 s, 3 prompts by farthest point sampling. "
+              f"{counts['with_pose']} of {counts['frames']} frames have a pose; {counts['footsteps']} footsteps in all; "
+              f"{counts['without_visible_footsteps']} frames (the last ones: no future pose far enough ahead) show none."),
+        ("img", "kitti/overlays/frame_000000.png", "KITTI frame 0: footsteps from near in time (yellow) to far "
+                                                    "(purple); white rings are the prompts"),
+        ("h2", "GoPro walk telemetry"),
+        ("table", ["quantity", "value"], [[key, value] for key, value in telemetry.items()]),
+        ("img", "gopro/telemetry/telemetry.png", "accelerometer, gyroscope and GPS track of the walk"),
+        ("h2", "GoPro walk: poses from the raw video, and its footsteps"),
+        ("p", f"COLMAP registered {poses['registered_keyframes']} of {poses['total_keyframes']} keyframes with no "
+              f"calibration (estimated {poses['camera']['model']} lens, f = {poses['camera']['fx']:.1f} px); up from "
+              f"the {poses['gravity_source']} ({poses['gravity_vs_ground_deg']:.1f} deg from the fitted ground plane). "
+              f"Metric scale from {poses['scale_source']}: the walk is {poses['path_length_m']:.2f} m (every source: "
+              + ", ".join(f"{k} {v:.2f} m" for k, v in lengths.items()) + f"; the raw GPS track "
+              f"{poses['gps_path_length_m']:.2f} m), and the camera is {poses['camera_height_m']:.2f} m above the ground."),
+        ("img", "gopro/poses/trajectory.png", "the camera trajectory from the video, with the GPS track"),
+        ("p", f"{walk['footsteps']} footsteps over {walk['with_pose']} frames, with that measured height:"),
+        ("img", "gopro/overlays/frame_000060.png", "footsteps on GoPro frame 60 (hand-labelled, held out of training)"),
+        ("h2", "Automatic labels (GoPro keyframes)"),
+        ("p", f"{labels.get('written', 0)} of {labels['selected']} keyframes labelled with the classical prompt "
+              f"segmenter and no semantic refinement; skipped: {skipped or 'none'}."),
+        *[("img", f"gopro/dataset/overlays/{p.name}", f"automatic label of {p.stem}: footsteps and prompts, the "
+                                                       "prompt mask, the label") for p in shown],
+        ("h2", "A from-scratch estimator trained on those labels"),
+        ("p", f"Segformer-b0 + 1x1 conv + sigmoid, random initialisation, binary cross-entropy, "
+              f"{training['epochs_run']} epochs within the time budget on {training['train_samples']} samples "
+              f"({training['val_samples']} for validation; keyframes within 1 s of a hand-labelled frame left out)."),
+        ("img", "run/curve.png", "training and validation loss, validation IoU"),
+        ("p", "Its predictions on the hand-labelled frames, which it never saw (frame, then traversability from "
+              "purple 0 to yellow 1):"),
+        *[("img", f"predictions/overlays/{p.name}", f"prediction on {p.stem}") for p in predictions],
+        ("table", ["labelled set", "images", "precision", "recall", "IoU", "RMSE"],
+         [[name, s["images"], _number(s["precision"]), _number(s["recall"]), _number(s["iou"]), _number(s["rmse"])]
+          for name, s in results["scores"].items()]),
+        ("p", "Full reports with the best and worst images: [GoPro](eval_gopro/report.md), "
+              "[CamVid](eval_camvid/report.md). The ONNX export is `model.onnx`."),
+        ("h2", "On a robot: grid map and path"),
+        ("p", f"The bundled KITTI RGB-D frame (LiDAR depth) in a {DEMO_MAP.size:.0f} m map of {DEMO_MAP.resolution} m "
+              f"cells, levelled by its ground plane (ground at {built['median_ground_elevation']} m), with the ONNX "
+              f"estimator's traversability as the semantic layer; RRT* to the goal {list(DEMO_GOAL)} m in "
+              f"{plan['time_s']} s: length {plan['length']} m, cost {plan['cost']} (geometric term "
+              f"{plan['geometric_cost']}, semantic term {plan['semantic_cost']}). A model trained on one sidewalk "
+              "walk judges a car's view of a city street: its semantic layer is this demo's weakest link."),
+        ("img", "map/map.png", "camera frame, elevation, geometric and semantic traversability"),
+        ("img", "plan/plan.png", "the planned path (blue) to the goal (star)"),
+        ("h2", "Run time (this machine)"),
+        ("table", ["stage", "seconds", "this run"],
+         [[title, f"{seconds:.1f}", "reused" if reused else "ran"] for title, seconds, reused in timings]),
+        ("h2", "Repeat on your own data, with the paper's models"),
+        ("p", "The paper's models, by Hugging Face id: SAM `facebook/sam-vit-huge` (prompted segmentation), "
+              "Mask2Former `facebook/mask2former-swin-large-mapillary-vistas-semantic` (refinement), Segformer "
+              "`nvidia/segformer-b0-finetuned-ade-512-512` (the estimator's initialisation and the heuristic "
+              "baseline). They download on first use; each command also takes a local folder."),
+        ("code", "\n".join([
+            "egotrav telemetry WALK.MP4 --out out/telemetry",
+            "egotrav poses WALK.MP4 --out out/poses                      # --height H for a video without IMU/GPS",
+            "egotrav annotate --frames WALK.MP4 --poses out/poses --out out/dataset \\",
+            "    --prompt-model facebook/sam-vit-huge \\",
+            "    --semantic-model facebook/mask2former-swin-large-mapillary-vistas-semantic --class-map mapillary",
+            "egotrav train out/dataset --out out/run --init nvidia/segformer-b0-finetuned-ade-512-512",
+            "egotrav predict out/run FRAMES_OR_VIDEO --out out/predictions",
+            "egotrav labels convert HUMAN_LABELS out/eval_set --classes camvid",
+            "egotrav evaluate out/run --data out/eval_set --out out/eval",
+            "egotrav export out/run --out out/model.onnx",
+            "egotrav map --rgbd RGBD_DIR --calib CALIB --model out/model.onnx --out out/map",
+            "egotrav navigate --map out/map --ahead 4 --yaw 0 --out out/plan",
+            "egotrav benchmark --config benchmark.yaml --out out/benchmark \\",
+            "    --init nvidia/segformer-b0-finetuned-ade-512-512 \\",
+            "    --semantic-model nvidia/segformer-b0-finetuned-ade-512-512 \\",
+            "    --semantic-model facebook/mask2former-swin-large-mapillary-vistas-semantic",
+        ])),
     ]
-    return "\n".join(lines)
+    return blocks

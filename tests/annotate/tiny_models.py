@@ -3,26 +3,12 @@
 from pathlib import Path
 
 import torch
-from transformers import (
-    Mask2FormerConfig,
-    Mask2FormerForUniversalSegmentation,
-    Mask2FormerImageProcessor,
-    SamConfig,
-    SamImageProcessor,
-    SamModel,
-    SamProcessor,
-    SegformerConfig,
-    SegformerForSemanticSegmentation,
-    SegformerImageProcessor,
-    SwinConfig,
-)
+from transformers import SamConfig, SamImageProcessor, SamModel, SamProcessor
 from transformers.models.sam.configuration_sam import SamMaskDecoderConfig, SamPromptEncoderConfig, SamVisionConfig
 
+from egotrav.model.baselines import save_random_semantic_model
+
 MAPILLARY_NAMES = ["Road", "Sidewalk", "Lane Marking - Crosswalk", "Vegetation", "Sky"]
-
-
-def _labels(names):
-    return {"id2label": dict(enumerate(names)), "label2id": {n: i for i, n in enumerate(names)}}
 
 
 def save_tiny_sam(folder: Path) -> Path:
@@ -39,23 +25,8 @@ def save_tiny_sam(folder: Path) -> Path:
 
 
 def save_tiny_mask2former(folder: Path, names=MAPILLARY_NAMES) -> Path:
-    swin = SwinConfig(image_size=64, patch_size=4, embed_dim=16, depths=[1, 1, 1, 1], num_heads=[1, 1, 1, 1],
-                      window_size=4, out_features=["stage1", "stage2", "stage3", "stage4"])
-    config = Mask2FormerConfig(backbone_config=swin.to_dict(), feature_size=32, mask_feature_size=32, hidden_dim=32,
-                               encoder_feedforward_dim=64, dim_feedforward=64, encoder_layers=1, decoder_layers=2,
-                               num_attention_heads=2, num_queries=8, common_stride=4, use_pretrained_backbone=False,
-                               **_labels(names))
-    torch.manual_seed(0)
-    Mask2FormerForUniversalSegmentation(config).save_pretrained(folder)
-    Mask2FormerImageProcessor(size={"shortest_edge": 64, "longest_edge": 128}).save_pretrained(folder)
-    return folder
+    return save_random_semantic_model("mask2former", folder, names, size="tiny")
 
 
 def save_tiny_segformer(folder: Path, names) -> Path:
-    config = SegformerConfig(num_encoder_blocks=2, depths=[1, 1], sr_ratios=[2, 1], hidden_sizes=[8, 16],
-                             patch_sizes=[7, 3], strides=[4, 2], num_attention_heads=[1, 1], mlp_ratios=[2, 2],
-                             decoder_hidden_size=16, num_labels=len(names), **_labels(names))
-    torch.manual_seed(0)
-    SegformerForSemanticSegmentation(config).save_pretrained(folder)
-    SegformerImageProcessor(size={"height": 64, "width": 64}).save_pretrained(folder)
-    return folder
+    return save_random_semantic_model("segformer", folder, names, size="tiny")

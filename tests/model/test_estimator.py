@@ -37,3 +37,29 @@ def test_init_from_a_segformer_folder_takes_its_weights(tmp_path):
     assert all(torch.equal(again.state_dict()[k], v) for k, v in model.state_dict().items())
     with pytest.raises(InputError, match="no Segformer"):
         create_estimator(init=str(tmp_path / "nothing"))
+
+
+def test_sam_backbone_is_mobilesam_sized_and_any_aspect_works(tmp_path):
+    model = create_estimator(backbone="sam", image_size=64, freeze_backbone=True).eval()
+    encoder = sum(p.numel() for p in model.backbone.parameters())
+    assert 5.0e6 < encoder < 6.5e6  # MobileSAM's image encoder has 5.8 M
+    assert not any(p.requires_grad for p in model.backbone.parameters())
+    with torch.no_grad():
+        out = model(torch.randn(1, 3, 48, 80))
+    assert out.shape == (1, 1, 48, 80) and 0 <= out.min() and out.max() <= 1
+    model.save_pretrained(tmp_path / "saved")
+    again = TraversabilityEstimator.from_pretrained(tmp_path / "saved")
+    assert all(torch.equal(again.state_dict()[k], v) for k, v in model.state_dict().items())
+
+
+def test_sam_backbone_takes_a_sam_checkpoint_encoder(tmp_path):
+    from tests.annotate.tiny_models import save_tiny_sam
+
+    folder = save_tiny_sam(tmp_path / "sam")
+    model = create_estimator(init=str(folder), backbone="sam")
+    from transformers import SamModel
+
+    source = SamModel.from_pretrained(folder).vision_encoder.state_dict()
+    assert all(torch.equal(model.sam.vision_encoder.state_dict()[k], v) for k, v in source.items())
+    with pytest.raises(InputError, match="no SAM checkpoint"):
+        create_estimator(init=str(tmp_path / "nothing"), backbone="sam")

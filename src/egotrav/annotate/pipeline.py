@@ -132,6 +132,9 @@ class Labeller:
             record.update({"rule": label.rule, "models": {"prompt": prompt.model, "semantic": self.profile.refine.semantic_model}})
         with self._step("writing"):
             write_sample(self.out, outcome["id"], frame.image, label.values)
+            # The prompt mask before refinement: the labels of the paper's "without refinement" ablation.
+            (self.out / "masks").mkdir(exist_ok=True)
+            write_png(self.out / "masks" / f"{outcome['id']}.png", (mask > 0).astype(np.uint8) * 255)
             if self.overlays:
                 from egotrav.viz import draw_annotation
 

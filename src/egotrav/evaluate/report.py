@@ -34,22 +34,13 @@ def labelled_pairs(data: Path) -> list[tuple[str, Path, Path]]:
 
 def evaluate(data: Path, out: Path, model: Path | None = None, predictions: Path | None = None,
              threshold: float = 0.5, group_by: Path | None = None, semantic_model: str | None = None,
-             values: str = "ade20k") -> dict:
-    """Score a model (run, model folder, ONNX, or `heuristic` with a semantic model and a value table) or
-    saved prediction PNGs (matched by stem)."""
-    if (model is None) == (predictions is None):
+             values: str = "ade20k", runtime=None) -> dict:
+    """Score a model (run, model folder, ONNX, or `heuristic` with a semantic model and a value table),
+    saved prediction PNGs (matched by stem), or any `runtime` with a `predict(frame_bgr)` method."""
+    if (model is None) + (predictions is None) + (runtime is None) != 2:
         raise InputError("evaluate needs a MODEL or --predictions DIR, not both")
-    runtime = None
-    if model is not None and str(model) == "heuristic":
-        from egotrav.model.baselines import HeuristicBaseline
-
-        if semantic_model is None:
-            raise InputError("the heuristic baseline needs --semantic-model (a Segformer or Mask2Former id or folder)")
-        runtime = HeuristicBaseline(semantic_model, values)
-    elif model is not None:
-        from egotrav.deploy.runtime import TraversabilityRuntime
-
-        runtime = TraversabilityRuntime(model)
+    if model is not None:
+        runtime = model_runtime(model, semantic_model, values)
     groups = _read_groups(group_by) if group_by else {}
     out = Path(out)
     (out / "pictures").mkdir(parents=True, exist_ok=True)
@@ -77,7 +68,7 @@ def evaluate(data: Path, out: Path, model: Path | None = None, predictions: Path
     summary = total.summary()
     if by_group:
         summary["groups"] = {name: counts.summary() for name, counts in sorted(by_group.items())}
-    (out / "metrics.json").write_text(json.dumps(_nan_to_null(summary), indent=2) + "\n")
+    (out / "metrics.json").write_text(json.dumps(nan_to_null(summary), indent=2) + "\n")
     with (out / "per_image.csv").open("w", newline="") as stream:
         table = csv.DictWriter(stream, ["image", "group", "iou", "precision", "recall", "rmse"])
         table.writeheader()
@@ -86,14 +77,29 @@ def evaluate(data: Path, out: Path, model: Path | None = None, predictions: Path
     shown = {r["image"] for r in ranked[:SHOWN] + ranked[-SHOWN:]}
     for stem in shown:
         write_png(out / "pictures" / f"{stem}.png", pictures[stem])
-    (out / "report.md").write_text(_report(summary, ranked, model or predictions, data, threshold))
+    (out / "report.md").write_text(_report(summary, ranked, model or predictions or type(runtime).__name__, data, threshold))
     return summary
 
 
-def _nan_to_null(value):
+def model_runtime(model: Path | str, semantic_model: str | None = None, values: str = "ade20k"):
+    """What predicts for MODEL: a run, model folder or ONNX file, or `heuristic` (a semantic model + values)."""
+    if str(model) == "heuristic":
+        from egotrav.model.baselines import HeuristicBaseline
+
+        if semantic_model is None:
+            raise InputError("the heuristic baseline needs --semantic-model (a Segformer or Mask2Former id or folder)")
+        return HeuristicBaseline(semantic_model, values)
+    from egotrav.deploy.runtime import TraversabilityRuntime
+
+    return TraversabilityRuntime(model)
+
+
+def nan_to_null(value):
     """JSON has no NaN: an undefined score (a class never predicted, say) is written as null."""
     if isinstance(value, dict):
-        return {k: _nan_to_null(v) for k, v in value.items()}
+        return {k: nan_to_null(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [nan_to_null(v) for v in value]
     return None if isinstance(value, float) and value != value else value
 
 

@@ -1,4 +1,5 @@
-"""The training dataset folder: images/<id>.png, labels/<id>.png, manifest.jsonl, skips.jsonl, config.yaml.
+"""The training dataset folder: images/<id>.png, labels/<id>.png, manifest.jsonl, skips.jsonl, config.yaml,
+and from `egotrav annotate` masks/<id>.png (the prompt mask before semantic refinement, 0 or 255).
 
 Every file is written under a temporary name and renamed, and a sample's manifest line is appended only
 after both of its images are in place, so a run killed at any moment leaves no half sample: on reopening,
@@ -110,8 +111,10 @@ def copy_subset(source: Path, destination: Path, keep) -> int:
     kept = 0
     for record in _read_lines(source / "manifest.jsonl"):
         if keep(record) and record["id"] not in writer.done:
-            for folder in ("images", "labels"):
-                shutil.copy(source / folder / f"{record['id']}.png", destination / folder)
+            for folder in ("images", "labels", "masks"):
+                if (source / folder / f"{record['id']}.png").is_file():
+                    (destination / folder).mkdir(exist_ok=True)
+                    shutil.copy(source / folder / f"{record['id']}.png", destination / folder)
             writer.commit(record["id"], {k: v for k, v in record.items() if k != "id"})
             kept += 1
     return kept

@@ -5,13 +5,20 @@ channel, and a sigmoid, upsampled to the input size. Saved and reloaded as a Hug
 `init`: `scratch` (a random mit-b0, the offline default) or a Segformer checkpoint id or folder (the paper
 used `nvidia/segformer-b0-finetuned-ade-512-512`). `adaptor`: `conv1x1` (the paper's) or `unet` (its
 ablation: a small U-Net from the logits); `freeze_backbone` trains the adaptor alone (its other ablation).
+
+`backbone="sam"` is the paper's MobileSAM ablation: a SAM ViT image encoder (transformers' SamVisionModel)
+in place of Segformer, its 256-channel embedding at 1/16 of the input feeding the same adaptor. From
+scratch it is sized like MobileSAM's 5.8 M-parameter encoder (6 layers of width 256); with `init` it takes
+the vision encoder of any SAM-format checkpoint (SAM, SlimSAM, a converted MobileSAM). SAM's position
+embeddings fix its input to a square, so frames are resized to that square and the output back.
 """
 
 from __future__ import annotations
 
 import torch
 from torch import nn
-from transformers import PretrainedConfig, PreTrainedModel, SegformerConfig, SegformerForSemanticSegmentation
+from transformers import (PretrainedConfig, PreTrainedModel, SamVisionConfig, SamVisionModel, SegformerConfig,
+                          SegformerForSemanticSegmentation)
 from transformers.utils import logging as transformers_logging
 
 from egotrav.errors import InputError
@@ -26,9 +33,12 @@ transformers_logging.disable_progress_bar()  # a progress bar per checkpoint wri
 class EstimatorConfig(PretrainedConfig):
     model_type = "egotrav-traversability"
 
-    def __init__(self, segformer: dict | None = None, adaptor: str = "conv1x1", image_size: int = 512, **kwargs):
+    def __init__(self, segformer: dict | None = None, adaptor: str = "conv1x1", image_size: int = 512,
+                 backbone: str = "segformer", sam: dict | None = None, **kwargs):
         super().__init__(**kwargs)
         self.segformer = segformer or SegformerConfig(num_labels=ADE20K_CLASSES).to_dict()
+        self.backbone = backbone
+        self.sam = sam  # SamVisionConfig as a dict when backbone == "sam"
         self.adaptor = adaptor
         self.image_size = image_size  # the shorter side frames are resized to, as in training
         self.image_mean, self.image_std = list(IMAGE_MEAN), list(IMAGE_STD)
@@ -60,8 +70,14 @@ class TraversabilityEstimator(PreTrainedModel):
 
     def __init__(self, config: EstimatorConfig):
         super().__init__(config)
-        self.segformer = SegformerForSemanticSegmentation(SegformerConfig(**config.segformer))
-        labels = self.segformer.config.num_labels
+        if config.backbone == "segformer":
+            self.segformer = SegformerForSemanticSegmentation(SegformerConfig(**config.segformer))
+            labels = self.segformer.config.num_labels
+        elif config.backbone == "sam":
+            self.sam = SamVisionModel(SamVisionConfig(**config.sam))
+            labels = self.sam.config.output_channels
+        else:
+            raise InputError(f"--backbone must be segformer or sam, not {config.backbone!r}")
         if config.adaptor == "conv1x1":
             self.adaptor = nn.Conv2d(labels, 1, 1)
         elif config.adaptor == "unet":
@@ -69,6 +85,11 @@ class TraversabilityEstimator(PreTrainedModel):
         else:
             raise InputError(f"--adaptor must be conv1x1 or unet, not {config.adaptor!r}")
         self.post_init()
+
+    @property
+    def backbone(self) -> nn.Module:
+        """The pretrained part (Segformer or the SAM encoder), what `freeze_backbone` freezes."""
+        return self.segformer if self.config.backbone == "segformer" else self.sam
 
     def _init_weights(self, module):
         """Keep Segformer's own initialisation; only the adaptor is new."""
@@ -78,16 +99,52 @@ class TraversabilityEstimator(PreTrainedModel):
 
     def forward(self, pixel_values: torch.Tensor) -> torch.Tensor:
         """Normalised images (B x 3 x H x W) to traversability in [0, 1] (B x 1 x H x W)."""
-        logits = self.segformer(pixel_values=pixel_values).logits  # at 1/4 of the input size
+        if self.config.backbone == "segformer":
+            logits = self.segformer(pixel_values=pixel_values).logits  # at 1/4 of the input size
+        else:
+            side = self.sam.config.image_size
+            square = nn.functional.interpolate(pixel_values, size=(side, side), mode="bilinear", align_corners=False)
+            logits = self.sam(pixel_values=square).last_hidden_state  # 256 channels at 1/16 of the square
         upsampled = nn.functional.interpolate(self.adaptor(logits), size=pixel_values.shape[-2:], mode="bilinear",
                                               align_corners=False)
         return torch.sigmoid(upsampled)
 
 
+def mobilesam_sized(image_size: int) -> dict:
+    """A SAM ViT encoder config with MobileSAM's encoder size (5.7 M parameters) for a square input."""
+    side = max(64, 16 * round(image_size / 16))
+    return SamVisionConfig(hidden_size=256, num_hidden_layers=6, num_attention_heads=8, mlp_dim=1024,
+                           image_size=side, patch_size=16, output_channels=256, window_size=8,
+                           global_attn_indexes=[1, 3, 5]).to_dict()
+
+
+def _sam_estimator(init: str, adaptor: str, image_size: int) -> TraversabilityEstimator:
+    if init == "scratch":
+        return TraversabilityEstimator(EstimatorConfig(backbone="sam", sam=mobilesam_sized(image_size), adaptor=adaptor,
+                                                       image_size=image_size))
+    from transformers import SamModel
+
+    try:
+        encoder = SamModel.from_pretrained(init).vision_encoder
+    except OSError:
+        raise InputError(f"no SAM checkpoint {init!r}: give a Hugging Face model id (with network access), a "
+                         "local SAM-format folder, or scratch") from None
+    model = TraversabilityEstimator(EstimatorConfig(backbone="sam", sam=encoder.config.to_dict(), adaptor=adaptor,
+                                                    image_size=image_size))
+    model.sam.vision_encoder.load_state_dict(encoder.state_dict())
+    return model
+
+
 def create_estimator(init: str = "scratch", adaptor: str = "conv1x1", freeze_backbone: bool = False,
-                     image_size: int = 512, seed: int = 0, dropout: bool = True) -> TraversabilityEstimator:
-    """A new estimator: random mit-b0 (`scratch`) or a Segformer checkpoint's weights under the adaptor."""
+                     image_size: int = 512, seed: int = 0, dropout: bool = True,
+                     backbone: str = "segformer") -> TraversabilityEstimator:
+    """A new estimator: random mit-b0 (`scratch`) or a Segformer checkpoint's weights under the adaptor
+    (or, with backbone="sam", a SAM ViT encoder)."""
     torch.manual_seed(seed)
+    if backbone == "sam":
+        model = _sam_estimator(init, adaptor, image_size)
+        model.backbone.requires_grad_(not freeze_backbone)
+        return model
     off = {} if dropout else {"hidden_dropout_prob": 0.0, "attention_probs_dropout_prob": 0.0,
                               "classifier_dropout_prob": 0.0, "drop_path_rate": 0.0}
     if init == "scratch":
@@ -103,6 +160,5 @@ def create_estimator(init: str = "scratch", adaptor: str = "conv1x1", freeze_bac
                                                         adaptor=adaptor, image_size=image_size))
         model.segformer.load_state_dict(segformer.state_dict())
     if freeze_backbone:
-        for parameter in model.segformer.parameters():
-            parameter.requires_grad_(False)
+        model.backbone.requires_grad_(False)
     return model

@@ -95,10 +95,10 @@ def train(datasets: list[Path], out: Path, config: TrainConfig, resume: bool = F
     if resume:
         model = TraversabilityEstimator.from_pretrained(out / "last")
         if config.freeze_backbone:
-            model.segformer.requires_grad_(False)
+            model.backbone.requires_grad_(False)
     else:
         model = create_estimator(config.init, config.adaptor, config.freeze_backbone, config.image_size, config.seed,
-                                 config.dropout)
+                                 config.dropout, config.backbone)
     model.to(device)
     optimizer = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=config.lr)
     start, best = (load_training_state(out / "last", optimizer) if resume else (0, float("inf")))

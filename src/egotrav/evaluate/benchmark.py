@@ -1,0 +1,302 @@
+"""`egotrav benchmark`: the paper's Table I on one annotated dataset and one human-labelled set.
+
+Every row is trained or run by egotrav itself and scored by `evaluate` on the same labels; its time is the
+median of repeated forward passes on one frame of the configured size, on the machine it runs on. Rows
+that want pretrained weights take them from the config; offline, without them, a row runs from scratch
+or with random weights and its note says so, so no number in the table pretends to be what it is not.
+
+Each row's result is written to rows/<row>/result.json as soon as it is done, and a rerun skips the rows
+already done (`--fresh` reruns them), so a killed benchmark resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import statistics
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+import yaml
+from pydantic import ValidationError
+
+from egotrav.config import BENCHMARK_ROWS, BenchmarkConfig, dump_config
+from egotrav.errors import InputError
+from egotrav.evaluate.report import nan_to_null, evaluate, labelled_pairs
+from egotrav.io.dataset import DatasetWriter, write_sample
+
+#: --quick: seconds of training per trained row, training size and timing repeats (CI-sized).
+QUICK_TRAIN = {"time_budget_s": 8.0, "image_size": 96, "epochs": 1000, "batch_size": 8, "lr": 1e-3}
+QUICK_REPEATS = 2
+
+
+@dataclass(frozen=True)
+class Row:
+    """One line of Table I: how the model is made and what labels it learns from."""
+
+    name: str
+    method: str  # the method as the paper's table names it
+    kind: str  # train | autoencoder | heuristic
+    labels: str = "area"  # area (the dataset's labels) | points (footstep discs) | masks (before refinement)
+    changes: dict = field(default_factory=dict)  # TrainConfig fields this row sets
+
+
+ROWS = {row.name: row for row in (
+    Row("ours", "[Segformer + 1x1 conv] + Area labels", "train"),
+    Row("point_labels", "[Segformer + 1x1 conv] + Point labels", "train", labels="points"),
+    Row("autoencoder", "Autoencoder", "autoencoder"),
+    Row("segformer_heuristic", "Segformer + Heuristic", "heuristic"),
+    Row("mask2former_heuristic", "Mask2Former + Heuristic", "heuristic"),
+    Row("no_refinement", "[Segformer + 1x1 conv] + Area labels (w/o refinement)", "train", labels="masks"),
+    Row("scratch", "[Segformer (scratch) + 1x1 conv] + Area labels", "train", changes={"init": "scratch"}),
+    Row("frozen_conv1x1", "[Segformer (freeze) + 1x1 conv] + Area labels", "train", changes={"freeze_backbone": True}),
+    Row("frozen_unet", "[Segformer (freeze) + U-Net] + Area labels", "train",
+        changes={"freeze_backbone": True, "adaptor": "unet"}),
+    Row("mobilesam", "[MobileSAM] + Area labels", "train", changes={"backbone": "sam"}),
+)}
+assert tuple(ROWS) == BENCHMARK_ROWS
+
+
+def load_benchmark_config(path: Path) -> BenchmarkConfig:
+    """The YAML config, its relative paths taken from the file's folder."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"benchmark config {path} does not exist")
+    try:
+        raw = yaml.safe_load(path.read_text()) or {}
+        config = BenchmarkConfig.model_validate(raw)
+    except (yaml.YAMLError, ValidationError) as error:
+        raise InputError(f"{path} is not a valid benchmark config: {' '.join(str(error).splitlines()[:3])}") from None
+    unknown = [name for name in config.rows if name not in ROWS]
+    if unknown:
+        raise InputError(f"unknown benchmark rows {', '.join(unknown)}; choose from {', '.join(ROWS)}")
+    base = path.resolve().parent
+    return config.model_copy(update={"dataset": base / config.dataset, "labelled": base / config.labelled})
+
+
+def semantic_overrides(models: list[str]) -> dict:
+    """`--semantic-model` values to the config field of their architecture (read from their config.json)."""
+    from transformers import AutoConfig
+
+    fields = {"segformer": "segformer_semantic", "mask2former": "mask2former_semantic"}
+    updates = {}
+    for model in models:
+        try:
+            kind = AutoConfig.from_pretrained(model).model_type
+        except (OSError, ValueError):
+            raise InputError(f"no semantic model {model!r}: give a Hugging Face id (with network access) or a "
+                             "local model folder") from None
+        if kind not in fields:
+            raise InputError(f"{model} is a {kind} model; the heuristic rows take a segformer or a mask2former")
+        updates[fields[kind]] = model
+    return updates
+
+
+def median_ms(run, repeats: int, warmup: int = 1) -> float:
+    """Median wall time of `run()` in milliseconds, after warm-up calls."""
+    for _ in range(warmup):
+        run()
+    times = []
+    for _ in range(repeats):
+        started = time.perf_counter()
+        run()
+        times.append(time.perf_counter() - started)
+    return 1000 * statistics.median(times)
+
+
+def run_benchmark(config: BenchmarkConfig, out: Path, quick: bool = False, fresh: bool = False) -> dict:
+    """Run the configured rows (skipping those done unless `fresh`); write table.md and table.json."""
+    if quick:
+        config = config.model_copy(update={"train": config.train.model_copy(update=QUICK_TRAIN),
+                                           "latency_repeats": min(config.latency_repeats, QUICK_REPEATS)})
+    if not (Path(config.dataset) / "manifest.jsonl").is_file():
+        raise InputError(f"{config.dataset} is not an egotrav dataset (no manifest.jsonl): run egotrav annotate")
+    labelled_pairs(config.labelled)  # one sentence now if the labelled set is not one
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    dump_config(config, out / "config.yaml")
+    bench = _Bench(config, out, quick)
+    results: dict[str, dict] = {}
+    for name in config.rows:
+        done = out / "rows" / name / "result.json"
+        if done.is_file() and not fresh:
+            results[name] = json.loads(done.read_text())
+            continue
+        row = ROWS[name]
+        started = time.perf_counter()
+        twin = bench.identical_to(row)
+        if twin is not None and twin[0] in results:
+            result = {**results[twin[0]], "row": name, "method": row.method, "note": twin[1], "same_as": twin[0]}
+        else:
+            result = {"row": name, "method": row.method, **bench.run(row)}
+        result["wall_s"] = round(time.perf_counter() - started, 1)
+        done.parent.mkdir(parents=True, exist_ok=True)
+        done.write_text(json.dumps(nan_to_null(result), indent=2) + "\n")
+        results[name] = result
+    table = {"machine": f"{platform.machine()}, {os.cpu_count()} CPUs, torch {torch.__version__}",
+             "quick": quick, "dataset": _shown(config.dataset), "labelled": _shown(config.labelled),
+             "train_samples": bench.samples, "labelled_images": len(labelled_pairs(config.labelled)),
+             "training": {key: getattr(config.train, key) for key in ("time_budget_s", "image_size", "epochs", "loss")},
+             "latency_frame": f"{config.latency_width}x{config.latency_height}",
+             "rows": [results[name] for name in config.rows]}
+    (out / "table.json").write_text(json.dumps(nan_to_null(table), indent=2) + "\n")
+    (out / "table.md").write_text(markdown_table(table))
+    return table
+
+
+def _shown(path: Path) -> str:
+    """A path as the user would type it: relative to the working folder when inside it."""
+    resolved = Path(path).resolve()
+    try:
+        return str(resolved.relative_to(Path.cwd()))
+    except ValueError:
+        return str(resolved)
+
+
+class _Bench:
+    """What the rows share: the config, the output folder, the derived label sets and the timing frame."""
+
+    def __init__(self, config: BenchmarkConfig, out: Path, quick: bool):
+        self.config, self.out, self.quick = config, out, quick
+        self.records = [json.loads(line) for line in (Path(config.dataset) / "manifest.jsonl").read_text().splitlines()]
+        self.samples = len(self.records)
+        first = cv2.imread(str(labelled_pairs(config.labelled)[0][1]), cv2.IMREAD_COLOR)
+        self.frame = cv2.resize(first, (config.latency_width, config.latency_height), interpolation=cv2.INTER_AREA)
+
+    def identical_to(self, row: Row) -> tuple[str, str] | None:
+        """A row whose model would be the same as another's with this config: (that row, why)."""
+        if row.name == "scratch" and self.config.init == "scratch":
+            return "ours", "identical to 'ours': no pretrained init given, so 'ours' is from scratch too"
+        refined = {record.get("models", {}).get("semantic", "none") for record in self.records}
+        if row.name == "no_refinement" and refined == {"none"}:
+            return "ours", "identical to 'ours': the dataset was annotated without a semantic model (no refinement)"
+        return None
+
+    def run(self, row: Row) -> dict:
+        folder = self.out / "rows" / row.name
+        if row.kind == "train":
+            return self._trained(row, folder)
+        if row.kind == "autoencoder":
+            return self._autoencoder(folder)
+        return self._heuristic(row, folder)
+
+    def _scores(self, runtime, folder: Path) -> dict:
+        return evaluate(self.config.labelled, folder / "eval", runtime=runtime, threshold=self.config.threshold)
+
+    def _trained(self, row: Row, folder: Path) -> dict:
+        from egotrav.deploy.runtime import TraversabilityRuntime
+        from egotrav.train.data import to_tensor
+        from egotrav.train.loop import train
+
+        if row.labels == "masks" and not (Path(self.config.dataset) / "masks").is_dir():
+            return {"skipped": "the dataset has no masks/ (made before egotrav annotate kept the prompt masks)"}
+        changes = dict(row.changes)
+        init = self.config.sam_init if row.name == "mobilesam" else changes.pop("init", self.config.init)
+        settings = self.config.train.model_copy(update={**changes, "init": init})
+        dataset = self._labels(row.labels)
+        training = train([dataset], folder / "run", settings)
+        runtime = TraversabilityRuntime(folder / "run")
+        model = runtime.model
+        pixels = to_tensor(self.frame, min(self.frame.shape[:2]))[None]
+        with torch.no_grad():
+            ms = median_ms(lambda: model(pixel_values=pixels), self.config.latency_repeats)
+        notes = []
+        if init == "scratch" and row.name != "scratch":
+            notes.append("backbone from scratch: no pretrained init given")
+        if row.changes.get("freeze_backbone") and init == "scratch":
+            notes.append("so the frozen backbone is random")
+        if row.name == "mobilesam":
+            notes.append(f"the SAM encoder sees each frame resized to a {model.sam.config.image_size} px square")
+        return {**self._scores(runtime, folder), "time_ms": round(ms, 1),
+                "parameters_m": round(sum(p.numel() for p in model.parameters()) / 1e6, 2),
+                "epochs": training["epochs_run"], "note": "; ".join(notes)}
+
+    def _autoencoder(self, folder: Path) -> dict:
+        from egotrav.model.autoencoder import AutoencoderRuntime
+        from egotrav.train.autoencoder import train_autoencoder
+        from egotrav.train.data import list_samples
+
+        settings = self.config.train
+        training = train_autoencoder(list_samples([Path(self.config.dataset)]), folder / "model", settings.image_size,
+                                     settings.time_budget_s or 60.0, self.config.autoencoder_threshold,
+                                     seed=settings.seed)
+        runtime = AutoencoderRuntime(folder / "model")
+        frame = torch.from_numpy(cv2.cvtColor(self.frame, cv2.COLOR_BGR2RGB)).permute(2, 0, 1).float()[None] / 255
+        with torch.no_grad():
+            ms = median_ms(lambda: runtime.model(frame), self.config.latency_repeats)
+        return {**self._scores(runtime, folder), "time_ms": round(ms, 1),
+                "parameters_m": round(training["parameters"] / 1e6, 2), "epochs": training["epochs"],
+                "note": f"reconstruction MSE < {self.config.autoencoder_threshold} is traversable"}
+
+    def _heuristic(self, row: Row, folder: Path) -> dict:
+        from egotrav.model.baselines import (CLASS_COUNTS, HeuristicBaseline, save_random_semantic_model,
+                                             value_table_classes)
+
+        kind = "segformer" if row.name == "segformer_heuristic" else "mask2former"
+        values = "ade20k" if kind == "segformer" else "mapillary"
+        model = self.config.segformer_semantic if kind == "segformer" else self.config.mask2former_semantic
+        note = f"value table {values} (the paper's footnote)"
+        if model is None:
+            size = "tiny" if self.quick else "paper"
+            model = str(save_random_semantic_model(kind, folder / "random_model",
+                                                   value_table_classes(values, CLASS_COUNTS[kind]), size))
+            note = (f"random weights ({size} architecture; no semantic model given): its time and size are "
+                    "measured, its scores are chance")
+        baseline = HeuristicBaseline(model, values)
+        ms = median_ms(lambda: baseline.predict(self.frame), self.config.latency_repeats)
+        parameters = sum(p.numel() for p in baseline.segmenter.model.parameters())
+        return {**self._scores(baseline, folder), "time_ms": round(ms, 1), "parameters_m": round(parameters / 1e6, 2),
+                "note": note}
+
+    def _labels(self, kind: str) -> Path:
+        """The dataset a row learns from: the annotated one, or one derived from it (built once)."""
+        source = Path(self.config.dataset)
+        if kind == "area":
+            return source
+        destination = self.out / "datasets" / kind
+        writer = DatasetWriter(destination)
+        radius = self.config.point_radius_px
+        for record in self.records:
+            if record["id"] in writer.done:
+                continue
+            image = cv2.imread(str(source / "images" / f"{record['id']}.png"), cv2.IMREAD_COLOR)
+            if kind == "points":  # Wellhausen et al.: each footstep a disc, the rest not traversable
+                label = np.zeros(image.shape[:2], np.uint8)
+                for u, v in record.get("footsteps", []):
+                    cv2.circle(label, (round(u), round(v)), radius, 255, -1)
+            else:
+                label = cv2.imread(str(source / "masks" / f"{record['id']}.png"), cv2.IMREAD_GRAYSCALE)
+            write_sample(destination, record["id"], image, label.astype(np.float32) / 255)
+            writer.commit(record["id"], {**{k: v for k, v in record.items() if k != "id"}, "rule": f"benchmark {kind}"})
+        return destination
+
+
+def markdown_table(table: dict) -> str:
+    """The paper's layout: time, parameters, precision and recall (traversable / non-traversable), IoU, RMSE."""
+
+    def number(value) -> str:
+        return "-" if value is None or (isinstance(value, float) and not np.isfinite(value)) else f"{value:.3f}"
+
+    def pair(row: dict, key: str) -> str:
+        return f"{number(row.get(key))} ({number(row.get(key + '_traversable'))} / {number(row.get(key + '_non_traversable'))})"
+
+    lines = ["# Semantic traversability: the paper's Table I, measured by egotrav", "",
+             f"Trained on `{table['dataset']}` ({table['train_samples']} automatically labelled samples), scored on "
+             f"`{table['labelled']}` ({table['labelled_images']} human-labelled images). Machine: {table['machine']}. "
+             f"Training per row: {table['training']['time_budget_s']} s at {table['training']['image_size']} px, "
+             f"loss {table['training']['loss']}{' (--quick)' if table['quick'] else ''}. Time: median ms of one "
+             f"{table['latency_frame']} frame on this machine.", "",
+             "| Method | Time (ms) | Params (M) | Precision (trav. / non-trav.) | Recall (trav. / non-trav.) | IoU | RMSE | Note |",
+             "| --- | ---: | ---: | --- | --- | ---: | ---: | --- |"]
+    for row in table["rows"]:
+        if "skipped" in row:
+            lines.append(f"| {row['method']} | - | - | - | - | - | - | not run: {row['skipped']} |")
+            continue
+        lines.append(f"| {row['method']} | {row['time_ms']:.1f} | {row['parameters_m']:.2f} | {pair(row, 'precision')} | "
+                     f"{pair(row, 'recall')} | {number(row.get('iou'))} | {number(row.get('rmse'))} | {row.get('note', '')} |")
+    return "\n".join(lines) + "\n"

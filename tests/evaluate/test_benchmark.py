@@ -1,0 +1,84 @@
+"""`egotrav benchmark --quick` on the bundled sample: every row of Table I, resumable, in the paper's layout."""
+
+import json
+import time
+
+import cv2
+import numpy as np
+import pytest
+
+from egotrav.config import BENCHMARK_ROWS
+from egotrav.errors import InputError
+from egotrav.evaluate.benchmark import load_benchmark_config, markdown_table, run_benchmark
+
+from ..test_cli import egotrav
+
+
+def strict_json(path):
+    """JSON as the standard defines it: no NaN or Infinity."""
+    def refuse(name):
+        raise ValueError(f"{name} in {path}")
+    return json.loads(path.read_text(), parse_constant=refuse)
+
+
+@pytest.fixture(scope="module")
+def table(data_dir, tmp_path_factory):
+    out = tmp_path_factory.mktemp("benchmark")
+    result = egotrav("benchmark", "--config", data_dir / "benchmark" / "benchmark.yaml", "--out", out, "--quick")
+    assert result.returncode == 0, result.stderr
+    return out
+
+
+def test_every_row_of_table_one_is_measured(table):
+    rows = strict_json(table / "table.json")["rows"]
+    assert [row["row"] for row in rows] == list(BENCHMARK_ROWS)
+    for row in rows:
+        assert row["time_ms"] > 0 and row["parameters_m"] > 0, row["row"]
+        assert 0 <= row["rmse"] <= 1 and row["recall_non_traversable"] is not None
+    by_name = {row["row"]: row for row in rows}
+    assert 3.6 < by_name["ours"]["parameters_m"] < 3.9  # Segformer-b0 + 1x1 conv, the paper's 3.7 M
+    assert by_name["frozen_unet"]["parameters_m"] > by_name["frozen_conv1x1"]["parameters_m"]
+    assert by_name["scratch"]["same_as"] == "ours"  # no pretrained init offline: said, not trained twice
+    assert "random weights" in by_name["segformer_heuristic"]["note"]
+
+
+def test_the_markdown_is_the_papers_layout(table):
+    text = (table / "table.md").read_text()
+    assert "| Method | Time (ms) | Params (M) | Precision (trav. / non-trav.) | Recall (trav. / non-trav.) | IoU | RMSE |" in text
+    assert text.count("\n| [") + text.count("\n| Autoencoder") + text.count("Heuristic |") == len(BENCHMARK_ROWS)
+    assert "--quick" in text and "x86_64" in text or "aarch64" in text
+
+
+def test_point_labels_are_discs_at_the_footsteps(table, data_dir):
+    manifest = (table / "datasets" / "points" / "manifest.jsonl").read_text().splitlines()
+    record = json.loads(manifest[0])
+    label = cv2.imread(str(table / "datasets" / "points" / "labels" / f"{record['id']}.png"), cv2.IMREAD_GRAYSCALE)
+    u, v = np.round(record["footsteps"][0]).astype(int)
+    assert label[v, u] == 255
+    assert set(np.unique(label)) <= {0, 255}
+    assert (label == 255).sum() <= len(record["footsteps"]) * np.pi * 31 ** 2
+
+
+def test_a_rerun_resumes_from_the_rows_done(table, data_dir):
+    before = strict_json(table / "table.json")
+    started = time.perf_counter()
+    config = load_benchmark_config(data_dir / "benchmark" / "benchmark.yaml")
+    again = run_benchmark(config, table, quick=True)
+    assert time.perf_counter() - started < 20
+    assert [r["iou"] for r in again["rows"]] == [r["iou"] for r in before["rows"]]
+
+
+def test_bad_configs_are_one_sentence(tmp_path, data_dir):
+    (tmp_path / "rows.yaml").write_text("dataset: x\nlabelled: y\nrows: [ours, magic]\n")
+    with pytest.raises(InputError, match="unknown benchmark rows magic"):
+        load_benchmark_config(tmp_path / "rows.yaml")
+    (tmp_path / "missing.yaml").write_text("dataset: nowhere\nlabelled: ../labels\n")
+    with pytest.raises(InputError, match="no manifest.jsonl"):
+        run_benchmark(load_benchmark_config(tmp_path / "missing.yaml"), tmp_path / "out")
+
+
+def test_skipped_rows_say_why():
+    table = {"dataset": "d", "labelled": "l", "train_samples": 1, "labelled_images": 1, "machine": "m", "quick": False,
+             "training": {"time_budget_s": 1, "image_size": 8, "loss": "bce"}, "latency_frame": "640x360",
+             "rows": [{"row": "no_refinement", "method": "M", "skipped": "no masks"}]}
+    assert "| M | - | - | - | - | - | - | not run: no masks |" in markdown_table(table)
