@@ -14,9 +14,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import statistics
 import tempfile
-import time
 from pathlib import Path
 
 import torch
@@ -24,20 +22,10 @@ from transformers import (Mask2FormerConfig, Mask2FormerForUniversalSegmentation
                           SegformerForSemanticSegmentation, SwinConfig)
 
 from egotrav.deploy.export import export_onnx
+from egotrav.evaluate.benchmark import median_ms
 from egotrav.model.estimator import create_estimator
 
 HEIGHT, WIDTH = 360, 640
-
-
-def median_ms(run, repeats: int, warmup: int = 3) -> float:
-    for _ in range(warmup):
-        run()
-    times = []
-    for _ in range(repeats):
-        started = time.perf_counter()
-        run()
-        times.append(time.perf_counter() - started)
-    return 1000 * statistics.median(times)
 
 
 def main() -> None:

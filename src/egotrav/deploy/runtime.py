@@ -54,7 +54,8 @@ class TraversabilityRuntime:
 
             if threads:
                 torch.set_num_threads(threads)
-            self.model = TraversabilityEstimator.from_pretrained(model_folder(path)).eval()
+            self.device = "cuda" if torch.cuda.is_available() else "cpu"
+            self.model = TraversabilityEstimator.from_pretrained(model_folder(path)).eval().to(self.device)
             self.image_size = self.model.config.image_size
             self.session = None
 
@@ -67,6 +68,6 @@ class TraversabilityRuntime:
             import torch
 
             with torch.no_grad():
-                output = self.model(pixels)[0, 0].numpy()
+                output = self.model(pixels.to(self.device))[0, 0].cpu().numpy()
         height, width = frame_bgr.shape[:2]
         return cv2.resize(output, (width, height), interpolation=cv2.INTER_LINEAR).clip(0, 1).astype(np.float32)
