@@ -208,6 +208,10 @@ class BenchmarkConfig(BaseModel):
     mask2former_semantic: str | None = Field(None, description="Mapillary Mask2Former for 'mask2former_heuristic' "
                                              "(facebook/mask2former-swin-large-mapillary-vistas-semantic or smaller). "
                                              "None: random Swin-T weights, time and size only.")
+    segformer_values: str = Field("ade20k", description="Value table of 'segformer_heuristic': ade20k (urban) or "
+                                  "ade20k_rellis (the paper's field values), or a YAML file.")
+    mask2former_values: str = Field("mapillary", description="Value table of 'mask2former_heuristic': mapillary or "
+                                    "mapillary_rellis, or a YAML file.")
     sam_init: str = Field("scratch", description="SAM-format checkpoint for 'mobilesam' (e.g. a SlimSAM or converted "
                           "MobileSAM); 'scratch': a MobileSAM-sized random ViT encoder.")
     point_radius_px: int = Field(30, ge=1, description="Radius of each footstep's disc in the point labels (paper: 30 px).")

@@ -17,6 +17,12 @@ from egotrav import config
 
 #: (file, title, what the stage does, profile section(s) and their models, worked example)
 PAGES = [
+    ("telemetry.md", "Telemetry: `egotrav telemetry`",
+     "A GoPro MP4's GPMF track (py-gpmf-parser) as CSV in OpenCV camera axes: IMU (m/s², rad/s), GPS, "
+     "gravity, orientation and the stabilisation's image orientation, with a summary and a plot; or a ROS "
+     "bag's IMU topic. No config section: everything it reads is in the file.",
+     [],
+     "egotrav telemetry data/gopro_max_walk/max-heromode.mp4 --out out/telemetry"),
     ("poses.md", "Poses: `egotrav poses`",
      "Keyframes from a raw video, COLMAP structure from motion with the camera estimated when no calibration "
      "is given, the up direction (GoPro gravity, or the ground plane) and metric scale from every source it "
@@ -47,6 +53,17 @@ PAGES = [
      [("train", config.TrainConfig)],
      "egotrav train out/dataset --out out/run --time-budget-s 120 --image-size 240 --lr 1e-3 --batch-size 8\n"
      "egotrav train out/dataset --out out/run --init nvidia/segformer-b0-finetuned-ade-512-512   # the paper's"),
+    ("evaluate.md", "Evaluation: `egotrav labels convert`, `egotrav predict`, `egotrav evaluate`, `egotrav export`",
+     "Human class-index labels to the binary evaluation format through a class map; per-pixel predictions "
+     "as PNGs; the paper's metrics (precision and recall of both classes and their mean, IoU, RMSE) per set, "
+     "per image and per group, with pictures of the best and worst images; ONNX export (fp32 or int8). "
+     "Their few settings are flags: `--threshold` (0.5), `--group-by`, `--classes`, `--int8`.",
+     [],
+     "egotrav labels convert data/camvid out/camvid_eval --classes camvid\n"
+     "egotrav predict out/run data/camvid/images --out out/predictions\n"
+     "egotrav evaluate out/run --data out/camvid_eval --out out/eval\n"
+     "egotrav evaluate --predictions out/predictions --data out/camvid_eval --out out/eval_saved\n"
+     "egotrav export out/run --out out/model.onnx"),
     ("map.md", "Grid map: `egotrav map`",
      "RGB-D frames through the camera model into a robot-centric 2.5D grid: elevation, counts, semantic "
      "traversability (from `--model` or `--traversability` images) and geometric traversability from slope, "

@@ -73,3 +73,20 @@ def test_no_depth_in_the_map_and_goals_outside_it_are_one_sentence(data_dir, kit
     result = egotrav("navigate", "--map", kitti_map, "--goal", "40,0", "--out", tmp_path / "plan")
     assert result.returncode == 2 and "outside the map" in result.stderr
     assert "Traceback" not in result.stderr
+
+
+def test_several_frames_follow_their_poses(data_dir, tmp_path):
+    folder = tmp_path / "rgbd"
+    shutil.copytree(data_dir / "kitti_depth", folder)
+    for sub in ("rgb", "depth"):
+        shutil.copy(folder / sub / "0000000005.png", folder / sub / "0000000006.png")
+    # TUM camera-to-world poses: the second camera 1 m further along its optical axis (z).
+    (tmp_path / "poses.tum").write_text("0 0 0 0 0 0 0 1\n0.1 0 0 1 0 0 0 1\n")
+    result = egotrav("map", "--rgbd", folder, "--calib", folder / "intrinsics.txt", "--depth-scale", 256,
+                     "--poses", tmp_path / "poses.tum", "--size", 30, "--resolution", 0.1, "--out", tmp_path / "map")
+    assert result.returncode == 0, result.stderr
+    layers = load_map(tmp_path / "map")
+    assert layers["robot"][:2] == pytest.approx([1.0, 0.0], abs=1e-6)
+    assert json.loads((tmp_path / "map" / "map.json").read_text())["frames"] == 2
+    single = egotrav("map", "--rgbd", folder, "--calib", folder / "intrinsics.txt", "--out", tmp_path / "none")
+    assert single.returncode == 2 and "need --poses" in single.stderr

@@ -37,3 +37,9 @@ def test_evaluate_scores_the_heuristic(tmp_path, data_dir):
     assert summary["images"] == 5
     with pytest.raises(InputError, match="--semantic-model"):
         evaluate(tmp_path / "camvid", tmp_path / "r2", model="heuristic")
+
+
+def test_the_papers_rellis_value_tables():
+    assert read_values("ade20k_rellis") == {"path": 1.0, "grass": 1.0, "sand": 1.0, "dirt track": 1.0, "land": 1.0,
+                                            "field": 1.0, "hill": 0.5, "earth": 0.5}
+    assert read_values("mapillary_rellis") == {"terrain": 1.0}

@@ -238,7 +238,7 @@ class _Bench:
                                              value_table_classes)
 
         kind = "segformer" if row.name == "segformer_heuristic" else "mask2former"
-        values = "ade20k" if kind == "segformer" else "mapillary"
+        values = self.config.segformer_values if kind == "segformer" else self.config.mask2former_values
         model = self.config.segformer_semantic if kind == "segformer" else self.config.mask2former_semantic
         note = f"value table {values} (the paper's footnote)"
         if model is None:
