@@ -181,9 +181,9 @@ def plot_map(layers: dict, image_bgr: np.ndarray | None, path, path_xy: np.ndarr
     """The camera frame (when given), elevation, geometric and semantic layers side by side; a planned path
     and its goal drawn on the traversability layers (the paper's Fig. 6 layout)."""
     plt = _pyplot()
-    panels = (["frame"] if image_bgr is not None else []) + ["elevation", "geometric", "semantic"]
-    figure, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 5), constrained_layout=True)
-    for axis, name in zip(axes, panels):
+    panels = (["frame"] if image_bgr is not None else []) + [n for n in ("elevation", "geometric", "semantic") if n in layers]
+    figure, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 5), constrained_layout=True, squeeze=False)
+    for axis, name in zip(axes[0], panels):
         if name == "frame":
             axis.imshow(cv2.cvtColor(image_bgr, cv2.COLOR_BGR2RGB))
             axis.set(title="camera frame", xticks=[], yticks=[])

@@ -138,3 +138,16 @@ def test_bad_depth_and_semantic_sizes_are_one_sentence(tmp_path):
     grid = GridMap(MapConfig(size=2, resolution=0.1))
     with pytest.raises(InputError, match="traversability image is 3x2"):
         grid.integrate(np.ones((4, 4), np.float32), CAMERA, level_camera_pose(), semantic=np.ones((2, 3)))
+
+
+def test_depth_files_in_millimetres_kitti_units_and_metres(tmp_path):
+    import cv2
+
+    millimetres = np.array([[0, 1500], [2500, 65535]], np.uint16)
+    cv2.imwrite(str(tmp_path / "mm.png"), millimetres)
+    depth = read_depth(tmp_path / "mm.png")
+    assert np.isnan(depth[0, 0]) and depth[0, 1] == pytest.approx(1.5) and depth[1, 0] == pytest.approx(2.5)
+    assert read_depth(tmp_path / "mm.png", depth_scale=256)[0, 1] == pytest.approx(1500 / 256)
+    np.save(tmp_path / "metres.npy", np.array([[1.25, -1.0]], np.float32))
+    metres = read_depth(tmp_path / "metres.npy")
+    assert metres[0, 0] == pytest.approx(1.25) and np.isnan(metres[0, 1])

@@ -90,3 +90,14 @@ def test_several_frames_follow_their_poses(data_dir, tmp_path):
     assert json.loads((tmp_path / "map" / "map.json").read_text())["frames"] == 2
     single = egotrav("map", "--rgbd", folder, "--calib", folder / "intrinsics.txt", "--out", tmp_path / "none")
     assert single.returncode == 2 and "need --poses" in single.stderr
+
+
+def test_no_path_is_written_as_unsolved_and_reported(tmp_path):
+    geometric = np.ones((100, 100), np.float32)
+    geometric[60:63, :] = 0.0  # a wall from side to side, 1 m ahead of the robot
+    np.savez(tmp_path / "map.npz", geometric=geometric, semantic=np.ones_like(geometric), resolution=np.float64(0.05),
+             origin=np.array([-2.5, -2.5]), robot=np.array([0.0, 0.0, 0.0]))
+    result = egotrav("navigate", "--map", tmp_path, "--ahead", 2, "--time-budget", 0.2, "--out", tmp_path / "plan")
+    assert result.returncode == 2 and "no path" in result.stderr
+    plan = json.loads((tmp_path / "plan" / "plan.json").read_text())
+    assert plan["solved"] is False and plan["cost"] is None and plan["goal"] == [2.0, 0.0]

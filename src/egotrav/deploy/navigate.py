@@ -157,8 +157,9 @@ def run_navigate(map_dir: Path, out: Path, config: PlanConfig, goal: tuple[float
     result = {"start": np.round(start, 3).tolist(), "goal": np.round(target, 3).tolist(), **plan.summary(),
               "weights": {"length": config.w_length, "geometric": config.w_geometric, "semantic": config.w_semantic},
               "time_budget_s": config.time_budget_s}
-    (out / "plan.json").write_text(json.dumps(result, indent=2, allow_nan=False, default=str) + "\n"
-                                   if plan.solved else json.dumps({**result, "cost": None}, indent=2) + "\n")
+    if not plan.solved:
+        result["cost"] = None  # JSON has no infinity
+    (out / "plan.json").write_text(json.dumps(result, indent=2) + "\n")
     from egotrav.viz import plot_map
 
     plot_map(layers, None, out / "plan.png", plan.path, target)
