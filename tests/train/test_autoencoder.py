@@ -16,3 +16,11 @@ def test_training_lowers_the_error_on_walked_areas_and_saves(synthetic_dataset, 
     frame = cv2.imread(str(samples[0][1]))
     score = runtime.predict(frame)
     assert score.shape == frame.shape[:2] and 0 < score.min() and score.max() <= 1
+
+
+def test_evaluate_takes_an_autoencoder_folder(synthetic_dataset, tmp_path, data_dir):
+    from egotrav.evaluate.report import evaluate
+
+    train_autoencoder(list_samples([synthetic_dataset]), tmp_path / "model", image_size=64, time_budget_s=0.5)
+    summary = evaluate(data_dir / "gopro_max_walk" / "labels", tmp_path / "eval", model=tmp_path / "model")
+    assert summary["images"] == 2 and 0 <= summary["rmse"] <= 1

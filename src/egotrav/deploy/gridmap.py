@@ -198,8 +198,9 @@ def footprint_mean(total: np.ndarray, count: np.ndarray, resolution: float, conf
 
 
 def geometric_traversability(elevation: np.ndarray, resolution: float, config: MapConfig) -> dict[str, np.ndarray]:
-    """Slope, step and roughness over the footprint (a square of 2 r + 1 cells a side), each scaled by its limit; a cell is as traversable as
-    its worst criterion allows: geometric = 1 - max(slope / max_slope, step / max_step, roughness / max).
+    """Slope, step and roughness over the footprint (a square of 2 r + 1 cells a side), each scaled by its
+    limit; a cell is as traversable as its worst criterion allows:
+    geometric = 1 - max(slope / max_slope, step / max_step, roughness / max_roughness).
 
     A cell whose footprint holds any observed cell is judged from those: sparse depth (a LiDAR's scan lines)
     leaves most cells of a fine grid empty, yet the ground between two lines is known well enough.

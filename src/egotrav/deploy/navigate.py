@@ -20,9 +20,6 @@ from egotrav.io.calibration import read_calibration
 from egotrav.io.video import IMAGE_SUFFIXES
 from egotrav.logs import tracked
 
-#: Layers drawn one PNG each by `egotrav map`.
-PICTURED_LAYERS = ("elevation", "count", "semantic", "slope", "step", "roughness", "geometric")
-
 
 def rgbd_pairs(folder: Path) -> list[tuple[str, Path, Path]]:
     """(stem, rgb, depth) for every image in `folder/rgb` with a depth image of the same stem in `folder/depth`."""
@@ -122,7 +119,7 @@ def run_map(rgbd: Path, calib: Path, out: Path, config: MapConfig, poses: Path |
     layers = grid.save(out / "map.npz", robot=np.array([last[0, 3], last[1, 3], heading]))
     from egotrav.viz import plot_layer, plot_map
 
-    for name in PICTURED_LAYERS:
+    for name in LAYERS:
         plot_layer(layers, name, out / f"{name}.png")
     plot_map(layers, image, out / "map.png")
     dump_config(config, out / "config.yaml")

@@ -82,13 +82,18 @@ def evaluate(data: Path, out: Path, model: Path | None = None, predictions: Path
 
 
 def model_runtime(model: Path | str, semantic_model: str | None = None, values: str = "ade20k"):
-    """What predicts for MODEL: a run, model folder or ONNX file, or `heuristic` (a semantic model + values)."""
+    """What predicts for MODEL: a run, model folder or ONNX file, an autoencoder folder (egotrav benchmark's),
+    or `heuristic` (a semantic model + values)."""
     if str(model) == "heuristic":
         from egotrav.model.baselines import HeuristicBaseline
 
         if semantic_model is None:
             raise InputError("the heuristic baseline needs --semantic-model (a Segformer or Mask2Former id or folder)")
         return HeuristicBaseline(semantic_model, values)
+    if (Path(model) / "autoencoder.json").is_file():
+        from egotrav.model.autoencoder import AutoencoderRuntime
+
+        return AutoencoderRuntime(Path(model))
     from egotrav.deploy.runtime import TraversabilityRuntime
 
     return TraversabilityRuntime(model)
