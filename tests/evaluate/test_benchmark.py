@@ -82,3 +82,24 @@ def test_skipped_rows_say_why():
              "training": {"time_budget_s": 1, "image_size": 8, "loss": "bce"}, "latency_frame": "640x360",
              "rows": [{"row": "no_refinement", "method": "M", "skipped": "no masks"}]}
     assert "| M | - | - | - | - | - | - | not run: no masks |" in markdown_table(table)
+
+
+def test_semantic_models_go_to_the_row_of_their_architecture(tmp_path):
+    from egotrav.evaluate.benchmark import semantic_overrides
+    from tests.annotate.tiny_models import save_tiny_mask2former, save_tiny_sam, save_tiny_segformer
+
+    segformer = save_tiny_segformer(tmp_path / "segformer", ["road", "sidewalk"])
+    mask2former = save_tiny_mask2former(tmp_path / "m2f")
+    assert semantic_overrides([str(mask2former), str(segformer)]) == {
+        "mask2former_semantic": str(mask2former), "segformer_semantic": str(segformer)}
+    with pytest.raises(InputError, match="sam model"):
+        semantic_overrides([str(save_tiny_sam(tmp_path / "sam"))])
+    with pytest.raises(InputError, match="no semantic model"):
+        semantic_overrides([str(tmp_path / "nothing")])
+
+
+def test_changed_settings_rerun_a_row_instead_of_reusing_it(data_dir, tmp_path):
+    config = load_benchmark_config(data_dir / "benchmark" / "benchmark.yaml").model_copy(update={"rows": ["autoencoder"]})
+    first = run_benchmark(config, tmp_path, quick=True)["rows"][0]
+    changed = run_benchmark(config.model_copy(update={"autoencoder_threshold": 0.08}), tmp_path, quick=True)["rows"][0]
+    assert changed["config"] != first["config"] and "0.08" in changed["note"]

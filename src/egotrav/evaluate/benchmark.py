@@ -5,12 +5,14 @@ median of repeated forward passes on one frame of the configured size, on the ma
 that want pretrained weights take them from the config; offline, without them, a row runs from scratch
 or with random weights and its note says so, so no number in the table pretends to be what it is not.
 
-Each row's result is written to rows/<row>/result.json as soon as it is done, and a rerun skips the rows
-already done (`--fresh` reruns them), so a killed benchmark resumes where it stopped.
+Each row's result is written to rows/<row>/result.json as soon as it is done, with a fingerprint of the
+settings; a rerun with the same settings skips the rows already done (`--fresh` reruns them), so a killed
+benchmark resumes where it stopped, and a changed config never reuses a stale row.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import platform
@@ -121,12 +123,15 @@ def run_benchmark(config: BenchmarkConfig, out: Path, quick: bool = False, fresh
     out.mkdir(parents=True, exist_ok=True)
     dump_config(config, out / "config.yaml")
     bench = _Bench(config, out, quick)
+    fingerprint = hashlib.sha256(config.model_dump_json(exclude={"rows"}).encode()).hexdigest()[:16]
     results: dict[str, dict] = {}
     for name in config.rows:
         done = out / "rows" / name / "result.json"
         if done.is_file() and not fresh:
-            results[name] = json.loads(done.read_text())
-            continue
+            saved = json.loads(done.read_text())
+            if saved.get("config") == fingerprint:  # done with these settings: resume past it
+                results[name] = saved
+                continue
         row = ROWS[name]
         started = time.perf_counter()
         twin = bench.identical_to(row)
@@ -134,7 +139,7 @@ def run_benchmark(config: BenchmarkConfig, out: Path, quick: bool = False, fresh
             result = {**results[twin[0]], "row": name, "method": row.method, "note": twin[1], "same_as": twin[0]}
         else:
             result = {"row": name, "method": row.method, **bench.run(row)}
-        result["wall_s"] = round(time.perf_counter() - started, 1)
+        result.update(wall_s=round(time.perf_counter() - started, 1), config=fingerprint)
         done.parent.mkdir(parents=True, exist_ok=True)
         done.write_text(json.dumps(nan_to_null(result), indent=2) + "\n")
         results[name] = result
