@@ -139,9 +139,14 @@ def run_navigate(map_dir: Path, out: Path, config: PlanConfig, goal: tuple[float
                  ahead: float | None = None, yaw_deg: float = 0.0) -> dict:
     """Plan from the map's robot pose to `goal` (map frame) or to the point `ahead` metres away at `yaw_deg`;
     write path.csv, plan.json and plan.png. A failed plan is written too, then reported as an error."""
+    if goal is not None and ahead is not None:
+        raise InputError("give --goal or --ahead, not both")
     layers = load_map(map_dir)
-    robot = layers.get("robot", np.array([*np.asarray(layers["origin"]) + (layers["geometric"].shape[0] - 1)
-                                          * float(layers["resolution"]) / 2, 0.0]))
+    if "robot" in layers:
+        robot = layers["robot"]
+    else:  # a map written by other code: the robot at its centre, facing +x
+        centre = np.asarray(layers["origin"]) + (layers["geometric"].shape[0] - 1) * float(layers["resolution"]) / 2
+        robot = np.array([*centre, 0.0])
     start = robot[:2]
     target = np.asarray(goal, float) if goal is not None else goal_ahead(
         start, float(robot[2]), ahead if ahead is not None else config.ahead, math.radians(yaw_deg))
