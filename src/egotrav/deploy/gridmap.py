@@ -203,32 +203,47 @@ def geometric_traversability(elevation: np.ndarray, resolution: float, config: M
     geometric = 1 - max(slope / max_slope, step / max_step, roughness / max_roughness).
 
     A cell whose footprint holds any observed cell is judged from those: sparse depth (a LiDAR's scan lines)
-    leaves most cells of a fine grid empty, yet the ground between two lines is known well enough.
+    leaves most cells of a fine grid empty, yet the ground between two lines is known well enough. Every
+    array stays float32 and every neighbourhood sum is an OpenCV box filter: about 5 ms for 400 x 400.
     """
     observed = np.isfinite(elevation)
     radius = max(1, int(round(config.footprint_radius / resolution)))
     window = (2 * radius + 1, 2 * radius + 1)
-    z = np.where(observed, elevation, 0).astype(np.float32)
-    weight = cv2.boxFilter(observed.astype(np.float32), -1, window, normalize=False, borderType=cv2.BORDER_CONSTANT)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        local_mean = cv2.boxFilter(z, -1, window, normalize=False, borderType=cv2.BORDER_CONSTANT) / weight
-        grad_x, grad_y = np.gradient(local_mean, resolution)
-        slope = np.degrees(np.arctan(np.hypot(grad_x, grad_y)))
-        residual = np.where(observed, z - local_mean, 0).astype(np.float32)
-        roughness = np.sqrt(cv2.boxFilter(residual * residual, -1, window, normalize=False,
-                                          borderType=cv2.BORDER_CONSTANT) / weight)
-    square = np.ones(window, np.uint8)  # the same square neighbourhood as the box filters
-    highest = cv2.dilate(np.where(observed, elevation, -np.inf).astype(np.float32), square)
-    lowest = cv2.erode(np.where(observed, elevation, np.inf).astype(np.float32), square)
+
+    def box(values: np.ndarray) -> np.ndarray:
+        return cv2.boxFilter(values, -1, window, normalize=False, borderType=cv2.BORDER_CONSTANT)
+
+    nan = np.float32(np.nan)
+    z = np.where(observed, elevation, np.float32(0))
+    weight = box(observed.astype(np.float32))
     known = weight > 0
-    with np.errstate(invalid="ignore", over="ignore"):
-        step = np.where(known, highest - lowest, np.nan)
-        slope = np.where(known, np.nan_to_num(slope, nan=0.0), np.nan)
-        roughness = np.where(known, roughness, np.nan)
-        score = np.fmax(np.fmax(slope / config.max_slope_deg, step / config.max_step), roughness / config.max_roughness)
-    geometric = np.where(known, np.clip(1 - score, 0, 1), config.unobserved_geometric)
-    return {"slope": slope.astype(np.float32), "step": step.astype(np.float32),
-            "roughness": roughness.astype(np.float32), "geometric": geometric.astype(np.float32)}
+    square = np.ones(window, np.uint8)  # the same square neighbourhood as the box filters
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        local_mean = box(z) / weight  # NaN where nothing is near, so no slope is measured across that edge
+        grad_x, grad_y = _gradient(local_mean, resolution)
+        tangent = np.sqrt(grad_x * grad_x + grad_y * grad_y)
+        slope = np.where(np.isfinite(tangent), np.degrees(np.arctan(tangent)), np.float32(0))
+        residual = np.where(observed, z - local_mean, np.float32(0))
+        roughness = np.sqrt(box(residual * residual) / weight)
+        step = (cv2.dilate(np.where(observed, elevation, np.float32(-np.inf)), square)
+                - cv2.erode(np.where(observed, elevation, np.float32(np.inf)), square))
+        score = np.maximum(np.maximum(slope / np.float32(config.max_slope_deg), step / np.float32(config.max_step)),
+                           roughness / np.float32(config.max_roughness))
+    geometric = np.where(known, np.clip(1 - score, 0, 1), np.float32(config.unobserved_geometric))
+    return {"slope": np.where(known, slope, nan), "step": np.where(known, step, nan),
+            "roughness": np.where(known, roughness, nan), "geometric": geometric.astype(np.float32)}
+
+
+def _gradient(values: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
+    """np.gradient's central differences (one-sided at the borders), in float32 and several times faster."""
+    scale = np.float32(1 / spacing)
+    along_rows, along_columns = np.empty_like(values), np.empty_like(values)
+    along_rows[1:-1] = (values[2:] - values[:-2]) * (scale / 2)
+    along_rows[0], along_rows[-1] = (values[1] - values[0]) * scale, (values[-1] - values[-2]) * scale
+    along_columns[:, 1:-1] = (values[:, 2:] - values[:, :-2]) * (scale / 2)
+    along_columns[:, 0] = (values[:, 1] - values[:, 0]) * scale
+    along_columns[:, -1] = (values[:, -1] - values[:, -2]) * scale
+    return along_rows, along_columns
 
 
 def load_map(path: str | Path) -> dict[str, np.ndarray]:
