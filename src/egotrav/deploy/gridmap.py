@@ -111,10 +111,6 @@ class GridMap:
         """Integer cell indices (N x 2) of N x 2 world positions; outside cells fall outside 0..cells-1."""
         return np.floor((np.asarray(xy, float) - self.origin) / self.resolution + 0.5).astype(np.int64)
 
-    def contains(self, xy: np.ndarray) -> np.ndarray:
-        cells = self.cell_of(np.atleast_2d(xy))
-        return np.all((cells >= 0) & (cells < self.cells), axis=1)
-
     def move_to(self, center: tuple[float, float]) -> None:
         """Recentre on the robot: shift by whole cells, keep what stays inside, clear what comes in."""
         shift = np.round((np.asarray(center, float) - self.center) / self.resolution).astype(int)
@@ -184,15 +180,25 @@ class GridMap:
         return layers
 
 
+def footprint(resolution: float, config: MapConfig):
+    """The robot's footprint as a square of 2 r + 1 cells a side: a function summing a layer over each cell's
+    footprint (an OpenCV box filter), and the matching structuring element for dilate / erode."""
+    side = 2 * max(1, int(round(config.footprint_radius / resolution))) + 1
+
+    def box(values: np.ndarray) -> np.ndarray:
+        return cv2.boxFilter(values, -1, (side, side), normalize=False, borderType=cv2.BORDER_CONSTANT)
+
+    return box, np.ones((side, side), np.uint8)
+
+
 def footprint_mean(total: np.ndarray, count: np.ndarray, resolution: float, config: MapConfig) -> np.ndarray:
     """Semantic traversability per cell: the mean of the values that fell within the footprint around it.
 
     Averaging over the footprint, not the cell alone, fills the gaps that sparse depth leaves between
     observed cells, the same way the geometric layer does; cells with nothing near keep the unobserved value.
     """
-    window = 2 * max(1, int(round(config.footprint_radius / resolution))) + 1
-    near_total = cv2.boxFilter(total, -1, (window, window), normalize=False, borderType=cv2.BORDER_CONSTANT)
-    near_count = cv2.boxFilter(count, -1, (window, window), normalize=False, borderType=cv2.BORDER_CONSTANT)
+    box, _ = footprint(resolution, config)
+    near_total, near_count = box(total), box(count)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(near_count > 0, near_total / near_count, config.unobserved_semantic).astype(np.float32)
 
@@ -207,17 +213,11 @@ def geometric_traversability(elevation: np.ndarray, resolution: float, config: M
     array stays float32 and every neighbourhood sum is an OpenCV box filter: about 5 ms for 400 x 400.
     """
     observed = np.isfinite(elevation)
-    radius = max(1, int(round(config.footprint_radius / resolution)))
-    window = (2 * radius + 1, 2 * radius + 1)
-
-    def box(values: np.ndarray) -> np.ndarray:
-        return cv2.boxFilter(values, -1, window, normalize=False, borderType=cv2.BORDER_CONSTANT)
-
+    box, square = footprint(resolution, config)
     nan = np.float32(np.nan)
     z = np.where(observed, elevation, np.float32(0))
     weight = box(observed.astype(np.float32))
     known = weight > 0
-    square = np.ones(window, np.uint8)  # the same square neighbourhood as the box filters
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         local_mean = box(z) / weight  # NaN where nothing is near, so no slope is measured across that edge
         grad_x, grad_y = _gradient(local_mean, resolution)
