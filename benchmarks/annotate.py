@@ -16,9 +16,11 @@ import time
 from pathlib import Path
 
 from egotrav.annotate.footsteps import load_inputs
-from egotrav.annotate.pipeline import Labeller, resolve_poses, select_frames
+from egotrav.annotate.pipeline import Labeller, select_frames
 from egotrav.config import PosesConfig, load_profile
+from egotrav.io.recording import Recording
 from egotrav.poses.pipeline import run_poses
+from egotrav.poses.result import recording_from_poses
 
 VIDEO = Path(__file__).resolve().parents[1] / "data" / "gopro_max_walk" / "max-heromode.mp4"
 
@@ -30,11 +32,11 @@ def main() -> None:
     work = Path(tempfile.mkdtemp())
     poses = args.poses or work / "poses"
     if args.poses is None:
-        run_poses(VIDEO, poses, PosesConfig())
-    trajectory, calib, height = resolve_poses(poses)
+        run_poses(Recording(path=VIDEO), poses, PosesConfig())
+    recording, height = recording_from_poses(poses, None, accept_failed_checks=False)
     profile = load_profile("urban")
     profile = profile.model_copy(update={"footsteps": profile.footsteps.model_copy(update={"height": height})})
-    source, track, camera, _ = load_inputs(VIDEO, trajectory, calib, profile.footsteps)
+    source, track, camera, _ = load_inputs(recording, profile.footsteps)
     chosen = select_frames("keyframes", source.timestamps(), track.timestamps)
     labeller = Labeller(work / "data", profile, track, camera, False, str(VIDEO))
     (work / "data" / "images").mkdir(parents=True)

@@ -1,79 +1,130 @@
-"""Pose quality and speed on the bundled recordings (prints numbers; asserts nothing).
+"""Pose quality and speed of `egotrav poses` at default flags on every bundled clip (prints numbers; asserts
+nothing), and how its time grows with the number of keyframes.
 
-KITTI 06 (frames 0-10, calibration given, --scale height with H = 1.65 m) against its ground truth:
-absolute trajectory error after a rigid alignment, and the scale error. The GoPro MAX walk (no
-calibration): every scale source side by side, the IMU-scaled length against GPS, the implied camera
-height, and the run time.
+- KITTI 06 (11 frames) and kitti_turn (51 frames, a 98-degree turn), calibration given, --height 1.65:
+  ATE after a rigid alignment as a share of the path, and the scale error, against ground truth.
+- The GoPro MAX walk, nothing given: IMU-scaled length against the GPS fit and the raw GPS track.
+- The same walk re-encoded at 640x360 with no telemetry track, as a video and as an image folder, with
+  --height set to the camera height the IMU run measured: length against the IMU run's.
+- Seconds per keyframe for the first third, two thirds and all of the walk's frames (image folders at
+  full size, --height): how the time grows toward an hour-long walk.
 
-    .venv/bin/python benchmarks/poses.py [--out out/benchmarks/poses]
+    .venv/bin/python benchmarks/poses.py [--out out/benchmarks/poses] [--skip-growth]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import time
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from egotrav.config import PosesConfig
+from egotrav.io.recording import Recording
 from egotrav.io.trajectory import read_kitti, read_tum
+from egotrav.io.video import VideoFrames, write_video
 from egotrav.poses.pipeline import run_poses
 
 DATA = Path(__file__).resolve().parents[1] / "data"
+WALK = DATA / "gopro_max_walk" / "max-heromode.mp4"
 
 
-def umeyama(source: np.ndarray, target: np.ndarray, with_scale: bool):
-    """target ~ s R source + t (least squares); s = 1 when with_scale is False."""
-    mean_s, mean_t = source.mean(0), target.mean(0)
-    u, d, vt = np.linalg.svd((target - mean_t).T @ (source - mean_s) / len(source))
-    sign = np.diag([1.0, 1.0, np.sign(np.linalg.det(u) * np.linalg.det(vt))])
-    rotation = u @ sign @ vt
-    scale = np.trace(np.diag(d) @ sign) / np.mean(np.sum((source - mean_s) ** 2, 1)) if with_scale else 1.0
-    return scale, rotation, mean_t - scale * rotation @ mean_s
+def rigid_ate_and_scale(out: Path, folder: Path) -> dict:
+    """ATE after a rigid alignment (as % of the path) and the scale error (%) against KITTI's ground truth."""
+    ours, truth = read_tum(out / "trajectory.tum"), read_kitti(folder / "poses.txt", folder / "times.txt")
+    gt = truth.positions[np.searchsorted(truth.timestamps, ours.timestamps - 1e-6)]
+    centred, centred_gt = ours.positions - ours.positions.mean(0), gt - gt.mean(0)
+    u, d, vt = np.linalg.svd(centred_gt.T @ centred)
+    sign = np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))])
+    ate = np.sqrt(np.mean(np.sum((centred @ (u @ sign @ vt).T - centred_gt) ** 2, axis=1)))
+    path = float(np.sum(np.linalg.norm(np.diff(gt, axis=0), axis=1)))
+    scale = np.trace(np.diag(d) @ sign) / np.sum(centred**2)
+    return {"ate_pct_of_path": round(100 * ate / path, 3), "scale_error_pct": round(100 * (1 / scale - 1), 2),
+            "path_m": round(path, 1)}
 
 
-def kitti(out: Path) -> dict:
-    folder = DATA / "kitti06"
-    started = time.perf_counter()
-    report = run_poses(folder / "image_0", out, PosesConfig(keyframes_per_second=20), calib=folder / "calib.txt",
-                       calib_format="kitti", height=1.65, scale="height", times=folder / "times.txt")
-    seconds = time.perf_counter() - started
-    ours = read_tum(out / "trajectory.tum")
-    truth = read_kitti(folder / "poses.txt", folder / "times.txt")
-    index = np.searchsorted(truth.timestamps, ours.timestamps)
-    gt = truth.positions[index]
-    scale, rotation, shift = umeyama(ours.positions, gt, with_scale=True)
-    _, rigid_rotation, rigid_shift = umeyama(ours.positions, gt, with_scale=False)
-    ate = np.sqrt(np.mean(np.sum((ours.positions @ rigid_rotation.T + rigid_shift - gt) ** 2, axis=1)))
-    length = float(np.sum(np.linalg.norm(np.diff(gt, axis=0), axis=1)))
+def summary(report: dict) -> dict:
     return {"registered": f"{report['registered_keyframes']}/{report['total_keyframes']}",
-            "scale_error_pct": 100 * (1 / scale - 1), "ate_rigid_m": float(ate), "path_m": length,
-            "ate_pct_of_path": 100 * float(ate) / length, "seconds": seconds}
+            "mapper": report["mapper"], "failed_checks": report["failed_checks"],
+            "seconds": round(report["seconds"], 1), "seconds_by_step": report["seconds_by_step"]}
 
 
-def gopro(out: Path) -> dict:
-    started = time.perf_counter()
-    report = run_poses(DATA / "gopro_max_walk" / "max-heromode.mp4", out, PosesConfig(), height=1.7, scale="imu")
-    seconds = time.perf_counter() - started
+def kitti(name: str, out: Path) -> dict:
+    folder = DATA / name
+    report = run_poses(Recording(path=folder / "image_0", times=folder / "times.txt"), out, PosesConfig(),
+                       calib=folder / "calib.txt", height=1.65)
+    return {**summary(report), **rigid_ate_and_scale(out, folder)}
+
+
+def gopro(out: Path) -> tuple[dict, dict]:
+    report = run_poses(Recording(path=WALK), out, PosesConfig())
     lengths = report["path_length_m_by_source"]
-    return {"registered": f"{report['registered_keyframes']}/{report['total_keyframes']}",
-            "path_m_by_scale_source": lengths, "gps_track_length_m": report["gps_path_length_m"],
-            "imu_vs_gps_fit_pct": 100 * (lengths["imu"] / lengths["gps"] - 1),
-            "imu_vs_gps_track_pct": 100 * (lengths["imu"] / report["gps_path_length_m"] - 1),
-            "camera_height_from_imu_m": report["camera_height_m"],
-            "gravity_vs_ground_deg": report["gravity_vs_ground_deg"], "focal_px": report["camera"]["fx"],
-            "distortion": report["camera"]["distortion"], "seconds": seconds}
+    return report, {**summary(report), "length_m": round(report["path_length_m"], 2),
+                    "imu_vs_gps_fit_pct": round(100 * (lengths["imu"] / lengths["gps"] - 1), 1),
+                    "imu_vs_gps_track_pct": round(100 * (lengths["imu"] / report["gps_path_length_m"] - 1), 1),
+                    "camera_height_m": round(report["camera_height_m"], 3)}
+
+
+def no_telemetry(out: Path, imu_run: dict) -> dict:
+    """The walk re-encoded at 640x360 without its telemetry, as a video and as an image folder."""
+    video = VideoFrames(WALK)
+    images = [cv2.resize(frame.image, (640, 360), interpolation=cv2.INTER_AREA) for frame in video]
+    out.mkdir(parents=True, exist_ok=True)
+    write_video(images, out / "walk_640x360.mp4", video.fps)
+    (out / "frames").mkdir(exist_ok=True)
+    for index, image in enumerate(images):
+        cv2.imwrite(str(out / "frames" / f"{index:06d}.png"), image)
+    results = {}
+    for name, recording in (("video", Recording(path=out / "walk_640x360.mp4")),
+                            ("image folder", Recording(path=out / "frames", fps=video.fps))):
+        report = run_poses(recording, out / name.replace(" ", "_"), PosesConfig(), height=imu_run["camera_height_m"])
+        results[name] = {**summary(report), "length_m": round(report["path_length_m"], 2),
+                         "vs_imu_run_pct": round(100 * (report["path_length_m"] / imu_run["path_length_m"] - 1), 1)}
+    return results
+
+
+def growth(out: Path, height: float) -> list[dict]:
+    """Seconds per keyframe for growing prefixes of the walk (full-size image folders, --height)."""
+    video = VideoFrames(WALK)
+    frames = out / "frames"
+    frames.mkdir(parents=True, exist_ok=True)
+    for frame in video:
+        cv2.imwrite(str(frames / f"{frame.index:06d}.png"), frame.image)
+    rows = []
+    for share in (1 / 3, 2 / 3, 1.0):
+        count = round(share * 315)
+        prefix = out / f"first_{count}"
+        (prefix / "images").mkdir(parents=True, exist_ok=True)
+        for index in range(count):
+            target = prefix / "images" / f"{index:06d}.png"
+            if not target.exists():
+                os.link(frames / f"{index:06d}.png", target)
+        started = time.perf_counter()
+        report = run_poses(Recording(path=prefix / "images", fps=video.fps), prefix / "poses", PosesConfig(), height=height)
+        seconds = time.perf_counter() - started
+        rows.append({"frames": count, "keyframes": report["total_keyframes"], "seconds": round(seconds, 1),
+                     "seconds_per_keyframe": round(seconds / report["total_keyframes"], 2),
+                     "seconds_by_step": report["seconds_by_step"]})
+    return rows
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("out/benchmarks/poses"))
+    parser.add_argument("--skip-growth", action="store_true", help="Leave out the keyframe-count runs.")
     args = parser.parse_args()
-    results = {"machine": f"{platform.processor() or platform.machine()}, {__import__('os').cpu_count()} cores",
-               "kitti06": kitti(args.out / "kitti06"), "gopro_max_walk": gopro(args.out / "gopro")}
+    results = {"machine": f"{platform.machine()}, {os.cpu_count()} cores"}
+    results["kitti06"] = kitti("kitti06", args.out / "kitti06")
+    results["kitti_turn"] = kitti("kitti_turn", args.out / "kitti_turn")
+    imu_run, results["gopro_max_walk"] = gopro(args.out / "gopro")
+    results["walk without telemetry"] = no_telemetry(args.out / "no_telemetry", imu_run)
+    if not args.skip_growth:
+        results["growth"] = growth(args.out / "growth", imu_run["camera_height_m"])
     print(json.dumps(results, indent=2))
 
 

@@ -1,6 +1,7 @@
 """The command line as a user meets it: help on every verb, real runs, and one sentence for bad input."""
 
 import json
+import re
 import subprocess
 import sys
 
@@ -49,10 +50,15 @@ def footsteps_args(folder, **changes):
     return [item for key, value in args.items() if value is not None for item in (key, value)]
 
 
+#: A progress line that a long step prints every 10 s when stderr is not a terminal.
+PROGRESS = re.compile(r"^egotrav [\w ]+: .*\(\d+ s\)$")
+
+
 def assert_one_sentence(result, *words):
+    """Exit status 2, no traceback, and one sentence on stderr besides the progress lines of a long run."""
     assert result.returncode == 2
     assert "Traceback" not in result.stderr + result.stdout
-    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    lines = [line for line in result.stderr.splitlines() if line.strip() and not PROGRESS.match(line)]
     assert len(lines) == 1, result.stderr
     for word in words:
         assert word in lines[0]

@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from egotrav.errors import InputError
+
 #: Newton iterations for inverting a distortion; converges to machine precision well before this.
 _NEWTON_STEPS = 30
 
@@ -103,6 +105,18 @@ class CameraModel:
         k = np.zeros(5)
         k[: len(self.distortion)] = self.distortion
         return k
+
+
+def check_image_size(camera: CameraModel, width: int, height: int, calibration_name: str) -> CameraModel:
+    """The camera with the frames' size; a calibration made for another image size is refused."""
+    if camera.width is None or camera.height is None:
+        return camera.with_size(width, height)
+    if (camera.width, camera.height) != (width, height):
+        raise InputError(
+            f"the calibration {calibration_name} is for {camera.width}x{camera.height} images "
+            f"but the frames are {width}x{height}"
+        )
+    return camera
 
 
 def _radtan_distort(xy: np.ndarray, k: np.ndarray) -> np.ndarray:

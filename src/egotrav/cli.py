@@ -25,6 +25,20 @@ def _table(title: str, numbers: dict) -> None:
     Console().print(table)
 
 
+def _recording(path: Path, times: Path | None, fps: float | None, image_topic: str | None, imu_topic: str | None = None):
+    """The Recording the recording flags describe, or one sentence when a flag is out of range."""
+    from pydantic import ValidationError
+
+    from egotrav.io.recording import Recording
+
+    try:
+        return Recording(path=path, times=times, fps=fps, image_topic=image_topic, imu_topic=imu_topic)
+    except ValidationError as error:
+        problem = error.errors()[0]
+        raise InputError(f"--{str(problem['loc'][0]).replace('_', '-')} {problem['msg'].lower()} "
+                         f"(got {problem.get('input')!r})") from None
+
+
 def _stage_config(profile: str, stage: str, **flags):
     """A stage's config from the profile, with every flag the user gave (not None) taking precedence."""
     from pydantic import ValidationError
@@ -43,68 +57,120 @@ def _stage_config(profile: str, stage: str, **flags):
 
 @app.command()
 def footsteps(
-    frames: Annotated[Path, typer.Option(help="Video file, image folder or ROS bag.")],
-    trajectory: Annotated[Path, typer.Option(help="Camera trajectory file.")],
-    calib: Annotated[Path, typer.Option(help="Calibration file.")],
     out: Annotated[Path, typer.Option(help="Output footsteps.jsonl, one JSON object per frame.")],
+    frames: Annotated[Optional[Path], typer.Option(help="Video file, image folder or ROS bag (default with --poses: the one it was made from).")] = None,
+    poses: Annotated[Optional[Path], typer.Option(help="An `egotrav poses` output folder (trajectory, camera, height, recording).")] = None,
+    trajectory: Annotated[Optional[Path], typer.Option(help="Camera trajectory file (instead of --poses).")] = None,
+    calib: Annotated[Optional[Path], typer.Option(help="Calibration file (instead of --poses).")] = None,
     trajectory_format: Annotated[str, typer.Option(help="tum | kitti | orbslam3")] = "tum",
     times: Annotated[Optional[Path], typer.Option(help="Timestamps file (KITTI times.txt; image folders).")] = None,
     calib_format: Annotated[Optional[str], typer.Option(help="orbslam3 | opencv | kitti (default: from content).")] = None,
     camera: Annotated[int, typer.Option(help="KITTI camera 0..3 (P0..P3).")] = 0,
-    height: Annotated[Optional[float], typer.Option(help="Camera height H above the ground, metres.")] = None,
+    height: Annotated[Optional[float], typer.Option(help="Camera height H above the ground, metres (default: the one --poses measured).")] = None,
     horizon: Annotated[Optional[float], typer.Option(help="Seconds of future trajectory T' (profile: urban 3, field 4.5).")] = None,
     up: Annotated[Optional[str], typer.Option(help="World up direction x,y,z (default z; KITTI -y).")] = None,
     prompts: Annotated[Optional[int], typer.Option(help="Prompts chosen by farthest point sampling.")] = None,
     overlays: Annotated[Optional[Path], typer.Option(help="Folder for one PNG per frame with footsteps drawn.")] = None,
     fps: Annotated[Optional[float], typer.Option(help="Frame rate of an image folder without a times file.")] = None,
     image_topic: Annotated[Optional[str], typer.Option(help="Image topic when --frames is a ROS bag.")] = None,
+    accept_failed_checks: Annotated[bool, typer.Option("--accept-failed-checks", help="Use a --poses folder whose self-checks failed.")] = False,
     profile: Annotated[str, typer.Option(help="Config profile name (urban, field) or YAML file.")] = "urban",
 ) -> None:
     """Project the walker's future footsteps into every frame (paper eq. 1-2)."""
     from egotrav.annotate.footsteps import run_footsteps
     from egotrav.io.trajectory import parse_up
 
+    recording, measured = _inputs(frames, poses, trajectory, calib, trajectory_format, times, calib_format, camera,
+                                  fps, image_topic, accept_failed_checks)
     up_vector = parse_up(up) if up else None
-    config = _stage_config(profile, "footsteps", height=height, horizon=horizon, prompts=prompts,
-                           up=tuple(up_vector) if up_vector is not None else None)
-    counts = run_footsteps(frames, trajectory, calib, out, config, trajectory_format=trajectory_format, times=times,
-                           calib_format=calib_format, camera_index=camera, overlays=overlays, fps=fps,
-                           image_topic=image_topic)
+    config = _stage_config(profile, "footsteps", height=height if height is not None else measured, horizon=horizon,
+                           prompts=prompts, up=tuple(up_vector) if up_vector is not None else None)
+    counts = run_footsteps(recording, out, config, overlays=overlays)
     _table(f"footsteps -> {out}", counts)
+
+
+def _inputs(frames, poses, trajectory, calib, trajectory_format, times, calib_format, camera, fps, image_topic,
+            accept_failed_checks):
+    """The Recording (frames, clock, trajectory, calibration) of a verb after poses, and the camera height its
+    --poses folder measured (None without one)."""
+    from egotrav.poses.result import recording_from_poses
+
+    given = None if frames is None else _recording(frames, times, fps, image_topic)
+    if poses is not None:
+        if trajectory is not None or calib is not None:
+            raise InputError("give --poses DIR, or --trajectory FILE with --calib FILE, not both")
+        return recording_from_poses(poses, given, accept_failed_checks)
+    if given is None:
+        raise InputError("pass --frames (a video, image folder or bag), or --poses DIR from egotrav poses")
+    if trajectory is None or calib is None:
+        raise InputError("pass --poses DIR, or --trajectory FILE with --calib FILE")
+    return _with(given, trajectory=trajectory, trajectory_format=trajectory_format, calibration=calib,
+                 calibration_format=calib_format, camera=camera), None
+
+
+def _with(recording, **fields):
+    """The recording with more fields set, or one sentence when one is out of range."""
+    from pydantic import ValidationError
+
+    try:
+        return type(recording).model_validate({**recording.model_dump(), **fields})
+    except ValidationError as error:
+        problem = error.errors()[0]
+        flag = {"calibration_format": "calib-format", "calibration": "calib"}.get(str(problem["loc"][0]),
+                                                                                    str(problem["loc"][0]))
+        raise InputError(f"--{flag.replace('_', '-')} {problem['msg'].lower()} (got {problem.get('input')!r})") from None
 
 
 @app.command()
 def poses(
-    source: Annotated[Path, typer.Argument(metavar="INPUT", help="Video file or image folder.")],
+    source: Annotated[Path, typer.Argument(metavar="INPUT", help="Video file, image folder or ROS bag.")],
     out: Annotated[Path, typer.Option(help="Folder for trajectory.tum, camera.yaml, points.ply, poses.json, trajectory.png.")],
     calib: Annotated[Optional[Path], typer.Option(help="Calibration file (held fixed); without it the camera is estimated.")] = None,
     calib_format: Annotated[Optional[str], typer.Option(help="orbslam3 | opencv | kitti (default: from content).")] = None,
     camera: Annotated[int, typer.Option(help="KITTI camera 0..3 (P0..P3).")] = 0,
     height: Annotated[Optional[float], typer.Option(help="Camera height above the ground, metres (for --scale height).")] = None,
-    keyframes_per_second: Annotated[Optional[float], typer.Option(help="Keyframes per second of video.")] = None,
+    keyframes_per_second: Annotated[Optional[float], typer.Option(help="Keyframes per second of video (profile: 5).")] = None,
     scale: Annotated[str, typer.Option(help="auto | height | imu | gps")] = "auto",
-    up: Annotated[Optional[str], typer.Option(help="Up direction x,y,z in the reconstruction's own frame (rarely known); default: GoPro gravity, else the ground plane.")] = None,
+    up: Annotated[Optional[str], typer.Option(help="Up direction x,y,z in the reconstruction's own frame (rarely known); default: the recording's gravity, else the camera track and the ground.")] = None,
     times: Annotated[Optional[Path], typer.Option(help="Timestamps file for an image folder.")] = None,
     fps: Annotated[Optional[float], typer.Option(help="Frame rate of an image folder without a times file.")] = None,
+    image_topic: Annotated[Optional[str], typer.Option(help="Image topic when INPUT is a ROS bag.")] = None,
+    imu_topic: Annotated[Optional[str], typer.Option(help="IMU topic of the bag, for gravity and metric scale.")] = None,
+    mapper: Annotated[Optional[str], typer.Option(help="COLMAP mapper: auto | incremental | global (profile: auto).")] = None,
     profile: Annotated[str, typer.Option(help="Config profile name (urban, field) or YAML file.")] = "urban",
 ) -> None:
-    """Metric, gravity-aligned keyframe poses and a camera model from a raw video (COLMAP, no ORB-SLAM3)."""
+    """Metric, gravity-aligned keyframe poses and a camera model from a raw recording (COLMAP, no ORB-SLAM3).
+
+    The result is written even when a self-check fails; the failed checks are then one sentence on stderr,
+    the exit status is 2, and footsteps and annotate refuse the folder unless given --accept-failed-checks.
+    """
     from egotrav.io.trajectory import parse_up
     from egotrav.poses.pipeline import run_poses
 
-    config = _stage_config(profile, "poses", keyframes_per_second=keyframes_per_second)
-    report = run_poses(source, out, config, calib, calib_format, camera, height, scale,
-                       parse_up(up) if up else None, times, fps)
-    shown = {k: v for k, v in report.items() if not isinstance(v, dict)}
-    shown.update({f"scale from {k}": f"{v:.4f} m/unit" for k, v in report["scale_estimates_m_per_unit"].items()})
-    _table(f"poses -> {out}", shown)
+    config = _stage_config(profile, "poses", keyframes_per_second=keyframes_per_second, mapper=mapper)
+    recording = _recording(source, times, fps, image_topic, imu_topic)
+    report = run_poses(recording, out, config, calib=calib, calib_format=calib_format, camera_index=camera,
+                       height=height, scale=scale, up=parse_up(up) if up else None)
+    _table(f"poses -> {out}", {
+        "registered keyframes": f"{report['registered_keyframes']} of {report['total_keyframes']} ({report['mapper']} mapper)",
+        "path length": f"{report['path_length_m']:.2f} m (scale from {report['scale_source']})",
+        **{f"  with scale from {k}": f"{v:.2f} m" for k, v in report["path_length_m_by_source"].items()},
+        "camera height": f"{report['camera_height_m']:.2f} m",
+        "up from": report["gravity_source"],
+        "reprojection error": f"{report['reprojection_error_px']:.2f} px",
+        "checks": ", ".join(f"{name} {'ok' if c['passed'] else 'FAILED'}" for name, c in report["checks"].items()
+                            if c["passed"] is not None),
+        "seconds": f"{report['seconds']:.0f}",
+    })
+    if report["failed_checks"]:
+        raise InputError(report["failed_checks"])
 
 
 @app.command()
 def annotate(
-    frames: Annotated[Path, typer.Option(help="Video file, image folder or ROS bag.")],
     out: Annotated[Path, typer.Option(help="Dataset folder (images/, labels/, manifest.jsonl, config.yaml).")],
-    poses: Annotated[Optional[Path], typer.Option(help="An `egotrav poses` output folder (trajectory, camera, height).")] = None,
+    frames: Annotated[Optional[Path], typer.Option(help="Video file, image folder or ROS bag (default with --poses: the one it was made from).")] = None,
+    poses: Annotated[Optional[Path], typer.Option(help="An `egotrav poses` output folder (trajectory, camera, height, recording).")] = None,
     trajectory: Annotated[Optional[Path], typer.Option(help="Camera trajectory file (instead of --poses).")] = None,
     calib: Annotated[Optional[Path], typer.Option(help="Calibration file (instead of --poses).")] = None,
     trajectory_format: Annotated[str, typer.Option(help="tum | kitti | orbslam3")] = "tum",
@@ -123,21 +189,23 @@ def annotate(
     class_map: Annotated[Optional[str], typer.Option(help="Semantic class map: auto, mapillary, cityscapes, ade20k or a YAML file.")] = None,
     fps: Annotated[Optional[float], typer.Option(help="Frame rate of an image folder without a times file.")] = None,
     image_topic: Annotated[Optional[str], typer.Option(help="Image topic when --frames is a ROS bag.")] = None,
+    accept_failed_checks: Annotated[bool, typer.Option("--accept-failed-checks", help="Use a --poses folder whose self-checks failed.")] = False,
 ) -> None:
     """Label frames automatically: footsteps -> prompts -> mask -> label, resumable, into a dataset folder."""
     from egotrav.annotate.pipeline import run_annotate
     from egotrav.config import load_profile
     from egotrav.io.trajectory import parse_up
 
+    recording, measured = _inputs(frames, poses, trajectory, calib, trajectory_format, times, calib_format, camera,
+                                  fps, image_topic, accept_failed_checks)
     up_vector = parse_up(up) if up else None
     resolved = load_profile(profile).model_copy(update={
-        "footsteps": _stage_config(profile, "footsteps", height=height, up=tuple(up_vector) if up_vector is not None else None),
+        "footsteps": _stage_config(profile, "footsteps", height=height if height is not None else measured,
+                                   up=tuple(up_vector) if up_vector is not None else None),
         "prompt": _stage_config(profile, "prompt", model=prompt_model),
         "refine": _stage_config(profile, "refine", semantic_model=semantic_model, class_map=class_map),
     })
-    summary = run_annotate(frames, out, resolved, trajectory, calib, poses, select, overlays, backend, workers,
-                           trajectory_format=trajectory_format, times=times, calib_format=calib_format,
-                           camera_index=camera, fps=fps, image_topic=image_topic)
+    summary = run_annotate(recording, out, resolved, select, overlays, backend, workers)
     _table(f"annotate -> {out}", summary)
 
 
@@ -368,11 +436,18 @@ def main() -> None:
     try:
         app()
     except InputError as error:
-        console.print(f"[bold red]egotrav:[/] {error}", highlight=False, soft_wrap=True)
+        _say(str(error))
         sys.exit(2)
     except OSError as error:
-        console.print(f"[bold red]egotrav:[/] {error.strerror or error}: {error.filename or ''}", highlight=False)
+        _say(f"{error.strerror or error}: {error.filename or ''}")
         sys.exit(2)
+
+
+def _say(sentence: str) -> None:
+    """One error sentence on stderr, printed literally (a path like a[/x] is not markup)."""
+    from rich.text import Text
+
+    console.print(Text.assemble(("egotrav: ", "bold red"), sentence), highlight=False, soft_wrap=True)
 
 
 if __name__ == "__main__":

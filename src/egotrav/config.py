@@ -7,6 +7,7 @@ profile field by field, and each command writes the resolved config beside its o
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
@@ -38,8 +39,23 @@ class PosesConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     keyframes_per_second: float = Field(5.0, gt=0, description="Keyframes taken per second of video (at most).")
+    min_keyframes: int = Field(20, ge=3, description="A clip shorter than this many keyframes at "
+                               "keyframes_per_second is sampled faster, up to every frame: measured on the "
+                               "11-frame KITTI 06 clip, 6 keyframes gave the incremental mapper no model, 11 "
+                               "registered with 0.04 % ATE.")
     min_parallax_px: float = Field(1.0, ge=0, description="A candidate keyframe whose median optical flow from "
                                    "the last keyframe is below this many pixels (standing still) is skipped.")
+    mapper: Literal["auto", "incremental", "global"] = Field(
+        "auto", description="COLMAP's mapper. 'auto': incremental (retried with mapping_attempts seeds), and the "
+        "global one (GLOMAP) as well when no incremental reconstruction is acceptable (it registers less than "
+        "min_registered_fraction, or disagrees with the gravity vector or a level track beyond its check's "
+        "limit), keeping the better. Measured "
+        "here at default flags: both registered every keyframe of the GoPro walk, its re-encoded copy and "
+        "kitti_turn, incremental in 70-80 % of the global one's time and with 0.59 against 0.65 % ATE on "
+        "kitti_turn; on 6 keyframes of KITTI 06 only the global one made a model.")
+    min_registered_fraction: float = Field(0.95, gt=0, le=1, description="Share of the keyframes a reconstruction "
+                                           "must register; below it 'auto' tries the other mapper and the "
+                                           "registered check fails.")
     camera_model: str = Field("RADIAL_FISHEYE", description="COLMAP camera model estimated without --calib. "
                               "The fisheye models fit action-camera lenses (measured on the bundled GoPro walk); "
                               "SIMPLE_RADIAL suits phones.")
@@ -50,17 +66,51 @@ class PosesConfig(BaseModel):
                                       "needs; COLMAP's default (16) rejects short walking clips.")
     min_model_size: int = Field(5, ge=3, description="Smallest number of registered keyframes kept as a model.")
     mapping_attempts: int = Field(3, ge=1, description="Incremental mapping is seeded and repeated with the next "
-                                  "seed, up to this many times, while its rotations disagree with the video's "
-                                  "gravity vector (when it has one).")
+                                  "seed, up to this many times, while its reconstruction is not acceptable (see "
+                                  "mapper).")
     max_gravity_spread_deg: float = Field(5.0, gt=0, description="Mean angle between the per-keyframe up "
                                           "directions (reconstructed rotation times measured gravity) above "
                                           "which a reconstruction is retried; a good one measures about 2.")
     ground_image_fraction: float = Field(0.4, gt=0, le=1, description="Points seen in this bottom fraction of "
                                          "the images are the ground candidates for the plane fit.")
+    ground_image_width_fraction: float = Field(0.5, gt=0, le=1, description="... and in this central fraction of "
+                                               "their width, where the path ahead is (hedges, planters and parked "
+                                               "cars stand at the sides). Measured on a re-encoded copy of the "
+                                               "walk: the full width found a plane 0.4 m above the sidewalk (the "
+                                               "walk came out 45 % long), the central half the sidewalk.")
     ground_inlier_fraction: float = Field(0.02, gt=0, description="RANSAC inlier distance for the ground plane, "
                                           "as a fraction of the camera's median height above it.")
+    max_ground_tilt_deg: float = Field(10.0, gt=0, le=90, description="The ground plane is sought within this "
+                                       "many degrees of the up direction (gravity, or the track's), and the "
+                                       "ground_vs_up check fails beyond it.")
+    track_up_prior_weight: float = Field(0.1, gt=0, description="Without gravity data, the weight of the cameras' "
+                                         "own image-up axis against the level-motion constraint in the track's "
+                                         "up direction (see egotrav.poses.scale.track_up).")
+    track_up_span_s: float = Field(1.0, gt=0, description="Seconds between the camera positions whose "
+                                   "displacements the track's up is judged by (a step or two, so a walker's bob "
+                                   "and sway average out).")
     scale_tolerance: float = Field(0.15, gt=0, description="Relative disagreement between scale sources above "
-                                   "which poses.json marks them inconsistent.")
+                                   "which poses.json marks them inconsistent (the scale_sources check).")
+    camera_height_range_m: tuple[float, float] = Field(
+        (0.8, 2.2), description="Plausible camera heights above the ground, metres (walking: chest to head "
+        "height); a height outside fails the camera_height check. A car's camera is about 1.2-1.8 m.")
+    max_reprojection_error_px: float = Field(2.0, gt=0, description="Mean reprojection error above which the "
+                                             "reprojection check fails (good reconstructions here: 0.3-0.8 px).")
+    max_track_slope_deg: float = Field(5.0, gt=0, description="Slope of the camera heights over the distance "
+                                       "travelled, against the fitted ground, above which the track_level check "
+                                       "fails: a walker keeps the camera's height; a wrong ground plane does not "
+                                       "(the failure this catches fell 22 degrees).")
+    max_focal_change: float = Field(0.10, ge=0, description="The camera_estimate check: refining an estimated "
+                                    "camera may move its focal length further than this fraction from the prior "
+                                    "only while it improves the reprojection error by at least "
+                                    "min_refinement_gain. Measured: the GoPro walk and its copies moved 0.2-3 % "
+                                    "(6-9 % gain), a 70 % crop of it 41 % (15 %, the prior was wrong), its first "
+                                    "4 s 15 % for 3.5 % (focal and distortion traded off: the path came out 17 % "
+                                    "long).")
+    min_refinement_gain: float = Field(0.10, ge=0, lt=1, description="See max_focal_change.")
+    max_imu_rotation_residual_deg: float = Field(1.0, gt=0, description="Mean angle per keyframe interval the "
+                                                 "gyroscope leaves unexplained in the video's rotation, above "
+                                                 "which the imu_vs_video check fails (wrong axes or clock).")
 
 
 class PromptConfig(BaseModel):

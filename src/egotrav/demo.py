@@ -29,7 +29,9 @@ from egotrav.evaluate.report import evaluate, nan_to_null
 from egotrav.io.dataset import copy_subset
 from egotrav.io.gopro import run_telemetry
 from egotrav.page import write_report
+from egotrav.io.recording import Recording
 from egotrav.poses.pipeline import run_poses
+from egotrav.poses.result import recording_from_poses
 from egotrav.train.loop import train
 
 #: The repository's bundled sample data (see data/README.md for sources and licences).
@@ -87,27 +89,30 @@ def run_demo(out: Path, data: Path | None = None, budget_minutes: float = 2.0, f
 
     def kitti_footsteps():
         config = FootstepsConfig(height=KITTI_CAMERA_HEIGHT, horizon=3.0, prompts=3, up=(0.0, -1.0, 0.0))
-        return run_footsteps(kitti / "image_0", kitti / "poses.txt", kitti / "calib.txt", out / "kitti" / "footsteps.jsonl",
-                             config, trajectory_format="kitti", times=kitti / "times.txt", calib_format="kitti",
-                             overlays=out / "kitti" / "overlays")
+        recording = Recording(path=kitti / "image_0", times=kitti / "times.txt", trajectory=kitti / "poses.txt",
+                              trajectory_format="kitti", calibration=kitti / "calib.txt", calibration_format="kitti")
+        return run_footsteps(recording, out / "kitti" / "footsteps.jsonl", config, overlays=out / "kitti" / "overlays")
 
     results["footsteps_kitti"] = stages.run("footsteps_kitti", "footsteps (KITTI, 11 frames)", kitti_footsteps)
     results["telemetry"] = stages.run("telemetry", "telemetry (GoPro walk)",
                                       lambda: run_telemetry(gopro, out / "gopro" / "telemetry"))
     results["poses"] = stages.run("poses", "poses (GoPro walk, COLMAP, IMU scale)",
-                                  lambda: run_poses(gopro, out / "gopro" / "poses", PosesConfig()))
+                                  lambda: run_poses(Recording(path=gopro), out / "gopro" / "poses", PosesConfig()))
     poses = out / "gopro" / "poses"
 
     def walk_footsteps():
-        config = FootstepsConfig(height=results["poses"]["camera_height_for_footsteps_m"], horizon=3.0)
-        return run_footsteps(gopro, poses / "trajectory.tum", poses / "camera.yaml", out / "gopro" / "footsteps.jsonl",
-                             config, overlays=out / "gopro" / "overlays")
+        recording, height = recording_from_poses(poses, None, accept_failed_checks=False)
+        return run_footsteps(recording, out / "gopro" / "footsteps.jsonl", FootstepsConfig(height=height, horizon=3.0),
+                             overlays=out / "gopro" / "overlays")
 
     results["footsteps_gopro"] = stages.run("footsteps_gopro", "footsteps (GoPro walk, 315 frames)", walk_footsteps)
 
     def labels():
         shutil.rmtree(out / "gopro" / "dataset", ignore_errors=True)  # labels from other poses would be stale
-        return run_annotate(gopro, out / "gopro" / "dataset", load_profile("urban"), poses=poses, overlays=True)
+        recording, height = recording_from_poses(poses, None, accept_failed_checks=False)
+        profile = load_profile("urban")
+        profile = profile.model_copy(update={"footsteps": profile.footsteps.model_copy(update={"height": height})})
+        return run_annotate(recording, out / "gopro" / "dataset", profile, overlays=True)
 
     results["labels"] = stages.run("labels", "automatic labels (GoPro keyframes, classical segmenter)", labels)
 

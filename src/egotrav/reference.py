@@ -8,6 +8,7 @@ worked example on the bundled data.
 from __future__ import annotations
 
 import sys
+import typing
 from pathlib import Path
 
 from pydantic import BaseModel
@@ -95,11 +96,18 @@ def _default(field) -> str:
     return f"`{value}`"
 
 
+def _type_name(annotation) -> str:
+    """A field's type as a reader wants it: its choices for a Literal, else the type's name."""
+    if typing.get_origin(annotation) is typing.Literal:
+        return " \\| ".join(str(choice) for choice in typing.get_args(annotation))
+    return getattr(annotation, "__name__", None) or str(annotation).replace("typing.", "")
+
+
 def field_table(model: type[BaseModel]) -> list[str]:
     """A Markdown table of a config model's fields: name, type, default, meaning."""
     lines = ["| field | type | default | meaning |", "| --- | --- | --- | --- |"]
     for name, field in model.model_fields.items():
-        kind = getattr(field.annotation, "__name__", None) or str(field.annotation).replace("typing.", "")
+        kind = _type_name(field.annotation)
         meaning = (field.description or "").replace("|", "\\|")
         lines.append(f"| `{name}` | {kind} | {_default(field)} | {meaning} |")
     return lines

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from egotrav.annotate.pipeline import run_annotate
+from egotrav.io.recording import Recording
 from egotrav.annotate.prompt import SamSegmenter, load_segmenter
 from egotrav.annotate.semantic import SemanticSegmenter, load_semantic, read_class_map
 from egotrav.config import PromptConfig, load_profile
@@ -62,8 +63,9 @@ def test_annotate_with_sam_and_mask2former(models, tmp_path):
         "prompt": base.prompt.model_copy(update={"model": str(models["sam"]), "min_area_fraction": 0.0}),
         "refine": base.refine.model_copy(update={"semantic_model": str(models["mask2former"])}),
     })
-    summary = run_annotate(folder / "images", tmp_path / "data", profile, folder / "trajectory.tum",
-                           folder / "camera.yaml", times=folder / "times.txt", select="all", overlays=True)
+    recording = Recording(path=folder / "images", times=folder / "times.txt", trajectory=folder / "trajectory.tum",
+                          calibration=folder / "camera.yaml")
+    summary = run_annotate(recording, tmp_path / "data", profile, select="all", overlays=True)
     records = [json.loads(line) for line in (tmp_path / "data/manifest.jsonl").read_text().splitlines()]
     assert summary["selected"] == 4 and len(records) == summary.get("written", 0) >= 1
     assert records[0]["models"] == {"prompt": str(models["sam"]), "semantic": str(models["mask2former"])}

@@ -10,6 +10,8 @@ from egotrav.annotate import pipeline
 from egotrav.annotate.pipeline import run_annotate, select_frames
 from egotrav.config import load_profile
 from egotrav.errors import InputError
+from egotrav.io.recording import Recording
+from egotrav.poses.result import recording_from_poses
 from egotrav.synthetic import SyntheticWalk
 
 
@@ -23,9 +25,13 @@ def profile(height=1.36):
     return base.model_copy(update={"footsteps": base.footsteps.model_copy(update={"height": height})})
 
 
+def walk_recording(folder):
+    return Recording(path=folder / "images", times=folder / "times.txt", trajectory=folder / "trajectory.tum",
+                     calibration=folder / "camera.yaml")
+
+
 def annotate(folder, out, **options):
-    return run_annotate(folder / "images", out, profile(), folder / "trajectory.tum", folder / "camera.yaml",
-                        times=folder / "times.txt", **options)
+    return run_annotate(walk_recording(folder), out, profile(), **options)
 
 
 def test_labels_match_the_synthetic_ground_truth(walk_folder, tmp_path):
@@ -98,9 +104,9 @@ def test_frame_selection():
 
 def test_annotate_needs_poses_or_a_trajectory(walk_folder, tmp_path):
     with pytest.raises(InputError, match="--poses DIR, or --trajectory"):
-        run_annotate(walk_folder / "images", tmp_path, profile(), times=walk_folder / "times.txt")
+        run_annotate(Recording(path=walk_folder / "images", times=walk_folder / "times.txt"), tmp_path, profile())
     with pytest.raises(InputError, match="not an `egotrav poses` folder"):
-        run_annotate(walk_folder / "images", tmp_path, profile(), poses=tmp_path)
+        recording_from_poses(tmp_path, None, accept_failed_checks=False)
 
 
 def test_an_unreadable_frame_is_a_recorded_skip(walk_folder, tmp_path):

@@ -152,3 +152,40 @@ def test_plain_intrinsics_and_orfd_calibrations(data_dir, tmp_path):
     (tmp_path / "three.txt").write_text("# fx fy cx\n700 700 600\n")
     with pytest.raises(InputError, match="not a calibration egotrav knows"):
         read_calibration(tmp_path / "three.txt")
+
+
+#: What ORB-SLAM3 1.0's Settings reader (src/Settings.cc: readCamera1, readImageInfo, readORB, readViewer)
+#: requires of a monocular file, and the type its readParameter<> demands: "string", "int" (node.isInt()), or
+#: "real" (isReal() or isInt()). KannalaBrandt8 needs k1..k4; a distorted PinHole k1, k2, p1, p2 (k3 optional).
+ORBSLAM3_REQUIRED = {
+    "Camera.type": "string", "Camera1.fx": "real", "Camera1.fy": "real", "Camera1.cx": "real", "Camera1.cy": "real",
+    "Camera.width": "int", "Camera.height": "int", "Camera.fps": "int", "Camera.RGB": "int",
+    "ORBextractor.nFeatures": "int", "ORBextractor.scaleFactor": "real", "ORBextractor.nLevels": "int",
+    "ORBextractor.iniThFAST": "int", "ORBextractor.minThFAST": "int",
+    **{f"Viewer.{key}": "real" for key in ("KeyFrameSize", "KeyFrameLineWidth", "GraphLineWidth", "PointSize",
+                                          "CameraSize", "CameraLineWidth", "ViewpointX", "ViewpointY", "ViewpointZ",
+                                          "ViewpointF")},
+}
+DISTORTION_REQUIRED = {"KannalaBrandt8": ("k1", "k2", "k3", "k4"), "PinHole": ("k1", "k2", "p1", "p2")}
+
+
+@pytest.mark.parametrize("camera", [
+    CameraModel(374.5, 374.5, 424.0, 240.0, "kannala_brandt", (0.057, -0.001, 0.0, 0.0), 848, 480),
+    CameraModel(400, 401, 320, 240, "radtan", (-0.2, 0.05, 0.001, 0.002, -0.01), 640, 480),
+    CameraModel(707.0912, 707.0912, 601.8873, 183.1104, width=1226, height=370),
+])
+def test_camera_yaml_has_every_key_orbslam3_requires(tmp_path, camera):
+    path = tmp_path / "camera.yaml"
+    write_orbslam3(path, Calibration(camera), fps=29.97002997)
+    storage = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    assert storage.getNode("File.version").string() == "1.0"  # what makes ORB-SLAM3 use its Settings reader
+    kind = storage.getNode("Camera.type").string()
+    required = dict(ORBSLAM3_REQUIRED)
+    if camera.model != "pinhole":
+        required.update({f"Camera1.{k}": "real" for k in DISTORTION_REQUIRED[kind]})
+    for key, kind_of_value in required.items():
+        node = storage.getNode(key)
+        assert not node.empty(), key
+        assert {"string": node.isString(), "int": node.isInt(), "real": node.isReal() or node.isInt()}[kind_of_value], key
+    assert storage.getNode("Camera.fps").real() == 30  # 29.97 is read as an integer there
+    storage.release()

@@ -88,3 +88,17 @@ def test_stabilisation_turns_imu_and_gravity_by_a_few_degrees(telemetry):
     angles = np.degrees(np.arccos(np.clip(np.sum(turned.gravity * telemetry.gravity, axis=1), -1, 1)))
     assert 0.1 < angles.mean() < 5
     assert gravity_of(turned)[1] is turned.gravity
+
+
+def test_axis_order_comes_from_the_file_then_from_gopros_documented_table():
+    from egotrav.io.gopro import channel_order_of
+
+    assert channel_order_of("ZXY", "XzY", "GoPro Max", "H19.03.01.30.00") == ("ZXY", "the file's ORIO tag")
+    assert channel_order_of(None, "YxZ", "HERO9 Black", "HD9.01")[0] == "YxZ"
+    # HERO5 names itself only "Camera": its firmware (HD5...) says which model, GoPro's table the order.
+    assert channel_order_of(None, None, "Camera", "HD5.02.02.60.00") == ("ZXY", "GoPro's documented order for the HERO5")
+    assert channel_order_of(None, None, "Hero6 Black", "HD6.01.02.01.00")[0] == "YxZ"
+    assert channel_order_of(None, None, "HERO7 Black", "")[0] == "YxZ"
+    assert np.allclose(channels_to_camera("YxZ"), [[0, 1, 0], [0, 0, -1], [-1, 0, 0]])
+    with pytest.raises(InputError, match="writes no ORIO axis order and GoPro documents none"):
+        channel_order_of(None, None, "Camera", "XYZ.01")

@@ -87,3 +87,40 @@ def test_bag_telemetry_writes_imu_and_frames(tmp_path):
     assert summary["imu_samples"] == 5 and summary["frames"] == 3
     assert np.allclose(read_imu_csv(tmp_path / "out/imu.csv").gyro[:, 0], [0, 0.1, 0.2, 0.3, 0.4])
     assert (tmp_path / "out/frames.csv").read_text().splitlines()[0] == "index,t"
+
+
+def test_epoch_stamps_keep_their_nanoseconds_in_imu_csv(tmp_path):
+    from egotrav.io.imu import ImuSamples, read_imu_csv, write_imu_csv
+
+    t = 1_700_000_000.0 + np.array([0.0, 0.005, 0.010])
+    write_imu_csv(tmp_path / "imu.csv", ImuSamples(t, np.zeros((3, 3)), np.zeros((3, 3))))
+    assert np.allclose(np.diff(read_imu_csv(tmp_path / "imu.csv").t), 0.005, atol=1e-6)
+
+
+def test_static_transforms_compose_along_the_tree(tmp_path):
+    from rosbags.rosbag2 import Writer
+    from scipy.spatial.transform import Rotation
+
+    from egotrav.io.rosbag import static_transform
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    types = store.types
+    tf, stamped, transform = (types[n] for n in ("tf2_msgs/msg/TFMessage", "geometry_msgs/msg/TransformStamped",
+                                                 "geometry_msgs/msg/Transform"))
+    vector, quaternion = types["geometry_msgs/msg/Vector3"], types["geometry_msgs/msg/Quaternion"]
+    header, time = types["std_msgs/msg/Header"], types["builtin_interfaces/msg/Time"]
+    turns = {("base", "camera"): Rotation.from_euler("z", 30, degrees=True),
+             ("base", "imu"): Rotation.from_euler("x", 90, degrees=True)}
+    message = tf(transforms=[
+        stamped(header=header(stamp=time(sec=0, nanosec=0), frame_id=parent), child_frame_id=child,
+                transform=transform(translation=vector(x=1.0, y=0.0, z=0.0),
+                                    rotation=quaternion(**dict(zip("xyzw", turn.as_quat())))))
+        for (parent, child), turn in turns.items()])
+    with Writer(tmp_path / "tf", version=8) as writer:
+        connection = writer.add_connection("/tf_static", tf.__msgtype__, typestore=store)
+        writer.write(connection, 0, store.serialize_cdr(message, tf.__msgtype__))
+    camera_from_imu = static_transform(tmp_path / "tf", "camera", "imu")
+    expected = (turns[("base", "camera")].inv() * turns[("base", "imu")]).as_matrix()
+    assert np.allclose(camera_from_imu[:3, :3], expected)
+    assert np.allclose(camera_from_imu[:3, 3], 0.0)  # both one metre along the base's x
+    assert static_transform(tmp_path / "tf", "camera", "gps") is None

@@ -1,4 +1,5 @@
-"""egotrav poses end to end on real frames (KITTI 06 with ground truth), and its refusals."""
+"""egotrav poses at default flags on every bundled clip and on copies a new user would bring (re-encoded with
+no telemetry, as an image folder, in a ROS bag), against ground truth where it exists; and its self-checks."""
 
 import json
 
@@ -9,56 +10,187 @@ import pytest
 from egotrav.config import PosesConfig
 from egotrav.errors import InputError
 from egotrav.io.calibration import read_calibration
+from egotrav.io.recording import Recording
 from egotrav.io.trajectory import read_kitti, read_tum
+from egotrav.io.video import VideoFrames, write_video
 from egotrav.poses.pipeline import run_poses
+from egotrav.poses.result import PosesResult, recording_from_poses
+
+from ..test_cli import assert_one_sentence, egotrav
+
+KITTI_HEIGHT = 1.65  # camera 0 above the road (KITTI's set-up)
+
+
+def kitti_recording(folder):
+    return Recording(path=folder / "image_0", times=folder / "times.txt")
+
+
+def errors_against_truth(out, folder) -> tuple[float, float, float]:
+    """Against KITTI's ground truth: ATE after a rigid alignment as a fraction of the path, the scale error,
+    and the ATE after a similarity alignment (the shape alone) as a fraction of the path."""
+    ours, truth = read_tum(out / "trajectory.tum"), read_kitti(folder / "poses.txt", folder / "times.txt")
+    gt = truth.positions[np.searchsorted(truth.timestamps, ours.timestamps - 1e-6)]
+    centred, centred_gt = ours.positions - ours.positions.mean(0), gt - gt.mean(0)
+    u, d, vt = np.linalg.svd(centred_gt.T @ centred)
+    sign = np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))])
+    rotation = u @ sign @ vt
+    ate = np.sqrt(np.mean(np.sum((centred @ rotation.T - centred_gt) ** 2, axis=1)))
+    scale = np.trace(np.diag(d) @ sign) / np.sum(centred**2)
+    shape = np.sqrt(np.mean(np.sum((scale * centred @ rotation.T - centred_gt) ** 2, axis=1)))
+    path = np.sum(np.linalg.norm(np.diff(gt, axis=0), axis=1))
+    return ate / path, 1 / scale - 1, shape / path
 
 
 @pytest.fixture(scope="module")
 def kitti_poses(kitti_dir, tmp_path_factory):
     out = tmp_path_factory.mktemp("kitti_poses")
-    report = run_poses(kitti_dir / "image_0", out, PosesConfig(keyframes_per_second=20), calib=kitti_dir / "calib.txt",
-                       calib_format="kitti", height=1.65, scale="height", times=kitti_dir / "times.txt")
+    report = run_poses(kitti_recording(kitti_dir), out, PosesConfig(), calib=kitti_dir / "calib.txt", height=KITTI_HEIGHT)
     return out, report
 
 
-def test_kitti_trajectory_is_metric_and_matches_ground_truth(kitti_poses, kitti_dir):
+def test_kitti_at_default_flags_is_metric_and_matches_ground_truth(kitti_poses, kitti_dir):
     out, report = kitti_poses
+    assert report["registered_keyframes"] == report["total_keyframes"] == 11  # a short clip takes every frame
+    ate, scale_error, _ = errors_against_truth(out, kitti_dir)
+    assert ate < 0.01 and abs(scale_error) < 0.03
     ours = read_tum(out / "trajectory.tum")
-    truth = read_kitti(kitti_dir / "poses.txt", kitti_dir / "times.txt")
-    assert report["registered_keyframes"] == report["total_keyframes"] == 11
-    assert np.allclose(ours.timestamps, truth.timestamps)
-    steps, true_steps = (np.linalg.norm(np.diff(p, axis=0), axis=1) for p in (ours.positions, truth.positions))
-    assert steps.sum() == pytest.approx(true_steps.sum(), rel=0.03)  # the scale from a 1.65 m camera height
-    assert np.abs(steps - true_steps).max() < 0.05
     # World z is up: the car drives level, its median height over the fitted ground plane is the given 1.65 m.
     assert np.ptp(ours.positions[:, 2]) < 0.1 and np.median(ours.positions[:, 2]) == pytest.approx(1.65, abs=0.02)
-    assert report["camera_height_m"] == pytest.approx(1.65)
-    forward = ours.poses[:, :3, 2]  # the camera's optical axis in the world
-    assert np.abs(forward[:, 2]).max() < 0.05
+    assert np.abs(ours.poses[:, 2, 2]).max() < 0.05  # the optical axis stays horizontal
+    assert report["failed_checks"] is None and report["mapper"] == "incremental"
 
 
-def test_kitti_outputs_are_readable(kitti_poses):
+def test_a_poses_folder_says_how_it_was_made(kitti_poses, kitti_dir):
     out, report = kitti_poses
+    saved = json.loads((out / "poses.json").read_text())
+    assert saved["recording"] == {"path": str((kitti_dir / "image_0").resolve()),
+                                  "times": str((kitti_dir / "times.txt").resolve())}
+    assert "acceptable" in saved["mapper_reason"]
+    assert {name for name, check in saved["checks"].items() if check["passed"] is None} == {
+        "gravity_spread", "scale_sources", "camera_estimate", "imu_vs_video"}  # no gravity, one scale, given camera
+    assert saved["gravity_source"].startswith("the camera track")
     assert read_calibration(out / "camera.yaml").camera.fx == pytest.approx(707.0912)
     assert (out / "points.ply").read_text().startswith("ply\nformat ascii 1.0\nelement vertex")
-    saved = json.loads((out / "poses.json").read_text())
-    for key in ("scale_source", "scale_m_per_unit", "scale_estimates_m_per_unit", "camera_height_m", "gravity_source",
-                "reprojection_error_px", "registered_keyframes", "total_keyframes", "seconds"):
-        assert key in saved
-    assert saved["gravity_source"] == "ground plane under the walk"
     assert cv2.imread(str(out / "trajectory.png")) is not None
+    # A later verb needs only the folder: the frames, their clock and the height come with it.
+    recording, height = recording_from_poses(out, None, accept_failed_checks=False)
+    assert recording.times == (kitti_dir / "times.txt").resolve() and height == KITTI_HEIGHT
+
+
+def test_kitti_turn_at_default_flags(data_dir, tmp_path):
+    folder = data_dir / "kitti_turn"
+    report = run_poses(kitti_recording(folder), tmp_path, PosesConfig(), calib=folder / "calib.txt", height=KITTI_HEIGHT)
+    assert report["registered_keyframes"] >= 0.95 * report["total_keyframes"]
+    ate, scale_error, _ = errors_against_truth(tmp_path, folder)
+    assert ate < 0.01 and abs(scale_error) < 0.03
+    assert report["failed_checks"] is None
+
+
+def test_the_global_mapper_takes_over_when_the_incremental_one_cannot_start(kitti_dir, tmp_path):
+    # Six keyframes of a straight drive: the incremental mapper finds no initial pair, the global one maps them.
+    config = PosesConfig(min_keyframes=3)
+    report = run_poses(kitti_recording(kitti_dir), tmp_path, config, calib=kitti_dir / "calib.txt", height=KITTI_HEIGHT)
+    assert report["total_keyframes"] == 6 and report["registered_keyframes"] == 6
+    assert report["mapper"] == "global" and "not acceptable" in report["mapper_reason"]
+    assert errors_against_truth(tmp_path, kitti_dir)[2] < 0.01  # the shape; six frames give a weaker scale (5 %)
 
 
 def test_refusals_are_one_sentence(kitti_dir, tmp_path):
+    recording = kitti_recording(kitti_dir)
     with pytest.raises(InputError, match="no metric scale available"):
-        run_poses(kitti_dir / "image_0", tmp_path / "a", PosesConfig(keyframes_per_second=20),
-                  calib=kitti_dir / "calib.txt", times=kitti_dir / "times.txt")
+        run_poses(recording, tmp_path / "a", PosesConfig(), calib=kitti_dir / "calib.txt")
     with pytest.raises(InputError, match="only 3 keyframes"):
-        run_poses(kitti_dir / "image_0", tmp_path / "b", PosesConfig(keyframes_per_second=3),
-                  calib=kitti_dir / "calib.txt", height=1.65, times=kitti_dir / "times.txt")
-    with pytest.raises(InputError, match="--scale imu needs a video with IMU telemetry"):
-        run_poses(kitti_dir / "image_0", tmp_path / "c", PosesConfig(keyframes_per_second=20),
-                  calib=kitti_dir / "calib.txt", height=1.65, scale="imu", times=kitti_dir / "times.txt")
+        run_poses(recording, tmp_path / "b", PosesConfig(keyframes_per_second=3, min_keyframes=3),
+                  calib=kitti_dir / "calib.txt", height=1.65)
+    with pytest.raises(InputError, match="--scale imu needs IMU data"):
+        run_poses(recording, tmp_path / "c", PosesConfig(), calib=kitti_dir / "calib.txt", height=1.65, scale="imu")
+    for height in (-1.65, 0.0, float("nan")):
+        with pytest.raises(InputError, match="--height must be the camera's height"):
+            run_poses(recording, tmp_path / "d", PosesConfig(), height=height, scale="height")
+    with pytest.raises(InputError, match="--imu-topic reads a ROS bag"):
+        run_poses(recording.model_copy(update={"imu_topic": "/imu"}), tmp_path / "e", PosesConfig(), height=1.65)
+
+
+def test_a_failed_check_is_written_said_and_refused_downstream(kitti_dir, tmp_path):
+    # A camera 3 m up is no walker's: the result is written, one sentence names the check, exit status 2.
+    result = egotrav("poses", kitti_dir / "image_0", "--times", kitti_dir / "times.txt", "--calib",
+                     kitti_dir / "calib.txt", "--height", 3, "--out", tmp_path / "poses")
+    assert_one_sentence(result, "camera_height 3 m", "0.8-2.2 m")
+    assert (tmp_path / "poses/trajectory.tum").is_file()
+    assert PosesResult.read(tmp_path / "poses").checks["camera_height"].passed is False
+    footsteps = ["footsteps", "--poses", tmp_path / "poses", "--out", tmp_path / "f.jsonl"]
+    assert_one_sentence(egotrav(*footsteps), "failed 1 self-check", "--accept-failed-checks")
+    assert_one_sentence(egotrav("annotate", "--poses", tmp_path / "poses", "--out", tmp_path / "data"),
+                        "failed 1 self-check")
+    accepted = egotrav(*footsteps, "--accept-failed-checks")
+    assert accepted.returncode == 0, accepted.stderr
+    assert len((tmp_path / "f.jsonl").read_text().splitlines()) == 11
+
+
+@pytest.fixture(scope="module")
+def gopro_poses(gopro_video, tmp_path_factory):
+    out = tmp_path_factory.mktemp("gopro_poses")
+    return out, run_poses(Recording(path=gopro_video), out, PosesConfig())
+
+
+def test_gopro_walk_gets_an_imu_scaled_gravity_aligned_trajectory(gopro_poses):
+    out, report = gopro_poses
+    assert report["registered_keyframes"] == report["total_keyframes"] == 53
+    assert report["scale_source"] == "imu" and report["scale_sources_consistent"]
+    lengths = report["path_length_m_by_source"]
+    assert abs(lengths["imu"] / lengths["gps"] - 1) < 0.10
+    assert 1.4 < report["camera_height_m"] < 1.9  # cadence and GPS suggest about 1.7 m
+    # Gravity turned by the stabilisation (IORI) agrees with the reconstruction to about 0.6 degrees (1.7 without).
+    assert report["gravity_spread_deg"] < 1.2 and report["gravity_vs_ground_deg"] < 3
+    # The image's own turning rate from the gyroscope explains the reconstruction's turning.
+    assert report["checks"]["imu_vs_video"]["value"] < 0.5
+    assert report["failed_checks"] is None
+    camera = read_calibration(out / "camera.yaml").camera
+    assert camera.model == "kannala_brandt" and 340 < camera.fx < 410
+
+
+@pytest.fixture(scope="module")
+def phone_walk(gopro_video, tmp_path_factory):
+    """The walk as a phone or an editor would hand it over: 640x360, re-encoded, no telemetry track; and
+    the same frames as an image folder."""
+    folder = tmp_path_factory.mktemp("phone_walk")
+    video = VideoFrames(gopro_video)
+    images = [cv2.resize(frame.image, (640, 360), interpolation=cv2.INTER_AREA) for frame in video]
+    write_video(images, folder / "walk.mp4", video.fps)
+    (folder / "frames").mkdir()
+    for index, image in enumerate(images):
+        cv2.imwrite(str(folder / "frames" / f"{index:06d}.png"), image)
+    return folder, video.fps
+
+
+@pytest.mark.parametrize("as_folder", [False, True], ids=["video", "image folder"])
+def test_a_walk_without_telemetry_gets_the_imu_runs_length_from_its_height(phone_walk, gopro_poses, as_folder, tmp_path):
+    folder, fps = phone_walk
+    _, imu_run = gopro_poses
+    recording = Recording(path=folder / "frames", fps=fps) if as_folder else Recording(path=folder / "walk.mp4")
+    report = run_poses(recording, tmp_path, PosesConfig(), height=imu_run["camera_height_m"])
+    assert report["registered_keyframes"] >= 0.95 * report["total_keyframes"]
+    assert report["path_length_m"] == pytest.approx(imu_run["path_length_m"], rel=0.05)
+    assert report["failed_checks"] is None and report["imu"] == "none"
+    ours = read_tum(tmp_path / "trajectory.tum")
+    assert np.ptp(ours.positions[:, 2]) < 0.2  # level over the flat sidewalk
+
+
+def test_a_bag_gives_frames_imu_and_its_mounting(gopro_video, gopro_poses, tmp_path):
+    from .bags import write_walk_bag
+
+    _, gopro = gopro_poses
+    bag = write_walk_bag(gopro_video, tmp_path / "walk", tf_static=True)
+    result = egotrav("poses", bag, "--image-topic", "/camera/image_raw", "--imu-topic", "/imu/data",
+                     "--out", tmp_path / "poses")
+    assert result.returncode == 0, result.stderr
+    report = json.loads((tmp_path / "poses/poses.json").read_text())
+    assert report["scale_source"] == "imu" and "/tf_static imu_link -> camera_optical" in report["imu"]
+    assert report["path_length_m"] == pytest.approx(gopro["path_length_m"], rel=0.05)
+    assert report["recording"]["image_topic"] == "/camera/image_raw"
+    # The topics are remembered: footsteps read the bag from the poses folder alone.
+    footsteps = egotrav("footsteps", "--poses", tmp_path / "poses", "--out", tmp_path / "f.jsonl")
+    assert footsteps.returncode == 0, footsteps.stderr
 
 
 def test_a_still_camera_gives_no_keyframes_beyond_the_first(tmp_path):
@@ -74,32 +206,13 @@ def test_a_still_camera_gives_no_keyframes_beyond_the_first(tmp_path):
     assert [k.index for k in keyframes] == [0]
 
 
-@pytest.fixture(scope="module")
-def gopro_poses(gopro_video, tmp_path_factory):
-    out = tmp_path_factory.mktemp("gopro_poses")
-    return out, run_poses(gopro_video, out, PosesConfig())
-
-
-def test_gopro_walk_gets_an_imu_scaled_gravity_aligned_trajectory(gopro_poses):
-    out, report = gopro_poses
-    assert report["registered_keyframes"] == report["total_keyframes"] == 53
-    assert report["scale_source"] == "imu" and report["scale_sources_consistent"]
-    lengths = report["path_length_m_by_source"]
-    assert abs(lengths["imu"] / lengths["gps"] - 1) < 0.10
-    assert 1.4 < report["camera_height_m"] < 1.9  # cadence and GPS suggest about 1.7 m
-    # Gravity turned by the stabilisation (IORI) agrees with the reconstruction to about 0.6 degrees (1.7 without).
-    assert report["gravity_spread_deg"] < 1.2 and report["gravity_vs_ground_deg"] < 3
-    camera = read_calibration(out / "camera.yaml").camera
-    assert camera.model == "kannala_brandt" and 340 < camera.fx < 410
-
-
-def test_gopro_footsteps_land_on_the_hand_labelled_sidewalk(gopro_poses, gopro_video, data_dir, tmp_path):
+def test_gopro_footsteps_land_on_the_hand_labelled_sidewalk(gopro_poses, data_dir, tmp_path):
     from egotrav.annotate.footsteps import read_footsteps, run_footsteps
     from egotrav.config import FootstepsConfig
 
-    out, report = gopro_poses
-    config = FootstepsConfig(height=report["camera_height_for_footsteps_m"], horizon=3.0)
-    run_footsteps(gopro_video, out / "trajectory.tum", out / "camera.yaml", tmp_path / "footsteps.jsonl", config)
+    out, _ = gopro_poses
+    recording, height = recording_from_poses(out, None, accept_failed_checks=False)
+    run_footsteps(recording, tmp_path / "footsteps.jsonl", FootstepsConfig(height=height, horizon=3.0))
     records = {r["frame"]: r for r in read_footsteps(tmp_path / "footsteps.jsonl")}
     for frame in (60, 200):
         label = cv2.imread(str(data_dir / f"gopro_max_walk/labels/labels/frame_{frame:03d}.png"), cv2.IMREAD_GRAYSCALE)
@@ -124,14 +237,16 @@ def test_a_finished_keyframe_selection_is_reused(kitti_dir, tmp_path):
     assert select_keyframes(frames, tmp_path, 20, 1.0) != first  # other settings: selected again
 
 
-def test_gopro_automatic_labels_against_the_hand_labels(gopro_poses, gopro_video, data_dir, tmp_path):
+def test_gopro_automatic_labels_against_the_hand_labels(gopro_poses, data_dir, tmp_path):
     from egotrav.annotate.pipeline import run_annotate
     from egotrav.config import load_profile
 
     out, _ = gopro_poses
     (tmp_path / "frames.txt").write_text("60\n200\n")
-    summary = run_annotate(gopro_video, tmp_path / "data", load_profile("urban"), poses=out,
-                           select=f"list:{tmp_path / 'frames.txt'}")
+    recording, height = recording_from_poses(out, None, accept_failed_checks=False)
+    profile = load_profile("urban")
+    profile = profile.model_copy(update={"footsteps": profile.footsteps.model_copy(update={"height": height})})
+    summary = run_annotate(recording, tmp_path / "data", profile, select=f"list:{tmp_path / 'frames.txt'}")
     assert summary["written"] == 2
     for frame in (60, 200):
         truth = cv2.imread(str(data_dir / f"gopro_max_walk/labels/labels/frame_{frame:03d}.png"), cv2.IMREAD_GRAYSCALE)

@@ -7,12 +7,16 @@ from scipy.spatial.transform import Rotation
 from egotrav.errors import InputError
 from egotrav.geometry import make_pose
 from egotrav.geometry import EARTH_RADIUS, gps_to_local
+from egotrav.io.imu import ImuSamples
 from egotrav.poses.scale import (
+    camera_from_imu,
     fit_ground_plane,
     scale_from_gps,
     scale_from_height,
     scale_from_imu,
     similarity_2d,
+    track_slope_deg,
+    track_up,
 )
 from egotrav.synthetic import SIDEWALK_TOP, SyntheticWalk
 
@@ -77,3 +81,37 @@ def test_imu_scale_and_bias_from_the_exact_imu(walk):
     assert result.scale == pytest.approx(1 / SCALE, rel=0.01)
     assert np.allclose(result.accel_bias, bias, atol=0.02)
     assert result.intervals == len(trajectory.timestamps) - 1
+
+
+def test_the_track_alone_gives_up(walk):
+    tilt = Rotation.from_rotvec([0.2, -0.5, 0.9]).as_matrix()  # an SfM world with no notion of up
+    poses = walk.poses(walk.frame_times)
+    poses[:, :3, :] = tilt @ poses[:, :3, :]
+    up = track_up(walk.frame_times, poses, prior_weight=0.1)
+    assert np.degrees(np.arccos(up @ tilt @ [0, 0, 1])) < 0.2
+
+
+def test_track_slope_is_the_climb_over_the_distance():
+    travelled = np.linspace(0, 10, 20)
+    positions = np.column_stack([travelled, np.zeros(20), np.zeros(20)])
+    assert track_slope_deg(positions, 1.6 + travelled * np.tan(np.radians(4.0))) == pytest.approx(4.0)
+    assert track_slope_deg(positions, np.full(20, 1.6)) == pytest.approx(0.0)
+
+
+def test_the_imu_mounting_comes_back_from_the_gyroscope():
+    walk = SyntheticWalk(duration=6.0, fps=10.0)
+
+    def rotation(t):  # the walk's camera, also turning about its own axes as a robot's does
+        wobble = np.column_stack([0.3 * np.sin(t), 0.2 * np.cos(1.3 * t), 0.1 * np.sin(0.7 * t)])
+        return Rotation.from_matrix(walk.rotation(t)) * Rotation.from_rotvec(wobble)
+
+    times, t = walk.frame_times, np.arange(0, 6.0, 1 / 200)
+    poses = walk.poses(times)
+    poses[:, :3, :3] = rotation(times).as_matrix()
+    rates = (rotation(t - 1e-5).inv() * rotation(t + 1e-5)).as_rotvec() / 2e-5  # body rates, camera axes
+    mount = Rotation.from_euler("xyz", [90, 0, -90], degrees=True).as_matrix()  # camera_from_imu
+    imu = ImuSamples(t, np.zeros((len(t), 3)), rates @ mount)  # each row R^T w: in the IMU's axes
+    found, residual = camera_from_imu(times, poses, imu, span_s=1.0)
+    assert np.degrees(Rotation.from_matrix(found.T @ mount).magnitude()) < 0.1 and residual < 0.05
+    with pytest.raises(InputError, match="turns too little"):
+        camera_from_imu(times, walk.poses(times), imu, span_s=1.0)  # the walk alone barely turns

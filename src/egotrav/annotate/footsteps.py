@@ -16,14 +16,14 @@ import cv2
 import numpy as np
 from egotrav.logs import tracked
 
-from egotrav.camera import CameraModel
+from egotrav.camera import CameraModel, check_image_size
 from egotrav.config import FootstepsConfig, dump_config
 from egotrav.errors import InputError
 from egotrav.geometry import farthest_point_sampling, invert_pose, transform_points
 from egotrav.io.calibration import read_calibration
 from egotrav.io.trajectory import Trajectory, read_trajectory, up_from_gravity
 from egotrav.io.gopro import gravity_of, image_axes_telemetry
-from egotrav.io.video import open_frames
+from egotrav.io.recording import Recording
 
 
 @dataclass(frozen=True)
@@ -73,18 +73,6 @@ def _require_height(config: FootstepsConfig) -> None:
         raise InputError("the camera height is needed for footsteps: pass --height H (metres)")
 
 
-def check_image_size(camera: CameraModel, width: int, height: int, calibration_name: str) -> CameraModel:
-    """The camera with the frames' size; a calibration made for another image size is refused."""
-    if camera.width is None or camera.height is None:
-        return camera.with_size(width, height)
-    if (camera.width, camera.height) != (width, height):
-        raise InputError(
-            f"the calibration {calibration_name} is for {camera.width}x{camera.height} images "
-            f"but the frames are {width}x{height}"
-        )
-    return camera
-
-
 def write_footsteps(
     frames,
     trajectory: Trajectory,
@@ -131,9 +119,7 @@ def read_footsteps(path: str | Path) -> list[dict]:
     return [json.loads(line) for line in Path(path).read_text().splitlines() if line.strip()]
 
 
-def load_inputs(frames: Path, trajectory: Path, calib: Path, config: FootstepsConfig, trajectory_format: str = "tum",
-                times: Path | None = None, calib_format: str | None = None, camera_index: int = 0,
-                fps: float | None = None, image_topic: str | None = None):
+def load_inputs(recording: Recording, config: FootstepsConfig):
     """Frames, the camera's trajectory and its model, checked against each other: (source, track, camera, up).
 
     ORB-SLAM3 inertial trajectories track the IMU and KITTI's track camera 0, so for those two formats the
@@ -142,14 +128,17 @@ def load_inputs(frames: Path, trajectory: Path, calib: Path, config: FootstepsCo
     it has one, else from the trajectory format's convention; `up` says which.
     """
     _require_height(config)
-    calibration = read_calibration(calib, calib_format, camera_index)
+    if recording.trajectory is None or recording.calibration is None:
+        raise InputError("footsteps need a trajectory and a calibration: pass --poses DIR, or --trajectory FILE "
+                         "with --calib FILE")
+    calibration = read_calibration(recording.calibration, recording.calibration_format, recording.camera)
     up = np.asarray(config.up) if config.up is not None else None
-    track = read_trajectory(trajectory, trajectory_format, times, up)
-    if trajectory_format in ("orbslam3", "kitti"):
+    track = read_trajectory(recording.trajectory, recording.trajectory_format, recording.times, up)
+    if recording.trajectory_format in ("orbslam3", "kitti"):
         track = track.with_body_from_camera(calibration.body_from_camera)
-    source = open_frames(frames, times, fps, image_topic)
-    camera = check_image_size(calibration.camera, source.width, source.height, str(calib))
-    up_source = "--up" if config.up is not None else f"{trajectory_format} convention"
+    source = recording.frames()
+    camera = check_image_size(calibration.camera, source.width, source.height, str(recording.calibration))
+    up_source = "--up" if config.up is not None else f"{recording.trajectory_format} convention"
     telemetry = image_axes_telemetry(source) if config.up is None else None
     if telemetry is not None:
         up, spread = up_from_gravity(track, *gravity_of(telemetry))
@@ -158,10 +147,9 @@ def load_inputs(frames: Path, trajectory: Path, calib: Path, config: FootstepsCo
     return source, track, camera, f"{np.round(track.up, 4).tolist()} from {up_source}"
 
 
-def run_footsteps(frames: Path, trajectory: Path, calib: Path, out: Path, config: FootstepsConfig,
-                  overlays: Path | None = None, **inputs) -> dict:
-    """The footsteps stage from files (see load_inputs for `inputs`): footsteps.jsonl and its config."""
-    source, track, camera, up = load_inputs(frames, trajectory, calib, config, **inputs)
+def run_footsteps(recording: Recording, out: Path, config: FootstepsConfig, overlays: Path | None = None) -> dict:
+    """The footsteps stage: footsteps.jsonl (and overlays) for every frame of the recording, and its config."""
+    source, track, camera, up = load_inputs(recording, config)
     counts = write_footsteps(source, track, camera, config, out, overlays)
     counts["up"] = up
     dump_config(config, Path(out).with_name(Path(out).stem + ".config.yaml"))
@@ -170,4 +158,7 @@ def run_footsteps(frames: Path, trajectory: Path, calib: Path, out: Path, config
             f"the trajectory ({track.timestamps[0]:.3f} to {track.timestamps[-1]:.3f} s) covers none of the "
             f"{counts['frames']} frames: check that both use the same clock"
         )
+    if counts["footsteps"] == 0:
+        raise InputError(f"no footstep fell inside the image in any of the {counts['with_pose']} frames with a pose "
+                         f"(written to {out}): check the camera height, the up direction ({up}) and the calibration")
     return counts

@@ -10,7 +10,6 @@ so both backends write the same dataset. Resumable: the dataset writer knows whi
 from __future__ import annotations
 
 import contextlib
-import json
 import time
 from collections import Counter
 from pathlib import Path
@@ -24,21 +23,13 @@ from egotrav.annotate.semantic import load_semantic
 from egotrav.config import Profile, dump_config
 from egotrav.errors import InputError
 from egotrav.io.dataset import DatasetWriter, write_png, write_sample
-from egotrav.io.video import ImageFolderFrames, open_frames
-from egotrav.logs import progress_bar
+from egotrav.io.recording import Recording
+from egotrav.io.video import ImageFolderFrames
+from egotrav.logs import Progress
 
 BACKENDS = ("local", "ray")
 #: Frames per Ray task: small enough to balance workers, large enough that decoding up to a chunk is cheap.
 CHUNKS_PER_WORKER = 4
-
-
-def resolve_poses(poses: Path) -> tuple[Path, Path, float | None]:
-    """trajectory.tum, camera.yaml and the measured camera height from an `egotrav poses` folder."""
-    trajectory, calib, report = poses / "trajectory.tum", poses / "camera.yaml", poses / "poses.json"
-    if not trajectory.is_file() or not calib.is_file():
-        raise InputError(f"{poses} is not an `egotrav poses` folder (no trajectory.tum and camera.yaml)")
-    height = json.loads(report.read_text()).get("camera_height_for_footsteps_m") if report.is_file() else None
-    return trajectory, calib, height
 
 
 def select_frames(how: str, frame_times: np.ndarray, keyframe_times: np.ndarray) -> set[int]:
@@ -156,9 +147,9 @@ class Labeller:
         if batch:
             yield self.label_batch(batch)
 
-    def label_chunk(self, frames: Path, inputs: dict, indices: list[int]) -> list[dict]:
-        """Label the given frame indices of a source this worker opens itself."""
-        source = open_frames(frames, inputs.get("times"), inputs.get("fps"), inputs.get("image_topic"), tolerant=True)
+    def label_chunk(self, recording: Recording, indices: list[int]) -> list[dict]:
+        """Label the given frame indices of the recording, whose frames this worker opens itself."""
+        source = recording.frames(tolerant=True)
         return [outcome for batch in self.label_frames(source, set(indices)) for outcome in batch]
 
 
@@ -170,23 +161,15 @@ def _commit(writer: DatasetWriter, outcome: dict, counts: Counter) -> None:
     counts[outcome["skip"] or "written"] += 1
 
 
-def run_annotate(frames: Path, out: Path, profile: Profile, trajectory: Path | None = None, calib: Path | None = None,
-                 poses: Path | None = None, select: str = "keyframes", overlays: bool = False, backend: str = "local",
-                 workers: int = 1, **inputs) -> dict:
+def run_annotate(recording: Recording, out: Path, profile: Profile, select: str = "keyframes",
+                 overlays: bool = False, backend: str = "local", workers: int = 1) -> dict:
+    """Label the selected frames of `recording` (which names its trajectory and calibration) into `out`."""
     started = time.perf_counter()
     if backend not in BACKENDS:
         raise InputError(f"--backend must be one of {', '.join(BACKENDS)}, not {backend!r}")
     if workers < 1:
         raise InputError("--workers must be at least 1")
-    footsteps = profile.footsteps
-    if poses is not None:
-        trajectory, calib, measured = resolve_poses(Path(poses))
-        if footsteps.height is None and measured is not None:
-            footsteps = footsteps.model_copy(update={"height": measured})
-    if trajectory is None or calib is None:
-        raise InputError("annotate needs --poses DIR, or --trajectory FILE with --calib FILE")
-    profile = profile.model_copy(update={"footsteps": footsteps})
-    source, track, camera, up = load_inputs(frames, trajectory, calib, footsteps, **inputs)
+    source, track, camera, up = load_inputs(recording, profile.footsteps)
     if isinstance(source, ImageFolderFrames):
         source.tolerant = True  # an unreadable image becomes a recorded skip, not the end of the run
     chosen = select_frames(select, source.timestamps(), track.timestamps)
@@ -194,25 +177,29 @@ def run_annotate(frames: Path, out: Path, profile: Profile, trajectory: Path | N
     dump_config(profile, Path(out) / "config.yaml")
     remaining = sorted(i for i in chosen if f"frame_{i:06d}" not in writer.done)
     counts: Counter = Counter()
-    progress = progress_bar("annotate", rate=True)
-    with progress:
-        task = progress.add_task("annotate", total=len(remaining))
+    labeller_args = (out, profile, track, camera, overlays, str(recording.path))
+    with Progress("annotate") as progress:
+        progress.phase("frames", len(remaining))
         if backend == "local":
-            labeller = Labeller(out, profile, track, camera, overlays, str(frames))
+            labeller = Labeller(*labeller_args)
             for outcomes in labeller.label_frames(source, set(remaining)) if remaining else ():
                 for outcome in outcomes:
                     _commit(writer, outcome, counts)
-                progress.advance(task, len(outcomes))
+                progress.advance(len(outcomes))
         elif remaining:
-            for outcomes in _ray_chunks(remaining, workers, (out, profile, track, camera, overlays, str(frames)), frames, inputs):
+            for outcomes in _ray_chunks(remaining, workers, labeller_args, recording):
                 for outcome in outcomes:
                     _commit(writer, outcome, counts)
-                progress.advance(task, len(outcomes))
+                progress.advance(len(outcomes))
+    if remaining and counts["written"] == 0:
+        reasons = ", ".join(f"{count} {reason}" for reason, count in counts.items())
+        raise InputError(f"none of the {len(remaining)} frames to label became a sample ({reasons}; each is in "
+                         f"{Path(out) / 'skips.jsonl'})")
     return {"selected": len(chosen), "done_before": len(chosen) - len(remaining), **dict(counts), "up": up,
             "backend": backend, "seconds": round(time.perf_counter() - started, 2)}
 
 
-def _ray_chunks(indices: list[int], workers: int, labeller_args: tuple, frames: Path, inputs: dict):
+def _ray_chunks(indices: list[int], workers: int, labeller_args: tuple, recording: Recording):
     """Outcomes of contiguous chunks of frames labelled by Ray actors, yielded in frame order."""
     import ray
     import torch
@@ -224,7 +211,7 @@ def _ray_chunks(indices: list[int], workers: int, labeller_args: tuple, frames: 
         gpus = 1 if torch.cuda.is_available() else 0
         actors = [ray.remote(num_gpus=gpus)(Labeller).remote(*labeller_args) for _ in range(workers)]
         chunks = np.array_split(np.array(indices), min(len(indices), workers * CHUNKS_PER_WORKER))
-        pending = [actors[i % workers].label_chunk.remote(frames, inputs, chunk.tolist()) for i, chunk in enumerate(chunks)]
+        pending = [actors[i % workers].label_chunk.remote(recording, chunk.tolist()) for i, chunk in enumerate(chunks)]
         for result in pending:
             yield ray.get(result)
     finally:

@@ -215,19 +215,33 @@ def read_orfd_calib(path: Path) -> Calibration:
     return Calibration(CameraModel(*(float(v) for v in (k[0, 0], k[1, 1], k[0, 2], k[1, 2]))), np.eye(4), f"orfd:{path}")
 
 
-def write_orbslam3(path: str | Path, calibration: Calibration, fps: float | None = None) -> None:
-    """Write ORB-SLAM3 1.0 settings for the camera (PinHole or KannalaBrandt8), readable by read_orbslam3."""
+#: ORB-SLAM3's own monocular example values for the settings its 1.0 reader requires beside the camera
+#: (Settings::readORB and Settings::readViewer in src/Settings.cc; the viewer's are required while it runs).
+ORBSLAM3_DEFAULTS = {
+    "ORBextractor.nFeatures": 1000, "ORBextractor.scaleFactor": 1.2, "ORBextractor.nLevels": 8,
+    "ORBextractor.iniThFAST": 20, "ORBextractor.minThFAST": 7,
+    "Viewer.KeyFrameSize": 0.05, "Viewer.KeyFrameLineWidth": 1.0, "Viewer.GraphLineWidth": 0.9,
+    "Viewer.PointSize": 2.0, "Viewer.CameraSize": 0.08, "Viewer.CameraLineWidth": 3.0,
+    "Viewer.ViewpointX": 0.0, "Viewer.ViewpointY": -0.7, "Viewer.ViewpointZ": -1.8, "Viewer.ViewpointF": 500.0,
+}
+
+
+def write_orbslam3(path: str | Path, calibration: Calibration, fps: float) -> None:
+    """Write ORB-SLAM3 1.0 settings (PinHole or KannalaBrandt8) that its Settings reader loads as they are:
+    the integers it reads as integers (image size, a frame rate rounded to whole frames per second), the
+    distortion its camera type needs, and its example ORB extractor and viewer values. read_orbslam3 reads
+    it back."""
     camera = calibration.camera
+    if camera.width is None or camera.height is None:
+        raise InputError("ORB-SLAM3 settings need the image size: the camera has none")
     kind = "KannalaBrandt8" if camera.model == "kannala_brandt" else "PinHole"
     names = ("k1", "k2", "k3", "k4") if camera.model == "kannala_brandt" else ("k1", "k2", "p1", "p2", "k3")
     lines = ["%YAML:1.0", "---", 'File.version: "1.0"', f'Camera.type: "{kind}"']
     lines += [f"Camera1.{name}: {float(value)!r}" for name, value in zip(("fx", "fy", "cx", "cy"), (camera.fx, camera.fy, camera.cx, camera.cy))]
     lines += [f"Camera1.{name}: {float(value)!r}" for name, value in zip(names, camera.distortion)]
-    if camera.width is not None:
-        lines += [f"Camera.width: {camera.width}", f"Camera.height: {camera.height}"]
-    if fps is not None:
-        lines.append(f"Camera.fps: {float(fps)!r}")
-    lines.append("Camera.RGB: 1")
+    lines += [f"Camera.width: {int(camera.width)}", f"Camera.height: {int(camera.height)}",
+              f"Camera.fps: {max(1, round(fps))}", "Camera.RGB: 0  # 0: BGR frames, as OpenCV reads images"]
+    lines += [f"{key}: {value!r}" for key, value in ORBSLAM3_DEFAULTS.items()]
     if not np.allclose(calibration.body_from_camera, np.eye(4)):
         data = ", ".join(repr(float(v)) for v in calibration.body_from_camera.ravel())
         lines += ["IMU.T_b_c1: !!opencv-matrix", "   rows: 4", "   cols: 4", "   dt: d", f"   data: [{data}]"]

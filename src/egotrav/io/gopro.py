@@ -30,13 +30,27 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from egotrav.errors import InputError
 from egotrav.geometry import gps_to_local
-from egotrav.io.imu import ImuSamples, gravity_from_accelerometer, write_imu_csv
+from egotrav.io.imu import ImuSamples, gravity_from_accelerometer, timed_columns, write_imu_csv
 from egotrav.io.video import VideoFrames
 from egotrav.logs import output_to
 
 #: OpenCV camera axes as signed GoPro axes: x = -X, y = -Z, z = -Y.
 _GOPRO_TO_OPENCV = {"X": (0, -1.0), "Z": (1, -1.0), "Y": (2, -1.0)}
-_DEFAULT_ORIO = "ZXY"
+
+#: ACCL and GYRO channel order of the models that write no ORIO tag, as GoPro documents them (the
+#: gpmf-parser README, github.com/gopro/gpmf-parser, "Where to find GPMF data"): "HERO5 Black and Session
+#: ... Data order Z,X,Y", "Fusion ... Data order -Y,X,Z", "HERO6 Black ... Data order Y,-X,Z"; HERO7 Black
+#: and HERO8 Black "otherwise support all" HERO6 and HERO7 metadata, so they keep HERO6's order. A lower-case
+#: letter is a negated axis. The MAX and later models write ORIN/ORIO (and MTRX) themselves.
+DOCUMENTED_CHANNEL_ORDERS = {"HERO5": "ZXY", "FUSION": "yXZ", "HERO6": "YxZ", "HERO7": "YxZ", "HERO8": "YxZ"}
+#: The model from the firmware version GoPro writes into the MP4 (FIRM, e.g. HD5.02.02.60.00), for the
+#: models whose device name (DVNM) is only "Camera".
+FIRMWARE_MODELS = {"HD5": "HERO5", "HX1": "HERO5", "FS1": "FUSION", "HD6": "HERO6", "HD7": "HERO7", "HD8": "HERO8",
+                   "H19": "MAX"}
+
+
+class NoTelemetry(InputError):
+    """The video has no GoPro telemetry track at all (a phone's, a webcam's, a re-encoded copy)."""
 
 
 @dataclass(frozen=True)
@@ -64,7 +78,9 @@ class GoProTelemetry:
     gps: GpsTrack | None
     frame_times: np.ndarray
     fps: float
-    channel_order: str  # the ORIO tag used for the axes (or the default when the stream has none)
+    channel_order: str  # ACCL/GYRO channel order in GoPro's axes, e.g. "ZXY"
+    channel_order_source: str  # where it came from: the file's ORIO or ORIN tag, or GoPro's table for a model
+    camera_name: str  # DVNM and firmware, e.g. "GoPro Max (H19.03.01.30.00)"
 
 
 def channels_to_camera(order: str) -> np.ndarray:
@@ -88,7 +104,7 @@ def read_gopro_telemetry(path: str | Path) -> GoProTelemetry:
     extractor = GoProTelemetryExtractor(str(path))
     extractor.open_source()
     if not extractor.handle:
-        raise InputError(f"{path} has no GoPro telemetry (GPMF) track")
+        raise NoTelemetry(f"{path} has no GoPro telemetry (GPMF) track")
     try:
         with output_to():  # the C parser prints progress
             accel, accel_t = extractor.extract_data("ACCL")
@@ -99,11 +115,13 @@ def read_gopro_telemetry(path: str | Path) -> GoProTelemetry:
             gps, gps_t = extractor.extract_data("GPS5")
             fix, _ = extractor.extract_data("GPSF")
             precision, _ = extractor.extract_data("GPSP")
-            order = _first_string(pgfp, extractor.handle, "ORIO") or _DEFAULT_ORIO
+            tags = {key: _first_string(pgfp, extractor.handle, key) for key in ("ORIO", "ORIN", "DVNM")}
     finally:
         extractor.close()
     if len(accel) == 0 or len(gyro) == 0:
         raise InputError(f"{path} has a GoPro telemetry track without accelerometer or gyroscope data")
+    firmware = str(video.metadata.get("firmware", "")).strip()
+    order, order_source = channel_order_of(tags["ORIO"], tags["ORIN"], tags["DVNM"] or "", firmware)
     count = min(len(accel), len(gyro))
     to_camera = channels_to_camera(order)
     imu = ImuSamples(accel_t[:count], accel[:count] @ to_camera.T, gyro[:count] @ to_camera.T)
@@ -114,34 +132,59 @@ def read_gopro_telemetry(path: str | Path) -> GoProTelemetry:
         track = GpsTrack(gps_t, gps[:, 0], gps[:, 1], gps[:, 2], gps[:, 3],
                          int(fix.max()) if len(fix) else 0, float(np.median(precision)) / 100 if len(precision) else float("nan"))
     return GoProTelemetry(imu, gravity_t, gravity, orientation_t, orientation, image_orientation_t,
-                          image_orientation, track,
-                          video.timestamps(), video.fps or 0.0, order)
+                          image_orientation, track, video.timestamps(), video.fps or 0.0, order, order_source,
+                          f"{tags['DVNM'] or 'GoPro'} ({firmware or 'firmware unknown'})")
+
+
+def channel_order_of(orio: str | None, orin: str | None, device_name: str, firmware: str) -> tuple[str, str]:
+    """ACCL/GYRO channel order and where it came from: the ORIO tag (the parser has applied MTRX), else
+    ORIN, else GoPro's documented order for the model; a model GoPro does not document is one sentence."""
+    if orio:
+        return orio, "the file's ORIO tag"
+    if orin:
+        return orin, "the file's ORIN tag"
+    named = device_name.upper().replace(" ", "")
+    model = next((m for m in DOCUMENTED_CHANNEL_ORDERS if m in named), None)
+    model = model or FIRMWARE_MODELS.get(firmware[:3].upper())
+    if model not in DOCUMENTED_CHANNEL_ORDERS:
+        raise InputError(f"the GoPro {device_name or 'camera'} (firmware {firmware or 'unknown'}) writes no ORIO axis "
+                         "order and GoPro documents none for it (HERO5-HERO8 and Fusion only), so its IMU axes "
+                         "are unknown")
+    return DOCUMENTED_CHANNEL_ORDERS[model], f"GoPro's documented order for the {model}"
 
 
 def in_image_axes(telemetry: GoProTelemetry) -> GoProTelemetry:
-    """The telemetry with IMU and gravity turned into the stabilised image's axes (unchanged without IORI)."""
+    """The telemetry in the stabilised image's axes (unchanged without IORI): accelerometer and gravity turned
+    by IORI (Q, camera axes to image axes), and the image's own angular rate, Q w - w_Q, where w_Q is the
+    stabilisation's turning rate (Q(t+h) Q(t-h)^-1 / 2h): the image turns as the camera does, less what the
+    stabilisation takes out. Measured on the bundled walk over 1 s between keyframes: that rate leaves 0.24
+    degrees of the reconstruction's turning unexplained, Q w alone 2.9 (the turning itself is 2.2)."""
     if len(telemetry.image_orientation) < 2:
         return telemetry
     slerp = Slerp(telemetry.image_orientation_t, Rotation.from_quat(telemetry.image_orientation[:, [1, 2, 3, 0]]))
+    first, last = telemetry.image_orientation_t[0], telemetry.image_orientation_t[-1]
 
     def turn(times: np.ndarray, vectors: np.ndarray) -> np.ndarray:
-        inside = np.clip(times, telemetry.image_orientation_t[0], telemetry.image_orientation_t[-1])
-        return slerp(inside).apply(vectors)
+        return slerp(np.clip(times, first, last)).apply(vectors)
 
-    imu = telemetry.imu
-    turned = ImuSamples(imu.t, turn(imu.t, imu.accel), turn(imu.t, imu.gyro), "stabilised image (OpenCV axes)")
+    imu, h = telemetry.imu, 1e-3
+    t = np.clip(imu.t, first + h, last - h)
+    stabilisation_rate = (slerp(t + h) * slerp(t - h).inv()).as_rotvec() / (2 * h)
+    gyro = slerp(t).apply(imu.gyro) - stabilisation_rate
+    turned = ImuSamples(imu.t, turn(imu.t, imu.accel), gyro, "stabilised image (OpenCV axes)")
     gravity = turn(telemetry.gravity_t, telemetry.gravity) if len(telemetry.gravity) else telemetry.gravity
     return dataclasses.replace(telemetry, imu=turned, gravity=gravity)
 
 
 def image_axes_telemetry(source) -> GoProTelemetry | None:
     """The telemetry of a GoPro video source in its stabilised image's axes, or None for anything else
-    (image folders, bags, videos without a GPMF track): what is compared with the video itself."""
+    (image folders, bags, videos without a GPMF track): what is compared with the video itself. A track
+    that is there but cannot be used (axes unknown, no IMU data) is an InputError, not silence."""
     if not isinstance(source, VideoFrames):
         return None
     try:
         return in_image_axes(read_gopro_telemetry(source.path))
-    except InputError:
+    except NoTelemetry:
         return None
 
 
@@ -189,12 +232,12 @@ def write_telemetry(telemetry: GoProTelemetry, out: str | Path) -> dict:
     np.savetxt(out / "frames.csv", frames, delimiter=",", header="index,t", comments="", fmt=["%d", "%.9f"])
     if len(telemetry.gravity):
         np.savetxt(out / "gravity.csv", np.column_stack([telemetry.gravity_t, telemetry.gravity]),
-                   delimiter=",", header="t,x,y,z", comments="", fmt="%.9g")
+                   delimiter=",", header="t,x,y,z", comments="", fmt=timed_columns(3))
     for name, t, quaternions in (("orientation", telemetry.orientation_t, telemetry.orientation),
                                  ("image_orientation", telemetry.image_orientation_t, telemetry.image_orientation)):
         if len(quaternions):
             np.savetxt(out / f"{name}.csv", np.column_stack([t, quaternions]), delimiter=",",
-                       header="t,qw,qx,qy,qz", comments="", fmt="%.9g")
+                       header="t,qw,qx,qy,qz", comments="", fmt=timed_columns(4))
     gps = telemetry.gps
     rows = np.column_stack([gps.t, gps.lat, gps.lon, gps.alt, gps.speed]) if gps else np.zeros((0, 5))
     np.savetxt(out / "gps.csv", rows, delimiter=",", header="t,lat,lon,alt,speed", comments="", fmt="%.9f")
@@ -210,7 +253,9 @@ def summarise(telemetry: GoProTelemetry) -> dict:
         "fps": round(telemetry.fps, 3),
         "imu_samples": int(len(imu.t)),
         "imu_rate_hz": round(imu.rate, 1),
-        "imu_axes": f"OpenCV camera axes from GoPro channel order {telemetry.channel_order}",
+        "camera": telemetry.camera_name,
+        "imu_axes": f"OpenCV camera axes from channel order {telemetry.channel_order} "
+                    f"({telemetry.channel_order_source})",
         "gravity_samples": int(len(telemetry.gravity)),
         "mean_gravity_camera": [round(float(v), 4) for v in telemetry.gravity.mean(axis=0)] if len(telemetry.gravity) else None,
         "gyro_gravity_residual": round(gyro_gravity_residual(imu, telemetry.gravity_t, telemetry.gravity), 3)

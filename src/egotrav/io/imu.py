@@ -10,6 +10,12 @@ import numpy as np
 IMU_HEADER = "t,ax,ay,az,gx,gy,gz"
 
 
+def timed_columns(values: int) -> list[str]:
+    """CSV column formats for a time in seconds and `values` numbers: nanoseconds kept even on an epoch clock
+    (a bag's 1.7e9 s), nine significant digits for the rest."""
+    return ["%.9f"] + ["%.9g"] * values
+
+
 @dataclass(frozen=True)
 class ImuSamples:
     """Timestamps (N, s), specific force (N x 3, m/s^2) and angular rate (N x 3, rad/s) in `frame` axes.
@@ -30,7 +36,7 @@ class ImuSamples:
 
 def write_imu_csv(path: str | Path, imu: ImuSamples) -> None:
     table = np.column_stack([imu.t, imu.accel, imu.gyro])
-    np.savetxt(path, table, delimiter=",", header=IMU_HEADER, comments="", fmt="%.9g")
+    np.savetxt(path, table, delimiter=",", header=IMU_HEADER, comments="", fmt=timed_columns(6))
 
 
 def read_imu_csv(path: str | Path) -> ImuSamples:

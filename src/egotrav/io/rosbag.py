@@ -11,9 +11,10 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from egotrav.errors import InputError
-from egotrav.io.imu import ImuSamples
+from egotrav.io.imu import ImuSamples, timed_columns, write_imu_csv
 from egotrav.io.video import Frame
 
 IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
@@ -21,6 +22,9 @@ IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
 
 def is_bag(path: Path) -> bool:
     return (path.is_file() and path.suffix == ".bag") or (path.is_dir() and (path / "metadata.yaml").is_file())
+
+
+TF_TYPE = "tf2_msgs/msg/TFMessage"
 
 
 def _messages(path: Path, topic: str, types: tuple[str, ...]):
@@ -82,6 +86,41 @@ class BagFrames:
         return np.array([_stamp(m) for _, m in _messages(self.path, self.topic, IMAGE_TYPES)])
 
 
+def header_frame(path: str | Path, topic: str, types: tuple[str, ...]) -> str:
+    """The frame_id in the header of a topic's first message (an image's optical frame, an IMU's link)."""
+    for _, message in _messages(Path(path), topic, types):
+        return message.header.frame_id
+    raise InputError(f"{topic} in {path} holds no messages")
+
+
+def static_transform(path: str | Path, target: str, source: str) -> np.ndarray | None:
+    """The fixed 4 x 4 transform taking `source` frame coordinates into the `target` frame, composed along the
+    bag's /tf_static tree, or None when the bag has no /tf_static linking the two frames."""
+    edges: dict[str, list[tuple[str, np.ndarray]]] = {}
+    try:
+        messages = list(_messages(Path(path), "/tf_static", (TF_TYPE,)))
+    except InputError:
+        return None
+    for _, message in messages:
+        for stamped in message.transforms:
+            t, q = stamped.transform.translation, stamped.transform.rotation
+            parent_from_child = np.eye(4)
+            parent_from_child[:3, :3] = Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix()
+            parent_from_child[:3, 3] = [t.x, t.y, t.z]
+            parent, child = stamped.header.frame_id, stamped.child_frame_id
+            edges.setdefault(child, []).append((parent, parent_from_child))
+            edges.setdefault(parent, []).append((child, np.linalg.inv(parent_from_child)))
+    reached = {source: np.eye(4)}  # frame -> frame_from_source
+    queue = [source]
+    while queue:
+        frame = queue.pop(0)
+        for neighbour, neighbour_from_frame in edges.get(frame, []):
+            if neighbour not in reached:
+                reached[neighbour] = neighbour_from_frame @ reached[frame]
+                queue.append(neighbour)
+    return reached.get(target)
+
+
 def read_bag_imu(path: str | Path, topic: str) -> ImuSamples:
     """sensor_msgs/Imu messages of one topic, in the IMU's own frame (its header frame_id)."""
     rows, frame_id = [], ""
@@ -97,8 +136,6 @@ def read_bag_imu(path: str | Path, topic: str) -> ImuSamples:
 
 def run_bag_telemetry(bag: str | Path, out: str | Path, imu_topic: str, image_topic: str | None = None) -> dict:
     """imu.csv (in the IMU's own axes) and, given an image topic, frames.csv from a bag; returns a summary."""
-    from egotrav.io.imu import write_imu_csv
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     imu = read_bag_imu(bag, imu_topic)
@@ -108,7 +145,7 @@ def run_bag_telemetry(bag: str | Path, out: str | Path, imu_topic: str, image_to
     if image_topic is not None:
         times = BagFrames(bag, image_topic).timestamps()
         np.savetxt(out / "frames.csv", np.column_stack([np.arange(len(times)), times]), delimiter=",",
-                   header="index,t", comments="", fmt=["%d", "%.9f"])
+                   header="index,t", comments="", fmt=["%d", *timed_columns(0)])
         summary.update({"frames": int(len(times)), "fps": round((len(times) - 1) / (times[-1] - times[0]), 3) if len(times) > 1 else 0.0})
     (out / "telemetry.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary

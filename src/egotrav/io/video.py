@@ -37,6 +37,7 @@ class VideoFrames:
         self.width, self.height = stream.codec_context.width, stream.codec_context.height
         self.fps = float(stream.average_rate) if stream.average_rate else None
         self.declared_frames = stream.frames or None
+        self.metadata = dict(container.metadata)  # container tags, e.g. a GoPro's firmware version
         container.close()
 
     def __iter__(self) -> Iterator[Frame]:
@@ -65,6 +66,24 @@ class VideoFrames:
         finally:
             container.close()
         return np.sort(np.array(pts, dtype=float)) * time_base
+
+
+def write_video(images, path: str | Path, fps: float, crf: int = 23) -> Path:
+    """Encode BGR uint8 images (an iterable of same-sized frames) as an H.264 MP4 with no other track, as a
+    phone or an editor writes it; `crf` is x264's quality (higher: smaller and blurrier)."""
+    from fractions import Fraction
+
+    path = Path(path)
+    with av.open(str(path), "w") as container:
+        stream = container.add_stream("libx264", rate=Fraction(fps).limit_denominator(10_000), options={"crf": str(crf)})
+        for index, image in enumerate(images):
+            if index == 0:
+                stream.height, stream.width = image.shape[0] // 2 * 2, image.shape[1] // 2 * 2
+                stream.pix_fmt = "yuv420p"
+            frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(image[: stream.height, : stream.width]), format="bgr24")
+            container.mux(stream.encode(frame))
+        container.mux(stream.encode())
+    return path
 
 
 def _open_video(path: Path) -> av.container.InputContainer:

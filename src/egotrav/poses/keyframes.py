@@ -8,7 +8,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from egotrav.logs import tracked
+from egotrav.logs import Progress
 
 #: Frames are compared at this width: parallax in pixels is measured at this scale.
 _FLOW_WIDTH = 424
@@ -38,7 +38,15 @@ def median_flow(previous: np.ndarray, current: np.ndarray) -> float:
     return float(np.median(np.linalg.norm((moved - corners)[tracked, 0], axis=1)))
 
 
-def select_keyframes(frames, out: Path, per_second: float, min_parallax_px: float) -> list[Keyframe]:
+def keyframe_rate(timestamps: np.ndarray, per_second: float, min_keyframes: int) -> float:
+    """Keyframes per second for a clip: `per_second`, or faster when that would give a short clip fewer than
+    `min_keyframes` (a car's 10 Hz frames are far apart already: every one may be needed)."""
+    duration = float(timestamps[-1] - timestamps[0]) if len(timestamps) > 1 else 0.0
+    return per_second if duration <= 0 else max(per_second, min_keyframes / duration)
+
+
+def select_keyframes(frames, out: Path, per_second: float, min_parallax_px: float,
+                     progress: Progress | None = None) -> list[Keyframe]:
     """Write keyframe images to `out` (PNG, named by frame index) and return them in time order.
 
     A frame is a candidate once 1 / per_second has passed since the last keyframe; it is kept if the
@@ -46,7 +54,8 @@ def select_keyframes(frames, out: Path, per_second: float, min_parallax_px: floa
     saved last as keyframes.json, so a finished selection with the same settings is reused, not redone.
     """
     index_file = out / "keyframes.json"
-    settings = {"source": str(frames.path), "per_second": per_second, "min_parallax_px": min_parallax_px}
+    settings = {"source": str(frames.path), "per_second": per_second, "min_parallax_px": min_parallax_px,
+                "frames": int(len(frames.timestamps()))}
     if index_file.is_file():
         saved = json.loads(index_file.read_text())
         keyframes = [Keyframe(**k) for k in saved["keyframes"]]
@@ -55,7 +64,9 @@ def select_keyframes(frames, out: Path, per_second: float, min_parallax_px: floa
     out.mkdir(parents=True, exist_ok=True)
     keyframes: list[Keyframe] = []
     last_time, last_grey = -np.inf, None
-    for frame in tracked(frames, "keyframes"):
+    for frame in frames:
+        if progress is not None:
+            progress.advance()
         if frame.timestamp - last_time < 1.0 / per_second - 1e-6:
             continue
         grey = _grey(frame.image)

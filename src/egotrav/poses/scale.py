@@ -41,7 +41,8 @@ def fit_ground_plane(points: np.ndarray, cameras: np.ndarray, up: np.ndarray | N
     """The ground under the walk: the plane below the cameras that most points lie on.
 
     The inlier distance scales with each candidate's median camera height, so no unit is assumed; with
-    `up`, planes tilted more than max_tilt_deg from it are ignored (walls, cars).
+    `up`, planes tilted more than max_tilt_deg from it are ignored (walls, cars, a hedge's flank). Without
+    `up` the plane with most points wins, which on a walk beside planted beds need not be the ground.
     """
     if len(points) < 3:
         raise InputError("too few reconstructed points low in the images to fit the ground plane")
@@ -68,9 +69,108 @@ def fit_ground_plane(points: np.ndarray, cameras: np.ndarray, up: np.ndarray | N
     heights = cameras @ normal + offset
     inliers = points[np.abs(points @ normal + offset) < inlier_fraction * np.median(heights)]
     centre = inliers.mean(axis=0)
-    normal = np.linalg.svd(inliers - centre)[2][-1]  # least-squares refit on the inliers
-    normal = normal if (cameras - centre).mean(axis=0) @ normal > 0 else -normal
+    _, spread, axes = np.linalg.svd(inliers - centre)
+    refit = axes[-1] if axes[-1] @ normal > 0 else -axes[-1]
+    # Least squares over the inliers makes the plane precise, unless they lie along a line (the edge of a
+    # sidewalk), where its normal is undetermined: then the sampled plane's normal is kept.
+    if spread[1] > 0.1 * spread[0] and refit @ normal > np.cos(np.radians(max_tilt_deg / 2)):
+        normal = refit
     return Plane(normal, float(-normal @ centre), len(inliers))
+
+
+def track_up(times: np.ndarray, world_from_camera: np.ndarray, prior_weight: float, span_s: float = 1.0) -> np.ndarray:
+    """The world's up from the camera track alone, for a recording without gravity data.
+
+    A walker or a car moves nearly level, so up is the direction its motion avoids: the smallest
+    eigenvector of the scatter of the unit displacements over `span_s` (long enough to average a walker's
+    bob and sway over a step or two; at most a quarter of the clip). A straight track leaves the roll about itself free; the cameras' own
+    image-up axis (-y, averaged), made perpendicular to the main motion so that a camera pitched down does
+    not tilt the answer, settles it with weight `prior_weight` and gives the sign. Measured: 0.05 degrees
+    on the synthetic walk (exact), 1.3 against GoPro's gravity vector on the bundled walk, 2.4 on kitti_turn
+    (its road climbs a metre); the ground plane, sought within max_ground_tilt_deg of it, then refines it.
+    """
+    image_up = -world_from_camera[:, :3, 1].mean(axis=0)
+    positions, times = world_from_camera[:, :3, 3], np.asarray(times, float)
+    span_s = min(span_s, (times[-1] - times[0]) / 4)  # a short clip still gives several displacements
+    later = np.maximum(np.arange(len(times)) + 1, np.searchsorted(times, times + span_s))
+    steps = positions[later[later < len(times)]] - positions[: int(np.sum(later < len(times)))]
+    lengths = np.linalg.norm(steps, axis=1)
+    moving = lengths > 1e-9 * max(float(lengths.max(initial=0.0)), 1e-300)
+    if moving.sum() < 2:
+        raise InputError("the camera barely moves, so the track cannot tell which way is up: pass --up")
+    directions = steps[moving] / lengths[moving, None]
+    scatter = directions.T @ directions / len(directions)
+    ahead = np.linalg.eigh(scatter)[1][:, -1]
+    prior = image_up - (image_up @ ahead) * ahead
+    prior /= np.linalg.norm(prior)
+    up = np.linalg.eigh(scatter + prior_weight * (np.eye(3) - np.outer(prior, prior)))[1][:, 0]
+    return up if up @ image_up > 0 else -up
+
+
+def track_slope_deg(positions: np.ndarray, heights: np.ndarray) -> float:
+    """How steeply the cameras climb or sink against the ground plane: the least-squares slope of their
+    height over the distance travelled, in degrees (a walker or a car on the fitted ground: about 0)."""
+    travelled = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(positions, axis=0), axis=1))])
+    if len(travelled) < 3 or travelled[-1] <= 0:
+        return 0.0
+    slope = np.polyfit(travelled, heights, 1)[0]
+    return float(np.degrees(np.arctan(abs(slope))))
+
+
+def camera_from_imu(times: np.ndarray, world_from_camera: np.ndarray, imu: ImuSamples, span_s: float = 1.0,
+                    min_turn_deg: float = 2.0) -> tuple[np.ndarray, float]:
+    """The rotation taking an IMU's axes to the camera's, from its gyroscope against the video's turning, and
+    the mean angle (degrees) per interval that it leaves unexplained.
+
+    Over each interval of about `span_s` between keyframes the camera turns by R_k^T R_j (the
+    reconstruction) and the IMU by the product of its gyroscope's small turns; the two rotation vectors
+    differ by the fixed mounting rotation, found by Kabsch. A recording that turns less than `min_turn_deg`
+    (rms) about a second axis does not determine it: one sentence.
+    """
+    vision, inertial = turn_pairs(times, world_from_camera, imu, span_s)
+    second_axis = np.degrees(np.linalg.svd(vision, compute_uv=False)[1]) / np.sqrt(len(vision))
+    if second_axis < min_turn_deg:
+        raise InputError(f"the recording turns too little ({second_axis:.1f} degrees rms about its second axis) to "
+                         "find how its IMU is mounted from the gyroscope: give the bag a /tf_static linking the IMU's "
+                         "frame to the camera's")
+    u, _, vt = np.linalg.svd(vision.T @ inertial)
+    rotation = u @ np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))]) @ vt
+    return rotation, rotation_residual_deg(vision, inertial, rotation)
+
+
+def turn_pairs(times: np.ndarray, world_from_camera: np.ndarray, imu: ImuSamples,
+               span_s: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Rotation vectors of the camera's turn (in its own axes) and of the gyroscope's (in the IMU's) over each
+    interval of about `span_s` seconds between keyframes: N x 3 each."""
+    vision, inertial = [], []
+    for k in range(len(times)):
+        j = int(np.searchsorted(times, times[k] + span_s))
+        if j >= len(times):
+            break
+        relative = world_from_camera[k, :3, :3].T @ world_from_camera[j, :3, :3]
+        vision.append(Rotation.from_matrix(relative).as_rotvec())
+        inertial.append(gyro_turn(imu, times[k], times[j]).as_rotvec())
+    if len(vision) < 3:
+        raise InputError("the IMU samples do not cover the trajectory")
+    return np.array(vision), np.array(inertial)
+
+
+def gyro_turn(imu: ImuSamples, start: float, end: float) -> Rotation:
+    """The body's turn from `start` to `end`: the product of the gyroscope's small turns (trapezoid rule)."""
+    window = (imu.t >= start) & (imu.t <= end)
+    if window.sum() < 1:
+        raise InputError(f"the IMU has no samples between {start:.3f} and {end:.3f} s")
+    t = np.concatenate([[start], imu.t[window], [end]])
+    rates = np.vstack([imu.gyro[window][:1], imu.gyro[window], imu.gyro[window][-1:]])
+    turn = Rotation.identity()
+    for step in Rotation.from_rotvec(0.5 * (rates[1:] + rates[:-1]) * np.diff(t)[:, None]):
+        turn = turn * step
+    return turn
+
+
+def rotation_residual_deg(vision: np.ndarray, inertial: np.ndarray, camera_from_imu_rotation: np.ndarray) -> float:
+    """Mean angle (degrees) between the video's rotation vectors and the IMU's turned into camera axes."""
+    return float(np.degrees(np.linalg.norm(vision - inertial @ camera_from_imu_rotation.T, axis=1).mean()))
 
 
 def scale_from_height(height: float, plane: Plane, cameras: np.ndarray) -> float:

@@ -1,4 +1,5 @@
-"""Structure from motion on keyframes with COLMAP (pycolmap): SIFT, sequential matching, incremental mapping.
+"""Structure from motion on keyframes with COLMAP (pycolmap): SIFT, sequential matching, incremental or
+global mapping.
 
 Short walking clips need two things COLMAP's defaults do not give: a smaller initial triangulation angle
 and model size, and intrinsics held fixed while the first views register. Refining a fisheye lens's
@@ -11,6 +12,9 @@ from __future__ import annotations
 
 import cv2  # noqa: F401  OpenCV's image libraries must load before pycolmap's: the other order crashes PNG writes
 
+import dataclasses
+import itertools
+import math
 import shutil
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -22,7 +26,16 @@ import pycolmap
 from egotrav.camera import CameraModel
 from egotrav.config import PosesConfig
 from egotrav.errors import InputError
-from egotrav.logs import output_to
+from egotrav.logs import Progress, counting_log, output_to
+
+
+@dataclass(frozen=True)
+class Refinement:
+    """What refining an estimated camera did: the focal length's relative move and the reprojection gain."""
+
+    focal_change: float
+    error_gain: float
+
 
 @dataclass(frozen=True)
 class SfmResult:
@@ -36,6 +49,9 @@ class SfmResult:
     registered: int
     total: int
     attempts: int = 1  # mappings run, each with the next random seed
+    mapper: str = "incremental"  # which COLMAP mapper made it: incremental or global
+    mapper_reason: str = ""
+    refinement: Refinement | None = None  # None when the camera was given
 
 
 def colmap_camera(camera: CameraModel) -> tuple[str, str]:
@@ -91,13 +107,16 @@ def egotrav_camera(camera: pycolmap.Camera) -> CameraModel:
 
 
 def reconstruct(images: Path, names: list[str], work: Path, config: PosesConfig, width: int, height: int,
-                calibration: CameraModel | None = None,
-                disagreement: Callable[[SfmResult], float] | None = None) -> SfmResult:
+                calibration: CameraModel | None, badness: Callable[[SfmResult], float] | None,
+                progress: Progress) -> SfmResult:
     """Run COLMAP on the keyframe images; with `calibration` the intrinsics stay fixed throughout.
 
-    Mapping is seeded, so a run repeats exactly. With `disagreement` (a reconstruction's mean angle in
-    degrees against independent gravity data), mapping is retried with the next seed while that exceeds
-    `max_gravity_spread_deg`, and the most consistent model is kept. COLMAP's log goes to work/colmap.log.
+    A reconstruction is acceptable when it registers `min_registered_fraction` of the keyframes and its
+    `badness` (how far it disagrees with what else is known of the world's up: the recording's gravity, or a
+    level track; in units of the allowed disagreement) is at most 1. Incremental mapping is seeded (a run
+    repeats exactly) and retried with the next seed while not acceptable; `config.mapper` "auto" then runs
+    the global mapper (GLOMAP; a straight drive can offer the incremental one no initial pair) and keeps the
+    better reconstruction. The result says which mapper made it and why. COLMAP's log goes to work/colmap.log.
     """
     if len(names) < config.min_model_size:
         raise InputError(f"only {len(names)} keyframes: a reconstruction needs at least {config.min_model_size} "
@@ -105,27 +124,57 @@ def reconstruct(images: Path, names: list[str], work: Path, config: PosesConfig,
     if work.exists():
         shutil.rmtree(work)
     work.mkdir(parents=True)
-    best: tuple[float, SfmResult] | None = None
-    with output_to(work / "colmap.log"):
-        _features_and_matches(images, names, work / "database.db", config, width, height, calibration)
-        for seed in range(config.mapping_attempts):
-            model = _map(images, work, config, calibration, seed)
-            if model is None:
-                continue
-            result = _result(model, len(names), config.ground_image_fraction, seed + 1)
-            score = disagreement(result) if disagreement is not None else 0.0
-            if best is None or score < best[0]:
-                best = (score, result)
-            if score <= config.max_gravity_spread_deg:
-                break
-    if best is None:
-        raise InputError(f"COLMAP could not reconstruct the {len(names)} keyframes (too little motion or texture, "
-                         "or too dark)")
-    return best[1]
+    log = work / "colmap.log"
+    judge = _Judge(math.ceil(config.min_registered_fraction * len(names)), badness)
+    tried: dict[str, SfmResult | None] = {}
+    with output_to(log), counting_log(log, progress):
+        pycolmap.set_random_seed(0)  # matching's RANSAC draws random numbers too: a rerun must repeat
+        progress.phase("COLMAP features", len(names))
+        _features(images, names, work / "database.db", config, width, height, calibration)
+        progress.phase("COLMAP matching", len(names))
+        _matches(work / "database.db", config)
+        if config.mapper in ("auto", "incremental"):
+            progress.phase("COLMAP incremental mapping", len(names))
+            tried["incremental"] = _incremental(images, work, config, calibration, len(names), judge, progress)
+        if config.mapper == "global" or (config.mapper == "auto" and not judge.acceptable(tried["incremental"])):
+            progress.phase("COLMAP global mapping")
+            tried["global"] = _global(images, work, config, calibration, len(names))
+    done = {name: result for name, result in tried.items() if result is not None}
+    if not done:
+        raise InputError(f"COLMAP could not reconstruct the {len(names)} keyframes with the "
+                         f"{' or the '.join(tried)} mapper (too little motion or texture, or too dark)")
+    name = max(done, key=lambda n: judge.key(done[n]))
+    counts = "; ".join(f"{n} {r.registered if r else 0}/{len(names)}, disagreement "
+                       f"{'-' if r is None else f'{judge.badness(r):.2f}'}" for n, r in tried.items())
+    if len(tried) == 1:
+        why = f"the {name} mapper was asked for" if config.mapper == name else "the incremental reconstruction was acceptable"
+    else:
+        why = "the incremental reconstruction was not acceptable, so the global mapper ran too"
+    return dataclasses.replace(done[name], mapper=name, mapper_reason=f"{why} (registered and disagreement in units of "
+                                                                      f"its limit: {counts})")
 
 
-def _features_and_matches(images: Path, names: list[str], database: Path, config: PosesConfig, width: int,
-                          height: int, calibration: CameraModel | None) -> None:
+class _Judge:
+    """Ranks reconstructions: acceptable ones first (enough registered, badness at most 1), then by registered
+    keyframes, then by lower badness."""
+
+    def __init__(self, enough: int, badness: Callable[[SfmResult], float] | None):
+        self.enough, self._badness, self._known = enough, badness, {}
+
+    def badness(self, result: SfmResult) -> float:
+        if id(result) not in self._known:
+            self._known[id(result)] = 0.0 if self._badness is None else float(self._badness(result))
+        return self._known[id(result)]
+
+    def acceptable(self, result: SfmResult | None) -> bool:
+        return result is not None and result.registered >= self.enough and self.badness(result) <= 1.0
+
+    def key(self, result: SfmResult) -> tuple:
+        return self.acceptable(result), result.registered, -self.badness(result)
+
+
+def _features(images: Path, names: list[str], database: Path, config: PosesConfig, width: int, height: int,
+              calibration: CameraModel | None) -> None:
     reader = pycolmap.ImageReaderOptions()
     if calibration is not None:
         reader.camera_model, reader.camera_params = colmap_camera(calibration)
@@ -136,6 +185,9 @@ def _features_and_matches(images: Path, names: list[str], database: Path, config
     extraction.use_gpu, extraction.num_threads = False, -1
     pycolmap.extract_features(database, images, image_names=names, camera_mode=pycolmap.CameraMode.SINGLE,
                               reader_options=reader, extraction_options=extraction, device=pycolmap.Device.cpu)
+
+
+def _matches(database: Path, config: PosesConfig) -> None:
     pairing = pycolmap.SequentialPairingOptions()
     pairing.overlap, pairing.quadratic_overlap = config.sequential_overlap, False
     matching = pycolmap.FeatureMatchingOptions()
@@ -143,30 +195,71 @@ def _features_and_matches(images: Path, names: list[str], database: Path, config
     pycolmap.match_sequential(database, matching_options=matching, pairing_options=pairing, device=pycolmap.Device.cpu)
 
 
-def _map(images: Path, work: Path, config: PosesConfig, calibration: CameraModel | None,
-         seed: int) -> pycolmap.Reconstruction | None:
-    """One seeded incremental mapping with the intrinsics fixed, then (if estimated) a refining adjustment."""
-    pycolmap.set_random_seed(seed)
-    mapping = pycolmap.IncrementalPipelineOptions()
-    mapping.random_seed = seed
+def _incremental(images: Path, work: Path, config: PosesConfig, calibration: CameraModel | None, total: int,
+                 judge: _Judge, progress: Progress) -> SfmResult | None:
+    """Seeded incremental mappings, retried with the next seed while not acceptable: the best of them."""
+    best: SfmResult | None = None
+    for seed in range(config.mapping_attempts):
+        pycolmap.set_random_seed(seed)
+        mapping = pycolmap.IncrementalPipelineOptions()
+        mapping.random_seed = seed
+        mapping.min_model_size = config.min_model_size
+        mapping.mapper.init_min_tri_angle = config.init_min_tri_angle
+        mapping.ba_refine_focal_length = mapping.ba_refine_extra_params = mapping.ba_refine_principal_point = False
+        output = work / f"incremental_{seed}"
+        output.mkdir()
+        registered = itertools.count(3)  # the initial pair registers two images before the first callback
+        models = pycolmap.incremental_mapping(work / "database.db", images, output, mapping,
+                                              next_image_callback=lambda: progress.update(next(registered)))
+        if not models:
+            continue
+        reconstruction = max(models.values(), key=lambda r: r.num_reg_images())
+        refinement = _refine_intrinsics(reconstruction, calibration)
+        result = _result(reconstruction, total, config, seed + 1, refinement)
+        if best is None or judge.key(result) > judge.key(best):
+            best = result
+        if judge.acceptable(result):
+            break
+    return best
+
+
+def _global(images: Path, work: Path, config: PosesConfig, calibration: CameraModel | None,
+            total: int) -> SfmResult | None:
+    """One seeded global mapping (GLOMAP: rotation averaging, then positions and points at once)."""
+    pycolmap.set_random_seed(0)
+    mapping = pycolmap.GlobalPipelineOptions()
+    mapping.random_seed = 0
     mapping.min_model_size = config.min_model_size
-    mapping.mapper.init_min_tri_angle = config.init_min_tri_angle
-    mapping.ba_refine_focal_length = mapping.ba_refine_extra_params = mapping.ba_refine_principal_point = False
-    output = work / f"sparse_{seed}"
+    adjustment = mapping.mapper.bundle_adjustment
+    adjustment.refine_focal_length = adjustment.refine_extra_params = adjustment.refine_principal_point = False
+    output = work / "global"
     output.mkdir()
-    models = pycolmap.incremental_mapping(work / "database.db", images, output, mapping)
+    models = pycolmap.global_mapping(work / "database.db", images, output, mapping)
     if not models:
         return None
     reconstruction = max(models.values(), key=lambda r: r.num_reg_images())
-    if calibration is None:
-        adjustment = pycolmap.BundleAdjustmentOptions()
-        adjustment.refine_focal_length, adjustment.refine_extra_params = True, True
-        adjustment.refine_principal_point = False
-        pycolmap.bundle_adjustment(reconstruction, adjustment)
-    return reconstruction
+    refinement = _refine_intrinsics(reconstruction, calibration)
+    return _result(reconstruction, total, config, 1, refinement)
 
 
-def _result(reconstruction: pycolmap.Reconstruction, total: int, ground_fraction: float, attempts: int) -> SfmResult:
+def _refine_intrinsics(reconstruction: pycolmap.Reconstruction, calibration: CameraModel | None) -> Refinement | None:
+    """With an estimated camera, one bundle adjustment over all views refines focal length and distortion;
+    returns how far the focal length moved from its prior and how much the fit gained."""
+    if calibration is not None:
+        return None
+    prior_focal = float(next(iter(reconstruction.cameras.values())).params[0])
+    prior_error = reconstruction.compute_mean_reprojection_error()
+    adjustment = pycolmap.BundleAdjustmentOptions()
+    adjustment.refine_focal_length, adjustment.refine_extra_params = True, True
+    adjustment.refine_principal_point = False
+    pycolmap.bundle_adjustment(reconstruction, adjustment)
+    focal = float(next(iter(reconstruction.cameras.values())).params[0])
+    error = reconstruction.compute_mean_reprojection_error()
+    return Refinement(abs(focal / prior_focal - 1), 1 - error / prior_error if prior_error > 0 else 0.0)
+
+
+def _result(reconstruction: pycolmap.Reconstruction, total: int, config: PosesConfig, attempts: int,
+            refinement: Refinement | None) -> SfmResult:
     images = sorted(reconstruction.images.values(), key=lambda image: image.name)
     camera = egotrav_camera(next(iter(reconstruction.cameras.values())))
     poses = []
@@ -179,10 +272,12 @@ def _result(reconstruction: pycolmap.Reconstruction, total: int, ground_fraction
     points = np.array([reconstruction.points3D[i].xyz for i in ids]).reshape(-1, 3)
     colors = np.array([reconstruction.points3D[i].color for i in ids], dtype=np.uint8).reshape(-1, 3)
     ground = np.zeros(len(ids), dtype=bool)
-    bottom = (1 - ground_fraction) * camera.height
+    bottom = (1 - config.ground_image_fraction) * camera.height
+    half_band = config.ground_image_width_fraction * camera.width / 2
     for image in images:
         for point in image.points2D:
-            if point.has_point3D() and point.xy[1] >= bottom:
+            if point.has_point3D() and point.xy[1] >= bottom and abs(point.xy[0] - camera.width / 2) <= half_band:
                 ground[position[point.point3D_id]] = True
     return SfmResult([i.name for i in images], np.array(poses), camera, points, colors, ground,
-                     float(reconstruction.compute_mean_reprojection_error()), len(images), total, attempts)
+                     float(reconstruction.compute_mean_reprojection_error()), len(images), total, attempts,
+                     refinement=refinement)

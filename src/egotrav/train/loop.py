@@ -24,7 +24,7 @@ from torch.utils.data import DataLoader
 
 from egotrav.config import TrainConfig, dump_config
 from egotrav.errors import InputError
-from egotrav.logs import progress_bar
+from egotrav.logs import tracked
 from egotrav.model.estimator import TraversabilityEstimator, create_estimator
 from egotrav.train.augment import Augment
 from egotrav.train.data import TraversabilityDataset, list_samples, split
@@ -121,9 +121,8 @@ def train(datasets: list[Path], out: Path, config: TrainConfig, resume: bool = F
         loader = DataLoader(train_set, batch_sampler=global_batches(order.tolist(), config.batch_size, rank, world))
         network.train()
         losses = []
-        with progress_bar(f"epoch {epoch + 1}/{config.epochs}") as progress:
-            for images, labels in progress.track(loader, total=len(loader)) if rank == 0 else loader:
-                losses.append(_step(network, optimizer, images.to(device), labels.to(device), config))
+        for images, labels in tracked(loader, f"epoch {epoch + 1}/{config.epochs}") if rank == 0 else loader:
+            losses.append(_step(network, optimizer, images.to(device), labels.to(device), config))
         row = {"epoch": epoch + 1, "train_loss": sum(losses) / max(1, len(losses)), **_validate(model, val_set, config, device),
                "seconds": round(time.perf_counter() - started, 2)}
         if rank == 0:

@@ -1,0 +1,52 @@
+"""One value for everything a verb reads about a recording: its frames and their clock, its IMU, and (for
+the verbs after `poses`) the camera trajectory and calibration with their formats and the world's up.
+
+A video carries its own clock; an image folder needs a times file or a frame rate; a ROS bag needs its
+image topic (and its IMU topic for metric scale). `egotrav poses` writes the recording into poses.json,
+so a later verb given the poses folder reads the same frames on the same clock without the flags being
+repeated, and takes the trajectory and calibration from that folder.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from egotrav.io.video import open_frames
+
+TrajectoryFormat = Literal["tum", "kitti", "orbslam3"]
+CalibrationFormat = Literal["orbslam3", "opencv", "kitti", "intrinsics", "orfd"]
+
+
+class Recording(BaseModel):
+    """A video file, an image folder (with `times` or `fps`) or a ROS 1/2 bag (with `image_topic`), and what
+    is known of its camera's motion and model."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    path: Path = Field(description="Video file, image folder or ROS bag.")
+    times: Path | None = Field(None, description="Timestamps file for an image folder (one per image, seconds).")
+    fps: float | None = Field(None, gt=0, description="Frame rate of an image folder without a times file.")
+    image_topic: str | None = Field(None, description="Image topic of a ROS bag.")
+    imu_topic: str | None = Field(None, description="IMU topic of a ROS bag (sensor_msgs/Imu), for metric scale.")
+    trajectory: Path | None = Field(None, description="Camera trajectory file.")
+    trajectory_format: TrajectoryFormat = Field("tum", description="tum, kitti (with times) or orbslam3.")
+    calibration: Path | None = Field(None, description="Calibration file.")
+    calibration_format: CalibrationFormat | None = Field(None, description="None: told from the file's content.")
+    camera: int = Field(0, ge=0, le=3, description="KITTI camera 0..3 (P0..P3) in a KITTI calib.txt.")
+    up: tuple[float, float, float] | None = Field(None, description="The world's up in the trajectory's frame; "
+                                                  "None: the recording's gravity, else the format's convention.")
+
+    def frames(self, tolerant: bool = False):
+        """The frame source (VideoFrames, ImageFolderFrames or BagFrames), opened and checked."""
+        return open_frames(self.path, self.times, self.fps, self.image_topic, tolerant)
+
+    def clock(self) -> Recording:
+        """Only where the frames and their clock come from, with absolute paths: what poses.json keeps."""
+        return Recording(path=self.path.resolve(), times=self.times.resolve() if self.times else None, fps=self.fps,
+                         image_topic=self.image_topic, imu_topic=self.imu_topic)
+
+    def same_source(self, other: Recording) -> bool:
+        return self.path.resolve() == other.path.resolve()

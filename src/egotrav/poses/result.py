@@ -1,0 +1,134 @@
+"""The hand-off of `egotrav poses`: poses.json with its self-checks, read back by the verbs that use a poses
+folder (footsteps, annotate), which refuse a folder whose checks failed unless told to accept it.
+
+Each check compares one measured number with its limit from the `poses` config section; a check that
+cannot be measured for a recording (gravity spread without gravity data) is recorded as not measured.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from pydantic import BaseModel, ConfigDict, ValidationError
+
+from egotrav.config import PosesConfig
+from egotrav.errors import InputError
+from egotrav.io.recording import Recording
+
+REPORT = "poses.json"
+
+
+class Check(BaseModel):
+    """One self-check: the measured value, its limit in words, whether it passed (None: not measured)."""
+
+    value: float | None
+    limit: str
+    passed: bool | None
+    unit: str = ""
+
+    def sentence(self, name: str) -> str:
+        return f"{name} {self.value:.3g}{self.unit} (limit {self.limit})"
+
+
+def evaluate_checks(measured: dict[str, float | None], config: PosesConfig) -> dict[str, Check]:
+    """The checks of a reconstruction from its measured numbers (None where not measured); `refinement_gain`
+    in `measured` is the camera_estimate check's second number."""
+    low, high = config.camera_height_range_m
+    limits = {
+        "registered_fraction": (lambda v: v >= config.min_registered_fraction, f">= {config.min_registered_fraction}", ""),
+        "reprojection_error": (lambda v: v <= config.max_reprojection_error_px, f"<= {config.max_reprojection_error_px} px", " px"),
+        "gravity_spread": (lambda v: v <= config.max_gravity_spread_deg, f"<= {config.max_gravity_spread_deg} deg", " deg"),
+        "ground_vs_up": (lambda v: v <= config.max_ground_tilt_deg, f"<= {config.max_ground_tilt_deg} deg", " deg"),
+        "camera_height": (lambda v: low <= v <= high, f"{low}-{high} m", " m"),
+        "scale_sources": (lambda v: v <= config.scale_tolerance, f"<= {config.scale_tolerance}", ""),
+        "track_level": (lambda v: v <= config.max_track_slope_deg, f"<= {config.max_track_slope_deg} deg", " deg"),
+        "camera_estimate": (lambda v: v <= config.max_focal_change or
+                            (measured.get("refinement_gain") or 0.0) >= config.min_refinement_gain,
+                            f"focal within {config.max_focal_change} of its prior, unless the fit gains "
+                            f"{config.min_refinement_gain}", ""),
+        "imu_vs_video": (lambda v: v <= config.max_imu_rotation_residual_deg,
+                         f"<= {config.max_imu_rotation_residual_deg} deg", " deg"),
+    }
+    checks = {}
+    for name, (passes, limit, unit) in limits.items():
+        value = measured.get(name)
+        checks[name] = Check(value=None if value is None else round(float(value), 4), limit=limit,
+                             passed=None if value is None else bool(passes(value)), unit=unit)
+    return checks
+
+
+def failed_sentence(checks: dict[str, Check], folder: Path, consequence: str) -> str | None:
+    """One sentence naming every failed check and what follows from it, or None when all passed."""
+    failed = [check.sentence(name) for name, check in checks.items() if check.passed is False]
+    if not failed:
+        return None
+    return f"the poses in {folder} failed {len(failed)} self-check{'s' * (len(failed) > 1)}: {'; '.join(failed)} ({consequence})"
+
+
+class PosesResult(BaseModel):
+    """What later stages need from a poses folder: where its files are, the recording, the camera height."""
+
+    model_config = ConfigDict(extra="ignore")
+
+    folder: Path
+    recording: Recording | None = None
+    scale_source: str
+    camera_height_m: float
+    camera_height_given_m: float | None = None
+    checks: dict[str, Check] = {}
+
+    @property
+    def trajectory(self) -> Path:
+        return self.folder / "trajectory.tum"
+
+    @property
+    def calibration(self) -> Path:
+        return self.folder / "camera.yaml"
+
+    @property
+    def footsteps_height(self) -> float:
+        """The camera height the footsteps use: the one given when it set the scale, else the measured one."""
+        given = self.camera_height_given_m
+        return given if self.scale_source == "height" and given is not None else self.camera_height_m
+
+    @classmethod
+    def read(cls, folder: str | Path) -> PosesResult:
+        folder = Path(folder)
+        report = folder / REPORT
+        if not (report.is_file() and (folder / "trajectory.tum").is_file() and (folder / "camera.yaml").is_file()):
+            raise InputError(f"{folder} is not an `egotrav poses` folder (no poses.json, trajectory.tum and camera.yaml)")
+        try:
+            return cls.model_validate({**json.loads(report.read_text()), "folder": folder})
+        except (json.JSONDecodeError, ValidationError, TypeError):
+            raise InputError(f"{report} is not a poses report egotrav can read (damaged, or from another tool)") from None
+
+    def applied_to(self, given: Recording | None) -> Recording:
+        """The recording a later verb reads: the frames given (this folder's own when none; for the same source,
+        the clock it remembers fills what the flags left out), with this folder's trajectory and calibration."""
+        remembered = self.recording
+        if given is None:
+            if remembered is None:
+                raise InputError(f"{self.folder} does not say which recording it was made from: pass --frames")
+            base = remembered
+        elif remembered is not None and given.same_source(remembered):
+            clock = ("times", "fps", "image_topic", "imu_topic")
+            base = given.model_copy(update={k: getattr(remembered, k) for k in clock if getattr(given, k) is None})
+        else:
+            base = given
+        return base.model_copy(update={"trajectory": self.trajectory, "trajectory_format": "tum",
+                                       "calibration": self.calibration, "calibration_format": "orbslam3"})
+
+    def require_passed(self, accept_failed: bool) -> None:
+        """One sentence when a check failed and the user did not accept that."""
+        sentence = failed_sentence(self.checks, self.folder, "pass --accept-failed-checks to use them anyway")
+        if sentence is not None and not accept_failed:
+            raise InputError(sentence)
+
+
+def recording_from_poses(folder: Path, given: Recording | None, accept_failed_checks: bool) -> tuple[Recording, float]:
+    """For verbs given --poses DIR: the recording to read (see PosesResult.applied_to) and the camera height
+    the footsteps use, after refusing a folder whose self-checks failed unless that was accepted."""
+    result = PosesResult.read(folder)
+    result.require_passed(accept_failed_checks)
+    return result.applied_to(given), result.footsteps_height
