@@ -22,7 +22,7 @@ from transformers import (Mask2FormerConfig, Mask2FormerForUniversalSegmentation
                           SegformerForSemanticSegmentation, SwinConfig)
 
 from egotrav.deploy.export import export_onnx
-from egotrav.evaluate.benchmark import median_ms
+from egotrav.experiments.benchmark import median_ms
 from egotrav.model.estimator import create_estimator
 
 HEIGHT, WIDTH = 360, 640

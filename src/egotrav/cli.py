@@ -242,8 +242,8 @@ def telemetry(
     image_topic: Annotated[Optional[str], typer.Option(help="Image topic for frames.csv when VIDEO is a ROS bag.")] = None,
 ) -> None:
     """Extract GoPro IMU, gravity, orientation and GPS telemetry, timed on the video clock (or a bag's IMU)."""
-    from egotrav.io.gopro import run_telemetry
-    from egotrav.io.rosbag import is_bag, run_bag_telemetry
+    from egotrav.io.rosbag import is_bag
+    from egotrav.telemetry import run_bag_telemetry, run_telemetry
 
     if is_bag(video):
         if imu_topic is None:
@@ -404,7 +404,7 @@ def benchmark(
     fresh: Annotated[bool, typer.Option(help="Rerun rows already done (by default a rerun resumes).")] = False,
 ) -> None:
     """The paper's Table I: ours, point labels, autoencoder, heuristics and ablations on one dataset."""
-    from egotrav.evaluate.benchmark import load_benchmark_config, run_benchmark, semantic_overrides
+    from egotrav.experiments.benchmark import load_benchmark_config, run_benchmark, semantic_overrides
 
     settings = load_benchmark_config(config)
     updates = {"init": init} if init else {}

@@ -27,11 +27,11 @@ from egotrav.errors import InputError
 from egotrav.evaluate.labels import convert_labels
 from egotrav.evaluate.report import evaluate, nan_to_null
 from egotrav.io.dataset import copy_subset
-from egotrav.io.gopro import run_telemetry
 from egotrav.page import write_report
 from egotrav.io.recording import Recording
 from egotrav.poses.pipeline import run_poses
 from egotrav.poses.result import recording_from_poses
+from egotrav.telemetry import run_telemetry
 from egotrav.train.loop import train
 
 #: The repository's bundled sample data (see data/README.md for sources and licences).

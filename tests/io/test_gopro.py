@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from egotrav.errors import InputError
-from egotrav.io.gopro import channels_to_camera, gyro_gravity_residual, read_gopro_telemetry, run_telemetry
-from egotrav.io.imu import ImuSamples, read_imu_csv
+from egotrav.io.gopro import channels_to_camera, gyro_gravity_residual, read_gopro_telemetry
+from egotrav.io.imu import ImuSamples
 
 from .test_video import write_plain_video
 
@@ -60,17 +60,6 @@ def test_channel_order_maps_to_a_rotation():
     assert np.allclose(mapping, [[0, -1, 0], [-1, 0, 0], [0, 0, -1]])
     assert np.linalg.det(mapping) == pytest.approx(1.0)
     assert np.allclose(channels_to_camera("zXY")[:, 0], -mapping[:, 0])
-
-
-def test_run_telemetry_writes_the_files(gopro_video, tmp_path):
-    summary = run_telemetry(gopro_video, tmp_path)
-    assert (tmp_path / "imu.csv").read_text().splitlines()[0] == "t,ax,ay,az,gx,gy,gz"
-    assert (tmp_path / "gps.csv").read_text().splitlines()[0] == "t,lat,lon,alt,speed"
-    assert (tmp_path / "frames.csv").read_text().splitlines()[:2] == ["index,t", "0,0.000000000"]
-    assert len(read_imu_csv(tmp_path / "imu.csv").t) == summary["imu_samples"] == 2082
-    assert summary["gps_fix"] == "3D"
-    assert 10 < summary["gps_path_m"] < 16  # 10.5 s at a walking pace
-    assert (tmp_path / "telemetry.png").stat().st_size > 10_000
 
 
 def test_a_video_without_telemetry_is_refused(tmp_path):

@@ -6,7 +6,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from egotrav.errors import InputError
 from egotrav.io.rosbag import read_bag_imu
-from egotrav.io.video import open_frames
+from egotrav.io.recording import Recording
 
 IMAGES = [np.random.default_rng(i).integers(0, 255, (6, 8, 3), dtype=np.uint8) for i in range(3)]
 
@@ -56,7 +56,7 @@ def write_bag(path, generation):
 def test_images_and_imu_from_a_bag(tmp_path, generation):
     bag = tmp_path / ("walk.bag" if generation == 1 else "walk")
     write_bag(bag, generation)
-    frames = open_frames(bag, topic="/camera/image")
+    frames = Recording(path=bag, image_topic="/camera/image").frames()
     assert (frames.width, frames.height) == (8, 6)
     decoded = list(frames)
     assert [f.index for f in decoded] == [0, 1, 2]
@@ -71,22 +71,11 @@ def test_images_and_imu_from_a_bag(tmp_path, generation):
 def test_bag_errors_name_the_topics(tmp_path):
     write_bag(tmp_path / "walk", 2)
     with pytest.raises(InputError, match="--image-topic"):
-        open_frames(tmp_path / "walk")
+        Recording(path=tmp_path / "walk").frames()
     with pytest.raises(InputError, match=r"no topic /cam \(its topics: /camera/image, /imu\)"):
-        open_frames(tmp_path / "walk", topic="/cam")
+        Recording(path=tmp_path / "walk", image_topic="/cam").frames()
     with pytest.raises(InputError, match="not sensor_msgs/msg/Imu"):
         read_bag_imu(tmp_path / "walk", "/camera/image")
-
-
-def test_bag_telemetry_writes_imu_and_frames(tmp_path):
-    from egotrav.io.imu import read_imu_csv
-    from egotrav.io.rosbag import run_bag_telemetry
-
-    write_bag(tmp_path / "walk", 2)
-    summary = run_bag_telemetry(tmp_path / "walk", tmp_path / "out", "/imu", "/camera/image")
-    assert summary["imu_samples"] == 5 and summary["frames"] == 3
-    assert np.allclose(read_imu_csv(tmp_path / "out/imu.csv").gyro[:, 0], [0, 0.1, 0.2, 0.3, 0.4])
-    assert (tmp_path / "out/frames.csv").read_text().splitlines()[0] == "index,t"
 
 
 def test_epoch_stamps_keep_their_nanoseconds_in_imu_csv(tmp_path):

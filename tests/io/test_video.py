@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from egotrav.errors import InputError
-from egotrav.io.video import ImageFolderFrames, VideoFrames, open_frames
+from egotrav.io.recording import Recording
+from egotrav.io.video import ImageFolderFrames, VideoFrames
 
 
 def test_gopro_video_frames_have_exact_presentation_times(gopro_video):
@@ -56,9 +57,9 @@ def test_bad_videos_get_one_sentence(gopro_video, tmp_path):
     with pytest.raises(InputError, match="not a readable video"):
         VideoFrames(tmp_path / "notes.mp4")
     with pytest.raises(InputError, match="does not exist"):
-        open_frames(tmp_path / "missing.mp4")
+        Recording(path=tmp_path / "missing.mp4").frames()
     with pytest.raises(InputError, match="holds no images"):
-        open_frames(tmp_path)
+        Recording(path=tmp_path).frames()
 
 
 def write_plain_video(path, frames=5, size=(64, 48)) -> None:

@@ -5,12 +5,11 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from egotrav.errors import InputError
-from egotrav.geometry import make_pose
+from egotrav.geometry import fit_ground_plane, make_pose
 from egotrav.geometry import EARTH_RADIUS, gps_to_local
 from egotrav.io.imu import ImuSamples
 from egotrav.poses.scale import (
     camera_from_imu,
-    fit_ground_plane,
     scale_from_gps,
     scale_from_height,
     scale_from_imu,

@@ -17,6 +17,7 @@ import torch
 from egotrav.deploy.runtime import PREPROCESSING_KEY, model_folder
 from egotrav.errors import InputError
 from egotrav.model.estimator import TraversabilityEstimator
+from egotrav.model.preprocess import CHANNELS
 
 OPSET = 17
 
@@ -36,7 +37,8 @@ def export_onnx(run: Path, out: Path, int8: bool = False) -> Path:
         torch.onnx.export(model, (example,), str(fp32), input_names=["pixel_values"], output_names=["traversability"],
                           dynamic_axes={"pixel_values": axes, "traversability": axes}, opset_version=OPSET, dynamo=False)
     graph = onnx.load(str(fp32))
-    preprocessing = {"image_size": size, "image_mean": model.config.image_mean, "image_std": model.config.image_std}
+    preprocessing = {"image_size": size, "image_mean": model.config.image_mean, "image_std": model.config.image_std,
+                     "channels": getattr(model.config, "channels", CHANNELS)}
     graph.metadata_props.add(key=PREPROCESSING_KEY, value=json.dumps(preprocessing))
     onnx.save(graph, str(fp32))
     if int8:

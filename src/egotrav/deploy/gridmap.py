@@ -55,7 +55,7 @@ def _rays(camera: CameraModel, height: int, width: int) -> tuple[np.ndarray, np.
 def ground_up(depth: np.ndarray, camera: CameraModel, samples: int = 5000, seed: int = 0) -> np.ndarray:
     """The up direction in the camera frame from the ground plane that most of the lower image's depths lie on
     (RANSAC, planes within 25 degrees of the camera's -y): what levels a camera pitched down at the road."""
-    from egotrav.poses.scale import fit_ground_plane
+    from egotrav.geometry import fit_ground_plane
 
     height, width = depth.shape
     lower = np.zeros_like(depth, dtype=bool)

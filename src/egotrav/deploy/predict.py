@@ -10,7 +10,8 @@ from egotrav.logs import tracked
 from egotrav.deploy.runtime import TraversabilityRuntime
 from egotrav.errors import InputError
 from egotrav.io.dataset import label_to_png, write_png
-from egotrav.io.video import IMAGE_SUFFIXES, VideoFrames, open_frames
+from egotrav.io.recording import Recording
+from egotrav.io.video import IMAGE_SUFFIXES, VideoFrames
 
 
 def run_predict(model: Path, source: Path, out: Path, fps: float = 1.0) -> dict:
@@ -21,7 +22,7 @@ def run_predict(model: Path, source: Path, out: Path, fps: float = 1.0) -> dict:
     source = Path(source)
     if source.is_file() and source.suffix.lower() in IMAGE_SUFFIXES:
         raise InputError(f"{source} is one image: put it in a folder, egotrav predicts folders and videos")
-    frames = open_frames(source, fps=fps) if source.is_dir() else open_frames(source)
+    frames = Recording(path=source, fps=fps if source.is_dir() else None).frames()
     names = [p.stem for p in frames.files] if not isinstance(frames, VideoFrames) else None
     (out / "overlays").mkdir(parents=True, exist_ok=True)
     count, traversable = 0, []

@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 
 from egotrav.errors import InputError
-from egotrav.train.data import to_tensor
+from egotrav.model.preprocess import CHANNELS, IMAGE_MEAN, IMAGE_STD, preprocess
 
 #: ONNX metadata key holding the preprocessing (image_size, image_mean, image_std).
 PREPROCESSING_KEY = "egotrav_preprocessing"
@@ -45,7 +45,10 @@ class TraversabilityRuntime:
             meta = self.session.get_modelmeta().custom_metadata_map
             if PREPROCESSING_KEY not in meta:
                 raise InputError(f"{path} was not exported by egotrav export (no preprocessing metadata)")
-            self.image_size = json.loads(meta[PREPROCESSING_KEY])["image_size"]
+            settings = json.loads(meta[PREPROCESSING_KEY])
+            self.image_size = settings["image_size"]
+            self.mean, self.std = settings.get("image_mean", IMAGE_MEAN), settings.get("image_std", IMAGE_STD)
+            self.channels = settings.get("channels", CHANNELS)
             self.model = None
         else:
             import torch
@@ -56,18 +59,20 @@ class TraversabilityRuntime:
                 torch.set_num_threads(threads)
             self.device = "cuda" if torch.cuda.is_available() else "cpu"
             self.model = TraversabilityEstimator.from_pretrained(model_folder(path)).eval().to(self.device)
-            self.image_size = self.model.config.image_size
+            config = self.model.config
+            self.image_size, self.mean, self.std = config.image_size, config.image_mean, config.image_std
+            self.channels = getattr(config, "channels", CHANNELS)
             self.session = None
 
     def predict(self, frame_bgr: np.ndarray) -> np.ndarray:
         """H x W float32 traversability in [0, 1] for a BGR uint8 frame of any size."""
-        pixels = to_tensor(frame_bgr, self.image_size)[None]
+        pixels = preprocess(frame_bgr, self.image_size, self.mean, self.std, self.channels)[None]
         if self.session is not None:
-            output = self.session.run(None, {"pixel_values": pixels.numpy()})[0][0, 0]
+            output = self.session.run(None, {"pixel_values": pixels})[0][0, 0]
         else:
             import torch
 
             with torch.no_grad():
-                output = self.model(pixels.to(self.device))[0, 0].cpu().numpy()
+                output = self.model(torch.from_numpy(pixels).to(self.device))[0, 0].cpu().numpy()
         height, width = frame_bgr.shape[:2]
         return cv2.resize(output, (width, height), interpolation=cv2.INTER_LINEAR).clip(0, 1).astype(np.float32)

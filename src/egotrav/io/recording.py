@@ -14,7 +14,9 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from egotrav.io.video import open_frames
+from egotrav.errors import InputError
+from egotrav.io.rosbag import BagFrames, is_bag
+from egotrav.io.video import ImageFolderFrames, VideoFrames
 
 TrajectoryFormat = Literal["tum", "kitti", "orbslam3"]
 CalibrationFormat = Literal["orbslam3", "opencv", "kitti", "intrinsics", "orfd"]
@@ -40,8 +42,18 @@ class Recording(BaseModel):
                                                   "None: the recording's gravity, else the format's convention.")
 
     def frames(self, tolerant: bool = False):
-        """The frame source (VideoFrames, ImageFolderFrames or BagFrames), opened and checked."""
-        return open_frames(self.path, self.times, self.fps, self.image_topic, tolerant)
+        """The frame source, opened and checked: VideoFrames, ImageFolderFrames or BagFrames (which needs its
+        image topic). `tolerant`: an image folder yields unreadable images as None instead of stopping (a
+        video cannot go on past a damaged stretch, so it still stops with one sentence)."""
+        if not self.path.exists():
+            raise InputError(f"{self.path} does not exist")
+        if is_bag(self.path):
+            if self.image_topic is None:
+                raise InputError(f"{self.path} is a ROS bag: pass --image-topic to say which images to use")
+            return BagFrames(self.path, self.image_topic)
+        if self.path.is_dir():
+            return ImageFolderFrames(self.path, self.times, self.fps, tolerant)
+        return VideoFrames(self.path)
 
     def clock(self) -> Recording:
         """Only where the frames and their clock come from, with absolute paths: what poses.json keeps."""

@@ -5,7 +5,6 @@ Uses the rosbags library, which reads both generations and knows the standard me
 
 from __future__ import annotations
 
-import json
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -14,7 +13,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from egotrav.errors import InputError
-from egotrav.io.imu import ImuSamples, timed_columns, write_imu_csv
+from egotrav.io.imu import ImuSamples
 from egotrav.io.video import Frame
 
 IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
@@ -132,20 +131,3 @@ def read_bag_imu(path: str | Path, topic: str) -> ImuSamples:
         raise InputError(f"{topic} in {path} holds no IMU messages")
     table = np.array(rows)
     return ImuSamples(table[:, 0], table[:, 1:4], table[:, 4:7], frame=f"IMU frame {frame_id!r}")
-
-
-def run_bag_telemetry(bag: str | Path, out: str | Path, imu_topic: str, image_topic: str | None = None) -> dict:
-    """imu.csv (in the IMU's own axes) and, given an image topic, frames.csv from a bag; returns a summary."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    imu = read_bag_imu(bag, imu_topic)
-    write_imu_csv(out / "imu.csv", imu)
-    summary = {"imu_samples": int(len(imu.t)), "imu_rate_hz": round(imu.rate, 1), "imu_axes": imu.frame,
-               "duration_s": round(float(imu.t[-1] - imu.t[0]), 3)}
-    if image_topic is not None:
-        times = BagFrames(bag, image_topic).timestamps()
-        np.savetxt(out / "frames.csv", np.column_stack([np.arange(len(times)), times]), delimiter=",",
-                   header="index,t", comments="", fmt=["%d", *timed_columns(0)])
-        summary.update({"frames": int(len(times)), "fps": round((len(times) - 1) / (times[-1] - times[0]), 3) if len(times) > 1 else 0.0})
-    (out / "telemetry.json").write_text(json.dumps(summary, indent=2) + "\n")
-    return summary

@@ -150,23 +150,3 @@ def _read_times(path: Path) -> np.ndarray:
     except ValueError:
         raise InputError(f"{path} holds a line that is not a timestamp in seconds") from None
     return np.array(values)
-
-
-def open_frames(path: str | Path, times: str | Path | None = None, fps: float | None = None, topic: str | None = None,
-                tolerant: bool = False):
-    """A frame source for a video file, an image folder or a ROS bag (which needs its image `topic`).
-
-    `tolerant`: an image folder yields unreadable images as None instead of stopping (a video cannot go
-    on past a damaged stretch, so it still stops with one sentence; what was done before is kept)."""
-    path = Path(path)
-    if not path.exists():
-        raise InputError(f"{path} does not exist")
-    from egotrav.io.rosbag import BagFrames, is_bag
-
-    if is_bag(path):
-        if topic is None:
-            raise InputError(f"{path} is a ROS bag: pass --image-topic to say which images to use")
-        return BagFrames(path, topic)
-    if path.is_dir():
-        return ImageFolderFrames(path, times, fps, tolerant)
-    return VideoFrames(path)

@@ -20,7 +20,7 @@ from safetensors.torch import load_file
 from torch import nn
 
 from egotrav.errors import InputError
-from egotrav.model.estimator import IMAGE_MEAN, IMAGE_STD
+from egotrav.model.preprocess import IMAGE_MEAN, IMAGE_STD
 
 
 class DenoisingAutoencoder(nn.Module):

@@ -22,10 +22,8 @@ from transformers import (PretrainedConfig, PreTrainedModel, SamVisionConfig, Sa
 from transformers.utils import logging as transformers_logging
 
 from egotrav.errors import InputError
+from egotrav.model.preprocess import CHANNELS, IMAGE_MEAN, IMAGE_STD
 
-#: Segformer's own input normalisation (ImageNet statistics), kept with the model for the runtime.
-IMAGE_MEAN = (0.485, 0.456, 0.406)
-IMAGE_STD = (0.229, 0.224, 0.225)
 ADE20K_CLASSES = 150
 transformers_logging.disable_progress_bar()  # a progress bar per checkpoint write would swamp the epoch bar
 
@@ -41,7 +39,7 @@ class EstimatorConfig(PretrainedConfig):
         self.sam = sam  # SamVisionConfig as a dict when backbone == "sam"
         self.adaptor = adaptor
         self.image_size = image_size  # the shorter side frames are resized to, as in training
-        self.image_mean, self.image_std = list(IMAGE_MEAN), list(IMAGE_STD)
+        self.image_mean, self.image_std, self.channels = list(IMAGE_MEAN), list(IMAGE_STD), CHANNELS
 
 
 class UNetAdaptor(nn.Module):

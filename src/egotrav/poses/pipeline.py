@@ -19,7 +19,7 @@ import numpy as np
 from egotrav.camera import check_image_size
 from egotrav.config import PosesConfig, dump_config
 from egotrav.errors import InputError
-from egotrav.geometry import gps_to_local, make_pose, rotation_between
+from egotrav.geometry import fit_ground_plane, gps_to_local, make_pose, rotation_between
 from egotrav.io.calibration import Calibration, read_calibration, write_orbslam3
 from egotrav.io.gopro import GpsTrack, gravity_of, image_axes_telemetry
 from egotrav.io.imu import ImuSamples, gravity_from_accelerometer
@@ -29,7 +29,7 @@ from egotrav.io.trajectory import Trajectory, up_from_gravity, write_tum
 from egotrav.logs import Progress
 from egotrav.poses.keyframes import keyframe_rate, select_keyframes
 from egotrav.poses.result import REPORT, evaluate_checks, failed_sentence
-from egotrav.poses.scale import (camera_from_imu, fit_ground_plane, rotation_residual_deg, scale_from_gps,
+from egotrav.poses.scale import (camera_from_imu, rotation_residual_deg, scale_from_gps,
                                  scale_from_height, scale_from_imu, similarity_2d, track_slope_deg, track_up,
                                  turn_pairs)
 from egotrav.poses.sfm import reconstruct

@@ -1,8 +1,8 @@
 """Gravity and metric scale for a structure-from-motion trajectory, which has neither.
 
 Every estimator works on plain arrays, so each is tested on the synthetic walk with exact answers:
-- the ground plane under the walk (RANSAC on points seen low in the images), which gives up when nothing
-  else does, and the camera's height above the ground;
+- up from the camera track alone (a walker moves nearly level), and how level the track stays on the
+  ground plane (egotrav.geometry.fit_ground_plane);
 - `height`: a known camera height over the fitted plane;
 - `gps`: a horizontal similarity fit of the trajectory to the GPS track;
 - `imu`: the accelerometer against the trajectory's motion, solving for scale, keyframe velocities and the
@@ -17,65 +17,10 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from egotrav.errors import InputError
-from egotrav.geometry import gps_to_local
+from egotrav.geometry import Plane, gps_to_local
 from egotrav.io.imu import ImuSamples
 
 GRAVITY = 9.81
-
-
-@dataclass(frozen=True)
-class Plane:
-    """n . x + d = 0 with the unit normal n pointing to the side the cameras are on."""
-
-    normal: np.ndarray
-    offset: float
-    inliers: int
-
-    def height(self, points: np.ndarray) -> np.ndarray:
-        return points @ self.normal + self.offset
-
-
-def fit_ground_plane(points: np.ndarray, cameras: np.ndarray, up: np.ndarray | None = None,
-                     inlier_fraction: float = 0.02, max_tilt_deg: float = 25.0, iterations: int = 1000,
-                     seed: int = 0) -> Plane:
-    """The ground under the walk: the plane below the cameras that most points lie on.
-
-    The inlier distance scales with each candidate's median camera height, so no unit is assumed; with
-    `up`, planes tilted more than max_tilt_deg from it are ignored (walls, cars, a hedge's flank). Without
-    `up` the plane with most points wins, which on a walk beside planted beds need not be the ground.
-    """
-    if len(points) < 3:
-        raise InputError("too few reconstructed points low in the images to fit the ground plane")
-    rng = np.random.default_rng(seed)
-    best, best_count = None, 0
-    for _ in range(iterations):
-        a, b, c = points[rng.choice(len(points), 3, replace=False)]
-        normal = np.cross(b - a, c - a)
-        if np.linalg.norm(normal) < 1e-12:
-            continue
-        normal /= np.linalg.norm(normal)
-        offset = -normal @ a
-        heights = cameras @ normal + offset
-        if np.median(heights) < 0:
-            normal, offset, heights = -normal, -offset, -heights
-        if np.median(heights) <= 0 or (up is not None and normal @ up < np.cos(np.radians(max_tilt_deg))):
-            continue
-        count = int(np.sum(np.abs(points @ normal + offset) < inlier_fraction * np.median(heights)))
-        if count > best_count:
-            best, best_count = (normal, offset), count
-    if best is None:
-        raise InputError("no ground plane below the camera path fits the reconstructed points")
-    normal, offset = best
-    heights = cameras @ normal + offset
-    inliers = points[np.abs(points @ normal + offset) < inlier_fraction * np.median(heights)]
-    centre = inliers.mean(axis=0)
-    _, spread, axes = np.linalg.svd(inliers - centre)
-    refit = axes[-1] if axes[-1] @ normal > 0 else -axes[-1]
-    # Least squares over the inliers makes the plane precise, unless they lie along a line (the edge of a
-    # sidewalk), where its normal is undetermined: then the sampled plane's normal is kept.
-    if spread[1] > 0.1 * spread[0] and refit @ normal > np.cos(np.radians(max_tilt_deg / 2)):
-        normal = refit
-    return Plane(normal, float(-normal @ centre), len(inliers))
 
 
 def track_up(times: np.ndarray, world_from_camera: np.ndarray, prior_weight: float, span_s: float = 1.0) -> np.ndarray:

@@ -7,7 +7,7 @@ import kornia.augmentation as K
 import torch
 
 from egotrav.config import TrainConfig
-from egotrav.model.estimator import IMAGE_MEAN, IMAGE_STD
+from egotrav.model.preprocess import IMAGE_MEAN, IMAGE_STD
 
 
 class Augment:

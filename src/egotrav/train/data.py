@@ -11,7 +11,7 @@ import torch
 from torch.utils.data import Dataset
 
 from egotrav.errors import InputError
-from egotrav.model.estimator import IMAGE_MEAN, IMAGE_STD
+from egotrav.model.preprocess import preprocess, resize_shorter
 
 
 def list_samples(folders: list[Path]) -> list[tuple[str, Path, Path]]:
@@ -39,20 +39,6 @@ def split(names: list[str], val_fraction: float, seed: int) -> dict[str, list[st
     return {"train": sorted(names[i] for i in order[count:]), "val": sorted(names[i] for i in order[:count])}
 
 
-def to_tensor(image_bgr: np.ndarray, shorter_side: int) -> torch.Tensor:
-    """A BGR uint8 frame to the model's input: RGB, resized so the shorter side is `shorter_side`, normalised."""
-    rgb = cv2.cvtColor(image_bgr, cv2.COLOR_BGR2RGB)
-    rgb = resize_shorter(rgb, shorter_side, cv2.INTER_AREA)
-    tensor = torch.from_numpy(rgb).permute(2, 0, 1).float() / 255
-    return (tensor - torch.tensor(IMAGE_MEAN)[:, None, None]) / torch.tensor(IMAGE_STD)[:, None, None]
-
-
-def resize_shorter(image: np.ndarray, side: int, interpolation: int) -> np.ndarray:
-    height, width = image.shape[:2]
-    scale = side / min(height, width)
-    return cv2.resize(image, (max(1, round(width * scale)), max(1, round(height * scale))), interpolation=interpolation)
-
-
 class TraversabilityDataset(Dataset):
     """(normalised image, label in [0, 1]) pairs; `augment` (a callable on both) makes training crops."""
 
@@ -68,7 +54,7 @@ class TraversabilityDataset(Dataset):
         label = cv2.imread(str(label_path), cv2.IMREAD_GRAYSCALE)
         if image is None or label is None:
             raise InputError(f"sample {self.samples[index][0]} is not readable")
-        pixels = to_tensor(image, self.image_size)
+        pixels = torch.from_numpy(preprocess(image, self.image_size))
         target = torch.from_numpy(resize_shorter(label, self.image_size, cv2.INTER_LINEAR)).float()[None] / 255
         if self.augment is not None:
             return self.augment(pixels, target)

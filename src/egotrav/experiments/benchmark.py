@@ -195,7 +195,7 @@ class _Bench:
 
     def _trained(self, row: Row, folder: Path) -> dict:
         from egotrav.deploy.runtime import TraversabilityRuntime
-        from egotrav.train.data import to_tensor
+        from egotrav.model.preprocess import preprocess
         from egotrav.train.loop import train
 
         if row.labels == "masks" and not (Path(self.config.dataset) / "masks").is_dir():
@@ -207,7 +207,7 @@ class _Bench:
         training = train([dataset], folder / "run", settings)
         runtime = TraversabilityRuntime(folder / "run")
         model = runtime.model
-        pixels = to_tensor(self.frame, min(self.frame.shape[:2]))[None]
+        pixels = torch.from_numpy(preprocess(self.frame, min(self.frame.shape[:2])))[None]
         with torch.no_grad():
             ms = median_ms(lambda: model(pixel_values=pixels), self.config.latency_repeats)
         notes = []

@@ -1,0 +1,1 @@
+"""Experiments: the paper's comparison table, each row trained or run by egotrav and scored by evaluate."""

@@ -1,0 +1,82 @@
+"""Imports follow the data: no module imports a later stage, side-by-side stages stay apart, and there is
+no import cycle. Read from the source with `ast`, lazy imports inside functions included."""
+
+import ast
+from pathlib import Path
+
+PACKAGE = Path(__file__).resolve().parents[1] / "src" / "egotrav"
+
+#: The stages in the order data flows through them; a module may import its own stage or an earlier one.
+#: Stages of one rank stand side by side and import neither each other (train and deploy both build on
+#: model; poses and annotate are not side by side: annotate reads what poses writes).
+STAGES = {
+    "egotrav": 0, "errors": 0, "config": 0, "logs": 0, "geometry": 0, "camera": 0, "page": 0, "viz": 0,
+    "io": 1, "synthetic": 2, "telemetry": 2, "poses": 3, "annotate": 4, "model": 5, "train": 6, "deploy": 6,
+    "evaluate": 7, "experiments": 8, "demo": 9, "reference": 9, "cli": 10,
+}
+
+
+def imports() -> dict[str, set[str]]:
+    """Each module (dotted name) and the egotrav modules it imports anywhere in its file."""
+    graph = {}
+    for path in PACKAGE.rglob("*.py"):
+        parts = path.relative_to(PACKAGE.parent).with_suffix("").parts
+        name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+        found = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("egotrav"):
+                found.add(node.module)
+            elif isinstance(node, ast.Import):
+                found.update(alias.name for alias in node.names if alias.name.startswith("egotrav"))
+        graph[name] = found - {name}
+    return graph
+
+
+def stage(module: str) -> str:
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 else parts[0]
+
+
+def test_every_module_belongs_to_a_known_stage():
+    assert {stage(module) for module in imports()} <= set(STAGES)
+
+
+def test_no_module_imports_a_later_stage_or_a_side_by_side_one():
+    wrong = []
+    for module, targets in imports().items():
+        for target in targets:
+            here, there = stage(module), stage(target)
+            if STAGES[there] > STAGES[here] or (STAGES[there] == STAGES[here] and here != there and STAGES[here] > 0):
+                wrong.append(f"{module} -> {target}")
+    assert not wrong, wrong
+
+
+def test_there_is_no_import_cycle():
+    graph = imports()
+    modules = {m for m in graph} | {t for targets in graph.values() for t in targets}
+    state: dict[str, int] = {}
+    cycles = []
+
+    def visit(module: str, path: list[str]) -> None:
+        state[module] = 1
+        for target in graph.get(module, ()):
+            if state.get(target) == 1:
+                cycles.append(path[path.index(target):] + [target] if target in path else [module, target])
+            elif target not in state:
+                visit(target, path + [target])
+        state[module] = 2
+
+    for module in sorted(modules):
+        if module not in state:
+            visit(module, [module])
+    assert not cycles, cycles
+
+
+def test_the_runtime_needs_no_torch_for_an_onnx_file():
+    import subprocess
+    import sys
+
+    code = ("import sys, egotrav.deploy.runtime; "
+            "print(sorted(m for m in ('torch', 'transformers') if m in sys.modules))")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert result.stdout.strip() == "[]", result.stderr
