@@ -36,7 +36,8 @@ def test_sam_gives_three_image_sized_proposals(models):
 def test_semantic_models_load_and_map_classes_to_roles(models):
     mask2former = load_semantic(str(models["mask2former"]))
     assert isinstance(mask2former, SemanticSegmenter)
-    assert mask2former.role_ids == {"crosswalk": [2], "road": [0], "vegetation": [3]}  # auto: the Mapillary map
+    # auto: the Mapillary map, each of its names found among the tiny model's classes (tiny_models.MAPILLARY_NAMES)
+    assert mask2former.role_ids == {"crosswalk": [2, 3], "road": [0, 4, 5, 6], "vegetation": [7]}
     roles = mask2former.roles(np.zeros((48, 64, 3), np.uint8))
     assert set(roles) == {"crosswalk", "road", "vegetation"} and roles["road"].shape == (48, 64)
     segformer = SemanticSegmenter(str(models["segformer"]))  # ADE20K-style names
@@ -65,7 +66,7 @@ def test_annotate_with_sam_and_mask2former(models, tmp_path):
     })
     recording = Recording(path=folder / "images", times=folder / "times.txt", trajectory=folder / "trajectory.tum",
                           calibration=folder / "camera.yaml")
-    summary = run_annotate(recording, tmp_path / "data", profile, select="all", overlays=True)
+    summary = run_annotate(recording, tmp_path / "data", profile, select="all", overlays=tmp_path / "data" / "overlays")
     records = [json.loads(line) for line in (tmp_path / "data/manifest.jsonl").read_text().splitlines()]
     assert summary["selected"] == 4 and len(records) == summary.get("written", 0) >= 1
     assert records[0]["models"] == {"prompt": str(models["sam"]), "semantic": str(models["mask2former"])}

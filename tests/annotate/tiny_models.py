@@ -8,7 +8,8 @@ from transformers.models.sam.configuration_sam import SamMaskDecoderConfig, SamP
 
 from egotrav.model.baselines import save_random_semantic_model
 
-MAPILLARY_NAMES = ["Road", "Sidewalk", "Lane Marking - Crosswalk", "Vegetation", "Sky"]
+MAPILLARY_NAMES = ["Road", "Sidewalk", "Lane Marking - Crosswalk", "Crosswalk - Plain", "Lane Marking - General",
+                   "Service Lane", "Bike Lane", "Vegetation", "Sky"]
 
 
 def save_tiny_sam(folder: Path) -> Path:

@@ -1,14 +1,21 @@
-"""Training on a tiny synthetic dataset: repeatable, resumable, reloadable, and the same under DDP."""
+"""Training on a tiny synthetic dataset: repeatable, resumable after a kill at any moment, stopped by Ctrl-C,
+reloadable, and the same under DDP."""
 
 import csv
+import json
 import os
+import signal
 import subprocess
 import sys
+import time
+from pathlib import Path
 
+import pytest
 import torch
 
 from egotrav.config import TrainConfig
 from egotrav.model.estimator import TraversabilityEstimator, create_estimator
+from egotrav.train import loop
 from egotrav.train.loop import global_batches, train
 
 SMALL = dict(batch_size=4, lr=1e-3, image_size=64, val_fraction=0.25, loss="bce")
@@ -83,3 +90,95 @@ def test_two_gloo_processes_stay_in_sync_with_one(synthetic_dataset, tmp_path):
     assert not same(one, start, atol=1e-3)  # it did train
     train_losses = [[float(row[0]) for row in losses(tmp_path / run)] for run in ("one", "two")]
     assert len(train_losses[0]) == 2 and max(abs(a - b) for a, b in zip(*train_losses)) < 1e-5
+
+
+# --- kills: a run stopped at any of these moments, then resumed, ends bit-identical to one never stopped ------
+
+class Killed(BaseException):
+    """What a SIGKILL leaves: nothing after this point runs (no except clause in the loop catches it)."""
+
+
+#: Three batches of two per epoch (6 training samples), so a kill can land inside an epoch.
+KILLABLE = TrainConfig(epochs=3, **{**SMALL, "batch_size": 2})
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(synthetic_dataset, tmp_path_factory):
+    run = tmp_path_factory.mktemp("uninterrupted")
+    train([synthetic_dataset], run, KILLABLE)
+    return run
+
+
+def _dies(monkeypatch, owner, name: str, when) -> None:
+    """`owner.name` raises Killed on the call for which when(call number, args) holds."""
+    original, calls = getattr(owner, name), []
+
+    def dying(*args, **kwargs):
+        calls.append(args)
+        if when(len(calls), args):
+            raise Killed
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(owner, name, dying)
+
+
+KILL_POINTS = {
+    "inside epoch 2, after its first batch": (loop, "_step", lambda n, args: n == 4),
+    "writing last/ of epoch 2, before its training state": (loop, "save_training_state", lambda n, args: n == 2),
+    "between moving the old last/ aside and renaming the new one in": (
+        Path, "rename", lambda n, args: args[0].name == "last.tmp" and n > 2),
+    "after last/ of epoch 2, before its best/": (
+        loop, "replace_folder", lambda n, args: args[0].name == "best" and n > 2),
+    "before metrics.csv of epoch 2": (loop, "write_text", lambda n, args: n == 2),
+    "in the last epoch's checkpoint": (loop, "save_training_state", lambda n, args: n == 3),
+}
+
+
+@pytest.mark.parametrize("moment", list(KILL_POINTS))
+def test_a_run_killed_at_any_moment_resumes_to_the_same_weights(moment, synthetic_dataset, uninterrupted, tmp_path,
+                                                                 monkeypatch):
+    run = tmp_path / "run"
+    with monkeypatch.context() as patch:
+        _dies(patch, *KILL_POINTS[moment])
+        with pytest.raises(Killed):
+            train([synthetic_dataset], run, KILLABLE)
+    assert (run / "best" / "model.safetensors").is_file() or not (run / "last").exists()
+    train([synthetic_dataset], run, KILLABLE, resume=(run / "last").exists() or (run / "last.old").exists())
+    assert losses(run) == losses(uninterrupted)  # one row per epoch, the same numbers
+    assert same(weights(run / "last"), weights(uninterrupted / "last"))
+    assert same(weights(run / "best"), weights(uninterrupted / "best"))
+    assert not [p.name for p in run.iterdir() if p.name.endswith((".tmp", ".old"))]
+
+
+def test_a_fresh_run_into_an_old_run_replaces_it_whole(synthetic_dataset, uninterrupted, tmp_path):
+    run = tmp_path / "run"
+    train([synthetic_dataset], run, TrainConfig(epochs=5, **SMALL))
+    train([synthetic_dataset], run, KILLABLE, fresh=True)
+    assert losses(run) == losses(uninterrupted)  # no row of the old run's five epochs is left
+
+
+def test_ctrl_c_saves_a_checkpoint_and_exits_within_seconds(synthetic_dataset, uninterrupted, tmp_path):
+    """SIGINT in the middle of training: exit status 130 within a few seconds, one sentence, and --resume
+    ends where the uninterrupted run did."""
+    run = tmp_path / "run"
+    command = [sys.executable, "-m", "egotrav.cli", "train", str(synthetic_dataset), "--out", str(run),
+               "--epochs", "400", "--batch-size", "2", "--lr", "1e-3", "--image-size", "64", "--val-fraction", "0.25",
+               "--loss", "bce"]
+    process = subprocess.Popen(command, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not (run / "last").is_dir() and time.monotonic() < deadline and process.poll() is None:
+        time.sleep(0.05)
+    sent = time.monotonic()
+    process.send_signal(signal.SIGINT)
+    _, stderr = process.communicate(timeout=60)
+    assert time.monotonic() - sent < 10
+    assert process.returncode == 130, stderr
+    sentences = [line for line in stderr.splitlines() if line.startswith("egotrav: ")]
+    assert len(sentences) == 1 and "--resume" in sentences[0]
+    state = json.loads((run / "last" / "training_state.json").read_text())
+    assert 1 <= state["epoch"] < 400
+    # The uninterrupted run's three epochs; resumed here with --epochs 3 when the stop came before their end.
+    if state["epoch"] < 3 or (state["epoch"] == 3 and state["batches_done"] == 0):
+        train([synthetic_dataset], run, KILLABLE, resume=True)
+        assert losses(run)[:3] == losses(uninterrupted)
+        assert same(weights(run / "last"), weights(uninterrupted / "last"))

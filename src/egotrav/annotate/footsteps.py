@@ -14,16 +14,17 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from egotrav.logs import tracked
 
 from egotrav.camera import CameraModel, check_image_size
 from egotrav.config import FootstepsConfig, dump_config
 from egotrav.errors import InputError
 from egotrav.geometry import farthest_point_sampling, invert_pose, transform_points
 from egotrav.io.calibration import read_calibration
-from egotrav.io.trajectory import Trajectory, read_trajectory, up_from_gravity
 from egotrav.io.gopro import gravity_of, image_axes_telemetry
+from egotrav.io.lock import exclusive
 from egotrav.io.recording import Recording
+from egotrav.io.trajectory import Trajectory, read_trajectory, up_from_gravity
+from egotrav.logs import tracked
 
 
 @dataclass(frozen=True)
@@ -136,7 +137,15 @@ def load_inputs(recording: Recording, config: FootstepsConfig):
     track = read_trajectory(recording.trajectory, recording.trajectory_format, recording.times, up)
     if recording.trajectory_format in ("orbslam3", "kitti"):
         track = track.with_body_from_camera(calibration.body_from_camera)
+    if len(track.timestamps) < 2:
+        raise InputError(f"{recording.trajectory} holds one pose: footsteps are the camera's later positions, so "
+                         "the trajectory needs at least two")
     source = recording.frames()
+    times = source.timestamps()
+    if not track.covers(times).any():
+        raise InputError(f"the trajectory ({track.timestamps[0]:.3f} to {track.timestamps[-1]:.3f} s) covers none of "
+                         f"the {len(times)} frames ({times[0]:.3f} to {times[-1]:.3f} s): check that both use the "
+                         "same clock")
     camera = check_image_size(calibration.camera, source.width, source.height, str(recording.calibration))
     up_source = "--up" if config.up is not None else f"{recording.trajectory_format} convention"
     telemetry = image_axes_telemetry(source) if config.up is None else None
@@ -150,14 +159,11 @@ def load_inputs(recording: Recording, config: FootstepsConfig):
 def run_footsteps(recording: Recording, out: Path, config: FootstepsConfig, overlays: Path | None = None) -> dict:
     """The footsteps stage: footsteps.jsonl (and overlays) for every frame of the recording, and its config."""
     source, track, camera, up = load_inputs(recording, config)
-    counts = write_footsteps(source, track, camera, config, out, overlays)
+    out = Path(out)
+    with exclusive(out.parent, f"footsteps {out.name}", name=f".{out.name}.lock"):
+        counts = write_footsteps(source, track, camera, config, out, overlays)
     counts["up"] = up
     dump_config(config, Path(out).with_name(Path(out).stem + ".config.yaml"))
-    if counts["with_pose"] == 0:
-        raise InputError(
-            f"the trajectory ({track.timestamps[0]:.3f} to {track.timestamps[-1]:.3f} s) covers none of the "
-            f"{counts['frames']} frames: check that both use the same clock"
-        )
     if counts["footsteps"] == 0:
         raise InputError(f"no footstep fell inside the image in any of the {counts['with_pose']} frames with a pose "
                          f"(written to {out}): check the camera height, the up direction ({up}) and the calibration")

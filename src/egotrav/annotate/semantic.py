@@ -10,9 +10,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import yaml
 
-from egotrav.config import shipped_file
+from egotrav import weights
+from egotrav.config import read_yaml, shipped_file
 from egotrav.errors import InputError
 
 CLASS_MAPS = Path(__file__).resolve().parents[1] / "configs" / "classmaps"
@@ -20,21 +20,26 @@ CLASS_MAPS = Path(__file__).resolve().parents[1] / "configs" / "classmaps"
 
 def _load_model(name: str):
     """Model and image processor by Hugging Face id or local folder; the architecture comes from its config."""
-    from transformers import AutoConfig, AutoImageProcessor, logging
+    from transformers import AutoConfig, AutoImageProcessor
 
-    logging.set_verbosity_error()  # processors warn that torchvision is missing and fall back to PIL
-    try:
-        kind = AutoConfig.from_pretrained(name).model_type
-    except OSError:
-        raise InputError(f"no model {name!r}: give a Hugging Face model id (with network access) or a local "
-                         "model folder") from None
+    with weights.quiet_transformers():
+        try:
+            kind = AutoConfig.from_pretrained(name).model_type
+        except (OSError, ValueError):
+            raise InputError(f"no model {name!r}: give a Hugging Face model id (with network access) or a local "
+                             "model folder") from None
     if kind == "mask2former":
         from transformers import Mask2FormerForUniversalSegmentation as Model
     elif kind == "segformer":
         from transformers import SegformerForSemanticSegmentation as Model
     else:
         raise InputError(f"{name} is a {kind} model; the semantic refiner takes Mask2Former or Segformer")
-    return Model.from_pretrained(name).eval(), AutoImageProcessor.from_pretrained(name)
+    model = weights.load(Model, name, "semantic model").eval()
+    with weights.quiet_transformers():
+        try:
+            return model, AutoImageProcessor.from_pretrained(name)
+        except OSError:
+            raise InputError(f"the semantic model {name} has no processor settings (preprocessor_config.json)") from None
 
 
 def read_class_map(name_or_path: str, class_names: list[str] | None = None) -> dict[str, list[str]]:
@@ -53,16 +58,13 @@ def read_class_map(name_or_path: str, class_names: list[str] | None = None) -> d
 
 
 def _read(path: Path) -> dict[str, list[str]]:
-    data = yaml.safe_load(path.read_text()) or {}
-    if not isinstance(data, dict) or not all(isinstance(v, list) for v in data.values()):
-        raise InputError(f"{path} must map each role to a list of class names")
-    return data
+    return read_yaml(path, dict[str, list[str]], "class map (role: list of class names)")
 
 
 class SemanticSegmenter:
-    """Per-pixel classes of a frame and the role masks the label rule needs."""
+    """Per-pixel classes of a frame and the role masks the label rule needs (`class_map` None: classes only)."""
 
-    def __init__(self, model: str, class_map: str = "auto", device: str | None = None):
+    def __init__(self, model: str, class_map: str | None = "auto", device: str | None = None):
         import torch
 
         self.name = model
@@ -70,8 +72,15 @@ class SemanticSegmenter:
         self.model, self.processor = _load_model(model)
         self.model.to(self.device)
         self.class_names = [self.model.config.id2label[i] for i in sorted(self.model.config.id2label)]
-        roles = read_class_map(class_map, self.class_names)
         lookup = {n.lower(): i for i, n in enumerate(self.class_names)}
+        roles = {} if class_map is None else read_class_map(class_map, self.class_names)
+        # A model may lack some of a map's classes (one fine-tuned on fewer), but a role none of whose
+        # classes it has would never fire: the map is for another label set.
+        empty = sorted(role for role, names in roles.items() if names and not any(n.lower() in lookup for n in names))
+        if empty:
+            raise InputError(f"the class map {class_map!r} names no class of {model} for the role "
+                             f"{', '.join(empty)} (it names {', '.join(roles[empty[0]][:3])}): choose the class "
+                             "map of the model's label set")
         self.role_ids = {role: [lookup[n.lower()] for n in names if n.lower() in lookup] for role, names in roles.items()}
 
     def classes(self, image_bgr: np.ndarray) -> np.ndarray:
@@ -80,6 +89,7 @@ class SemanticSegmenter:
 
         rgb = np.ascontiguousarray(image_bgr[..., ::-1])
         inputs = self.processor(images=rgb, return_tensors="pt").to(self.device)
+        inputs["pixel_values"] = inputs["pixel_values"].to(self.model.dtype)  # a float16 checkpoint runs in float16
         with torch.no_grad():
             outputs = self.model(**inputs)
         size = [image_bgr.shape[:2]]

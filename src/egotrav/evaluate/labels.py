@@ -11,9 +11,9 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import yaml
+from pydantic import BaseModel, Field
 
-from egotrav.config import shipped_file
+from egotrav.config import STRICT, read_yaml, shipped_file
 from egotrav.errors import InputError
 from egotrav.evaluate.metrics import IGNORE, NON_TRAVERSABLE, TRAVERSABLE
 from egotrav.io.dataset import write_png
@@ -22,12 +22,18 @@ from egotrav.io.video import IMAGE_SUFFIXES
 LABEL_MAPS = Path(__file__).resolve().parents[1] / "configs" / "labelmaps"
 
 
+class LabelMap(BaseModel):
+    """Which class indices of a human label set are traversable, and which are not scored."""
+
+    model_config = STRICT
+
+    traversable: list[int] = Field(min_length=1, description="Class indices a person can walk on.")
+    ignore: list[int] = Field([], description="Class indices left out of the scores (e.g. unlabelled).")
+
+
 def read_label_map(name_or_path: str) -> dict[str, list[int]]:
     path = shipped_file(name_or_path, LABEL_MAPS, "class map")
-    data = yaml.safe_load(path.read_text()) or {}
-    if not isinstance(data.get("traversable"), list) or not isinstance(data.get("ignore", []), list):
-        raise InputError(f"{path} must list `traversable` (and optionally `ignore`) class indices")
-    return {"traversable": [int(v) for v in data["traversable"]], "ignore": [int(v) for v in data.get("ignore", [])]}
+    return read_yaml(path, LabelMap, "class map (traversable, ignore: lists of class indices)").model_dump()
 
 
 def binary_label(classes: np.ndarray, label_map: dict[str, list[int]]) -> np.ndarray:

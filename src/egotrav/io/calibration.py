@@ -15,6 +15,7 @@ import numpy as np
 
 from egotrav.camera import CameraModel
 from egotrav.errors import InputError
+from egotrav.files import write_text
 
 FORMATS = ("orbslam3", "opencv", "kitti", "intrinsics", "orfd")
 
@@ -39,17 +40,29 @@ def read_calibration(path: str | Path, fmt: str | None = None, camera_index: int
     if not path.is_file():
         raise InputError(f"calibration file {path} does not exist")
     fmt = fmt or _guess_format(path)
+    if fmt not in FORMATS:
+        raise InputError(f"unknown calibration format {fmt!r}; use one of {', '.join(FORMATS)}")
+    try:
+        return _read(path, fmt, camera_index)
+    except InputError as error:  # a camera that cannot be (zero focal length...): say which file holds it
+        raise InputError(str(error) if str(path) in str(error) else f"{path}: {error}") from None
+    except np.linalg.LinAlgError:
+        raise InputError(f"{path} holds a projection matrix that cannot be inverted") from None
+
+
+def _read(path: Path, fmt: str, camera_index: int) -> Calibration:
     if fmt == "kitti":
         return read_kitti_calib(path, camera_index)
     if fmt == "intrinsics":
         return read_intrinsics(path)
     if fmt == "orfd":
         return read_orfd_calib(path)
-    if fmt not in FORMATS:
-        raise InputError(f"unknown calibration format {fmt!r}; use one of {', '.join(FORMATS)}")
     storage = _open_storage(path)
     try:
         return read_orbslam3(storage, path) if fmt == "orbslam3" else read_opencv(storage, path)
+    except cv2.error:  # a key of the wrong kind: a matrix cut short, a scalar where a map belongs
+        raise InputError(f"{path} is damaged: one of its values is not of the kind its key needs (a matrix cut "
+                         "short?)") from None
     finally:
         storage.release()
 
@@ -70,6 +83,14 @@ def _guess_format(path: Path) -> str:
                      "a 'fx fy cx cy' line, ORFD cam_K)")
 
 
+def _text(path: Path) -> str:
+    """A calibration file's text, or one sentence for a binary file."""
+    try:
+        return Path(path).read_text()
+    except UnicodeDecodeError:
+        raise InputError(f"{path} is not a text file: give a calibration file") from None
+
+
 def _number_lines(text: str) -> list[list[float]]:
     """The lines of a text file that hold only numbers, comments (#) left out."""
     rows = []
@@ -85,7 +106,7 @@ def _number_lines(text: str) -> list[list[float]]:
 def _keyed_rows(path: Path) -> dict[str, np.ndarray]:
     """`key: n n n ...` rows (KITTI calib.txt, ORFD calib files)."""
     rows = {}
-    for line in Path(path).read_text().splitlines():
+    for line in _text(path).splitlines():
         key, _, values = line.partition(":")
         if values.strip():
             try:
@@ -99,9 +120,14 @@ def _open_storage(path: Path) -> cv2.FileStorage:
     try:
         storage = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
     except cv2.error as error:
-        raise InputError(f"{path} is not valid OpenCV YAML: {str(error).strip().splitlines()[-1]}") from None
+        raise InputError(f"{path} is not valid OpenCV YAML ({str(error).strip().splitlines()[-1]})") from None
+    except SystemError:  # what OpenCV's parser raises for a tab or an unclosed bracket
+        raise InputError(f"{path} is not valid OpenCV YAML (a syntax error: a tab, or an unclosed bracket?)") from None
     if not storage.isOpened():
         raise InputError(f"{path} could not be opened as OpenCV YAML")
+    if not storage.root().isMap():
+        storage.release()
+        raise InputError(f"{path} holds no keys (OpenCV YAML calibrations are maps of named values)")
     return storage
 
 
@@ -190,16 +216,16 @@ def read_kitti_calib(path: Path, camera_index: int = 0) -> Calibration:
         raise InputError(f"{path} has no 12-number row {key}")
     projection = rows[key].reshape(3, 4)
     intrinsics = projection[:, :3]
+    camera = CameraModel(intrinsics[0, 0], intrinsics[1, 1], intrinsics[0, 2], intrinsics[1, 2])
     offset = np.linalg.solve(intrinsics, projection[:, 3])  # camera_i = camera_0 + offset
     body_from_camera = np.eye(4)
     body_from_camera[:3, 3] = -offset
-    camera = CameraModel(intrinsics[0, 0], intrinsics[1, 1], intrinsics[0, 2], intrinsics[1, 2])
     return Calibration(camera, body_from_camera, f"kitti:{path}:P{camera_index}")
 
 
 def read_intrinsics(path: Path) -> Calibration:
     """A pinhole camera from the first line of four numbers, fx fy cx cy (the bundled KITTI depth frame's)."""
-    rows = _number_lines(Path(path).read_text())
+    rows = _number_lines(_text(path))
     if not rows or len(rows[0]) != 4:
         raise InputError(f"{path} holds no line of four numbers fx fy cx cy")
     fx, fy, cx, cy = rows[0]
@@ -245,4 +271,4 @@ def write_orbslam3(path: str | Path, calibration: Calibration, fps: float) -> No
     if not np.allclose(calibration.body_from_camera, np.eye(4)):
         data = ", ".join(repr(float(v)) for v in calibration.body_from_camera.ravel())
         lines += ["IMU.T_b_c1: !!opencv-matrix", "   rows: 4", "   cols: 4", "   dt: d", f"   data: [{data}]"]
-    Path(path).write_text("\n".join(lines) + "\n")
+    write_text(path, "\n".join(lines) + "\n")

@@ -2,12 +2,22 @@
 
 from __future__ import annotations
 
+import io
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from egotrav.files import write_text
+
 IMU_HEADER = "t,ax,ay,az,gx,gy,gz"
+
+
+def write_csv(path: str | Path, header: str, rows: np.ndarray, formats) -> None:
+    """A numeric table as CSV with a header line, written atomically."""
+    text = io.StringIO()
+    np.savetxt(text, rows, delimiter=",", header=header, comments="", fmt=formats)
+    write_text(path, text.getvalue())
 
 
 def timed_columns(values: int) -> list[str]:
@@ -35,8 +45,7 @@ class ImuSamples:
 
 
 def write_imu_csv(path: str | Path, imu: ImuSamples) -> None:
-    table = np.column_stack([imu.t, imu.accel, imu.gyro])
-    np.savetxt(path, table, delimiter=",", header=IMU_HEADER, comments="", fmt=timed_columns(6))
+    write_csv(path, IMU_HEADER, np.column_stack([imu.t, imu.accel, imu.gyro]), timed_columns(6))
 
 
 def read_imu_csv(path: str | Path) -> ImuSamples:

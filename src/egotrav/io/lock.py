@@ -17,11 +17,12 @@ LOCK_NAME = ".egotrav.lock"
 
 
 @contextlib.contextmanager
-def exclusive(folder: str | Path, what: str = "writing"):
-    """Hold the folder's lock while inside (the folder is created); one sentence if another process has it."""
+def exclusive(folder: str | Path, what: str = "writing", name: str = LOCK_NAME):
+    """Hold the folder's lock while inside (the folder is created); one sentence if another process has it.
+    A verb that writes one file rather than a folder locks that file alone with its own `name`."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    descriptor = os.open(folder / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o644)
+    descriptor = os.open(folder / name, os.O_RDWR | os.O_CREAT, 0o644)
     try:
         try:
             fcntl.flock(descriptor, fcntl.LOCK_EX | fcntl.LOCK_NB)

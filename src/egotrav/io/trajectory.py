@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from egotrav.errors import InputError
+from egotrav.files import write_text
 from egotrav.geometry import interpolate_poses, make_pose, quaternions_to_rotations, rotations_to_quaternions
 
 FORMATS = ("tum", "kitti", "orbslam3")
@@ -124,8 +125,12 @@ def _rows(path: str | Path, width: int, what: str) -> np.ndarray:
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{what} file {path} does not exist")
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except UnicodeDecodeError:
+        raise InputError(f"{path} is not a text file of {what} lines") from None
     rows = []
-    for number, line in enumerate(path.read_text().splitlines(), start=1):
+    for number, line in enumerate(lines, start=1):
         line = line.strip()
         if not line or line.startswith("#"):
             continue
@@ -188,4 +193,4 @@ def write_tum(path: str | Path, trajectory: Trajectory) -> None:
     lines = ["# timestamp tx ty tz qx qy qz qw (camera-to-world, metres, seconds)"]
     for t, position, q in zip(trajectory.timestamps, trajectory.positions, quat):
         lines.append(" ".join(repr(float(v)) for v in (t, *position, *q)))
-    Path(path).write_text("\n".join(lines) + "\n")
+    write_text(path, "\n".join(lines) + "\n")

@@ -47,15 +47,22 @@ class VideoFrames:
             stream = container.streams.video[0]
             stream.thread_type = "AUTO"
             for decoded in container.decode(stream):
+                if decoded.pts is None:
+                    raise InputError(f"frame {index} of {self.path} has no timestamp: re-encode the video, or give "
+                                     "its frames as an image folder with --fps")
                 yield Frame(index, float(decoded.pts * stream.time_base), decoded.to_ndarray(format="bgr24"))
                 index += 1
         except av.FFmpegError as error:
             raise InputError(f"{self.path} is damaged: decoding stopped after {index} frames ({error.strerror})") from None
         finally:
             container.close()
+        if self.declared_frames and index < self.declared_frames - 1:
+            raise InputError(f"{self.path} is damaged: it declares {self.declared_frames} frames but decoding ended "
+                             f"after {index} (cut short?)")
 
     def timestamps(self) -> np.ndarray:
-        """Presentation times of every frame, read from the packets without decoding any image."""
+        """Presentation times of every frame, read from the packets without decoding any image; a video whose
+        frames share times, or that holds fewer frames than it declares (cut short), is one sentence."""
         container = _open_video(self.path)
         try:
             stream = container.streams.video[0]
@@ -65,7 +72,12 @@ class VideoFrames:
             raise InputError(f"{self.path} is damaged: {error.strerror}") from None
         finally:
             container.close()
-        return np.sort(np.array(pts, dtype=float)) * time_base
+        times = np.sort(np.array(pts, dtype=float)) * time_base
+        if self.declared_frames and len(times) < self.declared_frames - 1:
+            raise InputError(f"{self.path} is damaged: it declares {self.declared_frames} frames but holds "
+                             f"{len(times)} (cut short?)")
+        check_clock(times, str(self.path))
+        return times
 
 
 def write_video(images, path: str | Path, fps: float, crf: int = 23) -> Path:
@@ -113,7 +125,10 @@ class ImageFolderFrames:
             self._timestamps = _read_times(times)
             if len(self._timestamps) != len(self.files):
                 raise InputError(f"{times} has {len(self._timestamps)} timestamps for {len(self.files)} images in {self.path}")
-        elif fps is not None and fps > 0:
+            check_clock(self._timestamps, str(times))
+        elif fps is not None:
+            if not (np.isfinite(fps) and fps > 0):
+                raise InputError(f"--fps must be a positive number of frames per second, not {fps}")
             self._timestamps = np.arange(len(self.files)) / fps
         else:
             raise InputError(f"the images in {self.path} need timestamps: pass --times FILE or --fps N")
@@ -140,6 +155,15 @@ class ImageFolderFrames:
                     raise
                 image = None
             yield Frame(index, float(timestamp), image)
+
+
+def check_clock(times: np.ndarray, source: str) -> None:
+    """Frame times must be finite and strictly increasing: the footsteps and the IMU hang on them."""
+    steps = np.diff(times)
+    if not np.all(np.isfinite(times)) or np.any(steps <= 0):
+        bad = int(np.sum(steps <= 0)) if np.all(np.isfinite(times)) else int(np.sum(~np.isfinite(times)))
+        raise InputError(f"the frame times of {source} are not strictly increasing ({bad} of {len(times)} repeat, "
+                         "go back or are not numbers): give a times file with one increasing time per frame, or --fps")
 
 
 def _read_times(path: Path) -> np.ndarray:

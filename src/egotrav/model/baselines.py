@@ -10,10 +10,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from egotrav.annotate.semantic import SemanticSegmenter
-from egotrav.config import shipped_file
+from egotrav.config import read_yaml, shipped_file
 from egotrav.errors import InputError
 
 VALUE_TABLES = Path(__file__).resolve().parents[1] / "configs" / "heuristics"
@@ -22,32 +21,31 @@ VALUE_TABLES = Path(__file__).resolve().parents[1] / "configs" / "heuristics"
 def read_values(name_or_path: str) -> dict[str, float]:
     """Class name (lower case) -> traversability, from a shipped table or a YAML file {value: [names]}."""
     path = shipped_file(name_or_path, VALUE_TABLES, "value table")
-    table = yaml.safe_load(path.read_text()) or {}
-    try:
-        return {str(name).lower(): float(value) for value, names in table.items() for name in names}
-    except (TypeError, ValueError):
-        raise InputError(f"{path} must map traversability values to lists of class names") from None
+    table = read_yaml(path, dict[float, list[str]], "value table (traversability value: list of class names)")
+    return {name.lower(): value for value, names in table.items() for name in names}
 
 
 class HeuristicBaseline:
     def __init__(self, model: str, values: str):
-        self.segmenter = SemanticSegmenter(model, class_map=_any_class_map())
+        self.segmenter = SemanticSegmenter(model, class_map=None)
         table = read_values(values)
         names = [n.lower() for n in self.segmenter.class_names]
-        if not any(n in table for n in names):
-            raise InputError(f"no class of {model} appears in the value table {values!r}")
+        # A model may lack some of a table's classes, but when a shipped table knows more of them, this
+        # one is for another label set.
+        if not set(table) & set(names):
+            raise InputError(f"the value table {values!r} names no class of {model}: choose the table of the "
+                             "model's label set")
+        matched = {path.stem: len(set(read_values(str(path))) & set(names)) for path in sorted(VALUE_TABLES.glob("*.yaml"))}
+        best = max(matched, key=matched.get)
+        if matched[best] > len(set(table) & set(names)):
+            raise InputError(f"the value table {values!r} knows {len(set(table) & set(names))} of the classes of "
+                             f"{model}, the shipped table {best!r} {matched[best]}: choose the table of the "
+                             "model's label set")
         self.lookup = np.array([table.get(n, 0.0) for n in names], dtype=np.float32)
 
     def predict(self, frame_bgr: np.ndarray) -> np.ndarray:
         """The argmax class of every pixel, looked up in the value table."""
         return self.lookup[self.segmenter.classes(frame_bgr)]
-
-
-def _any_class_map() -> str:
-    """The semantic segmenter wants a role map; the heuristic uses none of its roles."""
-    from egotrav.annotate.semantic import CLASS_MAPS
-
-    return str(CLASS_MAPS / "cityscapes.yaml")
 
 
 #: Classes of the datasets the paper's heuristic models learnt: ADE20K (Segformer), Mapillary Vistas v1.2

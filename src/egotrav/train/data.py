@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import json
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -11,23 +11,66 @@ import torch
 from torch.utils.data import Dataset
 
 from egotrav.errors import InputError
+from egotrav.io.dataset import DatasetReader
+from egotrav.logs import Progress
+from egotrav.review import decisions
 from egotrav.model.preprocess import preprocess, resize_shorter
 
 
-def list_samples(folders: list[Path]) -> list[tuple[str, Path, Path]]:
-    """(name, image, label) of every sample in the manifests of the dataset folders, in manifest order."""
-    samples = []
+@dataclass(frozen=True)
+class TrainingSample:
+    name: str  # dataset folder name / sample id: unique across the datasets of a run
+    image: Path
+    label: Path
+    confidence: float | None  # the label's confidence from annotate, when it recorded one
+
+
+def list_samples(folders: list[Path], min_confidence: float | None = None) -> tuple[list[TrainingSample], dict]:
+    """The samples of the dataset folders to train on, in manifest order, and how many were left out:
+    those a person rejected in `egotrav review`, and those below `min_confidence`."""
+    samples, left_out = [], {"rejected in review": 0, "below min_confidence": 0}
     for folder in folders:
-        manifest = Path(folder) / "manifest.jsonl"
-        if not manifest.is_file():
-            raise InputError(f"{folder} is not an egotrav dataset (no manifest.jsonl)")
-        for line in manifest.read_text().splitlines():
-            sample_id = json.loads(line)["id"]
-            samples.append((f"{Path(folder).name}/{sample_id}", Path(folder) / "images" / f"{sample_id}.png",
-                            Path(folder) / "labels" / f"{sample_id}.png"))
+        reader = DatasetReader(folder)
+        rejected = {key for key, decision in decisions(folder).items() if decision == "rejected"}
+        for sample in reader.samples:
+            confidence = sample.record.get("confidence")
+            if sample.id in rejected:
+                left_out["rejected in review"] += 1
+                continue
+            if min_confidence is not None:
+                if confidence is None:
+                    raise InputError(f"{folder} records no label confidences: annotate it again, or train without "
+                                     "--min-confidence")
+                if confidence < min_confidence:
+                    left_out["below min_confidence"] += 1
+                    continue
+            samples.append(TrainingSample(f"{Path(folder).name}/{sample.id}", sample.image, sample.label, confidence))
     if not samples:
-        raise InputError("the datasets hold no samples")
-    return samples
+        raise InputError(f"no sample of {', '.join(map(str, folders))} is left to train on (left out: {left_out})")
+    _check_readable(samples)
+    return samples, left_out
+
+
+def _check_readable(samples: list[TrainingSample]) -> None:
+    """Decode every image and label once before training starts: a damaged file is one sentence now, not a
+    stop in the middle of an epoch (the cost is about one epoch's reading)."""
+    with Progress("train") as progress:
+        progress.phase("checking the samples", len(samples))
+        for sample in samples:
+            _read(sample)
+            progress.advance()
+
+
+def _read(sample: TrainingSample) -> tuple[np.ndarray, np.ndarray]:
+    image = cv2.imread(str(sample.image), cv2.IMREAD_COLOR)
+    label = cv2.imread(str(sample.label), cv2.IMREAD_GRAYSCALE)
+    for path, pixels in ((sample.image, image), (sample.label, label)):
+        if pixels is None:
+            raise InputError(f"{path} is not a readable PNG (damaged or cut short): annotate the dataset again")
+    if image.shape[:2] != label.shape:
+        raise InputError(f"{sample.label} is {label.shape[1]}x{label.shape[0]}, but its image is "
+                         f"{image.shape[1]}x{image.shape[0]}")
+    return image, label
 
 
 def split(names: list[str], val_fraction: float, seed: int) -> dict[str, list[str]]:
@@ -40,25 +83,24 @@ def split(names: list[str], val_fraction: float, seed: int) -> dict[str, list[st
 
 
 class TraversabilityDataset(Dataset):
-    """(normalised image, label in [0, 1]) pairs; `augment` (a callable on both) makes training crops."""
+    """(normalised image, label in [0, 1], weight) triples; `augment` (a callable on image and label) makes
+    training crops; the weight is the label's confidence with `weighted`, else 1."""
 
-    def __init__(self, samples: list[tuple[str, Path, Path]], image_size: int, augment=None):
-        self.samples, self.image_size, self.augment = samples, image_size, augment
+    def __init__(self, samples: list[TrainingSample], image_size: int, augment=None, weighted: bool = False):
+        self.samples, self.image_size, self.augment, self.weighted = samples, image_size, augment, weighted
 
     def __len__(self) -> int:
         return len(self.samples)
 
-    def __getitem__(self, index: int) -> tuple[torch.Tensor, torch.Tensor]:
-        _, image_path, label_path = self.samples[index]
-        image = cv2.imread(str(image_path), cv2.IMREAD_COLOR)
-        label = cv2.imread(str(label_path), cv2.IMREAD_GRAYSCALE)
-        if image is None or label is None:
-            raise InputError(f"sample {self.samples[index][0]} is not readable")
+    def __getitem__(self, index: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        sample = self.samples[index]
+        image, label = _read(sample)
         pixels = torch.from_numpy(preprocess(image, self.image_size))
         target = torch.from_numpy(resize_shorter(label, self.image_size, cv2.INTER_LINEAR)).float()[None] / 255
+        weight = torch.tensor(sample.confidence if self.weighted else 1.0, dtype=torch.float32)
         if self.augment is not None:
-            return self.augment(pixels, target)
-        return centre_crop(pixels, self.image_size), centre_crop(target, self.image_size)
+            return (*self.augment(pixels, target), weight)
+        return centre_crop(pixels, self.image_size), centre_crop(target, self.image_size), weight
 
 
 def centre_crop(tensor: torch.Tensor, size: int) -> torch.Tensor:

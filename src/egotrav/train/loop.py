@@ -1,19 +1,26 @@
 """`egotrav train`: seeded, resumable fine-tuning, one process or many (torchrun, DDP: NCCL on GPUs, gloo on CPUs).
 
-A run folder holds `split.json` (the train/validation names, so a run can be repeated), `config.yaml`,
-`metrics.csv` and TensorBoard events, `curve.png`, `last/` and `best/` (Hugging Face model folders) and
-`last/training_state.safetensors` + `last/training_state.json` (optimizer and epoch, for --resume).
-Each epoch reseeds the data order and the augmentations from (seed, epoch), so a resumed run sees the
-same batches as an uninterrupted one.
+A run folder holds `split.json` (the train/validation names and what was left out), `config.yaml`,
+`metrics.csv` (one row per epoch) and TensorBoard events, `curve.png`, `last/` and `best/` (Hugging Face
+model folders); `last/` also holds `training_state.safetensors` + `training_state.json` (optimizer, random
+state, epoch and the batches done in it, the metrics so far) for --resume.
+
+Crash-consistent: a checkpoint folder is written whole under NAME.tmp/ and swapped in, the previous one
+kept as NAME.old/ until the swap is done, so a kill at any moment leaves a complete `last/` (or its
+`.old`, which is taken back on the next start); metrics.csv is rewritten from the checkpoint's own
+history. Each epoch reseeds the data order and the augmentations from (seed, epoch) and the random state
+is saved with every checkpoint, so a resumed run, even one stopped mid-epoch by Ctrl-C, computes the same
+weights as an uninterrupted one. Ctrl-C (SIGINT) finishes the current step, saves, and stops.
 """
 
 from __future__ import annotations
 
 import contextlib
 import csv
-import json
+import io
 import os
 import shutil
+import signal
 import time
 from pathlib import Path
 
@@ -22,15 +29,22 @@ import torch.distributed as dist
 from safetensors.torch import load_file, save_file
 from torch.utils.data import DataLoader
 
-from egotrav.config import TrainConfig, dump_config
-from egotrav.errors import InputError
-from egotrav.logs import tracked
+from egotrav import weights
+from egotrav.config import TrainConfig, dump_config, require_same_settings
+from egotrav.errors import InputError, Interrupted
+from egotrav.files import read_json, write_json, write_text
+from egotrav.io.lock import exclusive
+from egotrav.logs import Progress
 from egotrav.model.estimator import TraversabilityEstimator, create_estimator
 from egotrav.train.augment import Augment
 from egotrav.train.data import TraversabilityDataset, list_samples, split
 from egotrav.train.loss import metrics, per_sample_loss
 
 METRICS_HEADER = ["epoch", "train_loss", "val_loss", "val_iou", "val_rmse", "seconds"]
+#: Settings a resumed run may change: it may train longer.
+RESUMABLE_CHANGES = ("epochs", "time_budget_s")
+RUN_FILES = ("split.json", "config.yaml", "metrics.csv", "curve.png", "tensorboard", "last", "best", "last.old",
+             "best.old", "last.tmp", "best.tmp")
 
 
 def _distributed() -> tuple[int, int]:
@@ -42,24 +56,64 @@ def _distributed() -> tuple[int, int]:
     return 0, 1
 
 
-def save_training_state(folder: Path, optimizer: torch.optim.Optimizer, epoch: int, best: float) -> None:
-    """Optimizer tensors in safetensors and the rest in JSON: resumable without pickles."""
-    state = optimizer.state_dict()
-    tensors = {f"{index}.{name}": value.contiguous() for index, slots in state["state"].items()
+def replace_folder(folder: Path, write) -> None:
+    """Write a folder whole: `write(temporary)` fills FOLDER.tmp/, which then replaces FOLDER; the old one is
+    FOLDER.old/ until that is done, so a kill at any moment leaves one complete folder."""
+    temporary, old = folder.with_name(folder.name + ".tmp"), folder.with_name(folder.name + ".old")
+    shutil.rmtree(temporary, ignore_errors=True)
+    temporary.mkdir(parents=True)
+    write(temporary)
+    for path in temporary.iterdir():
+        with open(path, "rb") as stream:
+            os.fsync(stream.fileno())
+    if folder.exists():
+        shutil.rmtree(old, ignore_errors=True)
+        folder.rename(old)
+    temporary.rename(folder)
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def recover_folder(folder: Path) -> None:
+    """Undo a swap a kill interrupted: take FOLDER.old/ back if FOLDER/ is gone, drop a half-written .tmp/."""
+    temporary, old = folder.with_name(folder.name + ".tmp"), folder.with_name(folder.name + ".old")
+    if not folder.exists() and old.exists():
+        old.rename(folder)
+    shutil.rmtree(temporary, ignore_errors=True)
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def save_training_state(folder: Path, optimizer: torch.optim.Optimizer, state: dict) -> None:
+    """Optimizer tensors and the random state in safetensors, the rest in JSON: resumable without pickles."""
+    saved = optimizer.state_dict()
+    tensors = {f"{index}.{name}": value.contiguous() for index, slots in saved["state"].items()
                for name, value in slots.items()}
+    tensors["rng.cpu"] = torch.get_rng_state()
+    if torch.cuda.is_available():
+        tensors.update({f"rng.cuda{i}": s for i, s in enumerate(torch.cuda.get_rng_state_all())})
     save_file(tensors, folder / "training_state.safetensors")
-    (folder / "training_state.json").write_text(json.dumps({"epoch": epoch, "best_val_loss": best,
-                                                            "param_groups": state["param_groups"]}))
+    write_json(folder / "training_state.json", {**state, "param_groups": saved["param_groups"]})
 
 
-def load_training_state(folder: Path, optimizer: torch.optim.Optimizer) -> tuple[int, float]:
-    saved = json.loads((folder / "training_state.json").read_text())
+def load_training_state(folder: Path, optimizer: torch.optim.Optimizer) -> dict:
+    """The saved state dict (epoch, batches done in it, best, history, losses), with the optimizer and the
+    random state restored."""
+    saved = read_json(folder / "training_state.json", "training state")
+    try:
+        tensors = load_file(folder / "training_state.safetensors")
+    except Exception:  # safetensors raises its own error types for a damaged file
+        raise InputError(f"{folder / 'training_state.safetensors'} is damaged: start over with --fresh") from None
+    torch.set_rng_state(tensors.pop("rng.cpu"))
+    cuda = sorted(k for k in tensors if k.startswith("rng.cuda"))
+    if cuda and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all([tensors.pop(k) for k in cuda])
     state: dict = {}
-    for key, value in load_file(folder / "training_state.safetensors").items():
+    for key, value in tensors.items():
+        if key.startswith("rng."):
+            continue
         index, name = key.split(".", 1)
         state.setdefault(int(index), {})[name] = value
-    optimizer.load_state_dict({"state": state, "param_groups": saved["param_groups"]})
-    return saved["epoch"], saved["best_val_loss"]
+    optimizer.load_state_dict({"state": state, "param_groups": saved.pop("param_groups")})
+    return saved
 
 
 def global_batches(order: list[int], batch_size: int, rank: int, world: int) -> list[list[int]]:
@@ -72,69 +126,123 @@ def global_batches(order: list[int], batch_size: int, rank: int, world: int) -> 
     return [batch[rank * share : (rank + 1) * share] for batch in batches]
 
 
-def train(datasets: list[Path], out: Path, config: TrainConfig, resume: bool = False) -> dict:
+def _check_folder(out: Path, config: TrainConfig, resume: bool, fresh: bool) -> None:
+    """Refuse a run folder that cannot be written as asked: a resumed one must have a checkpoint and the same
+    settings; a new run must not land on an old run's files unless `fresh` (which clears them later, once the
+    new model has loaded)."""
+    if resume and fresh:
+        raise InputError("give --resume (continue the run) or --fresh (replace it), not both")
+    for name in ("last", "best"):
+        recover_folder(out / name)
+    if resume:
+        if not (out / "last" / "training_state.json").is_file():
+            raise InputError(f"nothing to resume in {out}: no last checkpoint")
+        require_same_settings(config, out / "config.yaml", "training run", RESUMABLE_CHANGES)
+    elif not fresh and any((out / name).exists() for name in RUN_FILES):
+        raise InputError(f"{out} holds another training run: pass --resume to continue it, or --fresh to replace it")
+
+
+def _clear_run(out: Path) -> None:
+    for name in RUN_FILES:
+        path = out / name
+        shutil.rmtree(path) if path.is_dir() else path.unlink(missing_ok=True)
+
+
+def train(datasets: list[Path], out: Path, config: TrainConfig, resume: bool = False, fresh: bool = False) -> dict:
+    """Train into the run folder `out`; returns what a person checks first (epochs run, best loss, samples)."""
     rank, world = _distributed()
     out = Path(out)
     if config.batch_size % world:
         raise InputError(f"--batch-size {config.batch_size} does not split over {world} processes")
-    samples = list_samples(datasets)
-    by_name = {s[0]: s for s in samples}
-    split_file = out / "split.json"
-    if resume and split_file.is_file():
-        parts = json.loads(split_file.read_text())
+    samples, left_out = list_samples(datasets, config.min_confidence)
+    with exclusive(out, "this training run") if rank == 0 else contextlib.nullcontext():
+        if rank == 0:
+            _check_folder(out, config, resume, fresh)
+        # The model loads (its weights checked) before a file of the run is written or replaced.
+        if resume:
+            model = weights.load(TraversabilityEstimator, out / "last", "last checkpoint", own=True)
+            if config.freeze_backbone:
+                model.backbone.requires_grad_(False)
+        else:
+            model = create_estimator(config.init, config.adaptor, config.freeze_backbone, config.image_size,
+                                     config.seed, config.dropout, config.backbone)
+        if rank == 0 and fresh:
+            _clear_run(out)
+        if dist.is_initialized():
+            dist.barrier()
+        return _train(model, samples, left_out, out, config, resume, rank, world)
+
+
+def _train(model, samples, left_out: dict, out: Path, config: TrainConfig, resume: bool, rank: int,
+           world: int) -> dict:
+    by_name = {sample.name: sample for sample in samples}
+    if resume:
+        parts = read_json(out / "split.json", "split")
     else:
-        parts = split(list(by_name), config.val_fraction, config.seed)
-    if resume and not (out / "last" / "training_state.json").is_file():
-        raise InputError(f"nothing to resume in {out}: no last checkpoint")
+        parts = {**split(list(by_name), config.val_fraction, config.seed), "left_out": left_out}
+    missing = [name for name in parts["train"] + parts["val"] if name not in by_name]
+    if missing:
+        raise InputError(f"the run in {out} trained on {missing[0]}, which the datasets no longer hold: train with "
+                         "the same datasets, or --fresh")
     if rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
-        split_file.write_text(json.dumps(parts, indent=1))
+        write_json(out / "split.json", parts)
         dump_config(config, out / "config.yaml")
 
     device = torch.device(f"cuda:{rank % torch.cuda.device_count()}" if torch.cuda.is_available() else "cpu")
-    if resume:
-        model = TraversabilityEstimator.from_pretrained(out / "last")
-        if config.freeze_backbone:
-            model.backbone.requires_grad_(False)
-    else:
-        model = create_estimator(config.init, config.adaptor, config.freeze_backbone, config.image_size, config.seed,
-                                 config.dropout, config.backbone)
     model.to(device)
     optimizer = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=config.lr)
-    start, best = (load_training_state(out / "last", optimizer) if resume else (0, float("inf")))
+    state = load_training_state(out / "last", optimizer) if resume else {
+        "epoch": 0, "batches_done": 0, "epoch_losses": [], "best_val_loss": None, "history": []}
     if world > 1 and device.type == "cuda":
         model = torch.nn.SyncBatchNorm.convert_sync_batchnorm(model)  # batch statistics over every GPU's share
     network = torch.nn.parallel.DistributedDataParallel(model) if world > 1 else model
 
     train_set = TraversabilityDataset([by_name[n] for n in parts["train"]], config.image_size,
-                                      Augment(config) if config.augment else None)
+                                      Augment(config) if config.augment else None, config.weight_by_confidence)
     val_set = TraversabilityDataset([by_name[n] for n in parts["val"]], config.image_size)
     writer = None
     if rank == 0:
         from torch.utils.tensorboard import SummaryWriter
 
         writer = SummaryWriter(str(out / "tensorboard"))
-    started = time.perf_counter()
-    for epoch in range(start, config.epochs):
-        torch.manual_seed(config.seed * 100_003 + epoch + rank)  # augmentations, repeatable per epoch and rank
-        order = torch.randperm(len(train_set), generator=torch.Generator().manual_seed(config.seed * 100_003 + epoch))
-        loader = DataLoader(train_set, batch_sampler=global_batches(order.tolist(), config.batch_size, rank, world))
-        network.train()
-        losses = []
-        for images, labels in tracked(loader, f"epoch {epoch + 1}/{config.epochs}") if rank == 0 else loader:
-            losses.append(_step(network, optimizer, images.to(device), labels.to(device), config))
-        row = {"epoch": epoch + 1, "train_loss": sum(losses) / max(1, len(losses)), **_validate(model, val_set, config, device),
-               "seconds": round(time.perf_counter() - started, 2)}
-        if rank == 0:
-            _record(out, row, writer)
-            model.save_pretrained(out / "last")
-            if row["val_loss"] < best or not parts["val"]:
-                best = row["val_loss"]
-                shutil.rmtree(out / "best", ignore_errors=True)
-                shutil.copytree(out / "last", out / "best")
-            save_training_state(out / "last", optimizer, epoch + 1, best)
-        if config.time_budget_s is not None and time.perf_counter() - started > config.time_budget_s:
-            break
+    started, epochs_run = time.perf_counter(), 0
+    stop = _StopOnInterrupt()
+    with stop, Progress("train") if rank == 0 else contextlib.nullcontext() as progress:
+        while state["epoch"] < config.epochs:
+            epoch = state["epoch"]
+            if state["batches_done"] == 0:  # a resumed epoch keeps the random state it was saved with
+                torch.manual_seed(config.seed * 100_003 + epoch + rank)  # augmentations, per epoch and rank
+            generator = torch.Generator().manual_seed(config.seed * 100_003 + epoch)
+            order = torch.randperm(len(train_set), generator=generator).tolist()
+            batches = global_batches(order, config.batch_size, rank, world)
+            _show(progress, config, epoch, len(batches), state["batches_done"], started)
+            network.train()
+            for batch in DataLoader(train_set, batch_sampler=batches[state["batches_done"]:]):
+                state["epoch_losses"].append(_step(network, optimizer, *(t.to(device) for t in batch), config))
+                state["batches_done"] += 1
+                _show(progress, config, epoch, len(batches), state["batches_done"], started)
+                if stop.requested(world) and state["batches_done"] < len(batches):
+                    if rank == 0:
+                        _checkpoint(out, model, optimizer, state, best=False)
+                    raise Interrupted(f"training stopped in epoch {epoch + 1} after {state['batches_done']} of "
+                                      f"{len(batches)} batches; continue with --resume")
+            losses = state["epoch_losses"]
+            row = {"epoch": epoch + 1, "train_loss": sum(losses) / max(1, len(losses)),
+                   **_validate(model, val_set, config, device), "seconds": round(time.perf_counter() - started, 2)}
+            state.update(epoch=epoch + 1, batches_done=0, epoch_losses=[], history=state["history"] + [row])
+            epochs_run += 1
+            best = state["best_val_loss"] is None or not parts["val"] or row["val_loss"] < state["best_val_loss"]
+            if best:
+                state["best_val_loss"] = row["val_loss"]
+            if rank == 0:
+                _checkpoint(out, model, optimizer, state, best)
+                for key, value in row.items():
+                    if key != "epoch":
+                        writer.add_scalar(key, value, row["epoch"])
+            if stop.requested(world):
+                raise Interrupted(f"training stopped after epoch {epoch + 1}; continue with --resume")
+            if config.time_budget_s is not None and time.perf_counter() - started > config.time_budget_s:
+                break
     if writer is not None:
         writer.close()
         from egotrav.viz import plot_training_curve
@@ -142,22 +250,79 @@ def train(datasets: list[Path], out: Path, config: TrainConfig, resume: bool = F
         plot_training_curve(out / "metrics.csv", out / "curve.png")
     if dist.is_initialized():
         dist.barrier()
-    return {"epochs_run": epoch + 1 - start, "best_val_loss": best, "train_samples": len(train_set),
-            "val_samples": len(val_set), "world_size": world}
+    return {"epochs_run": epochs_run, "best_val_loss": state["best_val_loss"], "train_samples": len(train_set),
+            "val_samples": len(val_set), "left_out": sum(left_out.values()), "world_size": world}
 
 
-def _step(network, optimizer, images: torch.Tensor, labels: torch.Tensor, config: TrainConfig) -> float:
+def _checkpoint(out: Path, model, optimizer, state: dict, best: bool) -> None:
+    """last/ (and best/ when this epoch is the best so far) written whole; metrics.csv from the history."""
+    def last(folder: Path) -> None:
+        model.save_pretrained(folder)
+        save_training_state(folder, optimizer, state)
+
+    replace_folder(out / "last", last)
+    if best:
+        replace_folder(out / "best", model.save_pretrained)
+    table = io.StringIO()
+    rows = csv.DictWriter(table, METRICS_HEADER)
+    rows.writeheader()
+    rows.writerows(state["history"])
+    write_text(out / "metrics.csv", table.getvalue())
+
+
+def _show(progress, config: TrainConfig, epoch: int, batches: int, done: int, started: float) -> None:
+    """Training's progress: against the time budget when there is one (the run stops there), else the epoch."""
+    if progress is None:
+        return
+    label = f"epoch {epoch + 1}, batch {done}/{batches}"
+    if config.time_budget_s is not None:
+        progress.phase(f"{label} (time budget {config.time_budget_s:.0f} s)", int(config.time_budget_s))
+        progress.update(int(time.perf_counter() - started))
+    else:
+        progress.phase(f"{label} of epoch {epoch + 1}/{config.epochs}", batches)
+        progress.update(done)
+
+
+class _StopOnInterrupt:
+    """Turns Ctrl-C into a request the loop honours after the current step (the main thread only)."""
+
+    def __init__(self):
+        self.flag, self.previous = False, None
+
+    def __enter__(self):
+        if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+            self.previous = signal.signal(signal.SIGINT, self._set)
+        return self
+
+    def _set(self, *_):
+        self.flag = True
+
+    def __exit__(self, *exc):
+        if self.previous is not None:
+            signal.signal(signal.SIGINT, self.previous)
+
+    def requested(self, world: int) -> bool:
+        """Whether any process was asked to stop (every process agrees, so they stop at the same batch)."""
+        if world == 1:
+            return self.flag
+        flag = torch.tensor(float(self.flag))
+        dist.all_reduce(flag, op=dist.ReduceOp.MAX)
+        return bool(flag.item())
+
+
+def _step(network, optimizer, images: torch.Tensor, labels: torch.Tensor, weights: torch.Tensor,
+          config: TrainConfig) -> float:
     """One optimizer step over a batch, as micro-batches whose gradients add up to the batch mean's."""
     optimizer.zero_grad()
     size = config.micro_batch_size or len(images)
-    parts = list(zip(images.split(size), labels.split(size)))
+    parts = list(zip(images.split(size), labels.split(size), weights.split(size)))
     total = 0.0
-    for number, (part_images, part_labels) in enumerate(parts):
+    for number, (part_images, part_labels, part_weights) in enumerate(parts):
         last = number == len(parts) - 1
         synced = network.no_sync() if isinstance(network, torch.nn.parallel.DistributedDataParallel) and not last \
             else contextlib.nullcontext()
         with synced:
-            loss = per_sample_loss(network(part_images), part_labels, config).sum() / len(images)
+            loss = (per_sample_loss(network(part_images), part_labels, config) * part_weights).sum() / len(images)
             loss.backward()
         total += loss.item()
     optimizer.step()
@@ -174,23 +339,10 @@ def _validate(model, val_set, config: TrainConfig, device) -> dict:
         return {"val_loss": float("nan"), "val_iou": float("nan"), "val_rmse": float("nan")}
     model.eval()
     predictions, labels, losses = [], [], []
-    for image, label in DataLoader(val_set, batch_size=1):
+    for image, label, _ in DataLoader(val_set, batch_size=1):
         prediction = model(image.to(device)).cpu()
         losses.append(per_sample_loss(prediction, label, config).item())
         predictions.append(prediction.flatten())
         labels.append(label.flatten())
-    scores = metrics(torch.cat(predictions), torch.cat(labels))
+    scores = metrics(torch.cat(predictions), torch.cat(labels), config.val_threshold)
     return {"val_loss": sum(losses) / len(losses), "val_iou": scores["iou"], "val_rmse": scores["rmse"]}
-
-
-def _record(out: Path, row: dict, writer) -> None:
-    path = out / "metrics.csv"
-    new = not path.is_file()
-    with path.open("a", newline="") as stream:
-        table = csv.DictWriter(stream, METRICS_HEADER)
-        if new:
-            table.writeheader()
-        table.writerow(row)
-    for key, value in row.items():
-        if key != "epoch":
-            writer.add_scalar(key, value, row["epoch"])

@@ -14,8 +14,6 @@ def per_sample_loss(prediction: torch.Tensor, label: torch.Tensor, config: Train
     prediction, label = prediction.flatten(1), label.flatten(1)
     if config.loss == "bce":
         return torch.nn.functional.binary_cross_entropy(prediction.clamp(1e-6, 1 - 1e-6), label, reduction="none").mean(1)
-    if config.loss != "paper":
-        raise ValueError(f"unknown loss {config.loss!r}")
     positive = (label > 0).float()
     squared = ((prediction - label) ** 2 * positive).sum(1) / positive.sum(1).clamp(min=1)
     absolute = (prediction.abs() * (1 - positive)).sum(1) / (1 - positive).sum(1).clamp(min=1)

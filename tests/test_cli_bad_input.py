@@ -1,0 +1,625 @@
+"""Every verb under bad input: exit status 2, one sentence on stderr, no traceback, and nothing written that
+looks like a result. The cases run in-process through `egotrav.cli.main`, so a few hundred cost seconds.
+
+Each case builds its broken input under its own temporary folder and returns the command line; the words
+listed with it must appear in the sentence, so a case also checks that the sentence names the problem.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from egotrav.cli import main
+from egotrav.config import TrainConfig
+from egotrav.io.lock import LOCK_NAME, exclusive
+from egotrav.synthetic import SyntheticWalk
+
+from .test_cli import PROGRESS
+
+
+@dataclass
+class World:
+    """Good inputs every case may read (never write): a synthetic walk, a KITTI clip, a dataset, a trained
+    run, a labelled set, an RGB-D folder, a map, a benchmark config and tiny random models."""
+
+    root: Path
+    data: Path
+
+    @property
+    def walk(self) -> Path:
+        return self.root / "walk"
+
+    @property
+    def kitti(self) -> Path:
+        return self.data / "kitti06"
+
+    @property
+    def dataset(self) -> Path:
+        return self.root / "dataset"
+
+    @property
+    def run(self) -> Path:
+        return self.root / "run"
+
+    @property
+    def labelled(self) -> Path:
+        return self.root / "labelled"
+
+    @property
+    def rgbd(self) -> Path:
+        return self.data / "kitti_depth"
+
+    @property
+    def map(self) -> Path:
+        return self.root / "map"
+
+    @property
+    def ade(self) -> Path:
+        return self.root / "segformer_ade"
+
+
+@pytest.fixture(scope="module")
+def world(tmp_path_factory, data_dir, synthetic_dataset) -> World:
+    from egotrav.deploy.navigate import run_map
+    from egotrav.config import load_profile
+    from egotrav.io.recording import Recording
+    from egotrav.model.baselines import save_random_semantic_model
+    from egotrav.train.loop import train
+
+    root = tmp_path_factory.mktemp("world")
+    world = World(root, data_dir)
+    SyntheticWalk(duration=3.0, fps=5.0).write(world.walk)
+    shutil.copytree(synthetic_dataset, world.dataset)
+    train([world.dataset], world.run, TrainConfig(epochs=1, batch_size=4, image_size=64, val_fraction=0.25, loss="bce"))
+    from egotrav.evaluate.labels import convert_labels
+
+    convert_labels(data_dir / "camvid", world.labelled, "camvid")
+    config = load_profile("urban").map.model_copy(update={"size": 20.0, "resolution": 0.2, "depth_scale": 256.0})
+    run_map(Recording(path=world.rgbd, calibration=world.rgbd / "intrinsics.txt"), world.map, config,
+            model=None, traversability=world.rgbd / "traversability", up=None, ground_up=False)
+    save_random_semantic_model("segformer", world.ade, ["road", "sidewalk", "grass", "earth", "path", "wall", "sky"],
+                               size="tiny")
+    return world
+
+
+# --- helpers that build broken inputs ------------------------------------------------------------------------
+
+def text(tmp: Path, name: str, content: str | bytes) -> Path:
+    path = tmp / name
+    path.parent.mkdir(parents=True, exist_ok=True)
+    (path.write_bytes if isinstance(content, bytes) else path.write_text)(content)
+    return path
+
+
+def copy(source: Path, tmp: Path, name: str | None = None) -> Path:
+    target = tmp / (name or source.name)
+    (shutil.copytree if source.is_dir() else shutil.copy)(source, target)
+    return target
+
+
+def walk_camera(w: World, tmp: Path, **values) -> Path:
+    """The walk's ORB-SLAM3 settings with some entries replaced, e.g. fx="0.0"."""
+    content = (w.walk / "camera.yaml").read_text()
+    for key, value in values.items():
+        content = re.sub(rf"(Camera1?\.{key}:)\s*\S+", rf"\g<1> {value}", content)
+    return text(tmp, "camera.yaml", content)
+
+
+def footsteps(w: World, tmp: Path, **changes) -> list:
+    """`egotrav footsteps` on the synthetic walk, with some flags replaced (None drops one)."""
+    flags = {"--trajectory": w.walk / "trajectory.tum", "--calib": w.walk / "camera.yaml",
+             "--times": w.walk / "times.txt", "--height": 1.36, "--out": tmp / "out" / "footsteps.jsonl"}
+    flags.update(changes)
+    recording = flags.pop("RECORDING", w.walk / "images")
+    return ["footsteps", *([] if recording is None else [recording]),
+            *[x for k, v in flags.items() if v is not None for x in (k, v)]]
+
+
+def kitti_footsteps(w: World, tmp: Path, **changes) -> list:
+    flags = {"--trajectory": w.kitti / "poses.txt", "--trajectory-format": "kitti", "--times": w.kitti / "times.txt",
+             "--calib": w.kitti / "calib.txt", "--height": 1.65, "--up": "0,-1,0", "--out": tmp / "out" / "f.jsonl"}
+    flags.update(changes)
+    return ["footsteps", w.kitti / "image_0", *[x for k, v in flags.items() if v is not None for x in (k, v)]]
+
+
+def annotate(w: World, tmp: Path, *extra) -> list:
+    return ["annotate", w.walk / "images", "--trajectory", w.walk / "trajectory.tum", "--calib",
+            w.walk / "camera.yaml", "--times", w.walk / "times.txt", "--height", 1.36, "--out", tmp / "out", *extra]
+
+
+def poses(w: World, tmp: Path, *extra, recording=None) -> list:
+    return ["poses", recording or w.walk / "images", "--times", w.walk / "times.txt", "--out", tmp / "out", *extra]
+
+
+def train(w: World, tmp: Path, *extra, dataset=None) -> list:
+    return ["train", dataset or w.dataset, "--out", tmp / "out", "--epochs", 1, "--image-size", 64, *extra]
+
+
+def dataset_with_manifest(w: World, tmp: Path, lines: str | bytes) -> Path:
+    folder = copy(w.dataset, tmp, "dataset")
+    text(folder, "manifest.jsonl", lines)
+    return folder
+
+
+def first_manifest_line(w: World) -> str:
+    return (w.dataset / "manifest.jsonl").read_text().splitlines()[0]
+
+
+def broken_png(tmp: Path, folder: Path, sub: str) -> Path:
+    """A copy of a labelled set whose first PNG in `sub` is cut to 100 bytes."""
+    target = copy(folder, tmp, "set")
+    first = sorted((target / sub).glob("*.png"))[0]
+    first.write_bytes(first.read_bytes()[:100])
+    return target
+
+
+def relabelled(w: World, tmp: Path, make) -> Path:
+    """A copy of the labelled set whose first label is replaced by make(label)."""
+    target = copy(w.labelled, tmp, "set")
+    first = sorted((target / "labels").glob("*.png"))[0]
+    cv2.imwrite(str(first), make(cv2.imread(str(first), cv2.IMREAD_GRAYSCALE)))
+    return target
+
+
+def rgbd_with_depth(w: World, tmp: Path, depth) -> Path:
+    """A copy of the RGB-D folder whose depth image is replaced by a .npy array."""
+    target = copy(w.rgbd, tmp, "rgbd")
+    for path in (target / "depth").iterdir():
+        path.unlink()
+    stem = next((target / "rgb").iterdir()).stem
+    if isinstance(depth, bytes):
+        text(target / "depth", f"{stem}.npy", depth)
+    elif isinstance(depth, np.ndarray) and depth.dtype != object:
+        cv2.imwrite(str(target / "depth" / f"{stem}.png"), depth) if depth.dtype in (np.uint8, np.uint16) \
+            else np.save(target / "depth" / f"{stem}.npy", depth)
+    else:
+        np.save(target / "depth" / f"{stem}.npy", depth, allow_pickle=True)
+    return target
+
+
+def map_cmd(w: World, tmp: Path, *extra, rgbd=None) -> list:
+    return ["map", rgbd or w.rgbd, "--calib", w.rgbd / "intrinsics.txt", "--depth-scale", 256, "--size", 20,
+            "--resolution", 0.2, "--out", tmp / "out", *extra]
+
+
+def map_with(w: World, tmp: Path, layers: bytes | None = None, **arrays) -> Path:
+    """A copy of the map with map.npz replaced by bytes, or some of its arrays replaced."""
+    target = copy(w.map, tmp, "map")
+    if layers is not None:
+        (target / "map.npz").write_bytes(layers)
+    if arrays:
+        with np.load(target / "map.npz") as saved:
+            content = {name: saved[name] for name in saved.files}
+        np.savez(target / "map.npz", **{**content, **arrays})
+    return target
+
+
+def pickled_npz(tmp: Path) -> bytes:
+    path = tmp / "pickle.npz"
+    np.savez(path, geometric=np.array([{"a": 1}], dtype=object))
+    return path.read_bytes()
+
+
+def navigate(w: World, tmp: Path, *extra, map_dir=None) -> list:
+    return ["navigate", "--map", map_dir or w.map, "--out", tmp / "out", *extra]
+
+
+def model_folder_with(w: World, tmp: Path, keep: str | None, cut: bool = False, extra: dict | None = None) -> Path:
+    """A copy of the run's best/ model folder: only `keep` of its weights (None: none), cut short, or with
+    additional files."""
+    target = copy(w.run / "best", tmp, "model")
+    weights = target / "model.safetensors"
+    if cut:
+        weights.write_bytes(weights.read_bytes()[:1000])
+    if keep != "model.safetensors":
+        weights.unlink()
+    for name, content in (extra or {}).items():
+        text(target, name, content)
+    return target
+
+
+def held(folder: Path, name: str = LOCK_NAME) -> Path:
+    """The folder, with its lock held by 'another process' (this one, through a second descriptor)."""
+    context = exclusive(folder, name=name)
+    context.__enter__()
+    HELD.append(context)
+    return folder
+
+
+def frames(w: World) -> int:
+    return len(list((w.walk / "images").glob("*.png")))
+
+
+HELD: list = []
+GOPRO = Path(__file__).resolve().parents[1] / "data" / "gopro_max_walk" / "max-heromode.mp4"
+
+
+def benchmark_config(w: World, tmp: Path, body: str) -> Path:
+    return text(tmp, "bench.yaml", body)
+
+
+def crafted_benchmark(w: World, tmp: Path, record_id: str) -> Path:
+    import json
+
+    dataset = copy(w.dataset, tmp, "dataset")
+    record = json.loads(first_manifest_line(w))
+    record["id"] = record_id
+    (dataset / "manifest.jsonl").write_text(json.dumps(record) + "\n")
+    return text(tmp, "bench.yaml", f"dataset: {dataset}\nlabelled: {w.labelled}\nrows: [ours]\n")
+
+
+# --- the cases: name -> (command line builder, words the sentence must hold) ---------------------------------
+
+CASES = {
+    # usage
+    "unknown verb": (lambda w, t: ["fly"], ["fly"]),
+    "missing argument": (lambda w, t: ["poses", "--out", t / "out"], ["RECORDING"]),
+    "unknown flag": (lambda w, t: footsteps(w, t, **{"--wings": 2}), ["--wings"]),
+    "a number that is not one": (lambda w, t: train(w, t, "--epochs", "many"), ["--epochs"]),
+    "yaw not a number": (lambda w, t: navigate(w, t, "--goal", "1,0", "--yaw", "left"), ["--yaw"]),
+    # poses
+    "poses: no such recording": (lambda w, t: poses(w, t, recording=t / "nowhere"), ["does not exist"]),
+    "poses: text as video": (lambda w, t: poses(w, t, recording=text(t, "clip.mp4", "hello")), ["clip.mp4"]),
+    "poses: negative height": (lambda w, t: poses(w, t, "--height", -1.65), ["--height"]),
+    "poses: nan height": (lambda w, t: poses(w, t, "--height", "nan"), ["--height"]),
+    "poses: zero keyframe rate": (lambda w, t: poses(w, t, "--keyframes-per-second", 0), ["--keyframes-per-second"]),
+    "poses: unknown scale": (lambda w, t: poses(w, t, "--scale", "magic"), ["--scale"]),
+    "poses: unknown mapper": (lambda w, t: poses(w, t, "--mapper", "magic"), ["--mapper"]),
+    "poses: zero up": (lambda w, t: poses(w, t, "--up", "0,0,0"), ["up"]),
+    "poses: up not numbers": (lambda w, t: poses(w, t, "--up", "a,b,c"), ["up"]),
+    "poses: imu scale without imu": (lambda w, t: poses(w, t, "--scale", "imu"), ["imu"]),
+    "poses: malformed yaml calib": (lambda w, t: poses(w, t, "--calib", text(t, "c.yaml", "%YAML:1.0\n---\nCamera1.fx: [1, 2\n")), ["c.yaml"]),
+    "poses: tab in calib": (lambda w, t: poses(w, t, "--calib", walk_camera(w, t, fx="300.0\t")), ["camera.yaml"]),
+    "poses: zero focal": (lambda w, t: poses(w, t, "--calib", walk_camera(w, t, fx="0.0")), ["focal"]),
+    "poses: calib of another size": (lambda w, t: poses(w, t, "--calib", walk_camera(w, t, width="640")), ["640"]),
+    "poses: empty folder": (lambda w, t: poses(w, t, recording=(t / "empty").mkdir() or t / "empty"), ["empty"]),
+    "poses: one image": (lambda w, t: ["poses", one_image(w, t), "--fps", 5, "--out", t / "out"], ["1 frame"]),
+    "poses: unknown profile": (lambda w, t: poses(w, t, "--profile", "mars"), ["mars"]),
+    "poses: profile with unknown key": (lambda w, t: poses(w, t, "--profile", text(t, "p.yaml", "poses:\n  speed: 3\n")), ["speed"]),
+    "poses: profile with nan": (lambda w, t: poses(w, t, "--profile", text(t, "p.yaml", "poses:\n  keyframes_per_second: .nan\n")), ["keyframes_per_second"]),
+    "poses: profile not yaml": (lambda w, t: poses(w, t, "--profile", text(t, "p.yaml", "poses: [\n")), ["p.yaml"]),
+    "poses: times of another length": (lambda w, t: poses(w, t, "--times", text(t, "times.txt", "0\n0.1\n")), ["times.txt"]),
+    "poses: bad fps": (lambda w, t: ["poses", w.walk / "images", "--fps", 0, "--out", t / "out"], ["--fps"]),
+    # footsteps
+    "footsteps: nan in trajectory": (lambda w, t: footsteps(w, t, **{"--trajectory": text(t, "n.tum", "0 0 0 0 0 0 0 1\n0.1 nan 0 0 0 0 0 1\n")}), ["non-finite"]),
+    "footsteps: garbage trajectory": (lambda w, t: footsteps(w, t, **{"--trajectory": text(t, "g.tum", bytes(range(256)))}), ["g.tum"]),
+    "footsteps: one pose": (lambda w, t: footsteps(w, t, **{"--trajectory": text(t, "o.tum", "0 0 0 0 0 0 0 1\n")}), ["one pose"]),
+    "footsteps: time going back": (lambda w, t: footsteps(w, t, **{"--trajectory": text(t, "b.tum", "0.2 0 0 0 0 0 0 1\n0.1 1 0 0 0 0 0 1\n0.3 2 0 0 0 0 0 1\n")}), ["b.tum"]),
+    "footsteps: zero quaternion": (lambda w, t: footsteps(w, t, **{"--trajectory": text(t, "q.tum", "0 0 0 0 0 0 0 0\n0.1 1 0 0 0 0 0 0\n")}), ["q.tum"]),
+    "footsteps: missing height": (lambda w, t: footsteps(w, t, **{"--height": None}), ["--height"]),
+    "footsteps: negative height": (lambda w, t: footsteps(w, t, **{"--height": -1}), ["--height"]),
+    "footsteps: zero horizon": (lambda w, t: footsteps(w, t, **{"--horizon": 0}), ["--horizon"]),
+    "footsteps: infinite horizon": (lambda w, t: footsteps(w, t, **{"--horizon": "inf"}), ["--horizon"]),
+    "footsteps: no prompts": (lambda w, t: footsteps(w, t, **{"--prompts": 0}), ["--prompts"]),
+    "footsteps: nan up": (lambda w, t: footsteps(w, t, **{"--up": "nan,0,1"}), ["up"]),
+    "footsteps: unknown trajectory format": (lambda w, t: footsteps(w, t, **{"--trajectory-format": "gpx"}), ["gpx"]),
+    "footsteps: calib of another size": (lambda w, t: footsteps(w, t, **{"--calib": walk_camera(w, t, width="160", height="120")}), ["160x120"]),
+    "footsteps: zero focal": (lambda w, t: footsteps(w, t, **{"--calib": walk_camera(w, t, fx="0.0")}), ["focal"]),
+    "footsteps: negative focal": (lambda w, t: footsteps(w, t, **{"--calib": walk_camera(w, t, fy="-300.0")}), ["focal"]),
+    "footsteps: nan centre": (lambda w, t: footsteps(w, t, **{"--calib": walk_camera(w, t, cx=".nan")}), ["camera.yaml"]),
+    "footsteps: calib file missing": (lambda w, t: footsteps(w, t, **{"--calib": t / "none.yaml"}), ["does not exist"]),
+    "footsteps: unknown calib format": (lambda w, t: footsteps(w, t, **{"--calib-format": "blender"}), ["blender"]),
+    "footsteps: singular kitti P0": (lambda w, t: kitti_footsteps(w, t, **{"--calib": text(t, "calib.txt", "P0: " + " ".join(["0"] * 12) + "\n")}), ["calib.txt"]),
+    "footsteps: negative kitti focal": (lambda w, t: kitti_footsteps(w, t, **{"--calib": text(t, "calib.txt", "P0: -707 0 601 0 0 -707 183 0 0 0 1 0\n")}), ["focal"]),
+    "footsteps: kitti calib cut": (lambda w, t: kitti_footsteps(w, t, **{"--calib": text(t, "calib.txt", "P0: 707 0 601\n")}), ["calib.txt"]),
+    "footsteps: kitti camera not in calib": (lambda w, t: kitti_footsteps(w, t, **{"--camera": 7}), ["7"]),
+    "footsteps: kitti poses of 11 columns": (lambda w, t: kitti_footsteps(w, t, **{"--trajectory": text(t, "p.txt", "1 0 0 0 0 1 0 0 0 0 1\n" * 11)}), ["p.txt"]),
+    "footsteps: kitti poses without times": (lambda w, t: kitti_footsteps(w, t, **{"--times": None}), ["--times"]),
+    "footsteps: nan in times": (lambda w, t: footsteps(w, t, **{"--times": text(t, "times.txt", "0\nnan\n0.2\n")}), ["times.txt"]),
+    "footsteps: all times zero": (lambda w, t: footsteps(w, t, **{"--times": text(t, "times.txt", "0\n" * frames(w))}), ["times.txt"]),
+    "footsteps: times too few": (lambda w, t: footsteps(w, t, **{"--times": text(t, "times.txt", "0\n0.1\n")}), ["times.txt"]),
+    "footsteps: trajectory from another clip": (lambda w, t: footsteps(w, t, **{"--trajectory": text(t, "late.tum", "100 0 0 0 0 0 0 1\n101 1 0 0 0 0 0 1\n102 2 0 0 0 0 0 1\n")}), ["same clock"]),
+    "footsteps: no such poses folder": (lambda w, t: footsteps(w, t, **{"--trajectory": None, "--calib": None, "--poses": t / "none"}), ["poses"]),
+    "footsteps: damaged poses folder": (lambda w, t: footsteps(w, t, **{"--trajectory": None, "--calib": None, "--poses": damaged_poses(t)}), ["poses.json"]),
+    "footsteps: poses and trajectory": (lambda w, t: footsteps(w, t, **{"--poses": t}), ["not both"]),
+    "footsteps: no recording no poses": (lambda w, t: footsteps(w, t, RECORDING=None), ["recording"]),
+    "footsteps: without calibration": (lambda w, t: footsteps(w, t, **{"--calib": None}), ["--calib"]),
+    "footsteps: zero fps": (lambda w, t: footsteps(w, t, **{"--times": None, "--fps": 0}), ["--fps"]),
+    "footsteps: held output": (lambda w, t: footsteps(w, t, **{"--out": held(t / "out", ".f.jsonl.lock") / "f.jsonl"}), ["in use"]),
+    # annotate
+    "annotate: list past the clip": (lambda w, t: annotate(w, t, "--select", frame_list(t, "0\n500\n")), ["500"]),
+    "annotate: list missing": (lambda w, t: annotate(w, t, "--select", f"list:{t / 'none.txt'}"), ["does not exist"]),
+    "annotate: list of words": (lambda w, t: annotate(w, t, "--select", frame_list(t, "first\n")), ["l.txt"]),
+    "annotate: empty list": (lambda w, t: annotate(w, t, "--select", frame_list(t, "")), ["no frame"]),
+    "annotate: every zero": (lambda w, t: annotate(w, t, "--select", "every:0"), ["--select"]),
+    "annotate: unknown selection": (lambda w, t: annotate(w, t, "--select", "best"), ["--select"]),
+    "annotate: unknown backend": (lambda w, t: annotate(w, t, "--backend", "spark"), ["spark"]),
+    "annotate: zero workers": (lambda w, t: annotate(w, t, "--workers", 0), ["--workers"]),
+    "annotate: no such prompt model": (lambda w, t: annotate(w, t, "--prompt-model", t / "sam"), ["sam"]),
+    "annotate: prompt model without weights": (lambda w, t: annotate(w, t, "--prompt-model", sam_without_weights(t)), ["weights"]),
+    "annotate: prompt model without its decoder": (lambda w, t: annotate(w, t, "--prompt-model", sam_without_decoder(t)), ["mask_decoder"]),
+    "annotate: pickle-only prompt model": (lambda w, t: annotate(w, t, "--prompt-model", sam_pickle_only(t)), ["cannot be read"]),
+    "annotate: semantic model without decode head": (lambda w, t: annotate(w, t, "--semantic-model", segformer_without_head(w, t)), ["decode_head"]),
+    "annotate: class map the model lacks": (lambda w, t: annotate(w, t, "--semantic-model", w.ade, "--class-map", "cityscapes"), ["cityscapes"]),
+    "annotate: class map without a semantic model": (lambda w, t: annotate(w, t, "--class-map", "martian"), ["--semantic-model"]),
+    "annotate: unknown class map": (lambda w, t: annotate(w, t, "--semantic-model", w.ade, "--class-map", "martian"), ["martian"]),
+    "annotate: resumed with another height": (lambda w, t: annotate_twice(w, t, "--height", 0.8), ["height"]),
+    "annotate: resumed with another profile": (lambda w, t: annotate_twice(w, t, "--profile", "field"), ["--fresh"]),
+    "annotate: held output": (lambda w, t: annotate(w, t) + ["--out", held(t / "held")], ["in use"]),
+    "annotate: damaged manifest to resume": (lambda w, t: annotate(w, t) + ["--out", dataset_with_manifest(w, t, b"\x00\xff garbage\n")], ["manifest"]),
+    # prompt
+    "prompt: no such image": (lambda w, t: ["prompt", t / "none.png", "--points", "10,10", "--out", t / "out" / "m.png"], ["does not exist"]),
+    "prompt: points not numbers": (lambda w, t: ["prompt", w.walk / "images" / "000000.png", "--points", "a,b", "--out", t / "out" / "m.png"], ["--points"]),
+    "prompt: point outside": (lambda w, t: ["prompt", w.walk / "images" / "000000.png", "--points", "5000,10", "--out", t / "out" / "m.png"], ["5000"]),
+    "prompt: no points": (lambda w, t: ["prompt", w.walk / "images" / "000000.png", "--points", "", "--out", t / "out" / "m.png"], ["--points"]),
+    "prompt: nan point": (lambda w, t: ["prompt", w.walk / "images" / "000000.png", "--points", "nan,3", "--out", t / "out" / "m.png"], ["--points"]),
+    "prompt: corrupt image": (lambda w, t: ["prompt", text(t, "bad.png", b"\x89PNG\r\n\x1a\n" + bytes(50)), "--points", "10,10", "--out", t / "out" / "m.png"], ["bad.png"]),
+    # telemetry
+    "telemetry: text as video": (lambda w, t: ["telemetry", text(t, "notes.mp4", "hello"), "--out", t / "out"], ["not a readable video"]),
+    "telemetry: video without telemetry": (lambda w, t: ["telemetry", plain_video(w, t), "--out", t / "out"], ["telemetry"]),
+    "telemetry: no such file": (lambda w, t: ["telemetry", t / "none.mp4", "--out", t / "out"], ["does not exist"]),
+    "telemetry: bag without imu topic": (lambda w, t: ["telemetry", bag(t), "--out", t / "out"], ["--imu-topic"]),
+    # train
+    "train: no such dataset": (lambda w, t: train(w, t, dataset=t / "none"), ["does not exist"]),
+    "train: cut manifest line": (lambda w, t: train(w, t, dataset=dataset_with_manifest(w, t, first_manifest_line(w)[:40] + "\n")), ["manifest.jsonl"]),
+    "train: random bytes manifest": (lambda w, t: train(w, t, dataset=dataset_with_manifest(w, t, bytes(range(256)))), ["manifest.jsonl"]),
+    "train: id climbing out": (lambda w, t: train(w, t, dataset=dataset_with_manifest(w, t, first_manifest_line(w).replace('"frame_000000"', '"../../etc/passwd"'))), ["../../etc/passwd"]),
+    "train: absolute id": (lambda w, t: train(w, t, dataset=dataset_with_manifest(w, t, first_manifest_line(w).replace('"frame_000000"', '"/etc/passwd"'))), ["/etc/passwd"]),
+    "train: unknown loss": (lambda w, t: train(w, t, "--loss", "nope"), ["--loss"]),
+    "train: unknown adaptor": (lambda w, t: train(w, t, "--adaptor", "mlp"), ["--adaptor"]),
+    "train: unknown backbone": (lambda w, t: train(w, t, "--backbone", "vgg"), ["--backbone"]),
+    "train: zero epochs": (lambda w, t: train(w, t, "--epochs", 0), ["--epochs"]),
+    "train: negative lr": (lambda w, t: train(w, t, "--lr", -1), ["--lr"]),
+    "train: nan lr": (lambda w, t: train(w, t, "--lr", "nan"), ["--lr"]),
+    "train: zero batch": (lambda w, t: train(w, t, "--batch-size", 0), ["--batch-size"]),
+    "train: validation over one": (lambda w, t: train(w, t, "--val-fraction", 1.5), ["--val-fraction"]),
+    "train: tiny image size": (lambda w, t: train(w, t, "--image-size", 7), ["--image-size"]),
+    "train: confidence over one": (lambda w, t: train(w, t, "--min-confidence", 2), ["--min-confidence"]),
+    "train: resume with no run": (lambda w, t: train(w, t, "--resume"), ["nothing to resume"]),
+    "train: over an existing run": (lambda w, t: ["train", w.dataset, "--out", copy(w.run, t, "run"), "--epochs", 1, "--image-size", 64], ["--fresh"]),
+    "train: resume and fresh": (lambda w, t: train(w, t, "--resume", "--fresh"), ["--fresh"]),
+    "train: resume with other settings": (lambda w, t: ["train", w.dataset, "--out", copy(w.run, t, "run"), "--resume", "--image-size", 96], ["image_size"]),
+    "train: corrupt label": (lambda w, t: train(w, t, dataset=broken_png(t, w.dataset, "labels")), ["labels"]),
+    "train: corrupt image": (lambda w, t: train(w, t, dataset=broken_png(t, w.dataset, "images")), ["images"]),
+    "train: no such init": (lambda w, t: train(w, t, "--init", t / "segformer"), ["segformer"]),
+    "train: init with cut weights": (lambda w, t: train(w, t, "--init", cut_segformer(w, t)), ["cannot be read"]),
+    "train: empty dataset": (lambda w, t: train(w, t, dataset=dataset_with_manifest(w, t, "")), ["no sample"]),
+    "train: held output": (lambda w, t: train(w, t) + ["--out", held(t / "held")], ["in use"]),
+    # predict
+    "predict: no such model": (lambda w, t: ["predict", t / "none", w.walk / "images", "--out", t / "out"], ["does not exist"]),
+    "predict: cut weights": (lambda w, t: ["predict", model_folder_with(w, t, "model.safetensors", cut=True), w.walk / "images", "--out", t / "out"], ["cannot be read"]),
+    "predict: pickle-only model": (lambda w, t: ["predict", model_folder_with(w, t, None, extra={"pytorch_model.bin": b"PK\x03\x04"}), w.walk / "images", "--out", t / "out"], ["safetensors"]),
+    "predict: no weights": (lambda w, t: ["predict", model_folder_with(w, t, None), w.walk / "images", "--out", t / "out"], ["weights"]),
+    "predict: garbage onnx": (lambda w, t: ["predict", text(t, "m.onnx", bytes(range(256))), w.walk / "images", "--out", t / "out"], ["m.onnx"]),
+    "predict: unknown backend": (lambda w, t: ["predict", w.run, w.walk / "images", "--out", t / "out", "--backend", "tensorflow"], ["--backend"]),
+    "predict: int8 of a PyTorch run": (lambda w, t: ["predict", w.run, w.walk / "images", "--out", t / "out", "--precision", "int8"], ["egotrav export"]),
+    "predict: no such recording": (lambda w, t: ["predict", w.run, t / "none", "--out", t / "out"], ["does not exist"]),
+    "predict: truncated video": (lambda w, t: ["predict", w.run, truncated_video(w, t), "--out", t / "out"], ["cut.mp4"]),
+    "predict: folder without images": (lambda w, t: ["predict", w.run, (t / "empty").mkdir() or t / "empty", "--out", t / "out"], ["empty"]),
+    # export
+    "export: no such run": (lambda w, t: ["export", t / "none", "--out", t / "out" / "m.onnx"], ["does not exist"]),
+    "export: cut weights": (lambda w, t: ["export", model_folder_with(w, t, "model.safetensors", cut=True), "--out", t / "out" / "m.onnx"], ["cannot be read"]),
+    "export: not a model": (lambda w, t: ["export", w.dataset, "--out", t / "out" / "m.onnx"], ["dataset"]),
+    "export: int8 without calibration": (lambda w, t: ["export", w.run, "--out", t / "out" / "m.onnx", "--int8"], ["--calibration"]),
+    "export: unknown format": (lambda w, t: ["export", w.run, "--out", t / "out" / "m.onnx", "--format", "tflite"], ["--format"]),
+    "export: calibration without int8": (lambda w, t: ["export", w.run, "--out", t / "out" / "m.onnx", "--calibration", w.dataset], ["--int8"]),
+    # labels
+    "labels: unknown class map": (lambda w, t: ["labels", "convert", w.data / "camvid", t / "out", "--classes", "nope"], ["nope"]),
+    "labels: no labels folder": (lambda w, t: ["labels", "convert", w.walk, t / "out", "--classes", "camvid"], ["labels"]),
+    "labels: class yaml with unknown key": (lambda w, t: ["labels", "convert", w.data / "camvid", t / "out", "--classes", text(t, "c.yaml", "traversable: [1]\nroads: [2]\n")], ["roads"]),
+    "labels: class yaml of words": (lambda w, t: ["labels", "convert", w.data / "camvid", t / "out", "--classes", text(t, "c.yaml", "traversable: [road]\n")], ["c.yaml"]),
+    # evaluate
+    "evaluate: threshold over one": (lambda w, t: ["evaluate", w.run, "--data", w.labelled, "--out", t / "out", "--threshold", 2], ["--threshold"]),
+    "evaluate: nan threshold": (lambda w, t: ["evaluate", w.run, "--data", w.labelled, "--out", t / "out", "--threshold", "nan"], ["--threshold"]),
+    "evaluate: label values outside": (lambda w, t: ["evaluate", w.run, "--data", relabelled(w, t, lambda x: np.full_like(x, 77)), "--out", t / "out"], ["77"]),
+    "evaluate: colour labels": (lambda w, t: ["evaluate", w.run, "--data", colour_labels(w, t), "--out", t / "out"], ["3 channels"]),
+    "evaluate: corrupt label": (lambda w, t: ["evaluate", w.run, "--data", broken_png(t, w.labelled, "labels"), "--out", t / "out"], ["labels"]),
+    "evaluate: corrupt image": (lambda w, t: ["evaluate", w.run, "--data", broken_png(t, w.labelled, "images"), "--out", t / "out"], ["images"]),
+    "evaluate: neither model nor predictions": (lambda w, t: ["evaluate", "--data", w.labelled, "--out", t / "out"], ["--predictions"]),
+    "evaluate: predictions missing": (lambda w, t: ["evaluate", "--data", w.labelled, "--predictions", (t / "p").mkdir() or t / "p", "--out", t / "out"], ["p"]),
+    "evaluate: value table the model lacks": (lambda w, t: ["evaluate", "heuristic", "--semantic-model", w.ade, "--values", "mapillary", "--data", w.labelled, "--out", t / "out"], ["mapillary"]),
+    "evaluate: no such group file": (lambda w, t: ["evaluate", w.run, "--data", w.labelled, "--group-by", t / "g.txt", "--out", t / "out"], ["g.txt"]),
+    "evaluate: no such labelled set": (lambda w, t: ["evaluate", w.run, "--data", t / "none", "--out", t / "out"], ["does not exist"]),
+    # map
+    "map: depth of objects": (lambda w, t: map_cmd(w, t, rgbd=rgbd_with_depth(w, t, np.array([{"a": 1}], dtype=object))), ["depth"]),
+    "map: depth of garbage": (lambda w, t: map_cmd(w, t, rgbd=rgbd_with_depth(w, t, bytes(range(256)))), ["depth"]),
+    "map: uint8 depth": (lambda w, t: map_cmd(w, t, rgbd=rgbd_with_depth(w, t, np.full((375, 1242), 9, np.uint8))), ["uint8"]),
+    "map: bool depth": (lambda w, t: map_cmd(w, t, rgbd=rgbd_with_depth(w, t, np.ones((375, 1242), bool))), ["bool"]),
+    "map: huge size": (lambda w, t: map_cmd(w, t, "--size", 1e9), ["cells"]),
+    "map: zero resolution": (lambda w, t: map_cmd(w, t, "--resolution", 0), ["--resolution"]),
+    "map: nan resolution": (lambda w, t: map_cmd(w, t, "--resolution", "nan"), ["--resolution"]),
+    "map: zero depth scale": (lambda w, t: map_cmd(w, t, "--depth-scale", 0), ["--depth-scale"]),
+    "map: no rgb folder": (lambda w, t: map_cmd(w, t, rgbd=w.walk), ["rgb"]),
+    "map: zero up": (lambda w, t: map_cmd(w, t, "--up", "0,0,0"), ["up"]),
+    "map: poses fewer than frames": (lambda w, t: map_cmd(w, t, "--poses", text(t, "p.tum", "")), ["p.tum"]),
+    "map: without calibration": (lambda w, t: ["map", w.rgbd, "--out", t / "out"], ["--calib"]),
+    # navigate
+    "navigate: nan goal": (lambda w, t: navigate(w, t, "--goal", "nan,nan"), ["--goal"]),
+    "navigate: infinite goal": (lambda w, t: navigate(w, t, "--goal", "inf,0"), ["--goal"]),
+    "navigate: nan ahead": (lambda w, t: navigate(w, t, "--ahead", "nan"), ["--ahead"]),
+    "navigate: negative ahead": (lambda w, t: navigate(w, t, "--ahead", -3), ["--ahead"]),
+    "navigate: one number goal": (lambda w, t: navigate(w, t, "--goal", "1"), ["--goal"]),
+    "navigate: infinite yaw": (lambda w, t: navigate(w, t, "--ahead", 3, "--yaw", "inf"), ["--yaw"]),
+    "navigate: goal outside the map": (lambda w, t: navigate(w, t, "--goal", "500,0"), ["500"]),
+    "navigate: zero time budget": (lambda w, t: navigate(w, t, "--goal", "3,0", "--time-budget", 0), ["--time-budget"]),
+    "navigate: garbage map": (lambda w, t: navigate(w, t, "--goal", "3,0", map_dir=map_with(w, t, bytes(range(256)))), ["map.npz"]),
+    "navigate: pickled map": (lambda w, t: navigate(w, t, "--goal", "3,0", map_dir=map_with(w, t, pickled_npz(t))), ["map.npz"]),
+    "navigate: zero resolution map": (lambda w, t: navigate(w, t, "--goal", "3,0", map_dir=map_with(w, t, resolution=np.float64(0))), ["map.npz", "positive"]),
+    "navigate: no such map": (lambda w, t: navigate(w, t, "--goal", "3,0", map_dir=t / "none"), ["does not exist"]),
+    # benchmark
+    "benchmark: no such config": (lambda w, t: ["benchmark", "--config", t / "b.yaml", "--out", t / "out"], ["b.yaml"]),
+    "benchmark: unknown key": (lambda w, t: ["benchmark", "--config", benchmark_config(w, t, f"dataset: {w.dataset}\nlabelled: {w.labelled}\nepochs: 3\n"), "--out", t / "out"], ["epochs"]),
+    "benchmark: unknown row": (lambda w, t: ["benchmark", "--config", benchmark_config(w, t, f"dataset: {w.dataset}\nlabelled: {w.labelled}\nrows: [magic]\n"), "--out", t / "out"], ["magic"]),
+    "benchmark: not yaml": (lambda w, t: ["benchmark", "--config", benchmark_config(w, t, "rows: [\n"), "--out", t / "out"], ["bench.yaml"]),
+    "benchmark: absolute id": (lambda w, t: ["benchmark", "--config", crafted_benchmark(w, t, "/tmp/escaped"), "--out", t / "out", "--quick"], ["/tmp/escaped"]),
+    "benchmark: id climbing out": (lambda w, t: ["benchmark", "--config", crafted_benchmark(w, t, "../../escaped"), "--out", t / "out", "--quick"], ["../../escaped"]),
+    "benchmark: held output": (lambda w, t: ["benchmark", "--config", w.data / "benchmark" / "benchmark.yaml", "--out", held(t / "out"), "--quick"], ["in use"]),
+    # review
+    "review: no such dataset": (lambda w, t: ["review", t / "none"], ["does not exist"]),
+    "review: port out of range": (lambda w, t: ["review", w.dataset, "--port", 70000], ["--port"]),
+    "review: damaged manifest": (lambda w, t: ["review", dataset_with_manifest(w, t, bytes(range(256)))], ["manifest"]),
+    # demo
+    "demo: no such data": (lambda w, t: ["demo", "--data", t / "none", "--out", t / "out"], ["bundled samples"]),
+    "demo: negative budget": (lambda w, t: ["demo", "--time-budget", -1, "--out", t / "out"], ["--time-budget"]),
+    "demo: nan budget": (lambda w, t: ["demo", "--time-budget", "nan", "--out", t / "out"], ["--time-budget"]),
+}
+
+
+# --- builders used by several cases ---------------------------------------------------------------------------
+
+def frame_list(tmp: Path, content: str) -> str:
+    return f"list:{text(tmp, 'l.txt', content)}"
+
+
+def one_image(w: World, tmp: Path) -> Path:
+    folder = tmp / "one"
+    folder.mkdir()
+    shutil.copy(w.walk / "images" / "000000.png", folder)
+    return folder
+
+
+def damaged_poses(tmp: Path) -> Path:
+    folder = tmp / "poses"
+    text(folder, "poses.json", '{"checks": ')
+    return folder
+
+
+def plain_video(w: World, tmp: Path) -> Path:
+    from egotrav.io.video import write_video
+
+    frames = [cv2.imread(str(p)) for p in sorted((w.walk / "images").glob("*.png"))]
+    return write_video(frames, tmp / "plain.mp4", fps=30.0)
+
+
+def truncated_video(w: World, tmp: Path) -> Path:
+    whole = plain_video(w, tmp)
+    cut = tmp / "cut.mp4"
+    cut.write_bytes(whole.read_bytes()[: whole.stat().st_size // 2])
+    return cut
+
+
+def bag(tmp: Path) -> Path:
+    from .poses.bags import write_walk_bag
+
+    return write_walk_bag(GOPRO, tmp / "walk.bag", tf_static=False)
+
+
+def sam_folder(tmp: Path) -> Path:
+    from .annotate.tiny_models import save_tiny_sam
+
+    return save_tiny_sam(tmp / "sam")
+
+
+def sam_without_weights(tmp: Path) -> Path:
+    folder = sam_folder(tmp)
+    (folder / "model.safetensors").unlink()
+    return folder
+
+
+def sam_without_decoder(tmp: Path) -> Path:
+    from safetensors.torch import load_file, save_file
+
+    folder = sam_folder(tmp)
+    tensors = load_file(folder / "model.safetensors")
+    save_file({k: v for k, v in tensors.items() if not k.startswith("mask_decoder.")}, folder / "model.safetensors",
+              metadata={"format": "pt"})
+    return folder
+
+
+def sam_pickle_only(tmp: Path) -> Path:
+    folder = sam_without_weights(tmp)
+    (folder / "pytorch_model.bin").write_bytes(b"not really a pickle")
+    return folder
+
+
+def segformer_without_head(w: World, tmp: Path) -> Path:
+    from safetensors.torch import load_file, save_file
+
+    folder = copy(w.ade, tmp, "segformer")
+    tensors = load_file(folder / "model.safetensors")
+    save_file({k: v for k, v in tensors.items() if not k.startswith("decode_head.")}, folder / "model.safetensors",
+              metadata={"format": "pt"})
+    return folder
+
+
+def cut_segformer(w: World, tmp: Path) -> Path:
+    folder = copy(w.ade, tmp, "segformer")
+    weights = folder / "model.safetensors"
+    weights.write_bytes(weights.read_bytes()[:1000])
+    return folder
+
+
+def colour_labels(w: World, tmp: Path) -> Path:
+    target = copy(w.labelled, tmp, "set")
+    first = sorted((target / "labels").glob("*.png"))[0]
+    grey = cv2.imread(str(first), cv2.IMREAD_GRAYSCALE)
+    cv2.imwrite(str(first), np.dstack([grey, np.zeros_like(grey), 255 - grey]))
+    return target
+
+
+def annotate_twice(w: World, tmp: Path, *changed) -> list:
+    """An annotate run that finished into tmp/out, then the same command with other settings."""
+    first = annotate(w, tmp, "--select", "every:3")
+    status, _, err = run_in_process(first)
+    assert status == 0, err
+    return first + list(changed)
+
+
+# --- running a case -------------------------------------------------------------------------------------------
+
+def run_in_process(args) -> tuple[int, str, str]:
+    """`egotrav ARGS` through the real entry point, in this process: (exit status, stdout, stderr). Output
+    is taken at the file descriptors, so what libraries print from C counts too."""
+    import os
+    import tempfile
+
+    saved_argv = sys.argv
+    sys.argv = ["egotrav", *map(str, args)]
+    with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
+        sys.stdout.flush(), sys.stderr.flush()
+        saved = os.dup(1), os.dup(2)
+        saved_streams = sys.stdout, sys.stderr
+        os.dup2(out.fileno(), 1), os.dup2(err.fileno(), 2)
+        sys.stdout, sys.stderr = out, err
+        try:
+            main()
+            status = 0
+        except SystemExit as stop:
+            status = stop.code if isinstance(stop.code, int) else (0 if stop.code is None else 1)
+        finally:
+            out.flush(), err.flush()
+            sys.stdout, sys.stderr = saved_streams
+            os.dup2(saved[0], 1), os.dup2(saved[1], 2)
+            os.close(saved[0]), os.close(saved[1])
+            sys.argv = saved_argv
+        out.seek(0), err.seek(0)
+        return status, out.read(), err.read()
+
+
+def snapshot(folder: Path) -> dict:
+    """Every file under the folder but the lock files (.lock): path -> (size, modification time)."""
+    return {p: (p.stat().st_size, p.stat().st_mtime_ns) for p in folder.rglob("*")
+            if p.is_file() and not p.name.endswith(".lock")}
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_bad_input_is_one_sentence(name, world, tmp_path):
+    build, words = CASES[name]
+    try:
+        args = build(world, tmp_path)
+        before = snapshot(tmp_path)
+        status, stdout, stderr = run_in_process(args)
+    finally:
+        while HELD:
+            HELD.pop().__exit__(None, None, None)
+    lines = [line for line in stderr.splitlines() if line.strip() and not PROGRESS.match(line)]
+    assert status == 2, f"exit {status}; stderr: {stderr}; stdout: {stdout[-500:]}"
+    assert "Traceback" not in stderr + stdout
+    assert len(lines) == 1, stderr
+    for word in words:
+        assert word in lines[0], lines[0]
+    after = snapshot(tmp_path)
+    written = sorted(str(p.relative_to(tmp_path)) for p in after if before.get(p) != after[p])
+    assert not written, f"files written by a refused command: {written}"
+
+
+def test_there_are_at_least_a_hundred_cases():
+    assert len(CASES) >= 100
