@@ -1,12 +1,20 @@
-"""One `predict` for a trained estimator, whether a PyTorch run (or model folder) or an ONNX file.
+"""One `predict` for a trained estimator: a PyTorch run (or model folder), an ONNX file, or OpenVINO IR.
 
 Frames of any size in, traversability of the same size out: the runtime resizes each frame so its
-shorter side is the training size, normalises it as in training, and scales the prediction back.
+shorter side is the training size, normalises it as in training, runs the network, and resizes its
+low-resolution logits once, straight to the frame's size, before the sigmoid.
+
+Backends: ONNX Runtime (with its CUDA or TensorRT providers where installed) and OpenVINO, which reads the
+same ONNX file. `auto` takes ONNX Runtime on a GPU, OpenVINO on a CPU with native bf16 (AMX or
+AVX512-BF16, where OpenVINO runs bf16 by default and is much faster), and ONNX Runtime otherwise.
+Neither imports torch or transformers; only a PyTorch run does.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import json
+import os
 from pathlib import Path
 
 import cv2
@@ -15,64 +23,182 @@ import numpy as np
 from egotrav.errors import InputError
 from egotrav.model.preprocess import CHANNELS, IMAGE_MEAN, IMAGE_STD, preprocess
 
-#: ONNX metadata key holding the preprocessing (image_size, image_mean, image_std).
+#: Metadata keys of an exported model: the preprocessing (image_size, image_mean, image_std, channels) and
+#: the precision of its weights ("fp32" or "int8").
 PREPROCESSING_KEY = "egotrav_preprocessing"
+PRECISION_KEY = "egotrav_precision"
+#: The exported graph's output: logits at the backbone's resolution. Files exported before it ended at the
+#: full-size sigmoid, under the name "traversability".
+OUTPUT_NAME = "logits"
+BACKENDS = ("auto", "onnxruntime", "openvino")
+PRECISIONS = ("auto", "fp32", "bf16", "int8")
+GPU_PROVIDERS = ("TensorrtExecutionProvider", "CUDAExecutionProvider")
 
 
 def model_folder(path: Path) -> Path:
     """A run's best checkpoint (else its last), or the model folder itself."""
+    if not path.exists():
+        raise InputError(f"{path} does not exist")
     for candidate in (path / "best", path / "last", path):
         if (candidate / "config.json").is_file():
             return candidate
     raise InputError(f"{path} is neither a training run nor a model folder (no config.json)")
 
 
+def load_estimator(path: Path):
+    """The trained estimator (in eval mode) of a run or model folder: safetensors only, every weight present,
+    or one sentence."""
+    from egotrav import weights
+    from egotrav.model.estimator import TraversabilityEstimator
+
+    return weights.load(TraversabilityEstimator, model_folder(path), "traversability estimator", own=True).eval()
+
+
+def native_bf16() -> bool:
+    """Whether this CPU computes bf16 natively (AMX or AVX512-BF16); elsewhere bf16 is no faster than f32."""
+    try:
+        flags = Path("/proc/cpuinfo").read_text().split()
+    except OSError:
+        return False
+    return "amx_bf16" in flags or "avx512_bf16" in flags
+
+
+def choose_backend(path: Path) -> str:
+    """The `auto` backend for an exported model (see the module docstring)."""
+    if path.suffix == ".xml":
+        return "openvino"
+    import onnxruntime
+
+    if any(p in GPU_PROVIDERS for p in onnxruntime.get_available_providers()):
+        return "onnxruntime"
+    return "openvino" if importlib.util.find_spec("openvino") and native_bf16() else "onnxruntime"
+
+
+def openvino_cache() -> dict:
+    """OpenVINO's cache of compiled models, in the user's cache folder: measured here, a model compiled once
+    compiles again in a quarter of the time (0.2 s instead of 0.8 s for int8), so a restart serves sooner."""
+    folder = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "egotrav" / "openvino"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError:  # a read-only home: compile every time
+        return {}
+    return {"CACHE_DIR": str(folder)}
+
+
+def sigmoid(x: np.ndarray) -> np.ndarray:
+    return 0.5 + 0.5 * np.tanh(0.5 * x)  # no overflow for large logits, unlike 1 / (1 + exp(-x))
+
+
 class TraversabilityRuntime:
-    def __init__(self, path: str | Path, threads: int | None = None):
+    """`backend`: auto, onnxruntime or openvino (exported models only). `precision`: auto (int8 for an int8
+    export, bf16 for OpenVINO on a CPU with native bf16, fp32 otherwise), fp32, bf16 (OpenVINO on such a
+    CPU) or int8 (an export made with --int8)."""
+
+    def __init__(self, path: str | Path, backend: str = "auto", precision: str = "auto", threads: int | None = None):
         path = Path(path)
+        if backend not in BACKENDS:
+            raise InputError(f"--backend must be one of {', '.join(BACKENDS)}, not {backend!r}")
+        if precision not in PRECISIONS:
+            raise InputError(f"--precision must be one of {', '.join(PRECISIONS)}, not {precision!r}")
         if not path.exists():
             raise InputError(f"{path} does not exist")
-        if path.suffix == ".onnx":
-            import onnxruntime
+        if path.suffix not in (".onnx", ".xml"):
+            self._load_pytorch(path, backend, precision, threads)
+            return
+        self.model = None  # the PyTorch module, for a run or model folder only
+        self.backend = choose_backend(path) if backend == "auto" else backend
+        metadata = self._load_onnxruntime(path, threads) if self.backend == "onnxruntime" else self._read_openvino(path)
+        if PREPROCESSING_KEY not in metadata:
+            raise InputError(f"{path} was not exported by egotrav export (no preprocessing metadata)")
+        settings = json.loads(metadata[PREPROCESSING_KEY])
+        self.image_size = settings["image_size"]
+        self.mean, self.std = settings.get("image_mean", IMAGE_MEAN), settings.get("image_std", IMAGE_STD)
+        self.channels = settings.get("channels", CHANNELS)
+        self.precision = self._precision(path, precision, metadata.get(PRECISION_KEY, "fp32"))
+        if self.backend == "openvino":
+            self._compile_openvino(threads)
 
-            options = onnxruntime.SessionOptions()
-            if threads:
-                options.intra_op_num_threads = threads
-            try:
-                self.session = onnxruntime.InferenceSession(str(path), options, providers=onnxruntime.get_available_providers())
-            except Exception as error:  # ONNX Runtime raises its own error classes
-                raise InputError(f"{path} is not a loadable ONNX model ({str(error).splitlines()[0]})") from None
-            meta = self.session.get_modelmeta().custom_metadata_map
-            if PREPROCESSING_KEY not in meta:
-                raise InputError(f"{path} was not exported by egotrav export (no preprocessing metadata)")
-            settings = json.loads(meta[PREPROCESSING_KEY])
-            self.image_size = settings["image_size"]
-            self.mean, self.std = settings.get("image_mean", IMAGE_MEAN), settings.get("image_std", IMAGE_STD)
-            self.channels = settings.get("channels", CHANNELS)
-            self.model = None
-        else:
-            import torch
+    def _precision(self, path: Path, asked: str, weights: str) -> str:
+        """The precision asked for, or auto's choice, where the file and the backend can run it."""
+        bf16 = self.backend == "openvino" and native_bf16()
+        if asked == "auto":
+            return "int8" if weights == "int8" else "bf16" if bf16 else "fp32"
+        if asked == "int8" and weights != "int8":
+            raise InputError(f"{path} has fp32 weights, so it cannot run at int8: export it with --int8")
+        if asked != "int8" and weights == "int8":
+            raise InputError(f"{path} has int8 weights, so it runs at int8, not {asked}")
+        if asked == "bf16" and not bf16:
+            raise InputError("bf16 needs the openvino backend on a CPU with AMX or AVX512-BF16"
+                             + ("" if native_bf16() else ", and this CPU has neither"))
+        return asked
 
-            from egotrav.model.estimator import TraversabilityEstimator
+    def _load_pytorch(self, path: Path, backend: str, precision: str, threads: int | None) -> None:
+        if backend != "auto" or precision not in ("auto", "fp32"):
+            raise InputError(f"{path} is a PyTorch model, which runs at fp32 as it is: export it with egotrav export "
+                             f"to choose a backend or precision")
+        import torch
 
-            if threads:
-                torch.set_num_threads(threads)
-            self.device = "cuda" if torch.cuda.is_available() else "cpu"
-            self.model = TraversabilityEstimator.from_pretrained(model_folder(path)).eval().to(self.device)
-            config = self.model.config
-            self.image_size, self.mean, self.std = config.image_size, config.image_mean, config.image_std
-            self.channels = getattr(config, "channels", CHANNELS)
-            self.session = None
+        if threads:
+            torch.set_num_threads(threads)
+        device = "cuda" if torch.cuda.is_available() else "cpu"
+        model = load_estimator(path).to(device)
+        config = model.config
+        self.image_size, self.mean, self.std = config.image_size, config.image_mean, config.image_std
+        self.channels = getattr(config, "channels", CHANNELS)
+        self.backend, self.precision, self.logits, self.model = "pytorch", "fp32", True, model
+
+        def infer(pixels: np.ndarray) -> np.ndarray:
+            with torch.no_grad():
+                return model.traversability_logits(torch.from_numpy(pixels).to(device)).cpu().numpy()
+
+        self._infer = infer
+
+    def _load_onnxruntime(self, path: Path, threads: int | None) -> dict:
+        import onnxruntime
+
+        if path.suffix == ".xml":
+            raise InputError(f"{path} is OpenVINO IR: give the .onnx file for onnxruntime, or --backend openvino")
+        options = onnxruntime.SessionOptions()
+        if threads:
+            options.intra_op_num_threads = threads
+        try:
+            session = onnxruntime.InferenceSession(str(path), options, providers=onnxruntime.get_available_providers())
+        except Exception as error:  # ONNX Runtime raises its own error classes
+            raise InputError(f"{path} is not a loadable ONNX model ({str(error).splitlines()[0]})") from None
+        self.logits = session.get_outputs()[0].name == OUTPUT_NAME
+        self._infer = lambda pixels: session.run(None, {"pixel_values": pixels})[0]
+        return session.get_modelmeta().custom_metadata_map
+
+    def _read_openvino(self, path: Path) -> dict:
+        if not importlib.util.find_spec("openvino"):
+            raise InputError("--backend openvino needs the openvino package (pip install openvino)")
+        import openvino
+
+        self._core = openvino.Core()
+        try:
+            self._network = self._core.read_model(str(path))
+        except Exception as error:  # OpenVINO raises RuntimeError with a multi-line report
+            raise InputError(f"{path} is not a loadable model ({str(error).strip().splitlines()[0]})") from None
+        self.logits = self._network.output(0).get_any_name() == OUTPUT_NAME
+        info = self._network.get_rt_info()  # an ONNX file's metadata, also in IR converted from it, is under framework
+        info = info["framework"] if "framework" in info else {}
+        return {key: info[key].astype(str) for key in (PREPROCESSING_KEY, PRECISION_KEY) if key in info}
+
+    def _compile_openvino(self, threads: int | None) -> None:
+        # int8 networks keep some layers in float: those run at bf16 where the CPU has it natively
+        bf16 = self.precision == "bf16" or (self.precision == "int8" and native_bf16())
+        config = {"PERFORMANCE_HINT": "LATENCY", "INFERENCE_PRECISION_HINT": "bf16" if bf16 else "f32", **openvino_cache()}
+        if threads:
+            config["INFERENCE_NUM_THREADS"] = threads
+        request = self._core.compile_model(self._network, "CPU", config).create_infer_request()
+        self._infer = lambda pixels: request.infer({0: pixels})[0]
 
     def predict(self, frame_bgr: np.ndarray) -> np.ndarray:
         """H x W float32 traversability in [0, 1] for a BGR uint8 frame of any size."""
+        if not isinstance(frame_bgr, np.ndarray) or frame_bgr.ndim != 3 or frame_bgr.shape[2] != 3:
+            raise InputError(f"a frame must be an H x W x 3 BGR image, not {getattr(frame_bgr, 'shape', type(frame_bgr))}")
         pixels = preprocess(frame_bgr, self.image_size, self.mean, self.std, self.channels)[None]
-        if self.session is not None:
-            output = self.session.run(None, {"pixel_values": pixels})[0][0, 0]
-        else:
-            import torch
-
-            with torch.no_grad():
-                output = self.model(torch.from_numpy(pixels).to(self.device))[0, 0].cpu().numpy()
+        output = np.asarray(self._infer(pixels), np.float32)[0, 0]
         height, width = frame_bgr.shape[:2]
-        return cv2.resize(output, (width, height), interpolation=cv2.INTER_LINEAR).clip(0, 1).astype(np.float32)
+        output = cv2.resize(output, (width, height), interpolation=cv2.INTER_LINEAR)
+        return (sigmoid(output) if self.logits else output.clip(0, 1)).astype(np.float32)

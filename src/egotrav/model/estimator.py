@@ -21,6 +21,7 @@ from transformers import (PretrainedConfig, PreTrainedModel, SamVisionConfig, Sa
                           SegformerForSemanticSegmentation)
 from transformers.utils import logging as transformers_logging
 
+from egotrav import weights
 from egotrav.errors import InputError
 from egotrav.model.preprocess import CHANNELS, IMAGE_MEAN, IMAGE_STD
 
@@ -95,16 +96,21 @@ class TraversabilityEstimator(PreTrainedModel):
             nn.init.normal_(module.weight, std=0.02)
             nn.init.zeros_(module.bias)
 
-    def forward(self, pixel_values: torch.Tensor) -> torch.Tensor:
-        """Normalised images (B x 3 x H x W) to traversability in [0, 1] (B x 1 x H x W)."""
+    def traversability_logits(self, pixel_values: torch.Tensor) -> torch.Tensor:
+        """The adaptor's logits (B x 1 x h x w) at the backbone's resolution, before upsampling and sigmoid:
+        what the exported graph computes, so that a runtime resizes once, straight to the frame's size."""
         if self.config.backbone == "segformer":
             logits = self.segformer(pixel_values=pixel_values).logits  # at 1/4 of the input size
         else:
             side = self.sam.config.image_size
             square = nn.functional.interpolate(pixel_values, size=(side, side), mode="bilinear", align_corners=False)
             logits = self.sam(pixel_values=square).last_hidden_state  # 256 channels at 1/16 of the square
-        upsampled = nn.functional.interpolate(self.adaptor(logits), size=pixel_values.shape[-2:], mode="bilinear",
-                                              align_corners=False)
+        return self.adaptor(logits)
+
+    def forward(self, pixel_values: torch.Tensor) -> torch.Tensor:
+        """Normalised images (B x 3 x H x W) to traversability in [0, 1] (B x 1 x H x W)."""
+        upsampled = nn.functional.interpolate(self.traversability_logits(pixel_values), size=pixel_values.shape[-2:],
+                                              mode="bilinear", align_corners=False)
         return torch.sigmoid(upsampled)
 
 
@@ -122,11 +128,9 @@ def _sam_estimator(init: str, adaptor: str, image_size: int) -> TraversabilityEs
                                                        image_size=image_size))
     from transformers import SamModel
 
-    try:
-        encoder = SamModel.from_pretrained(init).vision_encoder
-    except OSError:
-        raise InputError(f"no SAM checkpoint {init!r}: give a Hugging Face model id (with network access), a "
-                         "local SAM-format folder, or scratch") from None
+    # Only the image encoder is used: a checkpoint without SAM's prompt encoder or mask decoder is fine.
+    encoder = weights.load(SamModel, init, "SAM checkpoint for --init",
+                           may_lack=("prompt_encoder.", "mask_decoder.", "shared_image_embedding.")).vision_encoder
     model = TraversabilityEstimator(EstimatorConfig(backbone="sam", sam=encoder.config.to_dict(), adaptor=adaptor,
                                                     image_size=image_size))
     model.sam.vision_encoder.load_state_dict(encoder.state_dict())
@@ -149,11 +153,9 @@ def create_estimator(init: str = "scratch", adaptor: str = "conv1x1", freeze_bac
         segformer = SegformerConfig(num_labels=ADE20K_CLASSES, **off).to_dict()
         model = TraversabilityEstimator(EstimatorConfig(segformer=segformer, adaptor=adaptor, image_size=image_size))
     else:
-        try:
-            segformer = SegformerForSemanticSegmentation.from_pretrained(init)
-        except OSError:
-            raise InputError(f"no Segformer {init!r}: give a Hugging Face model id (with network access), a "
-                             "local model folder, or scratch") from None
+        # An encoder-only checkpoint (nvidia/mit-b0) is fine: the decode head is trained here either way.
+        segformer = weights.load(SegformerForSemanticSegmentation, init, "Segformer for --init",
+                                 may_lack=("decode_head.",))
         model = TraversabilityEstimator(EstimatorConfig(segformer={**segformer.config.to_dict(), **off},
                                                         adaptor=adaptor, image_size=image_size))
         model.segformer.load_state_dict(segformer.state_dict())
