@@ -212,3 +212,36 @@ def _shade(points: np.ndarray, label: np.ndarray, axis: np.ndarray, direction: n
     elevation = direction[:, 2] / np.linalg.norm(direction, axis=1)
     shade = np.where(label == VOID, 0.8 + 0.2 * np.clip(elevation, 0, 1), light * texture)
     return np.clip(colour * shade[:, None], 0, 255).astype(np.uint8)
+
+
+#: Ways `inject_failure` breaks a frame's footsteps, as annotation meets them on other people's video.
+FAILURES = ("prompt_on_obstacle", "track_shifted")
+
+
+def inject_failure(steps, semantic: np.ndarray, kind: str, rng: np.random.Generator):
+    """A copy of a frame's FrameFootsteps broken on purpose, for checking the label confidence against
+    exact truth. `prompt_on_obstacle`: one prompt (and its footstep) moves onto a random non-traversable
+    pixel of the lower half of the frame, as a footstep hidden behind an obstacle lands on it;
+    `track_shifted`: the whole track moves sideways by a quarter of the frame, as a wrong pose or
+    camera height puts it."""
+    from dataclasses import replace
+
+    height, width = semantic.shape
+    pixels, prompts = steps.pixels.copy(), steps.prompts.copy()
+    keep = np.ones(len(pixels), bool)
+    if kind == "prompt_on_obstacle":
+        v, u = np.nonzero(TRAVERSABILITY[semantic] == 0)
+        low = v > height // 2
+        pick = rng.integers(low.sum())
+        moved = np.array([u[low][pick], v[low][pick]], float)
+        which = rng.integers(len(prompts))
+        pixels[np.argmin(np.linalg.norm(pixels - prompts[which], axis=1))] = moved
+        prompts[which] = moved
+    elif kind == "track_shifted":
+        shift = np.array([width / 4 * rng.choice([-1, 1]), 0.0])
+        pixels, prompts = pixels + shift, prompts + shift
+        keep = (pixels[:, 0] >= 0) & (pixels[:, 0] < width)
+        prompts[:, 0] = np.clip(prompts[:, 0], 0, width - 1)
+    else:
+        raise ValueError(f"kind must be one of {FAILURES}")
+    return replace(steps, pixels=pixels[keep], prompts=prompts, depths=steps.depths[keep], times=steps.times[keep])

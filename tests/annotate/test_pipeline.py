@@ -35,7 +35,7 @@ def annotate(folder, out, **options):
 
 
 def test_labels_match_the_synthetic_ground_truth(walk_folder, tmp_path):
-    summary = annotate(walk_folder, tmp_path / "data", select="all", overlays=True)
+    summary = annotate(walk_folder, tmp_path / "data", select="all", overlays=tmp_path / "data" / "overlays")
     assert summary["selected"] == 20
     # The last 3 s have ever fewer footsteps ahead; the final frames have none in view.
     assert summary["written"] >= 10 and summary["written"] + summary.get("no footsteps in view", 0) == 20

@@ -16,24 +16,29 @@ from pathlib import Path
 
 import numpy as np
 
+from egotrav.annotate import confidence
 from egotrav.annotate.footsteps import footsteps_in_frame, load_inputs
 from egotrav.annotate.prompt import area_filter, largest_contour, load_segmenter, walked_corridor
 from egotrav.annotate.refine import apply_rule
 from egotrav.annotate.semantic import load_semantic
-from egotrav.config import Profile, dump_config
+from egotrav.config import Profile, dump_config, require_same_settings
 from egotrav.errors import InputError
-from egotrav.io.dataset import DatasetWriter, write_png, write_sample
+from egotrav.io.dataset import DatasetWriter, clear_dataset, write_png, write_sample
+from egotrav.io.lock import exclusive
 from egotrav.io.recording import Recording
 from egotrav.io.video import ImageFolderFrames
 from egotrav.logs import Progress
 
 BACKENDS = ("local", "ray")
+#: Profile sections that do not change labels: a dataset resumed with other values of these is still one set.
+UNRELATED_SECTIONS = ("name", "poses", "train", "evaluate", "map", "plan")
 #: Frames per Ray task: small enough to balance workers, large enough that decoding up to a chunk is cheap.
 CHUNKS_PER_WORKER = 4
 
 
 def select_frames(how: str, frame_times: np.ndarray, keyframe_times: np.ndarray) -> set[int]:
-    """Frame indices to label: `keyframes` (the trajectory's own, as in the paper), `all`, `every:N`, `list:FILE`."""
+    """Frame indices to label: `keyframes` (the trajectory's own, as in the paper), `all`, `every:N`, `list:FILE`
+    (a list naming a frame the recording does not have is one sentence)."""
     if how == "keyframes":
         spacing = np.median(np.diff(frame_times)) if len(frame_times) > 1 else 1.0
         nearest = np.abs(frame_times[None, :] - keyframe_times[:, None]).argmin(axis=1)
@@ -49,16 +54,22 @@ def select_frames(how: str, frame_times: np.ndarray, keyframe_times: np.ndarray)
         if not path.is_file():
             raise InputError(f"frame list {path} does not exist")
         try:
-            return {int(line.split()[0]) for line in path.read_text().splitlines() if line.strip()}
-        except ValueError:
+            listed = {int(line.split()[0]) for line in path.read_text().splitlines() if line.strip()}
+        except (ValueError, UnicodeDecodeError):
             raise InputError(f"{path} must hold one frame index per line") from None
+        outside = sorted(i for i in listed if not 0 <= i < len(frame_times))
+        if outside:
+            raise InputError(f"{path} names frame {outside[0]}, but the recording has frames 0 to {len(frame_times) - 1}")
+        if not listed:
+            raise InputError(f"{path} names no frame")
+        return listed
     raise InputError(f"--select must be keyframes, all, every:N or list:FILE, not {how!r}")
 
 
 class Labeller:
     """Turns frames into sample files (image, label, overlay) and outcomes for the manifest; owns the models."""
 
-    def __init__(self, out: Path, profile: Profile, track, camera, overlays: bool, source_name: str):
+    def __init__(self, out: Path, profile: Profile, track, camera, overlays: Path | None, source_name: str):
         self.out, self.profile, self.track, self.camera = Path(out), profile, track, camera
         self.overlays, self.source_name = overlays, source_name
         self.segmenter = load_segmenter(profile.prompt)
@@ -100,19 +111,33 @@ class Labeller:
             pending.append((frame, outcome, steps, corridor))
         if not pending:
             return outcomes
+        # One batch for the prompt model: each frame's prompts, then (for the prompt_agreement signal) each
+        # leave-one-out subset of them; SAM embeds each frame once for all of its prompt sets.
+        jobs = [(k, p[2].prompts) for k, p in enumerate(pending)]
+        if self.profile.confidence.prompt_agreement > 0:
+            jobs += [(k, subset) for k, p in enumerate(pending) for subset in confidence.prompt_subsets(p[2].prompts)]
         with self._step("prompt model"):
-            proposals = self.segmenter.propose_batch([p[0].image for p in pending], [p[2].prompts for p in pending],
-                                                     [p[3] for p in pending])
-        for (frame, outcome, steps, _), candidates in zip(pending, proposals):
-            self._finish(frame, outcome, steps, candidates)
+            proposals = self.segmenter.propose_batch([pending[k][0].image for k, _ in jobs], [s for _, s in jobs],
+                                                     [pending[k][3] for k, _ in jobs])
+        subsets = [[] for _ in pending]
+        for (k, _), candidates in zip(jobs[len(pending):], proposals[len(pending):]):
+            subsets[k].append(self._filtered(candidates))
+        for (frame, outcome, steps, _), candidates, others in zip(pending, proposals, subsets):
+            self._finish(frame, outcome, steps, candidates, others)
         return outcomes
 
-    def _finish(self, frame, outcome: dict, steps, proposals: list[np.ndarray]) -> None:
-        """Filters, semantic refinement, the label rule and the sample's files for one segmented frame."""
+    def _filtered(self, proposals: list[np.ndarray]) -> np.ndarray | None:
+        """Area filter, then the largest contour: the prompt mask, or None when no proposal is large enough."""
+        prompt = self.profile.prompt
+        chosen = area_filter(proposals, prompt.min_area_fraction)
+        return None if chosen is None else largest_contour(chosen, prompt.fill_holes)
+
+    def _finish(self, frame, outcome: dict, steps, proposals: list[np.ndarray], others: list) -> None:
+        """Filters, semantic refinement, the label rule, the confidence and the sample's files for one
+        segmented frame (`others`: the masks of its prompt subsets)."""
         footsteps, prompt, record = self.profile.footsteps, self.profile.prompt, outcome["record"]
         with self._step("filters"):
-            chosen = area_filter(proposals, prompt.min_area_fraction)
-            mask = None if chosen is None else largest_contour(chosen, prompt.fill_holes)
+            mask = self._filtered(proposals)
         if mask is None:
             outcome["skip"] = "mask below the area threshold"
             return
@@ -121,16 +146,23 @@ class Labeller:
         with self._step("rules"):
             label = apply_rule(mask, steps.pixels, roles, self.profile.refine)
             record.update({"rule": label.rule, "models": {"prompt": prompt.model, "semantic": self.profile.refine.semantic_model}})
+            signals = {"prompt_agreement": confidence.mask_agreement(mask, others),
+                       "footstep_coverage": confidence.footstep_coverage(label.values, steps.pixels),
+                       "colour_consistency": confidence.colour_consistency(frame.image, label.values, steps.pixels,
+                                                                           self.profile.confidence)}
+            score = confidence.combine(signals, self.profile.confidence)
+            record.update({"confidence": None if score is None else round(score, 4),
+                           "confidence_signals": {k: None if v is None else round(v, 4) for k, v in signals.items()}})
         with self._step("writing"):
             write_sample(self.out, outcome["id"], frame.image, label.values)
             # The prompt mask before refinement: the labels of the paper's "without refinement" ablation.
             (self.out / "masks").mkdir(exist_ok=True)
             write_png(self.out / "masks" / f"{outcome['id']}.png", (mask > 0).astype(np.uint8) * 255)
-            if self.overlays:
+            if self.overlays is not None:
                 from egotrav.viz import draw_annotation
 
-                (self.out / "overlays").mkdir(exist_ok=True)
-                write_png(self.out / "overlays" / f"{outcome['id']}.png",
+                self.overlays.mkdir(parents=True, exist_ok=True)
+                write_png(self.overlays / f"{outcome['id']}.png",
                           draw_annotation(frame.image, steps, mask, label.values, footsteps.horizon, roles))
 
     def label_frames(self, frames, wanted: set[int]):
@@ -161,9 +193,13 @@ def _commit(writer: DatasetWriter, outcome: dict, counts: Counter) -> None:
     counts[outcome["skip"] or "written"] += 1
 
 
-def run_annotate(recording: Recording, out: Path, profile: Profile, select: str = "keyframes",
-                 overlays: bool = False, backend: str = "local", workers: int = 1) -> dict:
-    """Label the selected frames of `recording` (which names its trajectory and calibration) into `out`."""
+def run_annotate(recording: Recording, out: Path, profile: Profile, *, select: str = "keyframes",
+                 overlays: Path | None = None, backend: str = "local", workers: int = 1, fresh: bool = False) -> dict:
+    """Label the selected frames of `recording` (which names its trajectory and calibration) into the dataset
+    folder `out`, resuming what a previous run with the same settings left; `overlays` is where pictures go.
+
+    One writer per dataset (a lock); resuming with other settings would mix two label sets under one
+    config.yaml, so it is refused unless `fresh` starts the dataset over."""
     started = time.perf_counter()
     if backend not in BACKENDS:
         raise InputError(f"--backend must be one of {', '.join(BACKENDS)}, not {backend!r}")
@@ -172,25 +208,31 @@ def run_annotate(recording: Recording, out: Path, profile: Profile, select: str 
     source, track, camera, up = load_inputs(recording, profile.footsteps)
     if isinstance(source, ImageFolderFrames):
         source.tolerant = True  # an unreadable image becomes a recorded skip, not the end of the run
-    chosen = select_frames(select, source.timestamps(), track.timestamps)
-    writer = DatasetWriter(out)
-    dump_config(profile, Path(out) / "config.yaml")
-    remaining = sorted(i for i in chosen if f"frame_{i:06d}" not in writer.done)
-    counts: Counter = Counter()
-    labeller_args = (out, profile, track, camera, overlays, str(recording.path))
-    with Progress("annotate") as progress:
-        progress.phase("frames", len(remaining))
-        if backend == "local":
-            labeller = Labeller(*labeller_args)
-            for outcomes in labeller.label_frames(source, set(remaining)) if remaining else ():
-                for outcome in outcomes:
-                    _commit(writer, outcome, counts)
-                progress.advance(len(outcomes))
-        elif remaining:
-            for outcomes in _ray_chunks(remaining, workers, labeller_args, recording):
-                for outcome in outcomes:
-                    _commit(writer, outcome, counts)
-                progress.advance(len(outcomes))
+    frame_times = source.timestamps()
+    chosen = select_frames(select, frame_times, track.timestamps)
+    with exclusive(out, "this dataset"):
+        if fresh:
+            clear_dataset(out)
+        require_same_settings(profile, Path(out) / "config.yaml", "dataset", free=UNRELATED_SECTIONS)
+        labeller_args = (out, profile, track, camera, overlays, str(recording.path))
+        # The models load (and their weights are checked) before the dataset gets a file.
+        labeller = Labeller(*labeller_args) if backend == "local" else None
+        writer = DatasetWriter(out)
+        dump_config(profile, Path(out) / "config.yaml")
+        remaining = sorted(i for i in chosen if f"frame_{i:06d}" not in writer.done)
+        counts: Counter = Counter()
+        with Progress("annotate") as progress:
+            progress.phase("frames", len(remaining))
+            if labeller is not None:
+                for outcomes in labeller.label_frames(source, set(remaining)) if remaining else ():
+                    for outcome in outcomes:
+                        _commit(writer, outcome, counts)
+                    progress.advance(len(outcomes))
+            elif remaining:
+                for outcomes in _ray_chunks(remaining, workers, labeller_args, recording):
+                    for outcome in outcomes:
+                        _commit(writer, outcome, counts)
+                    progress.advance(len(outcomes))
     if remaining and counts["written"] == 0:
         reasons = ", ".join(f"{count} {reason}" for reason, count in counts.items())
         raise InputError(f"none of the {len(remaining)} frames to label became a sample ({reasons}; each is in "
@@ -208,12 +250,18 @@ def _ray_chunks(indices: list[int], workers: int, labeller_args: tuple, recordin
     if started_here:
         ray.init(include_dashboard=False, log_to_driver=False)
     try:
-        gpus = 1 if torch.cuda.is_available() else 0
+        # A share of a GPU each, so that more workers than GPUs still start (they share the GPUs' memory).
+        gpus = min(1.0, torch.cuda.device_count() / workers) if torch.cuda.is_available() else 0
         actors = [ray.remote(num_gpus=gpus)(Labeller).remote(*labeller_args) for _ in range(workers)]
         chunks = np.array_split(np.array(indices), min(len(indices), workers * CHUNKS_PER_WORKER))
         pending = [actors[i % workers].label_chunk.remote(recording, chunk.tolist()) for i, chunk in enumerate(chunks)]
         for result in pending:
-            yield ray.get(result)
+            try:
+                yield ray.get(result)
+            except ray.exceptions.RayTaskError as error:  # a worker's bad input is still one sentence
+                if isinstance(error.cause, InputError):
+                    raise InputError(str(error.cause)) from None
+                raise
     finally:
         if started_here:
             ray.shutdown()

@@ -16,11 +16,15 @@ both stay below 0.22 (0.42 once for the flood fill): a classical method is not S
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import cv2
 import numpy as np
 
+from egotrav import weights
 from egotrav.config import PromptConfig
 from egotrav.errors import InputError
+from egotrav.io.dataset import write_png
 
 
 def parse_points(text: str) -> np.ndarray:
@@ -29,7 +33,7 @@ def parse_points(text: str) -> np.ndarray:
         points = np.array([[float(c) for c in pair.split(",")] for pair in text.split(";") if pair.strip()])
     except ValueError:
         points = np.zeros((0, 3))
-    if points.ndim != 2 or points.shape[1] != 2 or len(points) == 0:
+    if points.ndim != 2 or points.shape[1] != 2 or len(points) == 0 or not np.isfinite(points).all():
         raise InputError(f'--points must look like "u,v;u,v;u,v", got {text!r}')
     return points
 
@@ -79,7 +83,7 @@ class ClassicalSegmenter:
             labels[corridor] = cv2.GC_PR_FGD
         if len(seeds) >= 3:
             cv2.fillConvexPoly(labels, cv2.convexHull(seeds.astype(np.float32)).astype(np.int32), cv2.GC_PR_FGD)
-        labels[: max(2, height // 20)] = cv2.GC_BGD
+        labels[: max(2, int(self.config.sky_rows * height))] = cv2.GC_BGD  # sure background: sky, not path
         radius = max(2, round(self.config.seed_radius * width))
         for u, v in seeds:
             cv2.circle(labels, (round(u), round(v)), radius, cv2.GC_FGD, -1)
@@ -136,6 +140,21 @@ def largest_contour(mask: np.ndarray, fill_holes: bool = True) -> np.ndarray:
     return result > 0 if fill_holes else (result > 0) & mask.astype(bool)
 
 
+def run_prompt(image_path: Path, points: str, out: Path, config: PromptConfig) -> float:
+    """`egotrav prompt`: one image's mask from "u,v;u,v" prompts written to `out` (0/255); the share it covers."""
+    if not Path(image_path).is_file():
+        raise InputError(f"{image_path} does not exist")
+    picture = cv2.imread(str(image_path), cv2.IMREAD_COLOR)
+    if picture is None:
+        raise InputError(f"{image_path} is not a readable image")
+    mask = segment(load_segmenter(config), picture, parse_points(points), config)
+    if mask is None:
+        raise InputError(f"no proposal covers more than {config.min_area_fraction:.0%} of the image")
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
+    write_png(Path(out), mask.astype(np.uint8) * 255)
+    return float(mask.mean())
+
+
 def segment(segmenter, image: np.ndarray, points: np.ndarray, config: PromptConfig,
             corridor: np.ndarray | None = None) -> np.ndarray | None:
     """Step 3 whole: proposals, area filter, contour filter; None when no proposal is large enough."""
@@ -152,15 +171,14 @@ class SamSegmenter:
 
     def __init__(self, model: str, device: str | None = None):
         import torch
-        from transformers import SamModel, SamProcessor, logging
+        from transformers import SamModel, SamProcessor
 
-        logging.set_verbosity_error()
-        try:
-            self.model = SamModel.from_pretrained(model).eval()
-            self.processor = SamProcessor.from_pretrained(model)
-        except OSError:
-            raise InputError(f"no SAM model {model!r}: give a Hugging Face model id (with network access) or a "
-                             "local model folder") from None
+        self.model = weights.load(SamModel, model, "SAM model").eval()
+        with weights.quiet_transformers():
+            try:
+                self.processor = SamProcessor.from_pretrained(model)
+            except OSError:
+                raise InputError(f"the SAM model {model} has no processor settings (preprocessor_config.json)") from None
         self.name = model
         self.device = device or ("cuda" if torch.cuda.is_available() else "cpu")
         self.model.to(self.device)
@@ -171,20 +189,28 @@ class SamSegmenter:
 
     def propose_batch(self, images: list, points: list, corridors: list | None = None) -> list[list[np.ndarray]]:
         """Proposals for several frames: their image embeddings in one forward pass, then one mask decoding
-        (three multimask proposals) per frame's prompt set."""
+        (three multimask proposals) per frame's prompt set. The same image object given several times (one
+        frame with several prompt sets) is embedded once."""
         import torch
 
-        greys = [_grey(image) for image in images]
-        for grey, prompts in zip(greys, points):
-            _check_inside(prompts, grey.shape[1], grey.shape[0])
+        slot = {}  # id(image) -> its row among the embedded images
+        for image in images:
+            slot.setdefault(id(image), len(slot))
+        unique = list({id(image): image for image in images}.values())
+        greys = [_grey(image) for image in unique]
+        for image, prompts in zip(images, points):
+            _check_inside(prompts, image.shape[1], image.shape[0])
         inputs = self.processor.image_processor([cv2.cvtColor(g, cv2.COLOR_GRAY2RGB) for g in greys], return_tensors="pt")
+        dtype = self.model.dtype  # a float16 checkpoint runs in float16
         with torch.no_grad():
-            embeddings = self.model.get_image_embeddings(inputs["pixel_values"].to(self.device))
+            embeddings = self.model.get_image_embeddings(inputs["pixel_values"].to(self.device, dtype=dtype))
         results = []
-        for i, prompts in enumerate(points):
+        for image, prompts in zip(images, points):
+            i = slot[id(image)]
             original, resized = inputs["original_sizes"][i : i + 1], inputs["reshaped_input_sizes"][i : i + 1]
-            scale = float(resized[0, 0]) / float(original[0, 0])  # SAM resizes the longest side, keeping the aspect
-            scaled = torch.tensor(prompts * scale, dtype=torch.float32)[None, None].to(self.device)
+            # Each axis by its own ratio, as the processor resizes them (rounding makes them differ).
+            scale = np.array([float(resized[0, 1]) / float(original[0, 1]), float(resized[0, 0]) / float(original[0, 0])])
+            scaled = torch.tensor(prompts * scale, dtype=dtype)[None, None].to(self.device)
             with torch.no_grad():
                 outputs = self.model(image_embeddings=embeddings[i : i + 1], input_points=scaled, multimask_output=True)
             masks = self.processor.image_processor.post_process_masks(outputs.pred_masks.cpu(), original, resized)[0][0]

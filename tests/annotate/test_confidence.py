@@ -1,0 +1,102 @@
+"""A label's confidence: each signal on its own, their weighted mean, and the manifest of the synthetic walk,
+where prompts moved onto an obstacle must lower it."""
+
+import json
+
+import numpy as np
+import pytest
+
+from egotrav.annotate import confidence, pipeline
+from egotrav.config import ConfidenceConfig
+from egotrav.synthetic import OBSTACLE, SyntheticWalk
+
+from .test_pipeline import annotate
+
+
+def test_leave_one_out_subsets():
+    prompts = np.array([[1.0, 1], [2, 2], [3, 3]])
+    subsets = confidence.prompt_subsets(prompts)
+    assert [s.tolist() for s in subsets] == [[[2, 2], [3, 3]], [[1, 1], [3, 3]], [[1, 1], [2, 2]]]
+    assert confidence.prompt_subsets(prompts[:1]) == []
+
+
+def test_mask_agreement_is_the_mean_iou_and_a_missing_mask_counts_zero():
+    mask = np.zeros((4, 4), bool)
+    mask[:2] = True
+    half = np.zeros_like(mask)
+    half[:1] = True
+    assert confidence.mask_agreement(mask, [mask, half]) == pytest.approx(0.75)
+    assert confidence.mask_agreement(mask, [mask, None]) == pytest.approx(0.5)
+    assert confidence.mask_agreement(mask, []) is None
+
+
+def test_footstep_coverage_counts_footsteps_on_the_label():
+    values = np.zeros((10, 10), np.float32)
+    values[5:] = 0.25  # a road label (0.25) still counts as covered
+    pixels = np.array([[2.0, 7], [3, 8], [4, 1], [5, 2]])
+    assert confidence.footstep_coverage(values, pixels) == 0.5
+    assert confidence.footstep_coverage(values, np.zeros((0, 2))) is None
+
+
+def test_colour_consistency_is_the_share_of_the_label_like_the_walked_surface():
+    image = np.full((20, 20, 3), 128, np.uint8)
+    image[:, 15:] = (30, 160, 40)  # green grass beside a grey path
+    values = np.zeros((20, 20), np.float32)
+    values[:, 10:] = 1  # the label takes 5 columns of path and 5 of grass
+    pixels = np.array([[11.0, 5], [12, 10], [13, 15]])
+    assert confidence.colour_consistency(image, values, pixels, ConfidenceConfig()) == pytest.approx(0.5)
+    assert confidence.colour_consistency(image, np.zeros_like(values), pixels, ConfidenceConfig()) is None
+
+
+def test_the_confidence_is_the_weighted_mean_of_the_measured_signals():
+    config = ConfidenceConfig(prompt_agreement=1, footstep_coverage=3, colour_consistency=0)
+    assert confidence.combine({"prompt_agreement": 0.2, "footstep_coverage": 0.6, "colour_consistency": 0.0},
+                              config) == pytest.approx(0.5)
+    assert confidence.combine({"prompt_agreement": None, "footstep_coverage": 0.6}, config) == pytest.approx(0.6)
+    assert confidence.combine({"prompt_agreement": None, "footstep_coverage": None}, config) is None
+    with pytest.raises(ValueError, match="at least one confidence weight"):
+        ConfidenceConfig(prompt_agreement=0, footstep_coverage=0, colour_consistency=0)
+
+
+def test_prompts_moved_onto_an_obstacle_lower_the_confidence(tmp_path, monkeypatch):
+    """Frame 5 of the synthetic walk sees the bench; its footsteps are moved onto the bench's face, as a
+    track hidden behind it would project. The manifest records the confidence and every signal, each in
+    [0, 1], and the broken frame's confidence falls below the clean frames'."""
+    walk = SyntheticWalk(duration=4.0, fps=5.0)
+    folder = walk.write(tmp_path / "walk")
+    bench = np.argwhere(walk.render(walk.frame_times[5]).semantic == OBSTACLE)[:, ::-1].astype(float)
+    assert len(bench) > 100
+    original = pipeline.footsteps_in_frame
+
+    def moved_onto_the_bench(track, camera, frame, timestamp, config):
+        steps = original(track, camera, frame, timestamp, config)
+        if frame != 5:
+            return steps
+        from dataclasses import replace
+
+        spots = bench[np.linspace(0, len(bench) - 1, len(steps.pixels)).astype(int)]
+        return replace(steps, pixels=spots, prompts=spots[np.linspace(0, len(spots) - 1, len(steps.prompts)).astype(int)])
+
+    monkeypatch.setattr(pipeline, "footsteps_in_frame", moved_onto_the_bench)
+    annotate(folder, tmp_path / "data", select="every:1")
+    records = {r["frame"]: r for r in map(json.loads, (tmp_path / "data/manifest.jsonl").read_text().splitlines())
+               if "skip" not in r}
+    for record in records.values():
+        assert 0 <= record["confidence"] <= 1
+        assert set(record["confidence_signals"]) == {"prompt_agreement", "footstep_coverage", "colour_consistency"}
+        assert all(v is None or 0 <= v <= 1 for v in record["confidence_signals"].values())
+    assert 5 in records
+    clean = [r["confidence"] for frame, r in records.items() if frame != 5]
+    assert records[5]["confidence"] < min(clean), (records[5], clean)
+
+
+def test_prompt_agreement_is_measured_when_it_has_a_weight(tmp_path):
+    from egotrav.annotate.pipeline import run_annotate
+
+    from .test_pipeline import profile, walk_recording
+
+    folder = SyntheticWalk(duration=2.0, fps=5.0).write(tmp_path / "walk")
+    weighted = profile().model_copy(update={"confidence": ConfidenceConfig(prompt_agreement=0.5)})
+    run_annotate(walk_recording(folder), tmp_path / "data", weighted, select="every:4")
+    records = [json.loads(line) for line in (tmp_path / "data/manifest.jsonl").read_text().splitlines()]
+    assert records and all(0.9 <= r["confidence_signals"]["prompt_agreement"] <= 1 for r in records)
