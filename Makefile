@@ -18,7 +18,7 @@ demo: venv
 	$(BIN)/egotrav demo --out out/demo
 
 test: venv
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile
 
 # docs/stages/ from the config models (a test fails when they are stale).
 docs: venv

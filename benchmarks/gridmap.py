@@ -56,7 +56,7 @@ def main() -> None:
         integrate.append(1000 * (middle - began))
         derive.append(1000 * (time.perf_counter() - middle))
     valid = int(np.isfinite(depth).sum())
-    print(f"machine: {platform.machine()}, {os.cpu_count()} CPUs; map {grid.cells}x{grid.cells} cells of {grid.resolution} m")
+    print(f"machine: {platform.machine()}, {os.cpu_count()} CPUs; map {grid.grid.cells}x{grid.grid.cells} cells of {grid.grid.resolution} m")
     print(f"frame {WIDTH}x{HEIGHT}: {valid} valid depths, {inside} inside the map")
     print(f"integrate one frame:  median {statistics.median(integrate):.2f} ms (min {min(integrate):.2f})")
     print(f"derived layers:       median {statistics.median(derive):.2f} ms (min {min(derive):.2f})")

@@ -23,13 +23,14 @@ import numpy as np
 from egotrav.camera import CameraModel
 from egotrav.config import MapConfig, PlanConfig
 from egotrav.deploy.gridmap import GridMap, ground_up, level_camera_pose, read_depth
+from egotrav.deploy.mapfile import Grid, MapFile
 from egotrav.deploy.planner import grid_optimum, plan_path
 from egotrav.io.calibration import read_calibration
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 
 
-def real_map(folder: str, config: MapConfig, center: tuple[float, float], semantic: bool) -> dict:
+def real_map(folder: str, config: MapConfig, center: tuple[float, float], semantic: bool) -> MapFile:
     root = DATA / folder
     calib = root / ("intrinsics.txt" if (root / "intrinsics.txt").is_file() else "calib.txt")
     camera: CameraModel = read_calibration(calib).camera
@@ -39,20 +40,18 @@ def real_map(folder: str, config: MapConfig, center: tuple[float, float], semant
     if semantic:
         values = cv2.imread(str(root / "traversability" / depth_path.name), cv2.IMREAD_GRAYSCALE).astype(np.float32) / 255
     grid = GridMap(config, center=center)
-    grid.integrate(depth, camera, level_camera_pose(ground_up(depth, camera)), values)
-    layers = grid.layers()
-    layers.update(resolution=np.float64(grid.resolution), origin=grid.origin)
-    return layers
+    grid.integrate(depth, camera, level_camera_pose(ground_up(depth, camera, config)), values)
+    return MapFile(grid.grid, grid.layers(), np.array([*grid.grid.centre, 0.0]))
 
 
-def synthetic_map(kind: str) -> dict:
+def synthetic_map(kind: str) -> MapFile:
     geometric, semantic = np.ones((400, 400), np.float32), np.ones((400, 400), np.float32)
     if kind == "wall":
         geometric[180:220, 100:300] = 0.0
     else:  # road (0.25) with a sidewalk band (1) and grass (0.5) beyond
         semantic[:, :240] = 0.25
         semantic[:, 320:] = 0.5
-    return {"geometric": geometric, "semantic": semantic, "resolution": np.float64(0.025), "origin": np.zeros(2)}
+    return MapFile(Grid(400, 0.025, np.zeros(2)), {"geometric": geometric, "semantic": semantic}, np.zeros(3))
 
 
 def main() -> None:

@@ -1,6 +1,9 @@
 """Shared fixtures: paths to the bundled sample data (data/, see data/README.md)."""
 
+import fcntl
+import json
 import os
+import shutil
 from pathlib import Path
 
 # Tests never touch the network: Hugging Face loaders must fail at once on anything not on disk.
@@ -23,6 +26,48 @@ def data_dir() -> Path:
 @pytest.fixture(scope="session")
 def gopro_video() -> Path:
     return DATA / "gopro_max_walk" / "max-heromode.mp4"
+
+
+def run_once(tmp_path_factory, name: str, make) -> Path:
+    """The folder `make(folder)` fills, made once per test session even under `pytest -n 2`: the first
+    worker makes it under a lock in the folder all workers share, the others wait and read it."""
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = root.parent  # the session's folder, above each worker's own
+    out, done = root / name, root / f"{name}.done"
+    with open(root / f"{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not done.exists():
+            shutil.rmtree(out, ignore_errors=True)
+            out.mkdir()
+            make(out)
+            done.touch()
+    return out
+
+
+@pytest.fixture(scope="session")
+def gopro_poses(gopro_video, tmp_path_factory):
+    """`egotrav poses` of the bundled GoPro walk at default flags (the output folder and its report): run
+    once, read by the poses, annotation and README tests."""
+    from egotrav.config import PosesConfig
+    from egotrav.io.recording import Recording
+    from egotrav.poses.pipeline import run_poses
+
+    out = run_once(tmp_path_factory, "gopro_poses", lambda folder: run_poses(Recording(path=gopro_video), folder,
+                                                                               PosesConfig()))
+    return out, json.loads((out / "poses.json").read_text())
+
+
+@pytest.fixture(scope="session")
+def benchmark_table(tmp_path_factory):
+    """`egotrav benchmark --config data/benchmark/benchmark.yaml --quick`'s output folder, run once."""
+    from .test_cli import egotrav
+
+    def make(folder):
+        result = egotrav("benchmark", "--config", DATA / "benchmark" / "benchmark.yaml", "--out", folder, "--quick")
+        assert result.returncode == 0, result.stderr
+
+    return run_once(tmp_path_factory, "benchmark", make)
 
 
 @pytest.fixture(scope="session")

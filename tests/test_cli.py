@@ -87,7 +87,7 @@ def test_bad_input_ends_in_one_sentence(walk_folder, tmp_path, gopro_video):
 def test_telemetry_prints_a_summary(gopro_video, tmp_path):
     result = egotrav("telemetry", gopro_video, "--out", tmp_path)
     assert result.returncode == 0, result.stderr
-    assert "imu_rate_hz" in result.stdout and "3D" in result.stdout
+    assert "imu rate hz" in result.stdout and "3D" in result.stdout
     summary = json.loads((tmp_path / "telemetry.json").read_text())
     assert np.isclose(summary["fps"], 29.97)
 

@@ -21,7 +21,7 @@ class References(HTMLParser):
 
 
 def test_demo_report_opens_with_every_picture_and_a_second_run_reuses_the_stages(tmp_path):
-    page = run_demo(tmp_path / "demo", budget_minutes=0.25)
+    page = run_demo(tmp_path / "demo", time_budget_s=15)
     assert page.name == "report.html"
     references = References()
     references.feed(page.read_text())
@@ -38,7 +38,7 @@ def test_demo_report_opens_with_every_picture_and_a_second_run_reuses_the_stages
     assert (page.parent / "plan" / "path.csv").is_file() and (page.parent / "map" / "map.npz").is_file()
 
     started = time.perf_counter()
-    again = run_demo(tmp_path / "demo", budget_minutes=0.25)
+    again = run_demo(tmp_path / "demo", time_budget_s=15)
     assert time.perf_counter() - started < 30
     assert "| reused |" in (again.parent / "report.md").read_text()
     assert "| ran |" not in (again.parent / "report.md").read_text()

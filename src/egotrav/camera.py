@@ -7,6 +7,7 @@ Only the distortion differs, so each model is one `distort` / `undistort` pair o
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -37,12 +38,20 @@ class CameraModel:
     def __post_init__(self) -> None:
         expected = {"pinhole": (0,), "radtan": (4, 5), "kannala_brandt": (4,)}
         if self.model not in expected:
-            raise ValueError(f"unknown camera model {self.model!r}; use one of {sorted(expected)}")
+            raise InputError(f"unknown camera model {self.model!r}; use one of {sorted(expected)}")
         if len(self.distortion) not in expected[self.model]:
-            raise ValueError(
+            raise InputError(
                 f"the {self.model} model takes {' or '.join(map(str, expected[self.model]))} distortion "
                 f"coefficients, got {len(self.distortion)}"
             )
+        # A zero, negative or infinite focal length projects footsteps into the sky and cannot be inverted.
+        if not all(math.isfinite(v) and v > 0 for v in (self.fx, self.fy)):
+            raise InputError(f"the focal lengths must be positive numbers of pixels, not fx={self.fx}, fy={self.fy}")
+        if not all(math.isfinite(v) for v in (self.cx, self.cy, *self.distortion)):
+            raise InputError("the principal point and distortion must be finite numbers")
+        for size in (self.width, self.height):
+            if size is not None and not (float(size).is_integer() and size > 0):
+                raise InputError(f"the image size must be positive whole pixels, not {self.width}x{self.height}")
 
     @property
     def matrix(self) -> np.ndarray:

@@ -1,4 +1,12 @@
-"""The `egotrav` command line: one verb per stage. Parsing only; each verb calls one stage function."""
+"""The `egotrav` command line: one verb per stage. Parsing only; each verb calls one stage function.
+
+The same thing has the same name in every verb: the recording a verb reads is its first argument
+(RECORDING: a video, an image folder or a ROS bag, with --times / --fps / --image-topic), a poses folder
+is --poses DIR, a trajectory file --trajectory FILE, a calibration --calib FILE, a time budget
+--time-budget SECONDS, pictures --overlays. Older spellings still work as hidden aliases. A flag whose
+default comes from the profile shows the shipped urban profile's value in --help, and its help text is
+the config field's own description.
+"""
 
 from __future__ import annotations
 
@@ -11,82 +19,112 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from egotrav.errors import InputError
+from egotrav import __version__
+from egotrav.errors import InputError, Interrupted
 
 app = typer.Typer(no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False,
                   help="Semantic traversability from egocentric walking video, with automatic labels.")
 console = Console(stderr=True)
 
 
+def _described(model_name: str, field: str, stage: str | None = None, extra: str = "") -> str:
+    """A flag's help: the config field's description, and the urban profile's value when it has a stage."""
+    from egotrav import config
+
+    model = getattr(config, model_name)
+    text = model.model_fields[field].description or ""
+    if stage is not None:
+        value = getattr(getattr(config.load_profile("urban"), stage), field)
+        text += f" [profile default: {value}]"
+    return text + extra
+
+
+# --- the options every verb that reads a recording shares (help from egotrav.io.recording.Recording) --------
+
+def _recording_help(field: str) -> str:
+    from egotrav.io.recording import Recording
+
+    return Recording.model_fields[field].description
+
+
+Times = Annotated[Optional[Path], typer.Option(help=_recording_help("times"))]
+Fps = Annotated[Optional[float], typer.Option(help=_recording_help("fps"))]
+ImageTopic = Annotated[Optional[str], typer.Option(help=_recording_help("image_topic"))]
+ImuTopic = Annotated[Optional[str], typer.Option(help=_recording_help("imu_topic"))]
+Trajectory = Annotated[Optional[Path], typer.Option(help="Camera trajectory file (instead of --poses).")]
+TrajectoryFormat = Annotated[str, typer.Option(help="tum | kitti (with --times) | orbslam3")]
+Calib = Annotated[Optional[Path], typer.Option(help="Calibration file: ORB-SLAM3 or OpenCV YAML, KITTI calib.txt, "
+                                                    "a 'fx fy cx cy' line, ORFD cam_K.")]
+CalibFormat = Annotated[Optional[str], typer.Option(help="orbslam3 | opencv | kitti | intrinsics | orfd (default: from content).")]
+CameraIndex = Annotated[int, typer.Option("--camera", help=_recording_help("camera"))]
+PosesDir = Annotated[Optional[Path], typer.Option("--poses", help="An `egotrav poses` folder: trajectory, camera, "
+                                                                  "height and the recording's clock.")]
+AcceptFailed = Annotated[bool, typer.Option("--accept-failed-checks", help="Use a --poses folder whose self-checks failed.")]
+Profile = Annotated[str, typer.Option(help="Config profile: urban, field, or a YAML file of the same shape.")]
+RecordingArg = Annotated[Optional[Path], typer.Argument(metavar="[RECORDING]", help="Video, image folder or ROS bag "
+                                                   "(default with --poses: the one it was made from).")]
+FootstepHeight = Annotated[Optional[float], typer.Option(help=_described("FootstepsConfig", "height",
+                                                                          extra=" Default with --poses: the height it measured."))]
+Backend = Annotated[str, typer.Option(help="Estimator runtime: auto | onnxruntime | openvino (auto: OpenVINO on a CPU with "
+                                      "native bf16, ONNX Runtime otherwise; a PyTorch run runs in PyTorch).")]
+Precision = Annotated[str, typer.Option(help="auto | fp32 | bf16 | int8 (int8 needs a file exported with --int8; bf16 "
+                                        "needs OpenVINO on a CPU with AMX or AVX512-BF16).")]
+Frames = Annotated[Optional[Path], typer.Option("--frames", hidden=True)]  # the recording's older spelling
+
+
 def _table(title: str, numbers: dict) -> None:
+    """A summary a person reads: numbers rounded, nested values spelled out, printed once (rank 0)."""
+    import os
+
+    if int(os.environ.get("RANK", "0")) != 0:
+        return
     table = Table(title=title, show_header=False)
     for key, value in numbers.items():
-        table.add_row(key, str(value))
+        table.add_row(str(key).replace("_", " "), _shown(value))
     Console().print(table)
 
 
-def _recording(path: Path, times: Path | None, fps: float | None, image_topic: str | None, imu_topic: str | None = None):
-    """The Recording the recording flags describe, or one sentence when a flag is out of range."""
-    from pydantic import ValidationError
-
-    from egotrav.io.recording import Recording
-
-    try:
-        return Recording(path=path, times=times, fps=fps, image_topic=image_topic, imu_topic=imu_topic)
-    except ValidationError as error:
-        problem = error.errors()[0]
-        raise InputError(f"--{str(problem['loc'][0]).replace('_', '-')} {problem['msg'].lower()} "
-                         f"(got {problem.get('input')!r})") from None
+def _shown(value) -> str:
+    if isinstance(value, bool) or value is None:
+        return str(value)
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    if isinstance(value, dict):
+        return ", ".join(f"{k}: {_shown(v)}" for k, v in value.items()) or "none"
+    if isinstance(value, (list, tuple)):
+        return ", ".join(_shown(v) for v in value)
+    return str(value)
 
 
-def _stage_config(profile: str, stage: str, **flags):
-    """A stage's config from the profile, with every flag the user gave (not None) taking precedence."""
-    from pydantic import ValidationError
-
+def _stage_config(profile: str, stage: str, base=None, **flags):
+    """A stage's config from the profile (or `base`), with every flag the user gave (not None) taking
+    precedence."""
     from egotrav.config import load_profile
 
-    base = getattr(load_profile(profile), stage)
-    given = {key: value for key, value in flags.items() if value is not None}
+    base = base if base is not None else getattr(load_profile(profile), stage)
+    return _validated(type(base), {**base.model_dump(), **{k: v for k, v in flags.items() if v is not None}})
+
+
+def _validated(model_type, values: dict, flags: dict | None = None):
+    """The model, or one sentence naming the flag that is out of range."""
+    from pydantic import ValidationError
+
     try:
-        return type(base).model_validate({**base.model_dump(), **given})
+        return model_type.model_validate(values)
     except ValidationError as error:
         problem = error.errors()[0]
-        flag = "--" + str(problem["loc"][0]).replace("_", "-")
+        name = str(problem["loc"][0]) if problem["loc"] else "input"
+        flag = "--" + (flags or {}).get(name, name).replace("_", "-")
         raise InputError(f"{flag} {problem['msg'].lower()} (got {problem.get('input')!r})") from None
 
 
-@app.command()
-def footsteps(
-    out: Annotated[Path, typer.Option(help="Output footsteps.jsonl, one JSON object per frame.")],
-    frames: Annotated[Optional[Path], typer.Option(help="Video file, image folder or ROS bag (default with --poses: the one it was made from).")] = None,
-    poses: Annotated[Optional[Path], typer.Option(help="An `egotrav poses` output folder (trajectory, camera, height, recording).")] = None,
-    trajectory: Annotated[Optional[Path], typer.Option(help="Camera trajectory file (instead of --poses).")] = None,
-    calib: Annotated[Optional[Path], typer.Option(help="Calibration file (instead of --poses).")] = None,
-    trajectory_format: Annotated[str, typer.Option(help="tum | kitti | orbslam3")] = "tum",
-    times: Annotated[Optional[Path], typer.Option(help="Timestamps file (KITTI times.txt; image folders).")] = None,
-    calib_format: Annotated[Optional[str], typer.Option(help="orbslam3 | opencv | kitti (default: from content).")] = None,
-    camera: Annotated[int, typer.Option(help="KITTI camera 0..3 (P0..P3).")] = 0,
-    height: Annotated[Optional[float], typer.Option(help="Camera height H above the ground, metres (default: the one --poses measured).")] = None,
-    horizon: Annotated[Optional[float], typer.Option(help="Seconds of future trajectory T' (profile: urban 3, field 4.5).")] = None,
-    up: Annotated[Optional[str], typer.Option(help="World up direction x,y,z (default z; KITTI -y).")] = None,
-    prompts: Annotated[Optional[int], typer.Option(help="Prompts chosen by farthest point sampling.")] = None,
-    overlays: Annotated[Optional[Path], typer.Option(help="Folder for one PNG per frame with footsteps drawn.")] = None,
-    fps: Annotated[Optional[float], typer.Option(help="Frame rate of an image folder without a times file.")] = None,
-    image_topic: Annotated[Optional[str], typer.Option(help="Image topic when --frames is a ROS bag.")] = None,
-    accept_failed_checks: Annotated[bool, typer.Option("--accept-failed-checks", help="Use a --poses folder whose self-checks failed.")] = False,
-    profile: Annotated[str, typer.Option(help="Config profile name (urban, field) or YAML file.")] = "urban",
-) -> None:
-    """Project the walker's future footsteps into every frame (paper eq. 1-2)."""
-    from egotrav.annotate.footsteps import run_footsteps
-    from egotrav.io.trajectory import parse_up
+def _recording(path: Path, times: Path | None = None, fps: float | None = None, image_topic: str | None = None,
+               imu_topic: str | None = None, **more):
+    from egotrav.io.recording import Recording
 
-    recording, measured = _inputs(frames, poses, trajectory, calib, trajectory_format, times, calib_format, camera,
-                                  fps, image_topic, accept_failed_checks)
-    up_vector = parse_up(up) if up else None
-    config = _stage_config(profile, "footsteps", height=height if height is not None else measured, horizon=horizon,
-                           prompts=prompts, up=tuple(up_vector) if up_vector is not None else None)
-    counts = run_footsteps(recording, out, config, overlays=overlays)
-    _table(f"footsteps -> {out}", counts)
+    return _validated(Recording, {"path": path, "times": times, "fps": fps, "image_topic": image_topic,
+                                  "imu_topic": imu_topic, **more},
+                      {"calibration": "calib", "calibration_format": "calib-format"})
 
 
 def _inputs(frames, poses, trajectory, calib, trajectory_format, times, calib_format, camera, fps, image_topic,
@@ -101,56 +139,106 @@ def _inputs(frames, poses, trajectory, calib, trajectory_format, times, calib_fo
             raise InputError("give --poses DIR, or --trajectory FILE with --calib FILE, not both")
         return recording_from_poses(poses, given, accept_failed_checks)
     if given is None:
-        raise InputError("pass --frames (a video, image folder or bag), or --poses DIR from egotrav poses")
+        raise InputError("give the recording (a video, image folder or bag), or --poses DIR from egotrav poses")
     if trajectory is None or calib is None:
         raise InputError("pass --poses DIR, or --trajectory FILE with --calib FILE")
-    return _with(given, trajectory=trajectory, trajectory_format=trajectory_format, calibration=calib,
-                 calibration_format=calib_format, camera=camera), None
+    return _recording(frames, times, fps, image_topic, trajectory=trajectory, trajectory_format=trajectory_format,
+                      calibration=calib, calibration_format=calib_format, camera=camera), None
 
 
-def _with(recording, **fields):
-    """The recording with more fields set, or one sentence when one is out of range."""
-    from pydantic import ValidationError
+def _one_of(name: str, new, old, old_name: str):
+    """A flag given under its current name or its older one, not both."""
+    if new is not None and old is not None:
+        raise InputError(f"give {name} or its older spelling {old_name}, not both")
+    return new if new is not None else old
 
-    try:
-        return type(recording).model_validate({**recording.model_dump(), **fields})
-    except ValidationError as error:
-        problem = error.errors()[0]
-        flag = {"calibration_format": "calib-format", "calibration": "calib"}.get(str(problem["loc"][0]),
-                                                                                    str(problem["loc"][0]))
-        raise InputError(f"--{flag.replace('_', '-')} {problem['msg'].lower()} (got {problem.get('input')!r})") from None
+
+def _up(text: str | None):
+    from egotrav.io.trajectory import parse_up
+
+    return None if text is None else tuple(parse_up(text))
+
+
+def _overlays_folder(overlays: bool, overlays_dir: Path | None, default: Path) -> Path | None:
+    return overlays_dir if overlays_dir is not None else (default if overlays else None)
+
+
+def _version(show: bool) -> None:
+    if show:
+        Console().print(f"egotrav {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _main(version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True,
+                                                help="Print the version and exit.")] = False) -> None:
+    """Semantic traversability from egocentric walking video, with automatic labels."""
+
+
+@app.command()
+def footsteps(
+    out: Annotated[Path, typer.Option(help="Output footsteps.jsonl, one JSON object per frame.")],
+    recording: RecordingArg = None,
+    poses: PosesDir = None,
+    trajectory: Trajectory = None,
+    calib: Calib = None,
+    trajectory_format: TrajectoryFormat = "tum",
+    times: Times = None,
+    calib_format: CalibFormat = None,
+    camera: CameraIndex = 0,
+    height: FootstepHeight = None,
+    horizon: Annotated[Optional[float], typer.Option(help=_described("FootstepsConfig", "horizon", "footsteps"))] = None,
+    up: Annotated[Optional[str], typer.Option(help="World up direction x,y,z (default: the recording's gravity, else z; KITTI -y).")] = None,
+    prompts: Annotated[Optional[int], typer.Option(help=_described("FootstepsConfig", "prompts", "footsteps"))] = None,
+    overlays: Annotated[bool, typer.Option("--overlays", help="Write one picture per frame into OUT's folder, <OUT name>_overlays/.")] = False,
+    overlays_dir: Annotated[Optional[Path], typer.Option(help="Write the pictures into this folder instead.")] = None,
+    fps: Fps = None,
+    image_topic: ImageTopic = None,
+    accept_failed_checks: AcceptFailed = False,
+    profile: Profile = "urban",
+    frames: Frames = None,
+) -> None:
+    """Project the walker's future footsteps into every frame (paper eq. 1-2)."""
+    from egotrav.annotate.footsteps import run_footsteps
+
+    source = _one_of("RECORDING", recording, frames, "--frames")
+    inputs, measured = _inputs(source, poses, trajectory, calib, trajectory_format, times, calib_format, camera,
+                               fps, image_topic, accept_failed_checks)
+    config = _stage_config(profile, "footsteps", height=height if height is not None else measured, horizon=horizon,
+                           prompts=prompts, up=_up(up))
+    pictures = _overlays_folder(overlays, overlays_dir, out.with_name(f"{out.stem}_overlays"))
+    _table(f"footsteps -> {out}", run_footsteps(inputs, out, config, overlays=pictures))
 
 
 @app.command()
 def poses(
-    source: Annotated[Path, typer.Argument(metavar="INPUT", help="Video file, image folder or ROS bag.")],
+    recording: Annotated[Path, typer.Argument(metavar="RECORDING", help="Video file, image folder or ROS bag.")],
     out: Annotated[Path, typer.Option(help="Folder for trajectory.tum, camera.yaml, points.ply, poses.json, trajectory.png.")],
     calib: Annotated[Optional[Path], typer.Option(help="Calibration file (held fixed); without it the camera is estimated.")] = None,
-    calib_format: Annotated[Optional[str], typer.Option(help="orbslam3 | opencv | kitti (default: from content).")] = None,
-    camera: Annotated[int, typer.Option(help="KITTI camera 0..3 (P0..P3).")] = 0,
+    calib_format: CalibFormat = None,
+    camera: CameraIndex = 0,
     height: Annotated[Optional[float], typer.Option(help="Camera height above the ground, metres (for --scale height).")] = None,
-    keyframes_per_second: Annotated[Optional[float], typer.Option(help="Keyframes per second of video (profile: 5).")] = None,
-    scale: Annotated[str, typer.Option(help="auto | height | imu | gps")] = "auto",
+    keyframes_per_second: Annotated[Optional[float], typer.Option(help=_described("PosesConfig", "keyframes_per_second", "poses"))] = None,
+    scale: Annotated[str, typer.Option(help="auto (imu, then gps, then height) | height | imu | gps")] = "auto",
     up: Annotated[Optional[str], typer.Option(help="Up direction x,y,z in the reconstruction's own frame (rarely known); default: the recording's gravity, else the camera track and the ground.")] = None,
-    times: Annotated[Optional[Path], typer.Option(help="Timestamps file for an image folder.")] = None,
-    fps: Annotated[Optional[float], typer.Option(help="Frame rate of an image folder without a times file.")] = None,
-    image_topic: Annotated[Optional[str], typer.Option(help="Image topic when INPUT is a ROS bag.")] = None,
-    imu_topic: Annotated[Optional[str], typer.Option(help="IMU topic of the bag, for gravity and metric scale.")] = None,
-    mapper: Annotated[Optional[str], typer.Option(help="COLMAP mapper: auto | incremental | global (profile: auto).")] = None,
-    profile: Annotated[str, typer.Option(help="Config profile name (urban, field) or YAML file.")] = "urban",
+    times: Times = None,
+    fps: Fps = None,
+    image_topic: ImageTopic = None,
+    imu_topic: ImuTopic = None,
+    mapper: Annotated[Optional[str], typer.Option(help="COLMAP mapper: auto | incremental | global [profile default: auto].")] = None,
+    profile: Profile = "urban",
 ) -> None:
     """Metric, gravity-aligned keyframe poses and a camera model from a raw recording (COLMAP, no ORB-SLAM3).
 
     The result is written even when a self-check fails; the failed checks are then one sentence on stderr,
     the exit status is 2, and footsteps and annotate refuse the folder unless given --accept-failed-checks.
     """
-    from egotrav.io.trajectory import parse_up
     from egotrav.poses.pipeline import run_poses
 
     config = _stage_config(profile, "poses", keyframes_per_second=keyframes_per_second, mapper=mapper)
-    recording = _recording(source, times, fps, image_topic, imu_topic)
-    report = run_poses(recording, out, config, calib=calib, calib_format=calib_format, camera_index=camera,
-                       height=height, scale=scale, up=parse_up(up) if up else None)
+    report = run_poses(_recording(recording, times, fps, image_topic, imu_topic), out, config, calib=calib,
+                       calib_format=calib_format, camera_index=camera, height=height, scale=scale,
+                       up=None if up is None else np.array(_up(up)))
     _table(f"poses -> {out}", {
         "registered keyframes": f"{report['registered_keyframes']} of {report['total_keyframes']} ({report['mapper']} mapper)",
         "path length": f"{report['path_length_m']:.2f} m (scale from {report['scale_source']})",
@@ -169,43 +257,49 @@ def poses(
 @app.command()
 def annotate(
     out: Annotated[Path, typer.Option(help="Dataset folder (images/, labels/, manifest.jsonl, config.yaml).")],
-    frames: Annotated[Optional[Path], typer.Option(help="Video file, image folder or ROS bag (default with --poses: the one it was made from).")] = None,
-    poses: Annotated[Optional[Path], typer.Option(help="An `egotrav poses` output folder (trajectory, camera, height, recording).")] = None,
-    trajectory: Annotated[Optional[Path], typer.Option(help="Camera trajectory file (instead of --poses).")] = None,
-    calib: Annotated[Optional[Path], typer.Option(help="Calibration file (instead of --poses).")] = None,
-    trajectory_format: Annotated[str, typer.Option(help="tum | kitti | orbslam3")] = "tum",
-    times: Annotated[Optional[Path], typer.Option(help="Timestamps file (KITTI times.txt; image folders).")] = None,
-    calib_format: Annotated[Optional[str], typer.Option(help="orbslam3 | opencv | kitti (default: from content).")] = None,
-    camera: Annotated[int, typer.Option(help="KITTI camera 0..3 (P0..P3).")] = 0,
-    height: Annotated[Optional[float], typer.Option(help="Camera height, metres (default: the one --poses measured).")] = None,
+    recording: RecordingArg = None,
+    poses: PosesDir = None,
+    trajectory: Trajectory = None,
+    calib: Calib = None,
+    trajectory_format: TrajectoryFormat = "tum",
+    times: Times = None,
+    calib_format: CalibFormat = None,
+    camera: CameraIndex = 0,
+    height: FootstepHeight = None,
     up: Annotated[Optional[str], typer.Option(help="World up direction x,y,z.")] = None,
-    profile: Annotated[str, typer.Option(help="Config profile name (urban, field) or YAML file.")] = "urban",
-    prompt_model: Annotated[Optional[str], typer.Option(help="'classical' (default) or a SAM model id or folder.")] = None,
-    semantic_model: Annotated[Optional[str], typer.Option(help="'none' (default) or a Mask2Former/Segformer id or folder.")] = None,
-    select: Annotated[str, typer.Option(help="keyframes | all | every:N | list:FILE")] = "keyframes",
-    overlays: Annotated[bool, typer.Option(help="Write a picture per sample into overlays/.")] = False,
+    profile: Profile = "urban",
+    prompt_model: Annotated[Optional[str], typer.Option(help=_described("PromptConfig", "model", "prompt"))] = None,
+    semantic_model: Annotated[Optional[str], typer.Option(help=_described("RefineConfig", "semantic_model", "refine"))] = None,
+    select: Annotated[str, typer.Option(help="keyframes (the trajectory's, as in the paper) | all | every:N | list:FILE")] = "keyframes",
+    overlays: Annotated[bool, typer.Option("--overlays", help="Write a picture per sample into DATASET/overlays/.")] = False,
+    overlays_dir: Annotated[Optional[Path], typer.Option(help="Write the pictures into this folder instead.")] = None,
     backend: Annotated[str, typer.Option(help="local (in this process) | ray (Ray actors, one model copy each)")] = "local",
     workers: Annotated[int, typer.Option(help="Ray actors for --backend ray.")] = 1,
-    class_map: Annotated[Optional[str], typer.Option(help="Semantic class map: auto, mapillary, cityscapes, ade20k or a YAML file.")] = None,
-    fps: Annotated[Optional[float], typer.Option(help="Frame rate of an image folder without a times file.")] = None,
-    image_topic: Annotated[Optional[str], typer.Option(help="Image topic when --frames is a ROS bag.")] = None,
-    accept_failed_checks: Annotated[bool, typer.Option("--accept-failed-checks", help="Use a --poses folder whose self-checks failed.")] = False,
+    class_map: Annotated[Optional[str], typer.Option(help=_described("RefineConfig", "class_map", "refine"))] = None,
+    fps: Fps = None,
+    image_topic: ImageTopic = None,
+    accept_failed_checks: AcceptFailed = False,
+    fresh: Annotated[bool, typer.Option("--fresh", help="Start the dataset over (its files are replaced) instead of resuming it.")] = False,
+    frames: Frames = None,
 ) -> None:
     """Label frames automatically: footsteps -> prompts -> mask -> label, resumable, into a dataset folder."""
     from egotrav.annotate.pipeline import run_annotate
     from egotrav.config import load_profile
-    from egotrav.io.trajectory import parse_up
 
-    recording, measured = _inputs(frames, poses, trajectory, calib, trajectory_format, times, calib_format, camera,
-                                  fps, image_topic, accept_failed_checks)
-    up_vector = parse_up(up) if up else None
+    source = _one_of("RECORDING", recording, frames, "--frames")
+    inputs, measured = _inputs(source, poses, trajectory, calib, trajectory_format, times, calib_format, camera,
+                               fps, image_topic, accept_failed_checks)
     resolved = load_profile(profile).model_copy(update={
-        "footsteps": _stage_config(profile, "footsteps", height=height if height is not None else measured,
-                                   up=tuple(up_vector) if up_vector is not None else None),
+        "footsteps": _stage_config(profile, "footsteps", height=height if height is not None else measured, up=_up(up)),
         "prompt": _stage_config(profile, "prompt", model=prompt_model),
         "refine": _stage_config(profile, "refine", semantic_model=semantic_model, class_map=class_map),
     })
-    summary = run_annotate(recording, out, resolved, select, overlays, backend, workers)
+    if class_map is not None and resolved.refine.semantic_model == "none":
+        raise InputError("--class-map names the semantic model's classes, but no semantic model refines these "
+                         "labels: give --semantic-model too")
+    summary = run_annotate(inputs, out, resolved, select=select, overlays=_overlays_folder(overlays, overlays_dir,
+                                                                                           out / "overlays"),
+                           backend=backend, workers=workers, fresh=fresh)
     _table(f"annotate -> {out}", summary)
 
 
@@ -214,98 +308,106 @@ def prompt(
     image: Annotated[Path, typer.Argument(help="Image file.")],
     points: Annotated[str, typer.Option(help='Positive prompts "u,v;u,v;u,v" in pixels.')],
     out: Annotated[Path, typer.Option(help="Output mask PNG (255 inside, 0 outside).")],
-    prompt_model: Annotated[Optional[str], typer.Option(help="'classical' (default) or a SAM model id or folder.")] = None,
-    profile: Annotated[str, typer.Option(help="Config profile name (urban, field) or YAML file.")] = "urban",
+    prompt_model: Annotated[Optional[str], typer.Option(help=_described("PromptConfig", "model", "prompt"))] = None,
+    profile: Profile = "urban",
 ) -> None:
     """Segment one image from positive point prompts (proposals, area filter, largest contour)."""
-    import cv2
-
-    from egotrav.annotate.prompt import load_segmenter, parse_points, segment
+    from egotrav.annotate.prompt import run_prompt
 
     config = _stage_config(profile, "prompt", model=prompt_model)
-    picture = cv2.imread(str(image), cv2.IMREAD_COLOR)
-    if picture is None:
-        raise InputError(f"{image} is not a readable image")
-    mask = segment(load_segmenter(config), picture, parse_points(points), config)
-    if mask is None:
-        raise InputError(f"no proposal covers more than {config.min_area_fraction:.0%} of the image")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(out), mask.astype(np.uint8) * 255)
-    Console().print(f"mask: {out} ({mask.mean():.1%} of the image)")
+    covered = run_prompt(image, points, out, config)
+    Console().print(f"mask: {out} ({covered:.1%} of the image)")
 
 
 @app.command()
 def telemetry(
-    video: Annotated[Path, typer.Argument(help="GoPro MP4 with its GPMF telemetry track, or a ROS bag.")],
+    recording: Annotated[Path, typer.Argument(metavar="RECORDING", help="GoPro MP4 with its GPMF telemetry track, or a ROS bag.")],
     out: Annotated[Path, typer.Option(help="Folder for imu.csv, gps.csv, frames.csv and the summary.")],
-    imu_topic: Annotated[Optional[str], typer.Option(help="IMU topic when VIDEO is a ROS bag.")] = None,
-    image_topic: Annotated[Optional[str], typer.Option(help="Image topic for frames.csv when VIDEO is a ROS bag.")] = None,
+    imu_topic: ImuTopic = None,
+    image_topic: Annotated[Optional[str], typer.Option(help="Image topic for frames.csv when RECORDING is a ROS bag.")] = None,
 ) -> None:
     """Extract GoPro IMU, gravity, orientation and GPS telemetry, timed on the video clock (or a bag's IMU)."""
     from egotrav.io.rosbag import is_bag
     from egotrav.telemetry import run_bag_telemetry, run_telemetry
 
-    if is_bag(video):
+    if is_bag(recording):
         if imu_topic is None:
-            raise InputError(f"{video} is a ROS bag: pass --imu-topic to say which IMU to read")
-        summary = run_bag_telemetry(video, out, imu_topic, image_topic)
+            raise InputError(f"{recording} is a ROS bag: pass --imu-topic to say which IMU to read")
+        summary = run_bag_telemetry(recording, out, imu_topic, image_topic)
     else:
-        summary = run_telemetry(video, out)
-    _table(f"telemetry of {video.name}", summary)
+        summary = run_telemetry(recording, out)
+    _table(f"telemetry of {recording.name}", summary)
 
 
 @app.command()
 def train(
     datasets: Annotated[list[Path], typer.Argument(metavar="DATASET...", help="Dataset folders from egotrav annotate.")],
     out: Annotated[Path, typer.Option(help="Run folder (checkpoints, metrics.csv, TensorBoard, split).")],
-    init: Annotated[Optional[str], typer.Option(help="scratch, or a Segformer id or folder.")] = None,
-    epochs: Annotated[Optional[int], typer.Option(help="Epochs (paper: 100).")] = None,
-    batch_size: Annotated[Optional[int], typer.Option(help="Global batch size (paper: 48).")] = None,
-    lr: Annotated[Optional[float], typer.Option(help="Learning rate (paper: 1e-5).")] = None,
-    image_size: Annotated[Optional[int], typer.Option(help="Training crop size and shorter side (paper: 512).")] = None,
-    val_fraction: Annotated[Optional[float], typer.Option(help="Validation share (paper: 0.1).")] = None,
-    seed: Annotated[Optional[int], typer.Option(help="Seed of split, order, augmentations and weights.")] = None,
-    loss: Annotated[Optional[str], typer.Option(help="paper | bce")] = None,
-    adaptor: Annotated[Optional[str], typer.Option(help="conv1x1 | unet")] = None,
-    backbone: Annotated[Optional[str], typer.Option(help="segformer | sam (the MobileSAM ablation; --init a SAM-format checkpoint).")] = None,
-    freeze_backbone: Annotated[Optional[bool], typer.Option("--freeze-backbone", help="Train the adaptor only.")] = None,
+    init: Annotated[Optional[str], typer.Option(help=_described("TrainConfig", "init", "train"))] = None,
+    epochs: Annotated[Optional[int], typer.Option(help=_described("TrainConfig", "epochs", "train"))] = None,
+    batch_size: Annotated[Optional[int], typer.Option(help=_described("TrainConfig", "batch_size", "train"))] = None,
+    lr: Annotated[Optional[float], typer.Option(help=_described("TrainConfig", "lr", "train"))] = None,
+    image_size: Annotated[Optional[int], typer.Option(help=_described("TrainConfig", "image_size", "train"))] = None,
+    val_fraction: Annotated[Optional[float], typer.Option(help=_described("TrainConfig", "val_fraction", "train"))] = None,
+    seed: Annotated[Optional[int], typer.Option(help=_described("TrainConfig", "seed", "train"))] = None,
+    loss: Annotated[Optional[str], typer.Option(help="bce | paper. " + _described("TrainConfig", "loss", "train"))] = None,
+    adaptor: Annotated[Optional[str], typer.Option(help=_described("TrainConfig", "adaptor", "train"))] = None,
+    backbone: Annotated[Optional[str], typer.Option(help=_described("TrainConfig", "backbone", "train"))] = None,
+    freeze_backbone: Annotated[Optional[bool], typer.Option("--freeze-backbone", help=_described("TrainConfig", "freeze_backbone"))] = None,
     no_augment: Annotated[bool, typer.Option("--no-augment", help="Switch the augmentations off.")] = False,
-    time_budget_s: Annotated[Optional[float], typer.Option(help="Stop after the epoch that passes this many seconds.")] = None,
-    resume: Annotated[bool, typer.Option(help="Continue from the run's last checkpoint, same data order.")] = False,
-    profile: Annotated[str, typer.Option(help="Config profile name (urban, field) or YAML file.")] = "urban",
+    time_budget: Annotated[Optional[float], typer.Option(help=_described("TrainConfig", "time_budget_s", "train"))] = None,
+    min_confidence: Annotated[Optional[float], typer.Option(help=_described("TrainConfig", "min_confidence", "train"))] = None,
+    weight_by_confidence: Annotated[Optional[bool], typer.Option("--weight-by-confidence", help=_described("TrainConfig", "weight_by_confidence"))] = None,
+    resume: Annotated[bool, typer.Option(help="Continue from the run's last checkpoint, same data order and "
+                                              "the run's own settings.")] = False,
+    fresh: Annotated[bool, typer.Option("--fresh", help="Replace a run already in --out instead of refusing.")] = False,
+    profile: Profile = "urban",
+    time_budget_s: Annotated[Optional[float], typer.Option("--time-budget-s", hidden=True)] = None,
 ) -> None:
     """Fine-tune the traversability estimator on automatically labelled datasets (torchrun for many processes)."""
+    from egotrav.config import TrainConfig, read_yaml
     from egotrav.train.loop import train as run_training
 
-    config = _stage_config(profile, "train", init=init, epochs=epochs, batch_size=batch_size, lr=lr,
+    saved = out / "config.yaml"  # a resumed run keeps its own settings unless a flag changes one
+    base = read_yaml(saved, TrainConfig, "training run config") if resume and saved.is_file() else None
+    config = _stage_config(profile, "train", base=base, init=init, epochs=epochs, batch_size=batch_size, lr=lr,
                            image_size=image_size, val_fraction=val_fraction, seed=seed, loss=loss, adaptor=adaptor,
                            backbone=backbone, freeze_backbone=freeze_backbone, augment=False if no_augment else None,
-                           time_budget_s=time_budget_s)
-    _table(f"train -> {out}", run_training(datasets, out, config, resume))
+                           time_budget_s=_one_of("--time-budget", time_budget, time_budget_s, "--time-budget-s"),
+                           min_confidence=min_confidence, weight_by_confidence=weight_by_confidence)
+    _table(f"train -> {out}", run_training(datasets, out, config, resume=resume, fresh=fresh))
 
 
 @app.command()
 def predict(
     model: Annotated[Path, typer.Argument(metavar="RUN_OR_ONNX", help="Training run, model folder or ONNX file.")],
-    source: Annotated[Path, typer.Argument(metavar="IMAGES_OR_VIDEO", help="Image folder or video file.")],
+    recording: Annotated[Path, typer.Argument(metavar="RECORDING", help="Image folder or video file.")],
     out: Annotated[Path, typer.Option(help="Folder for traversability PNGs (255 x p) and overlays/.")],
+    backend: Backend = "auto",
+    precision: Precision = "auto",
+    profile: Profile = "urban",
 ) -> None:
     """Per-pixel traversability for every image or frame, as PNGs and colour overlays."""
     from egotrav.deploy.predict import run_predict
 
-    _table(f"predict -> {out}", run_predict(model, source, out))
+    config = _stage_config(profile, "evaluate")
+    _table(f"predict -> {out}", run_predict(model, recording, out, threshold=config.threshold, backend=backend,
+                                            precision=precision))
 
 
 @app.command()
 def export(
     run: Annotated[Path, typer.Argument(help="Training run or model folder.")],
     out: Annotated[Path, typer.Option(help="Output .onnx file.")],
-    int8: Annotated[bool, typer.Option(help="Quantise the weights to int8 (ONNX Runtime dynamic quantisation).")] = False,
+    int8: Annotated[bool, typer.Option(help="Static int8 quantisation of the whole network (NNCF), calibrated on --calibration.")] = False,
+    calibration: Annotated[Optional[Path], typer.Option(metavar="DATASET", help="Dataset (or image folder) of the run's kind of frames, for --int8 (at most a few hundred are used).")] = None,
+    format: Annotated[str, typer.Option("--format", help="onnx | openvino (the .onnx file plus OpenVINO IR beside it: .xml and .bin).")] = "onnx",
 ) -> None:
-    """Export the estimator to ONNX with dynamic height and width."""
+    """Export the estimator to ONNX with dynamic height and width (and OpenVINO IR with --format openvino)."""
     from egotrav.deploy.export import export_onnx
 
-    Console().print(f"onnx: {export_onnx(run, out, int8)}")
+    written = export_onnx(run, out, int8=int8, calibration=calibration, format=format)
+    Console().print(f"onnx: {written}" + (f"\nopenvino: {written.with_suffix('.xml')}" if format == "openvino" else ""))
 
 
 labels_app = typer.Typer(no_args_is_help=True, help="Human label sets: conversion to the binary evaluation format.")
@@ -330,41 +432,60 @@ def evaluate(
     out: Annotated[Path, typer.Option(help="Report folder: metrics.json, per_image.csv, report.md, pictures/.")],
     model: Annotated[Optional[Path], typer.Argument(help="Training run, model folder, ONNX file, or 'heuristic'.")] = None,
     predictions: Annotated[Optional[Path], typer.Option(help="Folder of prediction PNGs from egotrav predict.")] = None,
-    threshold: Annotated[float, typer.Option(help="Traversable at or above this prediction.")] = 0.5,
+    threshold: Annotated[Optional[float], typer.Option(help=_described("EvaluateConfig", "threshold", "evaluate"))] = None,
     group_by: Annotated[Optional[Path], typer.Option(help="File of 'stem group' lines, e.g. same / different viewpoint.")] = None,
     semantic_model: Annotated[Optional[str], typer.Option(help="For MODEL 'heuristic': a Segformer or Mask2Former id or folder.")] = None,
     values: Annotated[str, typer.Option(help="For MODEL 'heuristic': value table ade20k, mapillary or a YAML file.")] = "ade20k",
+    profile: Profile = "urban",
 ) -> None:
     """Score an estimator (or the `heuristic` baseline) or saved predictions against human labels, with a report."""
     from egotrav.evaluate.report import evaluate as run_evaluation
 
-    summary = run_evaluation(data, out, model, predictions, threshold, group_by, semantic_model, values)
+    config = _stage_config(profile, "evaluate", threshold=threshold)
+    summary = run_evaluation(data, out, model=model, predictions=predictions, threshold=config.threshold,
+                             group_by=group_by, semantic_model=semantic_model, values=values)
     _table(f"evaluate -> {out}", {k: v for k, v in summary.items() if k != "groups"})
 
 
 @app.command("map")
 def map_command(
-    rgbd: Annotated[Path, typer.Option(help="Folder with rgb/ and depth/ images of the same names.")],
-    calib: Annotated[Path, typer.Option(help="Calibration file (ORB-SLAM3, OpenCV, KITTI, 'fx fy cx cy', ORFD cam_K).")],
     out: Annotated[Path, typer.Option(help="Map folder: map.npz, one PNG per layer, map.png, map.json.")],
-    poses: Annotated[Optional[Path], typer.Option(help="Camera poses, one per frame in name order (needed for several frames).")] = None,
-    poses_format: Annotated[str, typer.Option(help="tum | orbslam3 | kitti")] = "tum",
+    recording: Annotated[Optional[Path], typer.Argument(metavar="RGBD", help="Folder with rgb/ and depth/ images of the same names.")] = None,
+    calib: Calib = None,
+    poses: Annotated[Optional[Path], typer.Option(help="Camera poses, one per frame in name order: an `egotrav poses` folder or a trajectory file (needed for several frames).")] = None,
+    trajectory: Trajectory = None,
+    trajectory_format: TrajectoryFormat = "tum",
     model: Annotated[Optional[Path], typer.Option(help="Estimator (training run, model folder or ONNX) for the semantic layer.")] = None,
     traversability: Annotated[Optional[Path], typer.Option(help="Folder of per-pixel traversability PNGs (255 x p), same names.")] = None,
-    depth_scale: Annotated[float, typer.Option(help="Depth PNG units per metre: 1000 millimetres, 256 KITTI and ORFD.")] = 1000.0,
-    size: Annotated[Optional[float], typer.Option(help="Map side, metres (profile: 10).")] = None,
-    resolution: Annotated[Optional[float], typer.Option(help="Cell side, metres (profile: 0.025).")] = None,
+    backend: Backend = "auto",
+    precision: Precision = "auto",
+    depth_scale: Annotated[Optional[float], typer.Option(help=_described("MapConfig", "depth_scale", "map"))] = None,
+    size: Annotated[Optional[float], typer.Option(help=_described("MapConfig", "size", "map"))] = None,
+    resolution: Annotated[Optional[float], typer.Option(help=_described("MapConfig", "resolution", "map"))] = None,
     up: Annotated[Optional[str], typer.Option(help="Up in the first camera's frame: x,y,z, or 'ground' for the ground plane in its depth (default 0,-1,0: level).")] = None,
-    calib_format: Annotated[Optional[str], typer.Option(help="Calibration format (default: from content).")] = None,
-    profile: Annotated[str, typer.Option(help="Config profile name (urban, field) or YAML file.")] = "urban",
+    calib_format: CalibFormat = None,
+    profile: Profile = "urban",
+    rgbd: Annotated[Optional[Path], typer.Option("--rgbd", hidden=True)] = None,
+    poses_format: Annotated[Optional[str], typer.Option("--poses-format", hidden=True)] = None,
 ) -> None:
     """Integrate RGB-D frames into a 2.5D grid map with geometric and semantic traversability layers."""
     from egotrav.deploy.navigate import run_map
-    from egotrav.io.trajectory import parse_up
 
-    config = _stage_config(profile, "map", size=size, resolution=resolution)
-    summary = run_map(rgbd, calib, out, config, poses, model, traversability, depth_scale,
-                      up if up == "ground" else (parse_up(up) if up else None), calib_format, poses_format)
+    folder = _one_of("RGBD", recording, rgbd, "--rgbd")
+    if folder is None:
+        raise InputError("give the RGB-D folder (rgb/ and depth/) as the first argument")
+    if calib is None:
+        raise InputError("pass --calib FILE: the depth camera's intrinsics")
+    if poses is not None and poses.is_dir():
+        poses = poses / "trajectory.tum"  # an `egotrav poses` folder
+    track = _one_of("--trajectory", trajectory, poses, "--poses FILE")
+    fmt = poses_format or trajectory_format
+    config = _stage_config(profile, "map", size=size, resolution=resolution, depth_scale=depth_scale)
+    rgbd_input = _recording(folder, trajectory=track, trajectory_format=fmt, calibration=calib,
+                            calibration_format=calib_format)
+    ground = up == "ground"
+    summary = run_map(rgbd_input, out, config, model=model, traversability=traversability,
+                      up=None if ground else _up(up), ground_up=ground, backend=backend, precision=precision)
     _table(f"map -> {out}", {k: v for k, v in summary.items() if k != "layers"})
 
 
@@ -373,24 +494,16 @@ def navigate(
     map_dir: Annotated[Path, typer.Option("--map", help="Map folder written by egotrav map.")],
     out: Annotated[Path, typer.Option(help="Folder for path.csv, plan.json, plan.png.")],
     goal: Annotated[Optional[str], typer.Option(help="Goal x,y in metres, map frame.")] = None,
-    ahead: Annotated[Optional[float], typer.Option(help="Goal this many metres ahead of the robot (profile: 4).")] = None,
+    ahead: Annotated[Optional[float], typer.Option(help=_described("PlanConfig", "ahead", "plan"))] = None,
     yaw: Annotated[float, typer.Option(help="Direction of the --ahead goal, degrees left of the robot's heading.")] = 0.0,
-    time_budget: Annotated[Optional[float], typer.Option(help="Seconds for RRT* (profile: 0.5).")] = None,
-    profile: Annotated[str, typer.Option(help="Config profile name (urban, field) or YAML file.")] = "urban",
+    time_budget: Annotated[Optional[float], typer.Option(help=_described("PlanConfig", "time_budget_s", "plan"))] = None,
+    profile: Profile = "urban",
 ) -> None:
     """Plan a path on a map with RRT*: path length, geometric and semantic traversability in one cost."""
-    from egotrav.deploy.navigate import run_navigate
+    from egotrav.deploy.navigate import parse_goal, run_navigate
 
-    goal_xy = None
-    if goal is not None:
-        try:
-            goal_xy = tuple(float(v) for v in goal.split(","))
-        except ValueError:
-            goal_xy = ()
-        if len(goal_xy) != 2:
-            raise InputError(f"--goal takes x,y in metres, got {goal!r}")
     config = _stage_config(profile, "plan", time_budget_s=time_budget)
-    result = run_navigate(map_dir, out, config, goal_xy, ahead, yaw)
+    result = run_navigate(map_dir, out, config, goal=parse_goal(goal), ahead=ahead, yaw_deg=yaw)
     _table(f"navigate -> {out}", {k: v for k, v in result.items() if k != "weights"})
 
 
@@ -409,37 +522,89 @@ def benchmark(
     settings = load_benchmark_config(config)
     updates = {"init": init} if init else {}
     settings = settings.model_copy(update={**updates, **semantic_overrides(semantic_model or [])})
-    table = run_benchmark(settings, out, quick, fresh)
+    table = run_benchmark(settings, out, quick=quick, fresh=fresh)
     Console().print((out / "table.md").read_text())
     Console().print(f"table: {out / 'table.md'} ({len(table['rows'])} rows)")
+
+
+@app.command()
+def review(
+    dataset: Annotated[Path, typer.Argument(metavar="DATASET", help="Dataset folder from egotrav annotate.")],
+    port: Annotated[int, typer.Option(min=0, max=65535, help="Port on 127.0.0.1 (the page is not served to other machines).")] = 8000,
+    open_browser: Annotated[bool, typer.Option("--open", help="Open the page in a browser.")] = False,
+) -> None:
+    """Keep or reject each sample in a local web page (keyboard: arrows, r, k); train leaves rejected ones out."""
+    from egotrav.review import run_review
+
+    run_review(dataset, port=port, open_browser=open_browser)
 
 
 @app.command()
 def demo(
     out: Annotated[Path, typer.Option(help="Folder for every output, report.html and report.md.")] = Path("out/demo"),
     data: Annotated[Optional[Path], typer.Option(help="Bundled sample data folder (default: the repository's data/).")] = None,
-    budget_minutes: Annotated[float, typer.Option(help="Minutes of training from scratch.")] = 2.0,
+    time_budget: Annotated[float, typer.Option(help="Seconds of training from scratch.")] = 120.0,
     fresh: Annotated[bool, typer.Option(help="Start over instead of reusing the stages a previous run finished.")] = False,
+    budget_minutes: Annotated[Optional[float], typer.Option("--budget-minutes", hidden=True)] = None,
 ) -> None:
     """Run egotrav end to end on the bundled samples and write report.html (and report.md)."""
+    from egotrav.config import DemoConfig
     from egotrav.demo import run_demo
 
-    report = run_demo(out, data, budget_minutes, fresh)
+    defaults = DemoConfig()
+    seconds = 60 * budget_minutes if budget_minutes is not None else time_budget
+    training = _validated(type(defaults.train), {**defaults.train.model_dump(), "time_budget_s": seconds},
+                          {"time_budget_s": "time_budget"})
+    report = run_demo(out, data, fresh=fresh, config=defaults.model_copy(update={"train": training}))
     Console().print(f"report: {report}")
 
 
-def main() -> None:
-    """Entry point: bad input ends with one sentence on stderr and exit status 2, never a traceback.
+#: Flags whose older form took a value where the new one is a switch: (verb, flag) -> the new valued flag.
+_OLD_VALUED_FLAGS = {("footsteps", "--overlays"): "--overlays-dir"}
 
-    Typer reports usage errors itself; egotrav's own InputError and unreadable files are caught here.
-    """
+
+def _with_old_spellings(argv: list[str]) -> list[str]:
+    """`footsteps --overlays DIR` (the older form) becomes `--overlays-dir DIR`; a recording file after the
+    switch stays the recording."""
+    verb = next((a for a in argv if not a.startswith("-")), None)
+    rewritten = list(argv)
+    for index, arg in enumerate(argv[:-1]):
+        new = _OLD_VALUED_FLAGS.get((verb, arg))
+        following = argv[index + 1]
+        if new and not following.startswith("-") and not Path(following).is_file():
+            rewritten[index] = new
+    return rewritten
+
+
+def main() -> None:
+    """Entry point: bad input, usage errors included, ends with one sentence on stderr and exit status 2, never
+    a traceback; Ctrl-C during training saves a resumable checkpoint and exits with status 130."""
+    import os
+
+    from typer._click.exceptions import ClickException, NoArgsIsHelpError, UsageError
+
+    os.environ.setdefault("HF_HUB_DISABLE_PROGRESS_BARS", "1")  # egotrav shows its own progress
+    os.environ.setdefault("OPENCV_LOG_LEVEL", "OFF")  # egotrav checks every image it reads and says so itself
+    if "cv2" in sys.modules:  # imported before main() (a test, a caller): the variable came too late
+        sys.modules["cv2"].utils.logging.setLogLevel(0)
     try:
-        app()
+        app(args=_with_old_spellings(sys.argv[1:]), prog_name="egotrav", standalone_mode=False)
+    except NoArgsIsHelpError:
+        sys.exit(0)
+    except UsageError as error:
+        _say(error.format_message())
+        sys.exit(2)
     except InputError as error:
         _say(str(error))
         sys.exit(2)
     except OSError as error:
         _say(f"{error.strerror or error}: {error.filename or ''}")
+        sys.exit(2)
+    except (Interrupted, KeyboardInterrupt) as error:
+        _say(str(error) or "interrupted")
+        sys.exit(130)
+    except ClickException as error:
+        _say(error.format_message())
         sys.exit(2)
 
 
@@ -447,7 +612,8 @@ def _say(sentence: str) -> None:
     """One error sentence on stderr, printed literally (a path like a[/x] is not markup)."""
     from rich.text import Text
 
-    console.print(Text.assemble(("egotrav: ", "bold red"), sentence), highlight=False, soft_wrap=True)
+    console.print(Text.assemble(("egotrav: ", "bold red"), sentence.replace("\n", " ")), highlight=False,
+                  soft_wrap=True)
 
 
 if __name__ == "__main__":

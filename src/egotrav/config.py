@@ -10,17 +10,20 @@ from pathlib import Path
 from typing import Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from egotrav.errors import InputError
+from egotrav.files import write_text
 
 PROFILE_DIR = Path(__file__).parent / "configs"
+#: Every config model: unknown fields and non-finite numbers (NaN, infinity) are refused before any work.
+STRICT = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
 class FootstepsConfig(BaseModel):
     """Where the walker's future footsteps fall in each frame (paper eq. 1-2)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = STRICT
 
     height: float | None = Field(None, gt=0, description="H: camera height above the ground, metres. No default: "
                                  "a wrong height moves every footstep.")
@@ -36,7 +39,7 @@ class FootstepsConfig(BaseModel):
 class PosesConfig(BaseModel):
     """Keyframes, structure from motion (COLMAP), gravity and metric scale for `egotrav poses`."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = STRICT
 
     keyframes_per_second: float = Field(5.0, gt=0, description="Keyframes taken per second of video (at most).")
     min_keyframes: int = Field(20, ge=3, description="A clip shorter than this many keyframes at "
@@ -100,6 +103,17 @@ class PosesConfig(BaseModel):
                                        "travelled, against the fitted ground, above which the track_level check "
                                        "fails: a walker keeps the camera's height; a wrong ground plane does not "
                                        "(the failure this catches fell 22 degrees).")
+    min_ground_support: float = Field(0.08, ge=0, le=1, description="Share of the ground candidates the fitted "
+                                      "ground plane must hold (the ground_support check). Measured on copies of the "
+                                      "bundled walk: 0.15-0.22 where the walk's length came out within 5 %; 0.02-0.04 "
+                                      "where it came out 30-150 % off (an upside-down camera, a frozen stretch, a "
+                                      "blurred re-encoding, every third frame: the reconstruction or its ground was "
+                                      "wrong).")
+    max_step_ratio: float = Field(6.0, gt=1, description="The step_consistency check: the longest step between "
+                                  "consecutive keyframes per pixel of optical flow between them, against the median "
+                                  "step per pixel. Measured: 1.5-1.9 on good reconstructions of the walk, 1.4-4.1 on "
+                                  "the KITTI clips (a car turning sees more flow per metre), 7.4-11 on "
+                                  "the broken ones above (a step the images do not show).")
     max_focal_change: float = Field(0.10, ge=0, description="The camera_estimate check: refining an estimated "
                                     "camera may move its focal length further than this fraction from the prior "
                                     "only while it improves the reprojection error by at least "
@@ -116,7 +130,7 @@ class PosesConfig(BaseModel):
 class PromptConfig(BaseModel):
     """Prompt segmentation (paper step 3): proposals from the prompts, then the area and contour filters."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = STRICT
 
     model: str = Field("classical", description="'classical' (no learned weights) or a Hugging Face SAM id or folder.")
     batch_size: int = Field(4, ge=1, description="Frames given to the prompt model at once (SAM embeds them "
@@ -131,6 +145,8 @@ class PromptConfig(BaseModel):
                                     "probable foreground. 0 seeds only the prompts' convex hull. On the two hand-labelled GoPro "
                                     "frames with footstep prompts: IoU 0.48/0.74 at 0, 0.65/0.93 at 0.8, "
                                     "0.88/0.93 at 1.2 (chosen there, so not a held-out score).")
+    sky_rows: float = Field(0.05, ge=0, lt=1, description="GrabCut takes this top fraction of the image's rows "
+                            "as sure background (sky or facades, never the path; at least 2 rows).")
     flood_tolerance: int = Field(8, ge=1, description="Grey-level tolerance of the flood-fill proposal.")
     min_area_fraction: float = Field(0.02, ge=0, lt=1, description="Area filter: a proposal must cover more "
                                      "than this fraction of the image to be kept.")
@@ -138,10 +154,50 @@ class PromptConfig(BaseModel):
                              "or keep them (False: a manhole or a leaf on the sidewalk stays unlabelled).")
 
 
+class ConfidenceConfig(BaseModel):
+    """A label's confidence (manifest `confidence`): the weighted mean of the signals below, each in [0, 1] and
+    recorded on its own (`confidence_signals`); see annotate/confidence.py. A weight of 0 skips that signal."""
+
+    model_config = STRICT
+
+    # Weights measured with benchmarks/label_confidence.py on the synthetic walk with injected failures (90
+    # labels over three seeds, Spearman rank correlation of confidence with IoU): colour_consistency alone
+    # 0.34, footstep_coverage alone 0.03, prompt_agreement alone 0.09; 0.3/0.7 coverage/colour 0.31, and
+    # adding prompt_agreement at 0.25 gave 0.32 for four times the prompt segmenter's time, so it is off
+    # by default. Coverage stays in for the failure the synthetic walk does not inject: a refinement that
+    # cuts the walked path away.
+    prompt_agreement: float = Field(0.0, ge=0, description="Weight of the mean IoU between the label's mask and "
+                                    "the masks from each leave-one-out subset of the prompts (a prompt on a "
+                                    "shrub or a car makes them disagree). Costs one more segmentation per "
+                                    "prompt, so 0 (not computed) by default.")
+    footstep_coverage: float = Field(0.3, ge=0, description="Weight of the share of the frame's in-view "
+                                     "footsteps that the final label covers (a mask that floods elsewhere or "
+                                     "a refinement that cut the walked path leaves footsteps outside).")
+    colour_consistency: float = Field(0.7, ge=0, description="Weight of the share of the label's pixels whose "
+                                      "colour is like the colours under the footsteps (see colour_sigmas).")
+    colour_sigmas: float = Field(3.0, gt=0, description="A label pixel is like the walked surface when each of "
+                                 "its Lab channels lies within this many standard deviations of the footstep "
+                                 "pixels' mean.")
+    colour_sample_radius: float = Field(0.01, gt=0, description="The walked surface's colours are sampled in "
+                                        "disks of this radius (a fraction of the image width) around each footstep.")
+    colour_min_spread: float = Field(5.0, gt=0, description="Lab units: the least standard deviation per "
+                                     "channel, so a uniform surface does not make every shade an outlier.")
+
+    @model_validator(mode="after")
+    def _some_weight(self):
+        if sum(self.weights().values()) <= 0:
+            raise ValueError("at least one confidence weight must be above 0")
+        return self
+
+    def weights(self) -> dict[str, float]:
+        return {"prompt_agreement": self.prompt_agreement, "footstep_coverage": self.footstep_coverage,
+                "colour_consistency": self.colour_consistency}
+
+
 class RefineConfig(BaseModel):
     """Semantic refinement and the label rule (paper step 4)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = STRICT
 
     semantic_model: str = Field("none", description="'none' (the paper's variant without refinement, the "
                                 "offline default) or a Hugging Face Mask2Former / Segformer id or folder.")
@@ -160,12 +216,12 @@ class RefineConfig(BaseModel):
 class TrainConfig(BaseModel):
     """Fine-tuning the estimator (paper Section III-C). Flag defaults are the paper's settings."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = STRICT
 
     init: str = Field("scratch", description="'scratch' (random mit-b0) or a Segformer id or folder (the paper: "
                       "nvidia/segformer-b0-finetuned-ade-512-512).")
-    adaptor: str = Field("conv1x1", description="conv1x1 (the paper's) or unet (its ablation).")
-    backbone: str = Field("segformer", description="segformer (the paper's) or sam (its MobileSAM ablation: a SAM "
+    adaptor: Literal["conv1x1", "unet"] = Field("conv1x1", description="conv1x1 (the paper's) or unet (its ablation).")
+    backbone: Literal["segformer", "sam"] = Field("segformer", description="segformer (the paper's) or sam (its MobileSAM ablation: a SAM "
                           "ViT image encoder, MobileSAM-sized from scratch, or a SAM-format checkpoint as init).")
     freeze_backbone: bool = Field(False, description="Train the adaptor only (the paper's frozen ablation).")
     epochs: int = Field(100, ge=1, description="Passes over the training split.")
@@ -177,7 +233,7 @@ class TrainConfig(BaseModel):
                             "so their shorter side is this long, in training and at prediction.")
     val_fraction: float = Field(0.1, ge=0, lt=1, description="Share of samples held out for validation.")
     seed: int = Field(0, description="Seeds the split, the data order, the augmentations and the weights.")
-    loss: str = Field("bce", description="'paper': L2 on non-zero labels plus zero_weight x L1 on zero labels "
+    loss: Literal["bce", "paper"] = Field("bce", description="'paper': L2 on non-zero labels plus zero_weight x L1 on zero labels "
                       "(the paper's, for long fine-tuning from pretrained weights); 'bce': binary cross-entropy "
                       "with the soft labels, the default by measurement (benchmarks/loss_choice.py: 90 s from "
                       "scratch on the GoPro walk's labels, IoU on its hand labels 0.71 paper, 0.87 bce).")
@@ -188,13 +244,30 @@ class TrainConfig(BaseModel):
     rotation_deg: float = Field(10.0, ge=0, description="Largest random rotation, degrees.")
     crop_scale: tuple[float, float] = Field((0.5, 1.0), description="Area range of the random resized crops.")
     time_budget_s: float | None = Field(None, gt=0, description="Stop after the epoch that passes this many "
-                                        "seconds (None: run every epoch).")
+                                        "seconds of this invocation (None: run every epoch).")
+    min_confidence: float | None = Field(None, ge=0, le=1, description="Leave out samples whose label confidence "
+                                         "(manifest.jsonl) is below this; None keeps every sample. Samples a person "
+                                         "rejected in `egotrav review` are always left out.")
+    weight_by_confidence: bool = Field(False, description="Weigh each sample's loss by its label confidence.")
+    val_threshold: float = Field(0.5, ge=0, le=1, description="Predictions at or above this count as traversable "
+                                 "in the validation IoU of metrics.csv.")
+
+
+class EvaluateConfig(BaseModel):
+    """Scoring predictions against human labels (paper Section IV)."""
+
+    model_config = STRICT
+
+    threshold: float = Field(0.5, ge=0, le=1, description="Predictions at or above this are traversable.")
 
 
 class MapConfig(BaseModel):
     """The robot-centric 2.5D grid map (paper Section III-D) and its geometric traversability."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = STRICT
+
+    depth_scale: float = Field(1000.0, gt=0, description="Integer depth images hold this many units per metre "
+                               "(1000: millimetres; 256: KITTI and ORFD); float images and .npy are metres.")
 
     size: float = Field(10.0, gt=0, description="Side of the square map, metres (paper: 10 m).")
     resolution: float = Field(0.025, gt=0, description="Side of one cell, metres (paper: 0.025 m).")
@@ -212,12 +285,17 @@ class MapConfig(BaseModel):
                                         "footprint no depth has reached.")
     unobserved_semantic: float = Field(0.5, ge=0, le=1, description="Semantic traversability of a cell whose "
                                        "footprint no traversability value has reached.")
+    ground_image_fraction: float = Field(0.5, gt=0, le=1, description="`--up ground`: the ground plane is fitted to "
+                                         "the depths of this bottom fraction of the first frame.")
+    ground_max_tilt_deg: float = Field(25.0, gt=0, le=90, description="`--up ground`: planes tilted more than this "
+                                       "from the camera's -y are not the ground (walls, cars).")
+    ground_samples: int = Field(5000, ge=3, description="`--up ground`: depths drawn at random for the plane fit.")
 
 
 class PlanConfig(BaseModel):
     """RRT* on the grid map: a motion costs length plus the integrals of (1 - traversability) along it."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = STRICT
 
     w_length: float = Field(1.0, ge=0, description="Cost per metre of path.")
     w_geometric: float = Field(2.0, ge=0, description="Cost per metre of (1 - geometric traversability).")
@@ -237,13 +315,31 @@ BENCHMARK_ROWS = ("ours", "point_labels", "autoencoder", "segformer_heuristic", 
                   "no_refinement", "scratch", "frozen_conv1x1", "frozen_unet", "mobilesam")
 
 
+class AutoencoderConfig(BaseModel):
+    """The autoencoder baseline (Schmid et al., as in the paper's Table I): a denoising autoencoder trained
+    to reconstruct only the walked areas, so a pixel it reconstructs well is traversable."""
+
+    model_config = STRICT
+
+    threshold: float = Field(0.05, gt=0, description="Reconstruction MSE below which a pixel is traversable "
+                             "(paper: 0.05).")
+    time_budget_s: float = Field(60.0, gt=0, description="Seconds of training when the trained rows have no time "
+                                 "budget of their own (else it gets theirs).")
+    noise: float = Field(0.1, ge=0, description="Standard deviation of the Gaussian noise added to the input "
+                         "(images in [0, 1]): what makes it denoising.")
+    walked_label: float = Field(0.5, ge=0, le=1, description="Label at or above which a pixel counts as walked "
+                                "and is reconstructed in training.")
+    batch_size: int = Field(8, ge=1, description="Images per optimizer step.")
+    lr: float = Field(1e-3, gt=0, description="Adam learning rate.")
+
+
 class BenchmarkConfig(BaseModel):
     """`egotrav benchmark --config FILE`: the comparison table of the paper's Table I on one dataset.
 
     Relative paths are taken from the config file's folder.
     """
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = STRICT
 
     dataset: Path = Field(description="Annotated dataset (egotrav annotate) every trained row learns from.")
     labelled: Path = Field(description="Human-labelled evaluation set (images/ and labels/, 128 = ignore).")
@@ -265,25 +361,45 @@ class BenchmarkConfig(BaseModel):
     sam_init: str = Field("scratch", description="SAM-format checkpoint for 'mobilesam' (e.g. a SlimSAM or converted "
                           "MobileSAM); 'scratch': a MobileSAM-sized random ViT encoder.")
     point_radius_px: int = Field(30, ge=1, description="Radius of each footstep's disc in the point labels (paper: 30 px).")
-    autoencoder_threshold: float = Field(0.05, gt=0, description="Reconstruction MSE below which a pixel is "
-                                         "traversable (paper: 0.05).")
-    threshold: float = Field(0.5, ge=0, le=1, description="Predictions at or above this are traversable.")
+    autoencoder: AutoencoderConfig = Field(AutoencoderConfig(), description="The autoencoder row's training.")
+    evaluate: EvaluateConfig = Field(EvaluateConfig(), description="How every row is scored.")
     latency_width: int = Field(640, ge=32, description="Frame width for the timing column.")
     latency_height: int = Field(360, ge=32, description="Frame height for the timing column.")
     latency_repeats: int = Field(10, ge=1, description="Timed runs per row (the median is reported).")
 
 
+class DemoConfig(BaseModel):
+    """`egotrav demo`: what the bundled samples need beyond the profile (their own cameras and scenes)."""
+
+    model_config = STRICT
+
+    kitti_camera_height_m: float = Field(1.65, gt=0, description="KITTI's camera 0 above the road (its set-up).")
+    held_out_s: float = Field(1.0, ge=0, description="Keyframes this close (seconds) to a hand-labelled frame are "
+                              "left out of training, so the scores are on frames the estimator did not see.")
+    train: TrainConfig = Field(TrainConfig(loss="bce", epochs=1000, batch_size=8, lr=1e-3, image_size=240,
+                                           time_budget_s=120.0),
+                               description="Training from scratch within the demo's time budget, at 240 px (the "
+                                           "walk is 848x480).")
+    map: MapConfig = Field(MapConfig(size=30, resolution=0.1, depth_scale=256),
+                           description="The KITTI RGB-D frame's map: a car's camera sees the road from about 6 m, "
+                                       "so 30 m at 0.1 m cells; KITTI depth PNGs hold 256 units per metre.")
+    goal: tuple[float, float] = Field((14.0, 8.0), description="A goal on the sidewalk left of the road, metres "
+                                      "ahead and left of the camera.")
+
+
 class Profile(BaseModel):
     """One named set of stage configs, as in configs/*.yaml."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = STRICT
 
     name: str = "urban"
     footsteps: FootstepsConfig = FootstepsConfig()
     poses: PosesConfig = PosesConfig()
     prompt: PromptConfig = PromptConfig()
     refine: RefineConfig = RefineConfig()
+    confidence: ConfidenceConfig = ConfidenceConfig()
     train: TrainConfig = TrainConfig()
+    evaluate: EvaluateConfig = EvaluateConfig()
     map: MapConfig = MapConfig()
     plan: PlanConfig = PlanConfig()
 
@@ -299,6 +415,28 @@ def shipped_file(name_or_path: str | Path, folder: Path, what: str) -> Path:
     return path
 
 
+def read_yaml(path: str | Path, shape, what: str):
+    """A YAML file validated as `shape` (a pydantic model or a type such as dict[str, list[str]]), or one
+    sentence naming the file and its first problem."""
+    from pydantic import TypeAdapter
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{what} {path} does not exist")
+    try:
+        return TypeAdapter(shape).validate_python(yaml.safe_load(path.read_text()))
+    except yaml.YAMLError as error:
+        mark = getattr(error, "problem_mark", None)
+        where = f" (line {mark.line + 1})" if mark is not None else ""
+        raise InputError(f"{path} is not valid YAML{where}: fix it, or give another {what}") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{path} is not a text file: give a YAML {what}") from None
+    except ValidationError as error:
+        problem = error.errors()[0]
+        where = ".".join(map(str, problem["loc"])) or "the file"
+        raise InputError(f"{path} is not a valid {what}: {where}: {problem['msg'].lower()}") from None
+
+
 def load_profile(name_or_path: str | Path = "urban") -> Profile:
     """A shipped profile by name (urban, field) or a YAML file of the same shape."""
     path = Path(name_or_path)
@@ -307,15 +445,39 @@ def load_profile(name_or_path: str | Path = "urban") -> Profile:
         if not path.is_file():
             shipped = ", ".join(sorted(p.stem for p in PROFILE_DIR.glob("*.yaml")))
             raise InputError(f"no profile named {name_or_path!r} (shipped: {shipped})")
-    if not path.is_file():
-        raise InputError(f"config file {path} does not exist")
-    try:
-        return Profile.model_validate(yaml.safe_load(path.read_text()) or {})
-    except (yaml.YAMLError, ValidationError) as error:
-        first = str(error).splitlines()
-        raise InputError(f"{path} is not a valid egotrav config: {' '.join(first[:3])}") from None
+    return read_yaml(path, Profile, "egotrav config")
 
 
 def dump_config(model: BaseModel, path: str | Path) -> None:
-    """Write a resolved config as YAML so the run can be repeated exactly."""
-    Path(path).write_text(yaml.safe_dump(model.model_dump(mode="json"), sort_keys=False))
+    """Write a resolved config as YAML (atomically) so the run can be repeated exactly."""
+    write_text(path, yaml.safe_dump(model.model_dump(mode="json"), sort_keys=False))
+
+
+def require_same_settings(model: BaseModel, saved_yaml: str | Path, what: str, free: tuple[str, ...] = ()) -> None:
+    """Continuing a folder with other settings mixes two runs in one: one sentence naming the first setting
+    that differs from the folder's saved config (`free` settings may change, e.g. a longer time budget)."""
+    path = Path(saved_yaml)
+    if not path.is_file():
+        return
+    try:
+        saved = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError:
+        raise InputError(f"{path} is damaged: pass --fresh to start {what} over") from None
+    difference = _first_difference(saved, model.model_dump(mode="json"), free)
+    if difference is not None:
+        name, before, now = difference
+        raise InputError(f"{path.parent} was made with {name} = {before!r}, not {now!r}: resuming would mix two "
+                         f"settings in one {what}; pass --fresh to start over, or use another folder")
+
+
+def _first_difference(saved, current, free: tuple[str, ...], prefix: str = ""):
+    if isinstance(saved, dict) and isinstance(current, dict):
+        for key in list(current) + [k for k in saved if k not in current]:
+            name = f"{prefix}{key}"
+            if name in free:
+                continue
+            found = _first_difference(saved.get(key), current.get(key), free, name + ".")
+            if found is not None:
+                return found
+        return None
+    return None if saved == current else (prefix.rstrip("."), saved, current)

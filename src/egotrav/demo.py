@@ -12,23 +12,24 @@ Each stage's result is kept in stages/<stage>.json; a second run reuses every st
 
 from __future__ import annotations
 
-import json
 import shutil
 import time
 from pathlib import Path
 
 from egotrav.annotate.footsteps import run_footsteps
 from egotrav.annotate.pipeline import run_annotate
-from egotrav.config import FootstepsConfig, MapConfig, PlanConfig, PosesConfig, TrainConfig, load_profile
+from egotrav.config import DemoConfig, EvaluateConfig, FootstepsConfig, PlanConfig, PosesConfig, load_profile
 from egotrav.deploy.export import export_onnx
 from egotrav.deploy.navigate import run_map, run_navigate
 from egotrav.deploy.predict import run_predict
 from egotrav.errors import InputError
 from egotrav.evaluate.labels import convert_labels
-from egotrav.evaluate.report import evaluate, nan_to_null
+from egotrav.evaluate.report import evaluate
+from egotrav.files import finite, read_json, write_json
 from egotrav.io.dataset import copy_subset
 from egotrav.page import write_report
 from egotrav.io.recording import Recording
+from egotrav.io.video import VideoFrames
 from egotrav.poses.pipeline import run_poses
 from egotrav.poses.result import recording_from_poses
 from egotrav.telemetry import run_telemetry
@@ -36,15 +37,6 @@ from egotrav.train.loop import train
 
 #: The repository's bundled sample data (see data/README.md for sources and licences).
 DEFAULT_DATA = Path(__file__).resolve().parents[2] / "data"
-#: KITTI's camera 0 is about 1.65 m above the road (KITTI set-up description).
-KITTI_CAMERA_HEIGHT = 1.65
-#: Training from scratch within the demo's time budget, at this size (the walk is 848x480).
-DEMO_TRAINING = TrainConfig(loss="bce", epochs=1000, batch_size=8, lr=1e-3, image_size=240)
-VIDEO_FPS = 30000 / 1001
-#: The KITTI RGB-D frame's map: a car camera sees the road from about 6 m, so 30 m at 0.1 m cells.
-DEMO_MAP = MapConfig(size=30, resolution=0.1)
-#: A goal on the sidewalk left of the road, 14 m ahead (map frame, metres).
-DEMO_GOAL = (14.0, 8.0)
 
 
 class _Stages:
@@ -61,22 +53,25 @@ class _Stages:
     def run(self, key: str, title: str, work):
         record = self.folder / f"{key}.json"
         if self.reusing and record.is_file():
-            saved = json.loads(record.read_text())
+            saved = read_json(record, "stage record")
             self.timings.append((title, saved["seconds"], True))
             return saved["result"]
         self.reusing = False  # every later stage depends on this one's fresh output
         started = time.perf_counter()
-        result = nan_to_null(work())
+        result = finite(work())
         seconds = time.perf_counter() - started
-        temporary = record.with_suffix(".tmp")
-        temporary.write_text(json.dumps({"result": result, "seconds": seconds}, indent=1))
-        temporary.replace(record)
+        write_json(record, {"result": result, "seconds": seconds})
         self.timings.append((title, seconds, False))
         return result
 
 
-def run_demo(out: Path, data: Path | None = None, budget_minutes: float = 2.0, fresh: bool = False) -> Path:
-    """Every stage on the bundled samples; training gets `budget_minutes`. Returns report.html's path."""
+def run_demo(out: Path, data: Path | None = None, *, time_budget_s: float | None = None, fresh: bool = False,
+             config: DemoConfig = DemoConfig()) -> Path:
+    """Every stage on the bundled samples; training gets `time_budget_s` (default the config's). Returns
+    report.html's path."""
+    if time_budget_s is not None:
+        config = config.model_copy(update={"train": config.train.model_copy(update={"time_budget_s": time_budget_s})})
+    budget = config.train.time_budget_s
     data = Path(data) if data is not None else DEFAULT_DATA
     kitti, gopro = data / "kitti06", data / "gopro_max_walk" / "max-heromode.mp4"
     hand, rgbd = data / "gopro_max_walk" / "labels", data / "kitti_depth"
@@ -88,10 +83,10 @@ def run_demo(out: Path, data: Path | None = None, budget_minutes: float = 2.0, f
     results: dict = {}
 
     def kitti_footsteps():
-        config = FootstepsConfig(height=KITTI_CAMERA_HEIGHT, horizon=3.0, prompts=3, up=(0.0, -1.0, 0.0))
+        footsteps = FootstepsConfig(height=config.kitti_camera_height_m, up=(0.0, -1.0, 0.0))
         recording = Recording(path=kitti / "image_0", times=kitti / "times.txt", trajectory=kitti / "poses.txt",
                               trajectory_format="kitti", calibration=kitti / "calib.txt", calibration_format="kitti")
-        return run_footsteps(recording, out / "kitti" / "footsteps.jsonl", config, overlays=out / "kitti" / "overlays")
+        return run_footsteps(recording, out / "kitti" / "footsteps.jsonl", footsteps, overlays=out / "kitti" / "overlays")
 
     results["footsteps_kitti"] = stages.run("footsteps_kitti", "footsteps (KITTI, 11 frames)", kitti_footsteps)
     results["telemetry"] = stages.run("telemetry", "telemetry (GoPro walk)",
@@ -102,7 +97,7 @@ def run_demo(out: Path, data: Path | None = None, budget_minutes: float = 2.0, f
 
     def walk_footsteps():
         recording, height = recording_from_poses(poses, None, accept_failed_checks=False)
-        return run_footsteps(recording, out / "gopro" / "footsteps.jsonl", FootstepsConfig(height=height, horizon=3.0),
+        return run_footsteps(recording, out / "gopro" / "footsteps.jsonl", FootstepsConfig(height=height),
                              overlays=out / "gopro" / "overlays")
 
     results["footsteps_gopro"] = stages.run("footsteps_gopro", "footsteps (GoPro walk, 315 frames)", walk_footsteps)
@@ -112,22 +107,23 @@ def run_demo(out: Path, data: Path | None = None, budget_minutes: float = 2.0, f
         recording, height = recording_from_poses(poses, None, accept_failed_checks=False)
         profile = load_profile("urban")
         profile = profile.model_copy(update={"footsteps": profile.footsteps.model_copy(update={"height": height})})
-        return run_annotate(recording, out / "gopro" / "dataset", profile, overlays=True)
+        return run_annotate(recording, out / "gopro" / "dataset", profile, overlays=out / "gopro" / "dataset" / "overlays")
 
     results["labels"] = stages.run("labels", "automatic labels (GoPro keyframes, classical segmenter)", labels)
 
     def training():
+        fps = VideoFrames(gopro).fps
         labelled = [int(p.stem.split("_")[1]) for p in (hand / "labels").glob("*.png")]
         shutil.rmtree(out / "gopro" / "train_data", ignore_errors=True)
         kept = copy_subset(out / "gopro" / "dataset", out / "gopro" / "train_data",
-                           lambda r: all(abs(r["frame"] - f) / VIDEO_FPS > 1.0 for f in labelled))
-        shutil.rmtree(out / "run", ignore_errors=True)
-        budget = DEMO_TRAINING.model_copy(update={"time_budget_s": 60 * budget_minutes})
-        return {**train([out / "gopro" / "train_data"], out / "run", budget), "train_data_samples": kept}
+                           lambda r: all(abs(r["frame"] - f) / fps > config.held_out_s for f in labelled))
+        return {**train([out / "gopro" / "train_data"], out / "run", config.train, fresh=True),
+                "train_data_samples": kept}
 
-    results["training"] = stages.run("training", f"training from scratch (budget {60 * budget_minutes:.0f} s)", training)
+    results["training"] = stages.run("training", f"training from scratch (budget {budget:.0f} s)", training)
     results["predictions"] = stages.run("predict", "prediction on the held-out hand-labelled frames",
-                                        lambda: run_predict(out / "run", hand / "images", out / "predictions"))
+                                        lambda: run_predict(out / "run", hand / "images", out / "predictions",
+                                                            threshold=EvaluateConfig().threshold))
 
     def scores():
         convert_labels(data / "camvid", out / "camvid_eval", "camvid")
@@ -140,14 +136,14 @@ def run_demo(out: Path, data: Path | None = None, budget_minutes: float = 2.0, f
                                  lambda: {"path": str(export_onnx(out / "run", out / "model.onnx"))})
 
     def mapping():
-        summary = run_map(rgbd, rgbd / "intrinsics.txt", out / "map", DEMO_MAP, model=out / "model.onnx",
-                          depth_scale=256, up="ground")
-        return {"map": summary, "plan": run_navigate(out / "map", out / "plan", PlanConfig(), goal=DEMO_GOAL)}
+        summary = run_map(Recording(path=rgbd, calibration=rgbd / "intrinsics.txt"), out / "map", config.map,
+                          model=out / "model.onnx", ground_up=True)
+        return {"map": summary, "plan": run_navigate(out / "map", out / "plan", PlanConfig(), goal=config.goal)}
 
     results["map"] = stages.run("map", "grid map and RRT* path (KITTI RGB-D frame)", mapping)
     results["seconds"] = {title: round(seconds, 2) for title, seconds, _ in stages.timings}
-    (out / "demo.json").write_text(json.dumps(nan_to_null(results), indent=2) + "\n")
-    _, page = write_report(_report(results, out, stages.timings), out, "egotrav demo report")
+    write_json(out / "demo.json", results)
+    _, page = write_report(_report(results, out, stages.timings, config), out, "egotrav demo report")
     return page
 
 
@@ -155,7 +151,7 @@ def _number(value) -> str:
     return "-" if value is None else f"{value:.3f}"
 
 
-def _report(results: dict, out: Path, timings: list[tuple[str, float, bool]]) -> list[tuple]:
+def _report(results: dict, out: Path, timings: list[tuple[str, float, bool]], config: DemoConfig) -> list[tuple]:
     counts, telemetry, poses = results["footsteps_kitti"], results["telemetry"], results["poses"]
     walk, labels, training = results["footsteps_gopro"], results["labels"], results["training"]
     lengths = poses["path_length_m_by_source"]
@@ -171,7 +167,8 @@ def _report(results: dict, out: Path, timings: list[tuple[str, float, bool]]) ->
               "that the pipeline works end to end, not the paper's result (the paper fine-tunes an ADE20K-trained "
               "Segformer on 2 h 20 min of video)."),
         ("h2", "Footsteps on KITTI odometry 06 (ground-truth poses)"),
-        ("p", f"Camera 0 at {KITTI_CAMERA_HEIGHT} m above the road, horizon 3 s, 3 prompts by farthest point sampling. "
+        ("p", f"Camera 0 at {config.kitti_camera_height_m} m above the road, horizon 3 s, 3 prompts by farthest point "
+              "sampling. "
               f"{counts['with_pose']} of {counts['frames']} frames have a pose; {counts['footsteps']} footsteps in all; "
               f"{counts['without_visible_footsteps']} frames (the last ones: no future pose far enough ahead) show none."),
         ("img", "kitti/overlays/frame_000000.png", "KITTI frame 0: footsteps from near in time (yellow) to far "
@@ -208,9 +205,9 @@ def _report(results: dict, out: Path, timings: list[tuple[str, float, bool]]) ->
         ("p", "Full reports with the best and worst images: [GoPro](eval_gopro/report.md), "
               "[CamVid](eval_camvid/report.md). The ONNX export is `model.onnx`."),
         ("h2", "On a robot: grid map and path"),
-        ("p", f"The bundled KITTI RGB-D frame (LiDAR depth) in a {DEMO_MAP.size:.0f} m map of {DEMO_MAP.resolution} m "
+        ("p", f"The bundled KITTI RGB-D frame (LiDAR depth) in a {config.map.size:.0f} m map of {config.map.resolution} m "
               f"cells, levelled by its ground plane (ground at {built['median_ground_elevation']} m), with the ONNX "
-              f"estimator's traversability as the semantic layer; RRT* to the goal {list(DEMO_GOAL)} m in "
+              f"estimator's traversability as the semantic layer; RRT* to the goal {list(config.goal)} m in "
               f"{plan['time_s']} s: length {plan['length']} m, cost {plan['cost']} (geometric term "
               f"{plan['geometric_cost']}, semantic term {plan['semantic_cost']}). A model trained on one sidewalk "
               "walk judges a car's view of a city street: its semantic layer is this demo's weakest link."),

@@ -11,6 +11,8 @@ import html
 import re
 from pathlib import Path
 
+from egotrav.files import write_text
+
 STYLE = """body{font-family:system-ui,sans-serif;max-width:980px;margin:2em auto;padding:0 1em;line-height:1.5;color:#222}
 img{max-width:100%;border:1px solid #ddd;margin:.3em 0}figure{margin:1em 0}figcaption{color:#555;font-size:.9em}
 table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #ccc;padding:.25em .6em;text-align:left}
@@ -67,6 +69,6 @@ def to_html(blocks: list[tuple], title: str) -> str:
 def write_report(blocks: list[tuple], folder: Path, title: str) -> tuple[Path, Path]:
     """report.md and report.html in `folder`; returns both paths."""
     markdown, page = Path(folder) / "report.md", Path(folder) / "report.html"
-    markdown.write_text(to_markdown(blocks))
-    page.write_text(to_html(blocks, title))
+    write_text(markdown, to_markdown(blocks))
+    write_text(page, to_html(blocks, title))
     return markdown, page

@@ -36,30 +36,31 @@ PAGES = [
      "The walker's future camera positions over the horizon, moved down by the camera height and projected "
      "into every frame (the paper's eq. 1-2); farthest point sampling picks the prompts.",
      [("footsteps", config.FootstepsConfig)],
-     "egotrav footsteps --frames data/kitti06/image_0 --trajectory data/kitti06/poses.txt \\\n"
+     "egotrav footsteps data/kitti06/image_0 --trajectory data/kitti06/poses.txt \\\n"
      "    --trajectory-format kitti --times data/kitti06/times.txt --calib data/kitti06/calib.txt \\\n"
-     "    --height 1.65 --up 0,-1,0 --out out/footsteps.jsonl --overlays out/overlays"),
+     "    --height 1.65 --up 0,-1,0 --out out/footsteps.jsonl --overlays"),
     ("annotate.md", "Automatic labels: `egotrav annotate`",
      "Footsteps prompt a segmenter (SAM, or the offline classical one); the area and largest-contour filters "
      "keep one mask; a semantic model (Mask2Former or Segformer) adds crosswalks and removes the road; the "
      "label rule gives 1, or 0.25 where the walker had to use the road. A resumable dataset folder with "
      "overlays; `--backend ray` spreads it over workers.",
-     [("footsteps", config.FootstepsConfig), ("prompt", config.PromptConfig), ("refine", config.RefineConfig)],
-     "egotrav annotate --frames data/gopro_max_walk/max-heromode.mp4 --poses out/poses --out out/dataset\n"
-     "egotrav annotate --frames WALK.MP4 --poses out/poses --out out/dataset --prompt-model facebook/sam-vit-huge \\\n"
+     [("footsteps", config.FootstepsConfig), ("prompt", config.PromptConfig), ("refine", config.RefineConfig),
+      ("confidence", config.ConfidenceConfig)],
+     "egotrav annotate --poses out/poses --out out/dataset --overlays\n"
+     "egotrav annotate --poses out/poses --out out/dataset_sam --prompt-model facebook/sam-vit-huge \\\n"
      "    --semantic-model facebook/mask2former-swin-large-mapillary-vistas-semantic --class-map mapillary"),
     ("train.md", "Training: `egotrav train`",
      "Segformer (mit-b0, 3.7 M parameters) plus a 1x1 convolution and a sigmoid, trained end to end on the "
      "automatic labels; seeded, resumable, data parallel under torchrun.",
      [("train", config.TrainConfig)],
-     "egotrav train out/dataset --out out/run --time-budget-s 120 --image-size 240 --lr 1e-3 --batch-size 8\n"
+     "egotrav train out/dataset --out out/run --time-budget 120 --image-size 240 --lr 1e-3 --batch-size 8\n"
      "egotrav train out/dataset --out out/run --init nvidia/segformer-b0-finetuned-ade-512-512   # the paper's"),
     ("evaluate.md", "Evaluation: `egotrav labels convert`, `egotrav predict`, `egotrav evaluate`, `egotrav export`",
      "Human class-index labels to the binary evaluation format through a class map; per-pixel predictions "
      "as PNGs; the paper's metrics (precision and recall of both classes and their mean, IoU, RMSE) per set, "
      "per image and per group, with pictures of the best and worst images; ONNX export (fp32 or int8). "
-     "Their few settings are flags: `--threshold` (0.5), `--group-by`, `--classes`, `--int8`.",
-     [],
+     "Their few settings are flags: `--threshold`, `--group-by`, `--classes`, `--int8`.",
+     [("evaluate", config.EvaluateConfig)],
      "egotrav labels convert data/camvid out/camvid_eval --classes camvid\n"
      "egotrav predict out/run data/camvid/images --out out/predictions\n"
      "egotrav evaluate out/run --data out/camvid_eval --out out/eval\n"
@@ -70,7 +71,7 @@ PAGES = [
      "traversability (from `--model` or `--traversability` images) and geometric traversability from slope, "
      "step and roughness over the robot's footprint.",
      [("map", config.MapConfig)],
-     "egotrav map --rgbd data/kitti_depth --calib data/kitti_depth/intrinsics.txt --depth-scale 256 \\\n"
+     "egotrav map data/kitti_depth --calib data/kitti_depth/intrinsics.txt --depth-scale 256 \\\n"
      "    --traversability data/kitti_depth/traversability --up ground --size 30 --resolution 0.1 --out out/map"),
     ("navigate.md", "Paths: `egotrav navigate`",
      "OMPL's RRT* on a saved map; a motion costs its length plus the integrals of (1 - geometric) and "
@@ -78,6 +79,12 @@ PAGES = [
      [("plan", config.PlanConfig)],
      "egotrav navigate --map out/map --goal 14,8 --out out/plan\n"
      "egotrav navigate --map out/map --ahead 4 --yaw 0 --out out/plan"),
+    ("demo.md", "The demo: `egotrav demo`",
+     "Every stage on the bundled samples with one report to read (report.html); a rerun reuses the stages a "
+     "previous run finished. Its settings are the bundled samples' own (their cameras and scenes), not a "
+     "profile section; `--time-budget` sets the training time.",
+     [(None, config.DemoConfig)],
+     "egotrav demo --out out/demo --time-budget 120"),
     ("benchmark.md", "Comparison table: `egotrav benchmark`",
      "The paper's Table I: the estimator, point labels, the autoencoder, the two heuristic baselines and the "
      "five ablations, each trained or run on one dataset and scored on one human-labelled set. Its config is "

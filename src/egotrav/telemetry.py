@@ -7,14 +7,14 @@ module only writes what they read.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
 from egotrav.geometry import gps_to_local
 from egotrav.io.gopro import GoProTelemetry, gyro_gravity_residual, read_gopro_telemetry
-from egotrav.io.imu import timed_columns, write_imu_csv
+from egotrav.files import write_json
+from egotrav.io.imu import timed_columns, write_csv, write_imu_csv
 from egotrav.io.rosbag import BagFrames, read_bag_imu
 from egotrav.viz import plot_telemetry
 
@@ -26,18 +26,17 @@ def write_telemetry(telemetry: GoProTelemetry, out: str | Path) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     write_imu_csv(out / "imu.csv", telemetry.imu)
     frames = np.column_stack([np.arange(len(telemetry.frame_times)), telemetry.frame_times])
-    np.savetxt(out / "frames.csv", frames, delimiter=",", header="index,t", comments="", fmt=["%d", "%.9f"])
+    write_csv(out / "frames.csv", "index,t", frames, ["%d", *timed_columns(0)])
     if len(telemetry.gravity):
-        np.savetxt(out / "gravity.csv", np.column_stack([telemetry.gravity_t, telemetry.gravity]),
-                   delimiter=",", header="t,x,y,z", comments="", fmt=timed_columns(3))
+        write_csv(out / "gravity.csv", "t,x,y,z", np.column_stack([telemetry.gravity_t, telemetry.gravity]),
+                  timed_columns(3))
     for name, t, quaternions in (("orientation", telemetry.orientation_t, telemetry.orientation),
                                  ("image_orientation", telemetry.image_orientation_t, telemetry.image_orientation)):
         if len(quaternions):
-            np.savetxt(out / f"{name}.csv", np.column_stack([t, quaternions]), delimiter=",",
-                       header="t,qw,qx,qy,qz", comments="", fmt=timed_columns(4))
+            write_csv(out / f"{name}.csv", "t,qw,qx,qy,qz", np.column_stack([t, quaternions]), timed_columns(4))
     gps = telemetry.gps
     rows = np.column_stack([gps.t, gps.lat, gps.lon, gps.alt, gps.speed]) if gps else np.zeros((0, 5))
-    np.savetxt(out / "gps.csv", rows, delimiter=",", header="t,lat,lon,alt,speed", comments="", fmt="%.9f")
+    write_csv(out / "gps.csv", "t,lat,lon,alt,speed", rows, "%.9f")
     return summarise(telemetry)
 
 
@@ -78,7 +77,7 @@ def run_telemetry(video: str | Path, out: str | Path) -> dict:
     telemetry = read_gopro_telemetry(video)
     summary = write_telemetry(telemetry, out)
     plot_telemetry(telemetry, out / "telemetry.png")
-    (out / "telemetry.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_json(out / "telemetry.json", summary)
     return summary
 
 
@@ -92,8 +91,8 @@ def run_bag_telemetry(bag: str | Path, out: str | Path, imu_topic: str, image_to
                "duration_s": round(float(imu.t[-1] - imu.t[0]), 3)}
     if image_topic is not None:
         times = BagFrames(bag, image_topic).timestamps()
-        np.savetxt(out / "frames.csv", np.column_stack([np.arange(len(times)), times]), delimiter=",",
-                   header="index,t", comments="", fmt=["%d", *timed_columns(0)])
+        write_csv(out / "frames.csv", "index,t", np.column_stack([np.arange(len(times)), times]),
+                  ["%d", *timed_columns(0)])
         summary.update({"frames": int(len(times)), "fps": round((len(times) - 1) / (times[-1] - times[0]), 3) if len(times) > 1 else 0.0})
-    (out / "telemetry.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_json(out / "telemetry.json", summary)
     return summary

@@ -147,48 +147,46 @@ MAP_LAYER_STYLE = {"elevation": ("terrain", None), "elevation_mean": ("terrain",
                    "observed": ("gray", (0, 1))}
 
 
-def _map_axes(axis, layers: dict, name: str, title: str | None = None):
-    """Draw one layer seen from above: forward (x) up the page, left (y) to the left, metres on the axes."""
+def _map_axes(axis, saved, name: str, title: str | None = None):
+    """Draw one layer of a MapFile seen from above: forward (x) up the page, left (y) to the left, metres."""
     cmap, limits = MAP_LAYER_STYLE.get(name, ("viridis", None))
-    layer = layers[name]
-    resolution, origin = float(layers["resolution"]), np.asarray(layers["origin"], float)
-    far = origin + (layer.shape[0] - 1) * resolution
-    half = resolution / 2
-    extent = (origin[1] - half, far[1] + half, origin[0] - half, far[0] + half)
+    layer = saved[name]
+    low, high = saved.grid.bounds
+    extent = (low[1], high[1], low[0], high[0])
     finite = layer[np.isfinite(layer)]
     vmin, vmax = limits if limits else ((float(finite.min()), float(finite.max())) if finite.size else (0, 1))
     image = axis.imshow(layer, origin="lower", extent=extent, cmap=cmap, vmin=vmin, vmax=vmax, interpolation="nearest")
     axis.set_xlim(extent[1], extent[0])  # y points left
     axis.set(xlabel="y (m, left)", ylabel="x (m, forward)", title=title or name)
-    if "robot" in layers:
-        x, y, heading = layers["robot"]
-        axis.plot([y], [x], marker="o", color="tab:blue", markersize=6)
-        axis.arrow(y, x, 0.8 * np.sin(heading), 0.8 * np.cos(heading), color="tab:blue", width=0.05)
+    x, y, heading = saved.robot
+    axis.plot([y], [x], marker="o", color="tab:blue", markersize=6)
+    axis.arrow(y, x, 0.8 * np.sin(heading), 0.8 * np.cos(heading), color="tab:blue", width=0.05)
     return image
 
 
-def plot_layer(layers: dict, name: str, path) -> None:
-    """One map layer as a PNG with its colour bar."""
+def plot_layer(saved, name: str, path) -> None:
+    """One layer of a MapFile as a PNG with its colour bar."""
     plt = _pyplot()
     figure, axis = plt.subplots(figsize=(6, 6), constrained_layout=True)
-    figure.colorbar(_map_axes(axis, layers, name), ax=axis, shrink=0.8)
+    figure.colorbar(_map_axes(axis, saved, name), ax=axis, shrink=0.8)
     figure.savefig(path, dpi=100)
     plt.close(figure)
 
 
-def plot_map(layers: dict, image_bgr: np.ndarray | None, path, path_xy: np.ndarray | None = None,
+def plot_map(saved, image_bgr: np.ndarray | None, path, path_xy: np.ndarray | None = None,
              goal: np.ndarray | None = None) -> None:
     """The camera frame (when given), elevation, geometric and semantic layers side by side; a planned path
     and its goal drawn on the traversability layers (the paper's Fig. 6 layout)."""
     plt = _pyplot()
-    panels = (["frame"] if image_bgr is not None else []) + [n for n in ("elevation", "geometric", "semantic") if n in layers]
+    panels = (["frame"] if image_bgr is not None else []) + [n for n in ("elevation", "geometric", "semantic")
+                                                             if n in saved.layers]
     figure, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 5), constrained_layout=True, squeeze=False)
     for axis, name in zip(axes[0], panels):
         if name == "frame":
             axis.imshow(cv2.cvtColor(image_bgr, cv2.COLOR_BGR2RGB))
             axis.set(title="camera frame", xticks=[], yticks=[])
             continue
-        figure.colorbar(_map_axes(axis, layers, name), ax=axis, shrink=0.7)
+        figure.colorbar(_map_axes(axis, saved, name), ax=axis, shrink=0.7)
         if path_xy is not None and len(path_xy) and name != "elevation":
             axis.plot(path_xy[:, 1], path_xy[:, 0], color="tab:blue", linewidth=2.5)
         if goal is not None:

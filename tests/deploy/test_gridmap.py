@@ -5,7 +5,8 @@ import pytest
 
 from egotrav.camera import CameraModel
 from egotrav.config import MapConfig
-from egotrav.deploy.gridmap import (GridMap, geometric_traversability, ground_up, level_camera_pose, load_map,
+from egotrav.deploy.mapfile import MapFile
+from egotrav.deploy.gridmap import (GridMap, geometric_traversability, ground_up, level_camera_pose, 
                                     read_depth)
 from egotrav.errors import InputError
 from egotrav.io.calibration import read_calibration
@@ -53,9 +54,9 @@ def test_a_point_lands_in_its_cell_and_rows_run_along_x():
     pose = level_camera_pose()
     pose[:3, 3] = [-0.5, 0.35, 0.0]
     grid.integrate(depth, camera, pose, semantic=np.full((1, 1), 0.8, np.float32))
-    i, j = grid.cell_of(np.array([[1.05, 0.35]]))[0]  # the point's cell, whose centre it is
+    i, j = grid.grid.cell_of(np.array([[1.05, 0.35]]))[0]  # the point's cell, whose centre it is
     assert grid.count[i, j] == 1 and grid.count.sum() == 1
-    assert grid.origin + np.array([i, j]) * grid.resolution == pytest.approx([1.05, 0.35])
+    assert grid.grid.position_of([i, j]) == pytest.approx([1.05, 0.35])
     assert grid.layers()["semantic"][i, j] == pytest.approx(0.8)
 
 
@@ -94,7 +95,7 @@ def kitti_map(data_dir):
 
 def test_kitti_road_is_flat_about_the_camera_height_below(kitti_map):
     grid, layers = kitti_map
-    (i0, j0), (i1, j1) = grid.cell_of(np.array([[8.0, -1.2], [16.0, 1.2]]))  # the lane ahead
+    (i0, j0), (i1, j1) = grid.grid.cell_of(np.array([[8.0, -1.2], [16.0, 1.2]]))  # the lane ahead
     road = layers["elevation_mean"][i0:i1, j0:j1]
     assert -1.75 < np.nanmedian(road) < -1.5  # camera about 1.65 m above the road
     assert np.nanstd(road) < 0.05
@@ -105,18 +106,18 @@ def test_ground_plane_levels_the_camera_at_its_height(data_dir):
     folder = data_dir / "kitti_depth"
     camera = read_calibration(folder / "intrinsics.txt").camera
     depth = read_depth(folder / "depth" / "0000000005.png", depth_scale=256)
-    up = ground_up(depth, camera)
+    up = ground_up(depth, camera, MapConfig())
     assert np.degrees(np.arccos(up @ [0, -1, 0])) < 3  # KITTI's camera is close to level
     grid = GridMap(MapConfig(size=40, resolution=0.1))
     grid.integrate(depth, camera, level_camera_pose(up))
-    (i0, j0), (i1, j1) = grid.cell_of(np.array([[8.0, -1.2], [16.0, 1.2]]))
+    (i0, j0), (i1, j1) = grid.grid.cell_of(np.array([[8.0, -1.2], [16.0, 1.2]]))
     assert np.nanmedian(grid.layers()["elevation_mean"][i0:i1, j0:j1]) == pytest.approx(-1.65, abs=0.04)
 
 
 def test_kitti_kerb_shows_as_a_step(kitti_map):
     grid, layers = kitti_map
-    (i0, j0), (i1, j1) = grid.cell_of(np.array([[8.0, -2.4], [14.0, -1.6]]))  # the kerb on the right
-    (k0, l0), (k1, l1) = grid.cell_of(np.array([[8.0, -0.8], [14.0, 0.8]]))
+    (i0, j0), (i1, j1) = grid.grid.cell_of(np.array([[8.0, -2.4], [14.0, -1.6]]))  # the kerb on the right
+    (k0, l0), (k1, l1) = grid.grid.cell_of(np.array([[8.0, -0.8], [14.0, 0.8]]))
     kerb = np.nanmedian(layers["step"][i0:i1, j0:j1])
     lane = np.nanmedian(layers["step"][k0:k1, l0:l1])
     assert kerb > 0.1 and kerb > 2.5 * lane
@@ -125,16 +126,17 @@ def test_kitti_kerb_shows_as_a_step(kitti_map):
 def test_saved_map_reloads(tmp_path, kitti_map):
     grid, layers = kitti_map
     grid.save(tmp_path / "map.npz")
-    loaded = load_map(tmp_path)
-    assert np.allclose(loaded["origin"], grid.origin) and float(loaded["resolution"]) == 0.1
+    loaded = MapFile.read(tmp_path)
+    assert np.allclose(loaded.grid.origin, grid.grid.origin) and loaded.grid.resolution == 0.1
     assert np.array_equal(np.isnan(loaded["elevation"]), np.isnan(layers["elevation"]))
-    assert {"elevation", "count", "geometric", "semantic"} <= set(loaded)
+    assert {"elevation", "count", "geometric", "semantic"} <= set(loaded.layers)
+    assert np.allclose(loaded.robot, [*grid.grid.centre, 0.0])  # no robot pose given: the centre, facing +x
 
 
 def test_bad_depth_and_semantic_sizes_are_one_sentence(tmp_path):
     (tmp_path / "rgb.png").write_bytes(b"not an image")
     with pytest.raises(InputError, match="single-channel depth"):
-        read_depth(tmp_path / "rgb.png")
+        read_depth(tmp_path / "rgb.png", 1000)
     grid = GridMap(MapConfig(size=2, resolution=0.1))
     with pytest.raises(InputError, match="traversability image is 3x2"):
         grid.integrate(np.ones((4, 4), np.float32), CAMERA, level_camera_pose(), semantic=np.ones((2, 3)))
@@ -145,9 +147,9 @@ def test_depth_files_in_millimetres_kitti_units_and_metres(tmp_path):
 
     millimetres = np.array([[0, 1500], [2500, 65535]], np.uint16)
     cv2.imwrite(str(tmp_path / "mm.png"), millimetres)
-    depth = read_depth(tmp_path / "mm.png")
+    depth = read_depth(tmp_path / "mm.png", 1000)
     assert np.isnan(depth[0, 0]) and depth[0, 1] == pytest.approx(1.5) and depth[1, 0] == pytest.approx(2.5)
     assert read_depth(tmp_path / "mm.png", depth_scale=256)[0, 1] == pytest.approx(1500 / 256)
     np.save(tmp_path / "metres.npy", np.array([[1.25, -1.0]], np.float32))
-    metres = read_depth(tmp_path / "metres.npy")
+    metres = read_depth(tmp_path / "metres.npy", 1000)
     assert metres[0, 0] == pytest.approx(1.25) and np.isnan(metres[0, 1])

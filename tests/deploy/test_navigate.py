@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from egotrav.config import PlanConfig
-from egotrav.deploy.gridmap import load_map
+from egotrav.deploy.mapfile import MapFile
 from egotrav.deploy.planner import plan_path
 
 from ..test_cli import egotrav
@@ -25,8 +25,7 @@ def kitti_map(data_dir, tmp_path_factory):
 
 
 def test_map_writes_layers_and_pictures(kitti_map):
-    layers = load_map(kitti_map)
-    assert layers["geometric"].shape == (300, 300)
+    assert MapFile.read(kitti_map)["geometric"].shape == (300, 300)
     for name in ("map.npz", "map.png", "elevation.png", "geometric.png", "semantic.png", "step.png", "map.json"):
         assert (kitti_map / name).is_file(), name
     summary = json.loads((kitti_map / "map.json").read_text())
@@ -45,12 +44,12 @@ def test_navigate_writes_path_and_plan(kitti_map, tmp_path):
 
 def test_kitti_plan_keeps_to_the_band_the_semantic_layer_prefers(kitti_map):
     """The real KITTI geometry with a semantic layer that calls the lane beside the robot's the sidewalk."""
-    layers = load_map(kitti_map)
-    y = np.asarray(layers["origin"])[1] + np.arange(300) * 0.1
+    saved = MapFile.read(kitti_map)
+    y = saved.grid.position_of(np.column_stack([np.zeros(300), np.arange(300)]))[:, 1]
     band = (y > 1.5) & (y < 3.0)
-    layers["semantic"] = np.where(band[None, :], 1.0, 0.25).repeat(300, axis=0).astype(np.float32)
+    saved.layers["semantic"] = np.where(band[None, :], 1.0, 0.25).repeat(300, axis=0).astype(np.float32)
     start, goal = np.array([7.0, 0.0]), np.array([14.0, 0.0])
-    plan = plan_path(layers, start, goal, PlanConfig(time_budget_s=0.5))
+    plan = plan_path(saved, start, goal, PlanConfig(time_budget_s=2.0))  # room for a loaded machine
     dense = np.concatenate([np.linspace(a, b, 50) for a, b in zip(plan.path[:-1], plan.path[1:])])
     assert plan.solved and np.mean((dense[:, 1] > 1.5) & (dense[:, 1] < 3.0)) > 0.5
 
@@ -85,8 +84,7 @@ def test_several_frames_follow_their_poses(data_dir, tmp_path):
     result = egotrav("map", "--rgbd", folder, "--calib", folder / "intrinsics.txt", "--depth-scale", 256,
                      "--poses", tmp_path / "poses.tum", "--size", 30, "--resolution", 0.1, "--out", tmp_path / "map")
     assert result.returncode == 0, result.stderr
-    layers = load_map(tmp_path / "map")
-    assert layers["robot"][:2] == pytest.approx([1.0, 0.0], abs=1e-6)
+    assert MapFile.read(tmp_path / "map").robot[:2] == pytest.approx([1.0, 0.0], abs=1e-6)
     assert json.loads((tmp_path / "map" / "map.json").read_text())["frames"] == 2
     single = egotrav("map", "--rgbd", folder, "--calib", folder / "intrinsics.txt", "--out", tmp_path / "none")
     assert single.returncode == 2 and "need --poses" in single.stderr

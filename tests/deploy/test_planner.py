@@ -4,18 +4,19 @@ import numpy as np
 import pytest
 
 from egotrav.config import PlanConfig
+from egotrav.deploy.mapfile import Grid, MapFile
 from egotrav.deploy.planner import CostField, goal_ahead, grid_optimum, plan_path
 from egotrav.errors import InputError
 
 RESOLUTION = 0.05
 
 
-def layers(geometric: np.ndarray, semantic: np.ndarray) -> dict:
-    return {"geometric": geometric.astype(np.float32), "semantic": semantic.astype(np.float32),
-            "resolution": np.float64(RESOLUTION), "origin": np.zeros(2)}
+def layers(geometric: np.ndarray, semantic: np.ndarray) -> MapFile:
+    layers = {"geometric": geometric.astype(np.float32), "semantic": semantic.astype(np.float32)}
+    return MapFile(Grid(geometric.shape[0], RESOLUTION, np.zeros(2)), layers, np.zeros(3))
 
 
-def road_and_sidewalk() -> dict:
+def road_and_sidewalk() -> MapFile:
     """A 10 m x 10 m flat map: road (0.25) where y < 6 m, sidewalk (1) from 6 m to 8 m, grass (0) beyond."""
     semantic = np.full((200, 200), 0.25)
     semantic[:, 120:160] = 1.0

@@ -11,8 +11,6 @@ from egotrav.config import BENCHMARK_ROWS
 from egotrav.errors import InputError
 from egotrav.experiments.benchmark import load_benchmark_config, markdown_table, run_benchmark
 
-from ..test_cli import egotrav
-
 
 def strict_json(path):
     """JSON as the standard defines it: no NaN or Infinity."""
@@ -22,11 +20,8 @@ def strict_json(path):
 
 
 @pytest.fixture(scope="module")
-def table(data_dir, tmp_path_factory):
-    out = tmp_path_factory.mktemp("benchmark")
-    result = egotrav("benchmark", "--config", data_dir / "benchmark" / "benchmark.yaml", "--out", out, "--quick")
-    assert result.returncode == 0, result.stderr
-    return out
+def table(benchmark_table):
+    return benchmark_table
 
 
 def test_every_row_of_table_one_is_measured(table):
@@ -73,6 +68,9 @@ def test_bad_configs_are_one_sentence(tmp_path, data_dir):
     with pytest.raises(InputError, match="unknown benchmark rows magic"):
         load_benchmark_config(tmp_path / "rows.yaml")
     (tmp_path / "missing.yaml").write_text("dataset: nowhere\nlabelled: ../labels\n")
+    with pytest.raises(InputError, match="nowhere does not exist"):
+        run_benchmark(load_benchmark_config(tmp_path / "missing.yaml"), tmp_path / "out")
+    (tmp_path / "nowhere").mkdir()
     with pytest.raises(InputError, match="no manifest.jsonl"):
         run_benchmark(load_benchmark_config(tmp_path / "missing.yaml"), tmp_path / "out")
 
@@ -101,5 +99,5 @@ def test_semantic_models_go_to_the_row_of_their_architecture(tmp_path):
 def test_changed_settings_rerun_a_row_instead_of_reusing_it(data_dir, tmp_path):
     config = load_benchmark_config(data_dir / "benchmark" / "benchmark.yaml").model_copy(update={"rows": ["autoencoder"]})
     first = run_benchmark(config, tmp_path, quick=True)["rows"][0]
-    changed = run_benchmark(config.model_copy(update={"autoencoder_threshold": 0.08}), tmp_path, quick=True)["rows"][0]
+    changed = run_benchmark(config.model_copy(update={"autoencoder": config.autoencoder.model_copy(update={"threshold": 0.08})}), tmp_path, quick=True)["rows"][0]
     assert changed["config"] != first["config"] and "0.08" in changed["note"]

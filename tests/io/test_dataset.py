@@ -1,6 +1,7 @@
 import json
 
 import numpy as np
+import pytest
 
 from egotrav.io.dataset import DatasetWriter, label_to_png, png_to_label
 
@@ -37,3 +38,25 @@ def test_copy_subset_keeps_what_the_predicate_accepts(tmp_path):
         writer.add(f"frame_{frame:06d}", np.zeros((4, 4, 3), np.uint8), np.ones((4, 4)), {"frame": frame})
     assert copy_subset(tmp_path / "all", tmp_path / "odd", lambda r: r["frame"] % 2 == 1) == 2
     assert DatasetWriter(tmp_path / "odd").done == {"frame_000001", "frame_000003"}
+
+
+def test_the_dataset_loads_with_hugging_face_datasets_as_image_label_pairs(tmp_path, monkeypatch):
+    """metadata.jsonl pairs each image with its label, so `imagefolder` gives image and label columns (not
+    a classification set of the folder names), and it follows the manifest when a cut line is repaired."""
+    monkeypatch.setenv("HF_DATASETS_OFFLINE", "1")
+    datasets = pytest.importorskip("datasets", reason="datasets is not installed: pip install -e '.[dev]'")
+    folder = tmp_path / "data"
+    writer = DatasetWriter(folder)
+    rng = np.random.default_rng(0)
+    for index in range(3):
+        label = np.zeros((8, 12), np.float32)
+        label[4:] = 1
+        writer.add(f"frame_{index:06d}", rng.integers(0, 255, (8, 12, 3), dtype=np.uint8), label,
+                   {"frame": index, "timestamp": index / 10, "confidence": 0.5 + index / 10})
+    with (folder / "manifest.jsonl").open("a") as stream:
+        stream.write('{"id": "frame_0000')  # a kill mid-line: the reopened writer drops it
+    DatasetWriter(folder)
+    loaded = datasets.load_dataset("imagefolder", data_dir=str(folder), split="train", cache_dir=str(tmp_path / "cache"))
+    assert {"image", "label", "frame", "confidence"} <= set(loaded.column_names) and len(loaded) == 3
+    first = loaded.sort("frame")[0]
+    assert first["image"].size == (12, 8) and np.array(first["label"])[5, 0] == 255 and first["confidence"] == 0.5

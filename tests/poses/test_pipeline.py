@@ -127,12 +127,6 @@ def test_a_failed_check_is_written_said_and_refused_downstream(kitti_dir, tmp_pa
     assert len((tmp_path / "f.jsonl").read_text().splitlines()) == 11
 
 
-@pytest.fixture(scope="module")
-def gopro_poses(gopro_video, tmp_path_factory):
-    out = tmp_path_factory.mktemp("gopro_poses")
-    return out, run_poses(Recording(path=gopro_video), out, PosesConfig())
-
-
 def test_gopro_walk_gets_an_imu_scaled_gravity_aligned_trajectory(gopro_poses):
     out, report = gopro_poses
     assert report["registered_keyframes"] == report["total_keyframes"] == 53

@@ -1,7 +1,7 @@
 """A robot-centric 2.5D grid map: RGB-D frames in, elevation, geometric and semantic traversability out.
 
-The map's world is x forward, y left, z up. Cell [i, j] is centred at `origin + (i, j) * resolution`, so
-the row index runs along x and the column along y. Each frame's valid depths become points through the
+The map's world is x forward, y left, z up, on a `Grid` (egotrav.deploy.mapfile: cell [i, j] centred at
+`origin + (i, j) * resolution`, rows along x, columns along y). Each frame's valid depths become points through the
 camera model; the points are binned into cells with `np.bincount` (sums, counts) and `np.maximum.at`
 (highest point), which keeps one 640 x 360 frame at a few milliseconds on a CPU. Geometric
 traversability is measured over the robot's footprint with box filters, so it costs the same however
@@ -19,7 +19,8 @@ import numpy as np
 from egotrav.camera import CameraModel
 from egotrav.config import MapConfig
 from egotrav.errors import InputError
-from egotrav.geometry import rotation_between
+from egotrav.deploy.mapfile import Grid, MapFile
+from egotrav.geometry import fit_ground_plane, rotation_between
 
 #: Layers saved in map.npz; the first five are the accumulated ones, the rest are derived from them.
 LAYERS = ("elevation", "elevation_mean", "count", "semantic", "semantic_count",
@@ -52,35 +53,43 @@ def _rays(camera: CameraModel, height: int, width: int) -> tuple[np.ndarray, np.
     return tuple(np.ascontiguousarray(rays[:, axis]) for axis in range(3))
 
 
-def ground_up(depth: np.ndarray, camera: CameraModel, samples: int = 5000, seed: int = 0) -> np.ndarray:
+def ground_up(depth: np.ndarray, camera: CameraModel, config: MapConfig, seed: int = 0) -> np.ndarray:
     """The up direction in the camera frame from the ground plane that most of the lower image's depths lie on
-    (RANSAC, planes within 25 degrees of the camera's -y): what levels a camera pitched down at the road."""
-    from egotrav.geometry import fit_ground_plane
-
+    (RANSAC, planes within `ground_max_tilt_deg` of the camera's -y): what levels a camera pitched down at
+    the road."""
     height, width = depth.shape
     lower = np.zeros_like(depth, dtype=bool)
-    lower[height // 2:] = True
+    lower[int(round((1 - config.ground_image_fraction) * height)):] = True
     flat = np.flatnonzero(lower.ravel() & np.isfinite(depth.ravel()))
     if flat.size < 3:
-        raise InputError("too few valid depths in the lower half of the image to find the ground plane")
-    chosen = np.random.default_rng(seed).choice(flat, min(samples, flat.size), replace=False)
+        raise InputError(f"too few valid depths in the lower {config.ground_image_fraction:.0%} of the image to find "
+                         "the ground plane")
+    chosen = np.random.default_rng(seed).choice(flat, min(config.ground_samples, flat.size), replace=False)
     rays = np.stack([component[chosen] for component in _rays(camera, height, width)], axis=1)
     points = rays * depth.ravel()[chosen, None]
-    plane = fit_ground_plane(points, np.zeros((1, 3)), up=np.array([0.0, -1.0, 0.0]), seed=seed)
+    plane = fit_ground_plane(points, np.zeros((1, 3)), up=np.array([0.0, -1.0, 0.0]),
+                             max_tilt_deg=config.ground_max_tilt_deg, seed=seed)
     return plane.normal
 
 
-def read_depth(path: str | Path, depth_scale: float = 1000.0) -> np.ndarray:
-    """Depth in metres (float32, NaN where unknown) from a uint16 PNG (`depth_scale` units per metre) or a
-    float image / .npy file already in metres."""
+def read_depth(path: str | Path, depth_scale: float) -> np.ndarray:
+    """Depth in metres (float32, NaN where unknown) from a 16-bit PNG or TIFF (`depth_scale` units per metre)
+    or a float image / .npy file already in metres; an 8-bit, boolean or colour image is refused (a depth
+    camera writes 16 bits: 8 bits is a picture of the depth, not the depth)."""
     path = Path(path)
-    raw = np.load(path) if path.suffix == ".npy" else cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    try:
+        raw = np.load(path, allow_pickle=False) if path.suffix == ".npy" else cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    except (ValueError, OSError, EOFError):
+        raise InputError(f"{path} is not a readable .npy array of depths in metres") from None
     if raw is None or raw.ndim != 2:
         raise InputError(f"{path} is not a single-channel depth image")
+    if raw.dtype.kind == "b" or raw.dtype == np.uint8 or raw.dtype.kind not in "uif":
+        raise InputError(f"{path} holds {raw.dtype} values: depth must be 16-bit integers ({depth_scale:g} per "
+                         "metre, --depth-scale) or floats in metres")
     depth = raw.astype(np.float32)
-    if np.issubdtype(raw.dtype, np.integer):
+    if raw.dtype.kind in "ui":
         depth /= depth_scale
-    depth[~(depth > 0)] = np.nan
+    depth[~(depth > 0) | ~np.isfinite(depth)] = np.nan
     return depth
 
 
@@ -89,12 +98,8 @@ class GridMap:
 
     def __init__(self, config: MapConfig, center: tuple[float, float] = (0.0, 0.0)):
         self.config = config
-        self.resolution = config.resolution
-        self.cells = int(round(config.size / config.resolution))
-        if self.cells < 3:
-            raise InputError(f"a {config.size} m map with {config.resolution} m cells has fewer than 3 cells a side")
-        self.origin = np.asarray(center, float) - (self.cells - 1) / 2 * self.resolution
-        shape = (self.cells, self.cells)
+        self.grid = Grid.around(center, config.size, config.resolution)  # checks the size before allocating
+        shape = (self.grid.cells, self.grid.cells)
         self.elevation = np.full(shape, -np.inf, np.float32)
         self.elevation_sum = np.zeros(shape, np.float32)
         self.count = np.zeros(shape, np.float32)
@@ -103,20 +108,12 @@ class GridMap:
 
     # --- positions --------------------------------------------------------------------------------
 
-    @property
-    def center(self) -> np.ndarray:
-        return self.origin + (self.cells - 1) / 2 * self.resolution
-
-    def cell_of(self, xy: np.ndarray) -> np.ndarray:
-        """Integer cell indices (N x 2) of N x 2 world positions; outside cells fall outside 0..cells-1."""
-        return np.floor((np.asarray(xy, float) - self.origin) / self.resolution + 0.5).astype(np.int64)
-
     def move_to(self, center: tuple[float, float]) -> None:
         """Recentre on the robot: shift by whole cells, keep what stays inside, clear what comes in."""
-        shift = np.round((np.asarray(center, float) - self.center) / self.resolution).astype(int)
+        shift = np.round((np.asarray(center, float) - self.grid.centre) / self.grid.resolution).astype(int)
         if not shift.any():
             return
-        self.origin = self.origin + shift * self.resolution
+        self.grid = self.grid.shifted(shift)
         for name, empty in (("elevation", -np.inf), ("elevation_sum", 0), ("count", 0),
                             ("semantic_sum", 0), ("semantic_count", 0)):
             setattr(self, name, _shifted(getattr(self, name), shift, empty))
@@ -139,13 +136,14 @@ class GridMap:
         # world = R @ camera + t, one row at a time on contiguous vectors; x and y become cell indices.
         world = [sum(np.float32(rotation[row, k]) * camera_xyz[k] for k in range(3)) + np.float32(translation[row])
                  for row in range(3)]
-        scale = np.float32(1 / self.resolution)
-        i = np.floor((world[0] - np.float32(self.origin[0])) * scale + np.float32(0.5)).astype(np.int64)
-        j = np.floor((world[1] - np.float32(self.origin[1])) * scale + np.float32(0.5)).astype(np.int64)
-        inside = (i >= 0) & (i < self.cells) & (j >= 0) & (j < self.cells)
-        index = i[inside] * self.cells + j[inside]
+        # The cell formula of Grid.cell_of, in float32 on each axis's contiguous vector (several times faster).
+        cells, origin, scale = self.grid.cells, self.grid.origin, np.float32(1 / self.grid.resolution)
+        i = np.floor((world[0] - np.float32(origin[0])) * scale + np.float32(0.5)).astype(np.int64)
+        j = np.floor((world[1] - np.float32(origin[1])) * scale + np.float32(0.5)).astype(np.int64)
+        inside = (i >= 0) & (i < cells) & (j >= 0) & (j < cells)
+        index = i[inside] * cells + j[inside]
         z = world[2][inside]
-        size = self.cells * self.cells
+        size = cells * cells
         self.count += np.bincount(index, minlength=size).reshape(self.count.shape).astype(np.float32)
         self.elevation_sum += np.bincount(index, weights=z, minlength=size).reshape(self.count.shape).astype(np.float32)
         np.maximum.at(self.elevation.reshape(-1), index, z)
@@ -165,19 +163,18 @@ class GridMap:
         with np.errstate(invalid="ignore", divide="ignore"):
             elevation = np.where(observed, self.elevation, np.nan).astype(np.float32)
             mean = np.where(observed, self.elevation_sum / self.count, np.nan).astype(np.float32)
-        semantic = footprint_mean(self.semantic_sum, self.semantic_count, self.resolution, self.config)
-        geometry = geometric_traversability(mean, self.resolution, self.config)
+        semantic = footprint_mean(self.semantic_sum, self.semantic_count, self.grid.resolution, self.config)
+        geometry = geometric_traversability(mean, self.grid.resolution, self.config)
         return {"elevation": elevation, "elevation_mean": mean, "count": self.count.copy(), "semantic": semantic,
                 "semantic_count": self.semantic_count.copy(), **geometry, "observed": observed.astype(np.float32)}
 
-    def save(self, path: str | Path, robot: np.ndarray | None = None) -> dict[str, np.ndarray]:
-        """Write map.npz: every layer, `resolution`, `origin` (world x, y of cell [0, 0]'s centre) and `robot`
-        (x, y, heading in radians of the last camera pose; what `egotrav navigate` starts from)."""
-        layers = self.layers()
-        robot = np.array([*self.center, 0.0]) if robot is None else np.asarray(robot, float)
-        layers.update(resolution=np.float64(self.resolution), origin=self.origin.copy(), robot=robot)
-        np.savez_compressed(path, **layers)
-        return layers
+    def save(self, path: str | Path, robot: np.ndarray | None = None) -> MapFile:
+        """Write map.npz (see MapFile): every layer, the grid and `robot` (x, y, heading in radians of the last
+        camera pose; what `egotrav navigate` starts from; default the map's centre, facing +x)."""
+        robot = np.array([*self.grid.centre, 0.0]) if robot is None else np.asarray(robot, float)
+        saved = MapFile(self.grid, self.layers(), robot)
+        saved.write(path)
+        return saved
 
 
 def footprint(resolution: float, config: MapConfig):
@@ -244,21 +241,6 @@ def _gradient(values: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarra
     along_columns[:, 0] = (values[:, 1] - values[:, 0]) * scale
     along_columns[:, -1] = (values[:, -1] - values[:, -2]) * scale
     return along_rows, along_columns
-
-
-def load_map(path: str | Path) -> dict[str, np.ndarray]:
-    """The layers of a saved map.npz (a folder holding one also works), with `resolution` and `origin`."""
-    path = Path(path)
-    if path.is_dir():
-        path = path / "map.npz"
-    if not path.is_file():
-        raise InputError(f"{path} does not exist: make a map with `egotrav map` first")
-    with np.load(path) as data:
-        layers = {name: data[name] for name in data.files}
-    missing = {"geometric", "semantic", "resolution", "origin"} - set(layers)
-    if missing:
-        raise InputError(f"{path} is not an egotrav map: it lacks {', '.join(sorted(missing))}")
-    return layers
 
 
 def _shifted(layer: np.ndarray, shift: np.ndarray, empty: float) -> np.ndarray:

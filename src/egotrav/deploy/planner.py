@@ -20,6 +20,7 @@ from functools import lru_cache
 import numpy as np
 
 from egotrav.config import PlanConfig
+from egotrav.deploy.mapfile import MapFile
 from egotrav.errors import InputError
 
 
@@ -45,28 +46,26 @@ class Plan:
 class CostField:
     """The per-cell costs of a map and line integrals over them."""
 
-    def __init__(self, layers: dict[str, np.ndarray], config: PlanConfig):
-        self.resolution = float(layers["resolution"])
-        self.origin = np.asarray(layers["origin"], float)
-        self.cells = layers["geometric"].shape[0]
-        self.config = config
-        self.geometric_penalty = (1 - layers["geometric"]).astype(np.float64)
-        self.semantic_penalty = (1 - layers["semantic"]).astype(np.float64)
-        self.valid = layers["geometric"] >= config.geometric_limit
+    def __init__(self, saved: MapFile, config: PlanConfig):
+        self.grid, self.config = saved.grid, config
+        self.resolution, self.origin, self.cells = self.grid.resolution, self.grid.origin, self.grid.cells
+        self.geometric_penalty = (1 - saved["geometric"]).astype(np.float64)
+        self.semantic_penalty = (1 - saved["semantic"]).astype(np.float64)
+        self.valid = saved["geometric"] >= config.geometric_limit
         self.per_metre = (config.w_geometric * self.geometric_penalty + config.w_semantic * self.semantic_penalty)
-        low = self.origin - self.resolution / 2
-        self.bounds = (low, low + self.cells * self.resolution)
+        self.bounds = self.grid.bounds
 
     def cell(self, x: float, y: float) -> tuple[int, int]:
-        return (int(math.floor((x - self.origin[0]) / self.resolution + 0.5)),
-                int(math.floor((y - self.origin[1]) / self.resolution + 0.5)))
+        i, j = self.grid.cell_of((x, y))
+        return int(i), int(j)
 
     def is_valid(self, x: float, y: float) -> bool:
         i, j = self.cell(x, y)
         return bool(0 <= i < self.cells and 0 <= j < self.cells and self.valid[i, j])
 
     def _samples(self, a: np.ndarray, b: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
-        """The length of segment a-b and the cells of its samples, one every half cell (both ends inside)."""
+        """The length of segment a-b and the cells of its samples, one every half cell (both ends inside); the
+        cell formula of Grid.cell_of, inlined because OMPL calls this for every motion it weighs."""
         length = math.hypot(b[0] - a[0], b[1] - a[1])
         t = self._fractions(max(2, int(2 * length / self.resolution) + 1))
         i = ((a[0] - self.origin[0] + t * (b[0] - a[0])) / self.resolution + 0.5).astype(np.int64)
@@ -120,13 +119,13 @@ def goal_ahead(start: np.ndarray, heading: float, distance: float, yaw: float) -
     return np.asarray(start, float) + distance * np.array([math.cos(angle), math.sin(angle)])
 
 
-def plan_path(layers: dict[str, np.ndarray], start: np.ndarray, goal: np.ndarray, config: PlanConfig) -> Plan:
+def plan_path(saved: MapFile, start: np.ndarray, goal: np.ndarray, config: PlanConfig) -> Plan:
     """RRT* from start to goal (map frame, metres) within `config.time_budget_s`."""
     from ompl import base as ob
     from ompl import geometric as og
     from ompl import util as ou
 
-    field = CostField(layers, config)
+    field = CostField(saved, config)
     start, goal = np.asarray(start, float), np.asarray(goal, float)
     field.check_endpoint(start, "start")
     field.check_endpoint(goal, "goal")
@@ -174,7 +173,7 @@ def plan_path(layers: dict[str, np.ndarray], start: np.ndarray, goal: np.ndarray
     return Plan(path, solved, time_s=elapsed, planner="ompl.RRTstar", **terms)
 
 
-def grid_optimum(layers: dict[str, np.ndarray], start: np.ndarray, goal: np.ndarray, config: PlanConfig) -> Plan:
+def grid_optimum(saved: MapFile, start: np.ndarray, goal: np.ndarray, config: PlanConfig) -> Plan:
     """The cheapest 8-connected grid path under the same cost (Dijkstra, scipy): the benchmark's reference.
 
     An edge between neighbouring cells costs its length times (w_length + the mean of the two cells'
@@ -183,7 +182,7 @@ def grid_optimum(layers: dict[str, np.ndarray], start: np.ndarray, goal: np.ndar
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import dijkstra
 
-    field = CostField(layers, config)
+    field = CostField(saved, config)
     start, goal = np.asarray(start, float), np.asarray(goal, float)
     field.check_endpoint(start, "start")
     field.check_endpoint(goal, "goal")
@@ -212,6 +211,6 @@ def grid_optimum(layers: dict[str, np.ndarray], start: np.ndarray, goal: np.ndar
     while chain[-1] != source:
         chain.append(int(predecessors[chain[-1]]))
     cells = np.array(np.unravel_index(np.array(chain[::-1]), (n, n))).T
-    path = field.origin + cells * field.resolution
+    path = field.grid.position_of(cells)
     return Plan(path, True, float(distances[target]), time_s=elapsed, planner="dijkstra-8",
                 **{key: value for key, value in field.path_terms(path).items() if key != "cost"})

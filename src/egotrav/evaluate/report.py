@@ -7,14 +7,15 @@ pictures of the best and the worst images (image, human label, prediction).
 from __future__ import annotations
 
 import csv
-import json
+import io
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from egotrav.errors import InputError
-from egotrav.evaluate.metrics import IGNORE, TRAVERSABLE, Counts
+from egotrav.files import write_json, write_text
+from egotrav.evaluate.metrics import IGNORE, NON_TRAVERSABLE, TRAVERSABLE, Counts
 from egotrav.io.dataset import write_png
 from egotrav.io.video import IMAGE_SUFFIXES
 
@@ -23,6 +24,8 @@ SHOWN = 3  # best and worst images pictured in the report
 
 def labelled_pairs(data: Path) -> list[tuple[str, Path, Path]]:
     images, labels = Path(data) / "images", Path(data) / "labels"
+    if not Path(data).is_dir():
+        raise InputError(f"labelled set {data} does not exist")
     if not images.is_dir() or not labels.is_dir():
         raise InputError(f"{data} is not a labelled set (images/ and labels/)")
     pairs = [(p.stem, p, labels / f"{p.stem}.png") for p in sorted(images.iterdir()) if p.suffix.lower() in IMAGE_SUFFIXES]
@@ -47,7 +50,9 @@ def evaluate(data: Path, out: Path, model: Path | None = None, predictions: Path
     total, by_group, rows, pictures = Counts(), {}, [], {}
     for stem, image_path, label_path in labelled_pairs(data):
         image = cv2.imread(str(image_path), cv2.IMREAD_COLOR)
-        label = cv2.imread(str(label_path), cv2.IMREAD_GRAYSCALE)
+        if image is None:
+            raise InputError(f"{image_path} is not a readable image")
+        label = read_human_label(label_path)
         if runtime is not None:
             prediction = runtime.predict(image)
         else:
@@ -68,17 +73,35 @@ def evaluate(data: Path, out: Path, model: Path | None = None, predictions: Path
     summary = total.summary()
     if by_group:
         summary["groups"] = {name: counts.summary() for name, counts in sorted(by_group.items())}
-    (out / "metrics.json").write_text(json.dumps(nan_to_null(summary), indent=2) + "\n")
-    with (out / "per_image.csv").open("w", newline="") as stream:
-        table = csv.DictWriter(stream, ["image", "group", "iou", "precision", "recall", "rmse"])
-        table.writeheader()
-        table.writerows(rows)
+    write_json(out / "metrics.json", summary)
+    table = io.StringIO()
+    writer = csv.DictWriter(table, ["image", "group", "iou", "precision", "recall", "rmse"])
+    writer.writeheader()
+    writer.writerows(rows)
+    write_text(out / "per_image.csv", table.getvalue())
     ranked = sorted(rows, key=lambda r: (np.nan_to_num(r["iou"], nan=-1.0), r["image"]))
     shown = {r["image"] for r in ranked[:SHOWN] + ranked[-SHOWN:]}
     for stem in shown:
         write_png(out / "pictures" / f"{stem}.png", pictures[stem])
-    (out / "report.md").write_text(_report(summary, ranked, model or predictions or type(runtime).__name__, data, threshold))
+    write_text(out / "report.md", _report(summary, ranked, model or predictions or type(runtime).__name__, data, threshold))
     return summary
+
+
+def read_human_label(path: Path) -> np.ndarray:
+    """A binary human label (0 non-traversable, 255 traversable, 128 ignore), or one sentence: a colour image,
+    or other values (a class-index image wants `egotrav labels convert` first), would be scored wrongly."""
+    label = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if label is None:
+        raise InputError(f"{path} is not a readable label image")
+    if label.ndim != 2 or label.dtype != np.uint8:
+        raise InputError(f"{path} is a {label.dtype} image with {1 if label.ndim == 2 else label.shape[2]} channels; "
+                         "labels are single-channel 8-bit (0, 255, 128 = ignore)")
+    found = set(np.unique(label).tolist()) - {NON_TRAVERSABLE, TRAVERSABLE, IGNORE}
+    if found:
+        shown = ", ".join(map(str, sorted(found)[:6])) + (" ..." if len(found) > 6 else "")
+        raise InputError(f"{path} holds the values {shown} besides 0, 255 and 128: class-index labels need "
+                         "`egotrav labels convert` first")
+    return label
 
 
 def model_runtime(model: Path | str, semantic_model: str | None = None, values: str = "ade20k"):
@@ -97,15 +120,6 @@ def model_runtime(model: Path | str, semantic_model: str | None = None, values: 
     from egotrav.deploy.runtime import TraversabilityRuntime
 
     return TraversabilityRuntime(model)
-
-
-def nan_to_null(value):
-    """JSON has no NaN: an undefined score (a class never predicted, say) is written as null."""
-    if isinstance(value, dict):
-        return {k: nan_to_null(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [nan_to_null(v) for v in value]
-    return None if isinstance(value, float) and value != value else value
 
 
 def _read_groups(path: Path) -> dict[str, str]:

@@ -24,13 +24,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 import torch
-import yaml
-from pydantic import ValidationError
 
-from egotrav.config import BENCHMARK_ROWS, BenchmarkConfig, dump_config
+from egotrav.config import BENCHMARK_ROWS, BenchmarkConfig, dump_config, read_yaml, require_same_settings
 from egotrav.errors import InputError
-from egotrav.evaluate.report import nan_to_null, evaluate, labelled_pairs
-from egotrav.io.dataset import DatasetWriter, write_sample
+from egotrav.evaluate.report import evaluate, labelled_pairs
+from egotrav.files import write_json, write_text
+from egotrav.io.dataset import DatasetReader, DatasetWriter, write_sample
+from egotrav.io.lock import exclusive
 
 #: --quick: seconds of training per trained row, training size and timing repeats (CI-sized).
 QUICK_TRAIN = {"time_budget_s": 8.0, "image_size": 96, "epochs": 1000, "batch_size": 8, "lr": 1e-3}
@@ -67,13 +67,7 @@ assert tuple(ROWS) == BENCHMARK_ROWS
 def load_benchmark_config(path: Path) -> BenchmarkConfig:
     """The YAML config, its relative paths taken from the file's folder."""
     path = Path(path)
-    if not path.is_file():
-        raise InputError(f"benchmark config {path} does not exist")
-    try:
-        raw = yaml.safe_load(path.read_text()) or {}
-        config = BenchmarkConfig.model_validate(raw)
-    except (yaml.YAMLError, ValidationError) as error:
-        raise InputError(f"{path} is not a valid benchmark config: {' '.join(str(error).splitlines()[:3])}") from None
+    config = read_yaml(path, BenchmarkConfig, "benchmark config")
     unknown = [name for name in config.rows if name not in ROWS]
     if unknown:
         raise InputError(f"unknown benchmark rows {', '.join(unknown)}; choose from {', '.join(ROWS)}")
@@ -116,11 +110,14 @@ def run_benchmark(config: BenchmarkConfig, out: Path, quick: bool = False, fresh
     if quick:
         config = config.model_copy(update={"train": config.train.model_copy(update=QUICK_TRAIN),
                                            "latency_repeats": min(config.latency_repeats, QUICK_REPEATS)})
-    if not (Path(config.dataset) / "manifest.jsonl").is_file():
-        raise InputError(f"{config.dataset} is not an egotrav dataset (no manifest.jsonl): run egotrav annotate")
+    DatasetReader(config.dataset)  # one sentence now if the dataset is not one
     labelled_pairs(config.labelled)  # one sentence now if the labelled set is not one
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    with exclusive(out, "this benchmark"):
+        return _run_rows(config, out, quick, fresh)
+
+
+def _run_rows(config: BenchmarkConfig, out: Path, quick: bool, fresh: bool) -> dict:
     dump_config(config, out / "config.yaml")
     bench = _Bench(config, out, quick)
     fingerprint = hashlib.sha256(config.model_dump_json(exclude={"rows"}).encode()).hexdigest()[:16]
@@ -128,7 +125,7 @@ def run_benchmark(config: BenchmarkConfig, out: Path, quick: bool = False, fresh
     for name in config.rows:
         done = out / "rows" / name / "result.json"
         if done.is_file() and not fresh:
-            saved = json.loads(done.read_text())
+            saved = _saved_row(done)
             if saved.get("config") == fingerprint:  # done with these settings: resume past it
                 results[name] = saved
                 continue
@@ -141,7 +138,7 @@ def run_benchmark(config: BenchmarkConfig, out: Path, quick: bool = False, fresh
             result = {"row": name, "method": row.method, **bench.run(row)}
         result.update(wall_s=round(time.perf_counter() - started, 1), config=fingerprint)
         done.parent.mkdir(parents=True, exist_ok=True)
-        done.write_text(json.dumps(nan_to_null(result), indent=2) + "\n")
+        write_json(done, result)
         results[name] = result
     table = {"machine": f"{platform.machine()}, {os.cpu_count()} CPUs, torch {torch.__version__}",
              "quick": quick, "dataset": _shown(config.dataset), "labelled": _shown(config.labelled),
@@ -149,9 +146,18 @@ def run_benchmark(config: BenchmarkConfig, out: Path, quick: bool = False, fresh
              "training": {key: getattr(config.train, key) for key in ("time_budget_s", "image_size", "epochs", "loss")},
              "latency_frame": f"{config.latency_width}x{config.latency_height}",
              "rows": [results[name] for name in config.rows]}
-    (out / "table.json").write_text(json.dumps(nan_to_null(table), indent=2) + "\n")
-    (out / "table.md").write_text(markdown_table(table))
+    write_json(out / "table.json", table)
+    write_text(out / "table.md", markdown_table(table))
     return table
+
+
+def _saved_row(path: Path) -> dict:
+    """A finished row's result, or nothing (the row runs again) when the file is damaged."""
+    try:
+        saved = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError, OSError):
+        return {}
+    return saved if isinstance(saved, dict) else {}
 
 
 def _shown(path: Path) -> str:
@@ -163,12 +169,23 @@ def _shown(path: Path) -> str:
         return str(resolved)
 
 
+def _same(settings, run: Path) -> bool:
+    try:
+        from egotrav.train.loop import RESUMABLE_CHANGES
+
+        require_same_settings(settings, run / "config.yaml", "training run", RESUMABLE_CHANGES)
+    except InputError:
+        return False
+    return True
+
+
 class _Bench:
     """What the rows share: the config, the output folder, the derived label sets and the timing frame."""
 
     def __init__(self, config: BenchmarkConfig, out: Path, quick: bool):
         self.config, self.out, self.quick = config, out, quick
-        self.records = [json.loads(line) for line in (Path(config.dataset) / "manifest.jsonl").read_text().splitlines()]
+        self.dataset = DatasetReader(config.dataset)
+        self.records = self.dataset.records
         self.samples = len(self.records)
         first = cv2.imread(str(labelled_pairs(config.labelled)[0][1]), cv2.IMREAD_COLOR)
         self.frame = cv2.resize(first, (config.latency_width, config.latency_height), interpolation=cv2.INTER_AREA)
@@ -191,20 +208,22 @@ class _Bench:
         return self._heuristic(row, folder)
 
     def _scores(self, runtime, folder: Path) -> dict:
-        return evaluate(self.config.labelled, folder / "eval", runtime=runtime, threshold=self.config.threshold)
+        return evaluate(self.config.labelled, folder / "eval", runtime=runtime, threshold=self.config.evaluate.threshold)
 
     def _trained(self, row: Row, folder: Path) -> dict:
         from egotrav.deploy.runtime import TraversabilityRuntime
         from egotrav.model.preprocess import preprocess
         from egotrav.train.loop import train
 
-        if row.labels == "masks" and not (Path(self.config.dataset) / "masks").is_dir():
-            return {"skipped": "the dataset has no masks/ (made before egotrav annotate kept the prompt masks)"}
+        if row.labels == "masks" and any(sample.mask is None for sample in self.dataset.samples):
+            return {"skipped": "the dataset lacks prompt masks in masks/ (made before egotrav annotate kept them)"}
         changes = dict(row.changes)
         init = self.config.sam_init if row.name == "mobilesam" else changes.pop("init", self.config.init)
         settings = self.config.train.model_copy(update={**changes, "init": init})
         dataset = self._labels(row.labels)
-        training = train([dataset], folder / "run", settings)
+        # A row killed during its training continues where it stopped; any other run folder starts over.
+        resumable = (folder / "run" / "last" / "training_state.json").is_file() and _same(settings, folder / "run")
+        training = train([dataset], folder / "run", settings, resume=resumable, fresh=not resumable)
         runtime = TraversabilityRuntime(folder / "run")
         model = runtime.model
         pixels = torch.from_numpy(preprocess(self.frame, min(self.frame.shape[:2])))[None]
@@ -227,16 +246,18 @@ class _Bench:
         from egotrav.train.data import list_samples
 
         settings = self.config.train
-        training = train_autoencoder(list_samples([Path(self.config.dataset)]), folder / "model", settings.image_size,
-                                     settings.time_budget_s or 60.0, self.config.autoencoder_threshold,
-                                     seed=settings.seed)
+        autoencoder = self.config.autoencoder
+        if settings.time_budget_s is not None:
+            autoencoder = autoencoder.model_copy(update={"time_budget_s": settings.time_budget_s})
+        training = train_autoencoder(list_samples([Path(self.config.dataset)])[0], folder / "model",
+                                     settings.image_size, autoencoder, seed=settings.seed)
         runtime = AutoencoderRuntime(folder / "model")
         frame = torch.from_numpy(cv2.cvtColor(self.frame, cv2.COLOR_BGR2RGB)).permute(2, 0, 1).float()[None] / 255
         with torch.no_grad():
             ms = median_ms(lambda: runtime.model(frame), self.config.latency_repeats)
         return {**self._scores(runtime, folder), "time_ms": round(ms, 1),
                 "parameters_m": round(training["parameters"] / 1e6, 2), "epochs": training["epochs"],
-                "note": f"reconstruction MSE < {self.config.autoencoder_threshold} is traversable"}
+                "note": f"reconstruction MSE < {autoencoder.threshold} is traversable"}
 
     def _heuristic(self, row: Row, folder: Path) -> dict:
         from egotrav.model.baselines import (CLASS_COUNTS, HeuristicBaseline, save_random_semantic_model,
@@ -260,24 +281,24 @@ class _Bench:
 
     def _labels(self, kind: str) -> Path:
         """The dataset a row learns from: the annotated one, or one derived from it (built once)."""
-        source = Path(self.config.dataset)
         if kind == "area":
-            return source
+            return Path(self.config.dataset)
         destination = self.out / "datasets" / kind
         writer = DatasetWriter(destination)
         radius = self.config.point_radius_px
-        for record in self.records:
-            if record["id"] in writer.done:
+        for sample in self.dataset.samples:
+            if sample.id in writer.done:
                 continue
-            image = cv2.imread(str(source / "images" / f"{record['id']}.png"), cv2.IMREAD_COLOR)
+            image = cv2.imread(str(sample.image), cv2.IMREAD_COLOR)
             if kind == "points":  # Wellhausen et al.: each footstep a disc, the rest not traversable
                 label = np.zeros(image.shape[:2], np.uint8)
-                for u, v in record.get("footsteps", []):
+                for u, v in sample.record.get("footsteps", []):
                     cv2.circle(label, (round(u), round(v)), radius, 255, -1)
             else:
-                label = cv2.imread(str(source / "masks" / f"{record['id']}.png"), cv2.IMREAD_GRAYSCALE)
-            write_sample(destination, record["id"], image, label.astype(np.float32) / 255)
-            writer.commit(record["id"], {**{k: v for k, v in record.items() if k != "id"}, "rule": f"benchmark {kind}"})
+                label = cv2.imread(str(sample.mask), cv2.IMREAD_GRAYSCALE)
+            write_sample(destination, sample.id, image, label.astype(np.float32) / 255)
+            writer.commit(sample.id, {**{k: v for k, v in sample.record.items() if k != "id"},
+                                      "rule": f"benchmark {kind}"})
         return destination
 
 

@@ -26,7 +26,7 @@ class Recording(BaseModel):
     """A video file, an image folder (with `times` or `fps`) or a ROS 1/2 bag (with `image_topic`), and what
     is known of its camera's motion and model."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     path: Path = Field(description="Video file, image folder or ROS bag.")
     times: Path | None = Field(None, description="Timestamps file for an image folder (one per image, seconds).")

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from egotrav.files import write_json
 from egotrav.logs import Progress
 
 #: Frames are compared at this width: parallax in pixels is measured at this scale.
@@ -19,6 +20,7 @@ class Keyframe:
     index: int  # frame index in the source
     timestamp: float
     name: str  # image file name in the keyframe folder
+    flow_px: float | None = None  # median optical flow from the previous keyframe (at the flow width)
 
 
 def _grey(image: np.ndarray) -> np.ndarray:
@@ -55,7 +57,7 @@ def select_keyframes(frames, out: Path, per_second: float, min_parallax_px: floa
     """
     index_file = out / "keyframes.json"
     settings = {"source": str(frames.path), "per_second": per_second, "min_parallax_px": min_parallax_px,
-                "frames": int(len(frames.timestamps()))}
+                "frames": int(len(frames.timestamps())), "flow": True}
     if index_file.is_file():
         saved = json.loads(index_file.read_text())
         keyframes = [Keyframe(**k) for k in saved["keyframes"]]
@@ -70,13 +72,12 @@ def select_keyframes(frames, out: Path, per_second: float, min_parallax_px: floa
         if frame.timestamp - last_time < 1.0 / per_second - 1e-6:
             continue
         grey = _grey(frame.image)
-        if last_grey is not None and median_flow(last_grey, grey) < min_parallax_px:
+        flow = None if last_grey is None else median_flow(last_grey, grey)
+        if flow is not None and flow < min_parallax_px:
             continue
         name = f"{frame.index:06d}.png"
         cv2.imwrite(str(out / name), frame.image)
-        keyframes.append(Keyframe(frame.index, frame.timestamp, name))
+        keyframes.append(Keyframe(frame.index, frame.timestamp, name, None if flow is None else round(flow, 3)))
         last_time, last_grey = frame.timestamp, grey
-    partial = index_file.with_suffix(".tmp")
-    partial.write_text(json.dumps({"settings": settings, "keyframes": [asdict(k) for k in keyframes]}, indent=1))
-    partial.replace(index_file)
+    write_json(index_file, {"settings": settings, "keyframes": [asdict(k) for k in keyframes]})
     return keyframes

@@ -8,7 +8,6 @@ and self-checks (poses.json's `checks`) that say when the result should not be t
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import time
 from dataclasses import dataclass
@@ -19,6 +18,7 @@ import numpy as np
 from egotrav.camera import check_image_size
 from egotrav.config import PosesConfig, dump_config
 from egotrav.errors import InputError
+from egotrav.files import write_json, write_text
 from egotrav.geometry import fit_ground_plane, gps_to_local, make_pose, rotation_between
 from egotrav.io.calibration import Calibration, read_calibration, write_orbslam3
 from egotrav.io.gopro import GpsTrack, gravity_of, image_axes_telemetry
@@ -60,36 +60,34 @@ def run_poses(recording: Recording, out: Path, config: PosesConfig, *, calib: Pa
         raise InputError(f"--height must be the camera's height above the ground in metres, above 0 (got {height})")
     if recording.imu_topic is not None and not is_bag(recording.path):
         raise InputError(f"--imu-topic reads a ROS bag's IMU, but {recording.path} is not a bag")
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     frames = recording.frames()
     camera = None
     if calib is not None:
         camera = check_image_size(read_calibration(calib, calib_format, camera_index).camera, frames.width,
                                   frames.height, str(calib))
     frame_times = frames.timestamps()
+    if len(frame_times) < config.min_model_size:
+        raise InputError(f"{recording.path} has {len(frame_times)} frame(s); a reconstruction needs at least "
+                         f"{config.min_model_size} (min_model_size) seen from different places")
     rate = keyframe_rate(frame_times, config.keyframes_per_second, config.min_keyframes)
+    gopro, imu_unused = _gopro_motion(frames)
+    # Refuse before any work when no scale source can come out of it.
+    possible = {"height": height is not None, "imu": gopro is not None or recording.imu_topic is not None,
+                "gps": gopro is not None and gopro.gps is not None and gopro.gps.fix >= 2}
+    _choose(scale, {source: 1.0 for source, available in possible.items() if available})
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
     with Progress("poses") as progress:
         progress.phase("keyframes", len(frame_times))
         keyframes = select_keyframes(frames, out / "keyframes", rate, config.min_parallax_px, progress)
         stamp = {k.name: k.timestamp for k in keyframes}
-        gopro, imu_unused = _gopro_motion(frames)
-        # Refuse before COLMAP's minutes when no scale source can come out of them.
-        possible = {"height": height is not None, "imu": gopro is not None or recording.imu_topic is not None,
-                    "gps": gopro is not None and gopro.gps is not None and gopro.gps.fix >= 2}
-        _choose(scale, {source: 1.0 for source, available in possible.items() if available})
 
         def as_trajectory(result) -> Trajectory:
             return Trajectory(np.array([stamp[name] for name in result.names]), result.world_from_camera, source="COLMAP")
 
         def badness(result) -> float:
-            """How far a reconstruction disagrees with what else is known of up, in units of the limit."""
-            if up is not None:
-                return 0.0
-            if gopro is not None:
-                spread = up_from_gravity(as_trajectory(result), gopro.gravity_t, gopro.gravity)[1]
-                return spread / config.max_gravity_spread_deg
-            return _track_slope(as_trajectory(result).timestamps, result, config) / config.max_track_slope_deg
+            """How far a reconstruction is from acceptable, in units of its checks' limits (at most 1: fine)."""
+            return _badness(result, as_trajectory(result), up, gopro, keyframes, config)
 
         sfm = reconstruct(out / "keyframes", [k.name for k in keyframes], out / "colmap", config, frames.width,
                           frames.height, camera, badness, progress)
@@ -151,6 +149,8 @@ def run_poses(recording: Recording, out: Path, config: PosesConfig, *, calib: Pa
         "camera_height": height if chosen == "height" else camera_height,
         "scale_sources": max(values) / min(values) - 1 if len(values) > 1 else None,
         "track_level": track_slope_deg(cameras, heights),
+        "ground_support": plane.inliers / max(1, int(sfm.ground_candidate.sum())),
+        "step_consistency": _step_consistency(sfm.names, cameras, keyframes),
         "camera_estimate": None if sfm.refinement is None else sfm.refinement.focal_change,
         "refinement_gain": None if sfm.refinement is None else sfm.refinement.error_gain,
         "imu_vs_video": None if motion is None else motion.rotation_residual_deg,
@@ -181,6 +181,7 @@ def run_poses(recording: Recording, out: Path, config: PosesConfig, *, calib: Pa
                                                          "refinement_gain": sfm.refinement.error_gain})},
         "points": int(len(points)),
         "ground_inliers": plane.inliers,
+        "ground_candidates": int(sfm.ground_candidate.sum()),
         "checks": {name: check.model_dump() for name, check in checks.items()},
         "seconds": time.perf_counter() - started,
         "seconds_by_step": {step: round(seconds, 2) for step, seconds in progress.seconds.items()},
@@ -190,9 +191,7 @@ def run_poses(recording: Recording, out: Path, config: PosesConfig, *, calib: Pa
                              "and the trajectory covers its part of the clip")
     report["failed_checks"] = failed_sentence(checks, out, "results written; footsteps and annotate refuse them "
                                                            "unless given --accept-failed-checks")
-    temporary = out / f".{REPORT}.tmp"
-    temporary.write_text(json.dumps(report, indent=2) + "\n")
-    temporary.replace(out / REPORT)
+    write_json(out / REPORT, report)
     dump_config(config, out / "poses.config.yaml")
     from egotrav.viz import plot_trajectory
 
@@ -200,17 +199,42 @@ def run_poses(recording: Recording, out: Path, config: PosesConfig, *, calib: Pa
     return report
 
 
-def _track_slope(times: np.ndarray, result, config: PosesConfig) -> float:
-    """The track_level check of a reconstruction with no gravity data: its cameras' slope against the ground
-    found within max_ground_tilt_deg of the track's own up (infinite when no such ground exists)."""
-    cameras = result.world_from_camera[:, :3, 3]
+def _badness(result, track: Trajectory, up: np.ndarray | None, gravity: Motion | None, keyframes,
+             config: PosesConfig) -> float:
+    """What the checks that judge a reconstruction's shape would say of it, in units of their limits: the
+    gravity spread (with gravity data), and against the ground found within max_ground_tilt_deg of up (the
+    given one, gravity's, or the track's) the cameras' slope, the ground's support and the step consistency.
+    Above 1, mapping tries another seed or the other mapper."""
+    cameras = track.positions
+    scores = [0.0]
+    if up is None and gravity is not None:
+        up, spread = up_from_gravity(track, gravity.gravity_t, gravity.gravity)
+        scores.append(spread / config.max_gravity_spread_deg)
     try:
-        up = track_up(times, result.world_from_camera, config.track_up_prior_weight, config.track_up_span_s)
+        if up is None:
+            up = track_up(track.timestamps, track.poses, config.track_up_prior_weight, config.track_up_span_s)
         plane = fit_ground_plane(result.points[result.ground_candidate], cameras, up, config.ground_inlier_fraction,
                                  config.max_ground_tilt_deg)
     except InputError:
         return math.inf
-    return track_slope_deg(cameras, plane.height(cameras))
+    support = plane.inliers / max(1, int(result.ground_candidate.sum()))
+    steps = _step_consistency(result.names, cameras, keyframes)
+    scores += [track_slope_deg(cameras, plane.height(cameras)) / config.max_track_slope_deg,
+               config.min_ground_support / max(support, 1e-9), (steps or 0.0) / config.max_step_ratio]
+    return max(scores)
+
+
+def _step_consistency(names: list[str], cameras: np.ndarray, keyframes) -> float | None:
+    """The largest step between consecutive keyframes, per pixel of optical flow between them, against the
+    median step per pixel: a step the images do not show (a broken reconstruction) stands out by far."""
+    flow = {k.name: k.flow_px for k in keyframes}
+    order = {k.name: i for i, k in enumerate(keyframes)}
+    ratios = [float(np.linalg.norm(cameras[i + 1] - cameras[i])) / flow[b]
+              for i, (a, b) in enumerate(zip(names[:-1], names[1:]))
+              if order[b] == order[a] + 1 and flow[b] and flow[b] > 0]
+    if len(ratios) < 3:
+        return None
+    return float(max(ratios) / np.median(ratios))
 
 
 def _gopro_motion(frames) -> tuple[Motion | None, str | None]:
@@ -290,4 +314,4 @@ def write_ply(path: Path, points: np.ndarray, colors: np.ndarray) -> None:
     header = ["ply", "format ascii 1.0", f"element vertex {len(points)}", "property float x", "property float y",
               "property float z", "property uchar red", "property uchar green", "property uchar blue", "end_header"]
     body = [f"{x:.5f} {y:.5f} {z:.5f} {r} {g} {b}" for (x, y, z), (r, g, b) in zip(points, colors)]
-    Path(path).write_text("\n".join(header + body) + "\n")
+    write_text(path, "\n".join(header + body) + "\n")

@@ -43,6 +43,8 @@ def evaluate_checks(measured: dict[str, float | None], config: PosesConfig) -> d
         "camera_height": (lambda v: low <= v <= high, f"{low}-{high} m", " m"),
         "scale_sources": (lambda v: v <= config.scale_tolerance, f"<= {config.scale_tolerance}", ""),
         "track_level": (lambda v: v <= config.max_track_slope_deg, f"<= {config.max_track_slope_deg} deg", " deg"),
+        "ground_support": (lambda v: v >= config.min_ground_support, f">= {config.min_ground_support}", ""),
+        "step_consistency": (lambda v: v <= config.max_step_ratio, f"<= {config.max_step_ratio}", ""),
         "camera_estimate": (lambda v: v <= config.max_focal_change or
                             (measured.get("refinement_gain") or 0.0) >= config.min_refinement_gain,
                             f"focal within {config.max_focal_change} of its prior, unless the fit gains "

@@ -1,0 +1,128 @@
+"""The README's commands work as written.
+
+Every `sh` block runs, in the README's order, in a fresh folder that holds the bundled `data/`, with
+smaller training settings (a few seconds, 64 px) so the suite stays short. Two commands are not run again
+here because a session fixture ran the very same one: the GoPro walk's `egotrav poses` (its folder is
+copied in) and the quick benchmark (its rows are copied in, and the README's benchmark commands then
+resume them). `egotrav demo` is run by tests/test_demo.py. `egotrav review` is started, asked for its page
+and stopped. `text` blocks (your own files, hub weights) are parsed: the verb exists and every option is
+one of its own.
+"""
+
+import re
+import shlex
+import shutil
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import click
+import pytest
+import typer
+
+from egotrav.cli import app
+
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+#: Training in the README takes minutes; here the same commands train for seconds at 64 px.
+SMALL_TRAINING = {"--time-budget": "3", "--image-size": "64"}
+
+
+def commands(kind: str) -> list[list[str]]:
+    """The egotrav invocations of the README's ```KIND blocks, as argument lists, in order."""
+    found = []
+    for block in re.findall(rf"```{kind}\n(.*?)```", README.read_text(), flags=re.S):
+        for line in block.replace("\\\n", " ").splitlines():
+            words = shlex.split(line, comments=True)
+            if "egotrav.cli" in words:  # torchrun ... -m egotrav.cli VERB ...
+                words = ["egotrav", *words[words.index("egotrav.cli") + 1 :]]
+            if words and words[0] == "egotrav":
+                found.append(words[1:])
+    return found
+
+
+def test_the_readme_shows_every_verb():
+    verbs = {words[0] for words in commands("sh") + commands("text") if words}
+    wanted = {name for name, command in typer.main.get_command(app).commands.items() if not command.hidden}
+    assert wanted <= verbs, f"verbs without an example in the README: {sorted(wanted - verbs)}"
+
+
+@pytest.mark.parametrize("words", commands("sh") + commands("text"), ids=shlex.join)
+def test_a_readme_command_parses(words):
+    assert "..." not in words and not any(w.startswith("[") for w in words), "not a command a shell can run"
+    group = typer.main.get_command(app)
+    parent = group.make_context("egotrav", list(words))
+    while isinstance(group, click.Group):
+        name, group, args = group.resolve_command(parent, [*parent._protected_args, *parent.args])
+        assert group is not None, f"no verb {name!r}"
+        parent = group.make_context(name, args, parent=parent)  # raises on an unknown or missing option
+
+
+def option(words: list[str], name: str) -> str | None:
+    return words[words.index(name) + 1] if name in words else None
+
+
+def smaller(words: list[str]) -> list[str]:
+    """`train` with SMALL_TRAINING's values in place of (or beside) the README's."""
+    if words[0] != "train":
+        return words
+    words = list(words)
+    for name, value in SMALL_TRAINING.items():
+        if name in words:
+            words[words.index(name) + 1] = value
+        else:
+            words += [name, value]
+    return words
+
+
+def free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def serve_once(words: list[str], folder: Path) -> None:
+    """`egotrav review ...` on another free port: its page answers, then it is stopped."""
+    port = free_port()
+    words = [*words[: words.index("--port")], "--port", str(port), *words[words.index("--port") + 2 :]]
+    server = subprocess.Popen([sys.executable, "-m", "egotrav.cli", *words], cwd=folder, stderr=subprocess.PIPE, text=True)
+    try:
+        for _ in range(100):
+            try:
+                with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=2) as page:
+                    assert page.status == 200 and b"<html" in page.read().lower()
+                    return
+            except OSError:
+                assert server.poll() is None, server.stderr.read()
+                time.sleep(0.2)
+        raise AssertionError("egotrav review did not answer within 20 s")
+    finally:
+        server.terminate()
+        server.wait(timeout=10)
+
+
+def test_every_sh_command_runs_as_written(tmp_path, gopro_poses, benchmark_table):
+    (tmp_path / "data").symlink_to(ROOT / "data")
+    ran = []
+    for words in commands("sh"):
+        verb = words[0]
+        if verb == "demo":
+            continue  # tests/test_demo.py runs it
+        if verb == "poses" and words[1:2] == ["data/gopro_max_walk/max-heromode.mp4"] and len(words) == 4:
+            shutil.copytree(gopro_poses[0], tmp_path / option(words, "--out"))  # the fixture ran this command
+            continue
+        if verb == "benchmark":
+            shutil.copytree(benchmark_table, tmp_path / option(words, "--out"))  # the rows resume from here
+            words = [*words, "--quick"] if "--quick" not in words else words
+        if verb == "review":
+            serve_once(words, tmp_path)
+            continue
+        started = time.perf_counter()
+        result = subprocess.run([sys.executable, "-m", "egotrav.cli", *smaller(words)], cwd=tmp_path,
+                                capture_output=True, text=True, timeout=600)
+        assert result.returncode == 0, f"egotrav {shlex.join(words)}\n{result.stderr}"
+        ran.append((shlex.join(words), round(time.perf_counter() - started, 1)))
+    assert len(ran) >= 15, ran
