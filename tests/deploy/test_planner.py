@@ -59,7 +59,7 @@ def test_obstacles_are_avoided_and_rrt_star_nears_the_grid_optimum():
     plan = plan_path(grid, start, goal, PlanConfig(time_budget_s=0.5))
     field = CostField(grid, PlanConfig())
     dense = np.concatenate([np.linspace(a, b, 200) for a, b in zip(plan.path[:-1], plan.path[1:])])
-    assert all(field.is_valid(x, y) for x, y in dense)
+    assert all(field.valid[field.cell(x, y)] for x, y in dense)  # no point of the path in an obstacle cell
     assert plan.cost < 1.10 * optimum.cost
     assert optimum.length > 9.0  # the wall forces a detour
 

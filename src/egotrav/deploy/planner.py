@@ -18,6 +18,7 @@ from dataclasses import asdict, dataclass
 from functools import lru_cache
 
 import numpy as np
+from scipy import ndimage
 
 from egotrav.config import PlanConfig
 from egotrav.deploy.mapfile import MapFile
@@ -52,6 +53,11 @@ class CostField:
         self.geometric_penalty = (1 - saved["geometric"]).astype(np.float64)
         self.semantic_penalty = (1 - saved["semantic"]).astype(np.float64)
         self.valid = saved["geometric"] >= config.geometric_limit
+        # States the planner may use: cells whose 8 neighbours are valid too. OMPL checks a motion every half
+        # cell, so any point of a motion is within a quarter cell of a checked state, in its cell or a
+        # neighbour: a motion between clear states never enters an obstacle cell, not even at a corner.
+        self.clear = ndimage.binary_erosion(self.valid, np.ones((3, 3), bool), border_value=1)
+        self.endpoints: set[tuple[int, int]] = set()  # start and goal cells, allowed when merely valid
         self.per_metre = (config.w_geometric * self.geometric_penalty + config.w_semantic * self.semantic_penalty)
         self.bounds = self.grid.bounds
 
@@ -60,8 +66,11 @@ class CostField:
         return int(i), int(j)
 
     def is_valid(self, x: float, y: float) -> bool:
+        """Whether the planner may use the state (x, y): inside the map and clear (see __init__)."""
         i, j = self.cell(x, y)
-        return bool(0 <= i < self.cells and 0 <= j < self.cells and self.valid[i, j])
+        if not (0 <= i < self.cells and 0 <= j < self.cells):
+            return False
+        return bool(self.clear[i, j] or (self.valid[i, j] and (i, j) in self.endpoints))
 
     def _samples(self, a: np.ndarray, b: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
         """The length of segment a-b and the cells of its samples, one every half cell (both ends inside); the
@@ -129,6 +138,7 @@ def plan_path(saved: MapFile, start: np.ndarray, goal: np.ndarray, config: PlanC
     start, goal = np.asarray(start, float), np.asarray(goal, float)
     field.check_endpoint(start, "start")
     field.check_endpoint(goal, "goal")
+    field.endpoints = {field.cell(*start), field.cell(*goal)}
     ou.setLogLevel(ou.LOG_WARN)
     _seed_once(ou, config.seed)
 
@@ -186,6 +196,7 @@ def grid_optimum(saved: MapFile, start: np.ndarray, goal: np.ndarray, config: Pl
     start, goal = np.asarray(start, float), np.asarray(goal, float)
     field.check_endpoint(start, "start")
     field.check_endpoint(goal, "goal")
+    field.endpoints = {field.cell(*start), field.cell(*goal)}
     began = time.perf_counter()
     n = field.cells
     index = np.arange(n * n).reshape(n, n)
