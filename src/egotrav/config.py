@@ -147,6 +147,12 @@ class PromptConfig(BaseModel):
                                     "0.88/0.93 at 1.2 (chosen there, so not a held-out score).")
     sky_rows: float = Field(0.05, ge=0, lt=1, description="GrabCut takes this top fraction of the image's rows "
                             "as sure background (sky or facades, never the path; at least 2 rows).")
+    corridor_extension_m: float = Field(0.0, ge=0, description="The corridor goes on this many metres past "
+                                        "the last footstep, straight along the track, while in view (the "
+                                        "horizon ends the footsteps, not the path). 0: it ends there. "
+                                        "Measured through annotate: the synthetic walk's mean IoU 0.943 at 0, "
+                                        "0.948 at 3 m, 0.944 at 6 m; the two GoPro frames 0.884/0.927 at all "
+                                        "three (their labels were not cut at the last footstep), so 0 stays.")
     flood_tolerance: int = Field(8, ge=1, description="Grey-level tolerance of the flood-fill proposal.")
     min_area_fraction: float = Field(0.02, ge=0, lt=1, description="Area filter: a proposal must cover more "
                                      "than this fraction of the image to be kept.")

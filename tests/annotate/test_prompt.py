@@ -4,6 +4,7 @@ import pytest
 
 from egotrav.annotate.footsteps import footsteps_in_frame
 from egotrav.annotate.prompt import (
+    extended_track,
     ClassicalSegmenter,
     area_filter,
     largest_contour,
@@ -74,3 +75,19 @@ def test_bad_prompts_get_one_sentence():
     with pytest.raises(InputError, match="no SAM model"):
         load_segmenter(PromptConfig(model="/nonexistent/sam-folder"))
     assert parse_points("1,2; 3.5,4").tolist() == [[1, 2], [3.5, 4]]
+
+
+def test_the_track_goes_on_past_its_last_footstep_until_it_leaves_the_view():
+    from egotrav.camera import CameraModel
+
+    camera = CameraModel(100.0, 100.0, 79.5, 59.5, width=160, height=120)
+    ground = np.array([[0.0, 1.0, z] for z in (1.0, 1.5, 2.0, 2.5)])  # a level track 1 m below the camera
+    pixels, _ = camera.project(ground)
+    longer, depths = extended_track(pixels, ground[:, 2], camera, (120, 160), length_m=4.0)
+    assert len(longer) == len(pixels) + 16 and np.allclose(longer[:4], pixels)
+    assert np.allclose(depths[4:], 2.5 + 0.25 * np.arange(1, 17)) and np.allclose(longer[4:, 0], 79.5)
+    assert np.all(np.diff(longer[:, 1]) < 0)  # further along, higher in the image
+    same, _ = extended_track(pixels, ground[:, 2], camera, (120, 160), length_m=0.0)
+    assert len(same) == 4
+    low, _ = extended_track(pixels, ground[:, 2], camera, (80, 160), length_m=4.0)
+    assert len(low) == 4  # in a frame 80 rows high the next point (v = 96) is already out of view

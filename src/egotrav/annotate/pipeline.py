@@ -18,7 +18,7 @@ import numpy as np
 
 from egotrav.annotate import confidence
 from egotrav.annotate.footsteps import footsteps_in_frame, load_inputs
-from egotrav.annotate.prompt import area_filter, largest_contour, load_segmenter, walked_corridor
+from egotrav.annotate.prompt import area_filter, extended_track, largest_contour, load_segmenter, walked_corridor
 from egotrav.annotate.refine import apply_rule
 from egotrav.annotate.semantic import load_semantic
 from egotrav.config import Profile, dump_config, require_same_settings
@@ -103,8 +103,9 @@ class Labeller:
             with self._step("footsteps"):
                 steps = footsteps_in_frame(self.track, self.camera, frame.index, frame.timestamp, footsteps)
                 record.update({"footsteps": np.round(steps.pixels, 2).tolist(), "prompts": np.round(steps.prompts, 2).tolist()})
-                corridor = walked_corridor(frame.image.shape[:2], steps.pixels, steps.depths, self.camera.fx,
-                                           prompt.corridor_width_m)
+                shape = frame.image.shape[:2]
+                track = extended_track(steps.pixels, steps.depths, self.camera, shape, prompt.corridor_extension_m)
+                corridor = walked_corridor(shape, *track, self.camera.fx, prompt.corridor_width_m)
             if len(steps.prompts) == 0:
                 outcome["skip"] = "no footsteps in view"
                 continue

@@ -103,6 +103,28 @@ class ClassicalSegmenter:
         return mask[1:-1, 1:-1] > 0
 
 
+def extended_track(pixels: np.ndarray, depths: np.ndarray, camera, shape: tuple[int, int],
+                   length_m: float, step_m: float = 0.25) -> tuple[np.ndarray, np.ndarray]:
+    """The footstep track (pixels and depths) carried on past its last footstep, straight along the
+    direction of its later half, for up to `length_m` metres while it stays in front of the camera and in
+    view: the horizon ends the footsteps, not the path, so the corridor prior should not end there."""
+    if length_m <= 0 or len(pixels) < 2:
+        return pixels, depths
+    points = camera.unproject(pixels) * depths[:, None]
+    later = points[len(points) // 2 :]
+    direction = later[-1] - later[0]
+    if np.linalg.norm(direction) < 1e-6:
+        return pixels, depths
+    direction /= np.linalg.norm(direction)
+    ahead = points[-1] + np.arange(1, int(length_m / step_m) + 1)[:, None] * step_m * direction
+    projected, in_front = camera.project(ahead, min_depth=0.3)
+    height, width = shape
+    with np.errstate(invalid="ignore"):  # NaN pixels behind the camera compare False
+        inside = in_front & (projected[:, 0] >= 0) & (projected[:, 0] < width) & (projected[:, 1] >= 0) & (projected[:, 1] < height)
+    inside = np.logical_and.accumulate(inside)  # up to where it first leaves the view
+    return np.vstack([pixels, projected[inside]]), np.concatenate([depths, ahead[inside, 2]])
+
+
 def walked_corridor(shape: tuple[int, int], pixels: np.ndarray, depths: np.ndarray, fx: float,
                     width_m: float) -> np.ndarray | None:
     """The image region a walker of `width_m` sweeps along the footstep track (each footstep's half width
