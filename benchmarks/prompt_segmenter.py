@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 
 from egotrav.annotate.footsteps import footsteps_in_frame
-from egotrav.annotate.prompt import ClassicalSegmenter, area_filter, largest_contour, prompts_inside
+from egotrav.annotate.prompt import ClassicalSegmenter, filter_proposals, prompts_inside
 from egotrav.config import FootstepsConfig, PromptConfig
 from egotrav.synthetic import SyntheticWalk
 
@@ -54,8 +54,8 @@ def main() -> None:
     for name, image, truth, ignore, prompts in cases():
         started = time.perf_counter()
         proposals = segmenter.propose(image, prompts)
-        chosen = area_filter(proposals, config.min_area_fraction)
-        final = largest_contour(chosen, config.fill_holes) if chosen is not None else np.zeros_like(truth)
+        final = filter_proposals(proposals, config)
+        final = np.zeros_like(truth) if final is None else final
         seconds.append(time.perf_counter() - started)
         row = {"image": name, **{p: round(iou(m, truth, ignore), 3) for p, m in zip(PROPOSALS, proposals)},
                "filtered": round(iou(final, truth, ignore), 3)}

@@ -18,7 +18,7 @@ import numpy as np
 
 from egotrav.annotate import confidence
 from egotrav.annotate.footsteps import footsteps_in_frame, load_inputs
-from egotrav.annotate.prompt import area_filter, extended_track, largest_contour, load_segmenter, walked_corridor
+from egotrav.annotate.prompt import extended_track, filter_proposals, load_segmenter, walked_corridor
 from egotrav.annotate.refine import apply_rule
 from egotrav.annotate.semantic import load_semantic
 from egotrav.config import Profile, dump_config, require_same_settings
@@ -122,23 +122,17 @@ class Labeller:
                                                      [pending[k][3] for k, _ in jobs])
         subsets = [[] for _ in pending]
         for (k, _), candidates in zip(jobs[len(pending):], proposals[len(pending):]):
-            subsets[k].append(self._filtered(candidates))
+            subsets[k].append(filter_proposals(candidates, self.profile.prompt))
         for (frame, outcome, steps, _), candidates, others in zip(pending, proposals, subsets):
             self._finish(frame, outcome, steps, candidates, others)
         return outcomes
-
-    def _filtered(self, proposals: list[np.ndarray]) -> np.ndarray | None:
-        """Area filter, then the largest contour: the prompt mask, or None when no proposal is large enough."""
-        prompt = self.profile.prompt
-        chosen = area_filter(proposals, prompt.min_area_fraction)
-        return None if chosen is None else largest_contour(chosen, prompt.fill_holes)
 
     def _finish(self, frame, outcome: dict, steps, proposals: list[np.ndarray], others: list) -> None:
         """Filters, semantic refinement, the label rule, the confidence and the sample's files for one
         segmented frame (`others`: the masks of its prompt subsets)."""
         footsteps, prompt, record = self.profile.footsteps, self.profile.prompt, outcome["record"]
         with self._step("filters"):
-            mask = self._filtered(proposals)
+            mask = filter_proposals(proposals, prompt)
         if mask is None:
             outcome["skip"] = "mask below the area threshold"
             return

@@ -42,8 +42,14 @@ def _grey(image: np.ndarray) -> np.ndarray:
     return image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
 
 
+def _inside(points: np.ndarray, width: int, height: int) -> np.ndarray:
+    """Which N x 2 pixels lie inside a width x height image (NaN pixels do not)."""
+    with np.errstate(invalid="ignore"):
+        return (points[:, 0] >= 0) & (points[:, 0] < width) & (points[:, 1] >= 0) & (points[:, 1] < height)
+
+
 def _check_inside(points: np.ndarray, width: int, height: int) -> None:
-    inside = (points[:, 0] >= 0) & (points[:, 0] < width) & (points[:, 1] >= 0) & (points[:, 1] < height)
+    inside = _inside(points, width, height)
     if not inside.all():
         raise InputError(f"prompt {points[~inside][0].tolist()} lies outside the {width}x{height} image")
 
@@ -118,10 +124,7 @@ def extended_track(pixels: np.ndarray, depths: np.ndarray, camera, shape: tuple[
     direction /= np.linalg.norm(direction)
     ahead = points[-1] + np.arange(1, int(length_m / step_m) + 1)[:, None] * step_m * direction
     projected, in_front = camera.project(ahead, min_depth=0.3)
-    height, width = shape
-    with np.errstate(invalid="ignore"):  # NaN pixels behind the camera compare False
-        inside = in_front & (projected[:, 0] >= 0) & (projected[:, 0] < width) & (projected[:, 1] >= 0) & (projected[:, 1] < height)
-    inside = np.logical_and.accumulate(inside)  # up to where it first leaves the view
+    inside = np.logical_and.accumulate(in_front & _inside(projected, shape[1], shape[0]))  # until it leaves the view
     return np.vstack([pixels, projected[inside]]), np.concatenate([depths, ahead[inside, 2]])
 
 
@@ -177,11 +180,16 @@ def run_prompt(image_path: Path, points: str, out: Path, config: PromptConfig) -
     return float(mask.mean())
 
 
+def filter_proposals(proposals: list[np.ndarray], config: PromptConfig) -> np.ndarray | None:
+    """The area filter, then the contour filter: the prompt mask, or None when no proposal is large enough."""
+    chosen = area_filter(proposals, config.min_area_fraction)
+    return None if chosen is None else largest_contour(chosen, config.fill_holes)
+
+
 def segment(segmenter, image: np.ndarray, points: np.ndarray, config: PromptConfig,
             corridor: np.ndarray | None = None) -> np.ndarray | None:
     """Step 3 whole: proposals, area filter, contour filter; None when no proposal is large enough."""
-    chosen = area_filter(segmenter.propose(image, points, corridor), config.min_area_fraction)
-    return None if chosen is None else largest_contour(chosen, config.fill_holes)
+    return filter_proposals(segmenter.propose(image, points, corridor), config)
 
 
 class SamSegmenter:

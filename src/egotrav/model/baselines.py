@@ -32,13 +32,14 @@ class HeuristicBaseline:
         names = [n.lower() for n in self.segmenter.class_names]
         # A model may lack some of a table's classes, but when a shipped table knows more of them, this
         # one is for another label set.
-        if not set(table) & set(names):
+        known = len(set(table) & set(names))
+        if not known:
             raise InputError(f"the value table {values!r} names no class of {model}: choose the table of the "
                              "model's label set")
         matched = {path.stem: len(set(read_values(str(path))) & set(names)) for path in sorted(VALUE_TABLES.glob("*.yaml"))}
         best = max(matched, key=matched.get)
-        if matched[best] > len(set(table) & set(names)):
-            raise InputError(f"the value table {values!r} knows {len(set(table) & set(names))} of the classes of "
+        if matched[best] > known:
+            raise InputError(f"the value table {values!r} knows {known} of the classes of "
                              f"{model}, the shipped table {best!r} {matched[best]}: choose the table of the "
                              "model's label set")
         self.lookup = np.array([table.get(n, 0.0) for n in names], dtype=np.float32)
