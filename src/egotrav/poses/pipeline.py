@@ -18,11 +18,12 @@ import numpy as np
 from egotrav.camera import check_image_size
 from egotrav.config import PosesConfig, dump_config
 from egotrav.errors import InputError
-from egotrav.files import write_json, write_text
+from egotrav.files import write_json
 from egotrav.geometry import fit_ground_plane, gps_to_local, make_pose, rotation_between
 from egotrav.io.calibration import Calibration, read_calibration, write_orbslam3
 from egotrav.io.gopro import GpsTrack, gravity_of, image_axes_telemetry
 from egotrav.io.imu import ImuSamples, gravity_from_accelerometer
+from egotrav.io.points import write_ply
 from egotrav.io.recording import Recording
 from egotrav.io.rosbag import IMAGE_TYPES, header_frame, is_bag, read_bag_imu, static_transform
 from egotrav.io.trajectory import Trajectory, up_from_gravity, write_tum
@@ -307,11 +308,3 @@ def _gps_in_world(gps: GpsTrack | None, trajectory: Trajectory) -> np.ndarray | 
     at_keyframes = np.column_stack([np.interp(trajectory.timestamps, gps.t, local[:, i]) for i in range(2)])
     _, rotation, shift = similarity_2d(trajectory.positions[:, :2], at_keyframes)
     return (local - shift) @ rotation  # the inverse rotation, applied to rows
-
-
-def write_ply(path: Path, points: np.ndarray, colors: np.ndarray) -> None:
-    """ASCII PLY with x y z and RGB per point, readable by MeshLab, CloudCompare and Open3D."""
-    header = ["ply", "format ascii 1.0", f"element vertex {len(points)}", "property float x", "property float y",
-              "property float z", "property uchar red", "property uchar green", "property uchar blue", "end_header"]
-    body = [f"{x:.5f} {y:.5f} {z:.5f} {r} {g} {b}" for (x, y, z), (r, g, b) in zip(points, colors)]
-    write_text(path, "\n".join(header + body) + "\n")
