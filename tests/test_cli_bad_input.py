@@ -333,6 +333,8 @@ CASES = {
     "annotate: unknown selection": (lambda w, t: annotate(w, t, "--select", "best"), ["--select"]),
     "annotate: unknown backend": (lambda w, t: annotate(w, t, "--backend", "spark"), ["spark"]),
     "annotate: zero workers": (lambda w, t: annotate(w, t, "--workers", 0), ["--workers"]),
+    "annotate: missing point cloud": (lambda w, t: annotate(w, t, "--points", t / "none.ply"), ["none.ply", "does not exist"]),
+    "annotate: point cloud that is not PLY": (lambda w, t: annotate(w, t, "--points", text(t, "p.ply", "x y z\n")), ["not a PLY"]),
     "annotate: no such prompt model": (lambda w, t: annotate(w, t, "--prompt-model", t / "sam"), ["sam"]),
     "annotate: prompt model without weights": (lambda w, t: annotate(w, t, "--prompt-model", sam_without_weights(t)), ["weights"]),
     "annotate: prompt model without its decoder": (lambda w, t: annotate(w, t, "--prompt-model", sam_without_decoder(t)), ["mask_decoder"]),

@@ -281,6 +281,9 @@ def annotate(
     accept_failed_checks: AcceptFailed = False,
     fresh: Annotated[bool, typer.Option("--fresh", help="Start the dataset over (its files are replaced) instead of resuming it.")] = False,
     frames: Frames = None,
+    points: Annotated[Optional[Path], typer.Option(metavar="PLY", help="3D points in the trajectory's world (PLY), "
+                                                   "for hidden footsteps and off-ground pixels; with --poses DIR "
+                                                   "its points.ply is used.")] = None,
 ) -> None:
     """Label frames automatically: footsteps -> prompts -> mask -> label, resumable, into a dataset folder."""
     from egotrav.annotate.pipeline import run_annotate
@@ -289,6 +292,8 @@ def annotate(
     source = _one_of("RECORDING", recording, frames, "--frames")
     inputs, measured = _inputs(source, poses, trajectory, calib, trajectory_format, times, calib_format, camera,
                                fps, image_topic, accept_failed_checks)
+    if points is not None:
+        inputs = inputs.model_copy(update={"points": points})
     resolved = load_profile(profile).model_copy(update={
         "footsteps": _stage_config(profile, "footsteps", height=height if height is not None else measured, up=_up(up)),
         "prompt": _stage_config(profile, "prompt", model=prompt_model),

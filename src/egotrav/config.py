@@ -160,27 +160,72 @@ class PromptConfig(BaseModel):
                              "or keep them (False: a manhole or a leaf on the sidewalk stays unlabelled).")
 
 
+class SceneConfig(BaseModel):
+    """What the scene's 3D points (points.ply from `egotrav poses`, or --points) say about each frame: which
+    footsteps are hidden behind something, and which pixels are not on the ground; see annotate/scene.py.
+    Without points both steps are skipped and the manifest says so."""
+
+    model_config = STRICT
+
+    max_depth_m: float = Field(15.0, gt=0, description="Points farther than this from the camera are left out "
+                               "(far points are few per pixel and their heights are the least certain).")
+    ground_tolerance_m: float = Field(0.1, ge=0, description="A point within this height of the local ground "
+                                      "(the ground under the walker's next footsteps) is ground.")
+    occlusion_radius: float = Field(0.02, gt=0, description="A footstep is hidden when points lie in front of "
+                                    "it within this radius of its pixel (a fraction of the image width). On "
+                                    "the synthetic walk's scene points (footsteps put 1 m behind obstacles, and "
+                                    "on the sidewalk): 0.012 with 3 points hid 39 % behind and 0.2 % on the "
+                                    "sidewalk; 0.02 with 2 points 82 % and 0.2 %; 0.03 with 3 points 87 % and 0.8 %.")
+    occlusion_min_points: int = Field(2, ge=1, description="Points needed in front of a footstep to call it "
+                                      "hidden (one stray point must not hide it).")
+    occlusion_margin_m: float = Field(0.5, ge=0, description="A point is in front of a footstep when it is at "
+                                      "least this much nearer to the camera.")
+    off_ground: bool = Field(False, description="Remove from the label the pixels where points stand above the "
+                             "ground (a planter's top or a bench is grey like the path but not on its plane). "
+                             "Off by default: on the two hand-labelled GoPro frames, whose labels do not "
+                             "bleed, it cut vegetation-edge pixels the hand labels count as path (IoU "
+                             "0.884/0.927 off, 0.874/0.924 on, 0.881/0.927 at radius 0.003 and 3 points). "
+                             "Meant for corridor_extension_m > 0, whose corridor can reach a planter.")
+    off_ground_height_m: float = Field(0.3, gt=0, description="Points at least this high above the local ground "
+                                       "mark their pixels off the ground (above a kerb's height).")
+    off_ground_radius: float = Field(0.006, gt=0, description="Each off-ground point marks a disk of this "
+                                     "radius (a fraction of the image width).")
+    off_ground_min_points: int = Field(2, ge=1, description="Off-ground disks count only where at least this "
+                                       "many overlap, so a single mismatched point does not cut the path.")
+
+
 class ConfidenceConfig(BaseModel):
     """A label's confidence (manifest `confidence`): the weighted mean of the signals below, each in [0, 1] and
     recorded on its own (`confidence_signals`); see annotate/confidence.py. A weight of 0 skips that signal."""
 
     model_config = STRICT
 
-    # Weights measured with benchmarks/label_confidence.py on the synthetic walk with injected failures (90
-    # labels over three seeds, Spearman rank correlation of confidence with IoU): colour_consistency alone
-    # 0.34, footstep_coverage alone 0.03, prompt_agreement alone 0.09; 0.3/0.7 coverage/colour 0.31, and
-    # adding prompt_agreement at 0.25 gave 0.32 for four times the prompt segmenter's time, so it is off
-    # by default. Coverage stays in for the failure the synthetic walk does not inject: a refinement that
-    # cuts the walked path away.
+    # Weights measured with benchmarks/label_confidence.py --every-signal on the synthetic walk with injected
+    # failures (90 labels over three seeds, the scene's points standing in for SfM points; Spearman rank
+    # correlation of the signal or confidence with IoU): neighbour_agreement alone 0.38, footstep_visibility
+    # 0.28, colour_consistency 0.25, footstep_coverage -0.15. The old 0.3/0.7 coverage/colour gave 0.15;
+    # these weights 0.44 (chosen on the same labels, so not a held-out score; coverage at 0 gave 0.45).
+    # Coverage keeps a little weight for the failure the walk does not inject: a refinement that cuts the
+    # walked path away. prompt_agreement added +0.01 for four times the prompt segmenter's time: off.
     prompt_agreement: float = Field(0.0, ge=0, description="Weight of the mean IoU between the label's mask and "
                                     "the masks from each leave-one-out subset of the prompts (a prompt on a "
                                     "shrub or a car makes them disagree). Costs one more segmentation per "
                                     "prompt, so 0 (not computed) by default.")
-    footstep_coverage: float = Field(0.3, ge=0, description="Weight of the share of the frame's in-view "
+    footstep_coverage: float = Field(0.1, ge=0, description="Weight of the share of the frame's in-view "
                                      "footsteps that the final label covers (a mask that floods elsewhere or "
                                      "a refinement that cut the walked path leaves footsteps outside).")
-    colour_consistency: float = Field(0.7, ge=0, description="Weight of the share of the label's pixels whose "
+    colour_consistency: float = Field(0.5, ge=0, description="Weight of the share of the label's pixels whose "
                                       "colour is like the colours under the footsteps (see colour_sigmas).")
+    footstep_visibility: float = Field(0.1, ge=0, description="Weight of the share of in-view footsteps not "
+                                       "hidden behind the scene's points (needs points).")
+    neighbour_agreement: float = Field(0.7, ge=0, description="Weight of the IoU with the nearest earlier or "
+                                       "later sample's label, carried over by the ground plane and the poses.")
+    neighbour_max_gap_s: float = Field(2.0, gt=0, description="Samples further apart in time than this are not "
+                                       "neighbours (the ground they share shrinks and pose drift grows).")
+    neighbour_max_distance_m: float = Field(8.0, gt=0, description="Only ground nearer than this to the camera "
+                                            "is compared (far off, a small tilt of the plane moves it a lot).")
+    neighbour_min_pixels: int = Field(50, ge=1, description="Fewer traversable grid pixels than this on the "
+                                      "common ground (160 grid columns per image) leave the signal unmeasured.")
     colour_sigmas: float = Field(3.0, gt=0, description="A label pixel is like the walked surface when each of "
                                  "its Lab channels lies within this many standard deviations of the footstep "
                                  "pixels' mean.")
@@ -197,7 +242,8 @@ class ConfidenceConfig(BaseModel):
 
     def weights(self) -> dict[str, float]:
         return {"prompt_agreement": self.prompt_agreement, "footstep_coverage": self.footstep_coverage,
-                "colour_consistency": self.colour_consistency}
+                "colour_consistency": self.colour_consistency, "footstep_visibility": self.footstep_visibility,
+                "neighbour_agreement": self.neighbour_agreement}
 
 
 class RefineConfig(BaseModel):
@@ -403,6 +449,7 @@ class Profile(BaseModel):
     poses: PosesConfig = PosesConfig()
     prompt: PromptConfig = PromptConfig()
     refine: RefineConfig = RefineConfig()
+    scene: SceneConfig = SceneConfig()
     confidence: ConfidenceConfig = ConfidenceConfig()
     train: TrainConfig = TrainConfig()
     evaluate: EvaluateConfig = EvaluateConfig()

@@ -44,8 +44,8 @@ PAGES = [
      "keep one mask; a semantic model (Mask2Former or Segformer) adds crosswalks and removes the road; the "
      "label rule gives 1, or 0.25 where the walker had to use the road. A resumable dataset folder with "
      "overlays; `--backend ray` spreads it over workers.",
-     [("footsteps", config.FootstepsConfig), ("prompt", config.PromptConfig), ("refine", config.RefineConfig),
-      ("confidence", config.ConfidenceConfig)],
+     [("footsteps", config.FootstepsConfig), ("prompt", config.PromptConfig), ("scene", config.SceneConfig),
+      ("refine", config.RefineConfig), ("confidence", config.ConfidenceConfig)],
      "egotrav annotate --poses out/poses --out out/dataset --overlays\n"
      "egotrav annotate --poses out/poses --out out/dataset_sam --prompt-model facebook/sam-vit-huge \\\n"
      "    --semantic-model facebook/mask2former-swin-large-mapillary-vistas-semantic --class-map mapillary"),

@@ -138,6 +138,20 @@ class SyntheticWalk:
             TRAVERSABILITY[label].reshape(shape),
         )
 
+    def points(self, per_frame: int = 400, seed: int = 0) -> np.ndarray:
+        """World points as structure from motion would give them (without its noise): `per_frame` random
+        pixels of every frame with something in them (not sky), back-projected at their exact depth."""
+        rng = np.random.default_rng(seed)
+        camera, clouds = self.camera, []
+        for t in self.frame_times:
+            depth = self.render(t).depth
+            v, u = np.nonzero(depth > 0)
+            pick = rng.choice(len(v), size=min(per_frame, len(v)), replace=False)
+            rays = camera.unproject(np.stack([u[pick], v[pick]], 1).astype(float)) * depth[v[pick], u[pick], None]
+            pose = self.poses(np.array([t]))[0]
+            clouds.append(rays @ pose[:3, :3].T + pose[:3, 3])
+        return np.concatenate(clouds)
+
     def write(self, out: str | Path) -> Path:
         """images/, depth/ (uint16 mm), semantic/, traversability/ (uint8 = 255 * value), times.txt,
         trajectory.tum, camera.yaml (ORB-SLAM3 settings) and imu.csv."""
@@ -215,22 +229,33 @@ def _shade(points: np.ndarray, label: np.ndarray, axis: np.ndarray, direction: n
 
 
 #: Ways `inject_failure` breaks a frame's footsteps, as annotation meets them on other people's video.
-FAILURES = ("prompt_on_obstacle", "track_shifted")
+FAILURES = ("prompt_on_obstacle", "track_shifted", "track_behind_obstacle")
 
 
-def inject_failure(steps, semantic: np.ndarray, kind: str, rng: np.random.Generator):
+def inject_failure(steps, frame: SyntheticFrame, kind: str, rng: np.random.Generator):
     """A copy of a frame's FrameFootsteps broken on purpose, for checking the label confidence against
     exact truth. `prompt_on_obstacle`: one prompt (and its footstep) moves onto a random non-traversable
-    pixel of the lower half of the frame, as a footstep hidden behind an obstacle lands on it;
-    `track_shifted`: the whole track moves sideways by a quarter of the frame, as a wrong pose or
-    camera height puts it."""
+    pixel of the lower half of the frame, as a wrong footstep lands on it; `track_shifted`: the whole track
+    moves sideways by a quarter of the frame, as a wrong pose or camera height puts it;
+    `track_behind_obstacle`: the middle third of the track passes behind an obstacle in view (its pixels
+    on the obstacle, its depths a metre beyond it), as when the walker went round it, and the prompts are
+    sampled again (a frame without an obstacle in view gets `prompt_on_obstacle`)."""
     from dataclasses import replace
 
-    height, width = semantic.shape
-    pixels, prompts = steps.pixels.copy(), steps.prompts.copy()
+    from egotrav.geometry import farthest_point_sampling
+
+    height, width = frame.semantic.shape
+    pixels, prompts, depths = steps.pixels.copy(), steps.prompts.copy(), steps.depths.copy()
     keep = np.ones(len(pixels), bool)
-    if kind == "prompt_on_obstacle":
-        v, u = np.nonzero(TRAVERSABILITY[semantic] == 0)
+    obstacle = np.argwhere(frame.semantic == OBSTACLE)
+    if kind == "track_behind_obstacle" and len(obstacle) and len(pixels) >= 3:
+        third = np.arange(len(pixels) // 3, 2 * len(pixels) // 3)
+        spots = obstacle[rng.integers(len(obstacle), size=len(third))]
+        pixels[third] = spots[:, ::-1].astype(float)
+        depths[third] = frame.depth[spots[:, 0], spots[:, 1]] + 1.0
+        prompts = pixels[farthest_point_sampling(pixels, len(prompts))]
+    elif kind in ("prompt_on_obstacle", "track_behind_obstacle"):
+        v, u = np.nonzero(TRAVERSABILITY[frame.semantic] == 0)
         low = v > height // 2
         pick = rng.integers(low.sum())
         moved = np.array([u[low][pick], v[low][pick]], float)
@@ -244,4 +269,4 @@ def inject_failure(steps, semantic: np.ndarray, kind: str, rng: np.random.Genera
         prompts[:, 0] = np.clip(prompts[:, 0], 0, width - 1)
     else:
         raise ValueError(f"kind must be one of {FAILURES}")
-    return replace(steps, pixels=pixels[keep], prompts=prompts, depths=steps.depths[keep], times=steps.times[keep])
+    return replace(steps, pixels=pixels[keep], prompts=prompts, depths=depths[keep], times=steps.times[keep])

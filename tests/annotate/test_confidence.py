@@ -49,13 +49,15 @@ def test_colour_consistency_is_the_share_of_the_label_like_the_walked_surface():
 
 
 def test_the_confidence_is_the_weighted_mean_of_the_measured_signals():
-    config = ConfidenceConfig(prompt_agreement=1, footstep_coverage=3, colour_consistency=0)
+    config = ConfidenceConfig(prompt_agreement=1, footstep_coverage=3, colour_consistency=0, footstep_visibility=0,
+                              neighbour_agreement=0)
     assert confidence.combine({"prompt_agreement": 0.2, "footstep_coverage": 0.6, "colour_consistency": 0.0},
                               config) == pytest.approx(0.5)
     assert confidence.combine({"prompt_agreement": None, "footstep_coverage": 0.6}, config) == pytest.approx(0.6)
     assert confidence.combine({"prompt_agreement": None, "footstep_coverage": None}, config) is None
     with pytest.raises(ValueError, match="at least one confidence weight"):
-        ConfidenceConfig(prompt_agreement=0, footstep_coverage=0, colour_consistency=0)
+        ConfidenceConfig(prompt_agreement=0, footstep_coverage=0, colour_consistency=0, footstep_visibility=0,
+                         neighbour_agreement=0)
 
 
 def test_prompts_moved_onto_an_obstacle_lower_the_confidence(tmp_path, monkeypatch):
@@ -83,7 +85,7 @@ def test_prompts_moved_onto_an_obstacle_lower_the_confidence(tmp_path, monkeypat
                if "skip" not in r}
     for record in records.values():
         assert 0 <= record["confidence"] <= 1
-        assert set(record["confidence_signals"]) == {"prompt_agreement", "footstep_coverage", "colour_consistency"}
+        assert set(record["confidence_signals"]) == set(ConfidenceConfig().weights())
         assert all(v is None or 0 <= v <= 1 for v in record["confidence_signals"].values())
     assert 5 in records
     clean = [r["confidence"] for frame, r in records.items() if frame != 5]
@@ -100,3 +102,43 @@ def test_prompt_agreement_is_measured_when_it_has_a_weight(tmp_path):
     run_annotate(walk_recording(folder), tmp_path / "data", weighted, select="every:4")
     records = [json.loads(line) for line in (tmp_path / "data/manifest.jsonl").read_text().splitlines()]
     assert records and all(0.9 <= r["confidence_signals"]["prompt_agreement"] <= 1 for r in records)
+
+
+def test_ground_agreement_carries_a_label_through_the_ground_plane():
+    """Two frames 0.5 s apart on the synthetic walk: their exact labels agree through the ground homography,
+    a label moved sideways by a fifth of the frame does not, and an empty common ground is not judged."""
+    walk = SyntheticWalk(duration=4.0, fps=10.0)
+    (a, b), config = walk.frame_times[[10, 15]], ConfidenceConfig()
+    label_a, label_b = (walk.render(t).traversability for t in (a, b))
+    pose_a, pose_b = walk.poses(np.array([a, b]))
+    up, ground = np.array([0.0, 0, 1]), 0.12  # the sidewalk's top
+    same = confidence.ground_agreement(label_a, pose_a, label_b, pose_b, walk.camera, up, ground, config)
+    moved = confidence.ground_agreement(np.roll(label_a, walk.width // 5, axis=1), pose_a, label_b, pose_b,
+                                        walk.camera, up, ground, config)
+    assert same > 0.95 and moved < 0.6, (same, moved)
+    assert confidence.ground_agreement(np.zeros_like(label_a), pose_a, np.zeros_like(label_b), pose_b, walk.camera,
+                                       up, ground, config) is None
+
+
+def test_annotate_with_scene_points_records_hidden_footsteps_and_neighbour_agreement(tmp_path):
+    from egotrav.annotate.pipeline import run_annotate
+    from egotrav.io.points import write_ply
+
+    from .test_pipeline import profile, walk_recording
+
+    walk = SyntheticWalk(duration=3.0, fps=5.0)
+    folder = walk.write(tmp_path / "walk")
+    points = walk.points()
+    write_ply(tmp_path / "points.ply", points, np.zeros((len(points), 3), np.uint8))
+    weighted = profile().model_copy(update={"confidence": ConfidenceConfig(neighbour_agreement=1, footstep_visibility=1)})
+    recording = walk_recording(folder).model_copy(update={"points": tmp_path / "points.ply"})
+    run_annotate(recording, tmp_path / "data", weighted, select="every:2")
+    records = [json.loads(line) for line in (tmp_path / "data/manifest.jsonl").read_text().splitlines()]
+    assert len(records) >= 3
+    for record in records:
+        signals = record["confidence_signals"]
+        assert record["occluded"] == [] and signals["footstep_visibility"] == 1.0
+        assert 0.8 <= signals["neighbour_agreement"] <= 1, signals
+        assert record["confidence"] == pytest.approx(confidence.combine(signals, weighted.confidence), abs=1e-4)
+    metadata = [json.loads(line) for line in (tmp_path / "data/metadata.jsonl").read_text().splitlines()]
+    assert [m["confidence"] for m in metadata] == [r["confidence"] for r in records]

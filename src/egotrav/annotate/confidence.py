@@ -13,6 +13,14 @@ Signals, each in [0, 1] and recorded on its own in the manifest (`confidence_sig
   deviations of the colours under the footsteps. A mask that swallows a planter, a car or the grass beside
   the path takes in colours the walked surface does not have.
 
+- `footstep_visibility`: the share of the frame's in-view footsteps that are not hidden behind something
+  (annotate/scene.py; needs the scene's points). Hidden footsteps are not prompts, but a track that goes
+  behind things says the frame is cluttered where the walker went.
+- `neighbour_agreement`: the label carried into the nearest earlier and later samples through the ground
+  plane (a homography of the fitted ground, from the poses), scored as the IoU with their own labels over
+  the ground both see; the better of the two counts, so one broken neighbour does not condemn a good
+  label. Computed once every sample is written (`neighbour_agreements`).
+
 The confidence is their weighted mean, with the weights of `ConfidenceConfig` (a weight of 0 skips that
 signal's computation).
 """
@@ -22,7 +30,9 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from egotrav.camera import CameraModel
 from egotrav.config import ConfidenceConfig
+from egotrav.geometry import invert_pose, transform_points
 
 
 def prompt_subsets(prompts: np.ndarray) -> list[np.ndarray]:
@@ -85,3 +95,57 @@ def combine(signals: dict[str, float | None], config: ConfidenceConfig) -> float
         return None
     total = sum(weights[name] for name in present)
     return float(sum(weights[name] * value for name, value in present.items()) / total)
+
+
+def visibility(visible: int, hidden: int) -> float | None:
+    """Share of the in-view footsteps that are not hidden; None without footsteps."""
+    return visible / (visible + hidden) if visible + hidden else None
+
+
+def ground_agreement(label: np.ndarray, world_from_camera: np.ndarray, other: np.ndarray,
+                     other_from_camera: np.ndarray, camera: CameraModel, up: np.ndarray, ground: float,
+                     config: ConfidenceConfig) -> float | None:
+    """IoU of two frames' traversable pixels (label > 0) over the ground both see, nearer than
+    `config.neighbour_max_distance_m`: a grid of `label`'s pixels is cast onto the plane {x . up = ground},
+    which the other camera sees through a homography (its distortion included). None when that common
+    ground holds too little traversable label to judge (fewer than `neighbour_min_pixels` of the grid)."""
+    height, width = label.shape
+    stride = max(1, width // 160)
+    v, u = np.mgrid[0:height:stride, 0:width:stride]
+    pixels = np.stack([u.ravel(), v.ravel()], axis=1).astype(float)
+    directions = camera.unproject(pixels) @ world_from_camera[:3, :3].T
+    centre = world_from_camera[:3, 3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        reach = (ground - centre @ up) / (directions @ up)
+    seen = (directions @ up < 0) & (reach > 0) & (reach * np.linalg.norm(directions, axis=1) <= config.neighbour_max_distance_m)
+    there, in_front = camera.project(transform_points(invert_pose(other_from_camera), centre + reach[:, None] * directions),
+                                     min_depth=0.1)
+    seen &= in_front & camera.in_image(there)
+    if not seen.any():
+        return None
+    mine = label[v.ravel()[seen], u.ravel()[seen]] > 0
+    theirs = other[np.round(there[seen, 1]).astype(int), np.round(there[seen, 0]).astype(int)] > 0
+    union = (mine | theirs).sum()
+    if union < config.neighbour_min_pixels:
+        return None
+    return float((mine & theirs).sum() / union)
+
+
+def neighbour_agreements(records: list[dict], labels: dict, track, camera: CameraModel,
+                         config: ConfidenceConfig) -> dict[str, float | None]:
+    """`neighbour_agreement` per sample id: the better ground agreement with the nearest earlier and later
+    samples (in time, within `config.neighbour_max_gap_s`). `labels` maps an id to a function giving its
+    label image; `records` need id, timestamp and ground_height."""
+    ordered = sorted(records, key=lambda r: r["timestamp"])
+    poses = track.interpolate(np.array([r["timestamp"] for r in ordered])) if ordered else []
+    results = {}
+    for i, record in enumerate(ordered):
+        scores = []
+        for j in (i - 1, i + 1):
+            if 0 <= j < len(ordered) and abs(ordered[j]["timestamp"] - record["timestamp"]) <= config.neighbour_max_gap_s:
+                score = ground_agreement(labels[record["id"]](), poses[i], labels[ordered[j]["id"]](), poses[j],
+                                         camera, track.up, record["ground_height"], config)
+                if score is not None:
+                    scores.append(score)
+        results[record["id"]] = max(scores) if scores else None
+    return results

@@ -9,7 +9,7 @@ Footsteps behind the camera (or nearer than `min_depth`) and outside the image a
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import cv2
@@ -37,6 +37,8 @@ class FrameFootsteps:
     depths: np.ndarray  # K, camera-frame z in metres
     times: np.ndarray  # K, trajectory time of each footstep
     prompts: np.ndarray  # P x 2, a subset of pixels
+    ground: float = float("nan")  # the local ground: median height (along up) of every footstep ahead
+    occluded: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # in view, but behind something
 
     def to_json(self) -> dict:
         return {
@@ -46,6 +48,14 @@ class FrameFootsteps:
             "depths": np.round(self.depths, 4).tolist(),
             "prompts": np.round(self.prompts, 3).tolist(),
         }
+
+    def without(self, hidden: np.ndarray, prompts: int) -> FrameFootsteps:
+        """The same footsteps less the `hidden` ones (a K mask), which move to `occluded`; the prompts are
+        sampled again from the rest."""
+        pixels = self.pixels[~hidden]
+        chosen = pixels[farthest_point_sampling(pixels, prompts)] if len(pixels) else np.zeros((0, 2))
+        return replace(self, pixels=pixels, depths=self.depths[~hidden], times=self.times[~hidden], prompts=chosen,
+                       occluded=np.concatenate([self.occluded, self.pixels[hidden]]))
 
 
 def footsteps_in_frame(
@@ -66,7 +76,8 @@ def footsteps_in_frame(
     visible = in_front & camera.in_image(pixels)
     pixels = pixels[visible]
     prompts = pixels[farthest_point_sampling(pixels, config.prompts)] if len(pixels) else np.zeros((0, 2))
-    return FrameFootsteps(frame, timestamp, pixels, in_camera[visible, 2], trajectory.timestamps[ahead][visible], prompts)
+    return FrameFootsteps(frame, timestamp, pixels, in_camera[visible, 2], trajectory.timestamps[ahead][visible], prompts,
+                          float(np.median(ground @ up)) if len(ground) else float("nan"))
 
 
 def _require_height(config: FootstepsConfig) -> None:

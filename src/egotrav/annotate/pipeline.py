@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from egotrav.annotate import confidence
+from egotrav.annotate import confidence, scene
 from egotrav.annotate.footsteps import footsteps_in_frame, load_inputs
 from egotrav.annotate.prompt import extended_track, filter_proposals, load_segmenter, walked_corridor
 from egotrav.annotate.refine import apply_rule
@@ -25,6 +25,7 @@ from egotrav.config import Profile, dump_config, require_same_settings
 from egotrav.errors import InputError
 from egotrav.io.dataset import DatasetWriter, clear_dataset, write_png, write_sample
 from egotrav.io.lock import exclusive
+from egotrav.io.points import read_points
 from egotrav.io.recording import Recording
 from egotrav.io.video import ImageFolderFrames
 from egotrav.logs import Progress
@@ -69,9 +70,10 @@ def select_frames(how: str, frame_times: np.ndarray, keyframe_times: np.ndarray)
 class Labeller:
     """Turns frames into sample files (image, label, overlay) and outcomes for the manifest; owns the models."""
 
-    def __init__(self, out: Path, profile: Profile, track, camera, overlays: Path | None, source_name: str):
+    def __init__(self, out: Path, profile: Profile, track, camera, overlays: Path | None, source_name: str,
+                 points: np.ndarray | None = None):
         self.out, self.profile, self.track, self.camera = Path(out), profile, track, camera
-        self.overlays, self.source_name = overlays, source_name
+        self.overlays, self.source_name, self.points = overlays, source_name, points
         self.segmenter = load_segmenter(profile.prompt)
         self.semantic = load_semantic(profile.refine.semantic_model, profile.refine.class_map)
         self.seconds: Counter = Counter()  # time spent in each step, for benchmarks/annotate.py
@@ -102,14 +104,22 @@ class Labeller:
                 continue
             with self._step("footsteps"):
                 steps = footsteps_in_frame(self.track, self.camera, frame.index, frame.timestamp, footsteps)
-                record.update({"footsteps": np.round(steps.pixels, 2).tolist(), "prompts": np.round(steps.prompts, 2).tolist()})
                 shape = frame.image.shape[:2]
+                view = None
+                if self.points is not None and np.isfinite(steps.ground):
+                    view = scene.points_in_view(self.points, self.track.interpolate([frame.timestamp])[0], self.camera,
+                                                self.track.up, steps.ground, self.profile.scene)
+                    hidden = scene.hidden_footsteps(steps.pixels, steps.depths, view, shape[1], self.profile.scene)
+                    steps = steps.without(hidden, footsteps.prompts)
+                record.update({"footsteps": np.round(steps.pixels, 2).tolist(), "prompts": np.round(steps.prompts, 2).tolist(),
+                               "occluded": None if view is None else np.round(steps.occluded, 2).tolist(),
+                               "ground_height": round(steps.ground, 4) if np.isfinite(steps.ground) else None})
                 track = extended_track(steps.pixels, steps.depths, self.camera, shape, prompt.corridor_extension_m)
                 corridor = walked_corridor(shape, *track, self.camera.fx, prompt.corridor_width_m)
             if len(steps.prompts) == 0:
                 outcome["skip"] = "no footsteps in view"
                 continue
-            pending.append((frame, outcome, steps, corridor))
+            pending.append((frame, outcome, steps, corridor, view))
         if not pending:
             return outcomes
         # One batch for the prompt model: each frame's prompts, then (for the prompt_agreement signal) each
@@ -123,16 +133,23 @@ class Labeller:
         subsets = [[] for _ in pending]
         for (k, _), candidates in zip(jobs[len(pending):], proposals[len(pending):]):
             subsets[k].append(filter_proposals(candidates, self.profile.prompt))
-        for (frame, outcome, steps, _), candidates, others in zip(pending, proposals, subsets):
-            self._finish(frame, outcome, steps, candidates, others)
+        for (frame, outcome, steps, _, view), candidates, others in zip(pending, proposals, subsets):
+            self._finish(frame, outcome, steps, view, candidates, others)
         return outcomes
 
-    def _finish(self, frame, outcome: dict, steps, proposals: list[np.ndarray], others: list) -> None:
-        """Filters, semantic refinement, the label rule, the confidence and the sample's files for one
-        segmented frame (`others`: the masks of its prompt subsets)."""
+    def _finish(self, frame, outcome: dict, steps, view, proposals: list[np.ndarray], others: list) -> None:
+        """Filters, the off-ground cut, semantic refinement, the label rule, the confidence and the sample's
+        files for one segmented frame (`view`: the scene's points in it, or None; `others`: the masks of its
+        prompt subsets)."""
         footsteps, prompt, record = self.profile.footsteps, self.profile.prompt, outcome["record"]
         with self._step("filters"):
             mask = filter_proposals(proposals, prompt)
+            if mask is not None and view is not None and self.profile.scene.off_ground:
+                off_ground = scene.off_ground_mask(view, mask.shape, self.profile.scene)
+                record["off_ground_fraction"] = round(float((mask & off_ground).sum() / max(1, mask.sum())), 4)
+                mask = mask & ~off_ground
+                if mask.sum() <= prompt.min_area_fraction * mask.size:
+                    mask = None
         if mask is None:
             outcome["skip"] = "mask below the area threshold"
             return
@@ -144,7 +161,9 @@ class Labeller:
             signals = {"prompt_agreement": confidence.mask_agreement(mask, others),
                        "footstep_coverage": confidence.footstep_coverage(label.values, steps.pixels),
                        "colour_consistency": confidence.colour_consistency(frame.image, label.values, steps.pixels,
-                                                                           self.profile.confidence)}
+                                                                           self.profile.confidence),
+                       "footstep_visibility": None if view is None else confidence.visibility(len(steps.pixels), len(steps.occluded)),
+                       "neighbour_agreement": None}  # filled in once every sample is written
             score = confidence.combine(signals, self.profile.confidence)
             record.update({"confidence": None if score is None else round(score, 4),
                            "confidence_signals": {k: None if v is None else round(v, 4) for k, v in signals.items()}})
@@ -201,6 +220,7 @@ def run_annotate(recording: Recording, out: Path, profile: Profile, *, select: s
     if workers < 1:
         raise InputError("--workers must be at least 1")
     source, track, camera, up = load_inputs(recording, profile.footsteps)
+    points = read_points(recording.points) if recording.points is not None else None
     if isinstance(source, ImageFolderFrames):
         source.tolerant = True  # an unreadable image becomes a recorded skip, not the end of the run
     frame_times = source.timestamps()
@@ -209,7 +229,7 @@ def run_annotate(recording: Recording, out: Path, profile: Profile, *, select: s
         if fresh:
             clear_dataset(out)
         require_same_settings(profile, Path(out) / "config.yaml", "dataset", free=UNRELATED_SECTIONS)
-        labeller_args = (out, profile, track, camera, overlays, str(recording.path))
+        labeller_args = (out, profile, track, camera, overlays, str(recording.path), points)
         # The models load (and their weights are checked) before the dataset gets a file.
         labeller = Labeller(*labeller_args) if backend == "local" else None
         writer = DatasetWriter(out)
@@ -228,12 +248,30 @@ def run_annotate(recording: Recording, out: Path, profile: Profile, *, select: s
                     for outcome in outcomes:
                         _commit(writer, outcome, counts)
                     progress.advance(len(outcomes))
+        if profile.confidence.neighbour_agreement > 0:
+            add_neighbour_agreement(writer, track, camera, profile)
     if remaining and counts["written"] == 0:
         reasons = ", ".join(f"{count} {reason}" for reason, count in counts.items())
         raise InputError(f"none of the {len(remaining)} frames to label became a sample ({reasons}; each is in "
                          f"{Path(out) / 'skips.jsonl'})")
     return {"selected": len(chosen), "done_before": len(chosen) - len(remaining), **dict(counts), "up": up,
             "backend": backend, "seconds": round(time.perf_counter() - started, 2)}
+
+
+def add_neighbour_agreement(writer: DatasetWriter, track, camera, profile: Profile) -> None:
+    """Fill in every sample's neighbour_agreement signal, and its confidence again, now that its neighbours'
+    labels exist (all of them: a resumed run may have added neighbours). The manifest is rewritten whole."""
+    from egotrav.io.dataset import read_label
+
+    records = [r for r in writer.records if r.get("ground_height") is not None and "confidence_signals" in r]
+    labels = {r["id"]: (lambda i=r["id"]: read_label(writer.root / "labels" / f"{i}.png")) for r in records}
+    scores = confidence.neighbour_agreements(records, labels, track, camera, profile.confidence)
+    for record in records:
+        signals = {**record["confidence_signals"], "neighbour_agreement": scores[record["id"]]}
+        score = confidence.combine(signals, profile.confidence)
+        record["confidence_signals"] = {k: None if v is None else round(v, 4) for k, v in signals.items()}
+        record["confidence"] = None if score is None else round(score, 4)
+    writer.rewrite()
 
 
 def _ray_chunks(indices: list[int], workers: int, labeller_args: tuple, recording: Recording):

@@ -47,6 +47,14 @@ def png_to_label(image: np.ndarray) -> np.ndarray:
     return image.astype(np.float32) / 255
 
 
+def read_label(path: Path) -> np.ndarray:
+    """A label PNG as float values in [0, 1]."""
+    image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+    if image is None:
+        raise InputError(f"label {path} cannot be read")
+    return png_to_label(image)
+
+
 def write_sample(root: Path, sample_id: str, image: np.ndarray, label: np.ndarray) -> None:
     """A sample's image and label files, each written atomically; its manifest line is the writer's job."""
     write_png(Path(root) / "images" / f"{sample_id}.png", image)
@@ -86,6 +94,11 @@ class DatasetWriter:
         _append(self.metadata, hugging_face_row(record))
         self.records.append(record)
         self.done.add(sample_id)
+
+    def rewrite(self) -> None:
+        """Write the manifest (and metadata.jsonl) again whole from `records`, atomically, after records changed."""
+        _rewrite(self.manifest, self.records)
+        _rewrite(self.metadata, [hugging_face_row(r) for r in self.records])
 
     def skip(self, sample_id: str, reason: str, record: dict) -> None:
         entry = {"id": sample_id, "reason": reason, **record}

@@ -38,6 +38,8 @@ class Recording(BaseModel):
     calibration: Path | None = Field(None, description="Calibration file.")
     calibration_format: CalibrationFormat | None = Field(None, description="None: told from the file's content.")
     camera: int = Field(0, ge=0, le=3, description="KITTI camera 0..3 (P0..P3) in a KITTI calib.txt.")
+    points: Path | None = Field(None, description="3D points (PLY) in the trajectory's world, for hidden "
+                                "footsteps and off-ground pixels; `egotrav poses` writes points.ply.")
     up: tuple[float, float, float] | None = Field(None, description="The world's up in the trajectory's frame; "
                                                   "None: the recording's gravity, else the format's convention.")
 

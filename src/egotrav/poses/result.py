@@ -118,8 +118,10 @@ class PosesResult(BaseModel):
             base = given.model_copy(update={k: getattr(remembered, k) for k in clock if getattr(given, k) is None})
         else:
             base = given
+        points = self.folder / "points.ply"
         return base.model_copy(update={"trajectory": self.trajectory, "trajectory_format": "tum",
-                                       "calibration": self.calibration, "calibration_format": "orbslam3"})
+                                       "calibration": self.calibration, "calibration_format": "orbslam3",
+                                       "points": base.points or (points if points.is_file() else None)})
 
     def require_passed(self, accept_failed: bool) -> None:
         """One sentence when a check failed and the user did not accept that."""
