@@ -140,8 +140,14 @@ def test_review_refuses_a_folder_that_is_not_a_dataset(tmp_path):
     assert not list((tmp_path / "empty").iterdir())
 
 
-def test_decisions_tolerate_a_missing_file_and_a_cut_last_line(tmp_path):
+def test_decisions_tolerate_a_missing_file_but_not_a_hand_edited_line(tmp_path):
+    """The page rewrites review.jsonl whole and atomically, so no kill cuts a line: a cut line or an unknown
+    decision was written by hand, and training on a guess of what was meant would be wrong."""
     assert decisions(tmp_path) == {}
-    (tmp_path / "review.jsonl").write_text('{"id": "a", "decision": "kept", "time": "t"}\n'
-                                           '{"id": "b", "decision": "rejected", "time": "t"}\n{"id": "c", "dec')
+    good = '{"id": "a", "decision": "kept", "time": "t"}\n{"id": "b", "decision": "rejected", "time": "t"}\n'
+    (tmp_path / "review.jsonl").write_text(good)
     assert decisions(tmp_path) == {"a": "kept", "b": "rejected"}
+    for bad in ('{"id": "c", "dec', '{"id": "c", "decision": "REJECT"}\n'):
+        (tmp_path / "review.jsonl").write_text(good + bad)
+        with pytest.raises(InputError, match="review.jsonl line 3"):
+            decisions(tmp_path)

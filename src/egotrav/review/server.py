@@ -32,9 +32,30 @@ PAGES = {"/": ("index.html", "text/html"), "/review.js": ("review.js", "text/jav
 IMAGE_FOLDERS = ("images", "masks", "labels")
 
 
+def review_entries(dataset: str | Path) -> list[dict]:
+    """The lines of DATASET/review.jsonl, strictly: the page rewrites it whole and atomically, so a line cut
+    short or a decision other than rejected or kept was written by hand, and is one sentence."""
+    path = Path(dataset) / REVIEW_NAME
+    if not path.is_file():
+        return []
+    entries = []
+    for number, line in enumerate(path.read_text(errors="replace").splitlines(), start=1):
+        if not line.strip():
+            continue
+        try:
+            entry = json.loads(line)
+        except json.JSONDecodeError:
+            entry = None
+        if not isinstance(entry, dict) or not isinstance(entry.get("id"), str) or entry.get("decision") not in DECISIONS:
+            raise InputError(f"{path} line {number} is not a decision (a JSON object with an id and a decision of "
+                             f"{' or '.join(DECISIONS)}): repair or delete that line")
+        entries.append(entry)
+    return entries
+
+
 def decisions(dataset: str | Path) -> dict[str, str]:
     """Each reviewed sample's latest decision, "rejected" or "kept", by id (none when nothing was reviewed)."""
-    return {entry["id"]: entry["decision"] for entry in read_lines(Path(dataset) / REVIEW_NAME)}
+    return {entry["id"]: entry["decision"] for entry in review_entries(dataset)}
 
 
 def run_review(dataset: Path, port: int = 8000, host: str = "127.0.0.1", open_browser: bool = False) -> None:
@@ -73,7 +94,7 @@ class ReviewServer:
                 "skipped": read_lines(self.dataset / "skips.jsonl"),
             }
             self.samples = {r["id"] for r in records}
-            self.entries = {entry["id"]: entry for entry in read_lines(self.dataset / REVIEW_NAME)}
+            self.entries = {entry["id"]: entry for entry in review_entries(self.dataset)}
             self._saving = threading.Lock()
             try:
                 self.httpd = ThreadingHTTPServer((host, port), _Handler)

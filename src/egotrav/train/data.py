@@ -25,25 +25,28 @@ class TrainingSample:
     confidence: float | None  # the label's confidence from annotate, when it recorded one
 
 
-def list_samples(folders: list[Path], min_confidence: float | None = None) -> tuple[list[TrainingSample], dict]:
+def list_samples(folders: list[Path], min_confidence: float | None = None,
+                 by_confidence: bool = False) -> tuple[list[TrainingSample], dict]:
     """The samples of the dataset folders to train on, in manifest order, and how many were left out:
-    those a person rejected in `egotrav review`, and those below `min_confidence`."""
+    those a person rejected in `egotrav review`, and those below `min_confidence`. With a threshold or
+    `by_confidence` (a loss weighted by it) every sample kept must have a confidence."""
     samples, left_out = [], {"rejected in review": 0, "below min_confidence": 0}
     for folder in folders:
         reader = DatasetReader(folder)
         rejected = {key for key, decision in decisions(folder).items() if decision == "rejected"}
+        unknown = [s.id for s in reader.samples if s.record.get("confidence") is None and s.id not in rejected]
+        if unknown and (min_confidence is not None or by_confidence):
+            flag = "--min-confidence" if min_confidence is not None else "--weight-by-confidence"
+            raise InputError(f"{len(unknown)} of the {len(reader.samples)} samples of {folder} record no label "
+                             f"confidence (first {unknown[0]}): annotate it again, or train without {flag}")
         for sample in reader.samples:
             confidence = sample.record.get("confidence")
             if sample.id in rejected:
                 left_out["rejected in review"] += 1
                 continue
-            if min_confidence is not None:
-                if confidence is None:
-                    raise InputError(f"{folder} records no label confidences: annotate it again, or train without "
-                                     "--min-confidence")
-                if confidence < min_confidence:
-                    left_out["below min_confidence"] += 1
-                    continue
+            if min_confidence is not None and confidence < min_confidence:
+                left_out["below min_confidence"] += 1
+                continue
             samples.append(TrainingSample(f"{Path(folder).name}/{sample.id}", sample.image, sample.label, confidence))
     if not samples:
         raise InputError(f"no sample of {', '.join(map(str, folders))} is left to train on (left out: {left_out})")

@@ -154,7 +154,7 @@ def train(datasets: list[Path], out: Path, config: TrainConfig, resume: bool = F
     out = Path(out)
     if config.batch_size % world:
         raise InputError(f"--batch-size {config.batch_size} does not split over {world} processes")
-    samples, left_out = list_samples(datasets, config.min_confidence)
+    samples, left_out = list_samples(datasets, config.min_confidence, config.weight_by_confidence)
     with exclusive(out, "this training run") if rank == 0 else contextlib.nullcontext():
         if rank == 0:
             _check_folder(out, config, resume, fresh)
