@@ -1,5 +1,8 @@
 """A trained estimator predicts, exports, reloads and serves: PyTorch and ONNX Runtime agree."""
 
+import json
+import shutil
+
 import cv2
 import numpy as np
 import pytest
@@ -55,6 +58,27 @@ def test_onnx_matches_pytorch_at_any_size(run, synthetic_dataset, tmp_path):
         assert np.abs(int8.predict(frame) - reference).max() < INT8_TOLERANCE
 
 
+def test_an_int8_graph_that_strays_from_fp32_is_refused(run, synthetic_dataset, tmp_path):
+    """check_int8 passes the real int8 graph and refuses one whose probabilities are turned around."""
+    import onnx
+
+    from egotrav.deploy.quantize import calibration_frames, check_int8, quantize_int8
+    from egotrav.deploy.runtime import PREPROCESSING_KEY
+
+    graph = onnx.load(str(export_onnx(run, tmp_path / "model.onnx")))
+    preprocessing = json.loads({p.key: p.value for p in graph.metadata_props}[PREPROCESSING_KEY])
+    frames = calibration_frames(synthetic_dataset, preprocessing)
+    assert check_int8(graph, quantize_int8(graph, frames), frames) < 0.02
+    flipped = onnx.ModelProto()
+    flipped.CopyFrom(graph)
+    output = flipped.graph.output[0].name
+    for node in flipped.graph.node:
+        node.output[:] = [f"{name}_before" if name == output else name for name in node.output]
+    flipped.graph.node.append(onnx.helper.make_node("Neg", [f"{output}_before"], [output]))
+    with pytest.raises(InputError, match="differ from fp32"):
+        check_int8(graph, flipped, frames)
+
+
 def test_the_runtime_resizes_once_what_the_model_resizes_twice(run):
     """The runtime's one resize of the logits, straight to the frame, against the model's full-size output
     resized again; the two interpolations differ slightly, the predictions hardly."""
@@ -99,6 +123,25 @@ def test_predict_writes_pngs_and_overlays(run, synthetic_dataset, tmp_path):
     png = cv2.imread(str(tmp_path / "out" / "frame_000000.png"), cv2.IMREAD_UNCHANGED)
     assert png.dtype == np.uint8 and png.shape == (96, 128)
     assert cv2.imread(str(tmp_path / "out" / "overlays" / "frame_000000.png")).shape == (96, 256, 3)
+
+
+def test_predict_again_into_its_folder_replaces_the_earlier_predictions(run, synthetic_dataset, tmp_path):
+    """A second predict into the same folder leaves only its own frames, so evaluate never scores stale ones;
+    a folder of PNGs predict did not write, and two images that would give one name, are refused."""
+    fewer = tmp_path / "fewer"
+    fewer.mkdir()
+    for image in sorted((synthetic_dataset / "images").glob("*.png"))[:2]:
+        shutil.copy(image, fewer / image.name)
+    run_predict(run, synthetic_dataset / "images", tmp_path / "out", threshold=0.5)
+    assert run_predict(run, fewer, tmp_path / "out", threshold=0.5)["frames"] == 2
+    assert sorted(p.name for p in (tmp_path / "out").glob("*.png")) == sorted(p.name for p in fewer.iterdir())
+    assert len(list((tmp_path / "out" / "overlays").glob("*.png"))) == 2
+    with pytest.raises(InputError, match="did not write"):
+        run_predict(run, fewer, synthetic_dataset / "images", threshold=0.5)
+    cv2.imwrite(str(fewer / "frame_000000.jpg"), cv2.imread(str(fewer / "frame_000000.png")))
+    with pytest.raises(InputError, match="two images named frame_000000"):
+        run_predict(run, fewer, tmp_path / "again", threshold=0.5)
+    assert not (tmp_path / "again").exists()
 
 
 def test_runtime_refusals(tmp_path):

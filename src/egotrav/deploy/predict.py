@@ -5,13 +5,17 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from egotrav.logs import tracked
 
 from egotrav.deploy.runtime import TraversabilityRuntime
 from egotrav.errors import InputError
+from egotrav.files import write_json
 from egotrav.io.dataset import label_to_png, write_png
 from egotrav.io.recording import Recording
 from egotrav.io.video import IMAGE_SUFFIXES, VideoFrames
+from egotrav.logs import tracked
+
+#: What marks a folder as predict's own: only there are earlier predictions replaced (never a user's PNGs).
+MARKER = "predict.json"
 
 
 def run_predict(model: Path, source: Path, out: Path, threshold: float, fps: float = 1.0, backend: str = "auto",
@@ -27,8 +31,14 @@ def run_predict(model: Path, source: Path, out: Path, threshold: float, fps: flo
         raise InputError(f"{source} is one image: put it in a folder, egotrav predicts folders and videos")
     frames = Recording(path=source, fps=fps if source.is_dir() else None).frames()
     names = [p.stem for p in frames.files] if not isinstance(frames, VideoFrames) else None
+    if names is not None and len(set(names)) < len(names):
+        twice = sorted({n for n in names if names.count(n) > 1})[0]
+        raise InputError(f"{source} holds two images named {twice} (with different suffixes), whose predictions "
+                         f"would both be {twice}.png: rename one")
+    earlier = _earlier_predictions(Path(out))
     (out / "overlays").mkdir(parents=True, exist_ok=True)
-    count, traversable = 0, []
+    write_json(out / MARKER, {"model": str(model), "source": str(source)})
+    count, traversable, written = 0, [], set()
     total = frames.declared_frames if isinstance(frames, VideoFrames) else None  # a folder has a len()
     for frame in tracked(frames, "predict", total):
         name = names[frame.index] if names else f"frame_{frame.index:06d}"
@@ -36,6 +46,20 @@ def run_predict(model: Path, source: Path, out: Path, threshold: float, fps: flo
         write_png(out / f"{name}.png", label_to_png(prediction))
         write_png(out / "overlays" / f"{name}.png", draw_traversability(frame.image, prediction))
         traversable.append(float((prediction >= threshold).mean()))
+        written.add(name)
         count += 1
+    for stale in earlier:  # an earlier run's predictions of frames this source does not have
+        if stale.stem not in written:
+            stale.unlink()
     return {"frames": count, "mean_traversable_fraction": round(float(np.mean(traversable)), 4) if traversable else 0.0,
             "backend": runtime.backend, "precision": runtime.precision}
+
+
+def _earlier_predictions(out: Path) -> list[Path]:
+    """The PNGs an earlier predict left in `out`; a folder holding PNGs that predict did not write is refused,
+    as mixing them with new predictions would give evaluate the wrong files."""
+    found = [*out.glob("*.png"), *(out / "overlays").glob("*.png")]
+    if found and not (out / MARKER).is_file():
+        raise InputError(f"{out} already holds {len(found)} PNG files that egotrav predict did not write: "
+                         "choose an empty or new --out folder")
+    return found
