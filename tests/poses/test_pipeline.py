@@ -170,6 +170,17 @@ def test_a_walk_without_telemetry_gets_the_imu_runs_length_from_its_height(phone
     assert np.ptp(ours.positions[:, 2]) < 0.2  # level over the flat sidewalk
 
 
+def test_other_frames_with_the_poses_must_keep_their_clock(phone_walk, gopro_poses):
+    """The poses of the GoPro clip go with the same frames as an image folder on the same clock; on another
+    clock (the folder read at twice the rate) every frame would meet the wrong pose, so that is refused."""
+    folder, fps = phone_walk
+    out, _ = gopro_poses
+    same, _ = recording_from_poses(out, Recording(path=folder / "frames", fps=fps), accept_failed_checks=False)
+    assert same.path == folder / "frames" and same.trajectory == out / "trajectory.tum"
+    with pytest.raises(InputError, match="does not keep its clock"):
+        recording_from_poses(out, Recording(path=folder / "frames", fps=2 * fps), accept_failed_checks=False)
+
+
 def test_a_bag_gives_frames_imu_and_its_mounting(gopro_video, gopro_poses, tmp_path):
     from .bags import write_walk_bag
 

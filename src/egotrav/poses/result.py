@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, ValidationError
 
 from egotrav.config import PosesConfig
@@ -117,6 +118,8 @@ class PosesResult(BaseModel):
             clock = ("times", "fps", "image_topic", "imu_topic")
             base = given.model_copy(update={k: getattr(remembered, k) for k in clock if getattr(given, k) is None})
         else:
+            if remembered is not None and remembered.path.exists():
+                _require_same_clock(given, remembered, self.folder)
             base = given
         points = self.folder / "points.ply"
         return base.model_copy(update={"trajectory": self.trajectory, "trajectory_format": "tum",
@@ -128,6 +131,18 @@ class PosesResult(BaseModel):
         sentence = failed_sentence(self.checks, self.folder, "pass --accept-failed-checks to use them anyway")
         if sentence is not None and not accept_failed:
             raise InputError(sentence)
+
+
+def _require_same_clock(given: Recording, remembered: Recording, folder: Path) -> None:
+    """Other frames than those the poses were made from (an image folder extracted from the same video, a
+    re-encoded copy) are fine when they keep the same clock; frames on another clock would be matched to the
+    wrong poses by their timestamps, so they are one sentence."""
+    ours, theirs = given.frames().timestamps(), remembered.frames().timestamps()
+    spacing = float(np.median(np.diff(theirs))) if len(theirs) > 1 else 1.0
+    if len(ours) != len(theirs) or np.abs(np.asarray(ours) - np.asarray(theirs)).max() > spacing / 2:
+        raise InputError(f"{folder} was made from {remembered.path} ({len(theirs)} frames), and {given.path} "
+                         f"({len(ours)} frames) does not keep its clock, so its frames would meet the wrong poses: "
+                         "give that recording (or leave RECORDING out)")
 
 
 def recording_from_poses(folder: Path, given: Recording | None, accept_failed_checks: bool) -> tuple[Recording, float]:
