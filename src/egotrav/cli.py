@@ -65,8 +65,9 @@ RecordingArg = Annotated[Optional[Path], typer.Argument(metavar="[RECORDING]", h
                                                    "(default with --poses: the one it was made from).")]
 FootstepHeight = Annotated[Optional[float], typer.Option(help=_described("FootstepsConfig", "height",
                                                                           extra=" Default with --poses: the height it measured."))]
-Backend = Annotated[str, typer.Option(help="Estimator runtime: auto | onnxruntime | openvino (auto: OpenVINO on a CPU with "
-                                      "native bf16, ONNX Runtime otherwise; a PyTorch run runs in PyTorch).")]
+Backend = Annotated[str, typer.Option(help="Estimator runtime: auto | pytorch | onnxruntime | openvino (auto: PyTorch "
+                                      "for a run or model folder; for an exported file OpenVINO on a CPU with "
+                                      "native bf16, ONNX Runtime otherwise).")]
 Precision = Annotated[str, typer.Option(help="auto | fp32 | bf16 | int8 (int8 needs a file exported with --int8; bf16 "
                                         "needs OpenVINO on a CPU with AMX or AVX512-BF16).")]
 Frames = Annotated[Optional[Path], typer.Option("--frames", hidden=True)]  # the recording's older spelling

@@ -118,9 +118,10 @@ def export_onnx(run: Path, out: Path, int8: bool = False, calibration: Path | No
                           opset_version=OPSET, dynamo=False)
     graph = onnx.load_from_string(buffer.getvalue())
     if int8:
-        from egotrav.deploy.quantize import quantize_int8
+        from egotrav.deploy.quantize import check_int8, quantize_int8
 
-        graph = quantize_int8(graph, frames)
+        float_graph, graph = graph, quantize_int8(graph, frames)
+        check_int8(float_graph, graph, frames)
     graph.metadata_props.add(key=PREPROCESSING_KEY, value=json.dumps(preprocessing))
     graph.metadata_props.add(key=PRECISION_KEY, value="int8" if int8 else "fp32")
     out.parent.mkdir(parents=True, exist_ok=True)

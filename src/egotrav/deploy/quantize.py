@@ -24,23 +24,56 @@ from egotrav.model.preprocess import preprocess
 
 #: At most this many calibration frames, evenly spaced over the dataset.
 CALIBRATION_FRAMES = 300
+#: A calibration image whose grey levels vary less than this (standard deviation) is blank.
+BLANK_STD = 2.0
+#: The int8 graph is checked against the float one on this many calibration frames ...
+CHECK_FRAMES = 20
+#: ... and refused when their probabilities differ by more than this on average. The demo's and the tests'
+#: int8 estimators differ by 0.0003-0.004 from fp32.
+INT8_TOLERANCE = 0.05
 
 
 def calibration_frames(folder: Path, preprocessing: dict, limit: int = CALIBRATION_FRAMES) -> list[np.ndarray]:
     """Model inputs (1 x 3 x H x W) of up to `limit` images of a dataset folder (its images/) or an image folder."""
+    if not folder.exists():
+        raise InputError(f"--calibration {folder} does not exist")
     images = folder / "images" if (folder / "images").is_dir() else folder
     files = sorted(p for p in images.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES) if images.is_dir() else []
     if not files:
         raise InputError(f"--calibration {folder} holds no images (give a dataset folder with images/)")
     chosen = [files[i] for i in np.linspace(0, len(files) - 1, min(limit, len(files))).round().astype(int)]
-    frames = []
+    frames, spread = [], []
     for path in dict.fromkeys(chosen):
         image = cv2.imread(str(path), cv2.IMREAD_COLOR)
         if image is None:
             raise InputError(f"{path} is not a readable image")
+        spread.append(float(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY).std()))
         frames.append(preprocess(image, preprocessing["image_size"], preprocessing["image_mean"],
                                  preprocessing["image_std"], preprocessing["channels"])[None])
+    if max(spread) < BLANK_STD:
+        raise InputError(f"the calibration images of {folder} are blank (none varies by {BLANK_STD} grey levels): "
+                         "int8 ranges learnt from them would clip real frames; give frames of the run's kind")
     return frames
+
+
+def check_int8(float_graph, int8_graph, frames: list[np.ndarray]) -> float:
+    """Mean absolute difference of the two graphs' traversability probabilities on up to CHECK_FRAMES of the
+    calibration frames; one sentence when it exceeds INT8_TOLERANCE (the int8 export is then not written)."""
+    import onnxruntime
+
+    sessions = [onnxruntime.InferenceSession(g.SerializeToString(), providers=["CPUExecutionProvider"])
+                for g in (float_graph, int8_graph)]
+    picked = [frames[i] for i in np.linspace(0, len(frames) - 1, min(CHECK_FRAMES, len(frames))).round().astype(int)]
+    differences = []
+    for pixels in picked:
+        fp32, int8 = (1 / (1 + np.exp(-s.run(None, {"pixel_values": pixels})[0])) for s in sessions)
+        differences.append(float(np.abs(fp32 - int8).mean()))
+    difference = float(np.mean(differences))
+    if difference > INT8_TOLERANCE:
+        raise InputError(f"the int8 model's probabilities differ from fp32 by {difference:.3f} on average on the "
+                         f"calibration frames (more than {INT8_TOLERANCE}): not written; calibrate on more, and "
+                         "more varied, frames of the run's kind")
+    return difference
 
 
 def quantize_int8(model, frames: list[np.ndarray]):

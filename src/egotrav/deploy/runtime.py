@@ -15,6 +15,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import os
+import sys
 from pathlib import Path
 
 import cv2
@@ -30,7 +31,7 @@ PRECISION_KEY = "egotrav_precision"
 #: The exported graph's output: logits at the backbone's resolution. Files exported before it ended at the
 #: full-size sigmoid, under the name "traversability".
 OUTPUT_NAME = "logits"
-BACKENDS = ("auto", "onnxruntime", "openvino")
+BACKENDS = ("auto", "pytorch", "onnxruntime", "openvino")
 PRECISIONS = ("auto", "fp32", "bf16", "int8")
 GPU_PROVIDERS = ("TensorrtExecutionProvider", "CUDAExecutionProvider")
 
@@ -41,6 +42,9 @@ def model_folder(path: Path) -> Path:
         raise InputError(f"{path} does not exist")
     for candidate in (path / "best", path / "last", path):
         if (candidate / "config.json").is_file():
+            if candidate.name == "last" and candidate.parent == path:
+                print(f"egotrav: {path} has no best/ checkpoint (no validation ran), so its last/ is used",
+                      file=sys.stderr)
             return candidate
     raise InputError(f"{path} is neither a training run nor a model folder (no config.json)")
 
@@ -105,6 +109,8 @@ class TraversabilityRuntime:
         if path.suffix not in (".onnx", ".xml"):
             self._load_pytorch(path, backend, precision, threads)
             return
+        if backend == "pytorch":
+            raise InputError(f"{path} is an exported model: --backend pytorch is for a run or model folder")
         self.model = None  # the PyTorch module, for a run or model folder only
         self.backend = choose_backend(path) if backend == "auto" else backend
         metadata = self._load_onnxruntime(path, threads) if self.backend == "onnxruntime" else self._read_openvino(path)
@@ -133,7 +139,7 @@ class TraversabilityRuntime:
         return asked
 
     def _load_pytorch(self, path: Path, backend: str, precision: str, threads: int | None) -> None:
-        if backend != "auto" or precision not in ("auto", "fp32"):
+        if backend not in ("auto", "pytorch") or precision not in ("auto", "fp32"):
             raise InputError(f"{path} is a PyTorch model, which runs at fp32 as it is: export it with egotrav export "
                              f"to choose a backend or precision")
         import torch
@@ -174,6 +180,9 @@ class TraversabilityRuntime:
             raise InputError("--backend openvino needs the openvino package (pip install openvino)")
         import openvino
 
+        if path.suffix == ".xml" and not path.with_suffix(".bin").is_file():
+            raise InputError(f"{path.with_suffix('.bin')}, the weights of {path.name}, is missing: keep the .xml and "
+                             ".bin that egotrav export wrote side by side")
         self._core = openvino.Core()
         try:
             self._network = self._core.read_model(str(path))
