@@ -7,6 +7,7 @@ listed with it must appear in the sentence, so a case also checks that the sente
 
 from __future__ import annotations
 
+import json
 import re
 import shutil
 import sys
@@ -141,6 +142,28 @@ def poses(w: World, tmp: Path, *extra, recording=None) -> list:
 
 def train(w: World, tmp: Path, *extra, dataset=None) -> list:
     return ["train", dataset or w.dataset, "--out", tmp / "out", "--epochs", 1, "--image-size", 64, *extra]
+
+
+def with_review(w: World, tmp: Path, lines: str) -> Path:
+    folder = copy(w.dataset, tmp, "dataset")
+    text(folder, "review.jsonl", lines)
+    return folder
+
+
+def blank_images(tmp: Path) -> Path:
+    """A calibration folder of two black frames."""
+    folder = tmp / "black"
+    folder.mkdir()
+    for name in ("a.png", "b.png"):
+        cv2.imwrite(str(folder / name), np.zeros((96, 128, 3), np.uint8))
+    return folder
+
+
+def without_confidence(w: World, tmp: Path) -> Path:
+    """The dataset with its second sample's confidence gone (as an older egotrav or another tool wrote it)."""
+    records = [json.loads(line) for line in (w.dataset / "manifest.jsonl").read_text().splitlines()]
+    records[1].pop("confidence", None)
+    return dataset_with_manifest(w, tmp, "".join(json.dumps(r) + "\n" for r in records))
 
 
 def dataset_with_manifest(w: World, tmp: Path, lines: str | bytes) -> Path:
@@ -375,6 +398,10 @@ CASES = {
     "train: validation over one": (lambda w, t: train(w, t, "--val-fraction", 1.5), ["--val-fraction"]),
     "train: tiny image size": (lambda w, t: train(w, t, "--image-size", 7), ["--image-size"]),
     "train: confidence over one": (lambda w, t: train(w, t, "--min-confidence", 2), ["--min-confidence"]),
+    "train: hand-edited review decision": (lambda w, t: train(w, t, dataset=with_review(w, t, '{"id": "frame_000000", "decision": "REJECT"}\n')), ["review.jsonl line 1"]),
+    "train: review line cut short": (lambda w, t: train(w, t, dataset=with_review(w, t, '{"id": "frame_000000", "decis')), ["review.jsonl line 1"]),
+    "train: weighted by confidences never recorded": (lambda w, t: train(w, t, "--weight-by-confidence", dataset=without_confidence(w, t)), ["record no label confidence", "--weight-by-confidence"]),
+    "train: threshold on confidences never recorded": (lambda w, t: train(w, t, "--min-confidence", 0.5, dataset=without_confidence(w, t)), ["record no label confidence", "--min-confidence"]),
     "train: resume with no run": (lambda w, t: train(w, t, "--resume"), ["nothing to resume"]),
     "train: over an existing run": (lambda w, t: ["train", w.dataset, "--out", copy(w.run, t, "run"), "--epochs", 1, "--image-size", 64], ["--fresh"]),
     "train: resume and fresh": (lambda w, t: train(w, t, "--resume", "--fresh"), ["--fresh"]),
@@ -391,6 +418,9 @@ CASES = {
     "predict: pickle-only model": (lambda w, t: ["predict", model_folder_with(w, t, None, extra={"pytorch_model.bin": b"PK\x03\x04"}), w.walk / "images", "--out", t / "out"], ["safetensors"]),
     "predict: no weights": (lambda w, t: ["predict", model_folder_with(w, t, None), w.walk / "images", "--out", t / "out"], ["weights"]),
     "predict: garbage onnx": (lambda w, t: ["predict", text(t, "m.onnx", bytes(range(256))), w.walk / "images", "--out", t / "out"], ["m.onnx"]),
+    "predict: pytorch backend for an export": (lambda w, t: ["predict", text(t, "m.onnx", b"never read"), w.walk / "images", "--out", t / "out", "--backend", "pytorch"], ["--backend pytorch"]),
+    "predict: openvino xml without its bin": (lambda w, t: ["predict", text(t, "m.xml", "<net/>"), w.walk / "images", "--out", t / "out", "--backend", "openvino"], [".bin", "missing"]),
+    "predict: out holds other PNGs": (lambda w, t: ["predict", w.run, w.walk / "images", "--out", w.walk / "images"], ["did not write"]),
     "predict: unknown backend": (lambda w, t: ["predict", w.run, w.walk / "images", "--out", t / "out", "--backend", "tensorflow"], ["--backend"]),
     "predict: int8 of a PyTorch run": (lambda w, t: ["predict", w.run, w.walk / "images", "--out", t / "out", "--precision", "int8"], ["egotrav export"]),
     "predict: no such recording": (lambda w, t: ["predict", w.run, t / "none", "--out", t / "out"], ["does not exist"]),
@@ -403,6 +433,8 @@ CASES = {
     "export: int8 without calibration": (lambda w, t: ["export", w.run, "--out", t / "out" / "m.onnx", "--int8"], ["--calibration"]),
     "export: unknown format": (lambda w, t: ["export", w.run, "--out", t / "out" / "m.onnx", "--format", "tflite"], ["--format"]),
     "export: calibration without int8": (lambda w, t: ["export", w.run, "--out", t / "out" / "m.onnx", "--calibration", w.dataset], ["--int8"]),
+    "export: missing calibration folder": (lambda w, t: ["export", w.run, "--out", t / "out" / "m.onnx", "--int8", "--calibration", t / "none"], ["does not exist"]),
+    "export: blank calibration frames": (lambda w, t: ["export", w.run, "--out", t / "out" / "m.onnx", "--int8", "--calibration", blank_images(t)], ["blank"]),
     # labels
     "labels: unknown class map": (lambda w, t: ["labels", "convert", w.data / "camvid", t / "out", "--classes", "nope"], ["nope"]),
     "labels: no labels folder": (lambda w, t: ["labels", "convert", w.walk, t / "out", "--classes", "camvid"], ["labels"]),
