@@ -164,7 +164,10 @@ def test_ctrl_c_saves_a_checkpoint_and_exits_within_seconds(synthetic_dataset, u
     command = [sys.executable, "-m", "egotrav.cli", "train", str(synthetic_dataset), "--out", str(run),
                "--epochs", "400", "--batch-size", "2", "--lr", "1e-3", "--image-size", "64", "--val-fraction", "0.25",
                "--loss", "bce"]
-    process = subprocess.Popen(command, stderr=subprocess.PIPE, text=True)
+    # A shell that started pytest in the background hands SIGINT down as ignored; Ctrl-C reaches a
+    # foreground training run, so the child gets the default disposition back.
+    process = subprocess.Popen(command, stderr=subprocess.PIPE, text=True,
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 120
     while not (run / "last").is_dir() and time.monotonic() < deadline and process.poll() is None:
         time.sleep(0.05)
