@@ -9,10 +9,11 @@ the exact traversability; the Spearman rank correlation between confidence and I
 the labels kept at a few confidence thresholds against all labels, for three seeds. Then the same on the GoPro walk's two
 hand-labelled frames (poses from the bundled clip first, which takes a few minutes).
 
-    .venv/bin/python benchmarks/label_confidence.py [--no-gopro] [--every-signal]
+    .venv/bin/python benchmarks/label_confidence.py [--no-gopro] [--every-signal] [--seeds 0,1,2]
 
 --every-signal also computes the signals whose weight is 0 (at a weight too small to matter), so that
-each can be judged on its own from the printed rows.
+each can be judged on its own from the printed rows. --seeds picks other broken frames (the weights were
+chosen on seeds 0-2; 3-5 are held out).
 """
 
 from __future__ import annotations
@@ -140,7 +141,8 @@ def summarise(name: str, rows: list[dict], key: str = "iou") -> None:
 
 def main() -> None:
     pooled = []
-    for seed in SEEDS:
+    seeds = [int(s) for s in sys.argv[sys.argv.index("--seeds") + 1].split(",")] if "--seeds" in sys.argv else SEEDS
+    for seed in seeds:
         rows = synthetic_rows(seed=seed)
         for row in rows:
             print(json.dumps({"seed": seed, **row}))

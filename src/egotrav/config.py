@@ -201,12 +201,12 @@ class ConfidenceConfig(BaseModel):
     model_config = STRICT
 
     # Weights measured with benchmarks/label_confidence.py --every-signal on the synthetic walk with injected
-    # failures (90 labels over three seeds, the scene's points standing in for SfM points; Spearman rank
-    # correlation of the signal or confidence with IoU): neighbour_agreement alone 0.38, footstep_visibility
-    # 0.28, colour_consistency 0.25, footstep_coverage -0.15. The old 0.3/0.7 coverage/colour gave 0.15;
-    # these weights 0.44 (chosen on the same labels, so not a held-out score; coverage at 0 gave 0.45).
-    # Coverage keeps a little weight for the failure the walk does not inject: a refinement that cuts the
-    # walked path away. prompt_agreement added +0.01 for four times the prompt segmenter's time: off.
+    # failures (90 labels, seeds 0-2, the scene's points standing in for SfM points; Spearman rank correlation
+    # of the signal or confidence with IoU): neighbour_agreement alone 0.65, footstep_visibility 0.28,
+    # colour_consistency 0.25, footstep_coverage -0.15. The old 0.3/0.7 coverage/colour gave 0.15; these
+    # weights 0.65, chosen on those labels; on seeds 3-5, held out, see the README. Coverage keeps a little
+    # weight for the failure the walk does not inject: a refinement that cuts the walked path away.
+    # prompt_agreement added +0.01 for four times the prompt segmenter's time, so it is off.
     prompt_agreement: float = Field(0.0, ge=0, description="Weight of the mean IoU between the label's mask and "
                                     "the masks from each leave-one-out subset of the prompts (a prompt on a "
                                     "shrub or a car makes them disagree). Costs one more segmentation per "
@@ -214,12 +214,28 @@ class ConfidenceConfig(BaseModel):
     footstep_coverage: float = Field(0.1, ge=0, description="Weight of the share of the frame's in-view "
                                      "footsteps that the final label covers (a mask that floods elsewhere or "
                                      "a refinement that cut the walked path leaves footsteps outside).")
-    colour_consistency: float = Field(0.5, ge=0, description="Weight of the share of the label's pixels whose "
+    colour_consistency: float = Field(0.2, ge=0, description="Weight of the share of the label's pixels whose "
                                       "colour is like the colours under the footsteps (see colour_sigmas).")
     footstep_visibility: float = Field(0.1, ge=0, description="Weight of the share of in-view footsteps not "
                                        "hidden behind the scene's points (needs points).")
-    neighbour_agreement: float = Field(0.7, ge=0, description="Weight of the IoU with the nearest earlier or "
-                                       "later sample's label, carried over by the ground plane and the poses.")
+    on_ground: float = Field(0.0, ge=0, description="Weight of the share of the label that looks at the ground "
+                             "plane (not above the horizon) within ground_max_distance_m; 0, as it caps the "
+                             "confidence instead (see caps).")
+    caps: list[Literal["on_ground", "footstep_coverage", "colour_consistency", "footstep_visibility"]] = Field(
+        ["on_ground"], description="Signals the confidence may not exceed. on_ground bounds the label's precision "
+        "(a pixel above the horizon cannot be path): on the GoPro walk's 43 keyframe labels it was 0.994-1.0, "
+        "and 0.85-0.86 on two labels flooding hedges and trees after the poses were turned 25 degrees, whose "
+        "weighted mean stayed at 0.96, inside the clean labels' 0.95-0.99.")
+    ground_max_distance_m: float = Field(50.0, gt=0, description="Ground farther than this counts as above the "
+                                         "horizon for on_ground (the plane is local; far off it is a guess).")
+    neighbour_agreement: float = Field(1.0, ge=0, description="Weight of the mean IoU with the nearest earlier "
+                                       "and later samples' labels, carried over by the ground plane and the poses.")
+    neighbour_count: int = Field(3, ge=1, description="Neighbours on each side. On the synthetic walk (samples "
+                                 "0.5 s apart) the signal alone ranked IoU at 0.44 with the mean of 1 per side, "
+                                 "0.59 with 2, 0.65 with 3; the best single neighbour instead of the mean gave "
+                                 "0.38-0.41: a label is judged by the consensus around it.")
+    neighbour_min_gap_s: float = Field(0.15, ge=0, description="Samples nearer in time than this are skipped as "
+                                       "neighbours (with --select all, the next frame agrees with any label).")
     neighbour_max_gap_s: float = Field(2.0, gt=0, description="Samples further apart in time than this are not "
                                        "neighbours (the ground they share shrinks and pose drift grows).")
     neighbour_max_distance_m: float = Field(8.0, gt=0, description="Only ground nearer than this to the camera "
@@ -243,6 +259,7 @@ class ConfidenceConfig(BaseModel):
     def weights(self) -> dict[str, float]:
         return {"prompt_agreement": self.prompt_agreement, "footstep_coverage": self.footstep_coverage,
                 "colour_consistency": self.colour_consistency, "footstep_visibility": self.footstep_visibility,
+                "on_ground": self.on_ground,
                 "neighbour_agreement": self.neighbour_agreement}
 
 

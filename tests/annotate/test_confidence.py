@@ -50,7 +50,7 @@ def test_colour_consistency_is_the_share_of_the_label_like_the_walked_surface():
 
 def test_the_confidence_is_the_weighted_mean_of_the_measured_signals():
     config = ConfidenceConfig(prompt_agreement=1, footstep_coverage=3, colour_consistency=0, footstep_visibility=0,
-                              neighbour_agreement=0)
+                              neighbour_agreement=0, caps=[])
     assert confidence.combine({"prompt_agreement": 0.2, "footstep_coverage": 0.6, "colour_consistency": 0.0},
                               config) == pytest.approx(0.5)
     assert confidence.combine({"prompt_agreement": None, "footstep_coverage": 0.6}, config) == pytest.approx(0.6)
@@ -142,3 +142,35 @@ def test_annotate_with_scene_points_records_hidden_footsteps_and_neighbour_agree
         assert record["confidence"] == pytest.approx(confidence.combine(signals, weighted.confidence), abs=1e-4)
     metadata = [json.loads(line) for line in (tmp_path / "data/metadata.jsonl").read_text().splitlines()]
     assert [m["confidence"] for m in metadata] == [r["confidence"] for r in records]
+
+
+def test_a_label_above_the_horizon_caps_the_confidence():
+    """The walk's exact sidewalk label looks at the ground; a label on the building and sky above the horizon
+    does not, and its on_ground share bounds the confidence however well the weighted signals agree."""
+    walk = SyntheticWalk(duration=1.0, fps=10.0)
+    t = walk.frame_times[0]
+    frame, pose = walk.render(t), walk.poses(np.array([t]))[0]
+    up, ground, config = np.array([0.0, 0, 1]), 0.12, ConfidenceConfig()
+    assert confidence.on_ground(frame.traversability, pose, walk.camera, up, ground, config) > 0.99  # all but beyond 50 m
+    above = np.zeros_like(frame.traversability)
+    above[:25] = 1  # the horizon is at row 119.5 - 192 tan(25 deg) = 30: above it, facades and sky
+    assert confidence.on_ground(above, pose, walk.camera, up, ground, config) == 0.0
+    assert confidence.on_ground(np.zeros_like(above), pose, walk.camera, up, ground, config) is None
+    signals = {"footstep_coverage": 1.0, "colour_consistency": 1.0, "neighbour_agreement": 0.95, "on_ground": 0.8}
+    assert confidence.combine(signals, config) == 0.8
+    assert confidence.combine({**signals, "on_ground": None}, config) > 0.95
+
+
+def test_neighbours_too_close_in_time_are_skipped():
+    """A sample 50 ms away would agree with anything; with an empty label there it would also drag the
+    agreement down. The neighbours are the nearest samples at least neighbour_min_gap_s away."""
+    walk = SyntheticWalk(duration=2.0, fps=20.0)
+    times = [0.0, 0.05, 0.6]
+    labels = {f"s{i}": (lambda t=t, i=i: np.zeros((walk.height, walk.width), np.float32) if i == 1
+                        else walk.render(t).traversability) for i, t in enumerate(times)}
+    records = [{"id": f"s{i}", "timestamp": t, "ground_height": 0.12} for i, t in enumerate(times)]
+    scores = confidence.neighbour_agreements(records, labels, walk.trajectory(), walk.camera, ConfidenceConfig())
+    assert scores["s0"] > 0.9, scores
+    everything = confidence.neighbour_agreements(records, labels, walk.trajectory(), walk.camera,
+                                                 ConfidenceConfig(neighbour_min_gap_s=0))
+    assert everything["s0"] < 0.6, everything

@@ -16,13 +16,19 @@ Signals, each in [0, 1] and recorded on its own in the manifest (`confidence_sig
 - `footstep_visibility`: the share of the frame's in-view footsteps that are not hidden behind something
   (annotate/scene.py; needs the scene's points). Hidden footsteps are not prompts, but a track that goes
   behind things says the frame is cluttered where the walker went.
+- `on_ground`: the share of the label's pixels whose line of sight meets the ground plane (the local
+  ground under the footsteps, from the poses) within `ground_max_distance_m`. A label on trees, a wall or
+  the sky lies above the horizon, however much its colour matches the footsteps' (a wrong pose puts the
+  footsteps on a hedge, and the hedge's colour then looks like the walked surface).
 - `neighbour_agreement`: the label carried into the nearest earlier and later samples through the ground
   plane (a homography of the fitted ground, from the poses), scored as the IoU with their own labels over
-  the ground both see; the better of the two counts, so one broken neighbour does not condemn a good
-  label. Computed once every sample is written (`neighbour_agreements`).
+  the ground both see, and averaged over those neighbours: a label that disagrees with most of the labels
+  around it is the odd one out. Computed once every sample is written (`neighbour_agreements`).
 
-The confidence is their weighted mean, with the weights of `ConfidenceConfig` (a weight of 0 skips that
-signal's computation).
+The confidence is their weighted mean, with the weights of `ConfidenceConfig`; a weight of 0 leaves a
+signal out, and the two costly ones (prompt_agreement, neighbour_agreement) are then not computed. A signal
+listed in `caps` bounds the confidence from above instead: `on_ground` is the most of the label that can be
+path at all, however well the other signals agree.
 """
 
 from __future__ import annotations
@@ -88,18 +94,44 @@ def colour_consistency(image: np.ndarray, values: np.ndarray, pixels: np.ndarray
 
 
 def combine(signals: dict[str, float | None], config: ConfidenceConfig) -> float | None:
-    """The weighted mean of the signals that were measured; None when none was."""
+    """The weighted mean of the signals that were measured, at most each measured signal of `config.caps`;
+    None when none was."""
     weights = config.weights()
     present = {name: value for name, value in signals.items() if value is not None and weights.get(name, 0) > 0}
     if not present:
         return None
     total = sum(weights[name] for name in present)
-    return float(sum(weights[name] * value for name, value in present.items()) / total)
+    score = sum(weights[name] * value for name, value in present.items()) / total
+    return float(min([score] + [signals[name] for name in config.caps if signals.get(name) is not None]))
 
 
 def visibility(visible: int, hidden: int) -> float | None:
     """Share of the in-view footsteps that are not hidden; None without footsteps."""
     return visible / (visible + hidden) if visible + hidden else None
+
+
+def _ground_rays(shape: tuple[int, int], world_from_camera: np.ndarray, camera: CameraModel, up: np.ndarray,
+                 ground: float, max_distance: float):
+    """A grid of pixels (160 columns) and, for each, where its line of sight meets the plane
+    {x . up = ground} and whether it does so in front of the camera within `max_distance`."""
+    height, width = shape
+    stride = max(1, width // 160)
+    v, u = np.mgrid[0:height:stride, 0:width:stride]
+    directions = camera.unproject(np.stack([u.ravel(), v.ravel()], axis=1).astype(float)) @ world_from_camera[:3, :3].T
+    centre = world_from_camera[:3, 3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        reach = (ground - centre @ up) / (directions @ up)
+    seen = (directions @ up < 0) & (reach > 0) & (reach * np.linalg.norm(directions, axis=1) <= max_distance)
+    return v.ravel(), u.ravel(), centre + np.where(seen, reach, 0)[:, None] * directions, seen
+
+
+def on_ground(values: np.ndarray, world_from_camera: np.ndarray, camera: CameraModel, up: np.ndarray,
+              ground: float, config: ConfidenceConfig) -> float | None:
+    """Share of the label's grid pixels (value above 0) that look at the ground plane within
+    `config.ground_max_distance_m`; None for an empty label."""
+    v, u, _, seen = _ground_rays(values.shape, world_from_camera, camera, up, ground, config.ground_max_distance_m)
+    inside = values[v, u] > 0
+    return float(seen[inside].mean()) if inside.any() else None
 
 
 def ground_agreement(label: np.ndarray, world_from_camera: np.ndarray, other: np.ndarray,
@@ -109,21 +141,13 @@ def ground_agreement(label: np.ndarray, world_from_camera: np.ndarray, other: np
     `config.neighbour_max_distance_m`: a grid of `label`'s pixels is cast onto the plane {x . up = ground},
     which the other camera sees through a homography (its distortion included). None when that common
     ground holds too little traversable label to judge (fewer than `neighbour_min_pixels` of the grid)."""
-    height, width = label.shape
-    stride = max(1, width // 160)
-    v, u = np.mgrid[0:height:stride, 0:width:stride]
-    pixels = np.stack([u.ravel(), v.ravel()], axis=1).astype(float)
-    directions = camera.unproject(pixels) @ world_from_camera[:3, :3].T
-    centre = world_from_camera[:3, 3]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        reach = (ground - centre @ up) / (directions @ up)
-    seen = (directions @ up < 0) & (reach > 0) & (reach * np.linalg.norm(directions, axis=1) <= config.neighbour_max_distance_m)
-    there, in_front = camera.project(transform_points(invert_pose(other_from_camera), centre + reach[:, None] * directions),
-                                     min_depth=0.1)
+    v, u, points, seen = _ground_rays(label.shape, world_from_camera, camera, up, ground,
+                                      config.neighbour_max_distance_m)
+    there, in_front = camera.project(transform_points(invert_pose(other_from_camera), points), min_depth=0.1)
     seen &= in_front & camera.in_image(there)
     if not seen.any():
         return None
-    mine = label[v.ravel()[seen], u.ravel()[seen]] > 0
+    mine = label[v[seen], u[seen]] > 0
     theirs = other[np.round(there[seen, 1]).astype(int), np.round(there[seen, 0]).astype(int)] > 0
     union = (mine | theirs).sum()
     if union < config.neighbour_min_pixels:
@@ -133,19 +157,23 @@ def ground_agreement(label: np.ndarray, world_from_camera: np.ndarray, other: np
 
 def neighbour_agreements(records: list[dict], labels: dict, track, camera: CameraModel,
                          config: ConfidenceConfig) -> dict[str, float | None]:
-    """`neighbour_agreement` per sample id: the better ground agreement with the nearest earlier and later
-    samples (in time, within `config.neighbour_max_gap_s`). `labels` maps an id to a function giving its
-    label image; `records` need id, timestamp and ground_height."""
+    """`neighbour_agreement` per sample id: the mean ground agreement with the `config.neighbour_count`
+    nearest earlier and later samples each that are between `neighbour_min_gap_s` and `neighbour_max_gap_s`
+    away in time (a frame a few milliseconds away would agree with any label). `labels` maps an id to a
+    function giving its label image; `records` need id, timestamp and ground_height."""
     ordered = sorted(records, key=lambda r: r["timestamp"])
-    poses = track.interpolate(np.array([r["timestamp"] for r in ordered])) if ordered else []
+    times = np.array([r["timestamp"] for r in ordered])
+    poses = track.interpolate(times) if ordered else []
     results = {}
     for i, record in enumerate(ordered):
+        gaps = np.abs(times - times[i])
+        usable = (gaps >= config.neighbour_min_gap_s) & (gaps <= config.neighbour_max_gap_s)
+        earlier, later = np.flatnonzero(usable[:i])[::-1], i + 1 + np.flatnonzero(usable[i + 1:])
         scores = []
-        for j in (i - 1, i + 1):
-            if 0 <= j < len(ordered) and abs(ordered[j]["timestamp"] - record["timestamp"]) <= config.neighbour_max_gap_s:
-                score = ground_agreement(labels[record["id"]](), poses[i], labels[ordered[j]["id"]](), poses[j],
-                                         camera, track.up, record["ground_height"], config)
-                if score is not None:
-                    scores.append(score)
-        results[record["id"]] = max(scores) if scores else None
+        for j in [*earlier[:config.neighbour_count], *later[:config.neighbour_count]]:
+            score = ground_agreement(labels[record["id"]](), poses[i], labels[ordered[j]["id"]](), poses[j],
+                                     camera, track.up, record["ground_height"], config)
+            if score is not None:
+                scores.append(score)
+        results[record["id"]] = float(np.mean(scores)) if scores else None
     return results

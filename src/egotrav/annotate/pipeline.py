@@ -10,6 +10,7 @@ so both backends write the same dataset. Resumable: the dataset writer knows whi
 from __future__ import annotations
 
 import contextlib
+import functools
 import time
 from collections import Counter
 from pathlib import Path
@@ -163,6 +164,9 @@ class Labeller:
                        "colour_consistency": confidence.colour_consistency(frame.image, label.values, steps.pixels,
                                                                            self.profile.confidence),
                        "footstep_visibility": None if view is None else confidence.visibility(len(steps.pixels), len(steps.occluded)),
+                       "on_ground": None if not np.isfinite(steps.ground) else confidence.on_ground(
+                           label.values, self.track.interpolate([frame.timestamp])[0], self.camera, self.track.up,
+                           steps.ground, self.profile.confidence),
                        "neighbour_agreement": None}  # filled in once every sample is written
             score = confidence.combine(signals, self.profile.confidence)
             record.update({"confidence": None if score is None else round(score, 4),
@@ -264,7 +268,10 @@ def add_neighbour_agreement(writer: DatasetWriter, track, camera, profile: Profi
     from egotrav.io.dataset import read_label
 
     records = [r for r in writer.records if r.get("ground_height") is not None and "confidence_signals" in r]
-    labels = {r["id"]: (lambda i=r["id"]: read_label(writer.root / "labels" / f"{i}.png")) for r in records}
+    # Samples are visited in time order, so a small cache reads each label once.
+    read = functools.lru_cache(maxsize=4 * profile.confidence.neighbour_count + 4)(
+        lambda sample_id: read_label(writer.root / "labels" / f"{sample_id}.png"))
+    labels = {r["id"]: functools.partial(read, r["id"]) for r in records}
     scores = confidence.neighbour_agreements(records, labels, track, camera, profile.confidence)
     for record in records:
         signals = {**record["confidence_signals"], "neighbour_agreement": scores[record["id"]]}

@@ -67,5 +67,5 @@ def off_ground_mask(view: PointsInView, shape: tuple[int, int], config: SceneCon
     np.add.at(counts, (np.clip(v, 0, height - 1), np.clip(u, 0, width - 1)), 1)
     radius = max(1, round(config.off_ground_radius * width))
     disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1)).astype(np.float32)
-    # Each pixel's count of points within the radius: a box of disks summed by one filter.
+    # One filter counts, for every pixel, the points within the radius: the disks that cover it.
     return cv2.filter2D(counts, -1, disk, borderType=cv2.BORDER_CONSTANT) >= config.off_ground_min_points - 0.5
