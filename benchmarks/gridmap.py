@@ -24,7 +24,8 @@ import numpy as np
 
 from egotrav.camera import CameraModel
 from egotrav.config import MapConfig
-from egotrav.deploy.gridmap import GridMap, level_camera_pose, read_depth
+from egotrav.deploy.gridmap import GridMap, level_camera_pose
+from egotrav.io.depth import read_depth
 from egotrav.io.calibration import read_calibration
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "orfd"

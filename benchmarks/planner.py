@@ -22,7 +22,8 @@ import numpy as np
 
 from egotrav.camera import CameraModel
 from egotrav.config import MapConfig, PlanConfig
-from egotrav.deploy.gridmap import GridMap, ground_up, level_camera_pose, read_depth
+from egotrav.deploy.gridmap import GridMap, ground_up, level_camera_pose
+from egotrav.io.depth import read_depth
 from egotrav.deploy.mapfile import Grid, MapFile
 from egotrav.deploy.planner import grid_optimum, plan_path
 from egotrav.io.calibration import read_calibration

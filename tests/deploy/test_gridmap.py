@@ -6,10 +6,10 @@ import pytest
 from egotrav.camera import CameraModel
 from egotrav.config import MapConfig
 from egotrav.deploy.mapfile import MapFile
-from egotrav.deploy.gridmap import (GridMap, geometric_traversability, ground_up, level_camera_pose, 
-                                    read_depth)
+from egotrav.deploy.gridmap import GridMap, geometric_traversability, ground_up, level_camera_pose
 from egotrav.errors import InputError
 from egotrav.io.calibration import read_calibration
+from egotrav.io.depth import read_depth
 
 
 def flat_ground_depth(camera: CameraModel, height: float, pose: np.ndarray, shape=(90, 160)) -> np.ndarray:
@@ -133,23 +133,7 @@ def test_saved_map_reloads(tmp_path, kitti_map):
     assert np.allclose(loaded.robot, [*grid.grid.centre, 0.0])  # no robot pose given: the centre, facing +x
 
 
-def test_bad_depth_and_semantic_sizes_are_one_sentence(tmp_path):
-    (tmp_path / "rgb.png").write_bytes(b"not an image")
-    with pytest.raises(InputError, match="single-channel depth"):
-        read_depth(tmp_path / "rgb.png", 1000)
+def test_bad_semantic_sizes_are_one_sentence():
     grid = GridMap(MapConfig(size=2, resolution=0.1))
     with pytest.raises(InputError, match="traversability image is 3x2"):
         grid.integrate(np.ones((4, 4), np.float32), CAMERA, level_camera_pose(), semantic=np.ones((2, 3)))
-
-
-def test_depth_files_in_millimetres_kitti_units_and_metres(tmp_path):
-    import cv2
-
-    millimetres = np.array([[0, 1500], [2500, 65535]], np.uint16)
-    cv2.imwrite(str(tmp_path / "mm.png"), millimetres)
-    depth = read_depth(tmp_path / "mm.png", 1000)
-    assert np.isnan(depth[0, 0]) and depth[0, 1] == pytest.approx(1.5) and depth[1, 0] == pytest.approx(2.5)
-    assert read_depth(tmp_path / "mm.png", depth_scale=256)[0, 1] == pytest.approx(1500 / 256)
-    np.save(tmp_path / "metres.npy", np.array([[1.25, -1.0]], np.float32))
-    metres = read_depth(tmp_path / "metres.npy", 1000)
-    assert metres[0, 0] == pytest.approx(1.25) and np.isnan(metres[0, 1])

@@ -10,7 +10,8 @@ import cv2
 import numpy as np
 
 from egotrav.config import MapConfig, PlanConfig, dump_config
-from egotrav.deploy.gridmap import LAYERS, GridMap, level_camera_pose, read_depth
+from egotrav.deploy.gridmap import LAYERS, GridMap, level_camera_pose
+from egotrav.io.depth import read_depth
 from egotrav.deploy.gridmap import ground_up as ground_up_of
 from egotrav.deploy.mapfile import MapFile
 from egotrav.deploy.planner import goal_ahead, plan_path
