@@ -150,6 +150,14 @@ def with_review(w: World, tmp: Path, lines: str) -> Path:
     return folder
 
 
+def depth_folder(w: World, tmp: Path, count: int, size: tuple[int, int]) -> Path:
+    folder = tmp / "depth"
+    folder.mkdir()
+    for index in range(count):
+        cv2.imwrite(str(folder / f"{index:06d}.png"), np.full(size[::-1], 2000, np.uint16))
+    return folder
+
+
 def blank_images(tmp: Path) -> Path:
     """A calibration folder of two black frames."""
     folder = tmp / "black"
@@ -356,7 +364,11 @@ CASES = {
     "annotate: unknown selection": (lambda w, t: annotate(w, t, "--select", "best"), ["--select"]),
     "annotate: unknown backend": (lambda w, t: annotate(w, t, "--backend", "spark"), ["spark"]),
     "annotate: zero workers": (lambda w, t: annotate(w, t, "--workers", 0), ["--workers"]),
+    "annotate: depth for fewer frames": (lambda w, t: annotate(w, t, "--depth", depth_folder(w, t, 3, (320, 240))), ["3 depth images for 15 frames"]),
+    "annotate: depth of another size": (lambda w, t: annotate(w, t, "--depth", depth_folder(w, t, 15, (160, 120))), ["160x120", "aligned"]),
     "annotate: missing point cloud": (lambda w, t: annotate(w, t, "--points", t / "none.ply"), ["none.ply", "does not exist"]),
+    "annotate: point cloud without points": (lambda w, t: annotate(w, t, "--points", text(t, "p.ply", "ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\nproperty float z\nend_header\n")), ["no finite point"]),
+    "annotate: select list without a file": (lambda w, t: annotate(w, t, "--select", "list:"), ["list:FILE"]),
     "annotate: point cloud that is not PLY": (lambda w, t: annotate(w, t, "--points", text(t, "p.ply", "x y z\n")), ["not a PLY"]),
     "annotate: no such prompt model": (lambda w, t: annotate(w, t, "--prompt-model", t / "sam"), ["sam"]),
     "annotate: prompt model without weights": (lambda w, t: annotate(w, t, "--prompt-model", sam_without_weights(t)), ["weights"]),
@@ -420,7 +432,8 @@ CASES = {
     "predict: garbage onnx": (lambda w, t: ["predict", text(t, "m.onnx", bytes(range(256))), w.walk / "images", "--out", t / "out"], ["m.onnx"]),
     "predict: pytorch backend for an export": (lambda w, t: ["predict", text(t, "m.onnx", b"never read"), w.walk / "images", "--out", t / "out", "--backend", "pytorch"], ["--backend pytorch"]),
     "predict: openvino xml without its bin": (lambda w, t: ["predict", text(t, "m.xml", "<net/>"), w.walk / "images", "--out", t / "out", "--backend", "openvino"], [".bin", "missing"]),
-    "predict: out holds other PNGs": (lambda w, t: ["predict", w.run, w.walk / "images", "--out", w.walk / "images"], ["did not write"]),
+    "predict: out holds other PNGs": (lambda w, t: ["predict", w.run, w.walk / "images", "--out", w.walk / "depth"], ["did not write"]),
+    "predict: out is the input": (lambda w, t: ["predict", w.run, w.walk / "images", "--out", w.walk / "images"], ["input folder"]),
     "predict: unknown backend": (lambda w, t: ["predict", w.run, w.walk / "images", "--out", t / "out", "--backend", "tensorflow"], ["--backend"]),
     "predict: int8 of a PyTorch run": (lambda w, t: ["predict", w.run, w.walk / "images", "--out", t / "out", "--precision", "int8"], ["egotrav export"]),
     "predict: no such recording": (lambda w, t: ["predict", w.run, t / "none", "--out", t / "out"], ["does not exist"]),

@@ -29,3 +29,13 @@ def test_bad_configs_get_one_sentence(tmp_path):
 
 def test_every_field_is_documented():
     assert all(field.description for field in FootstepsConfig.model_fields.values())
+
+
+def test_a_folder_from_an_older_version_names_the_setting_it_lacks(tmp_path):
+    from egotrav.config import FootstepsConfig, dump_config, require_same_settings
+
+    dump_config(FootstepsConfig(height=1.5), tmp_path / "config.yaml")
+    saved = (tmp_path / "config.yaml").read_text()
+    (tmp_path / "config.yaml").write_text("\n".join(l for l in saved.splitlines() if not l.startswith("min_depth")))
+    with pytest.raises(InputError, match="an egotrav without the setting min_depth"):
+        require_same_settings(FootstepsConfig(height=1.5), tmp_path / "config.yaml", "dataset")

@@ -59,7 +59,8 @@ CalibFormat = Annotated[Optional[str], typer.Option(help="orbslam3 | opencv | ki
 CameraIndex = Annotated[int, typer.Option("--camera", help=_recording_help("camera"))]
 PosesDir = Annotated[Optional[Path], typer.Option("--poses", help="An `egotrav poses` folder: trajectory, camera, "
                                                                   "height and the recording's clock.")]
-AcceptFailed = Annotated[bool, typer.Option("--accept-failed-checks", help="Use a --poses folder whose self-checks failed.")]
+AcceptFailed = Annotated[bool, typer.Option("--accept-failed-checks", help="Use a --poses folder whose self-checks "
+                                             "failed, or a --height far from the one it measured.")]
 Profile = Annotated[str, typer.Option(help="Config profile: urban, field, or a YAML file of the same shape.")]
 RecordingArg = Annotated[Optional[Path], typer.Argument(metavar="[RECORDING]", help="Video, image folder or ROS bag "
                                                    "(default with --poses: the one it was made from).")]
@@ -126,6 +127,22 @@ def _recording(path: Path, times: Path | None = None, fps: float | None = None, 
     return _validated(Recording, {"path": path, "times": times, "fps": fps, "image_topic": image_topic,
                                   "imu_topic": imu_topic, **more},
                       {"calibration": "calib", "calibration_format": "calib-format"})
+
+
+#: A --height further than this from the height the poses measured moves every footstep off the walked path.
+HEIGHT_TOLERANCE = 0.25
+
+
+def _footstep_height(given: float | None, measured: float | None, accept_failed_checks: bool) -> float | None:
+    """--height, else the height the --poses folder measured; a given height far from the measured one is one
+    sentence unless the user accepts it."""
+    if given is None or measured is None:
+        return measured if given is None else given
+    if abs(given / measured - 1) > HEIGHT_TOLERANCE and not accept_failed_checks:
+        raise InputError(f"--height {given:g} m is {abs(given / measured - 1):.0%} off the {measured:.2f} m the poses "
+                         "measured, which moves every footstep off the walked path: leave --height out to use "
+                         "theirs, or pass --accept-failed-checks to use yours")
+    return given
 
 
 def _inputs(frames, poses, trajectory, calib, trajectory_format, times, calib_format, camera, fps, image_topic,
@@ -205,7 +222,7 @@ def footsteps(
     source = _one_of("RECORDING", recording, frames, "--frames")
     inputs, measured = _inputs(source, poses, trajectory, calib, trajectory_format, times, calib_format, camera,
                                fps, image_topic, accept_failed_checks)
-    config = _stage_config(profile, "footsteps", height=height if height is not None else measured, horizon=horizon,
+    config = _stage_config(profile, "footsteps", height=_footstep_height(height, measured, accept_failed_checks), horizon=horizon,
                            prompts=prompts, up=_up(up))
     pictures = _overlays_folder(overlays, overlays_dir, out.with_name(f"{out.stem}_overlays"))
     _table(f"footsteps -> {out}", run_footsteps(inputs, out, config, overlays=pictures))
@@ -285,6 +302,8 @@ def annotate(
     points: Annotated[Optional[Path], typer.Option(metavar="PLY", help="3D points in the trajectory's world (PLY), "
                                                    "for hidden footsteps and off-ground pixels; with --poses DIR "
                                                    "its points.ply is used.")] = None,
+    depth: Annotated[Optional[Path], typer.Option(metavar="DIR", help="Depth images aligned with the frames, one per "
+                                                  "frame in name order (an RGB-D recording), for hidden footsteps.")] = None,
 ) -> None:
     """Label frames automatically: footsteps -> prompts -> mask -> label, resumable, into a dataset folder."""
     from egotrav.annotate.pipeline import run_annotate
@@ -293,10 +312,10 @@ def annotate(
     source = _one_of("RECORDING", recording, frames, "--frames")
     inputs, measured = _inputs(source, poses, trajectory, calib, trajectory_format, times, calib_format, camera,
                                fps, image_topic, accept_failed_checks)
-    if points is not None:
-        inputs = inputs.model_copy(update={"points": points})
+    if points is not None or depth is not None:
+        inputs = inputs.model_copy(update={"points": points or inputs.points, "depth": depth})
     resolved = load_profile(profile).model_copy(update={
-        "footsteps": _stage_config(profile, "footsteps", height=height if height is not None else measured, up=_up(up)),
+        "footsteps": _stage_config(profile, "footsteps", height=_footstep_height(height, measured, accept_failed_checks), up=_up(up)),
         "prompt": _stage_config(profile, "prompt", model=prompt_model),
         "refine": _stage_config(profile, "refine", semantic_model=semantic_model, class_map=class_map),
     })

@@ -161,9 +161,9 @@ class PromptConfig(BaseModel):
 
 
 class SceneConfig(BaseModel):
-    """What the scene's 3D points (points.ply from `egotrav poses`, or --points) say about each frame: which
-    footsteps are hidden behind something, and which pixels are not on the ground; see annotate/scene.py.
-    Without points both steps are skipped and the manifest says so."""
+    """What the scene's 3D points (points.ply from `egotrav poses`, or --points) and depth images (--depth) say
+    about each frame: which footsteps are hidden behind something, and which pixels are not on the ground;
+    see annotate/scene.py. Without either, both steps are skipped and the manifest says so."""
 
     model_config = STRICT
 
@@ -180,6 +180,8 @@ class SceneConfig(BaseModel):
                                       "hidden (one stray point must not hide it).")
     occlusion_margin_m: float = Field(0.5, ge=0, description="A point is in front of a footstep when it is at "
                                       "least this much nearer to the camera.")
+    depth_scale: float = Field(1000.0, gt=0, description="Units per metre of 16-bit depth images (--depth): "
+                               "1000 for millimetres, 256 for KITTI.")
     off_ground: bool = Field(False, description="Remove from the label the pixels where points stand above the "
                              "ground (a planter's top or a bench is grey like the path but not on its plane). "
                              "Off by default: on the two hand-labelled GoPro frames, whose labels do not "
@@ -536,8 +538,15 @@ def require_same_settings(model: BaseModel, saved_yaml: str | Path, what: str, f
     difference = _first_difference(saved, model.model_dump(mode="json"), free)
     if difference is not None:
         name, before, now = difference
+        if before is _MISSING:
+            raise InputError(f"{path.parent} was made by an egotrav without the setting {name}: resuming would mix "
+                             f"two versions' settings in one {what}; pass --fresh to start over, or use another folder")
         raise InputError(f"{path.parent} was made with {name} = {before!r}, not {now!r}: resuming would mix two "
                          f"settings in one {what}; pass --fresh to start over, or use another folder")
+
+
+#: A setting the saved config does not have at all (it was written by an older egotrav).
+_MISSING = object()
 
 
 def _first_difference(saved, current, free: tuple[str, ...], prefix: str = ""):
@@ -546,7 +555,7 @@ def _first_difference(saved, current, free: tuple[str, ...], prefix: str = ""):
             name = f"{prefix}{key}"
             if name in free:
                 continue
-            found = _first_difference(saved.get(key), current.get(key), free, name + ".")
+            found = _first_difference(saved.get(key, _MISSING), current.get(key), free, name + ".")
             if found is not None:
                 return found
         return None

@@ -143,6 +143,13 @@ def test_annotate_with_scene_points_records_hidden_footsteps_and_neighbour_agree
     metadata = [json.loads(line) for line in (tmp_path / "data/metadata.jsonl").read_text().splitlines()]
     assert [m["confidence"] for m in metadata] == [r["confidence"] for r in records]
 
+    # The walk's depth images give the same answer: nothing hides the walker's footsteps.
+    with_depth = walk_recording(folder).model_copy(update={"depth": folder / "depth"})
+    run_annotate(with_depth, tmp_path / "depth_data", weighted, select="every:2")
+    for line in (tmp_path / "depth_data/manifest.jsonl").read_text().splitlines():
+        record = json.loads(line)
+        assert record["occluded"] == [] and record["confidence_signals"]["footstep_visibility"] == 1.0
+
 
 def test_a_label_above_the_horizon_caps_the_confidence():
     """The walk's exact sidewalk label looks at the ground; a label on the building and sky above the horizon

@@ -119,3 +119,17 @@ def test_an_unreadable_frame_is_a_recorded_skip(walk_folder, tmp_path):
     assert summary["decode error"] == 1
     skips = [json.loads(line) for line in (tmp_path / "data/skips.jsonl").read_text().splitlines()]
     assert {"id": "frame_000003", "reason": "decode error"}.items() <= skips[0].items()
+
+
+def test_resuming_with_other_scene_points_is_refused(walk_folder, tmp_path):
+    """The hidden-footstep check is part of every label: a dataset started without points cannot go on with
+    them (or with other points), and each record says what the check saw."""
+    from egotrav.io.points import write_ply
+
+    annotate(walk_folder, tmp_path / "data", select="every:8")
+    record = json.loads((tmp_path / "data/manifest.jsonl").read_text().splitlines()[0])
+    assert record["scene_inputs"] == {"points": None, "depth": None} and record["occluded"] is None
+    write_ply(tmp_path / "p.ply", np.array([[0.0, 0, 0]]), np.zeros((1, 3), np.uint8))
+    with_points = walk_recording(walk_folder).model_copy(update={"points": tmp_path / "p.ply"})
+    with pytest.raises(InputError, match="scene inputs"):
+        run_annotate(with_points, tmp_path / "data", profile(), select="every:4")

@@ -65,3 +65,15 @@ def test_on_the_synthetic_walk_footsteps_behind_obstacles_are_hidden_and_on_the_
             found += scene.hidden_footsteps(spots[:, ::-1].astype(float), frame.depth[mask][::97] + extra, seen,
                                             walk.width, config).tolist()
     assert np.mean(behind) > 0.7 and np.mean(open_ground) < 0.02, (np.mean(behind), np.mean(open_ground))
+
+
+def test_a_depth_image_hides_footsteps_behind_obstacles_and_not_on_the_sidewalk():
+    walk = SyntheticWalk(duration=1.0, fps=5.0)
+    frame = walk.render(walk.frame_times[2])
+    depth = np.where(frame.depth > 0, frame.depth, np.nan)
+    obstacle, sidewalk = np.argwhere(frame.semantic == OBSTACLE)[::53], np.argwhere(frame.traversability > 0.5)[::53]
+    behind = scene.hidden_by_depth(obstacle[:, ::-1].astype(float), depth[tuple(obstacle.T)] + 1.0, depth, SceneConfig())
+    on_path = scene.hidden_by_depth(sidewalk[:, ::-1].astype(float), depth[tuple(sidewalk.T)], depth, SceneConfig())
+    assert behind.mean() > 0.9 and not on_path.any(), (behind.mean(), on_path.mean())
+    unknown = scene.hidden_by_depth(np.array([[5.0, 5]]), np.array([9.0]), np.full_like(depth, np.nan), SceneConfig())
+    assert unknown.tolist() == [False]

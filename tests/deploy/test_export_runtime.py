@@ -133,11 +133,14 @@ def test_predict_again_into_its_folder_replaces_the_earlier_predictions(run, syn
     for image in sorted((synthetic_dataset / "images").glob("*.png"))[:2]:
         shutil.copy(image, fewer / image.name)
     run_predict(run, synthetic_dataset / "images", tmp_path / "out", threshold=0.5)
+    cv2.imwrite(str(tmp_path / "out" / "my_own.png"), np.zeros((4, 4), np.uint8))  # a person's file: left alone
     assert run_predict(run, fewer, tmp_path / "out", threshold=0.5)["frames"] == 2
-    assert sorted(p.name for p in (tmp_path / "out").glob("*.png")) == sorted(p.name for p in fewer.iterdir())
+    assert sorted(p.name for p in (tmp_path / "out").glob("*.png")) == sorted([p.name for p in fewer.iterdir()] + ["my_own.png"])
     assert len(list((tmp_path / "out" / "overlays").glob("*.png"))) == 2
     with pytest.raises(InputError, match="did not write"):
         run_predict(run, fewer, synthetic_dataset / "images", threshold=0.5)
+    with pytest.raises(InputError, match="is the input folder"):
+        run_predict(run, fewer, fewer, threshold=0.5)
     cv2.imwrite(str(fewer / "frame_000000.jpg"), cv2.imread(str(fewer / "frame_000000.png")))
     with pytest.raises(InputError, match="two images named frame_000000"):
         run_predict(run, fewer, tmp_path / "again", threshold=0.5)

@@ -10,6 +10,7 @@ so both backends write the same dataset. Resumable: the dataset writer knows whi
 from __future__ import annotations
 
 import contextlib
+import json
 import functools
 import time
 from collections import Counter
@@ -25,6 +26,7 @@ from egotrav.annotate.semantic import load_semantic
 from egotrav.config import Profile, dump_config, require_same_settings
 from egotrav.errors import InputError
 from egotrav.io.dataset import DatasetWriter, clear_dataset, write_png, write_sample
+from egotrav.io.depth import read_depth
 from egotrav.io.lock import exclusive
 from egotrav.io.points import read_points
 from egotrav.io.recording import Recording
@@ -52,6 +54,8 @@ def select_frames(how: str, frame_times: np.ndarray, keyframe_times: np.ndarray)
     if kind == "every" and value.isdigit() and int(value) > 0:
         return set(range(0, len(frame_times), int(value)))
     if kind == "list":
+        if not value:
+            raise InputError("--select list:FILE needs the file's name after list:")
         path = Path(value)
         if not path.is_file():
             raise InputError(f"frame list {path} does not exist")
@@ -72,9 +76,9 @@ class Labeller:
     """Turns frames into sample files (image, label, overlay) and outcomes for the manifest; owns the models."""
 
     def __init__(self, out: Path, profile: Profile, track, camera, overlays: Path | None, source_name: str,
-                 points: np.ndarray | None = None):
+                 points: np.ndarray | None = None, depth_files: list[Path] | None = None):
         self.out, self.profile, self.track, self.camera = Path(out), profile, track, camera
-        self.overlays, self.source_name, self.points = overlays, source_name, points
+        self.overlays, self.source_name, self.points, self.depth_files = overlays, source_name, points, depth_files
         self.segmenter = load_segmenter(profile.prompt)
         self.semantic = load_semantic(profile.refine.semantic_model, profile.refine.class_map)
         self.seconds: Counter = Counter()  # time spent in each step, for benchmarks/annotate.py
@@ -106,19 +110,28 @@ class Labeller:
             with self._step("footsteps"):
                 steps = footsteps_in_frame(self.track, self.camera, frame.index, frame.timestamp, footsteps)
                 shape = frame.image.shape[:2]
-                view = None
+                view, checked = None, False
                 if self.points is not None and np.isfinite(steps.ground):
                     view = scene.points_in_view(self.points, self.track.interpolate([frame.timestamp])[0], self.camera,
                                                 self.track.up, steps.ground, self.profile.scene)
-                    hidden = scene.hidden_footsteps(steps.pixels, steps.depths, view, shape[1], self.profile.scene)
-                    steps = steps.without(hidden, footsteps.prompts)
+                    steps = steps.without(scene.hidden_footsteps(steps.pixels, steps.depths, view, shape[1],
+                                                                 self.profile.scene), footsteps.prompts)
+                    checked = True
+                if self.depth_files is not None:
+                    depth = read_depth(self.depth_files[frame.index], self.profile.scene.depth_scale)
+                    if depth.shape != shape:
+                        raise InputError(f"{self.depth_files[frame.index]} is {depth.shape[1]}x{depth.shape[0]}, but "
+                                         f"the frames are {shape[1]}x{shape[0]}: the depth must be aligned to them")
+                    steps = steps.without(scene.hidden_by_depth(steps.pixels, steps.depths, depth, self.profile.scene),
+                                          footsteps.prompts)
+                    checked = True
                 record.update({"footsteps": np.round(steps.pixels, 2).tolist(), "prompts": np.round(steps.prompts, 2).tolist(),
-                               "occluded": None if view is None else np.round(steps.occluded, 2).tolist(),
+                               "occluded": np.round(steps.occluded, 2).tolist() if checked else None,
                                "ground_height": round(steps.ground, 4) if np.isfinite(steps.ground) else None})
                 track = extended_track(steps.pixels, steps.depths, self.camera, shape, prompt.corridor_extension_m)
                 corridor = walked_corridor(shape, *track, self.camera.fx, prompt.corridor_width_m)
             if len(steps.prompts) == 0:
-                outcome["skip"] = "no footsteps in view"
+                outcome["skip"] = "every footstep in view is hidden" if len(steps.occluded) else "no footsteps in view"
                 continue
             pending.append((frame, outcome, steps, corridor, view))
         if not pending:
@@ -163,7 +176,8 @@ class Labeller:
                        "footstep_coverage": confidence.footstep_coverage(label.values, steps.pixels),
                        "colour_consistency": confidence.colour_consistency(frame.image, label.values, steps.pixels,
                                                                            self.profile.confidence),
-                       "footstep_visibility": None if view is None else confidence.visibility(len(steps.pixels), len(steps.occluded)),
+                       "footstep_visibility": None if record["occluded"] is None else confidence.visibility(
+                           len(steps.pixels), len(steps.occluded)),
                        "on_ground": None if not np.isfinite(steps.ground) else confidence.on_ground(
                            label.values, self.track.interpolate([frame.timestamp])[0], self.camera, self.track.up,
                            steps.ground, self.profile.confidence),
@@ -203,7 +217,8 @@ class Labeller:
         return [outcome for batch in self.label_frames(source, set(indices)) for outcome in batch]
 
 
-def _commit(writer: DatasetWriter, outcome: dict, counts: Counter) -> None:
+def _commit(writer: DatasetWriter, outcome: dict, counts: Counter, scene_inputs: dict) -> None:
+    outcome["record"]["scene_inputs"] = scene_inputs
     if outcome["skip"] is None:
         writer.commit(outcome["id"], outcome["record"])
     else:
@@ -224,19 +239,32 @@ def run_annotate(recording: Recording, out: Path, profile: Profile, *, select: s
     if workers < 1:
         raise InputError("--workers must be at least 1")
     source, track, camera, up = load_inputs(recording, profile.footsteps)
-    points = read_points(recording.points) if recording.points is not None else None
     if isinstance(source, ImageFolderFrames):
         source.tolerant = True  # an unreadable image becomes a recorded skip, not the end of the run
     frame_times = source.timestamps()
+    points = read_points(recording.points) if recording.points is not None else None
+    if points is not None and len(points) == 0:
+        raise InputError(f"{recording.points} holds no finite point, so it cannot say which footsteps are hidden: "
+                         "give a point cloud with points, or move it away to annotate without one")
+    depth_files = (depth_images(recording.depth, len(frame_times), (source.width, source.height), profile.scene.depth_scale)
+                   if recording.depth is not None else None)
     chosen = select_frames(select, frame_times, track.timestamps)
     with exclusive(out, "this dataset"):
         if fresh:
             clear_dataset(out)
         require_same_settings(profile, Path(out) / "config.yaml", "dataset", free=UNRELATED_SECTIONS)
-        labeller_args = (out, profile, track, camera, overlays, str(recording.path), points)
+        labeller_args = (out, profile, track, camera, overlays, str(recording.path), points, depth_files)
         # The models load (and their weights are checked) before the dataset gets a file.
         labeller = Labeller(*labeller_args) if backend == "local" else None
         writer = DatasetWriter(out)
+        # What the hidden-footstep checks saw is part of every label, so a dataset keeps one answer.
+        scene_inputs = {name: None if path is None else str(Path(path).resolve())
+                        for name, path in (("points", recording.points), ("depth", recording.depth))}
+        earlier = {json.dumps(r.get("scene_inputs"), sort_keys=True) for r in writer.records + writer.skipped}
+        if earlier - {json.dumps(scene_inputs, sort_keys=True)}:
+            before = json.loads(sorted(earlier)[0])
+            raise InputError(f"{out} was labelled with the scene inputs {before}, not {scene_inputs}: resuming would "
+                             "mix two in one dataset; pass --fresh to start over, or use another folder")
         dump_config(profile, Path(out) / "config.yaml")
         remaining = sorted(i for i in chosen if f"frame_{i:06d}" not in writer.done)
         counts: Counter = Counter()
@@ -245,12 +273,12 @@ def run_annotate(recording: Recording, out: Path, profile: Profile, *, select: s
             if labeller is not None:
                 for outcomes in labeller.label_frames(source, set(remaining)) if remaining else ():
                     for outcome in outcomes:
-                        _commit(writer, outcome, counts)
+                        _commit(writer, outcome, counts, scene_inputs)
                     progress.advance(len(outcomes))
             elif remaining:
                 for outcomes in _ray_chunks(remaining, workers, labeller_args, recording):
                     for outcome in outcomes:
-                        _commit(writer, outcome, counts)
+                        _commit(writer, outcome, counts, scene_inputs)
                     progress.advance(len(outcomes))
         if profile.confidence.neighbour_agreement > 0:
             add_neighbour_agreement(writer, track, camera, profile)
@@ -260,6 +288,22 @@ def run_annotate(recording: Recording, out: Path, profile: Profile, *, select: s
                          f"{Path(out) / 'skips.jsonl'})")
     return {"selected": len(chosen), "done_before": len(chosen) - len(remaining), **dict(counts), "up": up,
             "backend": backend, "seconds": round(time.perf_counter() - started, 2)}
+
+
+def depth_images(folder: Path, frames: int, size: tuple[int, int], depth_scale: float) -> list[Path]:
+    """The depth images of a folder in name order, one per frame and of the frames' (width, height), or one
+    sentence (the first image's size is checked now, the others as they are read)."""
+    if not Path(folder).is_dir():
+        raise InputError(f"--depth {folder} is not a folder of depth images")
+    files = sorted(p for p in Path(folder).iterdir() if p.suffix.lower() in (".png", ".tif", ".tiff", ".npy"))
+    if len(files) != frames:
+        raise InputError(f"--depth {folder} holds {len(files)} depth images for {frames} frames: it needs one per "
+                         "frame, in the frames' order")
+    height, width = read_depth(files[0], depth_scale).shape
+    if (width, height) != size:
+        raise InputError(f"{files[0]} is {width}x{height}, but the frames are {size[0]}x{size[1]}: the depth must be "
+                         "aligned to them")
+    return files
 
 
 def add_neighbour_agreement(writer: DatasetWriter, track, camera, profile: Profile) -> None:

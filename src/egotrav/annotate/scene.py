@@ -9,6 +9,8 @@ footsteps (the median of the footsteps' own heights), so a slope a few metres aw
   ground) lies behind something: the walker went round a car or a hedge that now stands between the camera
   and the footstep. Prompting there would segment the obstacle, so such footsteps are not prompts; the
   manifest keeps them as `occluded`. The paper names this as its open problem.
+- With a depth image (an RGB-D recording), a footstep is hidden where the depth at its pixel is nearer
+  than the footstep by `occlusion_margin_m`: the same test, dense.
 - Off-ground pixels. A point above the ground, below the horizon, is always in front of the ground seen at
   its pixel (the line of sight reaches the point before the ground), so the pixel does not show the ground:
   a planter's top, a bench or a low wall that looks like the path is cut out of the label.
@@ -16,6 +18,7 @@ footsteps (the median of the footsteps' own heights), so a slope a few metres aw
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import cv2
@@ -56,6 +59,19 @@ def hidden_footsteps(pixels: np.ndarray, depths: np.ndarray, view: PointsInView,
     near = np.linalg.norm(pixels[:, None, :] - view.pixels[None, standing, :], axis=2) <= radius
     in_front = view.depths[None, standing] < depths[:, None] - config.occlusion_margin_m
     return (near & in_front).sum(axis=1) >= config.occlusion_min_points
+
+
+def hidden_by_depth(pixels: np.ndarray, depths: np.ndarray, depth: np.ndarray, config: SceneConfig) -> np.ndarray:
+    """Which footsteps (K x 2 pixels at K camera depths) the depth image (metres, NaN where unknown) shows
+    something in front of: the median depth of the 3 x 3 pixels around each is nearer by the margin."""
+    height, width = depth.shape
+    u = np.clip(np.round(pixels[:, 0]).astype(int), 1, width - 2)
+    v = np.clip(np.round(pixels[:, 1]).astype(int), 1, height - 2)
+    windows = np.stack([depth[v + dv, u + du] for dv in (-1, 0, 1) for du in (-1, 0, 1)], axis=1)
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a window without any known depth: not hidden
+        seen = np.nanmedian(windows, axis=1) if len(windows) else np.zeros(0)
+        return seen < depths - config.occlusion_margin_m
 
 
 def off_ground_mask(view: PointsInView, shape: tuple[int, int], config: SceneConfig) -> np.ndarray:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import io
 import json
+import sys
 import warnings
 from pathlib import Path
 
@@ -121,7 +122,9 @@ def export_onnx(run: Path, out: Path, int8: bool = False, calibration: Path | No
         from egotrav.deploy.quantize import check_int8, quantize_int8
 
         float_graph, graph = graph, quantize_int8(graph, frames)
-        check_int8(float_graph, graph, frames)
+        difference = check_int8(float_graph, graph, frames)
+        print(f"egotrav export: int8 probabilities differ from fp32 by {difference:.4f} on average on the calibration "
+              "frames", file=sys.stderr)
     graph.metadata_props.add(key=PREPROCESSING_KEY, value=json.dumps(preprocessing))
     graph.metadata_props.add(key=PRECISION_KEY, value="int8" if int8 else "fp32")
     out.parent.mkdir(parents=True, exist_ok=True)

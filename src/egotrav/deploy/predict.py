@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -35,9 +36,12 @@ def run_predict(model: Path, source: Path, out: Path, threshold: float, fps: flo
         twice = sorted({n for n in names if names.count(n) > 1})[0]
         raise InputError(f"{source} holds two images named {twice} (with different suffixes), whose predictions "
                          f"would both be {twice}.png: rename one")
+    if Path(out).resolve() == source.resolve():
+        raise InputError(f"--out {out} is the input folder: predictions would overwrite the images")
     earlier = _earlier_predictions(Path(out))
     (out / "overlays").mkdir(parents=True, exist_ok=True)
-    write_json(out / MARKER, {"model": str(model), "source": str(source)})
+    # Until this run ends, the marker claims every name an earlier run wrote and every name this one will.
+    write_json(out / MARKER, {"model": str(model), "source": str(source), "files": sorted(set(earlier) | set(names or []))})
     count, traversable, written = 0, [], set()
     total = frames.declared_frames if isinstance(frames, VideoFrames) else None  # a folder has a len()
     for frame in tracked(frames, "predict", total):
@@ -48,18 +52,28 @@ def run_predict(model: Path, source: Path, out: Path, threshold: float, fps: flo
         traversable.append(float((prediction >= threshold).mean()))
         written.add(name)
         count += 1
-    for stale in earlier:  # an earlier run's predictions of frames this source does not have
-        if stale.stem not in written:
-            stale.unlink()
+    for stale in set(earlier) - written:  # an earlier run's predictions of frames this source does not have
+        for path in (out / f"{stale}.png", out / "overlays" / f"{stale}.png"):
+            path.unlink(missing_ok=True)
+    write_json(out / MARKER, {"model": str(model), "source": str(source), "files": sorted(written)})
     return {"frames": count, "mean_traversable_fraction": round(float(np.mean(traversable)), 4) if traversable else 0.0,
             "backend": runtime.backend, "precision": runtime.precision}
 
 
-def _earlier_predictions(out: Path) -> list[Path]:
-    """The PNGs an earlier predict left in `out`; a folder holding PNGs that predict did not write is refused,
-    as mixing them with new predictions would give evaluate the wrong files."""
+def _earlier_predictions(out: Path) -> list[str]:
+    """The names of the predictions an earlier predict wrote into `out` (its marker lists them). A folder holding
+    PNGs but no marker is refused, as mixing them with new predictions would give evaluate the wrong files;
+    PNGs a person added beside predict's own are left alone."""
+    marker = out / MARKER
+    if marker.is_file():
+        try:
+            files = json.loads(marker.read_text()).get("files", [])
+        except (json.JSONDecodeError, AttributeError, UnicodeDecodeError):
+            raise InputError(f"{marker} is damaged: delete it (and the predictions beside it), or choose another "
+                             "--out folder") from None
+        return [name for name in files if isinstance(name, str) and "/" not in name and name not in ("", ".", "..")]
     found = [*out.glob("*.png"), *(out / "overlays").glob("*.png")]
-    if found and not (out / MARKER).is_file():
+    if found:
         raise InputError(f"{out} already holds {len(found)} PNG files that egotrav predict did not write: "
                          "choose an empty or new --out folder")
-    return found
+    return []

@@ -50,9 +50,11 @@ def calibration_frames(folder: Path, preprocessing: dict, limit: int = CALIBRATI
         spread.append(float(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY).std()))
         frames.append(preprocess(image, preprocessing["image_size"], preprocessing["image_mean"],
                                  preprocessing["image_std"], preprocessing["channels"])[None])
-    if max(spread) < BLANK_STD:
-        raise InputError(f"the calibration images of {folder} are blank (none varies by {BLANK_STD} grey levels): "
-                         "int8 ranges learnt from them would clip real frames; give frames of the run's kind")
+    blank = sum(value < BLANK_STD for value in spread)
+    if 2 * blank >= len(spread):
+        raise InputError(f"{blank} of the {len(spread)} calibration images of {folder} are blank (they vary by less "
+                         f"than {BLANK_STD} grey levels): int8 ranges learnt from them would clip real frames; give "
+                         "frames of the run's kind")
     return frames
 
 

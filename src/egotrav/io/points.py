@@ -27,8 +27,10 @@ _PLY_TYPES = {"char": "i1", "uchar": "u1", "short": "i2", "ushort": "u2", "int":
 def read_points(path: str | Path) -> np.ndarray:
     """The N x 3 vertex positions of a PLY file (ASCII or binary), with non-finite rows dropped."""
     path = Path(path)
-    if not path.is_file():
+    if not path.exists():
         raise InputError(f"point cloud {path} does not exist")
+    if not path.is_file():
+        raise InputError(f"point cloud {path} is a folder, not a PLY file")
     data = path.read_bytes()
     end = data.find(b"end_header")
     if not data.startswith(b"ply") or end < 0:

@@ -40,6 +40,9 @@ class Recording(BaseModel):
     camera: int = Field(0, ge=0, le=3, description="KITTI camera 0..3 (P0..P3) in a KITTI calib.txt.")
     points: Path | None = Field(None, description="3D points (PLY) in the trajectory's world, for hidden "
                                 "footsteps and off-ground pixels; `egotrav poses` writes points.ply.")
+    depth: Path | None = Field(None, description="Folder of depth images aligned with the frames, one per frame "
+                               "in name order (16-bit, scene.depth_scale units per metre, or float metres), for "
+                               "hidden footsteps.")
     up: tuple[float, float, float] | None = Field(None, description="The world's up in the trajectory's frame; "
                                                   "None: the recording's gravity, else the format's convention.")
 
