@@ -181,3 +181,39 @@ def test_neighbours_too_close_in_time_are_skipped():
     everything = confidence.neighbour_agreements(records, labels, walk.trajectory(), walk.camera,
                                                  ConfidenceConfig(neighbour_min_gap_s=0))
     assert everything["s0"] < 0.6, everything
+
+
+def test_a_track_bent_behind_an_obstacle_is_seen_through_the_scene_points(tmp_path, monkeypatch):
+    """Frame 5's track is bent behind the obstacles in view (its middle third on their pixels, a metre
+    beyond them), as when the walker went round them. With the walk's scene points those footsteps are
+    hidden: none of them is a prompt, the manifest lists them, and footstep_visibility falls below 1 while
+    every clean frame keeps 1."""
+    from egotrav.annotate.pipeline import run_annotate
+    from egotrav.io.points import write_ply
+    from egotrav.synthetic import inject_failure
+
+    from .test_pipeline import profile, walk_recording
+
+    walk = SyntheticWalk(duration=4.0, fps=5.0)
+    folder = walk.write(tmp_path / "walk")
+    points = walk.points()
+    write_ply(tmp_path / "points.ply", points, np.zeros((len(points), 3), np.uint8))
+    original, bent = pipeline.footsteps_in_frame, {}
+
+    def behind_an_obstacle(track, camera, frame, timestamp, config):
+        steps = original(track, camera, frame, timestamp, config)
+        if frame != 5:
+            return steps
+        bent["steps"] = inject_failure(steps, walk.render(timestamp), "track_behind_obstacle", np.random.default_rng(0))
+        return bent["steps"]
+
+    monkeypatch.setattr(pipeline, "footsteps_in_frame", behind_an_obstacle)
+    recording = walk_recording(folder).model_copy(update={"points": tmp_path / "points.ply"})
+    run_annotate(recording, tmp_path / "data", profile(), select="every:1")
+    records = {r["frame"]: r for r in map(json.loads, (tmp_path / "data/manifest.jsonl").read_text().splitlines())}
+    obstacle = walk.render(walk.frame_times[5]).semantic == OBSTACLE
+    hidden = np.array(records[5]["occluded"])
+    assert len(hidden) >= 3 and obstacle[tuple(np.round(hidden[:, ::-1]).astype(int).T)].all()
+    assert not any(obstacle[round(v), round(u)] for u, v in records[5]["prompts"])
+    assert records[5]["confidence_signals"]["footstep_visibility"] < 1
+    assert all(r["confidence_signals"]["footstep_visibility"] == 1 for f, r in records.items() if f != 5)
