@@ -10,8 +10,8 @@ so both backends write the same dataset. Resumable: the dataset writer knows whi
 from __future__ import annotations
 
 import contextlib
-import json
 import functools
+import json
 import time
 from collections import Counter
 from pathlib import Path
@@ -110,21 +110,7 @@ class Labeller:
             with self._step("footsteps"):
                 steps = footsteps_in_frame(self.track, self.camera, frame.index, frame.timestamp, footsteps)
                 shape = frame.image.shape[:2]
-                view, checked = None, False
-                if self.points is not None and np.isfinite(steps.ground):
-                    view = scene.points_in_view(self.points, self.track.interpolate([frame.timestamp])[0], self.camera,
-                                                self.track.up, steps.ground, self.profile.scene)
-                    steps = steps.without(scene.hidden_footsteps(steps.pixels, steps.depths, view, shape[1],
-                                                                 self.profile.scene), footsteps.prompts)
-                    checked = True
-                if self.depth_files is not None:
-                    depth = read_depth(self.depth_files[frame.index], self.profile.scene.depth_scale)
-                    if depth.shape != shape:
-                        raise InputError(f"{self.depth_files[frame.index]} is {depth.shape[1]}x{depth.shape[0]}, but "
-                                         f"the frames are {shape[1]}x{shape[0]}: the depth must be aligned to them")
-                    steps = steps.without(scene.hidden_by_depth(steps.pixels, steps.depths, depth, self.profile.scene),
-                                          footsteps.prompts)
-                    checked = True
+                steps, view, checked = self._hide(frame, steps)
                 record.update({"footsteps": np.round(steps.pixels, 2).tolist(), "prompts": np.round(steps.prompts, 2).tolist(),
                                "occluded": np.round(steps.occluded, 2).tolist() if checked else None,
                                "ground_height": round(steps.ground, 4) if np.isfinite(steps.ground) else None})
@@ -150,6 +136,25 @@ class Labeller:
         for (frame, outcome, steps, _, view), candidates, others in zip(pending, proposals, subsets):
             self._finish(frame, outcome, steps, view, candidates, others)
         return outcomes
+
+    def _hide(self, frame, steps):
+        """The footsteps less those the scene's points or the frame's depth image show something in front of:
+        (steps, the points in view or None, whether any check ran)."""
+        config, view, checked = self.profile.scene, None, False
+        if self.points is not None and np.isfinite(steps.ground):
+            view = scene.points_in_view(self.points, self.track.interpolate([frame.timestamp])[0], self.camera,
+                                        self.track.up, steps.ground, config)
+            hidden = scene.hidden_footsteps(steps.pixels, steps.depths, view, frame.image.shape[1], config)
+            steps, checked = steps.without(hidden, self.profile.footsteps.prompts), True
+        if self.depth_files is not None:
+            path = self.depth_files[frame.index]
+            depth = read_depth(path, config.depth_scale)
+            if depth.shape != frame.image.shape[:2]:
+                raise InputError(f"{path} is {depth.shape[1]}x{depth.shape[0]}, but the frames are "
+                                 f"{frame.image.shape[1]}x{frame.image.shape[0]}: the depth must be aligned to them")
+            hidden = scene.hidden_by_depth(steps.pixels, steps.depths, depth, config)
+            steps, checked = steps.without(hidden, self.profile.footsteps.prompts), True
+        return steps, view, checked
 
     def _finish(self, frame, outcome: dict, steps, view, proposals: list[np.ndarray], others: list) -> None:
         """Filters, the off-ground cut, semantic refinement, the label rule, the confidence and the sample's

@@ -1,9 +1,11 @@
-"""What the scene's 3D points say about one frame, so that geometry catches what colour cannot.
+"""What the scene's 3D points (and depth images) say about one frame, so that geometry catches what colour
+cannot.
 
 The points are the structure-from-motion points that `egotrav poses` writes (points.ply, read by
-egotrav.io.points, in the trajectory's metric, gravity-aligned world), or any point cloud in that world (--points). Each frame sees
-them through its pose, with their height above the local ground: the ground under the walker's next
-footsteps (the median of the footsteps' own heights), so a slope a few metres away does not matter.
+egotrav.io.points, in the trajectory's metric, gravity-aligned world), or any point cloud in that world
+(--points). Each frame sees them through its pose, with their height above the local ground: the ground
+under the walker's next footsteps (the median of the footsteps' own heights), so a slope a few metres away
+does not matter.
 
 - Hidden footsteps. A footstep whose pixel has points in front of it (nearer to the camera, and above the
   ground) lies behind something: the walker went round a car or a hedge that now stands between the camera
@@ -27,6 +29,7 @@ import numpy as np
 from egotrav.camera import CameraModel
 from egotrav.config import SceneConfig
 from egotrav.geometry import invert_pose, transform_points
+
 
 @dataclass(frozen=True)
 class PointsInView:
