@@ -113,6 +113,6 @@ def test_a_height_far_from_the_measured_one_is_refused_unless_accepted():
 
     assert _footstep_height(None, 1.67, False) == 1.67 and _footstep_height(1.6, 1.67, False) == 1.6
     assert _footstep_height(1.2, None, False) == 1.2  # no poses folder: nothing to compare with
-    with pytest.raises(InputError, match="52% off the 1.67 m"):
+    with pytest.raises(InputError, match="52.1% off the 1.67 m"):
         _footstep_height(0.8, 1.67, False)
     assert _footstep_height(0.8, 1.67, True) == 0.8

@@ -158,6 +158,15 @@ def depth_folder(w: World, tmp: Path, count: int, size: tuple[int, int]) -> Path
     return folder
 
 
+def dark_images(w: World, tmp: Path) -> Path:
+    """The walk's first frames at 4 % of their brightness: not blank, but nothing like real frames."""
+    folder = tmp / "dark"
+    folder.mkdir()
+    for path in sorted((w.walk / "images").glob("*.png"))[:3]:
+        cv2.imwrite(str(folder / path.name), (cv2.imread(str(path)) * 0.04).astype(np.uint8))
+    return folder
+
+
 def blank_images(tmp: Path) -> Path:
     """A calibration folder of two black frames."""
     folder = tmp / "black"
@@ -433,6 +442,8 @@ CASES = {
     "predict: pytorch backend for an export": (lambda w, t: ["predict", text(t, "m.onnx", b"never read"), w.walk / "images", "--out", t / "out", "--backend", "pytorch"], ["--backend pytorch"]),
     "predict: openvino xml without its bin": (lambda w, t: ["predict", text(t, "m.xml", "<net/>"), w.walk / "images", "--out", t / "out", "--backend", "openvino"], [".bin", "missing"]),
     "predict: out holds other PNGs": (lambda w, t: ["predict", w.run, w.walk / "images", "--out", w.walk / "depth"], ["did not write"]),
+    "predict: marker that lists no files": (lambda w, t: ["predict", w.run, w.walk / "images", "--out", (text(t, "out/predict.json", '{"files": "frame_060"}')).parent], ["predict.json is damaged"]),
+    "export: calibration frames too dark": (lambda w, t: ["export", w.run, "--out", t / "out" / "m.onnx", "--int8", "--calibration", dark_images(w, t)], ["too dark"]),
     "predict: out is the input": (lambda w, t: ["predict", w.run, w.walk / "images", "--out", w.walk / "images"], ["input folder"]),
     "predict: unknown backend": (lambda w, t: ["predict", w.run, w.walk / "images", "--out", t / "out", "--backend", "tensorflow"], ["--backend"]),
     "predict: int8 of a PyTorch run": (lambda w, t: ["predict", w.run, w.walk / "images", "--out", t / "out", "--precision", "int8"], ["egotrav export"]),

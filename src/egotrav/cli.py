@@ -10,6 +10,7 @@ the config field's own description.
 
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 from typing import Annotated, Optional
@@ -138,8 +139,10 @@ def _footstep_height(given: float | None, measured: float | None, accept_failed_
     sentence unless the user accepts it."""
     if given is None or measured is None:
         return measured if given is None else given
+    if not math.isfinite(given) or given <= 0:
+        return given  # the footsteps' config refuses it with its own sentence
     if abs(given / measured - 1) > HEIGHT_TOLERANCE and not accept_failed_checks:
-        raise InputError(f"--height {given:g} m is {abs(given / measured - 1):.0%} off the {measured:.2f} m the poses "
+        raise InputError(f"--height {given:g} m is {abs(given / measured - 1):.1%} off the {measured:.2f} m the poses "
                          "measured, which moves every footstep off the walked path: leave --height out to use "
                          "theirs, or pass --accept-failed-checks to use yours")
     return given

@@ -131,5 +131,30 @@ def test_resuming_with_other_scene_points_is_refused(walk_folder, tmp_path):
     assert record["scene_inputs"] == {"points": None, "depth": None} and record["occluded"] is None
     write_ply(tmp_path / "p.ply", np.array([[0.0, 0, 0]]), np.zeros((1, 3), np.uint8))
     with_points = walk_recording(walk_folder).model_copy(update={"points": tmp_path / "p.ply"})
-    with pytest.raises(InputError, match="scene inputs"):
+    with pytest.raises(InputError, match="other points or depth images"):
         run_annotate(with_points, tmp_path / "data", profile(), select="every:4")
+
+
+def test_depth_images_pair_with_frames_by_name_or_natural_order(tmp_path):
+    """2.png comes before 10.png (a video's depth numbered without zeros), and an image folder's depth with
+    the same names pairs by name."""
+    import cv2
+
+    from egotrav.annotate.pipeline import depth_images
+    from egotrav.io.video import ImageFolderFrames
+
+    (tmp_path / "depth").mkdir()
+    (tmp_path / "rgb").mkdir()
+    for index in range(12):
+        cv2.imwrite(str(tmp_path / "depth" / f"{index}.png"), np.full((6, 8), 1000 + index, np.uint16))
+        cv2.imwrite(str(tmp_path / "rgb" / f"{index}.png"), np.zeros((6, 8, 3), np.uint8))
+
+    class Video:  # what depth_images reads of a video's frames
+        width, height = 8, 6
+
+        def timestamps(self):
+            return np.arange(12) / 10
+
+    assert [p.stem for p in depth_images(tmp_path / "depth", Video(), 1000)] == [str(i) for i in range(12)]
+    folder = ImageFolderFrames(tmp_path / "rgb", fps=10)
+    assert [p.stem for p in depth_images(tmp_path / "depth", folder, 1000)] == [p.stem for p in folder.files]

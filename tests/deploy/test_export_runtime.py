@@ -147,6 +147,27 @@ def test_predict_again_into_its_folder_replaces_the_earlier_predictions(run, syn
     assert not (tmp_path / "again").exists()
 
 
+def test_a_video_predict_claims_its_frames_before_it_writes_them(run, synthetic_dataset, tmp_path):
+    """predict.json lists a video's frames from the start, so the predictions of a run killed half way are
+    still predict's own: the next run into the folder replaces them."""
+    import json as json_module
+
+    from egotrav.deploy.predict import MARKER
+    from egotrav.io.video import write_video
+
+    images = [cv2.imread(str(p)) for p in sorted((synthetic_dataset / "images").glob("*.png"))[:4]]
+    write_video(images, tmp_path / "clip.mp4", 5.0)
+    run_predict(run, tmp_path / "clip.mp4", tmp_path / "out", threshold=0.5)
+    listed = json_module.loads((tmp_path / "out" / MARKER).read_text())["files"]
+    assert listed == [f"frame_{i:06d}" for i in range(4)]
+    (tmp_path / "out" / MARKER).write_text(json_module.dumps({"files": [f"frame_{i:06d}" for i in range(9)]}))
+    (tmp_path / "two").mkdir()  # as if a run of 9 frames was killed after 4: the next run still owns them
+    for image, name in zip(images, ("a.png", "b.png")):
+        cv2.imwrite(str(tmp_path / "two" / name), image)
+    run_predict(run, tmp_path / "two", tmp_path / "out", threshold=0.5)
+    assert sorted(p.name for p in (tmp_path / "out").glob("*.png")) == ["a.png", "b.png"]
+
+
 def test_runtime_refusals(tmp_path):
     with pytest.raises(InputError, match="does not exist"):
         TraversabilityRuntime(tmp_path / "missing.onnx")

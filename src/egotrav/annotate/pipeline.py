@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import hashlib
 import json
+import re
 import time
 from collections import Counter
 from pathlib import Path
@@ -251,8 +253,7 @@ def run_annotate(recording: Recording, out: Path, profile: Profile, *, select: s
     if points is not None and len(points) == 0:
         raise InputError(f"{recording.points} holds no finite point, so it cannot say which footsteps are hidden: "
                          "give a point cloud with points, or move it away to annotate without one")
-    depth_files = (depth_images(recording.depth, len(frame_times), (source.width, source.height), profile.scene.depth_scale)
-                   if recording.depth is not None else None)
+    depth_files = depth_images(recording.depth, source, profile.scene.depth_scale) if recording.depth is not None else None
     chosen = select_frames(select, frame_times, track.timestamps)
     with exclusive(out, "this dataset"):
         if fresh:
@@ -263,13 +264,12 @@ def run_annotate(recording: Recording, out: Path, profile: Profile, *, select: s
         labeller = Labeller(*labeller_args) if backend == "local" else None
         writer = DatasetWriter(out)
         # What the hidden-footstep checks saw is part of every label, so a dataset keeps one answer.
-        scene_inputs = {name: None if path is None else str(Path(path).resolve())
-                        for name, path in (("points", recording.points), ("depth", recording.depth))}
+        inputs = scene_inputs(recording)
         earlier = {json.dumps(r.get("scene_inputs"), sort_keys=True) for r in writer.records + writer.skipped}
-        if earlier - {json.dumps(scene_inputs, sort_keys=True)}:
-            before = json.loads(sorted(earlier)[0])
-            raise InputError(f"{out} was labelled with the scene inputs {before}, not {scene_inputs}: resuming would "
-                             "mix two in one dataset; pass --fresh to start over, or use another folder")
+        if earlier - {json.dumps(inputs, sort_keys=True)}:
+            raise InputError(f"{out} was labelled with other points or depth images (manifest scene_inputs) than "
+                             "these: resuming would mix two in one dataset; pass --fresh to start over, or use "
+                             "another folder")
         dump_config(profile, Path(out) / "config.yaml")
         remaining = sorted(i for i in chosen if f"frame_{i:06d}" not in writer.done)
         counts: Counter = Counter()
@@ -278,12 +278,12 @@ def run_annotate(recording: Recording, out: Path, profile: Profile, *, select: s
             if labeller is not None:
                 for outcomes in labeller.label_frames(source, set(remaining)) if remaining else ():
                     for outcome in outcomes:
-                        _commit(writer, outcome, counts, scene_inputs)
+                        _commit(writer, outcome, counts, inputs)
                     progress.advance(len(outcomes))
             elif remaining:
                 for outcomes in _ray_chunks(remaining, workers, labeller_args, recording):
                     for outcome in outcomes:
-                        _commit(writer, outcome, counts, scene_inputs)
+                        _commit(writer, outcome, counts, inputs)
                     progress.advance(len(outcomes))
         if profile.confidence.neighbour_agreement > 0:
             add_neighbour_agreement(writer, track, camera, profile)
@@ -295,20 +295,36 @@ def run_annotate(recording: Recording, out: Path, profile: Profile, *, select: s
             "backend": backend, "seconds": round(time.perf_counter() - started, 2)}
 
 
-def depth_images(folder: Path, frames: int, size: tuple[int, int], depth_scale: float) -> list[Path]:
-    """The depth images of a folder in name order, one per frame and of the frames' (width, height), or one
-    sentence (the first image's size is checked now, the others as they are read)."""
+def depth_images(folder: Path, source, depth_scale: float) -> list[Path]:
+    """The depth image of each frame, or one sentence: by name for an image folder whose images have the same
+    names, else in natural order (2.png before 10.png), one per frame; the first image's size is checked now,
+    the others as they are read."""
     if not Path(folder).is_dir():
         raise InputError(f"--depth {folder} is not a folder of depth images")
-    files = sorted(p for p in Path(folder).iterdir() if p.suffix.lower() in (".png", ".tif", ".tiff", ".npy"))
+    files = sorted((p for p in Path(folder).iterdir() if p.suffix.lower() in (".png", ".tif", ".tiff", ".npy")),
+                   key=lambda p: [int(part) if part.isdigit() else part for part in re.split(r"(\d+)", p.stem)])
+    frames = len(source.timestamps())
     if len(files) != frames:
         raise InputError(f"--depth {folder} holds {len(files)} depth images for {frames} frames: it needs one per "
                          "frame, in the frames' order")
+    by_name = {p.stem: p for p in files}
+    if isinstance(source, ImageFolderFrames) and set(by_name) == {p.stem for p in source.files}:
+        files = [by_name[p.stem] for p in source.files]
     height, width = read_depth(files[0], depth_scale).shape
-    if (width, height) != size:
-        raise InputError(f"{files[0]} is {width}x{height}, but the frames are {size[0]}x{size[1]}: the depth must be "
-                         "aligned to them")
+    if (width, height) != (source.width, source.height):
+        raise InputError(f"{files[0]} is {width}x{height}, but the frames are {source.width}x{source.height}: the "
+                         "depth must be aligned to them")
     return files
+
+
+def scene_inputs(recording: Recording) -> dict:
+    """What the hidden-footstep checks read, by content (a file replaced under the same name is another input)."""
+    points = recording.points
+    depth = sorted(Path(recording.depth).iterdir()) if recording.depth is not None else None
+    return {"points": None if points is None else {"path": str(Path(points).resolve()),
+                                                    "sha256": hashlib.sha256(Path(points).read_bytes()).hexdigest()},
+            "depth": None if depth is None else {"path": str(Path(recording.depth).resolve()), "files": len(depth),
+                                                 "bytes": sum(p.stat().st_size for p in depth if p.is_file())}}
 
 
 def add_neighbour_agreement(writer: DatasetWriter, track, camera, profile: Profile) -> None:

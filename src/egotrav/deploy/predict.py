@@ -40,10 +40,12 @@ def run_predict(model: Path, source: Path, out: Path, threshold: float, fps: flo
         raise InputError(f"--out {out} is the input folder: predictions would overwrite the images")
     earlier = _earlier_predictions(Path(out))
     (out / "overlays").mkdir(parents=True, exist_ok=True)
-    # Until this run ends, the marker claims every name an earlier run wrote and every name this one will.
-    write_json(out / MARKER, {"model": str(model), "source": str(source), "files": sorted(set(earlier) | set(names or []))})
-    count, traversable, written = 0, [], set()
     total = frames.declared_frames if isinstance(frames, VideoFrames) else None  # a folder has a len()
+    planned = names if names is not None else [f"frame_{i:06d}" for i in range(total or 0)]
+    # Until this run ends, the marker claims every name an earlier run wrote and every name this one will, so
+    # a run killed half way still owns what it wrote.
+    write_json(out / MARKER, {"model": str(model), "source": str(source), "files": sorted(set(earlier) | set(planned))})
+    count, traversable, written = 0, [], set()
     for frame in tracked(frames, "predict", total):
         name = names[frame.index] if names else f"frame_{frame.index:06d}"
         prediction = runtime.predict(frame.image)
@@ -67,11 +69,13 @@ def _earlier_predictions(out: Path) -> list[str]:
     marker = out / MARKER
     if marker.is_file():
         try:
-            files = json.loads(marker.read_text()).get("files", [])
+            files = json.loads(marker.read_text()).get("files")
         except (json.JSONDecodeError, AttributeError, UnicodeDecodeError):
-            raise InputError(f"{marker} is damaged: delete it (and the predictions beside it), or choose another "
-                             "--out folder") from None
-        return [name for name in files if isinstance(name, str) and "/" not in name and name not in ("", ".", "..")]
+            files = None
+        if not isinstance(files, list) or not all(isinstance(name, str) for name in files):
+            raise InputError(f"{marker} is damaged (it must list the files predict wrote): delete it and the "
+                             "predictions beside it, or choose another --out folder")
+        return [name for name in files if "/" not in name and "\\" not in name and name not in ("", ".", "..")]
     found = [*out.glob("*.png"), *(out / "overlays").glob("*.png")]
     if found:
         raise InputError(f"{out} already holds {len(found)} PNG files that egotrav predict did not write: "

@@ -13,6 +13,7 @@ AMX neither beats fp32 (67 ms); int8 is for CPUs that have them.
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import cv2
@@ -24,8 +25,11 @@ from egotrav.model.preprocess import preprocess
 
 #: At most this many calibration frames, evenly spaced over the dataset.
 CALIBRATION_FRAMES = 300
-#: A calibration image whose grey levels vary less than this (standard deviation) is blank.
+#: A calibration image whose grey levels vary less than this (standard deviation) is blank, and one whose mean
+#: grey level lies outside this range is too dark or too bright to stand for real frames: its ranges would
+#: clip them (6 real frames darkened to 4 % gave an int8 model 0.05-0.08 off fp32 on normal frames).
 BLANK_STD = 2.0
+MEAN_GREY = (16.0, 240.0)
 #: The int8 graph is checked against the float one on this many calibration frames ...
 CHECK_FRAMES = 20
 #: ... and refused when their probabilities differ by more than this on average. The demo's and the tests'
@@ -42,19 +46,25 @@ def calibration_frames(folder: Path, preprocessing: dict, limit: int = CALIBRATI
     if not files:
         raise InputError(f"--calibration {folder} holds no images (give a dataset folder with images/)")
     chosen = [files[i] for i in np.linspace(0, len(files) - 1, min(limit, len(files))).round().astype(int)]
-    frames, spread = [], []
+    frames, unusable = [], []
     for path in dict.fromkeys(chosen):
         image = cv2.imread(str(path), cv2.IMREAD_COLOR)
         if image is None:
             raise InputError(f"{path} is not a readable image")
-        spread.append(float(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY).std()))
+        grey = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        if grey.std() < BLANK_STD or not MEAN_GREY[0] <= grey.mean() <= MEAN_GREY[1]:
+            unusable.append(path)
+            continue
         frames.append(preprocess(image, preprocessing["image_size"], preprocessing["image_mean"],
                                  preprocessing["image_std"], preprocessing["channels"])[None])
-    blank = sum(value < BLANK_STD for value in spread)
-    if 2 * blank >= len(spread):
-        raise InputError(f"{blank} of the {len(spread)} calibration images of {folder} are blank (they vary by less "
-                         f"than {BLANK_STD} grey levels): int8 ranges learnt from them would clip real frames; give "
-                         "frames of the run's kind")
+    if len(unusable) >= len(frames):
+        raise InputError(f"{len(unusable)} of the {len(unusable) + len(frames)} calibration images of {folder} are "
+                         f"blank, too dark or too bright (grey spread under {BLANK_STD:g}, or mean outside "
+                         f"{MEAN_GREY[0]:g}-{MEAN_GREY[1]:g}): int8 ranges learnt from them would clip real frames; "
+                         "give frames of the run's kind")
+    if unusable:
+        print(f"egotrav export: {len(unusable)} blank, too dark or too bright calibration images left out "
+              f"(first {unusable[0].name})", file=sys.stderr)
     return frames
 
 
