@@ -141,10 +141,16 @@ def ground_agreement(label: np.ndarray, world_from_camera: np.ndarray, other: np
     `config.neighbour_max_distance_m`: a grid of `label`'s pixels is cast onto the plane {x . up = ground},
     which the other camera sees through a homography (its distortion included). None when that common
     ground holds too little traversable label to judge (fewer than `neighbour_min_pixels` of the grid)."""
-    v, u, points, seen = _ground_rays(label.shape, world_from_camera, camera, up, ground,
-                                      config.neighbour_max_distance_m)
+    rays = _ground_rays(label.shape, world_from_camera, camera, up, ground, config.neighbour_max_distance_m)
+    return _agreement(label, rays, other, other_from_camera, camera, config)
+
+
+def _agreement(label: np.ndarray, rays, other: np.ndarray, other_from_camera: np.ndarray, camera: CameraModel,
+               config: ConfidenceConfig) -> float | None:
+    """ground_agreement with `label`'s grid already cast onto the ground (`rays`, from _ground_rays)."""
+    v, u, points, seen = rays
     there, in_front = camera.project(transform_points(invert_pose(other_from_camera), points), min_depth=0.1)
-    seen &= in_front & camera.in_image(there)
+    seen = seen & in_front & camera.in_image(there)
     if not seen.any():
         return None
     mine = label[v[seen], u[seen]] > 0
@@ -169,11 +175,15 @@ def neighbour_agreements(records: list[dict], labels: dict, track, camera: Camer
         gaps = np.abs(times - times[i])
         usable = (gaps >= config.neighbour_min_gap_s) & (gaps <= config.neighbour_max_gap_s)
         earlier, later = np.flatnonzero(usable[:i])[::-1], i + 1 + np.flatnonzero(usable[i + 1:])
+        neighbours = [*earlier[:config.neighbour_count], *later[:config.neighbour_count]]
         scores = []
-        for j in [*earlier[:config.neighbour_count], *later[:config.neighbour_count]]:
-            score = ground_agreement(labels[record["id"]](), poses[i], labels[ordered[j]["id"]](), poses[j],
-                                     camera, track.up, record["ground_height"], config)
-            if score is not None:
-                scores.append(score)
+        if neighbours:  # this sample's grid is cast onto its ground once, for all of its neighbours
+            label = labels[record["id"]]()
+            rays = _ground_rays(label.shape, poses[i], camera, track.up, record["ground_height"],
+                                config.neighbour_max_distance_m)
+            for j in neighbours:
+                score = _agreement(label, rays, labels[ordered[j]["id"]](), poses[j], camera, config)
+                if score is not None:
+                    scores.append(score)
         results[record["id"]] = float(np.mean(scores)) if scores else None
     return results

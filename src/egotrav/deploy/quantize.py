@@ -37,6 +37,11 @@ CHECK_FRAMES = 20
 INT8_TOLERANCE = 0.05
 
 
+def evenly_spaced(items: list, count: int) -> list:
+    """At most `count` of `items`, evenly spaced from the first to the last."""
+    return [items[i] for i in np.linspace(0, len(items) - 1, min(count, len(items))).round().astype(int)]
+
+
 def calibration_frames(folder: Path, preprocessing: dict, limit: int = CALIBRATION_FRAMES) -> list[np.ndarray]:
     """Model inputs (1 x 3 x H x W) of up to `limit` images of a dataset folder (its images/) or an image folder."""
     if not folder.exists():
@@ -45,7 +50,7 @@ def calibration_frames(folder: Path, preprocessing: dict, limit: int = CALIBRATI
     files = sorted(p for p in images.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES) if images.is_dir() else []
     if not files:
         raise InputError(f"--calibration {folder} holds no images (give a dataset folder with images/)")
-    chosen = [files[i] for i in np.linspace(0, len(files) - 1, min(limit, len(files))).round().astype(int)]
+    chosen = evenly_spaced(files, limit)
     frames, unusable = [], []
     for path in dict.fromkeys(chosen):
         image = cv2.imread(str(path), cv2.IMREAD_COLOR)
@@ -75,9 +80,8 @@ def check_int8(float_graph, int8_graph, frames: list[np.ndarray]) -> float:
 
     sessions = [onnxruntime.InferenceSession(g.SerializeToString(), providers=["CPUExecutionProvider"])
                 for g in (float_graph, int8_graph)]
-    picked = [frames[i] for i in np.linspace(0, len(frames) - 1, min(CHECK_FRAMES, len(frames))).round().astype(int)]
     differences = []
-    for pixels in picked:
+    for pixels in evenly_spaced(frames, CHECK_FRAMES):
         fp32, int8 = (1 / (1 + np.exp(-s.run(None, {"pixel_values": pixels})[0])) for s in sessions)
         differences.append(float(np.abs(fp32 - int8).mean()))
     difference = float(np.mean(differences))
