@@ -189,3 +189,20 @@ def test_camera_yaml_has_every_key_orbslam3_requires(tmp_path, camera):
         assert {"string": node.isString(), "int": node.isInt(), "real": node.isReal() or node.isInt()}[kind_of_value], key
     assert storage.getNode("Camera.fps").real() == 30  # 29.97 is read as an integer there
     storage.release()
+
+
+@pytest.mark.parametrize("change, says", [
+    (("image_width: 848", "image_width: 1e999"), "positive whole pixels"),
+    (("rows: 3\n   cols: 3", "rows: 3\n   cols: 4"), "camera_matrix is not a whole matrix"),
+    (("rows: 3\n   cols: 3", "rows: 1\n   cols: 9"), "must be a 3 x 3 matrix"),
+])
+def test_damaged_opencv_values_found_by_fuzzing_are_one_sentence(tmp_path, change, says):
+    """Found by the property tests: an infinite image size overflowed int(), and some damaged matrices made
+    OpenCV's FileNode.mat() abort the process; matrices are now read element by element."""
+    good = ("%YAML:1.0\n---\nimage_width: 848\nimage_height: 480\ncamera_matrix: !!opencv-matrix\n   rows: 3\n"
+            "   cols: 3\n   dt: d\n   data: [ 300., 0., 424., 0., 300., 240., 0., 0., 1. ]\n")
+    (tmp_path / "calib.yaml").write_text(good)
+    assert read_calibration(tmp_path / "calib.yaml", "opencv").camera.width == 848
+    (tmp_path / "calib.yaml").write_text(good.replace(*change))
+    with pytest.raises(InputError, match=says):
+        read_calibration(tmp_path / "calib.yaml", "opencv")

@@ -7,6 +7,7 @@ standard YAML parser rejects, so both are read with OpenCV's own reader.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -140,11 +141,39 @@ def _number(storage: cv2.FileStorage, key: str, path: Path, default: float | Non
     return float(node.real())
 
 
-def _size(storage: cv2.FileStorage, width_key: str, height_key: str) -> tuple[int | None, int | None]:
+def _matrix(node: cv2.FileNode, what: str, path: Path, shape: tuple[int, int] | None = None) -> np.ndarray:
+    """An `!!opencv-matrix` (rows, cols, data) or `!!opencv-nd-matrix` (sizes, data) read element by element:
+    OpenCV's own FileNode.mat() aborts the whole process on some damaged matrices, where this is one
+    sentence. `shape`: the one it must have."""
+    def whole(value: cv2.FileNode) -> int | None:
+        number = value.real() if not value.empty() and (value.isInt() or value.isReal()) else None
+        return int(number) if number is not None and math.isfinite(number) and number == int(number) else None
+
+    dims, data = None, None
+    if node.isMap():
+        data, sizes = node.getNode("data"), node.getNode("sizes")
+        if sizes.isSeq():
+            dims = [whole(sizes.at(i)) for i in range(sizes.size())]
+        else:
+            dims = [whole(node.getNode("rows")), whole(node.getNode("cols"))]
+    if data is None or not data.isSeq() or not dims or any(d is None or d < 1 for d in dims) \
+            or data.size() != math.prod(dims) or not all(data.at(i).isInt() or data.at(i).isReal() for i in range(data.size())):
+        raise InputError(f"{path}: {what} is not a whole matrix (its sizes, and that many numbers in data)")
+    matrix = np.array([data.at(i).real() for i in range(data.size())], dtype=float).reshape(dims)
+    if shape is not None and matrix.shape != shape:
+        raise InputError(f"{path}: {what} must be a {shape[0]} x {shape[1]} matrix, not "
+                         f"{' x '.join(map(str, dims))}")
+    return matrix
+
+
+def _size(storage: cv2.FileStorage, width_key: str, height_key: str, path: Path) -> tuple[int | None, int | None]:
     width, height = storage.getNode(width_key), storage.getNode(height_key)
     if width.empty() or height.empty():
         return None, None
-    return int(width.real()), int(height.real())
+    values = width.real(), height.real()
+    if not all(math.isfinite(value) for value in values):  # CameraModel refuses the other bad sizes
+        raise InputError(f"{path}: the image size must be positive whole pixels, not {values[0]:g}x{values[1]:g}")
+    return int(values[0]), int(values[1])
 
 
 def read_orbslam3(storage: cv2.FileStorage, path: Path) -> Calibration:
@@ -164,11 +193,9 @@ def read_orbslam3(storage: cv2.FileStorage, path: Path) -> Calibration:
             distortion = distortion[:4]
         model = "radtan" if any(distortion) else "pinhole"
         distortion = distortion if model == "radtan" else ()
-    width, height = _size(storage, "Camera.width", "Camera.height")
+    width, height = _size(storage, "Camera.width", "Camera.height", path)
     transform = storage.getNode("IMU.T_b_c1" if prefix == "Camera1." else "Tbc")
-    body_from_camera = np.eye(4) if transform.empty() else np.asarray(transform.mat(), dtype=float)
-    if body_from_camera.shape != (4, 4):
-        raise InputError(f"{path}: the IMU-camera transform must be a 4 x 4 matrix")
+    body_from_camera = np.eye(4) if transform.empty() else _matrix(transform, "the IMU-camera transform", path, (4, 4))
     camera = CameraModel(*intrinsics, model=model, distortion=distortion, width=width, height=height)
     return Calibration(camera, body_from_camera, f"orbslam3:{path}")
 
@@ -181,9 +208,10 @@ def read_opencv(storage: cv2.FileStorage, path: Path) -> Calibration:
     matrix_node = storage.getNode("camera_matrix")
     if matrix_node.empty():
         raise InputError(f"{path} has no camera_matrix")
-    matrix = np.asarray(matrix_node.mat(), dtype=float)
+    matrix = _matrix(matrix_node, "camera_matrix", path, (3, 3))
     coefficients_node = storage.getNode("distortion_coefficients")
-    coefficients = () if coefficients_node.empty() else tuple(np.asarray(coefficients_node.mat(), float).ravel())
+    coefficients = () if coefficients_node.empty() else tuple(_matrix(coefficients_node, "distortion_coefficients",
+                                                                      path).ravel())
     model_node = storage.getNode("distortion_model")
     fisheye = not model_node.empty() and model_node.string().lower() in ("fisheye", "equidistant", "kannala_brandt")
     if fisheye:
@@ -194,7 +222,7 @@ def read_opencv(storage: cv2.FileStorage, path: Path) -> Calibration:
         coefficients = coefficients[:5]
         model = "radtan" if any(coefficients) else "pinhole"
         coefficients = coefficients if model == "radtan" else ()
-    width, height = _size(storage, "image_width", "image_height")
+    width, height = _size(storage, "image_width", "image_height", path)
     try:
         camera = CameraModel(matrix[0, 0], matrix[1, 1], matrix[0, 2], matrix[1, 2], model, coefficients, width, height)
     except ValueError as error:
