@@ -16,6 +16,7 @@ import dataclasses
 import itertools
 import math
 import shutil
+import sqlite3
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,6 +28,14 @@ from egotrav.camera import CameraModel
 from egotrav.config import PosesConfig
 from egotrav.errors import InputError
 from egotrav.logs import Progress, counting_log, output_to
+
+
+#: Mapping and bundle adjustment run on one thread. On all threads, two runs of the bundled walk from the
+#: same database (one beside two busy processes) gave trajectories 6e-14 apart in 317 of their values, so
+#: trajectory.tum differed; on one thread they are byte-identical. Ceres adds up its threads' partial
+#: results in the order they finish. Extraction and matching stay parallel: once images are numbered by
+#: name and each pair's RANSAC is seeded, their results do not depend on which thread finishes first.
+MAPPING_THREADS = 1
 
 
 @dataclass(frozen=True)
@@ -185,6 +194,26 @@ def _features(images: Path, names: list[str], database: Path, config: PosesConfi
     extraction.use_gpu, extraction.num_threads = False, -1
     pycolmap.extract_features(database, images, image_names=names, camera_mode=pycolmap.CameraMode.SINGLE,
                               reader_options=reader, extraction_options=extraction, device=pycolmap.Device.cpu)
+    _number_images_by_name(database)
+
+
+def _number_images_by_name(database: Path) -> None:
+    """Renumber the database's images in name (time) order.
+
+    COLMAP's extractor gives an image its id when its thread finishes, so under parallel extraction the ids
+    follow the scheduler (measured on the bundled walk: two runs swapped the ids of two pairs of images),
+    and matching and mapping visit images in id order: the same frames gave another trajectory. Each image
+    has its own frame and one camera serves all, so the images' ids alone are permuted, with their
+    keypoints and descriptors."""
+    with sqlite3.connect(database) as db:
+        rows = db.execute("SELECT image_id, name FROM images").fetchall()
+        ids = sorted(image_id for image_id, _ in rows)
+        new_id = {old: ids[rank] for rank, (old, _) in enumerate(sorted(rows, key=lambda row: row[1]))}
+        shift = max(ids, default=0) + 1  # out of the way first, so no two rows share an id mid-way
+        for table in ("images", "keypoints", "descriptors"):
+            db.execute(f"UPDATE {table} SET image_id = image_id + ?", (shift,))
+            db.executemany(f"UPDATE {table} SET image_id = ? WHERE image_id = ?",
+                           [(new, old + shift) for old, new in new_id.items()])
 
 
 def _matches(database: Path, config: PosesConfig) -> None:
@@ -192,7 +221,12 @@ def _matches(database: Path, config: PosesConfig) -> None:
     pairing.overlap, pairing.quadratic_overlap = config.sequential_overlap, False
     matching = pycolmap.FeatureMatchingOptions()
     matching.use_gpu = False
-    pycolmap.match_sequential(database, matching_options=matching, pairing_options=pairing, device=pycolmap.Device.cpu)
+    # Each pair's geometric verification seeds its own RANSAC: by default a worker thread's first draw seeds
+    # it from the clock, and the inliers (and everything after them) then differ from run to run.
+    verification = pycolmap.TwoViewGeometryOptions()
+    verification.ransac.random_seed = 0
+    pycolmap.match_sequential(database, matching_options=matching, pairing_options=pairing,
+                              verification_options=verification, device=pycolmap.Device.cpu)
 
 
 def _incremental(images: Path, work: Path, config: PosesConfig, calibration: CameraModel | None, total: int,
@@ -202,7 +236,7 @@ def _incremental(images: Path, work: Path, config: PosesConfig, calibration: Cam
     for seed in range(config.mapping_attempts):
         pycolmap.set_random_seed(seed)
         mapping = pycolmap.IncrementalPipelineOptions()
-        mapping.random_seed = seed
+        mapping.random_seed, mapping.num_threads = seed, MAPPING_THREADS
         mapping.min_model_size = config.min_model_size
         mapping.mapper.init_min_tri_angle = config.init_min_tri_angle
         mapping.ba_refine_focal_length = mapping.ba_refine_extra_params = mapping.ba_refine_principal_point = False
@@ -228,7 +262,8 @@ def _global(images: Path, work: Path, config: PosesConfig, calibration: CameraMo
     """One seeded global mapping (GLOMAP: rotation averaging, then positions and points at once)."""
     pycolmap.set_random_seed(0)
     mapping = pycolmap.GlobalPipelineOptions()
-    mapping.random_seed = 0
+    mapping.random_seed, mapping.num_threads = 0, MAPPING_THREADS
+    mapping.mapper.random_seed, mapping.mapper.num_threads = 0, MAPPING_THREADS
     mapping.min_model_size = config.min_model_size
     adjustment = mapping.mapper.bundle_adjustment
     adjustment.refine_focal_length = adjustment.refine_extra_params = adjustment.refine_principal_point = False
@@ -250,6 +285,7 @@ def _refine_intrinsics(reconstruction: pycolmap.Reconstruction, calibration: Cam
     prior_focal = float(next(iter(reconstruction.cameras.values())).params[0])
     prior_error = reconstruction.compute_mean_reprojection_error()
     adjustment = pycolmap.BundleAdjustmentOptions()
+    adjustment.ceres.solver_options.num_threads = MAPPING_THREADS
     adjustment.refine_focal_length, adjustment.refine_extra_params = True, True
     adjustment.refine_principal_point = False
     pycolmap.bundle_adjustment(reconstruction, adjustment)

@@ -1,0 +1,66 @@
+"""The same recording gives byte-identical poses, footsteps and labels run after run, quiet or beside a busy
+CPU: a comparison between two settings means something only when one setting gives one result."""
+
+import subprocess
+import sys
+from contextlib import contextmanager
+
+from egotrav.annotate.footsteps import run_footsteps
+from egotrav.annotate.pipeline import run_annotate
+from egotrav.config import FootstepsConfig, PosesConfig, load_profile
+from egotrav.io.recording import Recording
+from egotrav.poses.pipeline import run_poses
+from egotrav.poses.result import recording_from_poses
+
+
+@contextmanager
+def busy_cpu(processes: int = 1):
+    """A CPU-bound process beside the work (and beside the suite's other worker): COLMAP's threads then
+    finish in another order than on a quiet machine. Before the fix, two runs of the walk beside two busy
+    processes gave trajectories that differed from the first in 317 values."""
+    load = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(processes)]
+    try:
+        yield
+    finally:
+        for process in load:
+            process.kill()
+            process.wait()
+
+
+def labels_of(poses, out, frames):
+    recording, height = recording_from_poses(poses, None, accept_failed_checks=False)
+    out.mkdir()
+    run_footsteps(recording, out / "footsteps.jsonl", FootstepsConfig(height=height, horizon=3.0))
+    profile = load_profile("urban")
+    profile = profile.model_copy(update={"footsteps": profile.footsteps.model_copy(update={"height": height})})
+    summary = run_annotate(recording, out / "data", profile, select=f"list:{frames}")
+    assert summary["written"] == 2
+    return {path.relative_to(out).as_posix(): path.read_bytes()
+            for path in [out / "footsteps.jsonl", *sorted((out / "data").glob("labels/*.png")),
+                         *sorted((out / "data").glob("masks/*.png"))]}
+
+
+def test_the_global_mapper_repeats_beside_a_busy_cpu(kitti_dir, tmp_path):
+    # Six keyframes of a straight drive: the incremental mapper finds no initial pair, GLOMAP maps them.
+    recording = Recording(path=kitti_dir / "image_0", times=kitti_dir / "times.txt")
+    config, calib = PosesConfig(min_keyframes=3), kitti_dir / "calib.txt"
+    first = run_poses(recording, tmp_path / "first", config, calib=calib, height=1.65)
+    with busy_cpu():
+        run_poses(recording, tmp_path / "again", config, calib=calib, height=1.65)
+    assert first["mapper"] == "global"
+    for name in ("trajectory.tum", "points.ply"):
+        assert (tmp_path / "first" / name).read_bytes() == (tmp_path / "again" / name).read_bytes(), name
+
+
+def test_poses_footsteps_and_labels_repeat_beside_a_busy_cpu(gopro_poses, gopro_video, tmp_path):
+    first, _ = gopro_poses  # the session's run, made beside whatever else the suite runs
+    with busy_cpu():
+        run_poses(Recording(path=gopro_video), tmp_path / "again", PosesConfig())
+    for name in ("trajectory.tum", "camera.yaml", "points.ply"):
+        assert (first / name).read_bytes() == (tmp_path / "again" / name).read_bytes(), name
+    (tmp_path / "frames.txt").write_text("60\n200\n")
+    expected = labels_of(first, tmp_path / "first", tmp_path / "frames.txt")
+    with busy_cpu():
+        again = labels_of(tmp_path / "again", tmp_path / "second", tmp_path / "frames.txt")
+    assert again.keys() == expected.keys() and len(expected) == 5
+    assert [name for name in expected if again[name] != expected[name]] == []
