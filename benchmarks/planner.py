@@ -1,4 +1,4 @@
-"""RRT*'s path cost within its time budget against the optimum of the same cost on the 8-connected grid.
+"""RRT*'s path cost after its iterations against the optimum of the same cost on the 8-connected grid.
 
 Maps: the bundled KITTI frame (30 m at 0.1 m, semantic layer from its hand-drawn traversability image),
 the bundled ORFD frame (10 m at 0.025 m, centred 8 m ahead of the camera, geometric layer only), both
@@ -7,7 +7,7 @@ synthetic 10 m maps at 0.025 m (a wall to go round; a road beside a sidewalk). E
 pairs; the reference is Dijkstra (scipy) over the same per-cell costs. An 8-connected grid path is not
 the continuous optimum (it can be up to 8 % longer), so a ratio below 1 is possible. Prints numbers only.
 
-    .venv/bin/python benchmarks/planner.py [--budget 0.5]
+    .venv/bin/python benchmarks/planner.py [--iterations N]
 """
 
 from __future__ import annotations
@@ -57,7 +57,7 @@ def synthetic_map(kind: str) -> MapFile:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--budget", type=float, default=0.5)
+    parser.add_argument("--iterations", type=int, default=PlanConfig().iterations)
     args = parser.parse_args()
     cases = {
         "KITTI 30 m / 0.1 m": (real_map("kitti_depth", MapConfig(size=30, resolution=0.1), (0, 0), True),
@@ -67,10 +67,10 @@ def main() -> None:
         "synthetic wall": (synthetic_map("wall"), [((1, 5), (9, 5)), ((1, 2), (9, 8))]),
         "synthetic road + sidewalk": (synthetic_map("road"), [((0.5, 5), (9.5, 5)), ((1, 1), (9, 9))]),
     }
-    config = PlanConfig(time_budget_s=args.budget)
-    print(f"machine: {platform.machine()}, {os.cpu_count()} CPUs; RRT* budget {args.budget} s; weights "
+    config = PlanConfig(iterations=args.iterations)
+    print(f"machine: {platform.machine()}, {os.cpu_count()} CPUs; RRT* {args.iterations} iterations; weights "
           f"length {config.w_length}, geometric {config.w_geometric}, semantic {config.w_semantic}")
-    print(f"{'map':28s} {'start -> goal':24s} {'RRT* cost':>10s} {'optimum':>9s} {'ratio':>7s} {'Dijkstra s':>10s}")
+    print(f"{'map':28s} {'start -> goal':24s} {'RRT* cost':>10s} {'optimum':>9s} {'ratio':>7s} {'RRT* s':>7s} {'Dijkstra s':>10s}")
     ratios = []
     for name, (layers, pairs) in cases.items():
         for start, goal in pairs:
@@ -79,7 +79,7 @@ def main() -> None:
             ratio = plan.cost / optimum.cost if plan.solved and optimum.solved else float("nan")
             ratios.append(ratio)
             print(f"{name:28s} {str(start) + ' -> ' + str(goal):24s} {plan.cost:10.3f} {optimum.cost:9.3f} "
-                  f"{ratio:7.3f} {optimum.time_s:10.2f}")
+                  f"{ratio:7.3f} {plan.time_s:7.2f} {optimum.time_s:10.2f}")
     finite = [r for r in ratios if np.isfinite(r)]
     print(f"within 5 %: {sum(r <= 1.05 for r in finite)} of {len(ratios)}; worst ratio {max(finite):.3f}, "
           f"median {float(np.median(finite)):.3f}")

@@ -524,13 +524,14 @@ def navigate(
     goal: Annotated[Optional[str], typer.Option(help="Goal x,y in metres, map frame.")] = None,
     ahead: Annotated[Optional[float], typer.Option(help=_described("PlanConfig", "ahead", "plan"))] = None,
     yaw: Annotated[float, typer.Option(help="Direction of the --ahead goal, degrees left of the robot's heading.")] = 0.0,
+    iterations: Annotated[Optional[int], typer.Option(help=_described("PlanConfig", "iterations", "plan"))] = None,
     time_budget: Annotated[Optional[float], typer.Option(help=_described("PlanConfig", "time_budget_s", "plan"))] = None,
     profile: Profile = "urban",
 ) -> None:
     """Plan a path on a map with RRT*: path length, geometric and semantic traversability in one cost."""
     from egotrav.deploy.navigate import parse_goal, run_navigate
 
-    config = _stage_config(profile, "plan", time_budget_s=time_budget)
+    config = _stage_config(profile, "plan", iterations=iterations, time_budget_s=time_budget)
     result = run_navigate(map_dir, out, config, goal=parse_goal(goal), ahead=ahead, yaw_deg=yaw)
     _table(f"navigate -> {out}", {k: v for k, v in result.items() if k != "weights"})
 

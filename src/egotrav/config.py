@@ -374,7 +374,12 @@ class PlanConfig(BaseModel):
     geometric_limit: float = Field(0.2, ge=0, le=1, description="Cells whose geometric traversability is below "
                                    "this are obstacles.")
     ahead: float = Field(4.0, gt=0, description="Default waypoint distance ahead of the robot, metres (paper: 4 m).")
-    time_budget_s: float = Field(0.5, gt=0, description="Seconds RRT* may spend improving its path.")
+    iterations: int = Field(200, ge=1, description="RRT* iterations (samples drawn) before it stops improving "
+                            "its path: a budget in steps, so a plan does not depend on how busy the machine is. "
+                            "In benchmarks/planner.py 200 kept 10 of 10 paths within 5 % of the grid optimum "
+                            "(100: 9 of 10, worst 1.069).")
+    time_budget_s: float | None = Field(None, gt=0, description="A cap in seconds on top of the iterations (None: "
+                                        "none); a plan it cuts short says so, and is no longer repeatable.")
     planner_range: float | None = Field(None, gt=0, description="Longest single RRT* motion, metres; None: "
                                         "OMPL's choice, a fifth of the map's diagonal (shorter ranges converged "
                                         "slower in benchmarks/planner.py).")

@@ -49,9 +49,18 @@ def test_kitti_plan_keeps_to_the_band_the_semantic_layer_prefers(kitti_map):
     band = (y > 1.5) & (y < 3.0)
     saved.layers["semantic"] = np.where(band[None, :], 1.0, 0.25).repeat(300, axis=0).astype(np.float32)
     start, goal = np.array([7.0, 0.0]), np.array([14.0, 0.0])
-    plan = plan_path(saved, start, goal, PlanConfig(time_budget_s=2.0))  # room for a loaded machine
-    dense = np.concatenate([np.linspace(a, b, 50) for a, b in zip(plan.path[:-1], plan.path[1:])])
-    assert plan.solved and np.mean((dense[:, 1] > 1.5) & (dense[:, 1] < 3.0)) > 0.5
+
+    def in_band(plan) -> float:
+        dense = np.concatenate([np.linspace(a, b, 50) for a, b in zip(plan.path[:-1], plan.path[1:])])
+        return float(np.mean((dense[:, 1] > 1.5) & (dense[:, 1] < 3.0)))
+
+    # Measured over OMPL seeds 1-8 at the default 200 iterations: 0.38-0.59 of the path in the band (at 400:
+    # 0.49-0.58); the path must leave the straight line to reach the band and come back to the goal. Which
+    # seed a test meets depends on the plans its process made before, so the bound sits below that spread;
+    # a planner that ignored the semantic layer would keep the straight line, outside the band.
+    plan = plan_path(saved, start, goal, PlanConfig())
+    assert plan.solved and in_band(plan) > 0.3
+    assert in_band(plan_path(saved, start, goal, PlanConfig(w_semantic=0.0))) < 0.05
 
 
 def test_rgb_and_depth_of_different_sizes_are_one_sentence(data_dir, tmp_path):
@@ -95,7 +104,7 @@ def test_no_path_is_written_as_unsolved_and_reported(tmp_path):
     geometric[60:63, :] = 0.0  # a wall from side to side, 1 m ahead of the robot
     np.savez(tmp_path / "map.npz", geometric=geometric, semantic=np.ones_like(geometric), resolution=np.float64(0.05),
              origin=np.array([-2.5, -2.5]), robot=np.array([0.0, 0.0, 0.0]))
-    result = egotrav("navigate", "--map", tmp_path, "--ahead", 2, "--time-budget", 0.2, "--out", tmp_path / "plan")
-    assert result.returncode == 2 and "no path" in result.stderr
+    result = egotrav("navigate", "--map", tmp_path, "--ahead", 2, "--iterations", 200, "--out", tmp_path / "plan")
+    assert result.returncode == 2 and "no path" in result.stderr and "200 RRT* iterations" in result.stderr
     plan = json.loads((tmp_path / "plan" / "plan.json").read_text())
     assert plan["solved"] is False and plan["cost"] is None and plan["goal"] == [2.0, 0.0]

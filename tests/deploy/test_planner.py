@@ -41,12 +41,15 @@ def test_motion_cost_integrates_the_layers():
 
 def test_the_path_takes_the_sidewalk_when_the_semantic_layer_prefers_it():
     start, goal = np.array([0.5, 5.0]), np.array([9.5, 5.0])  # both on the road, 1 m from the sidewalk
-    with_semantics = plan_path(road_and_sidewalk(), start, goal, PlanConfig(time_budget_s=0.5))
-    without = plan_path(road_and_sidewalk(), start, goal, PlanConfig(time_budget_s=0.5, w_semantic=0.0))
+    with_semantics = plan_path(road_and_sidewalk(), start, goal, PlanConfig())
+    without = plan_path(road_and_sidewalk(), start, goal, PlanConfig(w_semantic=0.0))
     assert with_semantics.solved and without.solved
+    # Measured over OMPL seeds 1-6 at the default 200 iterations (the seed a test meets depends on the plans
+    # its process made before): 0.69-0.76 on the sidewalk with the semantic layer, 0.0 without, and a
+    # straight length of 9.009-9.092 m for 9 m. The bounds sit outside that spread.
     assert on_sidewalk(with_semantics.path) > 0.6
     assert on_sidewalk(without.path) < 0.05
-    assert without.length == pytest.approx(9.0, rel=0.05)  # RRT* in 0.5 s: on a loaded machine 9.21 was seen
+    assert without.length == pytest.approx(9.0, rel=0.05)
     assert np.allclose(with_semantics.path[0], start) and np.allclose(with_semantics.path[-1], goal)
 
 
@@ -56,11 +59,11 @@ def test_obstacles_are_avoided_and_rrt_star_nears_the_grid_optimum():
     grid = layers(geometric, np.ones((200, 200)))
     start, goal = np.array([1.0, 5.0]), np.array([9.0, 5.0])
     optimum = grid_optimum(grid, start, goal, PlanConfig())
-    plan = plan_path(grid, start, goal, PlanConfig(time_budget_s=0.5))
+    plan = plan_path(grid, start, goal, PlanConfig())
     field = CostField(grid, PlanConfig())
     dense = np.concatenate([np.linspace(a, b, 200) for a, b in zip(plan.path[:-1], plan.path[1:])])
     assert all(field.valid[field.cell(x, y)] for x, y in dense)  # no point of the path in an obstacle cell
-    assert plan.cost < 1.10 * optimum.cost
+    assert plan.cost < 1.10 * optimum.cost  # 1.008-1.043 over OMPL seeds 1-6 at 200 iterations
     assert optimum.length > 9.0  # the wall forces a detour
 
 
@@ -72,9 +75,17 @@ def test_endpoints_and_unreachable_goals_are_reported():
         plan_path(grid, np.array([1.0, 1.0]), np.array([20.0, 1.0]), PlanConfig())
     with pytest.raises(InputError, match="untraversable cell"):
         plan_path(grid, np.array([1.0, 1.0]), np.array([5.1, 1.0]), PlanConfig())
-    plan = plan_path(grid, np.array([1.0, 1.0]), np.array([9.0, 1.0]), PlanConfig(time_budget_s=0.2))
-    assert not plan.solved and len(plan.path) == 0
+    plan = plan_path(grid, np.array([1.0, 1.0]), np.array([9.0, 1.0]), PlanConfig(iterations=300))
+    assert not plan.solved and len(plan.path) == 0 and plan.iterations == 300
     assert not grid_optimum(grid, np.array([1.0, 1.0]), np.array([9.0, 1.0]), PlanConfig()).solved
+
+
+def test_a_plan_is_budgeted_in_iterations_and_a_time_cap_says_it_cut_the_plan_short():
+    grid, start, goal = road_and_sidewalk(), np.array([0.5, 5.0]), np.array([9.5, 5.0])
+    plan = plan_path(grid, start, goal, PlanConfig(iterations=400))
+    assert plan.iterations == 400 and not plan.cut_short
+    capped = plan_path(grid, start, goal, PlanConfig(iterations=10**9, time_budget_s=0.05))
+    assert capped.cut_short and capped.iterations < 10**9
 
 
 def test_goal_ahead_turns_by_the_yaw():

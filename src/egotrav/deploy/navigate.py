@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import sys
 import time
 from pathlib import Path
 
@@ -186,6 +187,9 @@ def run_navigate(map_dir: Path, out: Path, config: PlanConfig, goal: tuple[float
     result = {"start": np.round(start, 3).tolist(), "goal": np.round(target, 3).tolist(), **plan.summary(),
               "weights": {"length": config.w_length, "geometric": config.w_geometric, "semantic": config.w_semantic},
               "time_budget_s": config.time_budget_s}
+    if plan.cut_short:
+        print(f"the time cap of {config.time_budget_s} s stopped RRT* after {plan.iterations} of its "
+              f"{config.iterations} iterations: this plan depends on the machine's speed and load", file=sys.stderr)
     write_json(out / "plan.json", result)  # an unsolved plan's infinite cost becomes null
     from egotrav.viz import plot_map
 
@@ -193,5 +197,5 @@ def run_navigate(map_dir: Path, out: Path, config: PlanConfig, goal: tuple[float
     dump_config(config, out / "config.yaml")
     if not plan.solved:
         raise InputError(f"no path from ({start[0]:.2f}, {start[1]:.2f}) to ({target[0]:.2f}, {target[1]:.2f}) m "
-                         f"found in {config.time_budget_s} s (written to {out / 'plan.json'} as unsolved)")
+                         f"found in {plan.iterations} RRT* iterations (written to {out / 'plan.json'} as unsolved)")
     return result

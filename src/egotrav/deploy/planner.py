@@ -12,6 +12,7 @@ override).
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from dataclasses import asdict, dataclass
@@ -37,6 +38,8 @@ class Plan:
     semantic_cost: float
     time_s: float
     planner: str
+    iterations: int = 0  # RRT*'s samples; 0 for the grid search
+    cut_short: bool = False  # the time cap stopped RRT* before its iterations
 
     def summary(self) -> dict:
         numbers = asdict(self)
@@ -129,7 +132,8 @@ def goal_ahead(start: np.ndarray, heading: float, distance: float, yaw: float) -
 
 
 def plan_path(saved: MapFile, start: np.ndarray, goal: np.ndarray, config: PlanConfig) -> Plan:
-    """RRT* from start to goal (map frame, metres) within `config.time_budget_s`."""
+    """RRT* from start to goal (map frame, metres) for `config.iterations` samples, or until the optional
+    `config.time_budget_s` cap."""
     from ompl import base as ob
     from ompl import geometric as og
     from ompl import util as ou
@@ -170,8 +174,12 @@ def plan_path(saved: MapFile, start: np.ndarray, goal: np.ndarray, config: PlanC
     planner.setProblemDefinition(problem)
     planner.setup()
     began = time.perf_counter()
-    planner.solve(float(config.time_budget_s))
+    cap = math.inf if config.time_budget_s is None else config.time_budget_s
+    done = itertools.count(1)  # OMPL asks once per iteration whether to stop
+    planner.solve(ob.PlannerTerminationCondition(
+        lambda: next(done) > config.iterations or time.perf_counter() - began > cap))
     elapsed = time.perf_counter() - began
+    iterations = int(planner.numIterations())
     solved = bool(problem.hasExactSolution())
     if solved:
         solution = problem.getSolutionPath()
@@ -180,7 +188,8 @@ def plan_path(saved: MapFile, start: np.ndarray, goal: np.ndarray, config: PlanC
     else:
         path = np.zeros((0, 2))
         terms = {"cost": math.inf, "length": 0.0, "geometric_cost": 0.0, "semantic_cost": 0.0}
-    return Plan(path, solved, time_s=elapsed, planner="ompl.RRTstar", **terms)
+    return Plan(path, solved, time_s=elapsed, planner="ompl.RRTstar", iterations=iterations,
+                cut_short=iterations < config.iterations, **terms)
 
 
 def grid_optimum(saved: MapFile, start: np.ndarray, goal: np.ndarray, config: PlanConfig) -> Plan:
