@@ -1,5 +1,11 @@
 """egotrav poses at default flags on every bundled clip and on copies a new user would bring (re-encoded with
-no telemetry, as an image folder, in a ROS bag), against ground truth where it exists; and its self-checks."""
+no telemetry, as an image folder, in a ROS bag), against ground truth where it exists; and its self-checks.
+
+The bounds on measured quality: poses repeat byte for byte on this machine (test_repeatable.py), so each
+input has one value here, written beside its bound. Before that (COLMAP numbering images by thread and
+seeding RANSAC from the clock), four runs of the GoPro walk gave camera heights of 1.663-1.681 m and paths
+of 12.41-12.47 m. The bounds leave room for another CPU's floating point or another COLMAP build, which
+move the same input by about that much, and sit far from what a broken reconstruction gives."""
 
 import json
 
@@ -52,7 +58,7 @@ def test_kitti_at_default_flags_is_metric_and_matches_ground_truth(kitti_poses, 
     out, report = kitti_poses
     assert report["registered_keyframes"] == report["total_keyframes"] == 11  # a short clip takes every frame
     ate, scale_error, _ = errors_against_truth(out, kitti_dir)
-    assert ate < 0.01 and abs(scale_error) < 0.03
+    assert ate < 0.01 and abs(scale_error) < 0.03  # measured 0.17 % of the path and +0.52 %
     ours = read_tum(out / "trajectory.tum")
     # World z is up: the car drives level, its median height over the fitted ground plane is the given 1.65 m.
     assert np.ptp(ours.positions[:, 2]) < 0.1 and np.median(ours.positions[:, 2]) == pytest.approx(1.65, abs=0.02)
@@ -82,7 +88,7 @@ def test_kitti_turn_at_default_flags(data_dir, tmp_path):
     report = run_poses(kitti_recording(folder), tmp_path, PosesConfig(), calib=folder / "calib.txt", height=KITTI_HEIGHT)
     assert report["registered_keyframes"] >= 0.95 * report["total_keyframes"]
     ate, scale_error, _ = errors_against_truth(tmp_path, folder)
-    assert ate < 0.01 and abs(scale_error) < 0.03
+    assert ate < 0.01 and abs(scale_error) < 0.03  # measured 0.69 % of the path and -0.28 %
     assert report["failed_checks"] is None
 
 
@@ -132,15 +138,16 @@ def test_gopro_walk_gets_an_imu_scaled_gravity_aligned_trajectory(gopro_poses):
     assert report["registered_keyframes"] == report["total_keyframes"] == 53
     assert report["scale_source"] == "imu" and report["scale_sources_consistent"]
     lengths = report["path_length_m_by_source"]
-    assert abs(lengths["imu"] / lengths["gps"] - 1) < 0.10
-    assert 1.4 < report["camera_height_m"] < 1.9  # cadence and GPS suggest about 1.7 m
-    # Gravity turned by the stabilisation (IORI) agrees with the reconstruction to about 0.6 degrees (1.7 without).
+    assert abs(lengths["imu"] / lengths["gps"] - 1) < 0.10  # measured -6.0 % (12.47 m against 13.26 m)
+    assert 1.4 < report["camera_height_m"] < 1.9  # measured 1.68 m; cadence and GPS suggest about 1.7 m
+    # Gravity turned by the stabilisation (IORI) agrees with the reconstruction to 0.63 degrees (1.7 without);
+    # the ground plane's normal is 1.1 degrees from it.
     assert report["gravity_spread_deg"] < 1.2 and report["gravity_vs_ground_deg"] < 3
-    # The image's own turning rate from the gyroscope explains the reconstruction's turning.
+    # The image's own turning rate from the gyroscope explains the reconstruction's turning (0.24 deg).
     assert report["checks"]["imu_vs_video"]["value"] < 0.5
     assert report["failed_checks"] is None
     camera = read_calibration(out / "camera.yaml").camera
-    assert camera.model == "kannala_brandt" and 340 < camera.fx < 410
+    assert camera.model == "kannala_brandt" and 340 < camera.fx < 410  # measured 374 px
 
 
 @pytest.fixture(scope="module")
@@ -164,6 +171,8 @@ def test_a_walk_without_telemetry_gets_the_imu_runs_length_from_its_height(phone
     recording = Recording(path=folder / "frames", fps=fps) if as_folder else Recording(path=folder / "walk.mp4")
     report = run_poses(recording, tmp_path, PosesConfig(), height=imu_run["camera_height_m"])
     assert report["registered_keyframes"] >= 0.95 * report["total_keyframes"]
+    # Measured +2.6 % (video) and +1.3 % (image folder) against the IMU run: another encoding gives other
+    # features, so the lengths differ by more than the repeatability of one input.
     assert report["path_length_m"] == pytest.approx(imu_run["path_length_m"], rel=0.05)
     assert report["failed_checks"] is None and report["imu"] == "none"
     ours = read_tum(tmp_path / "trajectory.tum")
@@ -257,4 +266,8 @@ def test_gopro_automatic_labels_against_the_hand_labels(gopro_poses, data_dir, t
         truth = cv2.imread(str(data_dir / f"gopro_max_walk/labels/labels/frame_{frame:03d}.png"), cv2.IMREAD_GRAYSCALE)
         label = cv2.imread(str(tmp_path / f"data/labels/frame_{frame:06d}.png"), cv2.IMREAD_GRAYSCALE) > 127
         valid, walkable = truth != 128, truth == 255
+        # Measured 0.884 (frame 60) and 0.927 (frame 200), the same in every run since the poses repeat; the
+        # four differing pre-fix trajectories above gave these values too, and two CI runs saw 0.836 from a
+        # state that was not reproduced. Against the hand labels' convention the labels follow the visible
+        # concrete (README), which 0.85 allows; a label that floods the road or misses the path does not.
         assert (label & walkable & valid).sum() / ((label | walkable) & valid).sum() > 0.85
