@@ -68,8 +68,8 @@ RecordingArg = Annotated[Optional[Path], typer.Argument(metavar="[RECORDING]", h
 FootstepHeight = Annotated[Optional[float], typer.Option(help=_described("FootstepsConfig", "height",
                                                                           extra=" Default with --poses: the height it measured."))]
 Backend = Annotated[str, typer.Option(help="Estimator runtime: auto | pytorch | onnxruntime | openvino (auto: PyTorch "
-                                      "for a run or model folder; for an exported file OpenVINO on a CPU with "
-                                      "native bf16, ONNX Runtime otherwise).")]
+                                      "for a run or model folder; for an exported file the fastest measured at "
+                                      "its first load on this CPU, kept in MODEL.auto.json beside it).")]
 Precision = Annotated[str, typer.Option(help="auto | fp32 | bf16 | int8 (int8 needs a file exported with --int8; bf16 "
                                         "needs OpenVINO on a CPU with AMX or AVX512-BF16).")]
 Frames = Annotated[Optional[Path], typer.Option("--frames", hidden=True)]  # the recording's older spelling

@@ -10,7 +10,6 @@ import torch
 from transformers import SegformerConfig
 
 from egotrav.config import TrainConfig
-from egotrav.deploy import runtime as runtime_module
 from egotrav.deploy.export import FoldedSegformer, export_onnx
 from egotrav.deploy.runtime import TraversabilityRuntime
 from egotrav.errors import InputError
@@ -92,14 +91,6 @@ def test_int8_is_static_quantisation_close_to_fp32_and_leaves_no_stray_file(expo
         assert runtime.precision == "int8"
         for frame in frames():
             assert np.abs(runtime.predict(frame) - fp32.predict(frame)).max() < INT8_TOLERANCE
-
-
-def test_auto_takes_openvino_only_on_a_cpu_with_native_bf16(exports, monkeypatch):
-    monkeypatch.setattr(runtime_module, "native_bf16", lambda: False)
-    assert TraversabilityRuntime(exports["fp32"]).backend == "onnxruntime"
-    assert TraversabilityRuntime(exports["fp32"].with_suffix(".xml")).backend == "openvino"
-    monkeypatch.setattr(runtime_module, "native_bf16", lambda: True)
-    assert runtime_module.choose_backend(exports["fp32"]) == "openvino"
 
 
 def test_exported_models_are_served_without_torch_or_transformers(exports):

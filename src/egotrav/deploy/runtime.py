@@ -5,9 +5,13 @@ shorter side is the training size, normalises it as in training, runs the networ
 low-resolution logits once, straight to the frame's size, before the sigmoid.
 
 Backends: ONNX Runtime (with its CUDA or TensorRT providers where installed) and OpenVINO, which reads the
-same ONNX file. `auto` takes ONNX Runtime on a GPU, OpenVINO on a CPU with native bf16 (AMX or
-AVX512-BF16, where OpenVINO runs bf16 by default and is much faster), and ONNX Runtime otherwise.
-Neither imports torch or transformers; only a PyTorch run does.
+same ONNX file. Neither imports torch or transformers; only a PyTorch run does. An exported model is
+compiled for each input size it meets (static shapes: ONNX Runtime with its free dimensions fixed, OpenVINO
+reshaped, with the latency hint and one stream), and the last `STATIC_SHAPES` sizes stay compiled: on a
+2-core AVX2 CPU the same network ran 1.3x (ONNX Runtime) and 1.7x (OpenVINO) faster static than dynamic
+(issue #22). `auto` measures every backend and precision that can serve the file on a frame of the
+training size, a few passes each, and keeps the fastest; the choice is kept beside the model (see
+`AutoChoice`), so only the first load on a machine measures.
 """
 
 from __future__ import annotations
@@ -15,13 +19,16 @@ from __future__ import annotations
 import importlib.util
 import json
 import os
+import statistics
 import sys
+import time
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from egotrav.errors import InputError
+from egotrav.files import write_json
 from egotrav.model.preprocess import CHANNELS, IMAGE_MEAN, IMAGE_STD, preprocess
 
 #: Metadata keys of an exported model: the preprocessing (image_size, image_mean, image_std, channels) and
@@ -33,7 +40,13 @@ PRECISION_KEY = "egotrav_precision"
 OUTPUT_NAME = "logits"
 BACKENDS = ("auto", "pytorch", "onnxruntime", "openvino")
 PRECISIONS = ("auto", "fp32", "bf16", "int8")
-GPU_PROVIDERS = ("TensorrtExecutionProvider", "CUDAExecutionProvider")
+#: Input sizes whose compiled networks a runtime keeps, the most recently used: a robot's camera gives one
+#: size, a folder of mixed images a few; each compiled size holds its own buffers.
+STATIC_SHAPES = 4
+#: `auto`'s measurement: forward passes per candidate (the first a warm-up, the median of the rest counts),
+#: on a 16:9 frame at the training size (a 640x360 frame at 240 px runs at 240x427).
+AUTO_PASSES = 6
+AUTO_ASPECT = 16 / 9
 
 
 def model_folder(path: Path) -> Path:
@@ -67,15 +80,39 @@ def native_bf16() -> bool:
     return "amx_bf16" in flags or "avx512_bf16" in flags
 
 
-def choose_backend(path: Path) -> str:
-    """The `auto` backend for an exported model (see the module docstring)."""
-    if path.suffix == ".xml":
-        return "openvino"
-    import onnxruntime
+def cpu_name() -> str:
+    """The CPU's model name from /proc/cpuinfo (what the speed of each backend depends on), or "unknown"."""
+    try:
+        lines = Path("/proc/cpuinfo").read_text().splitlines()
+    except OSError:
+        return "unknown"
+    return next((line.split(":", 1)[1].strip() for line in lines if line.startswith("model name")), "unknown")
 
-    if any(p in GPU_PROVIDERS for p in onnxruntime.get_available_providers()):
-        return "onnxruntime"
-    return "openvino" if importlib.util.find_spec("openvino") and native_bf16() else "onnxruntime"
+
+class AutoChoice:
+    """`auto`'s measured choice for one model file, in `<model file>.auto.json` beside it: the backend and
+    precision that ran fastest, with every candidate's milliseconds. It holds for the file as it is (its size
+    and modification time), the CPU model, the thread count and the candidates measured; anything else
+    measures again. A folder that cannot be written just measures at every load."""
+
+    def __init__(self, path: Path, candidates: list[tuple[str, str]], threads: int | None):
+        stat = path.stat()
+        self.file = path.with_name(f"{path.name}.auto.json")
+        self.key = {"size": stat.st_size, "mtime_ns": stat.st_mtime_ns, "cpu": cpu_name(),
+                    "threads": threads or os.cpu_count(), "candidates": [" ".join(c) for c in candidates]}
+
+    def read(self) -> tuple[str, str] | None:
+        try:
+            record = json.loads(self.file.read_text())
+            return tuple(record["choice"]) if record["key"] == self.key else None
+        except (OSError, ValueError, KeyError, TypeError):  # missing, damaged or another layout: measure again
+            return None
+
+    def write(self, choice: tuple[str, str], milliseconds: dict[str, float]) -> None:
+        try:
+            write_json(self.file, {"key": self.key, "choice": list(choice), "ms": milliseconds})
+        except OSError:
+            pass
 
 
 def openvino_cache() -> dict:
@@ -94,11 +131,14 @@ def sigmoid(x: np.ndarray) -> np.ndarray:
 
 
 class TraversabilityRuntime:
-    """`backend`: auto, onnxruntime or openvino (exported models only). `precision`: auto (int8 for an int8
-    export, bf16 for OpenVINO on a CPU with native bf16, fp32 otherwise), fp32, bf16 (OpenVINO on such a
-    CPU) or int8 (an export made with --int8)."""
+    """`backend`: auto (the fastest measured, see the module docstring), onnxruntime or openvino (exported
+    models only). `precision`: auto (int8 for an int8 export; else fp32, or bf16 where measured faster on
+    OpenVINO on a CPU with native bf16), fp32, bf16 (OpenVINO on such a CPU) or int8 (an export made with
+    --int8). `static_shapes`: how many input sizes stay compiled; 0 runs one dynamic-shape network for all
+    sizes. One thread at a time may call `predict`."""
 
-    def __init__(self, path: str | Path, backend: str = "auto", precision: str = "auto", threads: int | None = None):
+    def __init__(self, path: str | Path, backend: str = "auto", precision: str = "auto", threads: int | None = None,
+                 static_shapes: int = STATIC_SHAPES):
         path = Path(path)
         if backend not in BACKENDS:
             raise InputError(f"--backend must be one of {', '.join(BACKENDS)}, not {backend!r}")
@@ -112,23 +152,53 @@ class TraversabilityRuntime:
         if backend == "pytorch":
             raise InputError(f"{path} is an exported model: --backend pytorch is for a run or model folder")
         self.model = None  # the PyTorch module, for a run or model folder only
-        self.backend = choose_backend(path) if backend == "auto" else backend
-        metadata = self._load_onnxruntime(path, threads) if self.backend == "onnxruntime" else self._read_openvino(path)
+        self.static_shapes, self._threads, self._compiled = static_shapes, threads, {}
+        self.backend = ("openvino" if path.suffix == ".xml" else "onnxruntime") if backend == "auto" else backend
+        metadata = self._load_onnxruntime(path) if self.backend == "onnxruntime" else self._read_openvino(path)
         if PREPROCESSING_KEY not in metadata:
             raise InputError(f"{path} was not exported by egotrav export (no preprocessing metadata)")
         settings = json.loads(metadata[PREPROCESSING_KEY])
         self.image_size = settings["image_size"]
         self.mean, self.std = settings.get("image_mean", IMAGE_MEAN), settings.get("image_std", IMAGE_STD)
         self.channels = settings.get("channels", CHANNELS)
-        self.precision = self._precision(path, precision, metadata.get(PRECISION_KEY, "fp32"))
-        if self.backend == "openvino":
-            self._compile_openvino(threads)
+        candidates = self._candidates(path, backend, precision, metadata.get(PRECISION_KEY, "fp32"))
+        if len(candidates) == 1:
+            self._select(path, *candidates[0])
+        else:
+            self._select_fastest(path, candidates)
 
-    def _precision(self, path: Path, asked: str, weights: str) -> str:
-        """The precision asked for, or auto's choice, where the file and the backend can run it."""
-        bf16 = self.backend == "openvino" and native_bf16()
-        if asked == "auto":
-            return "int8" if weights == "int8" else "bf16" if bf16 else "fp32"
+    def _candidates(self, path: Path, backend: str, precision: str, weights: str) -> list[tuple[str, str]]:
+        """Every (backend, precision) asked for, or that `auto` stands for, that can serve the file; where none
+        can, the sentence that says why."""
+        candidates, refusal = [], None
+        for name in self._backends(path, backend):
+            for asked in self._precisions(precision, weights, name):
+                try:
+                    candidates.append((name, self._precision(path, asked, weights, name)))
+                except InputError as error:
+                    refusal = refusal or error
+        if not candidates:
+            raise refusal
+        return candidates
+
+    @staticmethod
+    def _backends(path: Path, asked: str) -> list[str]:
+        """The backends `auto` measures: OpenVINO where installed, and ONNX Runtime for an ONNX file."""
+        if asked != "auto":
+            return [asked]
+        openvino = ["openvino"] if importlib.util.find_spec("openvino") else []
+        return openvino if path.suffix == ".xml" else ["onnxruntime", *openvino]
+
+    @staticmethod
+    def _precisions(asked: str, weights: str, backend: str) -> list[str]:
+        """The precisions `auto` measures on `backend`: the file's own, and bf16 on OpenVINO where native."""
+        if asked != "auto":
+            return [asked]
+        return [weights] if weights == "int8" else ["fp32", "bf16"] if backend == "openvino" and native_bf16() else ["fp32"]
+
+    def _precision(self, path: Path, asked: str, weights: str, backend: str) -> str:
+        """The precision asked for where the file and the backend can run it, or one sentence."""
+        bf16 = backend == "openvino" and native_bf16()
         if asked == "int8" and weights != "int8":
             raise InputError(f"{path} has fp32 weights, so it cannot run at int8: export it with --int8")
         if asked != "int8" and weights == "int8":
@@ -159,21 +229,26 @@ class TraversabilityRuntime:
 
         self._infer = infer
 
-    def _load_onnxruntime(self, path: Path, threads: int | None) -> dict:
+    def _load_onnxruntime(self, path: Path) -> dict:
         import onnxruntime
 
         if path.suffix == ".xml":
             raise InputError(f"{path} is OpenVINO IR: give the .onnx file for onnxruntime, or --backend openvino")
-        options = onnxruntime.SessionOptions()
-        if threads:
-            options.intra_op_num_threads = threads
         try:
-            session = onnxruntime.InferenceSession(str(path), options, providers=onnxruntime.get_available_providers())
+            session = onnxruntime.InferenceSession(str(path), self._onnxruntime_options(), providers=onnxruntime.get_available_providers())
         except Exception as error:  # ONNX Runtime raises its own error classes
             raise InputError(f"{path} is not a loadable ONNX model ({str(error).splitlines()[0]})") from None
         self.logits = session.get_outputs()[0].name == OUTPUT_NAME
-        self._infer = lambda pixels: session.run(None, {"pixel_values": pixels})[0]
+        self._session = session
         return session.get_modelmeta().custom_metadata_map
+
+    def _onnxruntime_options(self):
+        import onnxruntime
+
+        options = onnxruntime.SessionOptions()
+        if self._threads:
+            options.intra_op_num_threads = self._threads
+        return options
 
     def _read_openvino(self, path: Path) -> dict:
         if not importlib.util.find_spec("openvino"):
@@ -193,14 +268,88 @@ class TraversabilityRuntime:
         info = info["framework"] if "framework" in info else {}
         return {key: info[key].astype(str) for key in (PREPROCESSING_KEY, PRECISION_KEY) if key in info}
 
-    def _compile_openvino(self, threads: int | None) -> None:
+    def _select(self, path: Path, backend: str, precision: str) -> None:
+        """Serve with `backend` at `precision`: loads that backend's reader of the file where not yet loaded."""
+        if backend == "onnxruntime" and not hasattr(self, "_session"):
+            self._load_onnxruntime(path)
+        if backend == "openvino" and not hasattr(self, "_network"):
+            self._read_openvino(path)
+        self.backend, self.precision, self._compiled = backend, precision, {}
+        self._compile = self._onnxruntime_compiler(path) if backend == "onnxruntime" else self._openvino_compiler()
+        self._infer = self._compile(None) if self.static_shapes == 0 else self._infer_static
+
+    def _select_fastest(self, path: Path, candidates: list[tuple[str, str]]) -> None:
+        """Serve with the candidate (backend, precision) that ran a frame at the training size fastest, read
+        from the model's AutoChoice or measured now (the winner keeps the network it compiled)."""
+        cache = AutoChoice(path, candidates, self._threads)
+        known = cache.read()
+        if known in candidates:
+            self._select(path, *known)
+            return
+        pixels = np.zeros((1, 3, self.image_size, round(self.image_size * AUTO_ASPECT)), np.float32)
+        milliseconds, served = {}, {}
+        for candidate in candidates:
+            self._select(path, *candidate)
+            times = []
+            for _ in range(AUTO_PASSES):
+                began = time.perf_counter()
+                self._infer(pixels)
+                times.append(1000 * (time.perf_counter() - began))
+            milliseconds[" ".join(candidate)] = round(statistics.median(times[1:]), 2)
+            served[candidate] = self._compile, self._compiled, self._infer
+        best = min(candidates, key=lambda candidate: milliseconds[" ".join(candidate)])
+        (self.backend, self.precision), (self._compile, self._compiled, self._infer) = best, served[best]
+        cache.write(best, milliseconds)
+
+    def _infer_static(self, pixels: np.ndarray) -> np.ndarray:
+        """Run the network compiled for this input size, compiling it on first sight; the least recently used
+        size beyond `static_shapes` is dropped."""
+        shape = pixels.shape
+        infer = self._compiled.pop(shape, None) or self._compile(shape)
+        self._compiled[shape] = infer  # the dict keeps insertion order: most recently used last
+        if len(self._compiled) > self.static_shapes:
+            del self._compiled[next(iter(self._compiled))]
+        return infer(pixels)
+
+    def _onnxruntime_compiler(self, path: Path):
+        """A function from an input shape to an inference function: a session with the input's free dimensions
+        (batch, height, width) fixed to it, or for None the loaded dynamic session."""
+        import onnxruntime
+
+        session = self._session
+        free = {index: name for index, name in enumerate(session.get_inputs()[0].shape) if isinstance(name, str)}
+        providers = session.get_providers()
+
+        def compile(shape):
+            static = session
+            if shape is not None:
+                options = self._onnxruntime_options()
+                for index, name in free.items():
+                    options.add_free_dimension_override_by_name(name, shape[index])
+                static = onnxruntime.InferenceSession(str(path), options, providers=providers)
+            return lambda pixels: static.run(None, {"pixel_values": pixels})[0]
+
+        return compile
+
+    def _openvino_compiler(self):
+        """A function from an input shape to an inference function: the network reshaped to it (None: as read,
+        dynamic) and compiled for latency, one stream."""
         # int8 networks keep some layers in float: those run at bf16 where the CPU has it natively
         bf16 = self.precision == "bf16" or (self.precision == "int8" and native_bf16())
-        config = {"PERFORMANCE_HINT": "LATENCY", "INFERENCE_PRECISION_HINT": "bf16" if bf16 else "f32", **openvino_cache()}
-        if threads:
-            config["INFERENCE_NUM_THREADS"] = threads
-        request = self._core.compile_model(self._network, "CPU", config).create_infer_request()
-        self._infer = lambda pixels: request.infer({0: pixels})[0]
+        config = {"PERFORMANCE_HINT": "LATENCY", "NUM_STREAMS": "1", "INFERENCE_PRECISION_HINT": "bf16" if bf16 else "f32",
+                  **openvino_cache()}
+        if self._threads:
+            config["INFERENCE_NUM_THREADS"] = self._threads
+
+        def compile(shape):
+            network = self._network
+            if shape is not None:
+                network = network.clone()
+                network.reshape(list(shape))
+            request = self._core.compile_model(network, "CPU", config).create_infer_request()
+            return lambda pixels: request.infer({0: pixels})[0]
+
+        return compile
 
     def predict(self, frame_bgr: np.ndarray) -> np.ndarray:
         """H x W float32 traversability in [0, 1] for a BGR uint8 frame of any size."""
