@@ -478,7 +478,7 @@ def evaluate(
 @app.command("map")
 def map_command(
     out: Annotated[Path, typer.Option(help="Map folder: map.npz, one PNG per layer, map.png, map.json.")],
-    recording: Annotated[Optional[Path], typer.Argument(metavar="RGBD", help="Folder with rgb/ and depth/ images of the same names.")] = None,
+    recording: Annotated[Optional[Path], typer.Argument(metavar="RGBD", help="Folder with rgb/ and depth/ images of the same names, or a ROS bag (with --rgb-topic and --depth-topic).")] = None,
     calib: Calib = None,
     poses: Annotated[Optional[Path], typer.Option(help="Camera poses, one per frame in name order: an `egotrav poses` folder or a trajectory file (needed for several frames).")] = None,
     trajectory: Trajectory = None,
@@ -492,6 +492,10 @@ def map_command(
     resolution: Annotated[Optional[float], typer.Option(help=_described("MapConfig", "resolution", "map"))] = None,
     up: Annotated[Optional[str], typer.Option(help="Up in the first camera's frame: x,y,z, or 'ground' for the ground plane in its depth (default 0,-1,0: level).")] = None,
     calib_format: CalibFormat = None,
+    rgb_topic: Annotated[Optional[str], typer.Option("--rgb-topic", "--image-topic", help="Colour image topic of a ROS bag.")] = None,
+    depth_topic: Annotated[Optional[str], typer.Option(help=_recording_help("depth_topic"))] = None,
+    pose_topic: Annotated[Optional[str], typer.Option("--pose-topic", "--odom-topic", help=_recording_help("pose_topic"))] = None,
+    bag_out: Annotated[Optional[Path], typer.Option(help="Also write the run as a ROS 2 bag (MCAP) in this new folder: each frame's traversability (sensor_msgs/Image) and the geometric, semantic and combined layers (nav_msgs/OccupancyGrid).")] = None,
     profile: Profile = "urban",
     rgbd: Annotated[Optional[Path], typer.Option("--rgbd", hidden=True)] = None,
     poses_format: Annotated[Optional[str], typer.Option("--poses-format", hidden=True)] = None,
@@ -501,7 +505,7 @@ def map_command(
 
     folder = _one_of("RGBD", recording, rgbd, "--rgbd")
     if folder is None:
-        raise InputError("give the RGB-D folder (rgb/ and depth/) as the first argument")
+        raise InputError("give the RGB-D folder (rgb/ and depth/) or a ROS bag as the first argument")
     if calib is None:
         raise InputError("pass --calib FILE: the depth camera's intrinsics")
     if poses is not None and poses.is_dir():
@@ -509,11 +513,12 @@ def map_command(
     track = _one_of("--trajectory", trajectory, poses, "--poses FILE")
     fmt = poses_format or trajectory_format
     config = _stage_config(profile, "map", size=size, resolution=resolution, depth_scale=depth_scale)
-    rgbd_input = _recording(folder, trajectory=track, trajectory_format=fmt, calibration=calib,
-                            calibration_format=calib_format)
+    rgbd_input = _recording(folder, image_topic=rgb_topic, trajectory=track, trajectory_format=fmt, calibration=calib,
+                            calibration_format=calib_format, depth_topic=depth_topic, pose_topic=pose_topic)
     ground = up == "ground"
     summary = run_map(rgbd_input, out, config, model=model, traversability=traversability,
-                      up=None if ground else _up(up), ground_up=ground, backend=backend, precision=precision)
+                      up=None if ground else _up(up), ground_up=ground, backend=backend, precision=precision,
+                      bag_out=bag_out, plan=_stage_config(profile, "plan") if bag_out else None)
     _table(f"map -> {out}", {k: v for k, v in summary.items() if k != "layers"})
 
 

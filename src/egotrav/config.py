@@ -361,6 +361,11 @@ class MapConfig(BaseModel):
     ground_max_tilt_deg: float = Field(25.0, gt=0, le=90, description="`--up ground`: planes tilted more than this "
                                        "from the camera's -y are not the ground (walls, cars).")
     ground_samples: int = Field(5000, ge=3, description="`--up ground`: depths drawn at random for the plane fit.")
+    sync_tolerance: float = Field(0.02, ge=0, description="A ROS bag's colour frame is paired with the depth image "
+                                  "whose header stamp is nearest, if within this many seconds (a 30 Hz camera's "
+                                  "frames are 0.033 s apart); frames without one are left out and counted.")
+    pipeline: bool = Field(True, description="Run the estimator on the next frame (and read the one after) in "
+                           "threads while the current frame updates the map; the map is the same either way.")
 
 
 class PlanConfig(BaseModel):

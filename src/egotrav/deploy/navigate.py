@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import cv2
@@ -21,6 +22,7 @@ from egotrav.files import write_json
 from egotrav.io.calibration import read_calibration
 from egotrav.io.imu import write_csv
 from egotrav.io.recording import Recording
+from egotrav.io.rosbag import is_bag
 from egotrav.io.video import IMAGE_SUFFIXES
 from egotrav.logs import tracked
 
@@ -43,24 +45,73 @@ def rgbd_pairs(folder: Path) -> list[tuple[str, Path, Path]]:
     return pairs
 
 
-def _camera_poses(poses: Path | None, count: int, up: np.ndarray | None, trajectory_format: str) -> list[np.ndarray]:
-    """Map-frame camera poses: the first camera at the origin, levelled by `up`; later ones follow `poses`."""
-    level = level_camera_pose(up)
-    if poses is None:
-        if count > 1:
-            raise InputError(f"{count} RGB-D frames need --poses (an egotrav poses folder, or a trajectory file "
-                             "with one camera pose per frame, in name order)")
-        return [level]
-    from egotrav.io.trajectory import read_kitti, read_trajectory
+def _folder_frames(rgbd: Recording, depth_scale: float):
+    """Frames of an RGB-D folder, read as they are asked for: (stem, stamp, BGR image, depth, world_from_camera
+    or None), stamped one second apart (a folder has no clock), the poses from the recording's trajectory
+    (one per frame, in name order); and how many frames there are."""
+    pairs = rgbd_pairs(rgbd.path)
+    poses = [None] * len(pairs)
+    if rgbd.trajectory is not None:
+        from egotrav.io.trajectory import read_kitti, read_trajectory
 
-    # Poses pair with frames by order, so KITTI's poses.txt needs no times.txt here.
-    trajectory = read_kitti(poses, None) if trajectory_format == "kitti" else read_trajectory(poses, trajectory_format)
-    world = list(trajectory.poses)
-    if len(world) != count:
-        raise InputError(f"{poses} holds {len(world)} poses but there are {count} RGB-D frames; give one pose per "
-                         "frame, in the frames' name order")
-    map_from_world = level @ invert_pose(world[0])
-    return [map_from_world @ pose for pose in world]
+        # Poses pair with frames by order, so KITTI's poses.txt needs no times.txt here.
+        fmt = rgbd.trajectory_format
+        trajectory = read_kitti(rgbd.trajectory, None) if fmt == "kitti" else read_trajectory(rgbd.trajectory, fmt)
+        poses = list(trajectory.poses)
+        if len(poses) != len(pairs):
+            raise InputError(f"{rgbd.trajectory} holds {len(poses)} poses but there are {len(pairs)} RGB-D frames; "
+                             "give one pose per frame, in the frames' name order")
+
+    def frames():
+        for index, ((stem, rgb_path, depth_path), pose) in enumerate(zip(pairs, poses)):
+            image = cv2.imread(str(rgb_path), cv2.IMREAD_COLOR)
+            if image is None:
+                raise InputError(f"{rgb_path} is not a readable image")
+            yield stem, float(index), image, read_depth(depth_path, depth_scale), pose
+
+    return frames(), len(pairs)
+
+
+def _bag_frames(rgbd: Recording, config: MapConfig):
+    """Frames of a ROS bag's colour and depth topics, the same items as _folder_frames, posed by the bag's
+    pose or odometry topic where given; frames outside its time span are left out and counted, like those
+    without depth. Returns the frames, the camera's frame id and a function counting what was left out."""
+    from egotrav.io.rosbag import BagRGBD, read_bag_trajectory
+
+    if rgbd.image_topic is None or rgbd.depth_topic is None:
+        raise InputError(f"{rgbd.path} is a ROS bag: pass --rgb-topic and --depth-topic to say which images to map")
+    source = BagRGBD(rgbd.path, rgbd.image_topic, rgbd.depth_topic, config.depth_scale, config.sync_tolerance)
+    trajectory = None if rgbd.pose_topic is None else read_bag_trajectory(rgbd.path, rgbd.pose_topic, source.frame_id)
+    unposed = [0]
+
+    def frames():
+        for index, (stamp, image, depth) in enumerate(source):
+            if trajectory is not None and not trajectory.covers([stamp])[0]:
+                unposed[0] += 1
+                continue
+            yield f"{index:06d}", stamp, image, depth, None if trajectory is None else trajectory.interpolate(stamp)[0]
+
+    return frames(), source.frame_id, lambda: {"without depth": source.skipped, "outside the poses": unposed[0]}
+
+
+def _ahead(items, function, threaded: bool):
+    """function(item) for each item, in order. Threaded, the next one is computed in a worker thread while
+    the caller works on the current one (ONNX Runtime, OpenVINO, OpenCV and the bag's decoding release the
+    GIL); errors reach the caller at the item that raised them."""
+    if not threaded:
+        yield from map(function, items)
+        return
+    items, end = iter(items), object()
+
+    def step():
+        item = next(items, end)
+        return end if item is end else function(item)
+
+    with ThreadPoolExecutor(1) as pool:
+        pending = pool.submit(step)
+        while (result := pending.result()) is not end:
+            pending = pool.submit(step)
+            yield result
 
 
 def _traversability(stem: str, image: np.ndarray, runtime, folder: Path | None) -> np.ndarray | None:
@@ -75,61 +126,140 @@ def _traversability(stem: str, image: np.ndarray, runtime, folder: Path | None) 
     return values.astype(np.float32) / 255.0
 
 
+#: Topics of the ROS 2 bag `egotrav map --bag-out` writes.
+IMAGE_TOPIC = "/egotrav/traversability"
+GRID_TOPIC = "/egotrav/map/{}"
+MAP_FRAME = "map"
+
+
+def _write_grids(bag, saved: MapFile, config: MapConfig, plan: PlanConfig, stamp: float) -> None:
+    """The map's geometric, semantic and combined traversability as OccupancyGrids. A cell is unknown where no
+    depth (geometric) or no traversability value (semantic) reached its footprint; combined is what the
+    planner weighs, 1 - (w_geometric (1 - geometric) + w_semantic (1 - semantic)) / (w_geometric + w_semantic),
+    0 on its obstacles, and known where both are."""
+    from egotrav.deploy.gridmap import footprint
+    from egotrav.deploy.planner import CostField
+
+    box, _ = footprint(saved.grid.resolution, config)
+    known = {"geometric": np.isfinite(saved["slope"]), "semantic": box(saved["semantic_count"]) > 0}
+    known["combined"] = known["geometric"] & known["semantic"]
+    costs, weights = CostField(saved, plan), plan.w_geometric + plan.w_semantic
+    layers = {"geometric": saved["geometric"], "semantic": saved["semantic"],
+              "combined": np.where(costs.valid, 1 - costs.per_metre / weights if weights else 1.0, 0.0)}
+    corner = saved.grid.bounds[0]
+    for name, values in layers.items():  # rows along x here, along y in an OccupancyGrid: transposed
+        bag.occupancy(GRID_TOPIC.format(name), stamp, MAP_FRAME, values.T, known[name].T, saved.grid.resolution, corner)
+
+
 def run_map(rgbd: Recording, out: Path, config: MapConfig, *, model: Path | None = None,
             traversability: Path | None = None, up=None, ground_up: bool = False, backend: str = "auto",
-            precision: str = "auto") -> dict:
-    """Integrate every RGB-D frame of the folder `rgbd.path` (rgb/ and depth/, with its calibration and, for
-    several frames, its trajectory) into one robot-centric map; write map.npz, pictures, map.json.
+            precision: str = "auto", bag_out: Path | None = None, plan: PlanConfig | None = None) -> dict:
+    """Integrate every RGB-D frame of `rgbd` (a folder of rgb/ and depth/ with, for several frames, its
+    trajectory; or a ROS bag's colour, depth and pose topics) into one robot-centric map; write map.npz,
+    pictures, map.json, and with `bag_out` a ROS 2 bag of the run (see MapBagWriter; `plan` weighs its
+    combined layer).
 
     `up` is the up direction in the first camera's frame (None: a level camera); `ground_up` takes it from
     the ground plane in the first depth image instead. `backend` and `precision` choose the estimator's
-    runtime (see deploy/runtime.py). The summary's `loop_hz` is the robot's loop rate: estimator plus map
-    update per frame, without reading the files.
+    runtime (see deploy/runtime.py). With `config.pipeline` the next frame is read and estimated while the
+    current one updates the map. The summary's `estimator_hz` is the estimator's rate (median), `loop_hz`
+    the robot's loop rate: frames through the whole loop per second (the median time between two map
+    updates; for a single frame its estimator plus map update).
     """
     if model is not None and traversability is not None:
         raise InputError("give --model or --traversability, not both")
-    pairs = rgbd_pairs(rgbd.path)
-    calib, depth_scale = rgbd.calibration, config.depth_scale
-    camera = read_calibration(calib, rgbd.calibration_format, rgbd.camera).camera
-    if ground_up:
-        up = ground_up_of(read_depth(pairs[0][2], depth_scale), camera, config)
-    camera_poses = _camera_poses(rgbd.trajectory, len(pairs), None if up is None else np.asarray(up, float),
-                                 rgbd.trajectory_format)
+    camera = read_calibration(rgbd.calibration, rgbd.calibration_format, rgbd.camera).camera
+    if is_bag(rgbd.path):
+        if rgbd.trajectory is not None:
+            raise InputError("a bag's poses come from its --pose-topic or --odom-topic: --poses and --trajectory are "
+                             "for an RGB-D folder")
+        (frames, frame_id, left_out), count = _bag_frames(rgbd, config), None
+    else:
+        if rgbd.image_topic or rgbd.depth_topic or rgbd.pose_topic:
+            raise InputError(f"{rgbd.path} is not a ROS bag: --rgb-topic, --depth-topic and --pose-topic are for one")
+        frames, count = _folder_frames(rgbd, config.depth_scale)
+        frame_id, left_out = "camera", None
+        if count > 1 and rgbd.trajectory is None:
+            raise InputError(f"{count} RGB-D frames need --poses (an egotrav poses folder, or a trajectory file "
+                             "with one camera pose per frame, in name order)")
     runtime = None
     if model is not None:
         from egotrav.deploy.runtime import TraversabilityRuntime
 
         runtime = TraversabilityRuntime(model, backend, precision)
-    out.mkdir(parents=True, exist_ok=True)
-    grid = GridMap(config, center=tuple(camera_poses[0][:2, 3]))
-    points, update_ms, loop_ms, image = 0, [], [], None
-    for (stem, rgb_path, depth_path), pose in tracked(list(zip(pairs, camera_poses)), "map"):
-        image = cv2.imread(str(rgb_path), cv2.IMREAD_COLOR)
-        depth = read_depth(depth_path, depth_scale)
-        if image is None:
-            raise InputError(f"{rgb_path} is not a readable image")
+
+    def estimate(frame):
+        stem, _, image, depth, _ = frame
         if image.shape[:2] != depth.shape:
             raise InputError(f"{stem}: the RGB image is {image.shape[1]}x{image.shape[0]} but the depth image is "
                              f"{depth.shape[1]}x{depth.shape[0]}; they must be pixel-aligned")
         if camera.width is not None and (camera.width, camera.height) != (image.shape[1], image.shape[0]):
-            raise InputError(f"{calib} is for {camera.width}x{camera.height} images, {stem} is "
+            raise InputError(f"{rgbd.calibration} is for {camera.width}x{camera.height} images, {stem} is "
                              f"{image.shape[1]}x{image.shape[0]}")
         began = time.perf_counter()
         semantic = _traversability(stem, image, runtime, traversability)
         if semantic is not None and semantic.shape != depth.shape:
             semantic = cv2.resize(semantic, (depth.shape[1], depth.shape[0]), interpolation=cv2.INTER_LINEAR)
-        estimated = time.perf_counter()
-        grid.move_to(tuple(pose[:2, 3]))
-        points += grid.integrate(depth, camera, pose, semantic)
-        done = time.perf_counter()
-        update_ms.append(1000 * (done - estimated))
-        loop_ms.append(1000 * (done - began))
+        return frame, semantic, 1000 * (time.perf_counter() - began)
+
+    bag = None
+    if bag_out is not None:
+        from egotrav.io.rosbag import MapBagWriter
+
+        bag = MapBagWriter(bag_out)
+    try:
+        summary = _integrate(frames, count, estimate, rgbd, out, config, camera, up, ground_up, bag, frame_id, plan)
+    except BaseException:
+        if bag is not None:
+            bag.discard()
+        raise
+    if bag is not None:
+        summary["bag"] = str(bag.close())
+    summary["semantic"] = (f"model ({runtime.backend} {runtime.precision})" if runtime
+                           else ("images" if traversability else "none"))
+    if left_out is not None:
+        summary["left_out_frames"] = left_out()
+    write_json(out / "map.json", summary)
+    return summary
+
+
+def _integrate(frames, count: int | None, estimate, rgbd: Recording, out: Path, config: MapConfig, camera, up, ground_up: bool, bag,
+               frame_id: str, plan: PlanConfig | None) -> dict:
+    """run_map's loop and its map files: the frames read and estimated `_ahead` of the map update."""
+    read = _ahead(frames, lambda frame: frame, config.pipeline)  # the sensor's side, one frame ahead
+    grid, map_from_world, first, last, image, stamp = None, None, None, None, None, 0.0
+    points, estimator_ms, update_ms, updated = 0, [], [], []
+    for index, ((stem, stamp, image, depth, world), semantic, milliseconds) in enumerate(
+            tracked(_ahead(read, estimate, config.pipeline), "map", count)):
+        began = time.perf_counter()
+        if index == 0:
+            if ground_up:
+                up = ground_up_of(depth, camera, config)
+            level = level_camera_pose(None if up is None else np.asarray(up, float))
+            map_from_world = level if world is None else level @ invert_pose(world)  # the first camera: level
+            grid = GridMap(config, center=tuple(level[:2, 3]))
+        elif world is None:
+            raise InputError(f"{rgbd.path} has several RGB-D frames: they need poses (--pose-topic or --odom-topic "
+                             "for a bag)")
+        last = map_from_world if world is None else map_from_world @ world
+        first = last if first is None else first
+        grid.move_to(tuple(last[:2, 3]))
+        points += grid.integrate(depth, camera, last, semantic)
+        if bag is not None and semantic is not None:
+            bag.image(IMAGE_TOPIC, stamp, frame_id, semantic)
+        updated.append(time.perf_counter())
+        estimator_ms.append(milliseconds)
+        update_ms.append(1000 * (updated[-1] - began))
+    if grid is None:
+        raise InputError(f"{rgbd.path} gave no RGB-D frame to map")
     if points == 0:
         raise InputError(f"no valid depth fell inside the {config.size} m map (check --depth-scale, now "
-                         f"{depth_scale} units per metre, and --size)")
-    last = camera_poses[-1]
+                         f"{config.depth_scale} units per metre, and --size)")
     heading = math.atan2(last[1, 2], last[0, 2])  # the optical axis (camera z) seen from above
+    out.mkdir(parents=True, exist_ok=True)
     saved = grid.save(out / "map.npz", robot=np.array([last[0, 3], last[1, 3], heading]))
+    if bag is not None:
+        _write_grids(bag, saved, config, plan or PlanConfig(), stamp)
     from egotrav.viz import plot_layer, plot_map
 
     for name in LAYERS:
@@ -138,17 +268,16 @@ def run_map(rgbd: Recording, out: Path, config: MapConfig, *, model: Path | None
     dump_config(config, out / "config.yaml")
     layers = saved.layers
     observed = layers["observed"] > 0
-    summary = {
-        "frames": len(pairs), "points": points, "cells": int(saved.grid.cells), "resolution": saved.grid.resolution,
-        "observed_cells": int(observed.sum()), "up_in_first_camera": np.round(camera_poses[0][2, :3], 4).tolist(),
+    loop_ms = np.diff(updated) if len(updated) > 1 else [estimator_ms[0] + update_ms[0]]
+    return {
+        "frames": len(updated), "points": points, "cells": int(saved.grid.cells), "resolution": saved.grid.resolution,
+        "observed_cells": int(observed.sum()), "up_in_first_camera": np.round(first[2, :3], 4).tolist(),
         "median_ground_elevation": round(float(np.nanmedian(layers["elevation_mean"])), 3),
-        "semantic": (f"model ({runtime.backend} {runtime.precision})" if runtime
-                     else ("images" if traversability else "none")),
         "integrate_ms_mean": round(float(np.mean(update_ms)), 2),
-        "loop_hz": round(1000 / max(float(np.median(loop_ms)), 1e-3), 1), "layers": list(LAYERS),
+        "estimator_hz": round(1000 / max(float(np.median(estimator_ms)), 1e-3), 1),
+        "loop_hz": round(1000 / max(float(np.median(loop_ms)), 1e-3), 1), "pipeline": config.pipeline,
+        "layers": list(LAYERS),
     }
-    write_json(out / "map.json", summary)
-    return summary
 
 
 def parse_goal(text: str | None) -> tuple[float, float] | None:

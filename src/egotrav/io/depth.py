@@ -21,8 +21,13 @@ def read_depth(path: str | Path, depth_scale: float) -> np.ndarray:
         raise InputError(f"{path} is not a readable .npy array of depths in metres") from None
     if raw is None or raw.ndim != 2:
         raise InputError(f"{path} is not a single-channel depth image")
+    return depth_in_metres(raw, depth_scale, str(path))
+
+
+def depth_in_metres(raw: np.ndarray, depth_scale: float, what: str) -> np.ndarray:
+    """A depth array from a file or a bag's message as metres (float32, NaN where unknown)."""
     if raw.dtype.kind == "b" or raw.dtype == np.uint8 or raw.dtype.kind not in "uif":
-        raise InputError(f"{path} holds {raw.dtype} values: depth must be 16-bit integers ({depth_scale:g} per "
+        raise InputError(f"{what} holds {raw.dtype} values: depth must be 16-bit integers ({depth_scale:g} per "
                          "metre, --depth-scale) or floats in metres")
     depth = raw.astype(np.float32)
     if raw.dtype.kind in "ui":

@@ -33,6 +33,10 @@ class Recording(BaseModel):
     fps: float | None = Field(None, gt=0, description="Frame rate of an image folder without a times file.")
     image_topic: str | None = Field(None, description="Image topic of a ROS bag.")
     imu_topic: str | None = Field(None, description="IMU topic of a ROS bag (sensor_msgs/Imu), for metric scale.")
+    depth_topic: str | None = Field(None, description="Depth image topic of a ROS bag (sensor_msgs/Image, 16UC1 in "
+                                    "map.depth_scale units per metre or 32FC1 metres), pixel-aligned with the images.")
+    pose_topic: str | None = Field(None, description="Pose topic of a ROS bag: nav_msgs/Odometry (carried to the "
+                                   "camera by /tf_static) or geometry_msgs/PoseStamped (the camera's pose).")
     trajectory: Path | None = Field(None, description="Camera trajectory file.")
     trajectory_format: TrajectoryFormat = Field("tum", description="tum, kitti (with times) or orbslam3.")
     calibration: Path | None = Field(None, description="Calibration file.")

@@ -1,10 +1,13 @@
-"""Images and IMU samples from ROS 1 (.bag) and ROS 2 (folder with metadata.yaml) bags, with no ROS install.
+"""Images, depth, poses and IMU samples from ROS 1 (.bag) and ROS 2 (folder with metadata.yaml) bags, and a
+mapping run written as a ROS 2 bag (MCAP), with no ROS install.
 
 Uses the rosbags library, which reads both generations and knows the standard message types.
 """
 
 from __future__ import annotations
 
+import shutil
+import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -13,10 +16,16 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from egotrav.errors import InputError
+from egotrav.geometry import make_pose
+from egotrav.io.depth import depth_in_metres
 from egotrav.io.imu import ImuSamples
+from egotrav.io.trajectory import Trajectory
 from egotrav.io.video import Frame
 
 IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
+#: Depth image encodings: 16-bit integers (depth_scale units per metre) or 32-bit floats in metres.
+DEPTH_ENCODINGS = {"16UC1": "u2", "mono16": "u2", "32FC1": "f4"}
+POSE_TYPES = ("nav_msgs/msg/Odometry", "geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/PoseWithCovarianceStamped")
 
 
 def is_bag(path: Path) -> bool:
@@ -131,3 +140,141 @@ def read_bag_imu(path: str | Path, topic: str) -> ImuSamples:
         raise InputError(f"{topic} in {path} holds no IMU messages")
     table = np.array(rows)
     return ImuSamples(table[:, 0], table[:, 1:4], table[:, 4:7], frame=f"IMU frame {frame_id!r}")
+
+
+def _depth(message, depth_scale: float, topic: str) -> np.ndarray:
+    """A depth image message as metres (float32, NaN unknown)."""
+    if message.encoding not in DEPTH_ENCODINGS:
+        raise InputError(f"depth on {topic} is {message.encoding!r}; supported: {', '.join(DEPTH_ENCODINGS)}")
+    dtype = np.dtype(DEPTH_ENCODINGS[message.encoding]).newbyteorder(">" if message.is_bigendian else "<")
+    rows = np.asarray(message.data, dtype=np.uint8).reshape(message.height, message.step)
+    raw = np.ascontiguousarray(rows[:, : message.width * dtype.itemsize]).view(dtype).reshape(message.height, message.width)
+    return depth_in_metres(raw.astype(dtype.newbyteorder("=")), depth_scale, f"depth on {topic}")
+
+
+class BagRGBD:
+    """Colour frames of one topic, each paired with the depth image of another whose header stamp is nearest,
+    within `tolerance` seconds; a colour frame with no depth that near is left out and counted in `skipped`.
+    Each item is (stamp, BGR image, depth in metres). Both topics are read in one pass, side by side."""
+
+    def __init__(self, path: str | Path, rgb_topic: str, depth_topic: str, depth_scale: float, tolerance: float):
+        self.path, self.rgb_topic, self.depth_topic = Path(path), rgb_topic, depth_topic
+        self.depth_scale, self.tolerance, self.skipped = depth_scale, tolerance, 0
+        self.frame_id = header_frame(self.path, rgb_topic, IMAGE_TYPES)  # checks the colour topic
+        header_frame(self.path, depth_topic, ("sensor_msgs/msg/Image",))  # and the depth topic, before any work
+
+    def __iter__(self) -> Iterator[tuple[float, np.ndarray, np.ndarray]]:
+        self.skipped = 0
+        depths = ((_stamp(m), m) for _, m in _messages(self.path, self.depth_topic, ("sensor_msgs/msg/Image",)))
+        current = next(depths, None)
+        following = next(depths, None)
+        for msgtype, message in _messages(self.path, self.rgb_topic, IMAGE_TYPES):
+            stamp = _stamp(message)
+            while following is not None and abs(following[0] - stamp) <= abs(current[0] - stamp):
+                current, following = following, next(depths, None)
+            if current is None or abs(current[0] - stamp) > self.tolerance:
+                self.skipped += 1
+                continue
+            yield stamp, _image(msgtype, message), _depth(current[1], self.depth_scale, self.depth_topic)
+
+
+def read_bag_trajectory(path: str | Path, topic: str, camera_frame: str) -> Trajectory:
+    """The camera's trajectory from a topic of nav_msgs/Odometry (the pose of its child_frame_id, carried to
+    the camera by the bag's /tf_static) or of geometry_msgs/PoseStamped (taken as the camera's own pose)."""
+    times, poses, child = [], [], None
+    for msgtype, message in _messages(Path(path), topic, POSE_TYPES):
+        pose = message.pose if msgtype.endswith("PoseStamped") else message.pose.pose
+        if msgtype.endswith("Odometry"):
+            child = message.child_frame_id
+        q, t = pose.orientation, pose.position
+        if not times or _stamp(message) > times[-1]:  # a repeated stamp adds nothing
+            times.append(_stamp(message))
+            poses.append(make_pose(Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix(), [t.x, t.y, t.z]))
+    if not times:
+        raise InputError(f"{topic} in {path} holds no poses")
+    trajectory = Trajectory(np.array(times), np.array(poses), source=f"{topic} in {path}")
+    if child is None or child.lstrip("/") == camera_frame.lstrip("/"):
+        return trajectory
+    body_from_camera = static_transform(path, child, camera_frame)
+    if body_from_camera is None:
+        raise InputError(f"{topic} in {path} tracks {child!r}, and no /tf_static in the bag links it to the "
+                         f"camera's frame {camera_frame!r}")
+    return trajectory.with_body_from_camera(body_from_camera)
+
+
+def _time(store, stamp: float):
+    nanoseconds = int(round(stamp * 1e9))
+    return store.types["builtin_interfaces/msg/Time"](sec=nanoseconds // 10**9, nanosec=nanoseconds % 10**9)
+
+
+class MapBagWriter:
+    """A mapping run as a ROS 2 bag in MCAP storage, in the standard message definitions (so it opens in
+    Foxglove and RViz as it is): each frame's traversability as sensor_msgs/Image (mono8, 255 x p, as the
+    PNGs of `egotrav predict`) and traversability layers as nav_msgs/OccupancyGrid (100 x (1 - p), -1
+    unknown). Written into a temporary folder beside `path`, which becomes `path` only on `close`; `discard`
+    (or an error inside `with`) leaves nothing."""
+
+    def __init__(self, path: str | Path):
+        from rosbags.rosbag2 import StoragePlugin, Writer
+        from rosbags.typesys import Stores, get_typestore
+
+        self.path = Path(path)
+        if self.path.exists():
+            raise InputError(f"{self.path} exists: a ROS 2 bag is written into a new folder")
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._folder = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.", dir=self.path.parent))
+        self.store = get_typestore(Stores.ROS2_HUMBLE)
+        self._writer = Writer(self._folder / "bag", version=9, storage_plugin=StoragePlugin.MCAP)
+        self._writer.open()
+        self._connections: dict[str, object] = {}
+
+    def _write(self, topic: str, message, stamp: float) -> None:
+        msgtype = message.__msgtype__
+        if topic not in self._connections:
+            self._connections[topic] = self._writer.add_connection(topic, msgtype, typestore=self.store)
+        self._writer.write(self._connections[topic], int(round(stamp * 1e9)),
+                           self.store.serialize_cdr(message, msgtype))
+
+    def _header(self, stamp: float, frame_id: str):
+        return self.store.types["std_msgs/msg/Header"](stamp=_time(self.store, stamp), frame_id=frame_id)
+
+    def image(self, topic: str, stamp: float, frame_id: str, traversability: np.ndarray) -> None:
+        """One H x W traversability image in [0, 1]."""
+        pixels = np.round(255 * np.clip(traversability, 0, 1)).astype(np.uint8)
+        height, width = pixels.shape
+        self._write(topic, self.store.types["sensor_msgs/msg/Image"](
+            header=self._header(stamp, frame_id), height=height, width=width, encoding="mono8", is_bigendian=0,
+            step=width, data=pixels.ravel()), stamp)
+
+    def occupancy(self, topic: str, stamp: float, frame_id: str, traversability: np.ndarray, known: np.ndarray,
+                  resolution: float, corner: np.ndarray) -> None:
+        """A layer in [0, 1] whose rows run along y and columns along x (OccupancyGrid's order); `corner` is
+        the world x, y of the first cell's outer corner."""
+        types = self.store.types
+        values = np.where(known, np.round(100 * (1 - np.clip(traversability, 0, 1))), -1).astype(np.int8)
+        rows, columns = values.shape
+        origin = types["geometry_msgs/msg/Pose"](
+            position=types["geometry_msgs/msg/Point"](x=float(corner[0]), y=float(corner[1]), z=0.0),
+            orientation=types["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0))
+        info = types["nav_msgs/msg/MapMetaData"](map_load_time=_time(self.store, stamp), resolution=float(resolution),
+                                                 width=columns, height=rows, origin=origin)
+        self._write(topic, types["nav_msgs/msg/OccupancyGrid"](header=self._header(stamp, frame_id), info=info,
+                                                               data=values.ravel()), stamp)
+
+    def close(self) -> Path:
+        self._writer.close()
+        (self._folder / "bag").rename(self.path)
+        self._folder.rmdir()
+        return self.path
+
+    def discard(self) -> None:
+        shutil.rmtree(self._folder, ignore_errors=True)
+
+    def __enter__(self) -> MapBagWriter:
+        return self
+
+    def __exit__(self, kind, error, trace) -> None:
+        if kind is None:
+            self.close()
+        else:
+            self.discard()
