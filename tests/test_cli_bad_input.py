@@ -230,6 +230,25 @@ def map_cmd(w: World, tmp: Path, *extra, rgbd=None) -> list:
             "--resolution", 0.2, "--out", tmp / "out", *extra]
 
 
+def rgbd_bag(w: World, tmp: Path, frames: int = 1, poses: bool = False) -> Path:
+    """The bundled RGB-D frame `frames` times as a ROS 2 bag (colour, 16-bit depth, PoseStamped with `poses`)."""
+    from .deploy.bags import write_rgbd_bag
+
+    folder = tmp / "rgbd"
+    for sub in ("rgb", "depth"):
+        (folder / sub).mkdir(parents=True)
+        for k in range(frames):
+            shutil.copy(next((w.rgbd / sub).glob("*.png")), folder / sub / f"{k}.png")
+    return write_rgbd_bag(folder, tmp / "bag", [np.eye(4)] * frames if poses else None)
+
+
+def bag_map(w: World, tmp: Path, *extra, frames: int = 1, depth_topic: str | None = None) -> list:
+    from .deploy.bags import DEPTH, RGB
+
+    return map_cmd(w, tmp, "--rgb-topic", RGB, *(["--depth-topic", depth_topic or DEPTH] if depth_topic != "" else []),
+                   *extra, rgbd=rgbd_bag(w, tmp, frames))
+
+
 def map_with(w: World, tmp: Path, layers: bytes | None = None, **arrays) -> Path:
     """A copy of the map with map.npz replaced by bytes, or some of its arrays replaced."""
     target = copy(w.map, tmp, "map")
@@ -489,6 +508,14 @@ CASES = {
     "map: zero up": (lambda w, t: map_cmd(w, t, "--up", "0,0,0"), ["up"]),
     "map: poses fewer than frames": (lambda w, t: map_cmd(w, t, "--poses", text(t, "p.tum", "")), ["p.tum"]),
     "map: without calibration": (lambda w, t: ["map", w.rgbd, "--out", t / "out"], ["--calib"]),
+    "map: bag without a depth topic": (lambda w, t: bag_map(w, t, depth_topic=""), ["--depth-topic"]),
+    "map: bag without that depth topic": (lambda w, t: bag_map(w, t, depth_topic="/nope"), ["/nope", "topics"]),
+    "map: bag's depth topic holds colour": (lambda w, t: bag_map(w, t, depth_topic="/camera/color/image_raw"), ["bgr8"]),
+    "map: bag of several frames without poses": (lambda w, t: bag_map(w, t, frames=2), ["--pose-topic"]),
+    "map: bag with --poses": (lambda w, t: bag_map(w, t, "--poses", w.walk / "trajectory.tum"), ["--pose-topic"]),
+    "map: bag's pose topic holds images": (lambda w, t: bag_map(w, t, "--pose-topic", "/camera/color/image_raw"), ["Odometry"]),
+    "map: topics for a folder": (lambda w, t: map_cmd(w, t, "--rgb-topic", "/camera"), ["not a ROS bag"]),
+    "map: bag out exists": (lambda w, t: map_cmd(w, t, "--bag-out", (t / "run").mkdir() or t / "run"), ["exists"]),
     # navigate
     "navigate: nan goal": (lambda w, t: navigate(w, t, "--goal", "nan,nan"), ["--goal"]),
     "navigate: infinite goal": (lambda w, t: navigate(w, t, "--goal", "inf,0"), ["--goal"]),

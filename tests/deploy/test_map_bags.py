@@ -72,7 +72,8 @@ def test_the_pipelined_loop_makes_the_sequential_map(walk, onnx, tmp_path):  # n
     assert_same_map(tmp_path / "True", tmp_path / "False")
     for pipeline, summary in summaries.items():
         assert summary["frames"] == FRAMES and summary["pipeline"] is pipeline
-        assert summary["estimator_hz"] > 0 and summary["loop_hz"] > 0
+        # the loop runs each frame's estimator once, so it cannot be faster than the estimator (noise aside)
+        assert 0 < summary["loop_hz"] < 1.5 * summary["estimator_hz"]
     semantic = layers(tmp_path / "True")["semantic"]
     assert semantic.std() > 0.01  # the model's varied output did reach the semantic layer
 

@@ -268,7 +268,7 @@ def _integrate(frames, count: int | None, estimate, rgbd: Recording, out: Path, 
     dump_config(config, out / "config.yaml")
     layers = saved.layers
     observed = layers["observed"] > 0
-    loop_ms = np.diff(updated) if len(updated) > 1 else [estimator_ms[0] + update_ms[0]]
+    loop_ms = 1000 * np.diff(updated) if len(updated) > 1 else [estimator_ms[0] + update_ms[0]]
     return {
         "frames": len(updated), "points": points, "cells": int(saved.grid.cells), "resolution": saved.grid.resolution,
         "observed_cells": int(observed.sum()), "up_in_first_camera": np.round(first[2, :3], 4).tolist(),
