@@ -234,8 +234,11 @@ class TraversabilityRuntime:
 
         if path.suffix == ".xml":
             raise InputError(f"{path} is OpenVINO IR: give the .onnx file for onnxruntime, or --backend openvino")
+        options = self._onnxruntime_options()
+        if self.static_shapes:  # this session only tells the metadata and the input's free dimensions: no optimising
+            options.graph_optimization_level = onnxruntime.GraphOptimizationLevel.ORT_DISABLE_ALL
         try:
-            session = onnxruntime.InferenceSession(str(path), self._onnxruntime_options(), providers=onnxruntime.get_available_providers())
+            session = onnxruntime.InferenceSession(str(path), options, providers=onnxruntime.get_available_providers())
         except Exception as error:  # ONNX Runtime raises its own error classes
             raise InputError(f"{path} is not a loadable ONNX model ({str(error).splitlines()[0]})") from None
         self.logits = session.get_outputs()[0].name == OUTPUT_NAME
