@@ -111,7 +111,7 @@ def test_bad_choices_are_one_sentence(exports, tmp_path):
         (lambda: TraversabilityRuntime(exports["int8"], precision="fp32"), "int8 weights"),
         (lambda: TraversabilityRuntime(exports["fp32"].with_suffix(".xml"), "onnxruntime"), "is OpenVINO IR"),
         (lambda: TraversabilityRuntime(exports["model"], "openvino"), "is a PyTorch model"),
-        (lambda: TraversabilityRuntime(exports["fp32"]).predict(np.zeros((8, 8), np.uint8)), "H x W x 3"),
+        (lambda: TraversabilityRuntime(exports["fp32"], "onnxruntime").predict(np.zeros((8, 8), np.uint8)), "H x W x 3"),
         (lambda: export_onnx(exports["model"], tmp_path / "m.onnx", int8=True), "--int8 needs --calibration"),
         (lambda: export_onnx(exports["model"], tmp_path / "m.onnx", int8=True, calibration=tmp_path), "holds no images"),
         (lambda: export_onnx(exports["model"], tmp_path / "m.onnx", calibration=tmp_path), "--calibration is for --int8"),

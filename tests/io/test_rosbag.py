@@ -113,3 +113,57 @@ def test_static_transforms_compose_along_the_tree(tmp_path):
     assert np.allclose(camera_from_imu[:3, :3], expected)
     assert np.allclose(camera_from_imu[:3, 3], 0.0)  # both one metre along the base's x
     assert static_transform(tmp_path / "tf", "camera", "gps") is None
+
+
+def write_rgbd(path, depths: list[tuple[float, str, int, np.ndarray]], rgb_stamps: list[float]):
+    """A ROS 2 bag of 6 x 8 colour frames at `rgb_stamps` and depth images (stamp, encoding, is_bigendian,
+    values) on /depth."""
+    from rosbags.rosbag2 import Writer
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    Header, Time, Image = (store.types[n] for n in ("std_msgs/msg/Header", "builtin_interfaces/msg/Time",
+                                                    "sensor_msgs/msg/Image"))
+
+    def image(t, encoding, bigendian, data, width=8):
+        header = Header(stamp=Time(sec=int(t), nanosec=int(round((t % 1) * 1e9))), frame_id="camera")
+        return Image(header=header, height=6, width=width, encoding=encoding, is_bigendian=bigendian,
+                     step=data.size // 6, data=data.ravel())
+
+    with Writer(path, version=8) as writer:
+        rgb = writer.add_connection("/rgb", Image.__msgtype__, typestore=store)
+        depth = writer.add_connection("/depth", Image.__msgtype__, typestore=store)
+        messages = [(t, rgb, image(t, "bgr8", 0, IMAGES[0])) for t in rgb_stamps]
+        messages += [(t, depth, image(t, encoding, bigendian, values.view(np.uint8)))
+                     for t, encoding, bigendian, values in depths]
+        for t, connection, message in sorted(messages, key=lambda m: m[0]):
+            writer.write(connection, int(t * 1e9), store.serialize_cdr(message, Image.__msgtype__))
+    return path
+
+
+def test_depth_from_a_bag_is_metres_in_each_encoding_paired_by_the_nearest_stamp(tmp_path):
+    from egotrav.io.rosbag import BagRGBD
+
+    millimetres = np.arange(48, dtype=np.uint16).reshape(6, 8) * 100
+    depths = [(100.0, "16UC1", 0, millimetres.astype("<u2")), (100.1, "32FC1", 0, (millimetres / 1000).astype("<f4")),
+              (100.2, "16UC1", 1, millimetres.astype(">u2"))]
+    bag = write_rgbd(tmp_path / "bag", depths, [100.004, 100.098, 100.21, 100.5])
+    source = BagRGBD(bag, "/rgb", "/depth", depth_scale=1000, tolerance=0.02)
+    frames = list(source)
+    assert [round(stamp, 3) for stamp, _, _ in frames] == [100.004, 100.098, 100.21]
+    assert source.skipped == 1  # 100.5 has no depth within 0.02 s
+    expected = np.where(millimetres > 0, millimetres / 1000, np.nan)
+    for _, image, depth in frames:
+        assert image.shape == (6, 8, 3)
+        np.testing.assert_allclose(depth, expected, rtol=1e-6)  # NaN where 0
+
+
+def test_bad_rgbd_and_poses_in_a_bag_are_one_sentence(tmp_path):
+    from egotrav.io.rosbag import BagRGBD, read_bag_trajectory
+
+    bag = write_rgbd(tmp_path / "bag", [(100.0, "8UC1", 0, np.zeros((6, 8), np.uint8))], [100.0])
+    with pytest.raises(InputError, match="'8UC1'; supported: 16UC1"):
+        list(BagRGBD(bag, "/rgb", "/depth", 1000, 0.02))
+    with pytest.raises(InputError, match="no topic /odom"):
+        read_bag_trajectory(bag, "/odom", "camera")
+    with pytest.raises(InputError, match="holds sensor_msgs/msg/Image, not nav_msgs/msg/Odometry"):
+        read_bag_trajectory(bag, "/rgb", "camera")
