@@ -230,8 +230,9 @@ def map_cmd(w: World, tmp: Path, *extra, rgbd=None) -> list:
             "--resolution", 0.2, "--out", tmp / "out", *extra]
 
 
-def rgbd_bag(w: World, tmp: Path, frames: int = 1, poses: bool = False) -> Path:
-    """The bundled RGB-D frame `frames` times as a ROS 2 bag (colour, 16-bit depth, PoseStamped with `poses`)."""
+def rgbd_bag(w: World, tmp: Path, frames: int = 1, poses: bool = False, **odometry) -> Path:
+    """The bundled RGB-D frame `frames` times as a ROS 2 bag (colour, 16-bit depth, with `poses` PoseStamped
+    or as `odometry` says, see write_rgbd_bag)."""
     from .deploy.bags import write_rgbd_bag
 
     folder = tmp / "rgbd"
@@ -239,7 +240,7 @@ def rgbd_bag(w: World, tmp: Path, frames: int = 1, poses: bool = False) -> Path:
         (folder / sub).mkdir(parents=True)
         for k in range(frames):
             shutil.copy(next((w.rgbd / sub).glob("*.png")), folder / sub / f"{k}.png")
-    return write_rgbd_bag(folder, tmp / "bag", [np.eye(4)] * frames if poses else None)
+    return write_rgbd_bag(folder, tmp / "bag", [np.eye(4)] * frames if poses else None, **odometry)
 
 
 def bag_map(w: World, tmp: Path, *extra, frames: int = 1, depth_topic: str | None = None) -> list:
@@ -514,6 +515,9 @@ CASES = {
     "map: bag of several frames without poses": (lambda w, t: bag_map(w, t, frames=2), ["--pose-topic"]),
     "map: bag with --poses": (lambda w, t: bag_map(w, t, "--poses", w.walk / "trajectory.tum"), ["--pose-topic"]),
     "map: bag's pose topic holds images": (lambda w, t: bag_map(w, t, "--pose-topic", "/camera/color/image_raw"), ["Odometry"]),
+    "map: odometry the bag does not link to the camera": (lambda w, t: map_cmd(
+        w, t, "--rgb-topic", "/camera/color/image_raw", "--depth-topic", "/camera/depth/image_raw", "--odom-topic", "/odom",
+        rgbd=rgbd_bag(w, t, 2, poses=True, odometry=True, tf_static=False)), ["/tf_static", "base_link"]),
     "map: topics for a folder": (lambda w, t: map_cmd(w, t, "--rgb-topic", "/camera"), ["not a ROS bag"]),
     "map: bag out exists": (lambda w, t: map_cmd(w, t, "--bag-out", (t / "run").mkdir() or t / "run"), ["exists"]),
     # navigate

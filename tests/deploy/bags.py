@@ -17,9 +17,10 @@ MOUNT = np.array([[0.0, 0.0, 1.0, 0.1], [-1.0, 0.0, 0.0, 0.0], [0.0, -1.0, 0.0, 
 
 
 def write_rgbd_bag(folder: Path, path: Path, camera_poses: list[np.ndarray] | None = None, odometry: bool = False,
-                   depth_offset_s: float = 0.0) -> Path:
+                   depth_offset_s: float = 0.0, tf_static: bool = True) -> Path:
     """The rgb/ and depth/ images of `folder` (name order) as a bag, frame k at EPOCH + 0.1 k s (depth
-    `depth_offset_s` later), with `camera_poses` (world_from_camera, one per frame) where given."""
+    `depth_offset_s` later), with `camera_poses` (world_from_camera, one per frame) where given: as
+    PoseStamped, or with `odometry` as the base's Odometry and (`tf_static`) the base's link to the camera."""
     store = get_typestore(Stores.ROS2_HUMBLE)
     types = store.types
     header_type, time_type = types["std_msgs/msg/Header"], types["builtin_interfaces/msg/Time"]
@@ -44,7 +45,7 @@ def write_rgbd_bag(folder: Path, path: Path, camera_poses: list[np.ndarray] | No
                 connections[topic] = writer.add_connection(topic, message.__msgtype__, typestore=store)
             writer.write(connections[topic], int(round(t * 1e9)), store.serialize_cdr(message, message.__msgtype__))
 
-        if odometry:
+        if odometry and tf_static:
             tf, stamped = types["tf2_msgs/msg/TFMessage"], types["geometry_msgs/msg/TransformStamped"]
             transform, vector = types["geometry_msgs/msg/Transform"], types["geometry_msgs/msg/Vector3"]
             x, y, z, w = Rotation.from_matrix(MOUNT[:3, :3]).as_quat()

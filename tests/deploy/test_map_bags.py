@@ -123,8 +123,9 @@ def test_the_run_is_written_as_a_ros2_mcap_bag_of_standard_messages(walk, tmp_pa
     store = get_typestore(Stores.ROS2_HUMBLE)
     with AnyReader([tmp_path / "run"]) as reader:
         types = {c.topic: c.msgtype for c in reader.connections}
-        assert types == {IMAGE_TOPIC: "sensor_msgs/msg/Image", **{GRID_TOPIC.format(name): "nav_msgs/msg/OccupancyGrid"
-                                                                  for name in ("geometric", "semantic", "combined")}}
+        assert types == {IMAGE_TOPIC: "sensor_msgs/msg/Image", "/tf": "tf2_msgs/msg/TFMessage",
+                         **{GRID_TOPIC.format(name): "nav_msgs/msg/OccupancyGrid"
+                            for name in ("geometric", "semantic", "combined")}}
         for connection in reader.connections:  # the definitions written are ROS 2's own
             assert connection.msgdef.data == store.generate_msgdef(connection.msgtype, ros_version=2)[0]
         messages = {}
@@ -137,6 +138,12 @@ def test_the_run_is_written_as_a_ros2_mcap_bag_of_standard_messages(walk, tmp_pa
         assert (image.encoding, image.height, image.width, image.header.frame_id) == ("mono8", *expected.shape, CAMERA_FRAME)
         assert stamp == image.header.stamp.sec * 10**9 + image.header.stamp.nanosec
         np.testing.assert_array_equal(np.asarray(image.data).reshape(expected.shape), expected)  # 255 x p, as read
+    # /tf: the camera in the map, the first level at the origin and the last where the map's robot is
+    transforms = [message.transforms[0] for _, message in messages["/tf"]]
+    assert [(t.header.frame_id, t.child_frame_id) for t in transforms] == [("map", CAMERA_FRAME)] * FRAMES
+    assert (transforms[0].transform.translation.x, transforms[0].transform.translation.y) == (0, 0)
+    last = transforms[-1].transform.translation
+    assert (last.x, last.y) == pytest.approx(tuple(saved.robot[:2]))
     cells = saved.grid.cells
     for name in ("geometric", "semantic"):
         (_, grid), = messages[GRID_TOPIC.format(name)]

@@ -245,8 +245,10 @@ def _integrate(frames, count: int | None, estimate, rgbd: Recording, out: Path, 
         first = last if first is None else first
         grid.move_to(tuple(last[:2, 3]))
         points += grid.integrate(depth, camera, last, semantic)
-        if bag is not None and semantic is not None:
-            bag.image(IMAGE_TOPIC, stamp, frame_id, semantic)
+        if bag is not None:
+            bag.transform(stamp, MAP_FRAME, frame_id, last)
+            if semantic is not None:
+                bag.image(IMAGE_TOPIC, stamp, frame_id, semantic)
         updated.append(time.perf_counter())
         estimator_ms.append(milliseconds)
         update_ms.append(1000 * (updated[-1] - began))

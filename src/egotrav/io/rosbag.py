@@ -210,7 +210,7 @@ def _time(store, stamp: float):
 class MapBagWriter:
     """A mapping run as a ROS 2 bag in MCAP storage, in the standard message definitions (so it opens in
     Foxglove and RViz as it is): each frame's traversability as sensor_msgs/Image (mono8, 255 x p, as the
-    PNGs of `egotrav predict`) and traversability layers as nav_msgs/OccupancyGrid (100 x (1 - p), -1
+    PNGs of `egotrav predict`), the camera's pose in the map on /tf, and traversability layers as nav_msgs/OccupancyGrid (100 x (1 - p), -1
     unknown). Written into a temporary folder beside `path`, which becomes `path` only on `close`; `discard`
     (or an error inside `with`) leaves nothing."""
 
@@ -224,7 +224,7 @@ class MapBagWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._folder = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.", dir=self.path.parent))
         self.store = get_typestore(Stores.ROS2_HUMBLE)
-        self._writer = Writer(self._folder / "bag", version=9, storage_plugin=StoragePlugin.MCAP)
+        self._writer = Writer(self._folder / "bag", version=8, storage_plugin=StoragePlugin.MCAP)
         self._writer.open()
         self._connections: dict[str, object] = {}
 
@@ -245,6 +245,17 @@ class MapBagWriter:
         self._write(topic, self.store.types["sensor_msgs/msg/Image"](
             header=self._header(stamp, frame_id), height=height, width=width, encoding="mono8", is_bigendian=0,
             step=width, data=pixels.ravel()), stamp)
+
+    def transform(self, stamp: float, parent: str, child: str, parent_from_child: np.ndarray) -> None:
+        """One transform on /tf (where the camera was in the map when a frame was taken)."""
+        types = self.store.types
+        x, y, z, w = Rotation.from_matrix(parent_from_child[:3, :3]).as_quat()
+        t = parent_from_child[:3, 3]
+        stamped = types["geometry_msgs/msg/TransformStamped"](
+            header=self._header(stamp, parent), child_frame_id=child, transform=types["geometry_msgs/msg/Transform"](
+                translation=types["geometry_msgs/msg/Vector3"](x=float(t[0]), y=float(t[1]), z=float(t[2])),
+                rotation=types["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w)))
+        self._write("/tf", types[TF_TYPE](transforms=[stamped]), stamp)
 
     def occupancy(self, topic: str, stamp: float, frame_id: str, traversability: np.ndarray, known: np.ndarray,
                   resolution: float, corner: np.ndarray) -> None:
