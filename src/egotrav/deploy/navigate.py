@@ -231,7 +231,6 @@ def _integrate(frames, count: int | None, estimate, rgbd: Recording, out: Path, 
     points, estimator_ms, update_ms, updated = 0, [], [], []
     for index, ((stem, stamp, image, depth, world), semantic, milliseconds) in enumerate(
             tracked(_ahead(read, estimate, config.pipeline), "map", count)):
-        began = time.perf_counter()
         if index == 0:
             if ground_up:
                 up = ground_up_of(depth, camera, config)
@@ -243,15 +242,16 @@ def _integrate(frames, count: int | None, estimate, rgbd: Recording, out: Path, 
                              "for a bag)")
         last = map_from_world if world is None else map_from_world @ world
         first = last if first is None else first
+        began = time.perf_counter()
         grid.move_to(tuple(last[:2, 3]))
         points += grid.integrate(depth, camera, last, semantic)
+        update_ms.append(1000 * (time.perf_counter() - began))
+        estimator_ms.append(milliseconds)
         if bag is not None:
             bag.transform(stamp, MAP_FRAME, frame_id, last)
             if semantic is not None:
                 bag.image(IMAGE_TOPIC, stamp, frame_id, semantic)
         updated.append(time.perf_counter())
-        estimator_ms.append(milliseconds)
-        update_ms.append(1000 * (updated[-1] - began))
     if grid is None:
         raise InputError(f"{rgbd.path} gave no RGB-D frame to map")
     if points == 0:
