@@ -6,7 +6,8 @@ The estimator is the demo's architecture, Segformer-b0 with 150 ADE20K classes a
 (the demo's training size), randomly initialised (latency does not depend on the weights), exported to
 ONNX. The frame is the bundled ORFD frame at 640x360 (depth resized with nearest neighbours). Estimator
 rows: the whole `predict` (resize, normalise, network, one resize of the logits, sigmoid), timed in
-interleaved rounds after a warm-up, medians. Cold start: a fresh interpreter importing the runtime,
+interleaved rounds after a warm-up, each round in a rotated order (ONNX Runtime's threads spin for a while
+after a run, slowing whichever row comes next), medians. Cold start: a fresh interpreter importing the runtime,
 loading the file with `auto` and predicting one frame, with and without the measured choice cached beside
 the model. Loop: `run_map` over `--frames` copies of the frame along a straight track, a 20 m map of 0.05 m cells
 (the frame's depths start at 5.5 m; 400 x 400 cells, as the paper's 10 m at 0.025 m), its `loop_hz` and
@@ -96,8 +97,10 @@ def main() -> None:
         times = {name: [] for name in rows}
         for name, runtime in rows.items():  # warm-up: compiles the frame's size
             runtime.predict(frame)
-        for _ in range(args.rounds):
-            for name, runtime in rows.items():
+        names = list(rows)
+        for round in range(args.rounds):  # each round starts one row later: no row always follows the same one
+            for name in names[round % len(names):] + names[:round % len(names)]:
+                runtime = rows[name]
                 began = time.perf_counter()
                 runtime.predict(frame)
                 times[name].append(1000 * (time.perf_counter() - began))

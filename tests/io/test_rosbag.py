@@ -163,6 +163,9 @@ def test_bad_rgbd_and_poses_in_a_bag_are_one_sentence(tmp_path):
     bag = write_rgbd(tmp_path / "bag", [(100.0, "8UC1", 0, np.zeros((6, 8), np.uint8))], [100.0])
     with pytest.raises(InputError, match="'8UC1'; supported: 16UC1"):
         list(BagRGBD(bag, "/rgb", "/depth", 1000, 0.02))
+    short = write_rgbd(tmp_path / "short", [(100.0, "16UC1", 0, np.zeros((5, 8), np.uint16))], [100.0])
+    with pytest.raises(InputError, match="holds 80 bytes, not 6 rows of 8 16UC1 pixels"):
+        list(BagRGBD(short, "/rgb", "/depth", 1000, 0.02))
     with pytest.raises(InputError, match="no topic /odom"):
         read_bag_trajectory(bag, "/odom", "camera")
     with pytest.raises(InputError, match="holds sensor_msgs/msg/Image, not nav_msgs/msg/Odometry"):

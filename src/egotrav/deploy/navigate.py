@@ -217,14 +217,16 @@ def run_map(rgbd: Recording, out: Path, config: MapConfig, *, model: Path | None
         summary["bag"] = str(bag.close())
     summary["semantic"] = (f"model ({runtime.backend} {runtime.precision})" if runtime
                            else ("images" if traversability else "none"))
+    if summary["semantic"] == "none":
+        del summary["estimator_hz"]  # nothing was estimated
     if left_out is not None:
         summary["left_out_frames"] = left_out()
     write_json(out / "map.json", summary)
     return summary
 
 
-def _integrate(frames, count: int | None, estimate, rgbd: Recording, out: Path, config: MapConfig, camera, up, ground_up: bool, bag,
-               frame_id: str, plan: PlanConfig | None) -> dict:
+def _integrate(frames, count: int | None, estimate, rgbd: Recording, out: Path, config: MapConfig, camera, up,
+               ground_up: bool, bag, frame_id: str, plan: PlanConfig | None) -> dict:
     """run_map's loop and its map files: the frames read and estimated `_ahead` of the map update."""
     read = _ahead(frames, lambda frame: frame, config.pipeline)  # the sensor's side, one frame ahead
     grid, map_from_world, first, last, image, stamp = None, None, None, None, None, 0.0

@@ -339,8 +339,8 @@ class TraversabilityRuntime:
         dynamic) and compiled for latency, one stream."""
         # int8 networks keep some layers in float: those run at bf16 where the CPU has it natively
         bf16 = self.precision == "bf16" or (self.precision == "int8" and native_bf16())
-        config = {"PERFORMANCE_HINT": "LATENCY", "NUM_STREAMS": "1", "INFERENCE_PRECISION_HINT": "bf16" if bf16 else "f32",
-                  **openvino_cache()}
+        config = {"PERFORMANCE_HINT": "LATENCY", "NUM_STREAMS": "1",
+                  "INFERENCE_PRECISION_HINT": "bf16" if bf16 else "f32", **openvino_cache()}
         if self._threads:
             config["INFERENCE_NUM_THREADS"] = self._threads
 

@@ -147,8 +147,12 @@ def _depth(message, depth_scale: float, topic: str) -> np.ndarray:
     if message.encoding not in DEPTH_ENCODINGS:
         raise InputError(f"depth on {topic} is {message.encoding!r}; supported: {', '.join(DEPTH_ENCODINGS)}")
     dtype = np.dtype(DEPTH_ENCODINGS[message.encoding]).newbyteorder(">" if message.is_bigendian else "<")
-    rows = np.asarray(message.data, dtype=np.uint8).reshape(message.height, message.step)
-    raw = np.ascontiguousarray(rows[:, : message.width * dtype.itemsize]).view(dtype).reshape(message.height, message.width)
+    data = np.asarray(message.data, dtype=np.uint8)
+    if message.step < message.width * dtype.itemsize or data.size != message.height * message.step:
+        raise InputError(f"a depth image on {topic} holds {data.size} bytes, not {message.height} rows of "
+                         f"{message.width} {message.encoding} pixels")
+    rows = data.reshape(message.height, message.step)
+    raw = np.ascontiguousarray(rows[:, : message.width * dtype.itemsize]).view(dtype)
     return depth_in_metres(raw.astype(dtype.newbyteorder("=")), depth_scale, f"depth on {topic}")
 
 
@@ -210,9 +214,9 @@ def _time(store, stamp: float):
 class MapBagWriter:
     """A mapping run as a ROS 2 bag in MCAP storage, in the standard message definitions (so it opens in
     Foxglove and RViz as it is): each frame's traversability as sensor_msgs/Image (mono8, 255 x p, as the
-    PNGs of `egotrav predict`), the camera's pose in the map on /tf, and traversability layers as nav_msgs/OccupancyGrid (100 x (1 - p), -1
-    unknown). Written into a temporary folder beside `path`, which becomes `path` only on `close`; `discard`
-    (or an error inside `with`) leaves nothing."""
+    PNGs of `egotrav predict`), the camera's pose in the map on /tf, and traversability layers as
+    nav_msgs/OccupancyGrid (100 x (1 - p), -1 unknown). Written into a temporary folder beside `path`,
+    which becomes `path` only on `close`; `discard` (or an error inside `with`) leaves nothing."""
 
     def __init__(self, path: str | Path):
         from rosbags.rosbag2 import StoragePlugin, Writer
