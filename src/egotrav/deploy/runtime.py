@@ -8,8 +8,8 @@ Backends: ONNX Runtime (with its CUDA or TensorRT providers where installed) and
 same ONNX file. Neither imports torch or transformers; only a PyTorch run does. An exported model is
 compiled for each input size it meets (static shapes: ONNX Runtime with its free dimensions fixed, OpenVINO
 reshaped, with the latency hint and one stream), and the last `STATIC_SHAPES` sizes stay compiled: on a
-2-core AVX2 CPU, OpenVINO ran the demo's network 2.3x faster static than dynamic, ONNX Runtime about as
-fast (benchmarks/robot_loop.py). `auto` measures every backend and precision that can serve the file on a frame of the
+2-core AVX2 CPU, OpenVINO ran the demo's network 2x faster static than dynamic; ONNX Runtime was not
+faster static (benchmarks/robot_loop.py). `auto` measures every backend and precision that can serve the file on a frame of the
 training size, a few passes each, and keeps the fastest; the choice is kept beside the model (see
 `AutoChoice`), so only the first load on a machine measures.
 """
