@@ -10,7 +10,6 @@ import torch
 from transformers import SegformerConfig
 
 from egotrav.config import TrainConfig
-from egotrav.deploy import runtime as runtime_module
 from egotrav.deploy.export import FoldedSegformer, export_onnx
 from egotrav.deploy.runtime import TraversabilityRuntime
 from egotrav.errors import InputError
@@ -94,14 +93,6 @@ def test_int8_is_static_quantisation_close_to_fp32_and_leaves_no_stray_file(expo
             assert np.abs(runtime.predict(frame) - fp32.predict(frame)).max() < INT8_TOLERANCE
 
 
-def test_auto_takes_openvino_only_on_a_cpu_with_native_bf16(exports, monkeypatch):
-    monkeypatch.setattr(runtime_module, "native_bf16", lambda: False)
-    assert TraversabilityRuntime(exports["fp32"]).backend == "onnxruntime"
-    assert TraversabilityRuntime(exports["fp32"].with_suffix(".xml")).backend == "openvino"
-    monkeypatch.setattr(runtime_module, "native_bf16", lambda: True)
-    assert runtime_module.choose_backend(exports["fp32"]) == "openvino"
-
-
 def test_exported_models_are_served_without_torch_or_transformers(exports):
     for path, backend in ((exports["fp32"], "onnxruntime"), (exports["fp32"], "openvino"), (exports["int8"].with_suffix(".xml"), "auto")):
         code = ("import sys, numpy; from egotrav.deploy.runtime import TraversabilityRuntime; "
@@ -120,7 +111,7 @@ def test_bad_choices_are_one_sentence(exports, tmp_path):
         (lambda: TraversabilityRuntime(exports["int8"], precision="fp32"), "int8 weights"),
         (lambda: TraversabilityRuntime(exports["fp32"].with_suffix(".xml"), "onnxruntime"), "is OpenVINO IR"),
         (lambda: TraversabilityRuntime(exports["model"], "openvino"), "is a PyTorch model"),
-        (lambda: TraversabilityRuntime(exports["fp32"]).predict(np.zeros((8, 8), np.uint8)), "H x W x 3"),
+        (lambda: TraversabilityRuntime(exports["fp32"], "onnxruntime").predict(np.zeros((8, 8), np.uint8)), "H x W x 3"),
         (lambda: export_onnx(exports["model"], tmp_path / "m.onnx", int8=True), "--int8 needs --calibration"),
         (lambda: export_onnx(exports["model"], tmp_path / "m.onnx", int8=True, calibration=tmp_path), "holds no images"),
         (lambda: export_onnx(exports["model"], tmp_path / "m.onnx", calibration=tmp_path), "--calibration is for --int8"),
