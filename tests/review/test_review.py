@@ -1,6 +1,8 @@
 """The review page in a real headless Chromium (Debian's, driven by Playwright), and its server's refusals."""
 
 import json
+import shutil
+import socket
 import subprocess
 import sys
 import urllib.error
@@ -99,7 +101,7 @@ def test_only_manifest_ids_are_served(dataset):
     with ReviewServer(dataset, port=0) as server:
         def status(path: str, body: dict | None = None) -> int:
             request = urllib.request.Request(server.url + path, data=body and json.dumps(body).encode(),
-                                             headers={"Content-Type": "application/json"})
+                                             headers={"Content-Type": "application/json", "Origin": server.url[:-1]})
             try:
                 with urllib.request.urlopen(request) as response:
                     return response.status
@@ -151,3 +153,131 @@ def test_decisions_tolerate_a_missing_file_but_not_a_hand_edited_line(tmp_path):
         (tmp_path / "review.jsonl").write_text(good + bad)
         with pytest.raises(InputError, match="review.jsonl line 3"):
             decisions(tmp_path)
+
+
+def ask(server: ReviewServer, method: str, path: str, headers: dict[str, str | None] | None = None,
+        body: bytes = b"", close: bool = True) -> tuple[int, dict | bytes]:
+    """One raw HTTP request, headers exactly as given (None leaves a default one out): (status, answer), the
+    answer parsed when it is JSON. `close=False` keeps the sending side open, as a stalling client does."""
+    port = server.httpd.server_address[1]
+    fields = {"Host": f"127.0.0.1:{port}", "Origin": f"http://127.0.0.1:{port}", "Content-Type": "application/json",
+              "Content-Length": str(len(body)), **(headers or {})}
+    head = f"{method} {path} HTTP/1.1\r\n" + "".join(f"{k}: {v}\r\n" for k, v in fields.items() if v is not None)
+    with socket.create_connection(("127.0.0.1", port), timeout=10) as connection:
+        connection.sendall(head.encode("latin-1") + b"\r\n" + body)
+        if close:
+            connection.shutdown(socket.SHUT_WR)
+        answer = b""
+        while chunk := connection.recv(65536):
+            answer += chunk
+    status_line, _, rest = answer.partition(b"\r\n")
+    content = rest.partition(b"\r\n\r\n")[2]
+    try:
+        content = json.loads(content)
+    except ValueError:
+        pass
+    return int(status_line.split()[1]), content
+
+
+def decide(server: ReviewServer, body, **headers) -> tuple[int, dict | bytes]:
+    return ask(server, "POST", "/api/decision", headers, body if isinstance(body, bytes) else json.dumps(body).encode())
+
+
+def test_requests_addressed_to_another_name_are_refused(dataset):
+    """DNS rebinding: a page of evil.example whose name now points at 127.0.0.1 sends Host: evil.example."""
+    with ReviewServer(dataset, port=0) as server:
+        port = server.httpd.server_address[1]
+        for host in ("127.0.0.1", "localhost", "LOCALHOST", "[::1]"):
+            assert ask(server, "GET", "/api/dataset", {"Host": f"{host}:{port}"})[0] == 200, host
+        for host in ("evil.example", f"evil.example:{port}", "127.0.0.1", f"127.0.0.1:{port + 1}", "", None):
+            status, answer = ask(server, "GET", "/api/dataset", {"Host": host})
+            assert status == 403 and "addressed to" in answer["error"], host
+        assert decide(server, {"id": "frame_000001", "decision": "kept"}, Host=f"evil.example:{port}")[0] == 403
+    assert not (dataset / "review.jsonl").exists()
+
+
+def test_decisions_are_taken_from_the_page_itself_only(dataset):
+    with ReviewServer(dataset, port=0) as server:
+        port = server.httpd.server_address[1]
+        for origin in ("http://evil.example", f"http://localhost:{port}", "null", None):
+            status, answer = decide(server, {"id": "frame_000001", "decision": "kept"}, Origin=origin)
+            assert status == 403 and "review page itself" in answer["error"], origin
+        assert not (dataset / "review.jsonl").exists()
+        same = {"Host": f"localhost:{port}", "Origin": f"http://localhost:{port}"}
+        assert decide(server, {"id": "frame_000001", "decision": "kept"}, **same)[0] == 200
+    assert decisions(dataset) == {"frame_000001": "kept"}
+
+
+def test_a_body_needs_a_length_within_the_cap_and_the_schema_of_a_decision(dataset):
+    good = json.dumps({"id": "frame_000001", "decision": "kept"}).encode()
+    with ReviewServer(dataset, port=0) as server:
+        assert decide(server, good, **{"Content-Length": None})[0] == 411
+        for length in ("-1", "abc", "1e3", "²", "0x10"):
+            # The sending side stays open: a server that waited for the body would never answer.
+            status, answer = ask(server, "POST", "/api/decision", {"Content-Length": length}, good, close=False)
+            assert status == 400 and "Content-Length" in answer["error"], length
+        assert ask(server, "POST", "/api/decision", {"Content-Length": str(10**9)}, good, close=False)[0] == 413
+        for body in (b"", b"not json", b"\xff\xfe", b"[" * 60000, b'["frame_000001", "kept"]',
+                     {"id": ["frame_000001"], "decision": "kept"}, {"id": {"a": 1}, "decision": "kept"},
+                     {"id": 3, "decision": "kept"}, {"decision": "kept"}, {"id": "frame_000001"},
+                     {"id": "frame_000001", "decision": "kept", "extra": 1}, {"id": "frame_000001", "decision": None}):
+            status, answer = decide(server, body)
+            assert status == 400 and answer["error"].startswith("a decision is a JSON object"), body
+        assert decide(server, {"id": "frame_000099", "decision": "kept"})[0] == 404
+        assert decide(server, good)[0] == 200  # still serving after every refusal
+    assert decisions(dataset) == {"frame_000001": "kept"}
+
+
+def test_links_out_of_the_dataset_are_not_followed(dataset, tmp_path):
+    secret = tmp_path / "secret.png"
+    secret.write_bytes(b"not for the page")
+    (dataset / "masks" / "frame_000001.png").unlink()
+    (dataset / "masks" / "frame_000001.png").symlink_to(secret)
+    (dataset / "masks" / "frame_000003.png").unlink()
+    (dataset / "masks" / "frame_000003.png").symlink_to("/etc/hostname")
+    (dataset / "masks" / "frame_000000.png").unlink()
+    (dataset / "masks" / "frame_000000.png").mkdir()
+    (dataset / "masks" / "frame_000002.png").unlink()
+    (dataset / "masks" / "frame_000002.png").symlink_to(dataset / "images" / "frame_000002.png")  # inside: fine
+    with ReviewServer(dataset, port=0) as server:
+        for sample_id in ("frame_000001", "frame_000003", "frame_000000"):
+            assert ask(server, "GET", f"/files/masks/{sample_id}.png")[0] == 404, sample_id
+        assert ask(server, "GET", "/files/masks/frame_000002.png") == (
+            200, (dataset / "images" / "frame_000002.png").read_bytes())
+    shutil.move(dataset / "labels", tmp_path / "labels")
+    (dataset / "labels").symlink_to(tmp_path / "labels")  # a whole folder linked out
+    with ReviewServer(dataset, port=0) as server:
+        assert ask(server, "GET", "/files/labels/frame_000001.png")[0] == 404
+
+
+def test_lines_others_add_while_the_page_runs_survive(dataset):
+    """A person's or another tool's lines, even one left without its final newline, stay; the latest line
+    for an id is its decision, which the page shows."""
+    review = dataset / "review.jsonl"
+    with ReviewServer(dataset, port=0) as server:
+        assert decide(server, {"id": "frame_000001", "decision": "rejected"})[0] == 200
+        with review.open("a") as stream:
+            stream.write('{"id": "frame_000003", "decision": "kept", "by": "hand"}\n{"id": "frame_000001", "decision": "kept"}')
+        assert ask(server, "GET", "/api/dataset")[1]["decisions"] == {"frame_000001": "kept", "frame_000003": "kept"}
+        assert decide(server, {"id": "frame_000000", "decision": "rejected"})[0] == 200
+        assert decide(server, {"id": "frame_000003", "decision": "rejected"})[0] == 200
+    lines = [json.loads(line) for line in review.read_text().splitlines()]
+    assert [(line["id"], line["decision"]) for line in lines] == [
+        ("frame_000001", "rejected"), ("frame_000003", "kept"), ("frame_000001", "kept"),
+        ("frame_000000", "rejected"), ("frame_000003", "rejected")]
+    assert lines[1]["by"] == "hand"
+    assert decisions(dataset) == {"frame_000001": "kept", "frame_000003": "rejected", "frame_000000": "rejected"}
+
+
+def test_review_jsonl_is_never_written_through_a_link(dataset, tmp_path):
+    elsewhere = tmp_path / "elsewhere.jsonl"
+    elsewhere.write_text("")
+    (dataset / "review.jsonl").symlink_to(elsewhere)
+    with pytest.raises(InputError, match="review.jsonl is not a regular file"):
+        ReviewServer(dataset, port=0)
+    (dataset / "review.jsonl").unlink()
+    with ReviewServer(dataset, port=0) as server:
+        (dataset / "review.jsonl").symlink_to(elsewhere)  # put there while the page runs
+        status, answer = decide(server, {"id": "frame_000001", "decision": "kept"})
+        assert status == 409 and "cannot be appended to" in answer["error"]
+    assert elsewhere.read_text() == ""

@@ -1,26 +1,34 @@
 """A local web page to keep or reject each sample of a dataset, one key press per decision.
 
 The standard library's http.server is enough for one person on one machine: the page gets one JSON listing
-of the samples and skipped frames, fetches each sample's images, and posts one request per decision. Only
-ids read from the manifest are served, and each decision rewrites DATASET/review.jsonl atomically: the
-only file the page writes into the dataset. The dataset's lock is held while serving, so no annotate run
-changes the samples under review.
+of the samples and skipped frames, fetches each sample's images, and posts one request per decision. Each
+decision is one line appended to DATASET/review.jsonl, the only file the page writes into the dataset, so
+lines a person or another tool added meanwhile stay. The dataset's lock is held while serving, so no annotate
+run changes the samples under review.
+
+Any web page the reviewer has open can send requests to 127.0.0.1, and one behind a DNS name it rebinds to
+127.0.0.1 can read the answers too, so the server answers only requests addressed to itself by name
+(127.0.0.1, localhost or [::1] with its port), takes decisions only from its own page (the POST's Origin),
+and serves only the regular files of manifest ids that lie inside the dataset once links are followed.
 """
 
 from __future__ import annotations
 
 import contextlib
 import json
+import os
 import threading
 import webbrowser
 from datetime import datetime, timezone
 from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
+from typing import Literal
 from urllib.parse import unquote, urlsplit
 
+from pydantic import BaseModel, ConfigDict, StrictStr, ValidationError
+
 from egotrav.errors import InputError
-from egotrav.files import write_text
 from egotrav.io.dataset import DatasetReader, read_lines
 from egotrav.io.lock import exclusive
 
@@ -30,11 +38,24 @@ STATIC = Path(__file__).with_name("static")
 PAGES = {"/": ("index.html", "text/html"), "/review.js": ("review.js", "text/javascript"),
          "/review.css": ("review.css", "text/css")}
 IMAGE_FOLDERS = ("images", "masks", "labels")
+#: The names a request may address the server by (DNS rebinding gives any other name the server's address).
+LOCAL_NAMES = ("127.0.0.1", "localhost", "[::1]")
+#: The largest decision body read: a decision is under 100 bytes.
+MAX_BODY = 65536
+
+
+class Decision(BaseModel):
+    """One decision the page posts: exactly an id (a string) and a decision."""
+
+    model_config = ConfigDict(extra="forbid")
+    id: StrictStr
+    decision: Literal[DECISIONS]
 
 
 def review_entries(dataset: str | Path) -> list[dict]:
-    """The lines of DATASET/review.jsonl, strictly: the page rewrites it whole and atomically, so a line cut
-    short or a decision other than rejected or kept was written by hand, and is one sentence."""
+    """The lines of DATASET/review.jsonl, strictly: the page appends each decision as one whole line in one
+    write, so a line cut short or a decision other than rejected or kept was written by hand, and is one
+    sentence. A later line for an id overrides an earlier one."""
     path = Path(dataset) / REVIEW_NAME
     if not path.is_file():
         return []
@@ -94,7 +115,12 @@ class ReviewServer:
                 "skipped": read_lines(self.dataset / "skips.jsonl"),
             }
             self.samples = {r["id"] for r in records}
-            self.entries = {entry["id"]: entry for entry in review_entries(self.dataset)}
+            self.review_file = self.dataset / REVIEW_NAME
+            if self.review_file.is_symlink() or (self.review_file.exists() and not self.review_file.is_file()):
+                raise InputError(f"{self.review_file} is not a regular file (a link or a folder): the page writes "
+                                 "its decisions there, so delete or move it")
+            review_entries(self.dataset)  # a hand-edited line is one sentence now, not a page that cannot load
+            self._root = self.dataset.resolve()
             self._saving = threading.Lock()
             try:
                 self.httpd = ThreadingHTTPServer((host, port), _Handler)
@@ -109,26 +135,42 @@ class ReviewServer:
         host, port = self.httpd.server_address[:2]
         return f"http://{host}:{port}/"
 
+    def local_names(self) -> set[str]:
+        """The Host headers a request to this server may carry (a browser leaves out port 80)."""
+        port = self.httpd.server_address[1]
+        return {f"{name}:{port}" for name in LOCAL_NAMES} | (set(LOCAL_NAMES) if port == 80 else set())
+
     def image(self, path: str) -> Path | None:
-        """The file for /files/FOLDER/ID.png, where FOLDER is one of IMAGE_FOLDERS and ID a manifest id."""
+        """The file for /files/FOLDER/ID.png, where FOLDER is one of IMAGE_FOLDERS and ID a manifest id, if it
+        is a regular file inside the dataset once every link is followed (a shared dataset may hold links)."""
         folder, _, name = path.removeprefix("/files/").partition("/")
         sample_id = name.removesuffix(".png")
         if not (path.startswith("/files/") and folder in IMAGE_FOLDERS and name.endswith(".png")
                 and sample_id in self.samples):
             return None
-        return self.dataset / folder / f"{sample_id}.png"
+        file = (self.dataset / folder / f"{sample_id}.png").resolve()
+        return file if file.is_relative_to(self._root) and file.is_file() else None
 
-    def decide(self, sample_id: str, decision: str) -> dict:
-        """Record a decision and rewrite review.jsonl (temporary file, then rename: never a half file)."""
-        entry = {"id": sample_id, "decision": decision, "time": datetime.now(timezone.utc).isoformat(timespec="seconds")}
+    def decide(self, decision: Decision) -> dict:
+        """Append the decision to review.jsonl as one line in one write (never a half line); a file that a hand
+        edit left without a final newline gets one first. A link put there meanwhile is not followed."""
+        entry = {**decision.model_dump(), "time": datetime.now(timezone.utc).isoformat(timespec="seconds")}
+        line = (json.dumps(entry) + "\n").encode()
         with self._saving:
-            self.entries[sample_id] = entry
-            write_text(self.dataset / REVIEW_NAME, "".join(json.dumps(e) + "\n" for e in self.entries.values()))
+            descriptor = os.open(self.review_file, os.O_RDWR | os.O_APPEND | os.O_CREAT | os.O_NOFOLLOW, 0o644)
+            try:
+                size = os.fstat(descriptor).st_size
+                if size and os.pread(descriptor, 1, size - 1) != b"\n":
+                    line = b"\n" + line
+                os.write(descriptor, line)
+            finally:
+                os.close(descriptor)
         return entry
 
     def state(self) -> dict:
+        """The listing with the decisions as review.jsonl holds them now (others may have added lines)."""
         with self._saving:
-            return {**self.listing, "decisions": {i: e["decision"] for i, e in self.entries.items()}}
+            return {**self.listing, "decisions": decisions(self.dataset)}
 
     def __enter__(self) -> ReviewServer:
         self._thread = threading.Thread(target=self.httpd.serve_forever, daemon=True)
@@ -147,38 +189,73 @@ class ReviewServer:
 
 
 class _Handler(BaseHTTPRequestHandler):
+    timeout = 30  # seconds a client may stall mid-request before its thread gives up
+
     def do_GET(self) -> None:
         review: ReviewServer = self.server.review
+        if not self._addressed_to_us():
+            return
         path = unquote(urlsplit(self.path).path)
         if path in PAGES:
             file, kind = PAGES[path]
             self._send((STATIC / file).read_bytes(), f"{kind}; charset=utf-8")
         elif path == "/api/dataset":
-            self._send(json.dumps(review.state()).encode(), "application/json")
-        elif (file := review.image(path)) is not None and file.is_file():
+            try:
+                self._send(json.dumps(review.state()).encode(), "application/json")
+            except InputError as error:  # review.jsonl edited by hand into something that is not decisions
+                self._refuse(HTTPStatus.CONFLICT, str(error))
+        elif (file := review.image(path)) is not None:
             self._send(file.read_bytes(), "image/png", cache=True)
         else:
-            self.send_error(HTTPStatus.NOT_FOUND)
+            self._refuse(HTTPStatus.NOT_FOUND, "no such page or sample image")
 
     def do_POST(self) -> None:
         review: ReviewServer = self.server.review
+        if not self._addressed_to_us():
+            return
+        if self.headers.get("Origin") != f"http://{self.headers['Host']}":
+            return self._refuse(HTTPStatus.FORBIDDEN, "decisions are taken from the review page itself only")
         if urlsplit(self.path).path != "/api/decision":
-            return self.send_error(HTTPStatus.NOT_FOUND)
+            return self._refuse(HTTPStatus.NOT_FOUND, "decisions are posted to /api/decision")
         # JSON only: another web site can post a form or text to localhost, but not JSON without our consent.
         if self.headers.get_content_type() != "application/json":
-            return self.send_error(HTTPStatus.UNSUPPORTED_MEDIA_TYPE)
+            return self._refuse(HTTPStatus.UNSUPPORTED_MEDIA_TYPE, "a decision is sent as application/json")
+        length = self.headers.get("Content-Length")
+        if length is None:
+            return self._refuse(HTTPStatus.LENGTH_REQUIRED, "a decision needs a Content-Length")
+        if not (length.isascii() and length.strip().isdigit()):
+            return self._refuse(HTTPStatus.BAD_REQUEST, f"Content-Length {length!r} is not a non-negative integer")
+        if int(length) > MAX_BODY:
+            return self._refuse(HTTPStatus.REQUEST_ENTITY_TOO_LARGE, f"a decision is at most {MAX_BODY} bytes")
         try:
-            body = json.loads(self.rfile.read(min(int(self.headers.get("Content-Length", 0)), 65536)))
-        except ValueError:
-            return self.send_error(HTTPStatus.BAD_REQUEST)
-        if not isinstance(body, dict) or body.get("decision") not in DECISIONS:
-            return self.send_error(HTTPStatus.BAD_REQUEST)
-        if body.get("id") not in review.samples:
-            return self.send_error(HTTPStatus.NOT_FOUND)
-        self._send(json.dumps(review.decide(body["id"], body["decision"])).encode(), "application/json")
+            decision = Decision.model_validate_json(self.rfile.read(int(length)))
+        except ValidationError as error:
+            problem = error.errors()[0]
+            where = ".".join(map(str, problem["loc"])) or "the body"
+            return self._refuse(HTTPStatus.BAD_REQUEST, f"a decision is a JSON object with a string id and a "
+                                f"decision of {' or '.join(DECISIONS)} ({where}: {problem['msg']})")
+        if decision.id not in review.samples:
+            return self._refuse(HTTPStatus.NOT_FOUND, f"{decision.id!r} is not a sample of this dataset")
+        try:
+            self._send(json.dumps(review.decide(decision)).encode(), "application/json")
+        except OSError as error:
+            self._refuse(HTTPStatus.CONFLICT, f"{review.review_file} cannot be appended to ({error.strerror})")
 
-    def _send(self, body: bytes, kind: str, cache: bool = False) -> None:
-        self.send_response(HTTPStatus.OK)
+    def _addressed_to_us(self) -> bool:
+        """Whether the request names this server as its host; otherwise it is refused here."""
+        if (self.headers.get("Host") or "").lower() in self.server.review.local_names():
+            return True
+        self._refuse(HTTPStatus.FORBIDDEN, "the review page answers requests addressed to "
+                     f"{' or '.join(sorted(self.server.review.local_names()))} only")
+        return False
+
+    def _refuse(self, status: HTTPStatus, sentence: str) -> None:
+        """An error answer whose body is {"error": sentence}, which the page shows."""
+        self.close_connection = True  # an unread body must not be taken for the next request
+        self._send(json.dumps({"error": sentence}).encode(), "application/json", status=status)
+
+    def _send(self, body: bytes, kind: str, cache: bool = False, status: HTTPStatus = HTTPStatus.OK) -> None:
+        self.send_response(status)
         self.send_header("Content-Type", kind)
         self.send_header("Content-Length", str(len(body)))
         # Cached images make the page's prefetching pay; the listing is always fresh (it holds the decisions).

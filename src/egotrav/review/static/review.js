@@ -125,8 +125,9 @@ function decide(decision) {
     const response = await fetch("api/decision", {
       method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify({ id: item.id, decision }),
     }).catch((error) => ({ ok: false, statusText: error.message }));
+    const reason = response.ok ? "" : ((await response.json?.().catch(() => null))?.error || response.statusText);
     $("status").className = response.ok ? "" : "error";
-    $("status").textContent = response.ok ? `saved: ${item.id} ${decision}` : `not saved (${response.statusText}): ${item.id}`;
+    $("status").textContent = response.ok ? `saved: ${item.id} ${decision}` : `not saved (${reason}): ${item.id}`;
     if (!response.ok) {
       if (before) decisions[item.id] = before; else delete decisions[item.id];
       show(current);
