@@ -143,8 +143,8 @@ def test_review_refuses_a_folder_that_is_not_a_dataset(tmp_path):
 
 
 def test_decisions_tolerate_a_missing_file_but_not_a_hand_edited_line(tmp_path):
-    """The page rewrites review.jsonl whole and atomically, so no kill cuts a line: a cut line or an unknown
-    decision was written by hand, and training on a guess of what was meant would be wrong."""
+    """The page appends each decision as one line in one write, so no kill cuts a line: a cut line or an
+    unknown decision was written by hand, and training on a guess of what was meant would be wrong."""
     assert decisions(tmp_path) == {}
     good = '{"id": "a", "decision": "kept", "time": "t"}\n{"id": "b", "decision": "rejected", "time": "t"}\n'
     (tmp_path / "review.jsonl").write_text(good)
