@@ -444,6 +444,11 @@ CASES = {
     "predict: out holds other PNGs": (lambda w, t: ["predict", w.run, w.walk / "images", "--out", w.walk / "depth"], ["did not write"]),
     "predict: marker that lists no files": (lambda w, t: ["predict", w.run, w.walk / "images", "--out", (text(t, "out/predict.json", '{"files": "frame_060"}')).parent], ["predict.json is damaged"]),
     "export: calibration frames too dark": (lambda w, t: ["export", w.run, "--out", t / "out" / "m.onnx", "--int8", "--calibration", dark_images(w, t)], ["too dark"]),
+    "predict: model metadata not JSON": (lambda w, t: ["predict", tiny_onnx(t, preprocessing="{size"), w.walk / "images", "--out", t / "out"], ["not a JSON object"]),
+    "predict: model image size 0": (lambda w, t: ["predict", tiny_onnx(t, preprocessing={"image_size": 0}), w.walk / "images", "--out", t / "out"], ["image_size 0"]),
+    "predict: model image size 200000": (lambda w, t: ["predict", tiny_onnx(t, preprocessing={"image_size": 200000}), w.walk / "images", "--out", t / "out"], ["image_size 200000"]),
+    "predict: model channels xyz": (lambda w, t: ["predict", tiny_onnx(t, preprocessing={"image_size": 32, "channels": "xyz"}), w.walk / "images", "--out", t / "out", "--backend", "openvino"], ["channels 'xyz'"]),
+    "predict: model input not pixel_values": (lambda w, t: ["predict", tiny_onnx(t, inputs=("image",)), w.walk / "images", "--out", t / "out"], ["pixel_values"]),
     "predict: out is the input": (lambda w, t: ["predict", w.run, w.walk / "images", "--out", w.walk / "images"], ["input folder"]),
     "predict: unknown backend": (lambda w, t: ["predict", w.run, w.walk / "images", "--out", t / "out", "--backend", "tensorflow"], ["--backend"]),
     "predict: int8 of a PyTorch run": (lambda w, t: ["predict", w.run, w.walk / "images", "--out", t / "out", "--precision", "int8"], ["egotrav export"]),
@@ -558,6 +563,12 @@ def bag(tmp: Path) -> Path:
     from .poses.bags import write_walk_bag
 
     return write_walk_bag(GOPRO, tmp / "walk.bag", tf_static=False)
+
+
+def tiny_onnx(tmp: Path, **made) -> Path:
+    from .deploy.tiny_onnx import write_tiny_onnx
+
+    return write_tiny_onnx(tmp / "model" / "m.onnx", **made)
 
 
 def sam_folder(tmp: Path) -> Path:

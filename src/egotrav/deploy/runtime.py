@@ -31,6 +31,14 @@ PRECISION_KEY = "egotrav_precision"
 #: The exported graph's output: logits at the backbone's resolution. Files exported before it ended at the
 #: full-size sigmoid, under the name "traversability".
 OUTPUT_NAME = "logits"
+#: The exported graph's one input, and the outputs a file may end in (the first is the current one).
+INPUT_NAME = "pixel_values"
+OUTPUT_NAMES = (OUTPUT_NAME, "traversability")
+#: The channel orders a model may be trained on, the shorter sides a file may ask frames to be resized to
+#: (export refuses under 32; 8192 is beyond any camera), and the weight precisions export writes.
+CHANNEL_ORDERS = ("RGB", "BGR")
+IMAGE_SIZES = (32, 8192)
+WEIGHT_PRECISIONS = ("fp32", "int8")
 BACKENDS = ("auto", "pytorch", "onnxruntime", "openvino")
 PRECISIONS = ("auto", "fp32", "bf16", "int8")
 GPU_PROVIDERS = ("TensorrtExecutionProvider", "CUDAExecutionProvider")
@@ -89,6 +97,41 @@ def openvino_cache() -> dict:
     return {"CACHE_DIR": str(folder)}
 
 
+def exported_settings(path: Path, metadata: dict, graph_names: tuple[list[str], list[str]]) -> dict:
+    """The preprocessing and precision an exported file records, checked before anything runs: a file edited
+    or made by another tool (metadata not JSON, a size out of range, an unknown channel order, another graph
+    input or output) is one sentence here, not a traceback half way through a predict."""
+    inputs, outputs = graph_names
+    if inputs != [INPUT_NAME] or not outputs or outputs[0] not in OUTPUT_NAMES:
+        raise InputError(f"{path} is not a graph egotrav export wrote: its inputs are {inputs} and its first output "
+                         f"{outputs[:1]}, not [{INPUT_NAME!r}] and {OUTPUT_NAME!r}")
+    if PREPROCESSING_KEY not in metadata:
+        raise InputError(f"{path} was not exported by egotrav export (no preprocessing metadata)")
+    try:
+        settings = json.loads(metadata[PREPROCESSING_KEY])
+    except ValueError:
+        settings = None
+    if not isinstance(settings, dict):
+        raise InputError(f"{path}'s {PREPROCESSING_KEY} metadata is not a JSON object: export the model again")
+    settings = {"image_mean": list(IMAGE_MEAN), "image_std": list(IMAGE_STD), "channels": CHANNELS, **settings,
+                "precision": metadata.get(PRECISION_KEY, "fp32")}
+    size, low, high = settings.get("image_size"), *IMAGE_SIZES
+    statistics = [settings["image_mean"], settings["image_std"]]
+    problem = (
+        f"image_size {size!r} is not a whole number from {low} to {high}"
+        if type(size) is not int or not low <= size <= high else
+        f"channels {settings['channels']!r} is not one of {', '.join(CHANNEL_ORDERS)}"
+        if settings["channels"] not in CHANNEL_ORDERS else
+        f"image_mean {statistics[0]!r} and image_std {statistics[1]!r} are not three finite numbers each, the std's positive"
+        if not all(isinstance(v, list) and len(v) == 3 and all(type(x) in (int, float) and np.isfinite(x) for x in v)
+                   for v in statistics) or min(statistics[1]) <= 0 else
+        f"{PRECISION_KEY} {settings['precision']!r} is not one of {', '.join(WEIGHT_PRECISIONS)}"
+        if settings["precision"] not in WEIGHT_PRECISIONS else None)
+    if problem:
+        raise InputError(f"{path} records {problem}: export the model again")
+    return settings
+
+
 def sigmoid(x: np.ndarray) -> np.ndarray:
     return 0.5 + 0.5 * np.tanh(0.5 * x)  # no overflow for large logits, unlike 1 / (1 + exp(-x))
 
@@ -114,13 +157,10 @@ class TraversabilityRuntime:
         self.model = None  # the PyTorch module, for a run or model folder only
         self.backend = choose_backend(path) if backend == "auto" else backend
         metadata = self._load_onnxruntime(path, threads) if self.backend == "onnxruntime" else self._read_openvino(path)
-        if PREPROCESSING_KEY not in metadata:
-            raise InputError(f"{path} was not exported by egotrav export (no preprocessing metadata)")
-        settings = json.loads(metadata[PREPROCESSING_KEY])
-        self.image_size = settings["image_size"]
-        self.mean, self.std = settings.get("image_mean", IMAGE_MEAN), settings.get("image_std", IMAGE_STD)
-        self.channels = settings.get("channels", CHANNELS)
-        self.precision = self._precision(path, precision, metadata.get(PRECISION_KEY, "fp32"))
+        settings = exported_settings(path, metadata, self._graph_names)
+        self.image_size, self.mean, self.std = settings["image_size"], settings["image_mean"], settings["image_std"]
+        self.channels = settings["channels"]
+        self.precision = self._precision(path, precision, settings["precision"])
         if self.backend == "openvino":
             self._compile_openvino(threads)
 
@@ -171,7 +211,8 @@ class TraversabilityRuntime:
             session = onnxruntime.InferenceSession(str(path), options, providers=onnxruntime.get_available_providers())
         except Exception as error:  # ONNX Runtime raises its own error classes
             raise InputError(f"{path} is not a loadable ONNX model ({str(error).splitlines()[0]})") from None
-        self.logits = session.get_outputs()[0].name == OUTPUT_NAME
+        self._graph_names = [i.name for i in session.get_inputs()], [o.name for o in session.get_outputs()]
+        self.logits = self._graph_names[1][:1] == [OUTPUT_NAME]
         self._infer = lambda pixels: session.run(None, {"pixel_values": pixels})[0]
         return session.get_modelmeta().custom_metadata_map
 
@@ -188,7 +229,12 @@ class TraversabilityRuntime:
             self._network = self._core.read_model(str(path))
         except Exception as error:  # OpenVINO raises RuntimeError with a multi-line report
             raise InputError(f"{path} is not a loadable model ({str(error).strip().splitlines()[0]})") from None
-        self.logits = self._network.output(0).get_any_name() == OUTPUT_NAME
+        def names(ports) -> list[str]:  # a tensor may have several names, or none
+            known = (INPUT_NAME, *OUTPUT_NAMES)
+            return [next((n for n in known if n in p.get_names()), min(p.get_names(), default="")) for p in ports]
+
+        self._graph_names = names(self._network.inputs), names(self._network.outputs)
+        self.logits = self._graph_names[1][:1] == [OUTPUT_NAME]
         info = self._network.get_rt_info()  # an ONNX file's metadata, also in IR converted from it, is under framework
         info = info["framework"] if "framework" in info else {}
         return {key: info[key].astype(str) for key in (PREPROCESSING_KEY, PRECISION_KEY) if key in info}
