@@ -89,7 +89,7 @@ def choose_backend(path: Path) -> str:
 def openvino_cache() -> dict:
     """OpenVINO's cache of compiled models, in the user's cache folder: measured here, a model compiled once
     compiles again in a quarter of the time (0.2 s instead of 0.8 s for int8), so a restart serves sooner."""
-    folder = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "egotrav" / "openvino"
+    folder = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "egotrav" / "openvino"  # empty: unset
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError:  # a read-only home: compile every time
@@ -202,6 +202,7 @@ class TraversabilityRuntime:
     def _load_onnxruntime(self, path: Path, threads: int | None) -> dict:
         import onnxruntime
 
+        onnxruntime.disable_telemetry_events()  # ORT_DISABLE_TELEMETRY (egotrav/__init__) stops the rest
         if path.suffix == ".xml":
             raise InputError(f"{path} is OpenVINO IR: give the .onnx file for onnxruntime, or --backend openvino")
         options = onnxruntime.SessionOptions()

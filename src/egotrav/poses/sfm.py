@@ -28,6 +28,10 @@ from egotrav.config import PosesConfig
 from egotrav.errors import InputError
 from egotrav.logs import Progress, counting_log, output_to
 
+# COLMAP's glog writes log files into the system temporary folder, never removed, unless it logs to stderr
+# alone; run_sfm sends stderr to work/colmap.log, inside the output folder.
+pycolmap.logging.logtostderr = True
+
 
 @dataclass(frozen=True)
 class Refinement:
