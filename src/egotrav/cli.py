@@ -22,6 +22,7 @@ from rich.table import Table
 
 from egotrav import __version__
 from egotrav.errors import InputError, Interrupted
+from egotrav.io.lock import claimed
 
 app = typer.Typer(no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False,
                   help="Semantic traversability from egocentric walking video, with automatic labels.")
@@ -257,9 +258,10 @@ def poses(
     from egotrav.poses.pipeline import run_poses
 
     config = _stage_config(profile, "poses", keyframes_per_second=keyframes_per_second, mapper=mapper)
-    report = run_poses(_recording(recording, times, fps, image_topic, imu_topic), out, config, calib=calib,
-                       calib_format=calib_format, camera_index=camera, height=height, scale=scale,
-                       up=None if up is None else np.array(_up(up)))
+    with claimed(out, "these poses"):
+        report = run_poses(_recording(recording, times, fps, image_topic, imu_topic), out, config, calib=calib,
+                           calib_format=calib_format, camera_index=camera, height=height, scale=scale,
+                           up=None if up is None else np.array(_up(up)))
     _table(f"poses -> {out}", {
         "registered keyframes": f"{report['registered_keyframes']} of {report['total_keyframes']} ({report['mapper']} mapper)",
         "path length": f"{report['path_length_m']:.2f} m (scale from {report['scale_source']})",
@@ -343,7 +345,8 @@ def prompt(
     from egotrav.annotate.prompt import run_prompt
 
     config = _stage_config(profile, "prompt", model=prompt_model)
-    covered = run_prompt(image, points, out, config)
+    with claimed(out, f"prompt {out.name}", file=True):
+        covered = run_prompt(image, points, out, config)
     Console().print(f"mask: {out} ({covered:.1%} of the image)")
 
 
@@ -358,12 +361,13 @@ def telemetry(
     from egotrav.io.rosbag import is_bag
     from egotrav.telemetry import run_bag_telemetry, run_telemetry
 
-    if is_bag(recording):
-        if imu_topic is None:
-            raise InputError(f"{recording} is a ROS bag: pass --imu-topic to say which IMU to read")
-        summary = run_bag_telemetry(recording, out, imu_topic, image_topic)
-    else:
-        summary = run_telemetry(recording, out)
+    with claimed(out, "this telemetry"):
+        if is_bag(recording):
+            if imu_topic is None:
+                raise InputError(f"{recording} is a ROS bag: pass --imu-topic to say which IMU to read")
+            summary = run_bag_telemetry(recording, out, imu_topic, image_topic)
+        else:
+            summary = run_telemetry(recording, out)
     _table(f"telemetry of {recording.name}", summary)
 
 
@@ -419,8 +423,9 @@ def predict(
     from egotrav.deploy.predict import run_predict
 
     config = _stage_config(profile, "evaluate")
-    _table(f"predict -> {out}", run_predict(model, recording, out, threshold=config.threshold, backend=backend,
-                                            precision=precision))
+    with claimed(out, "these predictions"):
+        summary = run_predict(model, recording, out, threshold=config.threshold, backend=backend, precision=precision)
+    _table(f"predict -> {out}", summary)
 
 
 @app.command()
@@ -434,7 +439,8 @@ def export(
     """Export the estimator to ONNX with dynamic height and width (and OpenVINO IR with --format openvino)."""
     from egotrav.deploy.export import export_onnx
 
-    written = export_onnx(run, out, int8=int8, calibration=calibration, format=format)
+    with claimed(out, f"export {out.name}", file=True):
+        written = export_onnx(run, out, int8=int8, calibration=calibration, format=format)
     Console().print(f"onnx: {written}" + (f"\nopenvino: {written.with_suffix('.xml')}" if format == "openvino" else ""))
 
 
@@ -451,7 +457,9 @@ def labels_convert(
     """Convert class-index labels (CamVid, RELLIS, Cityscapes...) to traversable / non-traversable / ignore."""
     from egotrav.evaluate.labels import convert_labels
 
-    _table(f"labels -> {destination}", convert_labels(source, destination, classes))
+    with claimed(destination, "these labels"):
+        summary = convert_labels(source, destination, classes)
+    _table(f"labels -> {destination}", summary)
 
 
 @app.command()
@@ -470,8 +478,9 @@ def evaluate(
     from egotrav.evaluate.report import evaluate as run_evaluation
 
     config = _stage_config(profile, "evaluate", threshold=threshold)
-    summary = run_evaluation(data, out, model=model, predictions=predictions, threshold=config.threshold,
-                             group_by=group_by, semantic_model=semantic_model, values=values)
+    with claimed(out, "this evaluation"):
+        summary = run_evaluation(data, out, model=model, predictions=predictions, threshold=config.threshold,
+                                 group_by=group_by, semantic_model=semantic_model, values=values)
     _table(f"evaluate -> {out}", {k: v for k, v in summary.items() if k != "groups"})
 
 
@@ -512,8 +521,9 @@ def map_command(
     rgbd_input = _recording(folder, trajectory=track, trajectory_format=fmt, calibration=calib,
                             calibration_format=calib_format)
     ground = up == "ground"
-    summary = run_map(rgbd_input, out, config, model=model, traversability=traversability,
-                      up=None if ground else _up(up), ground_up=ground, backend=backend, precision=precision)
+    with claimed(out, "this map"):
+        summary = run_map(rgbd_input, out, config, model=model, traversability=traversability,
+                          up=None if ground else _up(up), ground_up=ground, backend=backend, precision=precision)
     _table(f"map -> {out}", {k: v for k, v in summary.items() if k != "layers"})
 
 
@@ -531,7 +541,8 @@ def navigate(
     from egotrav.deploy.navigate import parse_goal, run_navigate
 
     config = _stage_config(profile, "plan", time_budget_s=time_budget)
-    result = run_navigate(map_dir, out, config, goal=parse_goal(goal), ahead=ahead, yaw_deg=yaw)
+    with claimed(out, "this plan"):
+        result = run_navigate(map_dir, out, config, goal=parse_goal(goal), ahead=ahead, yaw_deg=yaw)
     _table(f"navigate -> {out}", {k: v for k, v in result.items() if k != "weights"})
 
 
@@ -583,7 +594,8 @@ def demo(
     seconds = 60 * budget_minutes if budget_minutes is not None else time_budget
     training = _validated(type(defaults.train), {**defaults.train.model_dump(), "time_budget_s": seconds},
                           {"time_budget_s": "time_budget"})
-    report = run_demo(out, data, fresh=fresh, config=defaults.model_copy(update={"train": training}))
+    with claimed(out, "this demo"):
+        report = run_demo(out, data, fresh=fresh, config=defaults.model_copy(update={"train": training}))
     Console().print(f"report: {report}")
 
 

@@ -34,6 +34,32 @@ def exclusive(folder: str | Path, what: str = "writing", name: str = LOCK_NAME):
         os.close(descriptor)  # closing the descriptor releases the lock
 
 
+@contextlib.contextmanager
+def claimed(path: str | Path, what: str = "writing", file: bool = False):
+    """`exclusive` for a verb that takes its output before checking its inputs: the folder `path` (or, with
+    `file`, the file `path`, by a lock of its own beside it). When the verb fails, what the claim made (the
+    lock file, the folders it created) is removed again, so a refused run leaves nothing behind."""
+    path = Path(path)
+    folder, name = (path.parent, f".{path.name}.lock") if file else (path, LOCK_NAME)
+    made = [p for p in (folder, *folder.parents) if not p.exists()]  # deepest first, as they are removed
+    lock_existed = (folder / name).exists()
+    try:
+        with exclusive(folder, what, name):
+            try:
+                yield path
+            except BaseException:
+                if not lock_existed:
+                    (folder / name).unlink(missing_ok=True)  # while still held: no one else holds it meanwhile
+                raise
+    except BaseException:
+        for created in made:
+            try:
+                created.rmdir()
+            except OSError:  # the verb wrote something there: a partial result the verb answers for
+                break
+        raise
+
+
 def in_use(folder: str | Path) -> bool:
     """Whether another process holds the folder's lock right now (without taking it)."""
     path = Path(folder) / LOCK_NAME
