@@ -11,7 +11,8 @@ from egotrav.io.recording import Recording
 IMAGES = [np.random.default_rng(i).integers(0, 255, (6, 8, 3), dtype=np.uint8) for i in range(3)]
 
 
-def messages(store):
+def messages(store, changes: dict | None = None):
+    """The bag's messages; `changes` maps an image's index to fields of its message to replace."""
     Header, Time = store.types["std_msgs/msg/Header"], store.types["builtin_interfaces/msg/Time"]
     Image, Imu = store.types["sensor_msgs/msg/Image"], store.types["sensor_msgs/msg/Imu"]
     Vector3, Quaternion = store.types["geometry_msgs/msg/Vector3"], store.types["geometry_msgs/msg/Quaternion"]
@@ -23,9 +24,9 @@ def messages(store):
 
     for index, rgb in enumerate(IMAGES):
         t = 100.0 + 0.1 * index
-        yield "/camera/image", Image.__msgtype__, t, Image(
-            header=header(t, "camera"), height=6, width=8, encoding="rgb8", is_bigendian=0, step=24,
-            data=rgb.ravel())
+        fields = {"height": 6, "width": 8, "encoding": "rgb8", "is_bigendian": 0, "step": 24, "data": rgb.ravel(),
+                  **(changes or {}).get(index, {})}
+        yield "/camera/image", Image.__msgtype__, t, Image(header=header(t, "camera"), **fields)
     for index in range(5):
         t = 100.0 + 0.05 * index
         yield "/imu", Imu.__msgtype__, t, Imu(
@@ -35,7 +36,7 @@ def messages(store):
             linear_acceleration_covariance=np.zeros(9))
 
 
-def write_bag(path, generation):
+def write_bag(path, generation, changes: dict | None = None):
     if generation == 2:
         from rosbags.rosbag2 import Writer
         store, serialize = get_typestore(Stores.ROS2_HUMBLE), "serialize_cdr"
@@ -46,7 +47,7 @@ def write_bag(path, generation):
         writer = Writer(path)
     with writer:
         connections = {}
-        for topic, msgtype, t, message in messages(store):
+        for topic, msgtype, t, message in messages(store, changes):
             if topic not in connections:
                 connections[topic] = writer.add_connection(topic, msgtype, typestore=store)
             writer.write(connections[topic], int(t * 1e9), getattr(store, serialize)(message, msgtype))
@@ -113,3 +114,16 @@ def test_static_transforms_compose_along_the_tree(tmp_path):
     assert np.allclose(camera_from_imu[:3, :3], expected)
     assert np.allclose(camera_from_imu[:3, 3], 0.0)  # both one metre along the base's x
     assert static_transform(tmp_path / "tf", "camera", "gps") is None
+
+
+@pytest.mark.parametrize("index", [0, 1])
+def test_an_image_message_that_is_not_a_whole_image_is_one_sentence(tmp_path, index):
+    """First or mid-run: a step shorter than a row, data shorter than its rows, another size than the first."""
+    for name, changes in {"step": {"step": 20}, "data": {"data": IMAGES[0].ravel()[:100]},
+                          "size": {"width": 4, "step": 12, "data": IMAGES[0][:, :4].ravel()}}.items():
+        bag = tmp_path / name
+        write_bag(bag, 2, {index: changes})
+        named = max(index, 1) if name == "size" else index  # a first image of another size: the second differs
+        with pytest.raises(InputError, match=f"image {named} of /camera/image in {bag}") as refusal:
+            list(Recording(path=bag, image_topic="/camera/image").frames())
+        assert name != "step" or "step is 20" in str(refusal.value)

@@ -80,3 +80,20 @@ def test_a_plain_video_decodes_every_frame(tmp_path):
     frames = list(VideoFrames(tmp_path / "plain.mp4"))
     assert [f.index for f in frames] == [0, 1, 2, 3, 4]
     assert np.allclose([f.timestamp for f in frames], np.arange(5) / 10)
+
+
+def test_an_image_folder_of_several_sizes_is_one_sentence(tmp_path):
+    """Refused at once from the files' headers; an image whose decoded size differs (a JPEG turned by its EXIF
+    orientation) is refused when it is read."""
+    folder = tmp_path / "mixed"
+    folder.mkdir()
+    for name, size in (("a.png", (40, 60)), ("b.png", (40, 60)), ("c.png", (30, 60))):
+        cv2.imwrite(str(folder / name), np.zeros((*size, 3), np.uint8))
+    with pytest.raises(InputError, match=r"c.png is 60x30, but a.png is 60x40"):
+        ImageFolderFrames(folder, fps=5)
+    (folder / "c.png").unlink()
+    frames = ImageFolderFrames(folder, fps=5)
+    frames.files[1] = folder / "b_turned.png"  # as the decoder would see it after an EXIF turn
+    cv2.imwrite(str(frames.files[1]), np.zeros((60, 40, 3), np.uint8))
+    with pytest.raises(InputError, match=r"b_turned.png is 40x60, but a.png is 60x40"):
+        list(frames)

@@ -51,17 +51,23 @@ def _stamp(message) -> float:
     return message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
 
 
-def _image(msgtype: str, message) -> np.ndarray:
+def _image(msgtype: str, message, where: str) -> np.ndarray:
+    """The BGR image of a message; `where` names it (image N of TOPIC in BAG) in the sentence of a bad one."""
     if msgtype.endswith("CompressedImage"):
         image = cv2.imdecode(np.asarray(message.data, dtype=np.uint8), cv2.IMREAD_COLOR)
         if image is None:
-            raise InputError("a compressed image in the bag could not be decoded")
+            raise InputError(f"{where} is a compressed image that could not be decoded")
         return image
     channels = {"mono8": 1, "bgr8": 3, "rgb8": 3, "bgra8": 4, "rgba8": 4}
     if message.encoding not in channels:
         raise InputError(f"image encoding {message.encoding!r} is not supported ({', '.join(channels)})")
-    pixels = np.asarray(message.data, dtype=np.uint8).reshape(message.height, message.step)
-    pixels = pixels[:, : message.width * channels[message.encoding]].reshape(message.height, message.width, -1)
+    height, width, step, row = message.height, message.width, message.step, message.width * channels[message.encoding]
+    if height < 1 or width < 1 or step < row or len(message.data) < height * step:
+        raise InputError(f"{where} is not a whole {message.encoding} image: {width}x{height} pixels need rows (step) "
+                         f"of at least {row} bytes and {height} of them, but its step is {step} and it holds "
+                         f"{len(message.data)} bytes")
+    pixels = np.asarray(message.data[: height * step], dtype=np.uint8).reshape(height, step)
+    pixels = pixels[:, :row].reshape(height, width, -1)
     convert = {"mono8": cv2.COLOR_GRAY2BGR, "rgb8": cv2.COLOR_RGB2BGR, "bgra8": cv2.COLOR_BGRA2BGR, "rgba8": cv2.COLOR_RGBA2BGR}
     return cv2.cvtColor(pixels, convert[message.encoding]) if message.encoding in convert else pixels.copy()
 
@@ -71,6 +77,7 @@ class BagFrames:
 
     def __init__(self, path: str | Path, topic: str):
         self.path, self.topic = Path(path), topic
+        self.height = self.width = None  # the first image's, which every later one must have
         first = next(iter(self), None)
         if first is None:
             raise InputError(f"{topic} in {path} holds no images")
@@ -79,7 +86,11 @@ class BagFrames:
 
     def __iter__(self) -> Iterator[Frame]:
         for index, (msgtype, message) in enumerate(_messages(self.path, self.topic, IMAGE_TYPES)):
-            yield Frame(index, _stamp(message), _image(msgtype, message))
+            image = _image(msgtype, message, f"image {index} of {self.topic} in {self.path}")
+            if self.width is not None and image.shape[:2] != (self.height, self.width):
+                raise InputError(f"image {index} of {self.topic} in {self.path} is {image.shape[1]}x{image.shape[0]}, "
+                                 f"but the first is {self.width}x{self.height}: one topic's images must be one size")
+            yield Frame(index, _stamp(message), image)
 
     def timestamps(self) -> np.ndarray:
         return np.array([_stamp(m) for _, m in _messages(self.path, self.topic, IMAGE_TYPES)])

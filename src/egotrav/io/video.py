@@ -132,14 +132,19 @@ class ImageFolderFrames:
             self._timestamps = np.arange(len(self.files)) / fps
         else:
             raise InputError(f"the images in {self.path} need timestamps: pass --times FILE or --fps N")
+        self.height = self.width = None  # the first image's, which every later one must have
         first = self._read(0)
         self.height, self.width = first.shape[:2]
         self.fps = fps
+        _check_one_size(self.files)
 
     def _read(self, index: int) -> np.ndarray:
         image = cv2.imread(str(self.files[index]), cv2.IMREAD_COLOR)
         if image is None:
             raise InputError(f"{self.files[index]} is not a readable image")
+        if self.width is not None and image.shape[:2] != (self.height, self.width):
+            raise InputError(f"{self.files[index]} is {image.shape[1]}x{image.shape[0]}, but {self.files[0].name} is "
+                             f"{self.width}x{self.height}: a folder's images must be one camera's frames of one size")
         return image
 
     def timestamps(self) -> np.ndarray:
@@ -155,6 +160,28 @@ class ImageFolderFrames:
                     raise
                 image = None
             yield Frame(index, float(timestamp), image)
+
+
+def _check_one_size(files: list[Path]) -> None:
+    """Refuse, before anything is written, a folder of images of several sizes (read from each file's header,
+    not decoded; a file whose header cannot be read is left to the decoder, which says so when it comes)."""
+    import warnings
+
+    from PIL import Image
+
+    sizes = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # a very large image: the decoder is what reads it
+        for path in files:
+            try:
+                with Image.open(path) as image:
+                    sizes.setdefault(image.size, path)
+            except (OSError, ValueError, Image.DecompressionBombError):
+                continue
+            if len(sizes) > 1:
+                (w0, h0), first = next(iter(sizes.items()))
+                raise InputError(f"{path} is {image.size[0]}x{image.size[1]}, but {first.name} is {w0}x{h0}: a "
+                                 "folder's images must be one camera's frames of one size")
 
 
 def check_clock(times: np.ndarray, source: str) -> None:
