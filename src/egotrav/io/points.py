@@ -39,11 +39,12 @@ def read_points(path: str | Path) -> np.ndarray:
     newline = data.find(b"\n", end)
     body = data[newline + 1:] if newline >= 0 else b""
     fmt = next((line.split()[1] for line in header if line.startswith("format ") and len(line.split()) > 1), "")
-    count, properties, element = None, [], None
+    count, properties, element, elements = None, [], None, []
     for line in header:
         words = line.split()
         if words[:1] == ["element"]:
             element = words[1] if len(words) > 1 else None
+            elements.append(element)
             if element == "vertex" and len(words) == 3 and words[2].isdigit():
                 count = int(words[2])
             elif count is None:
@@ -55,16 +56,27 @@ def read_points(path: str | Path) -> np.ndarray:
     names = [name for name, _ in properties]
     if count is None or not {"x", "y", "z"} <= set(names):
         raise InputError(f"{path} has no vertex element with x, y and z")
+    # With the vertices alone in the file, what follows them can only be vertices the header does not count.
+    alone = elements == ["vertex"]
     try:
         if fmt == "ascii":
-            rows = np.loadtxt(body.decode("ascii").splitlines()[:count], ndmin=2) if count else np.zeros((0, len(names)))
+            lines = body.decode("ascii").splitlines()
+            if alone and len([line for line in lines if line.strip()]) > count:
+                raise InputError(f"{path} holds more vertex lines than its header says ({count}): repair its header")
+            rows = np.loadtxt(lines[:count], ndmin=2) if count else np.zeros((0, len(names)))
             columns = {name: rows[:, i] for i, name in enumerate(names)}
         elif fmt in ("binary_little_endian", "binary_big_endian"):
             order = "<" if fmt == "binary_little_endian" else ">"
-            rows = np.frombuffer(body, np.dtype([(n, order + t) for n, t in properties]), count=count)
+            vertex = np.dtype([(n, order + t) for n, t in properties])
+            if alone and len(body) > count * vertex.itemsize:
+                raise InputError(f"{path} holds {len(body) - count * vertex.itemsize} bytes after the {count} vertices "
+                                 "its header says: repair its header")
+            rows = np.frombuffer(body, vertex, count=count)
             columns = {name: rows[name].astype(float) for name in names}
         else:
             raise InputError(f"{path}: PLY format {fmt!r} is neither ascii nor binary")
+    except InputError:
+        raise
     except (ValueError, UnicodeDecodeError, IndexError):
         raise InputError(f"{path} holds fewer or other vertices than its header says ({count})") from None
     points = np.stack([columns["x"], columns["y"], columns["z"]], axis=1).reshape(-1, 3)
