@@ -158,3 +158,23 @@ def test_depth_images_pair_with_frames_by_name_or_natural_order(tmp_path):
     assert [p.stem for p in depth_images(tmp_path / "depth", Video(), 1000)] == [str(i) for i in range(12)]
     folder = ImageFolderFrames(tmp_path / "rgb", fps=10)
     assert [p.stem for p in depth_images(tmp_path / "depth", folder, 1000)] == [p.stem for p in folder.files]
+
+
+def test_a_bad_depth_image_mid_run_is_a_recorded_skip(walk_folder, tmp_path):
+    """The first depth image is checked before the run; a later one of another size or damaged skips its
+    frame, and the run finishes (and resumes) instead of stopping half way."""
+    import shutil
+
+    depth = tmp_path / "depth"
+    shutil.copytree(walk_folder / "depth", depth)
+    cv2.imwrite(str(depth / "000003.png"), np.full((60, 80), 2000, np.uint16))
+    (depth / "000006.png").write_bytes(b"not a png")
+    recording = walk_recording(walk_folder).model_copy(update={"depth": depth})
+    summary = run_annotate(recording, tmp_path / "data", profile(), select="every:3")
+    assert summary["depth image of another size"] == 1 and summary["depth image unreadable"] == 1
+    skips = {line["id"]: line["reason"] for line in map(json.loads, (tmp_path / "data/skips.jsonl").read_text().splitlines())}
+    assert skips["frame_000003"] == "depth image of another size" and skips["frame_000006"] == "depth image unreadable"
+    written = (tmp_path / "data/manifest.jsonl").read_text()
+    assert '"frame_000009"' in written  # frames after the bad ones were labelled
+    run_annotate(recording, tmp_path / "data", profile(), select="every:3")  # resumes: nothing left to do
+    assert (tmp_path / "data/manifest.jsonl").read_text() == written

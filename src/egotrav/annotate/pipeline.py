@@ -112,7 +112,11 @@ class Labeller:
             with self._step("footsteps"):
                 steps = footsteps_in_frame(self.track, self.camera, frame.index, frame.timestamp, footsteps)
                 shape = frame.image.shape[:2]
-                steps, view, checked = self._hide(frame, steps)
+                hidden = self._hide(frame, steps)
+                if isinstance(hidden, str):
+                    outcome["skip"] = hidden
+                    continue
+                steps, view, checked = hidden
                 record.update({"footsteps": np.round(steps.pixels, 2).tolist(), "prompts": np.round(steps.prompts, 2).tolist(),
                                "occluded": np.round(steps.occluded, 2).tolist() if checked else None,
                                "ground_height": round(steps.ground, 4) if np.isfinite(steps.ground) else None})
@@ -141,7 +145,8 @@ class Labeller:
 
     def _hide(self, frame, steps):
         """The footsteps less those the scene's points or the frame's depth image show something in front of:
-        (steps, the points in view or None, whether any check ran)."""
+        (steps, the points in view or None, whether any check ran), or the skip reason of a frame whose depth
+        image cannot be read or is not of the frame's size (the first was checked before the run started)."""
         config, view, checked = self.profile.scene, None, False
         if self.points is not None and np.isfinite(steps.ground):
             view = scene.points_in_view(self.points, self.track.interpolate([frame.timestamp])[0], self.camera,
@@ -149,11 +154,12 @@ class Labeller:
             hidden = scene.hidden_footsteps(steps.pixels, steps.depths, view, frame.image.shape[1], config)
             steps, checked = steps.without(hidden, self.profile.footsteps.prompts), True
         if self.depth_files is not None:
-            path = self.depth_files[frame.index]
-            depth = read_depth(path, config.depth_scale)
+            try:
+                depth = read_depth(self.depth_files[frame.index], config.depth_scale)
+            except InputError:
+                return "depth image unreadable"
             if depth.shape != frame.image.shape[:2]:
-                raise InputError(f"{path} is {depth.shape[1]}x{depth.shape[0]}, but the frames are "
-                                 f"{frame.image.shape[1]}x{frame.image.shape[0]}: the depth must be aligned to them")
+                return "depth image of another size"
             hidden = scene.hidden_by_depth(steps.pixels, steps.depths, depth, config)
             steps, checked = steps.without(hidden, self.profile.footsteps.prompts), True
         return steps, view, checked
