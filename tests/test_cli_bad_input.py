@@ -432,6 +432,10 @@ CASES = {
     "train: no such init": (lambda w, t: train(w, t, "--init", t / "segformer"), ["segformer"]),
     "train: init with cut weights": (lambda w, t: train(w, t, "--init", cut_segformer(w, t)), ["cannot be read"]),
     "train: empty dataset": (lambda w, t: train(w, t, dataset=dataset_with_manifest(w, t, "")), ["no sample"]),
+    "footsteps: images of mixed sizes": (lambda w, t: footsteps(w, t, RECORDING=mixed_sizes(w, t)), ["one size", "000014.png"]),
+    "predict: images of mixed sizes": (lambda w, t: ["predict", w.run, mixed_sizes(w, t), "--out", t / "out"], ["one size"]),
+    "poses: bag image with a short step": (lambda w, t: ["poses", short_step_bag(t), "--image-topic", "/camera/image", "--height", 1.5, "--out", t / "out"], ["step is 20"]),
+    "annotate: points beyond the PLY header's count": (lambda w, t: annotate(w, t, "--points", text(t, "p.ply", "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nend_header\n1 2 3\n4 5 6\n")), ["p.ply", "more vertex lines"]),
     "train: held output": (lambda w, t: train(w, t) + ["--out", held(t / "held")], ["in use"]),
     "train: a dataset annotate is writing": (lambda w, t: train(w, t, dataset=held(copy(w.dataset, t, "dataset"))), ["in use", "annotate"]),
     "poses: held output": (lambda w, t: poses(w, t) + ["--out", held(t / "held")], ["in use"]),
@@ -444,6 +448,7 @@ CASES = {
     "map: held output": (lambda w, t: map_cmd(w, t) + ["--out", held(t / "out")], ["in use"]),
     "navigate: held output": (lambda w, t: navigate(w, t, "--goal", "3,0") + ["--out", held(t / "out")], ["in use"]),
     "demo: held output": (lambda w, t: ["demo", "--out", held(t / "out")], ["in use"]),
+    "export: calibration from a dataset annotate is writing": (lambda w, t: ["export", w.run, "--out", t / "out" / "m.onnx", "--int8", "--calibration", held(copy(w.dataset, t, "dataset"))], ["in use"]),
     "review: a dataset annotate is writing": (lambda w, t: ["review", held(copy(w.dataset, t, "dataset"))], ["in use"]),
     # predict
     "predict: no such model": (lambda w, t: ["predict", t / "none", w.walk / "images", "--out", t / "out"], ["does not exist"]),
@@ -575,6 +580,20 @@ def bag(tmp: Path) -> Path:
     from .poses.bags import write_walk_bag
 
     return write_walk_bag(GOPRO, tmp / "walk.bag", tf_static=False)
+
+
+def mixed_sizes(w: World, tmp: Path) -> Path:
+    """The walk's images with the last one at half size."""
+    folder = copy(w.walk / "images", tmp, "mixed")
+    last = sorted(folder.glob("*.png"))[-1]
+    cv2.imwrite(str(last), cv2.resize(cv2.imread(str(last)), None, fx=0.5, fy=0.5))
+    return folder
+
+
+def short_step_bag(tmp: Path) -> Path:
+    from .io.test_rosbag import write_bag
+
+    return write_bag(tmp / "bag", 2, {0: {"step": 20}}) or tmp / "bag"
 
 
 def tiny_onnx(tmp: Path, **made) -> Path:

@@ -20,6 +20,7 @@ import cv2
 import numpy as np
 
 from egotrav.errors import InputError
+from egotrav.io.lock import refuse_in_use
 from egotrav.io.video import IMAGE_SUFFIXES
 from egotrav.model.preprocess import preprocess
 
@@ -46,6 +47,7 @@ def calibration_frames(folder: Path, preprocessing: dict, limit: int = CALIBRATI
     """Model inputs (1 x 3 x H x W) of up to `limit` images of a dataset folder (its images/) or an image folder."""
     if not folder.exists():
         raise InputError(f"--calibration {folder} does not exist")
+    refuse_in_use(folder)
     images = folder / "images" if (folder / "images").is_dir() else folder
     files = sorted(p for p in images.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES) if images.is_dir() else []
     if not files:

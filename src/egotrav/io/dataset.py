@@ -25,7 +25,7 @@ import numpy as np
 
 from egotrav.errors import InputError
 from egotrav.files import write_text
-from egotrav.io.lock import in_use
+from egotrav.io.lock import refuse_in_use
 
 #: A sample id: a plain file name (letters, digits, _ . -), never a path or a hidden name.
 SAMPLE_ID = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9_.-]{0,199}")
@@ -196,9 +196,7 @@ class DatasetReader:
             raise InputError(f"dataset {self.root} does not exist")
         if not manifest.is_file():
             raise InputError(f"{self.root} is not an egotrav dataset (no manifest.jsonl)")
-        if in_use(self.root):
-            raise InputError(f"{self.root} is in use by another egotrav process (an annotate run writing it, or its "
-                             "review page): read it once that has finished")
+        refuse_in_use(self.root)
         self.samples: list[Sample] = []
         seen = set()
         for number, line in enumerate(_text_lines(manifest), start=1):

@@ -75,3 +75,11 @@ def in_use(folder: str | Path) -> bool:
         return False
     finally:
         os.close(descriptor)
+
+
+def refuse_in_use(folder: str | Path) -> None:
+    """One sentence when another process is writing the dataset folder a verb is about to read: it would read
+    samples that are not finished, or not there yet."""
+    if in_use(folder):
+        raise InputError(f"{folder} is in use by another egotrav process (an annotate run writing it, or its review "
+                         "page): read it once that has finished")
