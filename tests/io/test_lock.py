@@ -39,3 +39,13 @@ def test_a_claim_on_a_held_folder_is_one_sentence_and_leaves_the_holders_lock(tm
             with claimed(tmp_path / "out"):
                 pass
         assert (tmp_path / "out" / LOCK_NAME).is_file() and in_use(tmp_path / "out")
+
+
+def test_a_lock_file_that_is_a_link_is_not_followed(tmp_path):
+    """A shared folder's .egotrav.lock linking elsewhere would have the lock create a file there."""
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / LOCK_NAME).symlink_to(tmp_path / "elsewhere")
+    with pytest.raises(OSError):
+        with exclusive(tmp_path / "out"):
+            pass
+    assert not (tmp_path / "elsewhere").exists()

@@ -273,11 +273,17 @@ def test_review_jsonl_is_never_written_through_a_link(dataset, tmp_path):
     elsewhere = tmp_path / "elsewhere.jsonl"
     elsewhere.write_text("")
     (dataset / "review.jsonl").symlink_to(elsewhere)
-    with pytest.raises(InputError, match="review.jsonl is not a regular file"):
+    with pytest.raises(InputError, match="review.jsonl is not a regular file of its own"):
+        ReviewServer(dataset, port=0)
+    (dataset / "review.jsonl").unlink()
+    (dataset / "review.jsonl").hardlink_to(elsewhere)
+    with pytest.raises(InputError, match="review.jsonl is not a regular file of its own"):
         ReviewServer(dataset, port=0)
     (dataset / "review.jsonl").unlink()
     with ReviewServer(dataset, port=0) as server:
-        (dataset / "review.jsonl").symlink_to(elsewhere)  # put there while the page runs
-        status, answer = decide(server, {"id": "frame_000001", "decision": "kept"})
-        assert status == 409 and "cannot be appended to" in answer["error"]
+        for link in (Path.symlink_to, Path.hardlink_to):  # put there while the page runs
+            link(dataset / "review.jsonl", elsewhere)
+            status, answer = decide(server, {"id": "frame_000001", "decision": "kept"})
+            assert status == 409 and "cannot be appended to" in answer["error"]
+            (dataset / "review.jsonl").unlink()
     assert elsewhere.read_text() == ""

@@ -15,8 +15,10 @@ and serves only the regular files of manifest ids that lie inside the dataset on
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
+import stat
 import threading
 import webbrowser
 from datetime import datetime, timezone
@@ -116,9 +118,10 @@ class ReviewServer:
             }
             self.samples = {r["id"] for r in records}
             self.review_file = self.dataset / REVIEW_NAME
-            if self.review_file.is_symlink() or (self.review_file.exists() and not self.review_file.is_file()):
-                raise InputError(f"{self.review_file} is not a regular file (a link or a folder): the page writes "
-                                 "its decisions there, so delete or move it")
+            found = self.review_file.lstat() if self.review_file.is_symlink() or self.review_file.exists() else None
+            if found is not None and (not stat.S_ISREG(found.st_mode) or found.st_nlink != 1):
+                raise InputError(f"{self.review_file} is not a regular file of its own (it is a link, a hard link or "
+                                 "a folder): the page writes its decisions there, so copy it to a plain file or move it")
             review_entries(self.dataset)  # a hand-edited line is one sentence now, not a page that cannot load
             self._root = self.dataset.resolve()
             self._saving = threading.Lock()
@@ -159,7 +162,10 @@ class ReviewServer:
         with self._saving:
             descriptor = os.open(self.review_file, os.O_RDWR | os.O_APPEND | os.O_CREAT | os.O_NOFOLLOW, 0o644)
             try:
-                size = os.fstat(descriptor).st_size
+                found = os.fstat(descriptor)
+                if not stat.S_ISREG(found.st_mode) or found.st_nlink != 1:  # a hard link reaches out as a link does
+                    raise OSError(errno.EPERM, "not a regular file of its own")
+                size = found.st_size
                 if size and os.pread(descriptor, 1, size - 1) != b"\n":
                     line = b"\n" + line
                 os.write(descriptor, line)

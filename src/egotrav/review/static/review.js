@@ -10,7 +10,13 @@ const imageUrl = (folder, id) => `files/${folder}/${encodeURIComponent(id)}.png?
 const confidence = (item) => (item.confidence == null ? "–" : item.confidence.toFixed(2));
 
 async function load() {
-  data = await (await fetch("api/dataset")).json();
+  const response = await fetch("api/dataset");
+  data = await response.json();
+  if (!response.ok) {  // review.jsonl edited by hand into something that is not decisions: the server says so
+    $("status").className = "error";
+    $("status").textContent = data.error;
+    return;
+  }
   decisions = data.decisions;
   $("dataset").textContent = data.name;
   const reasons = [...new Set(data.skipped.map((s) => s.reason))].sort();
