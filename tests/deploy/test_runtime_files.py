@@ -14,7 +14,7 @@ BAD = {
     "not JSON": ({"preprocessing": "{image_size: 32"}, "not a JSON object"),
     "a JSON list": ({"preprocessing": "[32]"}, "not a JSON object"),
     "no image size": ({"preprocessing": {"channels": "RGB"}}, "image_size None"),
-    "image size 0": ({"preprocessing": {**GOOD, "image_size": 0}}, "image_size 0 "),
+    "image size 0": ({"preprocessing": {**GOOD, "image_size": 0}}, "image_size 0,"),
     "image size 200000": ({"preprocessing": {**GOOD, "image_size": 200000}}, "image_size 200000"),
     "image size as text": ({"preprocessing": {**GOOD, "image_size": "64"}}, "image_size '64'"),
     "image size true": ({"preprocessing": {**GOOD, "image_size": True}}, "image_size True"),

@@ -115,21 +115,21 @@ def exported_settings(path: Path, metadata: dict, graph_names: tuple[list[str], 
         raise InputError(f"{path}'s {PREPROCESSING_KEY} metadata is not a JSON object: export the model again")
     settings = {"image_mean": list(IMAGE_MEAN), "image_std": list(IMAGE_STD), "channels": CHANNELS, **settings,
                 "precision": metadata.get(PRECISION_KEY, "fp32")}
-    size, low, high = settings.get("image_size"), *IMAGE_SIZES
-    statistics = [settings["image_mean"], settings["image_std"]]
-    problem = (
-        f"image_size {size!r} is not a whole number from {low} to {high}"
-        if type(size) is not int or not low <= size <= high else
-        f"channels {settings['channels']!r} is not one of {', '.join(CHANNEL_ORDERS)}"
-        if settings["channels"] not in CHANNEL_ORDERS else
-        f"image_mean {statistics[0]!r} and image_std {statistics[1]!r} are not three finite numbers each, the std's positive"
-        if not all(isinstance(v, list) and len(v) == 3 and all(type(x) in (int, float) and np.isfinite(x) for x in v)
-                   for v in statistics) or min(statistics[1]) <= 0 else
-        f"{PRECISION_KEY} {settings['precision']!r} is not one of {', '.join(WEIGHT_PRECISIONS)}"
-        if settings["precision"] not in WEIGHT_PRECISIONS else None)
-    if problem:
-        raise InputError(f"{path} records {problem}: export the model again")
-    return settings
+    size, (low, high) = settings.get("image_size"), IMAGE_SIZES
+    mean, std = settings["image_mean"], settings["image_std"]
+    three = [isinstance(v, list) and len(v) == 3 and all(type(x) in (int, float) and np.isfinite(x) for x in v)
+             for v in (mean, std)]
+    if type(size) is not int or not low <= size <= high:
+        problem = f"image_size {size!r}, not a whole number from {low} to {high}"
+    elif settings["channels"] not in CHANNEL_ORDERS:
+        problem = f"channels {settings['channels']!r}, not one of {', '.join(CHANNEL_ORDERS)}"
+    elif not all(three) or min(std) <= 0:
+        problem = f"image_mean {mean!r} and image_std {std!r}, not three finite numbers each (the std's above 0)"
+    elif settings["precision"] not in WEIGHT_PRECISIONS:
+        problem = f"{PRECISION_KEY} {settings['precision']!r}, not one of {', '.join(WEIGHT_PRECISIONS)}"
+    else:
+        return settings
+    raise InputError(f"{path} records {problem}: export the model again")
 
 
 def sigmoid(x: np.ndarray) -> np.ndarray:
@@ -230,6 +230,7 @@ class TraversabilityRuntime:
             self._network = self._core.read_model(str(path))
         except Exception as error:  # OpenVINO raises RuntimeError with a multi-line report
             raise InputError(f"{path} is not a loadable model ({str(error).strip().splitlines()[0]})") from None
+
         def names(ports) -> list[str]:  # a tensor may have several names, or none
             known = (INPUT_NAME, *OUTPUT_NAMES)
             return [next((n for n in known if n in p.get_names()), min(p.get_names(), default="")) for p in ports]
