@@ -541,7 +541,7 @@ def navigate(
     from egotrav.deploy.navigate import parse_goal, run_navigate
 
     config = _stage_config(profile, "plan", time_budget_s=time_budget)
-    with claimed(out, "this plan"):
+    with claimed(out, "this plan", keep_written=True):  # a failed plan is written, then reported
         result = run_navigate(map_dir, out, config, goal=parse_goal(goal), ahead=ahead, yaw_deg=yaw)
     _table(f"navigate -> {out}", {k: v for k, v in result.items() if k != "weights"})
 
@@ -594,7 +594,7 @@ def demo(
     seconds = 60 * budget_minutes if budget_minutes is not None else time_budget
     training = _validated(type(defaults.train), {**defaults.train.model_dump(), "time_budget_s": seconds},
                           {"time_budget_s": "time_budget"})
-    with claimed(out, "this demo"):
+    with claimed(out, "this demo", keep_written=True):  # a rerun reuses the stages a refused run finished
         report = run_demo(out, data, fresh=fresh, config=defaults.model_copy(update={"train": training}))
     Console().print(f"report: {report}")
 

@@ -21,12 +21,25 @@ def test_a_refused_run_leaves_neither_folder_nor_lock(tmp_path):
     assert (tmp_path / "existing").is_dir() and not list((tmp_path / "existing").iterdir())
 
 
-def test_what_a_failed_verb_wrote_stays_and_a_finished_verb_keeps_its_lock(tmp_path):
+def test_a_refusal_half_way_removes_the_folder_it_made_with_what_it_wrote(tmp_path):
     with pytest.raises(InputError):
-        with claimed(tmp_path / "out"):
-            (tmp_path / "out" / "half.png").write_bytes(b"")
-            raise InputError("stopped half way")
-    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["half.png"]
+        with claimed(tmp_path / "new" / "out"):
+            (tmp_path / "new" / "out" / "half.png").write_bytes(b"")
+            raise InputError("refused half way")
+    assert not (tmp_path / "new").exists()
+
+
+def test_what_a_failed_verb_wrote_elsewhere_stays_and_a_finished_verb_keeps_its_lock(tmp_path):
+    """In a folder that was there before, after a failure other than a refusal, or with keep_written,
+    what the verb wrote stays (the next run reuses or replaces it, or it is a failed result to read)."""
+    (tmp_path / "existing").mkdir()
+    for folder, failure, keep in ((tmp_path / "existing", InputError, False), (tmp_path / "bug", RuntimeError, False),
+                                       (tmp_path / "kept", InputError, True)):
+        with pytest.raises(failure):
+            with claimed(folder, keep_written=keep):
+                (folder / "half.png").write_bytes(b"")
+                raise failure("stopped half way")
+        assert sorted(p.name for p in folder.iterdir()) == ["half.png"]
     with claimed(tmp_path / "done") as folder:
         (folder / "result.json").write_text("{}")
     assert sorted(p.name for p in (tmp_path / "done").iterdir()) == [LOCK_NAME, "result.json"]

@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import os
+import shutil
 from pathlib import Path
 
 from egotrav.errors import InputError
@@ -35,10 +36,13 @@ def exclusive(folder: str | Path, what: str = "writing", name: str = LOCK_NAME):
 
 
 @contextlib.contextmanager
-def claimed(path: str | Path, what: str = "writing", file: bool = False):
+def claimed(path: str | Path, what: str = "writing", file: bool = False, keep_written: bool = False):
     """`exclusive` for a verb that takes its output before checking its inputs: the folder `path` (or, with
-    `file`, the file `path`, by a lock of its own beside it). When the verb fails, what the claim made (the
-    lock file, the folders it created) is removed again, so a refused run leaves nothing behind."""
+    `file`, the file `path`, by a lock of its own beside it). When the verb refuses (an InputError), a folder
+    the claim created goes again with whatever the verb wrote into it, so a refused run leaves nothing behind
+    (unless `keep_written`: a verb whose refusal comes with a result to read, or whose next run reuses what it
+    wrote). After any other failure, and in a folder that was there before, only the lock file and the empty
+    folders the claim made go."""
     path = Path(path)
     folder, name = (path.parent, f".{path.name}.lock") if file else (path, LOCK_NAME)
     made = [p for p in (folder, *folder.parents) if not p.exists()]  # deepest first, as they are removed
@@ -47,15 +51,17 @@ def claimed(path: str | Path, what: str = "writing", file: bool = False):
         with exclusive(folder, what, name):
             try:
                 yield path
-            except BaseException:
-                if not lock_existed:
-                    (folder / name).unlink(missing_ok=True)  # while still held: no one else holds it meanwhile
+            except BaseException as error:  # cleaned up while the lock is still held: no one else writes there
+                if made and isinstance(error, InputError) and not keep_written:
+                    shutil.rmtree(made[-1])
+                elif not lock_existed:
+                    (folder / name).unlink(missing_ok=True)
                 raise
     except BaseException:
         for created in made:
             try:
                 created.rmdir()
-            except OSError:  # the verb wrote something there: a partial result the verb answers for
+            except OSError:  # gone already, or the verb wrote something there: a partial result it answers for
                 break
         raise
 
