@@ -25,6 +25,8 @@ BAD = {
     "another input": ({"inputs": ("image",)}, "its inputs are ['image']"),
     "two inputs": ({"inputs": ("pixel_values", "depth")}, "its inputs are ['pixel_values', 'depth']"),
     "another output": ({"output": "mask"}, "first output ['mask']"),
+    "one channel in": ({"channels": 1}, "it takes ['?', 1, '?', '?']"),
+    "no channel axis out": ({"keepdims": False}, "gives ['?', '?', '?']"),
 }
 
 

@@ -97,14 +97,19 @@ def openvino_cache() -> dict:
     return {"CACHE_DIR": str(folder)}
 
 
-def exported_settings(path: Path, metadata: dict, graph_names: tuple[list[str], list[str]]) -> dict:
+def exported_settings(path: Path, metadata: dict, graph: tuple[list[str], list[str], list, list]) -> dict:
     """The preprocessing and precision an exported file records, checked before anything runs: a file edited
     or made by another tool (metadata not JSON, a size out of range, an unknown channel order, another graph
-    input or output) is one sentence here, not a traceback half way through a predict."""
-    inputs, outputs = graph_names
+    input or output, by name or shape) is one sentence here, not a traceback half way through a predict.
+    `graph`: the input and output names, and the first input's and output's shapes (None for a free axis)."""
+    inputs, outputs, input_shape, output_shape = graph
     if inputs != [INPUT_NAME] or not outputs or outputs[0] not in OUTPUT_NAMES:
         raise InputError(f"{path} is not a graph egotrav export wrote: its inputs are {inputs} and its first output "
                          f"{outputs[:1]}, not [{INPUT_NAME!r}] and {OUTPUT_NAME!r}")
+    if len(input_shape) != 4 or input_shape[1] not in (3, None) or len(output_shape) != 4 or output_shape[1] not in (1, None):
+        shown = [["?" if d is None else d for d in shape] for shape in (input_shape, output_shape)]
+        raise InputError(f"{path} is not a graph egotrav export wrote: it takes {shown[0]} and gives {shown[1]}, not "
+                         "N x 3 x H x W frames and N x 1 x h x w traversability")
     if PREPROCESSING_KEY not in metadata:
         raise InputError(f"{path} was not exported by egotrav export (no preprocessing metadata)")
     try:
@@ -157,7 +162,7 @@ class TraversabilityRuntime:
         self.model = None  # the PyTorch module, for a run or model folder only
         self.backend = choose_backend(path) if backend == "auto" else backend
         metadata = self._load_onnxruntime(path, threads) if self.backend == "onnxruntime" else self._read_openvino(path)
-        settings = exported_settings(path, metadata, self._graph_names)
+        settings = exported_settings(path, metadata, self._graph)
         self.image_size, self.mean, self.std = settings["image_size"], settings["image_mean"], settings["image_std"]
         self.channels = settings["channels"]
         self.precision = self._precision(path, precision, settings["precision"])
@@ -212,8 +217,10 @@ class TraversabilityRuntime:
             session = onnxruntime.InferenceSession(str(path), options, providers=onnxruntime.get_available_providers())
         except Exception as error:  # ONNX Runtime raises its own error classes
             raise InputError(f"{path} is not a loadable ONNX model ({str(error).splitlines()[0]})") from None
-        self._graph_names = [i.name for i in session.get_inputs()], [o.name for o in session.get_outputs()]
-        self.logits = self._graph_names[1][:1] == [OUTPUT_NAME]
+        ports = session.get_inputs(), session.get_outputs()
+        shapes = [[d if isinstance(d, int) else None for d in port[0].shape] if port else [] for port in ports]
+        self._graph = [i.name for i in ports[0]], [o.name for o in ports[1]], *shapes
+        self.logits = self._graph[1][:1] == [OUTPUT_NAME]
         self._infer = lambda pixels: session.run(None, {"pixel_values": pixels})[0]
         return session.get_modelmeta().custom_metadata_map
 
@@ -235,8 +242,13 @@ class TraversabilityRuntime:
             known = (INPUT_NAME, *OUTPUT_NAMES)
             return [next((n for n in known if n in p.get_names()), min(p.get_names(), default="")) for p in ports]
 
-        self._graph_names = names(self._network.inputs), names(self._network.outputs)
-        self.logits = self._graph_names[1][:1] == [OUTPUT_NAME]
+        def shape(ports) -> list:
+            found = ports[0].get_partial_shape() if ports else None
+            return [d.get_length() if d.is_static else None for d in found] if found and found.rank.is_static else []
+
+        ports = self._network.inputs, self._network.outputs
+        self._graph = names(ports[0]), names(ports[1]), shape(ports[0]), shape(ports[1])
+        self.logits = self._graph[1][:1] == [OUTPUT_NAME]
         info = self._network.get_rt_info()  # an ONNX file's metadata, also in IR converted from it, is under framework
         info = info["framework"] if "framework" in info else {}
         return {key: info[key].astype(str) for key in (PREPROCESSING_KEY, PRECISION_KEY) if key in info}
