@@ -118,7 +118,10 @@ class ReviewServer:
             }
             self.samples = {r["id"] for r in records}
             self.review_file = self.dataset / REVIEW_NAME
-            found = self.review_file.lstat() if self.review_file.is_symlink() or self.review_file.exists() else None
+            try:
+                found = self.review_file.lstat()
+            except FileNotFoundError:
+                found = None
             if found is not None and (not stat.S_ISREG(found.st_mode) or found.st_nlink != 1):
                 raise InputError(f"{self.review_file} is not a regular file of its own (it is a link, a hard link or "
                                  "a folder): the page writes its decisions there, so copy it to a plain file or move it")
