@@ -1,12 +1,16 @@
 """Every verb writes inside its --out folder and egotrav's cache, nowhere else: no runtime telemetry (ONNX
 Runtime's device id, OpenVINO's client id) in the home folder, no COLMAP log in the temporary folder, nothing
 in the working folder. The verbs run one after another in one fresh interpreter whose HOME, TMPDIR and
-working folder lie in a scratch folder; every file that appears there outside the outputs fails the test."""
+working folder lie in a scratch folder (and then the review page, in a process of its own); every file that
+appears there outside the outputs fails the test."""
 
 import json
 import os
+import socket
 import subprocess
 import sys
+import time
+import urllib.request
 from pathlib import Path
 
 from egotrav.synthetic import SyntheticWalk
@@ -27,6 +31,32 @@ for args in json.loads(sys.argv[1]):
             raise SystemExit(f"egotrav {' '.join(args)} ended with {stop.code}")
     print(f"{args[0]}: {time.perf_counter() - started:.1f} s", file=sys.__stdout__, flush=True)
 """
+
+
+def review_once(dataset: Path, cwd: Path, env: dict) -> None:
+    """`egotrav review DATASET` in its own process: one decision posted from its page's origin, then stopped."""
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    url = f"http://127.0.0.1:{port}"
+    server = subprocess.Popen([sys.executable, "-m", "egotrav.cli", "review", dataset, "--port", str(port)], cwd=cwd,
+                              env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        for _ in range(150):
+            try:
+                with urllib.request.urlopen(f"{url}/api/dataset", timeout=2) as answer:
+                    sample = json.loads(answer.read())["samples"][0]["id"]
+                break
+            except OSError:
+                assert server.poll() is None, server.stderr.read()
+                time.sleep(0.2)
+        request = urllib.request.Request(f"{url}/api/decision", json.dumps({"id": sample, "decision": "kept"}).encode(),
+                                         {"Content-Type": "application/json", "Origin": url})
+        with urllib.request.urlopen(request, timeout=5) as answer:
+            assert answer.status == 200
+    finally:
+        server.terminate()
+        server.wait(timeout=10)
 
 
 def files(folder: Path) -> dict[str, tuple[int, int]]:
@@ -68,6 +98,8 @@ def test_the_verbs_write_nothing_outside_their_output(tmp_path, data_dir, synthe
     assert result.returncode == 0, result.stderr[-3000:]
     print(result.stdout)
     assert (out / "plan").is_dir() and (out / "predict_ir" / "predict.json").is_file()
+    review_once(out / "dataset", scratch / "cwd", env)
+    assert (out / "dataset" / "review.jsonl").is_file()
     elsewhere = sorted(name for name in files(scratch) if not name.startswith(("out/", *ALLOWED)))
     assert not elsewhere, f"written outside --out: {elsewhere}"
     assert {folder: files(folder) for folder in inputs} == inputs, "an input was changed"
