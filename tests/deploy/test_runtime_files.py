@@ -1,6 +1,6 @@
-"""An exported file is checked when it is loaded, by either backend: metadata that is not JSON, sizes out of
-range, an unknown channel order or precision, and a graph with other input or output names are each one
-sentence, before any frame is read."""
+"""A model file is checked when it is loaded, by either backend: an export's metadata that is not JSON, sizes
+out of range, an unknown channel order or precision, a graph with other input or output names or shapes, and
+a model folder's config.json out of range are each one sentence, before any frame is read."""
 
 import numpy as np
 import pytest
@@ -50,3 +50,23 @@ def test_a_bad_file_is_one_sentence_at_load(tmp_path, backend, case):
     with pytest.raises(InputError, match="m.onnx") as refusal:
         TraversabilityRuntime(path, backend)
     assert words in str(refusal.value) and "\n" not in str(refusal.value)
+
+
+def test_a_model_folder_with_an_edited_config_is_one_sentence(tmp_path):
+    """A PyTorch model folder's config.json is read as strictly as an exported file's metadata."""
+    import json
+
+    import torch
+    from transformers import SegformerConfig
+
+    from egotrav.model.estimator import EstimatorConfig, TraversabilityEstimator
+
+    torch.manual_seed(0)
+    segformer = SegformerConfig(hidden_sizes=[8, 8, 8, 8], decoder_hidden_size=8, num_attention_heads=[1, 1, 1, 1])
+    TraversabilityEstimator(EstimatorConfig(segformer=segformer.to_dict(), image_size=64)).save_pretrained(tmp_path / "model")
+    assert TraversabilityRuntime(tmp_path / "model").predict(np.zeros((40, 50, 3), np.uint8)).shape == (40, 50)
+    config = json.loads((tmp_path / "model" / "config.json").read_text())
+    for size in (0, 200000, "64"):  # the only preprocessing value a config.json holds (the rest is fixed)
+        (tmp_path / "model" / "config.json").write_text(json.dumps({**config, "image_size": size}))
+        with pytest.raises(InputError, match=f"image_size {size!r},"):
+            TraversabilityRuntime(tmp_path / "model")

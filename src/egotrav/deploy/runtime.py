@@ -118,11 +118,16 @@ def exported_settings(path: Path, metadata: dict, graph: tuple[list[str], list[s
         settings = None
     if not isinstance(settings, dict):
         raise InputError(f"{path}'s {PREPROCESSING_KEY} metadata is not a JSON object: export the model again")
-    settings = {"image_mean": list(IMAGE_MEAN), "image_std": list(IMAGE_STD), "channels": CHANNELS, **settings,
-                "precision": metadata.get(PRECISION_KEY, "fp32")}
+    return checked_preprocessing(path, {"image_mean": list(IMAGE_MEAN), "image_std": list(IMAGE_STD), "channels": CHANNELS,
+                                        **settings, "precision": metadata.get(PRECISION_KEY, "fp32")})
+
+
+def checked_preprocessing(path: Path, settings: dict) -> dict:
+    """`settings` (image_size, image_mean, image_std, channels, precision), or one sentence naming the first
+    value out of range: an exported file's metadata or a model folder's config.json edited by hand."""
     size, (low, high) = settings.get("image_size"), IMAGE_SIZES
     mean, std = settings["image_mean"], settings["image_std"]
-    three = [isinstance(v, list) and len(v) == 3 and all(type(x) in (int, float) and np.isfinite(x) for x in v)
+    three = [isinstance(v, (list, tuple)) and len(v) == 3 and all(type(x) in (int, float) and np.isfinite(x) for x in v)
              for v in (mean, std)]
     if type(size) is not int or not low <= size <= high:
         problem = f"image_size {size!r}, not a whole number from {low} to {high}"
@@ -134,7 +139,7 @@ def exported_settings(path: Path, metadata: dict, graph: tuple[list[str], list[s
         problem = f"{PRECISION_KEY} {settings['precision']!r}, not one of {', '.join(WEIGHT_PRECISIONS)}"
     else:
         return settings
-    raise InputError(f"{path} records {problem}: export the model again")
+    raise InputError(f"{path} records {problem}: egotrav did not write it so (train or export the model again)")
 
 
 def sigmoid(x: np.ndarray) -> np.ndarray:
@@ -194,8 +199,11 @@ class TraversabilityRuntime:
         device = "cuda" if torch.cuda.is_available() else "cpu"
         model = load_estimator(path).to(device)
         config = model.config
-        self.image_size, self.mean, self.std = config.image_size, config.image_mean, config.image_std
-        self.channels = getattr(config, "channels", CHANNELS)
+        settings = checked_preprocessing(path, {"image_size": config.image_size, "image_mean": config.image_mean,
+                                                "image_std": config.image_std, "precision": "fp32",
+                                                "channels": getattr(config, "channels", CHANNELS)})
+        self.image_size, self.mean, self.std = settings["image_size"], settings["image_mean"], settings["image_std"]
+        self.channels = settings["channels"]
         self.backend, self.precision, self.logits, self.model = "pytorch", "fp32", True, model
 
         def infer(pixels: np.ndarray) -> np.ndarray:
