@@ -28,8 +28,11 @@ from egotrav.config import PosesConfig
 from egotrav.errors import InputError
 from egotrav.logs import Progress, counting_log, output_to
 
-# COLMAP's glog writes log files into the system temporary folder, never removed, unless it logs to stderr
-# alone; run_sfm sends stderr to work/colmap.log, inside the output folder.
+# COLMAP's glog writes log files into the system temporary folder, never removed (its bundle adjustment
+# turns logtostderr off again, so that flag is not enough): no severity goes to a file, and everything still
+# goes to stderr, which `reconstruct` sends to work/colmap.log inside the output folder.
+for _level in (pycolmap.logging.INFO, pycolmap.logging.WARNING, pycolmap.logging.ERROR, pycolmap.logging.FATAL):
+    pycolmap.logging.set_log_destination(_level, "")
 pycolmap.logging.logtostderr = True
 
 
