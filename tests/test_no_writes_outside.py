@@ -15,9 +15,9 @@ from pathlib import Path
 
 from egotrav.synthetic import SyntheticWalk
 
-#: Files a verb may leave outside its --out folder: egotrav's cache (OpenVINO's compiled models) and
-#: matplotlib's (the list of installed fonts, made once).
-ALLOWED = ("home/.cache/egotrav/", "home/.cache/matplotlib/")
+#: What a verb may leave outside its --out folder: egotrav's cache (OpenVINO's compiled models, torch's
+#: compiler cache folder) and matplotlib's (the list of installed fonts, made once; its configuration folder).
+ALLOWED = ("home/.cache/egotrav", "home/.cache/matplotlib", "home/.config/matplotlib")
 
 RUN_VERBS = """
 import json, sys, time
@@ -90,7 +90,9 @@ def test_the_verbs_write_nothing_outside_their_output(tmp_path, data_dir, synthe
         ["navigate", "--map", out / "map", "--goal", "3,0", "--out", out / "plan"],
     ]
     inputs = {folder: files(folder) for folder in (walk, synthetic_dataset, data_dir)}
-    env = {name: value for name, value in os.environ.items() if not name.startswith(("XDG_", "ORT_", "OPENVINO_"))}
+    # The settings egotrav makes for itself on import are left for the fresh interpreter to make.
+    env = {name: value for name, value in os.environ.items()
+           if not name.startswith(("XDG_", "ORT_", "OPENVINO_", "TORCHINDUCTOR_"))}
     env |= {"HOME": str(scratch / "home"), "TMPDIR": str(scratch / "tmp"), "TMP": str(scratch / "tmp"),
             "TEMP": str(scratch / "tmp"), "PYTHONPATH": os.pathsep.join(map(str, sys.path))}
     result = subprocess.run([sys.executable, "-c", RUN_VERBS, json.dumps([[str(a) for a in v] for v in verbs])],
@@ -100,6 +102,8 @@ def test_the_verbs_write_nothing_outside_their_output(tmp_path, data_dir, synthe
     assert (out / "plan").is_dir() and (out / "predict_ir" / "predict.json").is_file()
     review_once(out / "dataset", scratch / "cwd", env)
     assert (out / "dataset" / "review.jsonl").is_file()
-    elsewhere = sorted(name for name in files(scratch) if not name.startswith(("out/", *ALLOWED)))
-    assert not elsewhere, f"written outside --out: {elsewhere}"
+    elsewhere = [name for name in map(str, (p.relative_to(scratch) for p in scratch.rglob("*")))
+                 if name not in ("home", "tmp", "cwd") and not any(name == place or name.startswith(f"{place}/")
+                                                                  or place.startswith(f"{name}/") for place in ("out", *ALLOWED))]
+    assert not elsewhere, f"written outside --out (files or folders): {sorted(elsewhere)}"
     assert {folder: files(folder) for folder in inputs} == inputs, "an input was changed"

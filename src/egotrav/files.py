@@ -9,6 +9,12 @@ import os
 from pathlib import Path
 
 
+def user_cache() -> Path:
+    """egotrav's folder in the user's cache folder: $XDG_CACHE_HOME/egotrav, or ~/.cache/egotrav when that
+    variable is unset or empty (an empty one must not put the cache in the working folder)."""
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "egotrav"
+
+
 def write_text(path: str | Path, text: str) -> Path:
     """Write `text` to `path` atomically (the folder must exist)."""
     path = Path(path)

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import importlib.util
 import json
-import os
 import sys
 from pathlib import Path
 
@@ -22,6 +21,7 @@ import cv2
 import numpy as np
 
 from egotrav.errors import InputError
+from egotrav.files import user_cache
 from egotrav.model.preprocess import CHANNELS, IMAGE_MEAN, IMAGE_STD, preprocess
 
 #: Metadata keys of an exported model: the preprocessing (image_size, image_mean, image_std, channels) and
@@ -89,10 +89,10 @@ def choose_backend(path: Path) -> str:
 def openvino_cache() -> dict:
     """OpenVINO's cache of compiled models, in the user's cache folder: measured here, a model compiled once
     compiles again in a quarter of the time (0.2 s instead of 0.8 s for int8), so a restart serves sooner."""
-    folder = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "egotrav" / "openvino"  # empty: unset
     try:
+        folder = user_cache() / "openvino"
         folder.mkdir(parents=True, exist_ok=True)
-    except OSError:  # a read-only home: compile every time
+    except (OSError, RuntimeError):  # a read-only home, or none: compile every time
         return {}
     return {"CACHE_DIR": str(folder)}
 
