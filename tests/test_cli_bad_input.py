@@ -452,7 +452,24 @@ CASES = {
     "train: no such init": (lambda w, t: train(w, t, "--init", t / "segformer"), ["segformer"]),
     "train: init with cut weights": (lambda w, t: train(w, t, "--init", cut_segformer(w, t)), ["cannot be read"]),
     "train: empty dataset": (lambda w, t: train(w, t, dataset=dataset_with_manifest(w, t, "")), ["no sample"]),
+    "footsteps: images of mixed sizes": (lambda w, t: footsteps(w, t, RECORDING=mixed_sizes(w, t)), ["one size", "000014.png"]),
+    "predict: images of mixed sizes": (lambda w, t: ["predict", w.run, mixed_sizes(w, t), "--out", t / "out"], ["one size"]),
+    "poses: bag image with a short step": (lambda w, t: ["poses", short_step_bag(t), "--image-topic", "/camera/image", "--height", 1.5, "--out", t / "out"], ["step is 20"]),
+    "annotate: points beyond the PLY header's count": (lambda w, t: annotate(w, t, "--points", text(t, "p.ply", "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nend_header\n1 2 3\n4 5 6\n")), ["p.ply", "more vertex lines"]),
     "train: held output": (lambda w, t: train(w, t) + ["--out", held(t / "held")], ["in use"]),
+    "train: a dataset annotate is writing": (lambda w, t: train(w, t, dataset=held(copy(w.dataset, t, "dataset"))), ["in use", "annotate"]),
+    "poses: held output": (lambda w, t: poses(w, t) + ["--out", held(t / "held")], ["in use"]),
+    "prompt: held output": (lambda w, t: ["prompt", w.walk / "images" / "000000.png", "--points", "10,10", "--out", held(t / "out", ".m.png.lock") / "m.png"], ["in use"]),
+    "telemetry: held output": (lambda w, t: ["telemetry", GOPRO, "--out", held(t / "out")], ["in use"]),
+    "predict: held output": (lambda w, t: ["predict", w.run, w.walk / "images", "--out", held(t / "out")], ["in use"]),
+    "export: held output": (lambda w, t: ["export", w.run, "--out", held(t / "out", ".m.onnx.lock") / "m.onnx"], ["in use"]),
+    "labels: held output": (lambda w, t: ["labels", "convert", w.data / "camvid", held(t / "out"), "--classes", "camvid"], ["in use"]),
+    "evaluate: held output": (lambda w, t: ["evaluate", w.run, "--data", w.labelled, "--out", held(t / "out")], ["in use"]),
+    "map: held output": (lambda w, t: map_cmd(w, t) + ["--out", held(t / "out")], ["in use"]),
+    "navigate: held output": (lambda w, t: navigate(w, t, "--goal", "3,0") + ["--out", held(t / "out")], ["in use"]),
+    "demo: held output": (lambda w, t: ["demo", "--out", held(t / "out")], ["in use"]),
+    "export: calibration from a dataset annotate is writing": (lambda w, t: ["export", w.run, "--out", t / "out" / "m.onnx", "--int8", "--calibration", held(copy(w.dataset, t, "dataset"))], ["in use"]),
+    "review: a dataset annotate is writing": (lambda w, t: ["review", held(copy(w.dataset, t, "dataset"))], ["in use"]),
     # predict
     "predict: no such model": (lambda w, t: ["predict", t / "none", w.walk / "images", "--out", t / "out"], ["does not exist"]),
     "predict: cut weights": (lambda w, t: ["predict", model_folder_with(w, t, "model.safetensors", cut=True), w.walk / "images", "--out", t / "out"], ["cannot be read"]),
@@ -464,6 +481,11 @@ CASES = {
     "predict: out holds other PNGs": (lambda w, t: ["predict", w.run, w.walk / "images", "--out", w.walk / "depth"], ["did not write"]),
     "predict: marker that lists no files": (lambda w, t: ["predict", w.run, w.walk / "images", "--out", (text(t, "out/predict.json", '{"files": "frame_060"}')).parent], ["predict.json is damaged"]),
     "export: calibration frames too dark": (lambda w, t: ["export", w.run, "--out", t / "out" / "m.onnx", "--int8", "--calibration", dark_images(w, t)], ["too dark"]),
+    "predict: model metadata not JSON": (lambda w, t: ["predict", tiny_onnx(t, preprocessing="{size"), w.walk / "images", "--out", t / "out"], ["not a JSON object"]),
+    "predict: model image size 0": (lambda w, t: ["predict", tiny_onnx(t, preprocessing={"image_size": 0}), w.walk / "images", "--out", t / "out"], ["image_size 0"]),
+    "predict: model image size 200000": (lambda w, t: ["predict", tiny_onnx(t, preprocessing={"image_size": 200000}), w.walk / "images", "--out", t / "out"], ["image_size 200000"]),
+    "predict: model channels xyz": (lambda w, t: ["predict", tiny_onnx(t, preprocessing={"image_size": 32, "channels": "xyz"}), w.walk / "images", "--out", t / "out", "--backend", "openvino"], ["channels 'xyz'"]),
+    "predict: model input not pixel_values": (lambda w, t: ["predict", tiny_onnx(t, inputs=("image",)), w.walk / "images", "--out", t / "out"], ["pixel_values"]),
     "predict: out is the input": (lambda w, t: ["predict", w.run, w.walk / "images", "--out", w.walk / "images"], ["input folder"]),
     "predict: unknown backend": (lambda w, t: ["predict", w.run, w.walk / "images", "--out", t / "out", "--backend", "tensorflow"], ["--backend"]),
     "predict: int8 of a PyTorch run": (lambda w, t: ["predict", w.run, w.walk / "images", "--out", t / "out", "--precision", "int8"], ["egotrav export"]),
@@ -589,6 +611,26 @@ def bag(tmp: Path) -> Path:
     from .poses.bags import write_walk_bag
 
     return write_walk_bag(GOPRO, tmp / "walk.bag", tf_static=False)
+
+
+def mixed_sizes(w: World, tmp: Path) -> Path:
+    """The walk's images with the last one at half size."""
+    folder = copy(w.walk / "images", tmp, "mixed")
+    last = sorted(folder.glob("*.png"))[-1]
+    cv2.imwrite(str(last), cv2.resize(cv2.imread(str(last)), None, fx=0.5, fy=0.5))
+    return folder
+
+
+def short_step_bag(tmp: Path) -> Path:
+    from .io.test_rosbag import write_bag
+
+    return write_bag(tmp / "bag", 2, {0: {"step": 20}}) or tmp / "bag"
+
+
+def tiny_onnx(tmp: Path, **made) -> Path:
+    from .deploy.tiny_onnx import write_tiny_onnx
+
+    return write_tiny_onnx(tmp / "model" / "m.onnx", **made)
 
 
 def sam_folder(tmp: Path) -> Path:

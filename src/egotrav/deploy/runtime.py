@@ -28,7 +28,7 @@ import cv2
 import numpy as np
 
 from egotrav.errors import InputError
-from egotrav.files import write_json
+from egotrav.files import user_cache, write_json
 from egotrav.model.preprocess import CHANNELS, IMAGE_MEAN, IMAGE_STD, preprocess
 
 #: Metadata keys of an exported model: the preprocessing (image_size, image_mean, image_std, channels) and
@@ -38,6 +38,14 @@ PRECISION_KEY = "egotrav_precision"
 #: The exported graph's output: logits at the backbone's resolution. Files exported before it ended at the
 #: full-size sigmoid, under the name "traversability".
 OUTPUT_NAME = "logits"
+#: The exported graph's one input, and the outputs a file may end in (the first is the current one).
+INPUT_NAME = "pixel_values"
+OUTPUT_NAMES = (OUTPUT_NAME, "traversability")
+#: The channel orders a model may be trained on, the shorter sides a file may ask frames to be resized to
+#: (export refuses under 32; 8192 is beyond any camera), and the weight precisions export writes.
+CHANNEL_ORDERS = ("RGB", "BGR")
+IMAGE_SIZES = (32, 8192)
+WEIGHT_PRECISIONS = ("fp32", "int8")
 BACKENDS = ("auto", "pytorch", "onnxruntime", "openvino")
 PRECISIONS = ("auto", "fp32", "bf16", "int8")
 #: Input sizes whose compiled networks a runtime keeps, the most recently used: a robot's camera gives one
@@ -118,12 +126,57 @@ class AutoChoice:
 def openvino_cache() -> dict:
     """OpenVINO's cache of compiled models, in the user's cache folder: measured here, a model compiled once
     compiles again in a quarter of the time (0.2 s instead of 0.8 s for int8), so a restart serves sooner."""
-    folder = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "egotrav" / "openvino"
     try:
+        folder = user_cache() / "openvino"
         folder.mkdir(parents=True, exist_ok=True)
-    except OSError:  # a read-only home: compile every time
+    except (OSError, RuntimeError):  # a read-only home, or none: compile every time
         return {}
     return {"CACHE_DIR": str(folder)}
+
+
+def exported_settings(path: Path, metadata: dict, graph: tuple[list[str], list[str], list, list]) -> dict:
+    """The preprocessing and precision an exported file records, checked before anything runs: a file edited
+    or made by another tool (metadata not JSON, a size out of range, an unknown channel order, another graph
+    input or output, by name or shape) is one sentence here, not a traceback half way through a predict.
+    `graph`: the input and output names, and the first input's and output's shapes (None for a free axis)."""
+    inputs, outputs, input_shape, output_shape = graph
+    if inputs != [INPUT_NAME] or not outputs or outputs[0] not in OUTPUT_NAMES:
+        raise InputError(f"{path} is not a graph egotrav export wrote: its inputs are {inputs} and its first output "
+                         f"{outputs[:1]}, not [{INPUT_NAME!r}] and {OUTPUT_NAME!r}")
+    if len(input_shape) != 4 or input_shape[1] not in (3, None) or len(output_shape) != 4 or output_shape[1] not in (1, None):
+        shown = [["?" if d is None else d for d in shape] for shape in (input_shape, output_shape)]
+        raise InputError(f"{path} is not a graph egotrav export wrote: it takes {shown[0]} and gives {shown[1]}, not "
+                         "N x 3 x H x W frames and N x 1 x h x w traversability")
+    if PREPROCESSING_KEY not in metadata:
+        raise InputError(f"{path} was not exported by egotrav export (no preprocessing metadata)")
+    try:
+        settings = json.loads(metadata[PREPROCESSING_KEY])
+    except ValueError:
+        settings = None
+    if not isinstance(settings, dict):
+        raise InputError(f"{path}'s {PREPROCESSING_KEY} metadata is not a JSON object: export the model again")
+    return checked_preprocessing(path, {"image_mean": list(IMAGE_MEAN), "image_std": list(IMAGE_STD), "channels": CHANNELS,
+                                        **settings, "precision": metadata.get(PRECISION_KEY, "fp32")})
+
+
+def checked_preprocessing(path: Path, settings: dict) -> dict:
+    """`settings` (image_size, image_mean, image_std, channels, precision), or one sentence naming the first
+    value out of range: an exported file's metadata or a model folder's config.json edited by hand."""
+    size, (low, high) = settings.get("image_size"), IMAGE_SIZES
+    mean, std = settings["image_mean"], settings["image_std"]
+    three = [isinstance(v, (list, tuple)) and len(v) == 3 and all(type(x) in (int, float) and np.isfinite(x) for x in v)
+             for v in (mean, std)]
+    if type(size) is not int or not low <= size <= high:
+        problem = f"image_size {size!r}, not a whole number from {low} to {high}"
+    elif settings["channels"] not in CHANNEL_ORDERS:
+        problem = f"channels {settings['channels']!r}, not one of {', '.join(CHANNEL_ORDERS)}"
+    elif not all(three) or min(std) <= 0:
+        problem = f"image_mean {mean!r} and image_std {std!r}, not three finite numbers each (the std's above 0)"
+    elif settings["precision"] not in WEIGHT_PRECISIONS:
+        problem = f"{PRECISION_KEY} {settings['precision']!r}, not one of {', '.join(WEIGHT_PRECISIONS)}"
+    else:
+        return settings
+    raise InputError(f"{path} records {problem}: egotrav did not write it so (train or export the model again)")
 
 
 def sigmoid(x: np.ndarray) -> np.ndarray:
@@ -155,13 +208,10 @@ class TraversabilityRuntime:
         self.static_shapes, self._threads, self._compiled = static_shapes, threads, {}
         self.backend = ("openvino" if path.suffix == ".xml" else "onnxruntime") if backend == "auto" else backend
         metadata = self._load_onnxruntime(path) if self.backend == "onnxruntime" else self._read_openvino(path)
-        if PREPROCESSING_KEY not in metadata:
-            raise InputError(f"{path} was not exported by egotrav export (no preprocessing metadata)")
-        settings = json.loads(metadata[PREPROCESSING_KEY])
-        self.image_size = settings["image_size"]
-        self.mean, self.std = settings.get("image_mean", IMAGE_MEAN), settings.get("image_std", IMAGE_STD)
-        self.channels = settings.get("channels", CHANNELS)
-        candidates = self._candidates(path, backend, precision, metadata.get(PRECISION_KEY, "fp32"))
+        settings = exported_settings(path, metadata, self._graph)
+        self.image_size, self.mean, self.std = settings["image_size"], settings["image_mean"], settings["image_std"]
+        self.channels = settings["channels"]
+        candidates = self._candidates(path, backend, precision, settings["precision"])
         if len(candidates) == 1:
             self._select(path, *candidates[0])
         else:
@@ -219,8 +269,11 @@ class TraversabilityRuntime:
         device = "cuda" if torch.cuda.is_available() else "cpu"
         model = load_estimator(path).to(device)
         config = model.config
-        self.image_size, self.mean, self.std = config.image_size, config.image_mean, config.image_std
-        self.channels = getattr(config, "channels", CHANNELS)
+        settings = checked_preprocessing(path, {"image_size": config.image_size, "image_mean": config.image_mean,
+                                                "image_std": config.image_std, "precision": "fp32",
+                                                "channels": getattr(config, "channels", CHANNELS)})
+        self.image_size, self.mean, self.std = settings["image_size"], settings["image_mean"], settings["image_std"]
+        self.channels = settings["channels"]
         self.backend, self.precision, self.logits, self.model = "pytorch", "fp32", True, model
 
         def infer(pixels: np.ndarray) -> np.ndarray:
@@ -232,6 +285,7 @@ class TraversabilityRuntime:
     def _load_onnxruntime(self, path: Path) -> dict:
         import onnxruntime
 
+        onnxruntime.disable_telemetry_events()  # ORT_DISABLE_TELEMETRY (egotrav/__init__) stops the rest
         if path.suffix == ".xml":
             raise InputError(f"{path} is OpenVINO IR: give the .onnx file for onnxruntime, or --backend openvino")
         options = self._onnxruntime_options()
@@ -241,7 +295,10 @@ class TraversabilityRuntime:
             session = onnxruntime.InferenceSession(str(path), options, providers=onnxruntime.get_available_providers())
         except Exception as error:  # ONNX Runtime raises its own error classes
             raise InputError(f"{path} is not a loadable ONNX model ({str(error).splitlines()[0]})") from None
-        self.logits = session.get_outputs()[0].name == OUTPUT_NAME
+        ports = session.get_inputs(), session.get_outputs()
+        shapes = [[d if isinstance(d, int) else None for d in port[0].shape] if port else [] for port in ports]
+        self._graph = [i.name for i in ports[0]], [o.name for o in ports[1]], *shapes
+        self.logits = self._graph[1][:1] == [OUTPUT_NAME]
         self._session = session
         return session.get_modelmeta().custom_metadata_map
 
@@ -266,7 +323,18 @@ class TraversabilityRuntime:
             self._network = self._core.read_model(str(path))
         except Exception as error:  # OpenVINO raises RuntimeError with a multi-line report
             raise InputError(f"{path} is not a loadable model ({str(error).strip().splitlines()[0]})") from None
-        self.logits = self._network.output(0).get_any_name() == OUTPUT_NAME
+
+        def names(ports) -> list[str]:  # a tensor may have several names, or none
+            known = (INPUT_NAME, *OUTPUT_NAMES)
+            return [next((n for n in known if n in p.get_names()), min(p.get_names(), default="")) for p in ports]
+
+        def shape(ports) -> list:
+            found = ports[0].get_partial_shape() if ports else None
+            return [d.get_length() if d.is_static else None for d in found] if found and found.rank.is_static else []
+
+        ports = self._network.inputs, self._network.outputs
+        self._graph = names(ports[0]), names(ports[1]), shape(ports[0]), shape(ports[1])
+        self.logits = self._graph[1][:1] == [OUTPUT_NAME]
         info = self._network.get_rt_info()  # an ONNX file's metadata, also in IR converted from it, is under framework
         info = info["framework"] if "framework" in info else {}
         return {key: info[key].astype(str) for key in (PREPROCESSING_KEY, PRECISION_KEY) if key in info}

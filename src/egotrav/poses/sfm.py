@@ -29,6 +29,13 @@ from egotrav.config import PosesConfig
 from egotrav.errors import InputError
 from egotrav.logs import Progress, counting_log, output_to
 
+# COLMAP's glog writes log files into the system temporary folder, never removed (its bundle adjustment
+# turns logtostderr off again, so that flag is not enough): no severity goes to a file, and everything still
+# goes to stderr, which `reconstruct` sends to work/colmap.log inside the output folder.
+for _level in (pycolmap.logging.INFO, pycolmap.logging.WARNING, pycolmap.logging.ERROR, pycolmap.logging.FATAL):
+    pycolmap.logging.set_log_destination(_level, "")
+pycolmap.logging.logtostderr = True
+
 
 #: Mapping and bundle adjustment run on one thread. On all threads, two runs of the bundled walk from the
 #: same database (one beside two busy processes) gave trajectories 6e-14 apart in 317 of their values, so
