@@ -183,14 +183,15 @@ class BagRGBD:
         depths = ((_stamp(m), m) for _, m in _messages(self.path, self.depth_topic, ("sensor_msgs/msg/Image",)))
         current = next(depths, None)
         following = next(depths, None)
-        for msgtype, message in _messages(self.path, self.rgb_topic, IMAGE_TYPES):
+        for index, (msgtype, message) in enumerate(_messages(self.path, self.rgb_topic, IMAGE_TYPES)):
             stamp = _stamp(message)
             while following is not None and abs(following[0] - stamp) <= abs(current[0] - stamp):
                 current, following = following, next(depths, None)
             if current is None or abs(current[0] - stamp) > self.tolerance:
                 self.skipped += 1
                 continue
-            yield stamp, _image(msgtype, message), _depth(current[1], self.depth_scale, self.depth_topic)
+            where = f"image {index} of {self.rgb_topic} in {self.path}"
+            yield stamp, _image(msgtype, message, where), _depth(current[1], self.depth_scale, self.depth_topic)
 
 
 def read_bag_trajectory(path: str | Path, topic: str, camera_frame: str) -> Trajectory:
