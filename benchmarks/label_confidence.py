@@ -88,7 +88,7 @@ def synthetic_rows(every: int = 5, broken_share: float = 0.4, seed: int = 0) -> 
             else:
                 row["skip"] = outcome["skip"]
             rows.append(row)
-        pipeline.add_neighbour_agreement(writer, walk.trajectory(), walk.camera, profile)
+        pipeline.add_neighbour_agreement(writer, labeller.chunks, profile)
         for record in writer.records:
             outcomes[record["id"]].update(confidence=record["confidence"], **record["confidence_signals"])
     return rows

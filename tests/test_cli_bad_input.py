@@ -326,6 +326,8 @@ CASES = {
     "poses: profile with unknown key": (lambda w, t: poses(w, t, "--profile", text(t, "p.yaml", "poses:\n  speed: 3\n")), ["speed"]),
     "poses: profile with nan": (lambda w, t: poses(w, t, "--profile", text(t, "p.yaml", "poses:\n  keyframes_per_second: .nan\n")), ["keyframes_per_second"]),
     "poses: profile not yaml": (lambda w, t: poses(w, t, "--profile", text(t, "p.yaml", "poses: [\n")), ["p.yaml"]),
+    "poses: chunk overlap not shorter than the chunk": (lambda w, t: poses(w, t, "--profile", text(
+        t, "p.yaml", "poses:\n  chunk_seconds: 5\n  chunk_overlap_seconds: 5\n")), ["chunk_overlap_seconds", "shorter"]),
     "poses: times of another length": (lambda w, t: poses(w, t, "--times", text(t, "times.txt", "0\n0.1\n")), ["times.txt"]),
     "poses: bad fps": (lambda w, t: ["poses", w.walk / "images", "--fps", 0, "--out", t / "out"], ["--fps"]),
     # footsteps

@@ -248,6 +248,8 @@ def poses(
     imu_topic: ImuTopic = None,
     mapper: Annotated[Optional[str], typer.Option(help="COLMAP mapper: auto | incremental | global [profile default: auto].")] = None,
     profile: Profile = "urban",
+    backend: Annotated[str, typer.Option(help="local | ray (the chunks of a recording longer than poses.chunk_seconds as Ray tasks, one CPU each)")] = "local",
+    ray_address: Annotated[Optional[str], typer.Option(help="Address of a running Ray cluster for --backend ray (its machines must see --out); default: a local Ray.")] = None,
 ) -> None:
     """Metric, gravity-aligned keyframe poses and a camera model from a raw recording (COLMAP, no ORB-SLAM3).
 
@@ -259,7 +261,7 @@ def poses(
     config = _stage_config(profile, "poses", keyframes_per_second=keyframes_per_second, mapper=mapper)
     report = run_poses(_recording(recording, times, fps, image_topic, imu_topic), out, config, calib=calib,
                        calib_format=calib_format, camera_index=camera, height=height, scale=scale,
-                       up=None if up is None else np.array(_up(up)))
+                       up=None if up is None else np.array(_up(up)), backend=backend, ray_address=ray_address)
     _table(f"poses -> {out}", {
         "registered keyframes": f"{report['registered_keyframes']} of {report['total_keyframes']} ({report['mapper']} mapper)",
         "path length": f"{report['path_length_m']:.2f} m (scale from {report['scale_source']})",

@@ -125,6 +125,25 @@ class PosesConfig(BaseModel):
     max_imu_rotation_residual_deg: float = Field(1.0, gt=0, description="Mean angle per keyframe interval the "
                                                  "gyroscope leaves unexplained in the video's rotation, above "
                                                  "which the imu_vs_video check fails (wrong axes or clock).")
+    chunk_seconds: float = Field(120.0, gt=0, description="A recording longer than this is mapped in chunks of "
+                                 "this many seconds, each on its own (its own COLMAP database, scale and checks, "
+                                 "in chunks/NNN/), chained into one trajectory by a similarity fitted on their "
+                                 "shared keyframes; memory and time per keyframe then stay those of a chunk. "
+                                 "Provisional: not yet chosen by measurement on long walks.")
+    chunk_overlap_seconds: float = Field(10.0, gt=0, description="Seconds consecutive chunks share: every frame's "
+                                         "footstep horizon must lie whole inside one chunk, so at least the "
+                                         "longest profile's horizon (4.5 s field) plus a margin for keyframes "
+                                         "that do not register at a chunk's ends.")
+    max_junction_residual: float = Field(0.05, gt=0, description="The junction check between two chunks: the "
+                                         "RMS distance of their shared keyframes after the similarity fit, as a "
+                                         "fraction of the path those keyframes span.")
+
+    @model_validator(mode="after")
+    def _overlap_inside_chunk(self) -> PosesConfig:
+        if self.chunk_overlap_seconds >= self.chunk_seconds:
+            raise ValueError(f"chunk_overlap_seconds ({self.chunk_overlap_seconds}) must be shorter than "
+                             f"chunk_seconds ({self.chunk_seconds})")
+        return self
 
 
 class PromptConfig(BaseModel):

@@ -13,7 +13,7 @@ from egotrav.poses.scale import (
     scale_from_gps,
     scale_from_height,
     scale_from_imu,
-    similarity_2d,
+    similarity,
     track_slope_deg,
     track_up,
 )
@@ -63,11 +63,16 @@ def test_gps_scale_recovers_the_factor_whatever_the_heading(walk):
     assert scale == pytest.approx(1 / SCALE, rel=1e-4)
 
 
-def test_similarity_2d_inverts_a_known_transform():
+def test_similarity_inverts_a_known_transform():
     source = np.random.default_rng(3).normal(size=(30, 2))
     rotation = Rotation.from_rotvec([0, 0, -0.7]).as_matrix()[:2, :2]
-    scale, found, shift = similarity_2d(source, 2.5 * source @ rotation.T + [4.0, -1.0])
+    scale, found, shift = similarity(source, 2.5 * source @ rotation.T + [4.0, -1.0])
     assert scale == pytest.approx(2.5) and np.allclose(found, rotation) and np.allclose(shift, [4, -1])
+    # In 3D, as two chunks' shared keyframes are fitted.
+    source = np.random.default_rng(4).normal(size=(30, 3))
+    rotation = Rotation.from_rotvec([0.2, -0.1, 1.3]).as_matrix()
+    scale, found, shift = similarity(source, 0.8 * source @ rotation.T + [1.0, 2.0, -3.0])
+    assert scale == pytest.approx(0.8) and np.allclose(found, rotation) and np.allclose(shift, [1, 2, -3])
 
 
 def test_imu_scale_and_bias_from_the_exact_imu(walk):

@@ -80,6 +80,70 @@ def footsteps_in_frame(
                           float(np.median(ground @ up)) if len(ground) else float("nan"))
 
 
+@dataclass(frozen=True)
+class Posed:
+    """Poses in one consistent metric frame: the camera's trajectory, the camera model it was made with, the
+    footsteps' settings in its units, and the scene's points in its world (or None)."""
+
+    track: Trajectory
+    camera: CameraModel
+    config: FootstepsConfig
+    points: np.ndarray | None = None
+
+
+class PoseChunks:
+    """The poses a frame's labels are made with: one trajectory, or a recording mapped in overlapping chunks
+    (each in its own frame). `at(t)` is the first chunk whose poses hold [t, t + horizon] whole, so a label's
+    footsteps never mix two chunks; where none does (a stretch a chunk did not register), the one covering t
+    that reaches furthest."""
+
+    def __init__(self, chunks: list[Posed]):
+        self.chunks = chunks
+
+    def at(self, timestamp: float) -> Posed | None:
+        covering = [chunk for chunk in self.chunks if chunk.track.covers(timestamp)]
+        for chunk in covering:
+            if timestamp + chunk.config.horizon <= chunk.track.timestamps[-1]:
+                return chunk
+        return max(covering, key=lambda chunk: chunk.track.timestamps[-1], default=None)
+
+
+def pose_chunks(recording: Recording, source, track: Trajectory, camera: CameraModel, config: FootstepsConfig,
+                points: np.ndarray | None = None) -> PoseChunks:
+    """The recording's poses as chunks: those of a chunked `egotrav poses` folder whose trajectory.tum it
+    reads (each chunk's trajectory, camera, points, and footstep height in proportion to its own measured
+    one), else the one trajectory. A horizon longer than the chunks' overlap is one sentence."""
+    from egotrav.io.points import read_points
+    from egotrav.poses.result import PosesResult
+
+    folder = Path(recording.trajectory).parent
+    if Path(recording.trajectory).name != "trajectory.tum" or not (folder / "poses.json").is_file():
+        return PoseChunks([Posed(track, camera, config, points)])
+    result = PosesResult.read(folder)
+    if not result.chunks:
+        return PoseChunks([Posed(track, camera, config, points)])
+    if config.horizon > result.chunk_overlap_seconds:
+        raise InputError(f"{folder} was mapped in chunks overlapping by {result.chunk_overlap_seconds:g} s, shorter "
+                         f"than the footsteps' horizon of {config.horizon:g} s, so some frames' footsteps would span "
+                         "two chunks: map it again with a poses.chunk_overlap_seconds of at least the horizon")
+    if recording.points is not None and Path(recording.points) != folder / "points.ply":
+        raise InputError(f"{folder} was mapped in chunks, each with its own world and points.ply: --points cannot "
+                         "say which chunk its points belong to")
+    telemetry = image_axes_telemetry(source) if config.up is None else None
+    chunks = []
+    for chunk in result.chunk_results():
+        chunk_track = read_trajectory(chunk.trajectory, "tum", None, None if config.up is None else np.asarray(config.up))
+        if telemetry is not None:
+            chunk_track = Trajectory(chunk_track.timestamps, chunk_track.poses,
+                                     up_from_gravity(chunk_track, *gravity_of(telemetry))[0], chunk_track.source)
+        chunk_camera = check_image_size(read_calibration(chunk.calibration).camera, source.width, source.height,
+                                        str(chunk.calibration))
+        height = config.height * chunk.footsteps_height / result.footsteps_height
+        chunk_points = read_points(chunk.folder / "points.ply") if recording.points is not None else None
+        chunks.append(Posed(chunk_track, chunk_camera, config.model_copy(update={"height": height}), chunk_points))
+    return PoseChunks(chunks)
+
+
 def _require_height(config: FootstepsConfig) -> None:
     if config.height is None:
         raise InputError("the camera height is needed for footsteps: pass --height H (metres)")
@@ -92,12 +156,15 @@ def write_footsteps(
     config: FootstepsConfig,
     out: str | Path,
     overlays: str | Path | None = None,
+    chunks: PoseChunks | None = None,
 ) -> dict:
-    """Footsteps for every frame the trajectory covers, one JSON line per frame, streamed to `out`.
+    """Footsteps for every frame the trajectory covers, one JSON line per frame, streamed to `out`; with
+    `chunks`, each frame's from the chunk that holds its horizon (see PoseChunks).
 
     Lines are flushed as they are written, so a killed run keeps every frame it finished. Without
     overlays only the frame timestamps are read, never the images. Returns the run's counts.
     """
+    chunks = chunks or PoseChunks([Posed(trajectory, camera, config)])
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     if overlays is not None:
@@ -111,10 +178,11 @@ def write_footsteps(
     with out.open("w") as stream:
         for index, timestamp, image in tracked(items, "footsteps"):
             counts["frames"] += 1
-            if not trajectory.covers(timestamp):
+            posed = chunks.at(timestamp)
+            if posed is None:
                 counts["skipped_no_pose"] += 1
                 continue
-            result = footsteps_in_frame(trajectory, camera, index, timestamp, config)
+            result = footsteps_in_frame(posed.track, posed.camera, index, timestamp, posed.config)
             counts["with_pose"] += 1
             counts["footsteps"] += len(result.pixels)
             counts["without_visible_footsteps"] += int(len(result.pixels) == 0)
@@ -170,9 +238,10 @@ def load_inputs(recording: Recording, config: FootstepsConfig):
 def run_footsteps(recording: Recording, out: Path, config: FootstepsConfig, overlays: Path | None = None) -> dict:
     """The footsteps stage: footsteps.jsonl (and overlays) for every frame of the recording, and its config."""
     source, track, camera, up = load_inputs(recording, config)
+    chunks = pose_chunks(recording, source, track, camera, config)
     out = Path(out)
     with exclusive(out.parent, f"footsteps {out.name}", name=f".{out.name}.lock"):
-        counts = write_footsteps(source, track, camera, config, out, overlays)
+        counts = write_footsteps(source, track, camera, config, out, overlays, chunks)
     counts["up"] = up
     dump_config(config, Path(out).with_name(Path(out).stem + ".config.yaml"))
     if counts["footsteps"] == 0:

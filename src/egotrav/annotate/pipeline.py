@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from egotrav.annotate import confidence, scene
-from egotrav.annotate.footsteps import footsteps_in_frame, load_inputs
+from egotrav.annotate.footsteps import PoseChunks, Posed, footsteps_in_frame, load_inputs, pose_chunks
 from egotrav.annotate.prompt import extended_track, filter_proposals, load_segmenter, walked_corridor
 from egotrav.annotate.refine import apply_rule
 from egotrav.annotate.semantic import load_semantic
@@ -75,12 +75,16 @@ def select_frames(how: str, frame_times: np.ndarray, keyframe_times: np.ndarray)
 
 
 class Labeller:
-    """Turns frames into sample files (image, label, overlay) and outcomes for the manifest; owns the models."""
+    """Turns frames into sample files (image, label, overlay) and outcomes for the manifest; owns the models.
+    Each frame's geometry (footsteps, scene points, ground) comes from one chunk of `chunks` when the poses
+    were mapped in chunks, else from `track`, `camera` and `points`."""
 
     def __init__(self, out: Path, profile: Profile, track, camera, overlays: Path | None, source_name: str,
-                 points: np.ndarray | None = None, depth_files: list[Path] | None = None):
-        self.out, self.profile, self.track, self.camera = Path(out), profile, track, camera
-        self.overlays, self.source_name, self.points, self.depth_files = overlays, source_name, points, depth_files
+                 points: np.ndarray | None = None, depth_files: list[Path] | None = None,
+                 chunks: PoseChunks | None = None):
+        self.out, self.profile = Path(out), profile
+        self.chunks = chunks or PoseChunks([Posed(track, camera, profile.footsteps, points)])
+        self.overlays, self.source_name, self.depth_files = overlays, source_name, depth_files
         self.segmenter = load_segmenter(profile.prompt)
         self.semantic = load_semantic(profile.refine.semantic_model, profile.refine.class_map)
         self.seconds: Counter = Counter()  # time spent in each step, for benchmarks/annotate.py
@@ -98,7 +102,7 @@ class Labeller:
     def label_batch(self, frames: list) -> list[dict]:
         """Outcomes for several frames; the prompt model sees them as one batch (one forward pass for SAM)."""
         outcomes, pending = [], []
-        footsteps, prompt = self.profile.footsteps, self.profile.prompt
+        prompt = self.profile.prompt
         for frame in frames:
             record = {"source": self.source_name, "frame": frame.index, "timestamp": frame.timestamp}
             outcome = {"id": f"frame_{frame.index:06d}", "skip": None, "record": record}
@@ -106,22 +110,23 @@ class Labeller:
             if frame.image is None:
                 outcome["skip"] = "decode error"
                 continue
-            if not self.track.covers(frame.timestamp):
+            posed = self.chunks.at(frame.timestamp)
+            if posed is None:
                 outcome["skip"] = "no pose"
                 continue
             with self._step("footsteps"):
-                steps = footsteps_in_frame(self.track, self.camera, frame.index, frame.timestamp, footsteps)
+                steps = footsteps_in_frame(posed.track, posed.camera, frame.index, frame.timestamp, posed.config)
                 shape = frame.image.shape[:2]
-                steps, view, checked = self._hide(frame, steps)
+                steps, view, checked = self._hide(frame, steps, posed)
                 record.update({"footsteps": np.round(steps.pixels, 2).tolist(), "prompts": np.round(steps.prompts, 2).tolist(),
                                "occluded": np.round(steps.occluded, 2).tolist() if checked else None,
                                "ground_height": round(steps.ground, 4) if np.isfinite(steps.ground) else None})
-                track = extended_track(steps.pixels, steps.depths, self.camera, shape, prompt.corridor_extension_m)
-                corridor = walked_corridor(shape, *track, self.camera.fx, prompt.corridor_width_m)
+                track = extended_track(steps.pixels, steps.depths, posed.camera, shape, prompt.corridor_extension_m)
+                corridor = walked_corridor(shape, *track, posed.camera.fx, prompt.corridor_width_m)
             if len(steps.prompts) == 0:
                 outcome["skip"] = "every footstep in view is hidden" if len(steps.occluded) else "no footsteps in view"
                 continue
-            pending.append((frame, outcome, steps, corridor, view))
+            pending.append((frame, outcome, steps, corridor, view, posed))
         if not pending:
             return outcomes
         # One batch for the prompt model: each frame's prompts, then (for the prompt_agreement signal) each
@@ -135,17 +140,17 @@ class Labeller:
         subsets = [[] for _ in pending]
         for (k, _), candidates in zip(jobs[len(pending):], proposals[len(pending):]):
             subsets[k].append(filter_proposals(candidates, self.profile.prompt))
-        for (frame, outcome, steps, _, view), candidates, others in zip(pending, proposals, subsets):
-            self._finish(frame, outcome, steps, view, candidates, others)
+        for (frame, outcome, steps, _, view, posed), candidates, others in zip(pending, proposals, subsets):
+            self._finish(frame, outcome, steps, view, posed, candidates, others)
         return outcomes
 
-    def _hide(self, frame, steps):
+    def _hide(self, frame, steps, posed: Posed):
         """The footsteps less those the scene's points or the frame's depth image show something in front of:
         (steps, the points in view or None, whether any check ran)."""
         config, view, checked = self.profile.scene, None, False
-        if self.points is not None and np.isfinite(steps.ground):
-            view = scene.points_in_view(self.points, self.track.interpolate([frame.timestamp])[0], self.camera,
-                                        self.track.up, steps.ground, config)
+        if posed.points is not None and np.isfinite(steps.ground):
+            view = scene.points_in_view(posed.points, posed.track.interpolate([frame.timestamp])[0], posed.camera,
+                                        posed.track.up, steps.ground, config)
             hidden = scene.hidden_footsteps(steps.pixels, steps.depths, view, frame.image.shape[1], config)
             steps, checked = steps.without(hidden, self.profile.footsteps.prompts), True
         if self.depth_files is not None:
@@ -158,10 +163,11 @@ class Labeller:
             steps, checked = steps.without(hidden, self.profile.footsteps.prompts), True
         return steps, view, checked
 
-    def _finish(self, frame, outcome: dict, steps, view, proposals: list[np.ndarray], others: list) -> None:
+    def _finish(self, frame, outcome: dict, steps, view, posed: Posed, proposals: list[np.ndarray],
+                others: list) -> None:
         """Filters, the off-ground cut, semantic refinement, the label rule, the confidence and the sample's
-        files for one segmented frame (`view`: the scene's points in it, or None; `others`: the masks of its
-        prompt subsets)."""
+        files for one segmented frame (`view`: the scene's points in it, or None; `posed`: its chunk's poses;
+        `others`: the masks of its prompt subsets)."""
         footsteps, prompt, record = self.profile.footsteps, self.profile.prompt, outcome["record"]
         with self._step("filters"):
             mask = filter_proposals(proposals, prompt)
@@ -186,7 +192,7 @@ class Labeller:
                        "footstep_visibility": None if record["occluded"] is None else confidence.visibility(
                            len(steps.pixels), len(steps.occluded)),
                        "on_ground": None if not np.isfinite(steps.ground) else confidence.on_ground(
-                           label.values, self.track.interpolate([frame.timestamp])[0], self.camera, self.track.up,
+                           label.values, posed.track.interpolate([frame.timestamp])[0], posed.camera, posed.track.up,
                            steps.ground, self.profile.confidence),
                        "neighbour_agreement": None}  # filled in once every sample is written
             score = confidence.combine(signals, self.profile.confidence)
@@ -254,12 +260,13 @@ def run_annotate(recording: Recording, out: Path, profile: Profile, *, select: s
         raise InputError(f"{recording.points} holds no finite point, so it cannot say which footsteps are hidden: "
                          "give a point cloud with points, or move it away to annotate without one")
     depth_files = depth_images(recording.depth, source, profile.scene.depth_scale) if recording.depth is not None else None
+    chunks = pose_chunks(recording, source, track, camera, profile.footsteps, points)
     chosen = select_frames(select, frame_times, track.timestamps)
     with exclusive(out, "this dataset"):
         if fresh:
             clear_dataset(out)
         require_same_settings(profile, Path(out) / "config.yaml", "dataset", free=UNRELATED_SECTIONS)
-        labeller_args = (out, profile, track, camera, overlays, str(recording.path), points, depth_files)
+        labeller_args = (out, profile, track, camera, overlays, str(recording.path), points, depth_files, chunks)
         # The models load (and their weights are checked) before the dataset gets a file.
         labeller = Labeller(*labeller_args) if backend == "local" else None
         writer = DatasetWriter(out)
@@ -286,7 +293,7 @@ def run_annotate(recording: Recording, out: Path, profile: Profile, *, select: s
                         _commit(writer, outcome, counts, inputs)
                     progress.advance(len(outcomes))
         if profile.confidence.neighbour_agreement > 0:
-            add_neighbour_agreement(writer, track, camera, profile)
+            add_neighbour_agreement(writer, chunks, profile)
     if remaining and counts["written"] == 0:
         reasons = ", ".join(f"{count} {reason}" for reason, count in counts.items())
         raise InputError(f"none of the {len(remaining)} frames to label became a sample ({reasons}; each is in "
@@ -327,9 +334,10 @@ def scene_inputs(recording: Recording) -> dict:
                                                  "bytes": sum(p.stat().st_size for p in depth if p.is_file())}}
 
 
-def add_neighbour_agreement(writer: DatasetWriter, track, camera, profile: Profile) -> None:
+def add_neighbour_agreement(writer: DatasetWriter, chunks: PoseChunks, profile: Profile) -> None:
     """Fill in every sample's neighbour_agreement signal, and its confidence again, now that its neighbours'
-    labels exist (all of them: a resumed run may have added neighbours). The manifest is rewritten whole."""
+    labels exist (all of them: a resumed run may have added neighbours). The manifest is rewritten whole.
+    A sample is compared in the frame of the chunk its footsteps came from, with the samples that chunk covers."""
     from egotrav.io.dataset import read_label
 
     records = [r for r in writer.records if r.get("ground_height") is not None and "confidence_signals" in r]
@@ -337,7 +345,11 @@ def add_neighbour_agreement(writer: DatasetWriter, track, camera, profile: Profi
     read = functools.lru_cache(maxsize=4 * profile.confidence.neighbour_count + 4)(
         lambda sample_id: read_label(writer.root / "labels" / f"{sample_id}.png"))
     labels = {r["id"]: functools.partial(read, r["id"]) for r in records}
-    scores = confidence.neighbour_agreements(records, labels, track, camera, profile.confidence)
+    scores = {}
+    for chunk in chunks.chunks:
+        covered = [r for r in records if chunk.track.covers(r["timestamp"])]
+        found = confidence.neighbour_agreements(covered, labels, chunk.track, chunk.camera, profile.confidence)
+        scores.update({r["id"]: found[r["id"]] for r in covered if chunks.at(r["timestamp"]) is chunk})
     for record in records:
         signals = {**record["confidence_signals"], "neighbour_agreement": scores[record["id"]]}
         score = confidence.combine(signals, profile.confidence)

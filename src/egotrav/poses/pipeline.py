@@ -8,14 +8,16 @@ and self-checks (poses.json's `checks`) that say when the result should not be t
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
+import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from egotrav.camera import check_image_size
+from egotrav.camera import CameraModel, check_image_size
 from egotrav.config import PosesConfig, dump_config
 from egotrav.errors import InputError
 from egotrav.files import write_json
@@ -26,16 +28,17 @@ from egotrav.io.imu import ImuSamples, gravity_from_accelerometer
 from egotrav.io.points import write_ply
 from egotrav.io.recording import Recording
 from egotrav.io.rosbag import IMAGE_TYPES, header_frame, is_bag, read_bag_imu, static_transform
-from egotrav.io.trajectory import Trajectory, up_from_gravity, write_tum
+from egotrav.io.trajectory import Trajectory, read_tum, up_from_gravity, write_tum
 from egotrav.logs import Progress
 from egotrav.poses.keyframes import keyframe_rate, select_keyframes
-from egotrav.poses.result import REPORT, evaluate_checks, failed_sentence
+from egotrav.poses.result import REPORT, Check, evaluate_checks, failed_sentence
 from egotrav.poses.scale import (camera_from_imu, rotation_residual_deg, scale_from_gps,
-                                 scale_from_height, scale_from_imu, similarity_2d, track_slope_deg, track_up,
+                                 scale_from_height, scale_from_imu, similarity, track_slope_deg, track_up,
                                  turn_pairs)
 from egotrav.poses.sfm import reconstruct
 
 SCALE_SOURCES = ("auto", "height", "imu", "gps")
+BACKENDS = ("local", "ray")
 
 
 @dataclass(frozen=True)
@@ -50,11 +53,34 @@ class Motion:
     rotation_residual_deg: float | None = None  # what the gyroscope leaves unexplained of the video's turning
 
 
+@dataclass(frozen=True)
+class Clip:
+    """What every chunk of a recording is mapped with, read once from the whole recording."""
+
+    recording: Recording
+    width: int
+    height: int
+    fps: float
+    camera: CameraModel | None  # from --calib, held fixed; None: estimated
+    gopro: Motion | None
+    imu_unused: str | None  # why a telemetry track is not used
+    up: np.ndarray | None  # --up
+    camera_height: float | None  # --height
+    scale: str
+
+
 def run_poses(recording: Recording, out: Path, config: PosesConfig, *, calib: Path | None = None,
               calib_format: str | None = None, camera_index: int = 0, height: float | None = None,
-              scale: str = "auto", up: np.ndarray | None = None) -> dict:
-    """Poses of `recording` into `out`; returns the report also written as poses.json (with its checks)."""
+              scale: str = "auto", up: np.ndarray | None = None, backend: str = "local",
+              ray_address: str | None = None) -> dict:
+    """Poses of `recording` into `out`; returns the report also written as poses.json (with its checks).
+
+    Keyframes are chosen once for the whole recording; one no longer than `chunk_seconds` is mapped as one
+    clip, a longer one in overlapping chunks (see map_chunks), in this process or (`backend` "ray") as Ray
+    tasks on a local Ray or the cluster at `ray_address`."""
     started = time.perf_counter()
+    if backend not in BACKENDS:
+        raise InputError(f"--backend must be one of {', '.join(BACKENDS)}, not {backend!r}")
     if scale not in SCALE_SOURCES:
         raise InputError(f"--scale must be one of {', '.join(SCALE_SOURCES)}, not {scale!r}")
     if height is not None and not (math.isfinite(height) and height > 0):
@@ -81,22 +107,50 @@ def run_poses(recording: Recording, out: Path, config: PosesConfig, *, calib: Pa
     with Progress("poses") as progress:
         progress.phase("keyframes", len(frame_times))
         keyframes = select_keyframes(frames, out / "keyframes", rate, config.min_parallax_px, progress)
-        stamp = {k.name: k.timestamp for k in keyframes}
+    fps = getattr(frames, "fps", None) or 1.0 / float(np.median(np.diff(frame_times)))
+    clip = Clip(recording, frames.width, frames.height, fps, camera, gopro, imu_unused, up, height, scale)
+    spans = chunk_spans(frame_times, config.chunk_seconds, config.chunk_overlap_seconds)
+    if len(spans) == 1:
+        return map_clip(clip, keyframes, rate, out / "keyframes", out, config, progress.seconds, started)
+    return map_chunks(clip, keyframes, rate, spans, out, config, progress.seconds, started, backend, ray_address)
 
-        def as_trajectory(result) -> Trajectory:
-            return Trajectory(np.array([stamp[name] for name in result.names]), result.world_from_camera, source="COLMAP")
 
-        def badness(result) -> float:
-            """How far a reconstruction is from acceptable, in units of its checks' limits (at most 1: fine)."""
-            return _badness(result, as_trajectory(result), up, gopro, keyframes, config)
+def chunk_spans(times: np.ndarray, chunk_seconds: float, overlap_seconds: float) -> list[tuple[float, float]]:
+    """The time spans of a recording's chunks: `chunk_seconds` long, each starting `chunk_seconds -
+    overlap_seconds` after the one before, the last one running to the end (longer than the overlap, at most
+    a chunk). A recording no longer than a chunk is one span."""
+    start, end = float(times[0]), float(times[-1])
+    if end - start <= chunk_seconds:
+        return [(start, end)]
+    step = chunk_seconds - overlap_seconds
+    count = math.ceil((end - start - overlap_seconds) / step)
+    return [(start + k * step, end if k == count - 1 else start + k * step + chunk_seconds) for k in range(count)]
 
-        sfm = reconstruct(out / "keyframes", [k.name for k in keyframes], out / "colmap", config, frames.width,
-                          frames.height, camera, badness, progress)
+
+def map_clip(clip: Clip, keyframes: list, rate: float, images: Path, out: Path, config: PosesConfig,
+             seconds_before: dict, started: float, stage: str = "poses") -> dict:
+    """One clip's (or chunk's) keyframes in `images` -> COLMAP -> up -> ground -> scale -> files and checks in
+    `out`; returns the report written as out/poses.json."""
+    up, height, gopro, camera = clip.up, clip.camera_height, clip.gopro, clip.camera
+    out.mkdir(parents=True, exist_ok=True)
+    stamp = {k.name: k.timestamp for k in keyframes}
+
+    def as_trajectory(result) -> Trajectory:
+        return Trajectory(np.array([stamp[name] for name in result.names]), result.world_from_camera, source="COLMAP")
+
+    def badness(result) -> float:
+        """How far a reconstruction is from acceptable, in units of its checks' limits (at most 1: fine)."""
+        return _badness(result, as_trajectory(result), up, gopro, keyframes, config)
+
+    with Progress(stage) as progress:
+        sfm = reconstruct(images, [k.name for k in keyframes], out / "colmap", config, clip.width, clip.height,
+                          camera, badness, progress)
     track = as_trajectory(sfm)
     cameras = track.positions
-    motion = _with_rotation_check(gopro, track) if gopro is not None else _bag_motion(recording, track)
+    motion = _with_rotation_check(gopro, track) if gopro is not None else _bag_motion(clip.recording, track)
 
-    report: dict = {"recording": recording.clock().model_dump(mode="json", exclude_defaults=True), "gravity_spread_deg": None}
+    report: dict = {"recording": clip.recording.clock().model_dump(mode="json", exclude_defaults=True),
+                    "gravity_spread_deg": None}
     if up is not None:
         up_vector, report["gravity_source"] = np.asarray(up, float) / np.linalg.norm(up), "--up"
     elif motion is not None:
@@ -129,7 +183,7 @@ def run_poses(recording: Recording, out: Path, config: PosesConfig, *, calib: Pa
         if motion.gps is not None and motion.gps.fix >= 2:
             gps = motion.gps
             estimates["gps"] = scale_from_gps(track.timestamps, positions, gps.t, gps.lat, gps.lon)
-    chosen = _choose(scale, estimates)
+    chosen = _choose(clip.scale, estimates)
     factor = estimates[chosen]
     values = list(estimates.values())
     heights = plane.height(cameras)
@@ -139,9 +193,8 @@ def run_poses(recording: Recording, out: Path, config: PosesConfig, *, calib: Pa
     trajectory = Trajectory(track.timestamps, metric, np.array([0.0, 0.0, 1.0]), "egotrav poses")
     gps = None if motion is None else motion.gps
 
-    fps = getattr(frames, "fps", None) or 1.0 / float(np.median(np.diff(frame_times)))
     write_tum(out / "trajectory.tum", trajectory)
-    write_orbslam3(out / "camera.yaml", Calibration(sfm.camera), fps=fps)
+    write_orbslam3(out / "camera.yaml", Calibration(sfm.camera), fps=clip.fps)
     write_ply(out / "points.ply", points, sfm.colors)
     path_length = float(np.sum(np.linalg.norm(np.diff(metric[:, :3, 3], axis=0), axis=1)))
     measured = {
@@ -175,7 +228,7 @@ def run_poses(recording: Recording, out: Path, config: PosesConfig, *, calib: Pa
         "keyframes_per_second": rate,
         "registered_keyframes": sfm.registered,
         "total_keyframes": sfm.total,
-        "imu": "unused: " + imu_unused if imu_unused else ("none" if motion is None else motion.source),
+        "imu": "unused: " + clip.imu_unused if clip.imu_unused else ("none" if motion is None else motion.source),
         "camera": {"model": sfm.camera.model, "fx": sfm.camera.fx, "fy": sfm.camera.fy, "cx": sfm.camera.cx,
                    "cy": sfm.camera.cy, "distortion": list(sfm.camera.distortion), "estimated": camera is None,
                    **({} if sfm.refinement is None else {"focal_change": sfm.refinement.focal_change,
@@ -185,7 +238,7 @@ def run_poses(recording: Recording, out: Path, config: PosesConfig, *, calib: Pa
         "ground_candidates": int(sfm.ground_candidate.sum()),
         "checks": {name: check.model_dump() for name, check in checks.items()},
         "seconds": time.perf_counter() - started,
-        "seconds_by_step": {step: round(seconds, 2) for step, seconds in progress.seconds.items()},
+        "seconds_by_step": {step: round(seconds, 2) for step, seconds in {**seconds_before, **progress.seconds}.items()},
     })
     if sfm.registered < sfm.total:
         report["warning"] = (f"only {sfm.registered} of {sfm.total} keyframes registered: the largest model is kept "
@@ -198,6 +251,175 @@ def run_poses(recording: Recording, out: Path, config: PosesConfig, *, calib: Pa
 
     plot_trajectory(trajectory, _gps_in_world(gps, trajectory), out / "trajectory.png")
     return report
+
+
+def map_chunks(clip: Clip, keyframes: list, rate: float, spans: list[tuple[float, float]], out: Path,
+               config: PosesConfig, seconds_before: dict, started: float, backend: str = "local",
+               ray_address: str | None = None) -> dict:
+    """A long recording chunk by chunk: each span's keyframes mapped on their own into chunks/NNN/ (a poses
+    folder of its own: COLMAP database, scale sources, checks), so memory is that of one chunk; then one
+    trajectory.tum with each chunk chained onto the one before by the similarity (Umeyama) fitted on the
+    keyframes both registered, each keyframe taken from the chunk whose share of the recording holds it (the
+    overlaps split in the middle). poses.json lists the chunks, their checks and each junction's residual.
+    `backend` "ray" maps the chunks as Ray tasks (see _ray_chunks)."""
+    jobs = [[clip, [k for k in keyframes if start <= k.timestamp <= end], rate, out, index, len(spans), config]
+            for index, (start, end) in enumerate(spans)]
+    reports = []
+    if clip.camera is None:
+        # One lens: estimated on the first chunk, then held fixed (a short chunk alone trades focal length
+        # and distortion against its poses differently from the next, which moves footsteps at the seams).
+        reports.append(map_chunk(*jobs.pop(0)))
+        camera = read_calibration(out / _chunk_folder(0) / "camera.yaml").camera
+        for job in jobs:
+            job[0] = dataclasses.replace(clip, camera=camera)
+    reports += _ray_chunks(jobs, ray_address) if backend == "ray" else [map_chunk(*job) for job in jobs]
+    tracks = [read_tum(out / _chunk_folder(index) / "trajectory.tum") for index in range(len(spans))]
+    chain, junctions = [(1.0, np.eye(3), np.zeros(3))], []
+    for index in range(1, len(spans)):
+        (scale, rotation, shift), junction = _junction(tracks[index - 1], tracks[index], index)
+        s0, r0, t0 = chain[-1]
+        chain.append((s0 * scale, r0 @ rotation, s0 * r0 @ shift + t0))
+        junctions.append(junction)
+    # The overlaps split in the middle: each keyframe comes from one chunk.
+    bounds = [-math.inf] + [(spans[k][0] + spans[k - 1][1]) / 2 for k in range(1, len(spans))] + [math.inf]
+    parts = []
+    for track, (scale, rotation, shift), low, high in zip(tracks, chain, bounds[:-1], bounds[1:]):
+        own = (track.timestamps >= low) & (track.timestamps < high)
+        poses = track.poses[own].copy()
+        poses[:, :3, :3] = rotation @ poses[:, :3, :3]
+        poses[:, :3, 3] = scale * poses[:, :3, 3] @ rotation.T + shift
+        parts.append((track.timestamps[own], poses))
+    merged = Trajectory(np.concatenate([t for t, _ in parts]), np.concatenate([p for _, p in parts]),
+                        np.array([0.0, 0.0, 1.0]), "egotrav poses (chunks)")
+    write_tum(out / "trajectory.tum", merged)
+    # The chunks' points (write_ply's own ASCII rows under its 10 header lines) in the merged world, to look at.
+    clouds = [np.loadtxt(out / _chunk_folder(index) / "points.ply", skiprows=10, ndmin=2).reshape(-1, 6)
+              for index in range(len(spans))]
+    write_ply(out / "points.ply", np.concatenate([s * c[:, :3] @ r.T + t for c, (s, r, t) in zip(clouds, chain)]),
+              np.concatenate([c[:, 3:] for c in clouds]).astype(np.uint8))
+    shutil.copyfile(out / _chunk_folder(0) / "camera.yaml", out / "camera.yaml")
+
+    checks = {f"chunk {index:03d} {name}": Check(**check) for index, report in enumerate(reports)
+              for name, check in report["checks"].items()}
+    for junction in junctions:
+        value = junction["residual_fraction"]
+        checks["junction " + "-".join(f"{k:03d}" for k in junction["chunks"])] = Check(
+            value=round(value, 4), limit=f"<= {config.max_junction_residual} of the shared path",
+            passed=bool(value <= config.max_junction_residual))
+    sources = sorted({report["scale_source"] for report in reports})
+    seconds = dict(seconds_before)
+    for report in reports:
+        for step, value in report["seconds_by_step"].items():
+            seconds[step] = seconds.get(step, 0.0) + value
+    heights = [report["camera_height_m"] for report in reports]
+    chosen = sources[0] if len(sources) == 1 else "+".join(sources)
+    report = {
+        "recording": reports[0]["recording"],
+        "chunk_seconds": config.chunk_seconds,
+        "chunk_overlap_seconds": config.chunk_overlap_seconds,
+        "chunks": [{"folder": _chunk_folder(index), "span_s": [round(start, 6), round(end, 6)],
+                    "keyframes": r["total_keyframes"], "registered_keyframes": r["registered_keyframes"],
+                    "mapper": r["mapper"], "scale_source": r["scale_source"], "scale_m_per_unit": r["scale_m_per_unit"],
+                    "camera_height_m": r["camera_height_m"], "path_length_m": r["path_length_m"],
+                    "seconds": r["seconds"], "failed_checks": r["failed_checks"], "checks": r["checks"]}
+                   for index, ((start, end), r) in enumerate(zip(spans, reports))],
+        "junctions": junctions,
+        "scale_source": chosen,
+        "camera_height_m": float(np.median(heights)),
+        "camera_height_given_m": clip.camera_height,
+        "camera_height_for_footsteps_m": clip.camera_height if chosen == "height" else float(np.median(heights)),
+        "path_length_m": float(np.sum(np.linalg.norm(np.diff(merged.positions, axis=0), axis=1))),
+        "path_length_m_by_source": {},
+        "gravity_source": reports[0]["gravity_source"],
+        "reprojection_error_px": max(r["reprojection_error_px"] for r in reports),
+        "mapper": "+".join(sorted({r["mapper"] for r in reports})),
+        "keyframes_per_second": rate,
+        "registered_keyframes": len(merged.timestamps),
+        "total_keyframes": len(keyframes),
+        "imu": reports[0]["imu"],
+        "camera_source": "--calib" if clip.camera is not None else "estimated in chunk 000, held fixed in the others",
+        "checks": {name: check.model_dump() for name, check in checks.items()},
+        "seconds": time.perf_counter() - started,
+        "seconds_by_step": {step: round(value, 2) for step, value in seconds.items()},
+    }
+    report["failed_checks"] = failed_sentence(checks, out, "results written; footsteps and annotate refuse them "
+                                                           "unless given --accept-failed-checks")
+    write_json(out / REPORT, report)
+    dump_config(config, out / "poses.config.yaml")
+    from egotrav.viz import plot_trajectory
+
+    gps = None if clip.gopro is None else clip.gopro.gps
+    plot_trajectory(merged, _gps_in_world(gps, merged), out / "trajectory.png")
+    return report
+
+
+def map_chunk(clip: Clip, keyframes: list, rate: float, out: Path, index: int, count: int,
+              config: PosesConfig) -> dict:
+    """One chunk's report: read back when its folder holds a finished mapping of the same keyframes with the
+    same settings (a resumed run never maps a chunk twice), else mapped into chunks/NNN/ by map_clip."""
+    folder = out / _chunk_folder(index)
+    settings = {"keyframes": [k.name for k in keyframes], "config": config.model_dump(mode="json"),
+                "camera": None if clip.camera is None else dataclasses.asdict(clip.camera),
+                "up": None if clip.up is None else [float(v) for v in clip.up], "height": clip.camera_height,
+                "scale": clip.scale, "recording": str(clip.recording.path.resolve())}
+    done = folder / "chunk.json"
+    if done.is_file() and (folder / REPORT).is_file() and json.loads(done.read_text()) == settings:
+        return json.loads((folder / REPORT).read_text())
+    done.unlink(missing_ok=True)
+    try:
+        report = map_clip(clip, keyframes, rate, out / "keyframes", folder, config, {}, time.perf_counter(),
+                          f"poses chunk {index + 1} of {count}")
+    except InputError as error:
+        span = f"{keyframes[0].timestamp:.1f} to {keyframes[-1].timestamp:.1f} s" if keyframes else "no keyframes"
+        raise InputError(f"chunk {index:03d} ({span}): {error}") from None
+    write_json(done, settings)  # last: a chunk killed while mapping is mapped again
+    return report
+
+
+def _ray_chunks(jobs: list[tuple], address: str | None) -> list[dict]:
+    """The chunks mapped as Ray tasks, one CPU each, on a local Ray or the cluster at `address` (whose
+    machines must all see the poses folder); a chunk's bad input is still one sentence."""
+    import ray
+
+    started_here = not ray.is_initialized()
+    if started_here:
+        ray.init(address=address, include_dashboard=False, log_to_driver=False)
+    try:
+        task = ray.remote(num_cpus=1)(map_chunk)
+        pending = [task.remote(*job) for job in jobs]
+        reports = []
+        for result in pending:
+            try:
+                reports.append(ray.get(result))
+            except ray.exceptions.RayTaskError as error:
+                if isinstance(error.cause, InputError):
+                    raise InputError(str(error.cause)) from None
+                raise
+        return reports
+    finally:
+        if started_here:
+            ray.shutdown()
+
+
+def _chunk_folder(index: int) -> str:
+    return f"chunks/{index:03d}"
+
+
+def _junction(previous: Trajectory, current: Trajectory, index: int) -> tuple[tuple, dict]:
+    """The similarity taking chunk `index`'s world onto the previous chunk's, fitted on the keyframes both
+    registered, and the junction's entry for poses.json (RMS residual in metres and as a fraction of the path
+    the shared keyframes span, and the scale ratio: how far the two chunks' metric scales disagree)."""
+    _, here, there = np.intersect1d(previous.timestamps, current.timestamps, return_indices=True)
+    if len(here) < 3:
+        raise InputError(f"chunks {index - 1:03d} and {index:03d} share {len(here)} registered keyframes, and "
+                         "chaining them needs at least 3: give a longer poses.chunk_overlap_seconds")
+    target, source = previous.positions[here], current.positions[there]
+    scale, rotation, shift = similarity(source, target)
+    residual = float(np.sqrt(np.mean(np.sum((scale * source @ rotation.T + shift - target) ** 2, axis=1))))
+    span = float(np.sum(np.linalg.norm(np.diff(target, axis=0), axis=1)))
+    return (scale, rotation, shift), {"chunks": [index - 1, index], "shared_keyframes": int(len(here)),
+                                      "residual_m": residual, "residual_fraction": residual / max(span, 1e-12),
+                                      "scale_ratio": scale}
 
 
 def _badness(result, track: Trajectory, up: np.ndarray | None, gravity: Motion | None, keyframes,
@@ -306,5 +528,5 @@ def _gps_in_world(gps: GpsTrack | None, trajectory: Trajectory) -> np.ndarray | 
         return None
     local = gps_to_local(gps.lat, gps.lon)
     at_keyframes = np.column_stack([np.interp(trajectory.timestamps, gps.t, local[:, i]) for i in range(2)])
-    _, rotation, shift = similarity_2d(trajectory.positions[:, :2], at_keyframes)
+    _, rotation, shift = similarity(trajectory.positions[:, :2], at_keyframes)
     return (local - shift) @ rotation  # the inverse rotation, applied to rows

@@ -80,6 +80,8 @@ class PosesResult(BaseModel):
     camera_height_m: float
     camera_height_given_m: float | None = None
     checks: dict[str, Check] = {}
+    chunks: list[dict] = []  # a recording mapped in chunks: each one's folder (a poses folder) and time span
+    chunk_overlap_seconds: float | None = None
 
     @property
     def trajectory(self) -> Path:
@@ -94,6 +96,11 @@ class PosesResult(BaseModel):
         """The camera height the footsteps use: the one given when it set the scale, else the measured one."""
         given = self.camera_height_given_m
         return given if self.scale_source == "height" and given is not None else self.camera_height_m
+
+    def chunk_results(self) -> list[PosesResult]:
+        """The chunks of a folder mapped in chunks, each a poses folder of its own, in time order (none for
+        one mapped whole)."""
+        return [PosesResult.read(self.folder / chunk["folder"]) for chunk in self.chunks]
 
     @classmethod
     def read(cls, folder: str | Path) -> PosesResult:

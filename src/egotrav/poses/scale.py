@@ -123,12 +123,13 @@ def scale_from_height(height: float, plane: Plane, cameras: np.ndarray) -> float
     return height / float(np.median(plane.height(cameras)))
 
 
-def similarity_2d(source: np.ndarray, target: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
-    """Umeyama's least-squares similarity target ~ s R source + t for 2D point sets: (s, R, t)."""
+def similarity(source: np.ndarray, target: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """Umeyama's least-squares similarity target ~ s R source + t for point sets of any dimension (2D:
+    a track against GPS; 3D: two chunks' shared keyframes): (s, R, t)."""
     mean_s, mean_t = source.mean(axis=0), target.mean(axis=0)
     centred_s, centred_t = source - mean_s, target - mean_t
     u, d, vt = np.linalg.svd(centred_t.T @ centred_s / len(source))
-    sign = np.diag([1.0, np.sign(np.linalg.det(u) * np.linalg.det(vt))])
+    sign = np.diag([1.0] * (source.shape[1] - 1) + [np.sign(np.linalg.det(u) * np.linalg.det(vt))])
     rotation = u @ sign @ vt
     scale = float(np.trace(np.diag(d) @ sign) / np.mean(np.sum(centred_s**2, axis=1)))
     return scale, rotation, mean_t - scale * rotation @ mean_s
@@ -142,7 +143,7 @@ def scale_from_gps(times: np.ndarray, positions: np.ndarray, gps_t: np.ndarray, 
         raise InputError("the GPS track does not overlap the trajectory in time")
     local = gps_to_local(lat, lon)
     target = np.column_stack([np.interp(times[inside], gps_t, local[:, i]) for i in range(2)])
-    return similarity_2d(positions[inside, :2], target)[0]
+    return similarity(positions[inside, :2], target)[0]
 
 
 @dataclass(frozen=True)

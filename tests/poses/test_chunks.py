@@ -1,0 +1,184 @@
+"""egotrav poses on a recording longer than a chunk: overlapping chunks mapped on their own, one merged
+trajectory, and footsteps and labels whose geometry does not change with the chunking."""
+
+import json
+
+import numpy as np
+import pytest
+
+from egotrav.annotate.footsteps import PoseChunks, Posed, footsteps_in_frame, load_inputs, pose_chunks
+from egotrav.camera import CameraModel
+from egotrav.config import FootstepsConfig, PosesConfig
+from egotrav.errors import InputError
+from egotrav.geometry import make_pose
+from egotrav.io.recording import Recording
+from egotrav.io.trajectory import Trajectory, read_tum
+from egotrav.poses.pipeline import chunk_spans, run_poses
+from egotrav.poses.result import PosesResult, recording_from_poses
+
+HEIGHT = 1.67  # the walk's camera height, as the issue measured it with
+SMALL_CHUNKS = {"chunk_seconds": 6.0, "chunk_overlap_seconds": 3.5}  # three chunks on the 10.5 s walk
+
+
+def test_chunks_overlap_by_the_overlap_and_the_last_runs_to_the_end():
+    times = np.arange(0.0, 10.5, 1 / 30)
+    assert chunk_spans(times, 120.0, 10.0) == [(0.0, times[-1])]  # a short clip stays one chunk
+    spans = chunk_spans(times, 6.0, 3.5)
+    assert spans[:2] == [(0.0, 6.0), (2.5, 8.5)] and spans[2] == (5.0, times[-1])
+    # Every frame's next 3.5 s (or what is left of the recording) lies whole inside one chunk.
+    for t in times:
+        assert any(start <= t and min(t + 3.5, times[-1]) <= end for start, end in spans)
+
+
+def test_a_frame_takes_the_first_chunk_that_holds_its_horizon():
+    camera = CameraModel(300.0, 300.0, 320.0, 180.0, width=640, height=360)
+    config = FootstepsConfig(height=1.5, horizon=3.0)
+
+    def chunk(start, end):
+        times = np.arange(start, end + 1e-9, 0.5)
+        return Posed(Trajectory(times, make_pose(np.tile(np.eye(3), (len(times), 1, 1)), np.zeros((len(times), 3)))),
+                     camera, config)
+
+    first, second = chunk(0.0, 6.0), chunk(2.5, 10.5)
+    chunks = PoseChunks([first, second])
+    assert chunks.at(1.0) is first and chunks.at(3.0) is first  # 3 + 3 s still inside the first
+    assert chunks.at(3.5) is second  # 6.5 s is past the first chunk's end
+    assert chunks.at(9.0) is second  # the recording ends first: the chunk reaching furthest
+    assert chunks.at(11.0) is None
+
+
+@pytest.fixture(scope="module")
+def walk_poses(gopro_video, tmp_path_factory):
+    """The bundled walk as a 640x360 copy without telemetry, mapped whole and in three chunks."""
+    import cv2
+
+    from egotrav.io.video import VideoFrames, write_video
+
+    folder = tmp_path_factory.mktemp("chunked_walk")
+    video = VideoFrames(gopro_video)
+    write_video([cv2.resize(f.image, (640, 360), interpolation=cv2.INTER_AREA) for f in video], folder / "walk.mp4",
+                video.fps)
+    recording = Recording(path=folder / "walk.mp4")
+    whole = run_poses(recording, folder / "whole", PosesConfig(), height=HEIGHT)
+    chunked = run_poses(recording, folder / "chunked", PosesConfig(**SMALL_CHUNKS), height=HEIGHT)
+    return folder, whole, chunked
+
+
+def test_a_long_recording_is_mapped_in_chunks_and_merged(walk_poses):
+    folder, whole, report = walk_poses
+    assert "chunks" not in whole and len(report["chunks"]) == 3
+    saved = json.loads((folder / "chunked/poses.json").read_text())
+    assert [c["span_s"][0] for c in saved["chunks"]] == [0.0, 2.5, 5.0]
+    for index, chunk in enumerate(saved["chunks"]):
+        own = PosesResult.read(folder / "chunked" / chunk["folder"])  # each chunk is a poses folder of its own
+        assert (folder / "chunked" / chunk["folder"] / "colmap/database.db").is_file()
+        assert chunk["checks"] == json.loads((own.folder / "poses.json").read_text())["checks"]
+        assert f"chunk {index:03d} registered_fraction" in saved["checks"]
+    assert [j["chunks"] for j in saved["junctions"]] == [[0, 1], [1, 2]]
+    for junction in saved["junctions"]:
+        assert junction["shared_keyframes"] >= 10 and junction["residual_fraction"] < 0.05
+        assert abs(junction["scale_ratio"] - 1) < 0.1  # each chunk's own height scale agrees with the next
+    assert saved["failed_checks"] is None
+    merged = read_tum(folder / "chunked/trajectory.tum")
+    assert len(merged.timestamps) == report["registered_keyframes"] == whole["registered_keyframes"]
+    assert report["path_length_m"] == pytest.approx(whole["path_length_m"], rel=0.05)
+
+
+def test_chunked_footsteps_match_the_unchunked_ones(walk_poses, tmp_path):
+    from egotrav.annotate.footsteps import read_footsteps, run_footsteps
+
+    folder, _, _ = walk_poses
+    differences, counts = [], {}
+    steps = {}
+    for name in ("whole", "chunked"):
+        recording, height = recording_from_poses(folder / name, None, accept_failed_checks=False)
+        config = FootstepsConfig(height=height, horizon=3.0)
+        counts[name] = run_footsteps(recording, tmp_path / f"{name}.jsonl", config)
+        source, track, camera, _ = load_inputs(recording, config)
+        chunks = pose_chunks(recording, source, track, camera, config)
+        steps[name] = {}
+        for index, t in enumerate(source.timestamps()):
+            posed = chunks.at(t)
+            if posed is not None:
+                steps[name][index] = footsteps_in_frame(posed.track, posed.camera, index, t, posed.config)
+    assert counts["chunked"]["with_pose"] == counts["whole"]["with_pose"] > 300
+    assert len(read_footsteps(tmp_path / "chunked.jsonl")) == counts["chunked"]["with_pose"]
+    for index, whole in steps["whole"].items():
+        chunked = steps["chunked"][index]
+        shared, here, there = np.intersect1d(whole.times, chunked.times, return_indices=True)
+        differences += list(np.linalg.norm(whole.pixels[here] - chunked.pixels[there], axis=1))
+    print(f"footsteps chunked vs whole: median {np.median(differences):.2f} px, 90th percentile "
+          f"{np.percentile(differences, 90):.2f} px over {len(differences)} footsteps")
+    assert len(differences) > 1000 and np.median(differences) < 2.0
+
+
+def test_a_horizon_longer_than_the_overlap_is_refused(walk_poses):
+    folder, _, _ = walk_poses
+    recording, height = recording_from_poses(folder / "chunked", None, accept_failed_checks=False)
+    config = FootstepsConfig(height=height, horizon=4.5)
+    source, track, camera, _ = load_inputs(recording, config)
+    with pytest.raises(InputError, match="overlapping by 3.5 s, shorter than the footsteps' horizon of 4.5 s"):
+        pose_chunks(recording, source, track, camera, config)
+
+
+def test_chunked_labels_against_the_hand_labels(walk_poses, data_dir, tmp_path):
+    import cv2
+
+    from egotrav.annotate.pipeline import run_annotate
+    from egotrav.config import load_profile
+
+    folder, _, _ = walk_poses
+    (tmp_path / "frames.txt").write_text("60\n200\n")
+    recording, height = recording_from_poses(folder / "chunked", None, accept_failed_checks=False)
+    profile = load_profile("urban")
+    profile = profile.model_copy(update={"footsteps": profile.footsteps.model_copy(update={"height": height})})
+    summary = run_annotate(recording, tmp_path / "data", profile, select=f"list:{tmp_path / 'frames.txt'}")
+    assert summary["written"] == 2
+    for frame in (60, 200):
+        truth = cv2.imread(str(data_dir / f"gopro_max_walk/labels/labels/frame_{frame:03d}.png"), cv2.IMREAD_GRAYSCALE)
+        truth = cv2.resize(truth, (640, 360), interpolation=cv2.INTER_NEAREST)
+        label = cv2.imread(str(tmp_path / f"data/labels/frame_{frame:06d}.png"), cv2.IMREAD_GRAYSCALE) > 127
+        valid, walkable = truth != 128, truth == 255
+        assert (label & walkable & valid).sum() / ((label | walkable) & valid).sum() > 0.85
+
+
+@pytest.fixture(scope="module")
+def kitti_chunks(data_dir, tmp_path_factory):
+    """The 5 s KITTI turn in three chunks of 3 s (calibrated camera, given height), mapped in this process."""
+    folder = data_dir / "kitti_turn"
+    recording = Recording(path=folder / "image_0", times=folder / "times.txt")
+    out = tmp_path_factory.mktemp("kitti_chunks")
+    config = PosesConfig(chunk_seconds=3.0, chunk_overlap_seconds=1.5)
+    arguments = {"calib": folder / "calib.txt", "height": 1.65}
+    report = run_poses(recording, out / "local", config, **arguments)
+    return recording, config, arguments, out, report
+
+
+def test_a_finished_chunk_is_never_mapped_again(kitti_chunks):
+    recording, config, arguments, out, report = kitti_chunks
+    assert len(report["chunks"]) == 3 and report["failed_checks"] is None
+    logs = sorted((out / "local/chunks").glob("*/colmap/colmap.log"))
+    stamps = [log.stat().st_mtime_ns for log in logs]
+    again = run_poses(recording, out / "local", config, **arguments)
+    assert [log.stat().st_mtime_ns for log in logs] == stamps and len(stamps) == 3
+    assert again["chunks"] == report["chunks"] and again["junctions"] == report["junctions"]
+    # A chunk whose record of its settings does not match is mapped again, and only that one.
+    (out / "local/chunks/002/chunk.json").write_text("{}")
+    run_poses(recording, out / "local", config, **arguments)
+    assert [log.stat().st_mtime_ns == stamp for log, stamp in zip(logs, stamps)] == [True, True, False]
+
+
+def test_ray_maps_the_same_chunks(kitti_chunks):
+    import ray
+
+    recording, config, arguments, out, report = kitti_chunks
+    ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
+    try:
+        on_ray = run_poses(recording, out / "ray", config, backend="ray", **arguments)
+    finally:
+        ray.shutdown()
+    assert [c["registered_keyframes"] for c in on_ray["chunks"]] == [c["registered_keyframes"] for c in report["chunks"]]
+    for chunk in report["chunks"]:
+        local, remote = (read_tum(out / name / chunk["folder"] / "trajectory.tum") for name in ("local", "ray"))
+        assert np.array_equal(local.timestamps, remote.timestamps)
+        assert np.abs(local.positions - remote.positions).max() < 1e-3
