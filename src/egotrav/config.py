@@ -93,7 +93,9 @@ class PosesConfig(BaseModel):
                                    "displacements the track's up is judged by (a step or two, so a walker's bob "
                                    "and sway average out).")
     scale_tolerance: float = Field(0.15, gt=0, description="Relative disagreement between scale sources above "
-                                   "which poses.json marks them inconsistent (the scale_sources check).")
+                                   "which poses.json marks them inconsistent (the scale_sources check), and "
+                                   "between the metric scales of a recording's chunks, chained through their "
+                                   "shared keyframes (the scale_along_track check).")
     camera_height_range_m: tuple[float, float] = Field(
         (0.8, 2.2), description="Plausible camera heights above the ground, metres (walking: chest to head "
         "height); a height outside fails the camera_height check. A car's camera is about 1.2-1.8 m.")

@@ -49,18 +49,24 @@ def test_a_frame_takes_the_first_chunk_that_holds_its_horizon():
 
 @pytest.fixture(scope="module")
 def walk_poses(gopro_video, tmp_path_factory):
-    """The bundled walk as a 640x360 copy without telemetry, mapped whole and in three chunks."""
+    """The bundled walk as a 640x360 copy without telemetry, mapped whole and in three chunks, both with the
+    lens `egotrav poses` estimated on the whole copy held fixed: a 6 s chunk alone does not pin the lens down
+    (estimated per chunk, the footsteps moved 4-5 px from the whole run's, and two runs of the same chunk
+    differed by 2 px), so the lens is given to measure what the chunking itself changes."""
     import cv2
 
+    from egotrav.io.calibration import Calibration, write_orbslam3
     from egotrav.io.video import VideoFrames, write_video
 
     folder = tmp_path_factory.mktemp("chunked_walk")
     video = VideoFrames(gopro_video)
     write_video([cv2.resize(f.image, (640, 360), interpolation=cv2.INTER_AREA) for f in video], folder / "walk.mp4",
                 video.fps)
-    recording = Recording(path=folder / "walk.mp4")
-    whole = run_poses(recording, folder / "whole", PosesConfig(), height=HEIGHT)
-    chunked = run_poses(recording, folder / "chunked", PosesConfig(**SMALL_CHUNKS), height=HEIGHT)
+    lens = CameraModel(286.67, 286.67, 320.0, 180.0, "kannala_brandt", (0.0577, -0.0015, 0.0, 0.0), width=640, height=360)
+    write_orbslam3(folder / "camera.yaml", Calibration(lens), fps=video.fps)
+    recording, given = Recording(path=folder / "walk.mp4"), {"height": HEIGHT, "calib": folder / "camera.yaml"}
+    whole = run_poses(recording, folder / "whole", PosesConfig(), **given)
+    chunked = run_poses(recording, folder / "chunked", PosesConfig(**SMALL_CHUNKS), **given)
     return folder, whole, chunked
 
 
@@ -78,7 +84,7 @@ def test_a_long_recording_is_mapped_in_chunks_and_merged(walk_poses):
     for junction in saved["junctions"]:
         assert junction["shared_keyframes"] >= 10 and junction["residual_fraction"] < 0.05
         assert abs(junction["scale_ratio"] - 1) < 0.1  # each chunk's own height scale agrees with the next
-    assert saved["failed_checks"] is None
+    assert saved["checks"]["scale_along_track"]["passed"] and saved["failed_checks"] is None
     merged = read_tum(folder / "chunked/trajectory.tum")
     assert len(merged.timestamps) == report["registered_keyframes"] == whole["registered_keyframes"]
     assert report["path_length_m"] == pytest.approx(whole["path_length_m"], rel=0.05)

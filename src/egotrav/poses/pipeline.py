@@ -299,19 +299,25 @@ def map_chunks(clip: Clip, keyframes: list, rate: float, spans: list[tuple[float
               np.concatenate([c[:, 3:] for c in clouds]).astype(np.uint8))
     shutil.copyfile(out / _chunk_folder(0) / "camera.yaml", out / "camera.yaml")
 
-    checks = {f"chunk {index:03d} {name}": Check(**check) for index, report in enumerate(reports)
-              for name, check in report["checks"].items()}
+    checks = {f"chunk {index:03d} {name}": Check(**check) for index, r in enumerate(reports)
+              for name, check in r["checks"].items()}
     for junction in junctions:
         value = junction["residual_fraction"]
         checks["junction " + "-".join(f"{k:03d}" for k in junction["chunks"])] = Check(
             value=round(value, 4), limit=f"<= {config.max_junction_residual} of the shared path",
             passed=bool(value <= config.max_junction_residual))
-    sources = sorted({report["scale_source"] for report in reports})
+    # Each chunk is metric by its own scale source; chained through the shared keyframes, their scales
+    # should agree: a chunk whose scale is off stands out against the others.
+    scales = [scale for scale, _, _ in chain]
+    spread = max(scales) / min(scales) - 1
+    checks["scale_along_track"] = Check(value=round(spread, 4), limit=f"<= {config.scale_tolerance}",
+                                        passed=bool(spread <= config.scale_tolerance))
+    sources = sorted({r["scale_source"] for r in reports})
     seconds = dict(seconds_before)
-    for report in reports:
-        for step, value in report["seconds_by_step"].items():
+    for r in reports:
+        for step, value in r["seconds_by_step"].items():
             seconds[step] = seconds.get(step, 0.0) + value
-    heights = [report["camera_height_m"] for report in reports]
+    heights = [r["camera_height_m"] for r in reports]
     chosen = sources[0] if len(sources) == 1 else "+".join(sources)
     report = {
         "recording": reports[0]["recording"],
