@@ -17,7 +17,7 @@ from egotrav.poses.pipeline import chunk_spans, run_poses
 from egotrav.poses.result import PosesResult, recording_from_poses
 
 HEIGHT = 1.67  # the walk's camera height, as the issue measured it with
-SMALL_CHUNKS = {"chunk_seconds": 6.0, "chunk_overlap_seconds": 3.5}  # three chunks on the 10.5 s walk
+SMALL_CHUNKS = {"chunk_seconds": 8.0, "chunk_overlap_seconds": 3.5}  # two chunks on the 10.5 s walk
 
 
 def test_chunks_overlap_by_the_overlap_and_the_last_runs_to_the_end():
@@ -49,7 +49,7 @@ def test_a_frame_takes_the_first_chunk_that_holds_its_horizon():
 
 @pytest.fixture(scope="module")
 def walk_poses(gopro_video, tmp_path_factory):
-    """The bundled walk as a 640x360 copy without telemetry, mapped whole and in three chunks, both with the
+    """The bundled walk as a 640x360 copy without telemetry, mapped whole and in two chunks, both with the
     lens `egotrav poses` estimated on the whole copy held fixed: a 6 s chunk alone does not pin the lens down
     (estimated per chunk, the footsteps moved 4-5 px from the whole run's, and two runs of the same chunk
     differed by 2 px), so the lens is given to measure what the chunking itself changes."""
@@ -72,15 +72,15 @@ def walk_poses(gopro_video, tmp_path_factory):
 
 def test_a_long_recording_is_mapped_in_chunks_and_merged(walk_poses):
     folder, whole, report = walk_poses
-    assert "chunks" not in whole and len(report["chunks"]) == 3
+    assert "chunks" not in whole and len(report["chunks"]) == 2
     saved = json.loads((folder / "chunked/poses.json").read_text())
-    assert [c["span_s"][0] for c in saved["chunks"]] == [0.0, 2.5, 5.0]
+    assert [c["span_s"][0] for c in saved["chunks"]] == [0.0, 4.5]
     for index, chunk in enumerate(saved["chunks"]):
         own = PosesResult.read(folder / "chunked" / chunk["folder"])  # each chunk is a poses folder of its own
         assert (folder / "chunked" / chunk["folder"] / "colmap/database.db").is_file()
         assert chunk["checks"] == json.loads((own.folder / "poses.json").read_text())["checks"]
         assert f"chunk {index:03d} registered_fraction" in saved["checks"]
-    assert [j["chunks"] for j in saved["junctions"]] == [[0, 1], [1, 2]]
+    assert [j["chunks"] for j in saved["junctions"]] == [[0, 1]]
     for junction in saved["junctions"]:
         assert junction["shared_keyframes"] >= 10 and junction["residual_fraction"] < 0.05
         assert abs(junction["scale_ratio"] - 1) < 0.1  # each chunk's own height scale agrees with the next

@@ -364,10 +364,11 @@ def map_chunk(clip: Clip, keyframes: list, rate: float, out: Path, index: int, c
     """One chunk's report: read back when its folder holds a finished mapping of the same keyframes with the
     same settings (a resumed run never maps a chunk twice), else mapped into chunks/NNN/ by map_clip."""
     folder = out / _chunk_folder(index)
-    settings = {"keyframes": [k.name for k in keyframes], "config": config.model_dump(mode="json"),
-                "camera": None if clip.camera is None else dataclasses.asdict(clip.camera),
-                "up": None if clip.up is None else [float(v) for v in clip.up], "height": clip.camera_height,
-                "scale": clip.scale, "recording": str(clip.recording.path.resolve())}
+    settings = json.loads(json.dumps({  # as read back: tuples become lists
+        "keyframes": [k.name for k in keyframes], "config": config.model_dump(mode="json"),
+        "camera": None if clip.camera is None else dataclasses.asdict(clip.camera),
+        "up": None if clip.up is None else [float(v) for v in clip.up], "height": clip.camera_height,
+        "scale": clip.scale, "recording": str(clip.recording.path.resolve())}))
     done = folder / "chunk.json"
     if done.is_file() and (folder / REPORT).is_file() and json.loads(done.read_text()) == settings:
         return json.loads((folder / REPORT).read_text())
