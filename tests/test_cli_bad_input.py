@@ -310,6 +310,7 @@ CASES = {
     "poses: text as video": (lambda w, t: poses(w, t, recording=text(t, "clip.mp4", "hello")), ["clip.mp4"]),
     "poses: negative height": (lambda w, t: poses(w, t, "--height", -1.65), ["--height"]),
     "poses: nan height": (lambda w, t: poses(w, t, "--height", "nan"), ["--height"]),
+    "poses: unknown backend": (lambda w, t: poses(w, t, "--height", 1.5, "--backend", "spark"), ["--backend", "local, ray"]),
     "poses: zero keyframe rate": (lambda w, t: poses(w, t, "--keyframes-per-second", 0), ["--keyframes-per-second"]),
     "poses: unknown scale": (lambda w, t: poses(w, t, "--scale", "magic"), ["--scale"]),
     "poses: unknown mapper": (lambda w, t: poses(w, t, "--mapper", "magic"), ["--mapper"]),
