@@ -184,10 +184,7 @@ def test_ray_maps_the_same_chunks(kitti_chunks):
     finally:
         ray.shutdown()
     assert [c["registered_keyframes"] for c in on_ray["chunks"]] == [c["registered_keyframes"] for c in report["chunks"]]
-    for chunk in report["chunks"]:
-        local, remote = (read_tum(out / name / chunk["folder"] / "trajectory.tum") for name in ("local", "ray"))
-        assert np.array_equal(local.timestamps, remote.timestamps)
-        # COLMAP does not yet repeat a mapping exactly from one process to another (measured: up to 1.5 % of
-        # the path on these chunks), so the same poses means within a few percent of the path for now.
-        path = np.sum(np.linalg.norm(np.diff(local.positions, axis=0), axis=1))
-        assert np.abs(local.positions - remote.positions).max() < 0.03 * path
+    for chunk in report["chunks"]:  # poses repeat byte for byte (test_repeatable.py), in a Ray worker too
+        local, remote = ((out / name / chunk["folder"] / "trajectory.tum").read_bytes() for name in ("local", "ray"))
+        assert local == remote, chunk["folder"]
+    assert (out / "local/trajectory.tum").read_bytes() == (out / "ray/trajectory.tum").read_bytes()
