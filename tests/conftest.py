@@ -45,16 +45,21 @@ def run_once(tmp_path_factory, name: str, make) -> Path:
     return out
 
 
+def poses_command(video: Path, out: Path) -> None:
+    """`egotrav poses VIDEO --out OUT` in a process of its own, as a user runs it: an in-process run in a
+    worker that ran other tests first gave another trajectory (not yet explained), while fresh processes
+    repeat it byte for byte."""
+    from .test_cli import egotrav
+
+    result = egotrav("poses", video, "--out", out)
+    assert result.returncode == 0, result.stderr
+
+
 @pytest.fixture(scope="session")
 def gopro_poses(gopro_video, tmp_path_factory):
     """`egotrav poses` of the bundled GoPro walk at default flags (the output folder and its report): run
     once, read by the poses, annotation and README tests."""
-    from egotrav.config import PosesConfig
-    from egotrav.io.recording import Recording
-    from egotrav.poses.pipeline import run_poses
-
-    out = run_once(tmp_path_factory, "gopro_poses", lambda folder: run_poses(Recording(path=gopro_video), folder,
-                                                                               PosesConfig()))
+    out = run_once(tmp_path_factory, "gopro_poses", lambda folder: poses_command(gopro_video, folder))
     return out, json.loads((out / "poses.json").read_text())
 
 

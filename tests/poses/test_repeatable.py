@@ -12,6 +12,8 @@ from egotrav.io.recording import Recording
 from egotrav.poses.pipeline import run_poses
 from egotrav.poses.result import recording_from_poses
 
+from ..conftest import poses_command
+
 
 @contextmanager
 def busy_cpu(processes: int = 1):
@@ -55,7 +57,7 @@ def test_the_global_mapper_repeats_beside_a_busy_cpu(kitti_dir, tmp_path):
 def test_poses_footsteps_and_labels_repeat_beside_a_busy_cpu(gopro_poses, gopro_video, tmp_path):
     first, _ = gopro_poses  # the session's run, made beside whatever else the suite runs
     with busy_cpu():
-        run_poses(Recording(path=gopro_video), tmp_path / "again", PosesConfig())
+        poses_command(gopro_video, tmp_path / "again")
     for name in ("trajectory.tum", "camera.yaml", "points.ply"):
         assert (first / name).read_bytes() == (tmp_path / "again" / name).read_bytes(), name
     (tmp_path / "frames.txt").write_text("60\n200\n")
