@@ -80,3 +80,16 @@ def test_the_runtime_needs_no_torch_for_an_onnx_file():
             "print(sorted(m for m in ('torch', 'transformers') if m in sys.modules))")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert result.stdout.strip() == "[]", result.stderr
+
+
+def test_only_egotrav_files_puts_files_in_place():
+    """One atomic writer: a module that renames a file over another, or syncs one, does it through egotrav.files."""
+    wrong = []
+    for path in PACKAGE.rglob("*.py"):
+        if path.name == "files.py" and path.parent == PACKAGE:
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Attribute) and node.attr in ("fsync", "rename") or (
+                    isinstance(node, ast.Attribute) and node.attr == "replace" and getattr(node.value, "id", "") == "os"):
+                wrong.append(f"{path.relative_to(PACKAGE)}:{node.lineno} .{node.attr}")
+    assert not wrong, wrong

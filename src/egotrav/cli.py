@@ -545,7 +545,7 @@ def benchmark(
     fresh: Annotated[bool, typer.Option(help="Rerun rows already done (by default a rerun resumes).")] = False,
 ) -> None:
     """The paper's Table I: ours, point labels, autoencoder, heuristics and ablations on one dataset."""
-    from egotrav.experiments.benchmark import load_benchmark_config, run_benchmark, semantic_overrides
+    from egotrav.experiments.paper_table import load_benchmark_config, run_benchmark, semantic_overrides
 
     settings = load_benchmark_config(config)
     updates = {"init": init} if init else {}

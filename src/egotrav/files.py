@@ -1,24 +1,75 @@
-"""Result files written whole or not at all: a temporary file beside the target, flushed, then renamed over
-it, so a kill at any moment leaves the old file or the new one, never half of one."""
+"""Result files written whole or not at all: a temporary file beside the target, flushed to disk, then renamed
+over it, so a kill at any moment leaves the old file or the new one, never half of one; and the same for a
+folder (`replace_folder`)."""
 
 from __future__ import annotations
 
 import json
 import math
 import os
+import shutil
+from collections.abc import Callable
 from pathlib import Path
+
+
+def write_file(path: str | Path, write: Callable[[Path], object]) -> Path:
+    """Write `path` atomically: `write(temporary)` writes a temporary file in the same folder (its name ends
+    in the target's suffix, for writers that choose the format by it), which is synced and renamed over
+    `path`. The folder must exist."""
+    path = Path(path)
+    temporary = path.with_name(f".{path.name}.tmp{path.suffix}")
+    try:
+        write(temporary)
+        _sync(temporary)
+        os.replace(temporary, path)
+    except BaseException:
+        temporary.unlink(missing_ok=True)
+        raise
+    return path
 
 
 def write_text(path: str | Path, text: str) -> Path:
     """Write `text` to `path` atomically (the folder must exist)."""
-    path = Path(path)
-    temporary = path.with_name(f".{path.name}.tmp")
-    with open(temporary, "w") as stream:
-        stream.write(text)
+    return write_file(path, lambda temporary: temporary.write_text(text))
+
+
+def append_line(path: str | Path, line: str) -> None:
+    """Append one line to a log (a file that only grows) and sync it, so a kill loses at most that line."""
+    with open(path, "a") as stream:
+        stream.write(line + "\n")
         stream.flush()
         os.fsync(stream.fileno())
-    os.replace(temporary, path)
-    return path
+
+
+def replace_folder(folder: Path, write: Callable[[Path], object]) -> None:
+    """Write a folder whole: `write(temporary)` fills FOLDER.tmp/, whose files are synced, and which then
+    replaces FOLDER; the old one is FOLDER.old/ until that is done, so a kill at any moment leaves one
+    complete folder (`recover_folder` finishes or undoes the swap)."""
+    temporary, old = folder.with_name(folder.name + ".tmp"), folder.with_name(folder.name + ".old")
+    shutil.rmtree(temporary, ignore_errors=True)
+    temporary.mkdir(parents=True)
+    write(temporary)
+    for path in temporary.iterdir():
+        _sync(path)
+    if folder.exists():
+        shutil.rmtree(old, ignore_errors=True)
+        folder.rename(old)
+    temporary.rename(folder)
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def recover_folder(folder: Path) -> None:
+    """Undo a swap a kill interrupted: take FOLDER.old/ back if FOLDER/ is gone, drop a half-written .tmp/."""
+    temporary, old = folder.with_name(folder.name + ".tmp"), folder.with_name(folder.name + ".old")
+    if not folder.exists() and old.exists():
+        old.rename(folder)
+    shutil.rmtree(temporary, ignore_errors=True)
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def _sync(path: Path) -> None:
+    with open(path, "rb") as stream:
+        os.fsync(stream.fileno())
 
 
 def write_json(path: str | Path, value) -> Path:

@@ -28,6 +28,7 @@ from torch import nn
 
 from egotrav.deploy.runtime import OUTPUT_NAME, PRECISION_KEY, PREPROCESSING_KEY, load_estimator
 from egotrav.errors import InputError
+from egotrav.files import write_file
 from egotrav.model.estimator import TraversabilityEstimator
 from egotrav.model.preprocess import CHANNELS
 
@@ -128,7 +129,7 @@ def export_onnx(run: Path, out: Path, int8: bool = False, calibration: Path | No
     graph.metadata_props.add(key=PREPROCESSING_KEY, value=json.dumps(preprocessing))
     graph.metadata_props.add(key=PRECISION_KEY, value="int8" if int8 else "fp32")
     out.parent.mkdir(parents=True, exist_ok=True)
-    onnx.save(graph, str(out))
+    write_file(out, lambda temporary: onnx.save(graph, str(temporary)))
     if format == "openvino":
         import openvino
 

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from egotrav.errors import InputError
+from egotrav.files import write_file
 
 #: Cells a side above which a map is refused before it is allocated (8192^2 float32 layers: 256 MB each).
 MAX_CELLS = 8192
@@ -61,10 +62,6 @@ class Grid:
         """Integer cell indices (N x 2, or 2) of world positions; outside cells fall outside 0..cells-1."""
         return np.floor((np.asarray(xy, float) - self.origin) / self.resolution + 0.5).astype(np.int64)
 
-    def inside(self, cells: np.ndarray) -> np.ndarray:
-        cells = np.asarray(cells)
-        return np.all((cells >= 0) & (cells < self.cells), axis=-1)
-
     def position_of(self, cells: np.ndarray) -> np.ndarray:
         """World x, y of the centres of cells (N x 2)."""
         return self.origin + np.asarray(cells, float) * self.resolution
@@ -89,10 +86,9 @@ class MapFile:
         return self.layers[name]
 
     def write(self, path: str | Path) -> None:
-        temporary = Path(path).with_name(f".{Path(path).name}.tmp.npz")
-        np.savez_compressed(temporary, **self.layers, resolution=np.float64(self.grid.resolution),
-                            origin=self.grid.origin, robot=np.asarray(self.robot, float))
-        temporary.replace(path)
+        write_file(path, lambda temporary: np.savez_compressed(
+            temporary, **self.layers, resolution=np.float64(self.grid.resolution), origin=self.grid.origin,
+            robot=np.asarray(self.robot, float)))
 
     @classmethod
     def read(cls, path: str | Path) -> MapFile:

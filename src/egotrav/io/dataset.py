@@ -14,7 +14,6 @@ damaged or crafted manifest is one sentence and never a path outside the folder.
 from __future__ import annotations
 
 import json
-import os
 import re
 import shutil
 from dataclasses import dataclass
@@ -24,7 +23,7 @@ import cv2
 import numpy as np
 
 from egotrav.errors import InputError
-from egotrav.files import write_text
+from egotrav.files import append_line, write_file, write_text
 
 #: A sample id: a plain file name (letters, digits, _ . -), never a path or a hidden name.
 SAMPLE_ID = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9_.-]{0,199}")
@@ -32,10 +31,11 @@ SAMPLE_ID = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9_.-]{0,199}")
 
 def write_png(path: Path, image: np.ndarray) -> None:
     """Write a PNG atomically (temporary name in the same folder, then rename)."""
-    temporary = path.with_name(f".{path.stem}.tmp.png")
-    if not cv2.imwrite(str(temporary), image):
-        raise OSError(f"could not write {path}")
-    os.replace(temporary, path)
+    def write(temporary: Path) -> None:
+        if not cv2.imwrite(str(temporary), image):
+            raise OSError(f"could not write {path}")
+
+    write_file(path, write)
 
 
 def label_to_png(label: np.ndarray) -> np.ndarray:
@@ -155,10 +155,7 @@ def _rewrite(path: Path, records: list[dict]) -> None:
 
 
 def _append(path: Path, record: dict) -> None:
-    with path.open("a") as stream:
-        stream.write(json.dumps(record) + "\n")
-        stream.flush()
-        os.fsync(stream.fileno())
+    append_line(path, json.dumps(record))
 
 
 #: What a dataset folder holds; `clear_dataset` removes exactly these (and nothing else the user put there).

@@ -1,5 +1,5 @@
 """One value for everything a verb reads about a recording: its frames and their clock, its IMU, and (for
-the verbs after `poses`) the camera trajectory and calibration with their formats and the world's up.
+the verbs after `poses`) the camera trajectory and calibration with their formats.
 
 A video carries its own clock; an image folder needs a times file or a frame rate; a ROS bag needs its
 image topic (and its IMU topic for metric scale). `egotrav poses` writes the recording into poses.json,
@@ -43,8 +43,6 @@ class Recording(BaseModel):
     depth: Path | None = Field(None, description="Folder of depth images aligned with the frames, one per frame "
                                "in name order (16-bit, scene.depth_scale units per metre, or float metres), for "
                                "hidden footsteps.")
-    up: tuple[float, float, float] | None = Field(None, description="The world's up in the trajectory's frame; "
-                                                  "None: the recording's gravity, else the format's convention.")
 
     def frames(self, tolerant: bool = False):
         """The frame source, opened and checked: VideoFrames, ImageFolderFrames or BagFrames (which needs its

@@ -32,7 +32,7 @@ from torch.utils.data import DataLoader
 from egotrav import weights
 from egotrav.config import TrainConfig, dump_config, require_same_settings
 from egotrav.errors import InputError, Interrupted
-from egotrav.files import read_json, write_json, write_text
+from egotrav.files import read_json, recover_folder, replace_folder, write_json, write_text
 from egotrav.io.lock import exclusive
 from egotrav.logs import Progress
 from egotrav.model.estimator import TraversabilityEstimator, create_estimator
@@ -54,32 +54,6 @@ def _distributed() -> tuple[int, int]:
     if dist.is_initialized():
         return dist.get_rank(), dist.get_world_size()
     return 0, 1
-
-
-def replace_folder(folder: Path, write) -> None:
-    """Write a folder whole: `write(temporary)` fills FOLDER.tmp/, which then replaces FOLDER; the old one is
-    FOLDER.old/ until that is done, so a kill at any moment leaves one complete folder."""
-    temporary, old = folder.with_name(folder.name + ".tmp"), folder.with_name(folder.name + ".old")
-    shutil.rmtree(temporary, ignore_errors=True)
-    temporary.mkdir(parents=True)
-    write(temporary)
-    for path in temporary.iterdir():
-        with open(path, "rb") as stream:
-            os.fsync(stream.fileno())
-    if folder.exists():
-        shutil.rmtree(old, ignore_errors=True)
-        folder.rename(old)
-    temporary.rename(folder)
-    shutil.rmtree(old, ignore_errors=True)
-
-
-def recover_folder(folder: Path) -> None:
-    """Undo a swap a kill interrupted: take FOLDER.old/ back if FOLDER/ is gone, drop a half-written .tmp/."""
-    temporary, old = folder.with_name(folder.name + ".tmp"), folder.with_name(folder.name + ".old")
-    if not folder.exists() and old.exists():
-        old.rename(folder)
-    shutil.rmtree(temporary, ignore_errors=True)
-    shutil.rmtree(old, ignore_errors=True)
 
 
 def save_training_state(folder: Path, optimizer: torch.optim.Optimizer, state: dict) -> None:

@@ -9,7 +9,7 @@ import pytest
 
 from egotrav.config import BENCHMARK_ROWS
 from egotrav.errors import InputError
-from egotrav.experiments.benchmark import load_benchmark_config, markdown_table, run_benchmark
+from egotrav.experiments.paper_table import load_benchmark_config, markdown_table, run_benchmark
 
 
 def strict_json(path):
@@ -83,7 +83,7 @@ def test_skipped_rows_say_why():
 
 
 def test_semantic_models_go_to_the_row_of_their_architecture(tmp_path):
-    from egotrav.experiments.benchmark import semantic_overrides
+    from egotrav.experiments.paper_table import semantic_overrides
     from tests.annotate.tiny_models import save_tiny_mask2former, save_tiny_sam, save_tiny_segformer
 
     segformer = save_tiny_segformer(tmp_path / "segformer", ["road", "sidewalk"])

@@ -1,4 +1,5 @@
-"""`egotrav benchmark`: the paper's Table I on one annotated dataset and one human-labelled set.
+"""`egotrav benchmark`: the paper's comparison table (Table I) on one annotated dataset and one human-labelled set
+(not to be confused with benchmarks/, the scripts that measure egotrav's own speed).
 
 Every row is trained or run by egotrav itself and scored by `evaluate` on the same labels; its time is the
 median of repeated forward passes on one frame of the configured size, on the machine it runs on. Rows
