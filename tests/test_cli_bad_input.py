@@ -413,6 +413,7 @@ CASES = {
     "train: unknown adaptor": (lambda w, t: train(w, t, "--adaptor", "mlp"), ["--adaptor"]),
     "train: unknown backbone": (lambda w, t: train(w, t, "--backbone", "vgg"), ["--backbone"]),
     "train: zero epochs": (lambda w, t: train(w, t, "--epochs", 0), ["--epochs"]),
+    "train: zero steps": (lambda w, t: train(w, t, "--steps", 0), ["--steps"]),
     "train: negative lr": (lambda w, t: train(w, t, "--lr", -1), ["--lr"]),
     "train: nan lr": (lambda w, t: train(w, t, "--lr", "nan"), ["--lr"]),
     "train: zero batch": (lambda w, t: train(w, t, "--batch-size", 0), ["--batch-size"]),

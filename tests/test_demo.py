@@ -1,8 +1,20 @@
+import contextlib
 import re
+import sys
 import time
 from html.parser import HTMLParser
 
-from egotrav.demo import run_demo
+import numpy as np
+import pytest
+
+from egotrav import cli, demo
+from egotrav.config import DemoConfig
+from egotrav.demo import HELD_OUT, DemoResult, run_demo
+from egotrav.errors import Failed
+from egotrav.evaluate.metrics import Counts
+
+#: Enough optimiser steps from scratch for a model that finds the sidewalk (fewer predict nothing traversable).
+STEPS = 20
 
 
 class References(HTMLParser):
@@ -20,9 +32,11 @@ class References(HTMLParser):
             self.links.append(attributes["href"])
 
 
-def test_demo_report_opens_with_every_picture_and_a_second_run_reuses_the_stages(tmp_path):
-    page = run_demo(tmp_path / "demo", time_budget_s=15)
-    assert page.name == "report.html"
+def test_demo_report_opens_with_every_picture_a_rerun_reuses_the_stages_and_a_blind_model_fails(tmp_path,
+                                                                                                  monkeypatch):
+    result = run_demo(tmp_path / "demo", steps=STEPS)
+    page = result.page
+    assert page.name == "report.html" and result.notes == ()
     references = References()
     references.feed(page.read_text())
     assert len(references.images) >= 10
@@ -32,13 +46,60 @@ def test_demo_report_opens_with_every_picture_and_a_second_run_reuses_the_stages
         assert (page.parent / link).is_file(), link
     markdown = (page.parent / "report.md").read_text()
     assert set(re.findall(r"!\[[^\]]*\]\(([^)]+)\)", markdown)) == set(references.images)
-    for text in ("telemetry", "footsteps", "CamVid", "grid map", "facebook/sam-vit-huge", "| ran |"):
+    for text in ("telemetry", "footsteps", "CamVid", "grid map", "facebook/sam-vit-huge", "| ran |",
+                 f"{STEPS} optimiser steps"):
         assert text in markdown
+    assert "Error" not in markdown
     assert (page.parent / "model.onnx").stat().st_size > 1_000_000
     assert (page.parent / "plan" / "path.csv").is_file() and (page.parent / "map" / "map.npz").is_file()
 
     started = time.perf_counter()
-    again = run_demo(tmp_path / "demo", time_budget_s=15)
+    again = run_demo(tmp_path / "demo", steps=STEPS).page
     assert time.perf_counter() - started < 30
     assert "| reused |" in (again.parent / "report.md").read_text()
     assert "| ran |" not in (again.parent / "report.md").read_text()
+
+    # The same run scored as a model that calls nothing traversable: an error, not a row of zeros.
+    (tmp_path / "demo" / "stages" / "evaluate.json").unlink()
+    blind = Counts().add(np.zeros((4, 4)), np.full((4, 4), 255, np.uint8)).summary()
+    monkeypatch.setattr(demo, "evaluate", lambda *args, **kwargs: blind)
+    with pytest.raises(Failed, match="no traversable pixel"):
+        run_demo(tmp_path / "demo", steps=STEPS)
+    markdown = (page.parent / "report.md").read_text()
+    assert "Error: the estimator predicts no traversable pixel" in markdown and "0.000" not in markdown
+    assert "| export" not in markdown and "Not built" in markdown
+
+
+def test_a_time_budget_that_cut_training_short_is_a_note_and_a_blind_model_an_error():
+    scores = {HELD_OUT: {"predicted_traversable": 0, "images": 2}}
+    training = {"stopped_by": "time_budget", "steps": 12}
+    config = DemoConfig(train=DemoConfig().train.model_copy(update={"time_budget_s": 30.0}))
+    notes, error = demo._verdict({"training": training, "scores": scores}, config)
+    assert notes == [f"the time budget of 30 s cut training short after 12 of {config.train.steps} steps: this "
+                     "model is not the one another machine trains"]
+    assert error.startswith("the estimator predicts no traversable pixel on the 2 held-out")
+    training["stopped_by"], scores[HELD_OUT]["predicted_traversable"] = "steps", 1
+    assert demo._verdict({"training": training, "scores": scores}, config) == ([], None)
+
+
+@pytest.mark.parametrize("outcome", ["note", "failed"])
+def test_the_demo_verb_prints_the_notes_and_exits_1_on_a_failed_check(outcome, tmp_path, monkeypatch, capsys):
+    given = {}
+
+    def fake(out, data, fresh, config):
+        given.update(config=config)
+        if outcome == "failed":
+            raise Failed("the estimator predicts no traversable pixel")
+        return DemoResult(tmp_path / "report.html", ("the time budget cut training short",))
+
+    monkeypatch.setattr(demo, "run_demo", fake)
+    monkeypatch.setattr(sys, "argv", ["egotrav", "demo", "--out", str(tmp_path), "--steps", "7", "--time-budget", "9"])
+    with pytest.raises(SystemExit) if outcome == "failed" else contextlib.nullcontext() as stopped:
+        cli.main()
+    captured = capsys.readouterr()
+    assert (given["config"].train.steps, given["config"].train.time_budget_s) == (7, 9.0)
+    if outcome == "failed":
+        assert stopped.value.code == 1
+        assert captured.err.strip() == "egotrav: the estimator predicts no traversable pixel"
+    else:
+        assert "note: the time budget cut training short" in captured.out and "report:" in captured.out

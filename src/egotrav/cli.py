@@ -21,7 +21,7 @@ from rich.console import Console
 from rich.table import Table
 
 from egotrav import __version__
-from egotrav.errors import InputError, Interrupted
+from egotrav.errors import Failed, InputError, Interrupted
 
 app = typer.Typer(no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False,
                   help="Semantic traversability from egocentric walking video, with automatic labels.")
@@ -373,6 +373,7 @@ def train(
     out: Annotated[Path, typer.Option(help="Run folder (checkpoints, metrics.csv, TensorBoard, split).")],
     init: Annotated[Optional[str], typer.Option(help=_described("TrainConfig", "init", "train"))] = None,
     epochs: Annotated[Optional[int], typer.Option(help=_described("TrainConfig", "epochs", "train"))] = None,
+    steps: Annotated[Optional[int], typer.Option(help=_described("TrainConfig", "steps", "train"))] = None,
     batch_size: Annotated[Optional[int], typer.Option(help=_described("TrainConfig", "batch_size", "train"))] = None,
     lr: Annotated[Optional[float], typer.Option(help=_described("TrainConfig", "lr", "train"))] = None,
     image_size: Annotated[Optional[int], typer.Option(help=_described("TrainConfig", "image_size", "train"))] = None,
@@ -398,7 +399,7 @@ def train(
 
     saved = out / "config.yaml"  # a resumed run keeps its own settings unless a flag changes one
     base = read_yaml(saved, TrainConfig, "training run config") if resume and saved.is_file() else None
-    config = _stage_config(profile, "train", base=base, init=init, epochs=epochs, batch_size=batch_size, lr=lr,
+    config = _stage_config(profile, "train", base=base, init=init, epochs=epochs, steps=steps, batch_size=batch_size, lr=lr,
                            image_size=image_size, val_fraction=val_fraction, seed=seed, loss=loss, adaptor=adaptor,
                            backbone=backbone, freeze_backbone=freeze_backbone, augment=False if no_augment else None,
                            time_budget_s=_one_of("--time-budget", time_budget, time_budget_s, "--time-budget-s"),
@@ -571,7 +572,11 @@ def review(
 def demo(
     out: Annotated[Path, typer.Option(help="Folder for every output, report.html and report.md.")] = Path("out/demo"),
     data: Annotated[Optional[Path], typer.Option(help="Bundled sample data folder (default: the repository's data/).")] = None,
-    time_budget: Annotated[float, typer.Option(help="Seconds of training from scratch.")] = 120.0,
+    steps: Annotated[Optional[int], typer.Option(help="Optimiser steps of training from scratch [default: "
+                                                 f"{_demo_steps()}].")] = None,
+    time_budget: Annotated[Optional[float], typer.Option(help="A cap, in seconds, on training (default: none); a "
+                                                         "cap that cuts training short makes a model of this "
+                                                         "machine's speed, and the report says so.")] = None,
     fresh: Annotated[bool, typer.Option(help="Start over instead of reusing the stages a previous run finished.")] = False,
     budget_minutes: Annotated[Optional[float], typer.Option("--budget-minutes", hidden=True)] = None,
 ) -> None:
@@ -581,10 +586,19 @@ def demo(
 
     defaults = DemoConfig()
     seconds = 60 * budget_minutes if budget_minutes is not None else time_budget
-    training = _validated(type(defaults.train), {**defaults.train.model_dump(), "time_budget_s": seconds},
+    given = {key: value for key, value in (("steps", steps), ("time_budget_s", seconds)) if value is not None}
+    training = _validated(type(defaults.train), {**defaults.train.model_dump(), **given},
                           {"time_budget_s": "time_budget"})
-    report = run_demo(out, data, fresh=fresh, config=defaults.model_copy(update={"train": training}))
-    Console().print(f"report: {report}")
+    result = run_demo(out, data, fresh=fresh, config=defaults.model_copy(update={"train": training}))
+    for note in result.notes:
+        Console().print(f"note: {note}")
+    Console().print(f"report: {result.page}")
+
+
+def _demo_steps() -> int:
+    from egotrav.config import DemoConfig
+
+    return DemoConfig().train.steps
 
 
 #: Flags whose older form took a value where the new one is a switch: (verb, flag) -> the new valued flag.
@@ -606,7 +620,8 @@ def _with_old_spellings(argv: list[str]) -> list[str]:
 
 def main() -> None:
     """Entry point: bad input, usage errors included, ends with one sentence on stderr and exit status 2, never
-    a traceback; Ctrl-C during training saves a resumable checkpoint and exits with status 130."""
+    a traceback; a result that fails its check (`Failed`) with one sentence and status 1; Ctrl-C during
+    training saves a resumable checkpoint and exits with status 130."""
     import os
 
     from typer._click.exceptions import ClickException, NoArgsIsHelpError, UsageError
@@ -625,6 +640,9 @@ def main() -> None:
     except InputError as error:
         _say(str(error))
         sys.exit(2)
+    except Failed as error:
+        _say(str(error))
+        sys.exit(1)
     except OSError as error:
         _say(f"{error.strerror or error}: {error.filename or ''}")
         sys.exit(2)

@@ -296,6 +296,9 @@ class TrainConfig(BaseModel):
                           "ViT image encoder, MobileSAM-sized from scratch, or a SAM-format checkpoint as init).")
     freeze_backbone: bool = Field(False, description="Train the adaptor only (the paper's frozen ablation).")
     epochs: int = Field(100, ge=1, description="Passes over the training split.")
+    steps: int | None = Field(None, ge=1, description="Stop after this many optimiser steps (one global batch "
+                              "each), within `epochs`; the epoch they end in is cut short. Unlike a time budget "
+                              "this gives the same model on every machine. None: run every epoch.")
     batch_size: int = Field(48, ge=1, description="Global batch size (split over processes under torchrun).")
     lr: float = Field(1e-5, gt=0, description="AdamW learning rate.")
     micro_batch_size: int | None = Field(None, ge=1, description="Split each process's batch into micro-batches "
@@ -314,8 +317,9 @@ class TrainConfig(BaseModel):
                           "the same on any number of processes (each process draws its own dropout masks).")
     rotation_deg: float = Field(10.0, ge=0, description="Largest random rotation, degrees.")
     crop_scale: tuple[float, float] = Field((0.5, 1.0), description="Area range of the random resized crops.")
-    time_budget_s: float | None = Field(None, gt=0, description="Stop after the epoch that passes this many "
-                                        "seconds of this invocation (None: run every epoch).")
+    time_budget_s: float | None = Field(None, gt=0, description="A cap: stop after the epoch that passes this "
+                                        "many seconds of this invocation, and say so (the model then depends on "
+                                        "the machine's speed). None: no cap.")
     min_confidence: float | None = Field(None, ge=0, le=1, description="Leave out samples whose label confidence "
                                          "(manifest.jsonl) is below this; None keeps every sample. Samples a person "
                                          "rejected in `egotrav review` are always left out.")
@@ -447,10 +451,11 @@ class DemoConfig(BaseModel):
     kitti_camera_height_m: float = Field(1.65, gt=0, description="KITTI's camera 0 above the road (its set-up).")
     held_out_s: float = Field(1.0, ge=0, description="Keyframes this close (seconds) to a hand-labelled frame are "
                               "left out of training, so the scores are on frames the estimator did not see.")
-    train: TrainConfig = Field(TrainConfig(loss="bce", epochs=1000, batch_size=8, lr=1e-3, image_size=240,
-                                           time_budget_s=120.0),
-                               description="Training from scratch within the demo's time budget, at 240 px (the "
-                                           "walk is 848x480).")
+    train: TrainConfig = Field(TrainConfig(loss="bce", epochs=1000, steps=80, batch_size=8, lr=1e-3, image_size=240),
+                               description="Training from scratch for a fixed number of steps, so every machine "
+                                           "trains the same model, at 240 px (the walk is 848x480): 80 steps, 40 "
+                                           "epochs of the walk's 22 training samples, about 2 minutes on a quiet "
+                                           "2-core CPU. A time budget, if set, is only a cap.")
     map: MapConfig = Field(MapConfig(size=30, resolution=0.1, depth_scale=256),
                            description="The KITTI RGB-D frame's map: a car's camera sees the road from about 6 m, "
                                        "so 30 m at 0.1 m cells; KITTI depth PNGs hold 256 units per metre.")

@@ -6,14 +6,20 @@ the raw video (COLMAP, IMU scale), footsteps, automatic labels, a from-scratch e
 scores on the hand labels and on CamVid, its ONNX export; then a grid map of the bundled KITTI RGB-D frame
 with the estimator's traversability, and a path on it.
 
-Each stage's result is kept in stages/<stage>.json; a second run reuses every stage whose record is there
-(and whose earlier stages were reused too), so it only rewrites the report. `fresh=True` starts over.
+Training runs a fixed number of optimiser steps, so every machine trains the same model; a time budget is
+only a cap, and the report says when it cut training short. A model that calls no pixel of the held-out
+frames traversable is reported as an error, and `run_demo` raises `Failed` once the report is written.
+
+Each stage's result is kept in stages/<stage>.json; a second run with the same settings reuses every stage
+whose record is there (and whose earlier stages were reused too), so it only rewrites the report.
+`fresh=True` starts over.
 """
 
 from __future__ import annotations
 
 import shutil
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from egotrav.annotate.footsteps import run_footsteps
@@ -22,7 +28,7 @@ from egotrav.config import DemoConfig, EvaluateConfig, FootstepsConfig, PlanConf
 from egotrav.deploy.export import export_onnx
 from egotrav.deploy.navigate import run_map, run_navigate
 from egotrav.deploy.predict import run_predict
-from egotrav.errors import InputError
+from egotrav.errors import Failed, InputError
 from egotrav.evaluate.labels import convert_labels
 from egotrav.evaluate.report import evaluate
 from egotrav.files import finite, read_json, write_json
@@ -37,41 +43,55 @@ from egotrav.train.loop import train
 
 #: The repository's bundled sample data (see data/README.md for sources and licences).
 DEFAULT_DATA = Path(__file__).resolve().parents[2] / "data"
+#: The evaluation set of frames from the training walk that training left out.
+HELD_OUT = "GoPro hand labels (same walk, unseen frames)"
+
+
+@dataclass(frozen=True)
+class DemoResult:
+    """The report's path, and what the user should know about this run (a time budget that cut training)."""
+
+    page: Path
+    notes: tuple[str, ...]
 
 
 class _Stages:
-    """Runs each stage at most once: its JSON result is kept, and reused while nothing before it changed."""
+    """Runs each stage at most once: its JSON result is kept, and reused while nothing before it changed and
+    it would run on the same data with the same settings."""
 
-    def __init__(self, out: Path, fresh: bool):
+    def __init__(self, out: Path, fresh: bool, data: Path):
         self.folder = out / "stages"
         if fresh:
             shutil.rmtree(self.folder, ignore_errors=True)
         self.folder.mkdir(parents=True, exist_ok=True)
         self.timings: list[tuple[str, float, bool]] = []
-        self.reusing = True
+        self.reusing, self.data = True, str(data)
 
-    def run(self, key: str, title: str, work):
+    def run(self, key: str, title: str, work, settings: dict | None = None):
+        """`work()`'s result, or the saved one; `settings`: the demo settings the stage depends on."""
         record = self.folder / f"{key}.json"
-        if self.reusing and record.is_file():
-            saved = read_json(record, "stage record")
+        inputs = {"data": self.data, "settings": settings}
+        saved = read_json(record, "stage record") if self.reusing and record.is_file() else {}
+        if saved.get("inputs") == inputs:
             self.timings.append((title, saved["seconds"], True))
             return saved["result"]
         self.reusing = False  # every later stage depends on this one's fresh output
         started = time.perf_counter()
         result = finite(work())
         seconds = time.perf_counter() - started
-        write_json(record, {"result": result, "seconds": seconds})
+        write_json(record, {"result": result, "seconds": seconds, "inputs": inputs})
         self.timings.append((title, seconds, False))
         return result
 
 
-def run_demo(out: Path, data: Path | None = None, *, time_budget_s: float | None = None, fresh: bool = False,
-             config: DemoConfig = DemoConfig()) -> Path:
-    """Every stage on the bundled samples; training gets `time_budget_s` (default the config's). Returns
-    report.html's path."""
-    if time_budget_s is not None:
-        config = config.model_copy(update={"train": config.train.model_copy(update={"time_budget_s": time_budget_s})})
-    budget = config.train.time_budget_s
+def run_demo(out: Path, data: Path | None = None, *, steps: int | None = None, time_budget_s: float | None = None,
+             fresh: bool = False, config: DemoConfig = DemoConfig()) -> DemoResult:
+    """Every stage on the bundled samples; training runs `steps` optimiser steps (default the config's),
+    capped at `time_budget_s` seconds if given. Raises `Failed`, after writing the report, when the model
+    predicts nothing traversable on the held-out frames."""
+    given = {"steps": steps, "time_budget_s": time_budget_s}
+    config = config.model_copy(update={"train": config.train.model_copy(
+        update={k: v for k, v in given.items() if v is not None})})
     data = Path(data) if data is not None else DEFAULT_DATA
     kitti, gopro = data / "kitti06", data / "gopro_max_walk" / "max-heromode.mp4"
     hand, rgbd = data / "gopro_max_walk" / "labels", data / "kitti_depth"
@@ -79,7 +99,7 @@ def run_demo(out: Path, data: Path | None = None, *, time_budget_s: float | None
         raise InputError(f"the bundled samples are not in {data} (expected kitti06/, gopro_max_walk/, kitti_depth/)")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    stages = _Stages(out, fresh)
+    stages = _Stages(out, fresh, data)
     results: dict = {}
 
     def kitti_footsteps():
@@ -88,7 +108,8 @@ def run_demo(out: Path, data: Path | None = None, *, time_budget_s: float | None
                               trajectory_format="kitti", calibration=kitti / "calib.txt", calibration_format="kitti")
         return run_footsteps(recording, out / "kitti" / "footsteps.jsonl", footsteps, overlays=out / "kitti" / "overlays")
 
-    results["footsteps_kitti"] = stages.run("footsteps_kitti", "footsteps (KITTI, 11 frames)", kitti_footsteps)
+    results["footsteps_kitti"] = stages.run("footsteps_kitti", "footsteps (KITTI, 11 frames)", kitti_footsteps,
+                                             config.model_dump(mode="json", include={"kitti_camera_height_m"}))
     results["telemetry"] = stages.run("telemetry", "telemetry (GoPro walk)",
                                       lambda: run_telemetry(gopro, out / "gopro" / "telemetry"))
     results["poses"] = stages.run("poses", "poses (GoPro walk, COLMAP, IMU scale)",
@@ -120,31 +141,54 @@ def run_demo(out: Path, data: Path | None = None, *, time_budget_s: float | None
         return {**train([out / "gopro" / "train_data"], out / "run", config.train, fresh=True),
                 "train_data_samples": kept}
 
-    results["training"] = stages.run("training", f"training from scratch (budget {budget:.0f} s)", training)
+    cap = f", capped at {config.train.time_budget_s:.0f} s" if config.train.time_budget_s is not None else ""
+    results["training"] = stages.run("training", f"training from scratch ({config.train.steps} steps{cap})", training,
+                                     config.model_dump(mode="json", include={"train", "held_out_s"}))
     results["predictions"] = stages.run("predict", "prediction on the held-out hand-labelled frames",
                                         lambda: run_predict(out / "run", hand / "images", out / "predictions",
                                                             threshold=EvaluateConfig().threshold))
 
     def scores():
         convert_labels(data / "camvid", out / "camvid_eval", "camvid")
-        return {"GoPro hand labels (same walk, unseen frames)": evaluate(hand, out / "eval_gopro", model=out / "run"),
+        return {HELD_OUT: evaluate(hand, out / "eval_gopro", model=out / "run"),
                 "CamVid (another city, a car's viewpoint)": evaluate(out / "camvid_eval", out / "eval_camvid",
                                                                      model=out / "run")}
 
     results["scores"] = stages.run("evaluate", "evaluation (GoPro hand labels, CamVid)", scores)
-    results["onnx"] = stages.run("export", "ONNX export",
-                                 lambda: {"path": str(export_onnx(out / "run", out / "model.onnx"))})
+    results["notes"], results["error"] = _verdict(results, config)
+    if not results["error"]:  # a model that sees nothing traversable would only fail to find a path
+        results["onnx"] = stages.run("export", "ONNX export",
+                                     lambda: {"path": str(export_onnx(out / "run", out / "model.onnx"))})
 
-    def mapping():
-        summary = run_map(Recording(path=rgbd, calibration=rgbd / "intrinsics.txt"), out / "map", config.map,
-                          model=out / "model.onnx", ground_up=True)
-        return {"map": summary, "plan": run_navigate(out / "map", out / "plan", PlanConfig(), goal=config.goal)}
+        def mapping():
+            summary = run_map(Recording(path=rgbd, calibration=rgbd / "intrinsics.txt"), out / "map", config.map,
+                              model=out / "model.onnx", ground_up=True)
+            return {"map": summary, "plan": run_navigate(out / "map", out / "plan", PlanConfig(), goal=config.goal)}
 
-    results["map"] = stages.run("map", "grid map and RRT* path (KITTI RGB-D frame)", mapping)
+        results["map"] = stages.run("map", "grid map and RRT* path (KITTI RGB-D frame)", mapping,
+                                    config.model_dump(mode="json", include={"map", "goal"}))
     results["seconds"] = {title: round(seconds, 2) for title, seconds, _ in stages.timings}
     write_json(out / "demo.json", results)
     _, page = write_report(_report(results, out, stages.timings, config), out, "egotrav demo report")
-    return page
+    if results["error"]:
+        raise Failed(f"{results['error']} (report: {page})")
+    return DemoResult(page, tuple(results["notes"]))
+
+
+def _verdict(results: dict, config: DemoConfig) -> tuple[list[str], str | None]:
+    """What the reader must be told: a time budget that cut training short, and a model that predicts no
+    traversable pixel on the held-out frames (an error: its scores would read as a result)."""
+    training, held_out = results["training"], results["scores"][HELD_OUT]
+    notes = []
+    if training["stopped_by"] == "time_budget":
+        notes.append(f"the time budget of {config.train.time_budget_s:g} s cut training short after "
+                     f"{training['steps']} of {config.train.steps} steps: this model is not the one another "
+                     "machine trains")
+    error = None
+    if held_out["predicted_traversable"] == 0:
+        error = (f"the estimator predicts no traversable pixel on the {held_out['images']} held-out hand-labelled "
+                 f"frames after {training['steps']} training steps, so its scores mean nothing")
+    return notes, error
 
 
 def _number(value) -> str:
@@ -159,9 +203,10 @@ def _report(results: dict, out: Path, timings: list[tuple[str, float, bool]], co
     shown = [overlays[len(overlays) // 4], overlays[(3 * len(overlays)) // 4]] if len(overlays) >= 2 else overlays
     skipped = {k: v for k, v in labels.items() if k not in ("selected", "done_before", "written", "up", "seconds", "backend")}
     predictions = sorted((out / "predictions" / "overlays").glob("*.png"))
-    plan, built = results["map"]["plan"], results["map"]["map"]
     blocks = [
         ("h1", "egotrav demo report"),
+        *([("h2", "Error"), ("p", f"Error: {results['error']}.")] if results["error"] else []),
+        *[("p", f"Note: {note}.") for note in results["notes"]],
         ("p", "Every stage of egotrav on its bundled samples, on this machine, with no network and no human label "
               "in training. The estimator is trained from scratch for a few minutes on one 10-second walk: a check "
               "that the pipeline works end to end, not the paper's result (the paper fine-tunes an ADE20K-trained "
@@ -193,26 +238,21 @@ def _report(results: dict, out: Path, timings: list[tuple[str, float, bool]], co
                                                        "prompt mask, the label") for p in shown],
         ("h2", "A from-scratch estimator trained on those labels"),
         ("p", f"Segformer-b0 + 1x1 conv + sigmoid, random initialisation, binary cross-entropy, "
-              f"{training['epochs_run']} epochs within the time budget on {training['train_samples']} samples "
-              f"({training['val_samples']} for validation; keyframes within 1 s of a hand-labelled frame left out)."),
+              f"{training['steps']} optimiser steps of {config.train.batch_size} samples ({training['epochs_run']} "
+              f"epochs) on {training['train_samples']} samples ({training['val_samples']} for validation; keyframes "
+              "within 1 s of a hand-labelled frame left out)"
+              + (" before the time budget cut it short." if training["stopped_by"] == "time_budget" else ".")),
         ("img", "run/curve.png", "training and validation loss, validation IoU"),
         ("p", "Its predictions on the hand-labelled frames, which it never saw (frame, then traversability from "
               "purple 0 to yellow 1):"),
         *[("img", f"predictions/overlays/{p.name}", f"prediction on {p.stem}") for p in predictions],
         ("table", ["labelled set", "images", "precision", "recall", "IoU", "RMSE"],
-         [[name, s["images"], _number(s["precision"]), _number(s["recall"]), _number(s["iou"]), _number(s["rmse"])]
+         [[name, s["images"], *(["no pixel predicted traversable"] + [""] * 3 if s["predicted_traversable"] == 0 else
+                                [_number(s[k]) for k in ("precision", "recall", "iou", "rmse")])]
           for name, s in results["scores"].items()]),
         ("p", "Full reports with the best and worst images: [GoPro](eval_gopro/report.md), "
-              "[CamVid](eval_camvid/report.md). The ONNX export is `model.onnx`."),
-        ("h2", "On a robot: grid map and path"),
-        ("p", f"The bundled KITTI RGB-D frame (LiDAR depth) in a {config.map.size:.0f} m map of {config.map.resolution} m "
-              f"cells, levelled by its ground plane (ground at {built['median_ground_elevation']} m), with the ONNX "
-              f"estimator's traversability as the semantic layer; RRT* to the goal {list(config.goal)} m in "
-              f"{plan['time_s']} s: length {plan['length']} m, cost {plan['cost']} (geometric term "
-              f"{plan['geometric_cost']}, semantic term {plan['semantic_cost']}). A model trained on one sidewalk "
-              "walk judges a car's view of a city street: its semantic layer is this demo's weakest link."),
-        ("img", "map/map.png", "camera frame, elevation, geometric and semantic traversability"),
-        ("img", "plan/plan.png", "the planned path (blue) to the goal (star)"),
+              "[CamVid](eval_camvid/report.md)." + (" The ONNX export is `model.onnx`." if "onnx" in results else "")),
+        *_robot(results, config),
         ("h2", "Run time (this machine)"),
         ("table", ["stage", "seconds", "this run"],
          [[title, f"{seconds:.1f}", "reused" if reused else "ran"] for title, seconds, reused in timings]),
@@ -241,3 +281,22 @@ def _report(results: dict, out: Path, timings: list[tuple[str, float, bool]], co
         ])),
     ]
     return blocks
+
+
+def _robot(results: dict, config: DemoConfig) -> list[tuple]:
+    """The grid map and path section; the map is not built with a model that sees nothing traversable."""
+    if "map" not in results:
+        return [("h2", "On a robot: grid map and path"),
+                ("p", "Not built: the estimator predicts nothing traversable, so the planner would find no path.")]
+    plan, built = results["map"]["plan"], results["map"]["map"]
+    return [
+        ("h2", "On a robot: grid map and path"),
+        ("p", f"The bundled KITTI RGB-D frame (LiDAR depth) in a {config.map.size:.0f} m map of {config.map.resolution} m "
+              f"cells, levelled by its ground plane (ground at {built['median_ground_elevation']} m), with the ONNX "
+              f"estimator's traversability as the semantic layer; RRT* to the goal {list(config.goal)} m in "
+              f"{plan['time_s']} s: length {plan['length']} m, cost {plan['cost']} (geometric term "
+              f"{plan['geometric_cost']}, semantic term {plan['semantic_cost']}). A model trained on one sidewalk "
+              "walk judges a car's view of a city street: its semantic layer is this demo's weakest link."),
+        ("img", "map/map.png", "camera frame, elevation, geometric and semantic traversability"),
+        ("img", "plan/plan.png", "the planned path (blue) to the goal (star)"),
+    ]

@@ -1,4 +1,5 @@
-"""One error type for bad input: the CLI turns it into one sentence on stderr and a non-zero exit."""
+"""Error types the CLI turns into one sentence on stderr and a non-zero exit: bad input (status 2), a result
+that fails its check (status 1), an interruption (status 130)."""
 
 
 class InputError(ValueError):
@@ -7,3 +8,7 @@ class InputError(ValueError):
 
 class Interrupted(Exception):
     """A long step stopped on Ctrl-C after saving what it had done; the message says how to continue."""
+
+
+class Failed(Exception):
+    """A run finished but its result fails a check; what it wrote is kept, and the message says what failed."""

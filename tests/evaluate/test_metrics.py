@@ -17,7 +17,7 @@ def test_metrics_by_hand():
     assert s["precision"] == pytest.approx((2 / 3 + 1 / 2) / 2)
     assert s["iou"] == pytest.approx(2 / 4)
     assert s["rmse"] == pytest.approx(np.sqrt((0.01 + 0.16 + 0.64 + 0.49 + 0.01) / 5))
-    assert (s["images"], s["pixels"]) == (1, 5)
+    assert (s["images"], s["pixels"], s["predicted_traversable"]) == (1, 5, 3)
 
 
 def test_threshold_is_inclusive():

@@ -157,6 +157,24 @@ def test_a_fresh_run_into_an_old_run_replaces_it_whole(synthetic_dataset, uninte
     assert losses(run) == losses(uninterrupted)  # no row of the old run's five epochs is left
 
 
+def test_steps_stop_inside_an_epoch_and_a_resume_continues_to_more_steps(synthetic_dataset, tmp_path):
+    """Three batches an epoch: 3 steps are exactly one epoch's weights, 4 end one batch into the second epoch,
+    and a resumed run with 6 stops two batches into the third."""
+    one_epoch = train([synthetic_dataset], tmp_path / "epoch", KILLABLE.model_copy(update={"epochs": 1}))
+    three = train([synthetic_dataset], tmp_path / "three", KILLABLE.model_copy(update={"steps": 3}))
+    assert same(weights(tmp_path / "three" / "last"), weights(tmp_path / "epoch" / "last"))
+    assert (one_epoch["stopped_by"], three["stopped_by"], three["steps"]) == ("epochs", "steps", 3)
+    four = train([synthetic_dataset], tmp_path / "four", KILLABLE.model_copy(update={"steps": 4}))
+    assert (four["steps"], four["epochs_run"], len(losses(tmp_path / "four"))) == (4, 2, 2)
+    more = train([synthetic_dataset], tmp_path / "four", KILLABLE.model_copy(update={"steps": 6}), resume=True)
+    assert (more["steps"], more["epochs_run"], more["stopped_by"]) == (6, 1, "steps")
+
+
+def test_a_time_budget_caps_the_steps_and_says_it_did(synthetic_dataset, tmp_path):
+    capped = train([synthetic_dataset], tmp_path / "run", KILLABLE.model_copy(update={"steps": 9, "time_budget_s": 1e-6}))
+    assert (capped["stopped_by"], capped["steps"], capped["epochs_run"]) == ("time_budget", 3, 1)
+
+
 def test_ctrl_c_saves_a_checkpoint_and_exits_within_seconds(synthetic_dataset, uninterrupted, tmp_path):
     """SIGINT in the middle of training: exit status 130 within a few seconds, one sentence, and --resume
     ends where the uninterrupted run did."""

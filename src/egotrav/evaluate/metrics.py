@@ -64,4 +64,5 @@ class Counts:
             "recall_non_traversable": recall["non_traversable"],
             "images": self.images,
             "pixels": pixels,
+            "predicted_traversable": self.tp + self.fp,
         }

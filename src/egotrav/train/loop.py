@@ -1,7 +1,7 @@
 """`egotrav train`: seeded, resumable fine-tuning, one process or many (torchrun, DDP: NCCL on GPUs, gloo on CPUs).
 
 A run folder holds `split.json` (the train/validation names and what was left out), `config.yaml`,
-`metrics.csv` (one row per epoch) and TensorBoard events, `curve.png`, `last/` and `best/` (Hugging Face
+`metrics.csv` (one row per epoch, the last one cut short by `steps`) and TensorBoard events, `curve.png`, `last/` and `best/` (Hugging Face
 model folders); `last/` also holds `training_state.safetensors` + `training_state.json` (optimizer, random
 state, epoch and the batches done in it, the metrics so far) for --resume.
 
@@ -42,7 +42,7 @@ from egotrav.train.loss import metrics, per_sample_loss
 
 METRICS_HEADER = ["epoch", "train_loss", "val_loss", "val_iou", "val_rmse", "seconds"]
 #: Settings a resumed run may change: it may train longer.
-RESUMABLE_CHANGES = ("epochs", "time_budget_s")
+RESUMABLE_CHANGES = ("epochs", "steps", "time_budget_s")
 RUN_FILES = ("split.json", "config.yaml", "metrics.csv", "curve.png", "tensorboard", "last", "best", "last.old",
              "best.old", "last.tmp", "best.tmp")
 
@@ -166,7 +166,8 @@ def _train(model, samples, left_out: dict, out: Path, config: TrainConfig, resum
     model.to(device)
     optimizer = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=config.lr)
     state = load_training_state(out / "last", optimizer) if resume else {
-        "epoch": 0, "batches_done": 0, "epoch_losses": [], "best_val_loss": None, "history": []}
+        "epoch": 0, "batches_done": 0, "steps": 0, "epoch_losses": [], "best_val_loss": None, "history": []}
+    state.setdefault("steps", 0)  # a checkpoint from before steps were counted
     if world > 1 and device.type == "cuda":
         model = torch.nn.SyncBatchNorm.convert_sync_batchnorm(model)  # batch statistics over every GPU's share
     network = torch.nn.parallel.DistributedDataParallel(model) if world > 1 else model
@@ -179,22 +180,25 @@ def _train(model, samples, left_out: dict, out: Path, config: TrainConfig, resum
         from torch.utils.tensorboard import SummaryWriter
 
         writer = SummaryWriter(str(out / "tensorboard"))
-    started, epochs_run = time.perf_counter(), 0
+    started, epochs_run, capped = time.perf_counter(), 0, False
     stop = _StopOnInterrupt()
     with stop, Progress("train") if rank == 0 else contextlib.nullcontext() as progress:
-        while state["epoch"] < config.epochs:
+        while state["epoch"] < config.epochs and not _steps_done(state, config):
             epoch = state["epoch"]
             if state["batches_done"] == 0:  # a resumed epoch keeps the random state it was saved with
                 torch.manual_seed(config.seed * 100_003 + epoch + rank)  # augmentations, per epoch and rank
             generator = torch.Generator().manual_seed(config.seed * 100_003 + epoch)
             order = torch.randperm(len(train_set), generator=generator).tolist()
             batches = global_batches(order, config.batch_size, rank, world)
-            _show(progress, config, epoch, len(batches), state["batches_done"], started)
+            _show(progress, config, epoch, len(batches), state, started)
             network.train()
             for batch in DataLoader(train_set, batch_sampler=batches[state["batches_done"]:]):
                 state["epoch_losses"].append(_step(network, optimizer, *(t.to(device) for t in batch), config))
                 state["batches_done"] += 1
-                _show(progress, config, epoch, len(batches), state["batches_done"], started)
+                state["steps"] += 1
+                _show(progress, config, epoch, len(batches), state, started)
+                if _steps_done(state, config):
+                    break
                 if stop.requested(world) and state["batches_done"] < len(batches):
                     if rank == 0:
                         _checkpoint(out, model, optimizer, state, best=False)
@@ -213,9 +217,12 @@ def _train(model, samples, left_out: dict, out: Path, config: TrainConfig, resum
                 for key, value in row.items():
                     if key != "epoch":
                         writer.add_scalar(key, value, row["epoch"])
+            if _steps_done(state, config):
+                break
             if stop.requested(world):
                 raise Interrupted(f"training stopped after epoch {epoch + 1}; continue with --resume")
             if config.time_budget_s is not None and time.perf_counter() - started > config.time_budget_s:
+                capped = state["epoch"] < config.epochs
                 break
     if writer is not None:
         writer.close()
@@ -224,8 +231,14 @@ def _train(model, samples, left_out: dict, out: Path, config: TrainConfig, resum
         plot_training_curve(out / "metrics.csv", out / "curve.png")
     if dist.is_initialized():
         dist.barrier()
-    return {"epochs_run": epochs_run, "best_val_loss": state["best_val_loss"], "train_samples": len(train_set),
-            "val_samples": len(val_set), "left_out": sum(left_out.values()), "world_size": world}
+    return {"epochs_run": epochs_run, "steps": state["steps"], "stopped_by": "time_budget" if capped else
+            "steps" if _steps_done(state, config) else "epochs", "best_val_loss": state["best_val_loss"],
+            "train_samples": len(train_set), "val_samples": len(val_set), "left_out": sum(left_out.values()),
+            "world_size": world}
+
+
+def _steps_done(state: dict, config: TrainConfig) -> bool:
+    return config.steps is not None and state["steps"] >= config.steps
 
 
 def _checkpoint(out: Path, model, optimizer, state: dict, best: bool) -> None:
@@ -244,12 +257,17 @@ def _checkpoint(out: Path, model, optimizer, state: dict, best: bool) -> None:
     write_text(out / "metrics.csv", table.getvalue())
 
 
-def _show(progress, config: TrainConfig, epoch: int, batches: int, done: int, started: float) -> None:
-    """Training's progress: against the time budget when there is one (the run stops there), else the epoch."""
+def _show(progress, config: TrainConfig, epoch: int, batches: int, state: dict, started: float) -> None:
+    """Training's progress: against the steps when they are set, else the time budget when there is one (the
+    run stops there), else the epoch."""
     if progress is None:
         return
+    done = state["batches_done"]
     label = f"epoch {epoch + 1}, batch {done}/{batches}"
-    if config.time_budget_s is not None:
+    if config.steps is not None:
+        progress.phase(f"{label} (step {state['steps']}/{config.steps})", config.steps)
+        progress.update(state["steps"])
+    elif config.time_budget_s is not None:
         progress.phase(f"{label} (time budget {config.time_budget_s:.0f} s)", int(config.time_budget_s))
         progress.update(int(time.perf_counter() - started))
     else:
