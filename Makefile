@@ -8,10 +8,11 @@ STAMP := $(VENV)/.installed
 
 venv: $(STAMP)
 
-# Re-install only when the project's dependencies change, so repeated runs are quick.
-$(STAMP): pyproject.toml
+# Re-install only when the project's dependencies change, so repeated runs are quick. Every extra, at the
+# exact versions of requirements.lock (pyproject.toml gives the compatible ranges).
+$(STAMP): pyproject.toml requirements.lock
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/python -m pip install --quiet -c requirements.lock -e '.[all,dev]'
 	touch $(STAMP)
 
 demo: venv

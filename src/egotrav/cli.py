@@ -572,8 +572,8 @@ def review(
 def demo(
     out: Annotated[Path, typer.Option(help="Folder for every output, report.html and report.md.")] = Path("out/demo"),
     data: Annotated[Optional[Path], typer.Option(help="Bundled sample data folder (default: the repository's data/).")] = None,
-    steps: Annotated[Optional[int], typer.Option(help="Optimiser steps of training from scratch [default: "
-                                                 f"{_demo_steps()}].")] = None,
+    steps: Annotated[Optional[int], typer.Option(help="Optimiser steps of training from scratch (default "
+                                                 f"{_demo_steps()}: the same model on every machine).")] = None,
     time_budget: Annotated[Optional[float], typer.Option(help="A cap, in seconds, on training (default: none); a "
                                                          "cap that cuts training short makes a model of this "
                                                          "machine's speed, and the report says so.")] = None,

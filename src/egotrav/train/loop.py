@@ -1,9 +1,10 @@
 """`egotrav train`: seeded, resumable fine-tuning, one process or many (torchrun, DDP: NCCL on GPUs, gloo on CPUs).
 
 A run folder holds `split.json` (the train/validation names and what was left out), `config.yaml`,
-`metrics.csv` (one row per epoch, the last one cut short by `steps`) and TensorBoard events, `curve.png`, `last/` and `best/` (Hugging Face
-model folders); `last/` also holds `training_state.safetensors` + `training_state.json` (optimizer, random
-state, epoch and the batches done in it, the metrics so far) for --resume.
+`metrics.csv` (one row per epoch; `steps` may cut the last one short) and TensorBoard events, `curve.png`,
+`last/` and `best/` (Hugging Face model folders); `last/` also holds `training_state.safetensors` +
+`training_state.json` (optimizer, random state, epoch and the batches done in it, the steps and the metrics
+so far) for --resume.
 
 Crash-consistent: a checkpoint folder is written whole under NAME.tmp/ and swapped in, the previous one
 kept as NAME.old/ until the swap is done, so a kill at any moment leaves a complete `last/` (or its
