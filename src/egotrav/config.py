@@ -454,8 +454,8 @@ class DemoConfig(BaseModel):
     train: TrainConfig = Field(TrainConfig(loss="bce", epochs=1000, steps=80, batch_size=8, lr=1e-3, image_size=240),
                                description="Training from scratch for a fixed number of steps, so every machine "
                                            "trains the same model, at 240 px (the walk is 848x480): 80 steps, 40 "
-                                           "epochs of the walk's 22 training samples, about 2 minutes on a quiet "
-                                           "2-core CPU. A time budget, if set, is only a cap.")
+                                           "epochs of the walk's 22 training samples (a quiet 2-core CPU trained 38 "
+                                           "in 2 minutes). A time budget, if set, is only a cap.")
     map: MapConfig = Field(MapConfig(size=30, resolution=0.1, depth_scale=256),
                            description="The KITTI RGB-D frame's map: a car's camera sees the road from about 6 m, "
                                        "so 30 m at 0.1 m cells; KITTI depth PNGs hold 256 units per metre.")
