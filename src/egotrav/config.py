@@ -461,6 +461,8 @@ class DemoConfig(BaseModel):
                                        "so 30 m at 0.1 m cells; KITTI depth PNGs hold 256 units per metre.")
     goal: tuple[float, float] = Field((14.0, 8.0), description="A goal on the sidewalk left of the road, metres "
                                       "ahead and left of the camera.")
+    plan: PlanConfig = Field(PlanConfig(time_budget_s=5.0), description="RRT* to that goal, with 5 s instead of "
+                             "0.5 s: on a busy machine 0.5 s found no path.")
 
 
 class Profile(BaseModel):

@@ -24,7 +24,7 @@ from pathlib import Path
 
 from egotrav.annotate.footsteps import run_footsteps
 from egotrav.annotate.pipeline import run_annotate
-from egotrav.config import DemoConfig, EvaluateConfig, FootstepsConfig, PlanConfig, PosesConfig, load_profile
+from egotrav.config import DemoConfig, EvaluateConfig, FootstepsConfig, PosesConfig, load_profile
 from egotrav.deploy.export import export_onnx
 from egotrav.deploy.navigate import run_map, run_navigate
 from egotrav.deploy.predict import run_predict
@@ -163,10 +163,10 @@ def run_demo(out: Path, data: Path | None = None, *, steps: int | None = None, t
         def mapping():
             summary = run_map(Recording(path=rgbd, calibration=rgbd / "intrinsics.txt"), out / "map", config.map,
                               model=out / "model.onnx", ground_up=True)
-            return {"map": summary, "plan": run_navigate(out / "map", out / "plan", PlanConfig(), goal=config.goal)}
+            return {"map": summary, "plan": run_navigate(out / "map", out / "plan", config.plan, goal=config.goal)}
 
         results["map"] = stages.run("map", "grid map and RRT* path (KITTI RGB-D frame)", mapping,
-                                    config.model_dump(mode="json", include={"map", "goal"}))
+                                    config.model_dump(mode="json", include={"map", "goal", "plan"}))
     results["seconds"] = {title: round(seconds, 2) for title, seconds, _ in stages.timings}
     write_json(out / "demo.json", results)
     _, page = write_report(_report(results, out, stages.timings, config), out, "egotrav demo report")
