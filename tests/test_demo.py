@@ -66,8 +66,9 @@ def test_demo_report_opens_with_every_picture_a_rerun_reuses_the_stages_and_a_bl
     with pytest.raises(Failed, match="no traversable pixel"):
         run_demo(tmp_path / "demo", steps=STEPS)
     markdown = (page.parent / "report.md").read_text()
-    assert "Error: the estimator predicts no traversable pixel" in markdown and "0.000" not in markdown
-    assert "| export" not in markdown and "Not built" in markdown
+    assert "Error: the estimator predicts no traversable pixel" in markdown
+    assert f"| {HELD_OUT} | 1 | no pixel predicted traversable |" in markdown  # not a row of 0.000
+    assert "| ONNX export |" not in markdown and "Not built" in markdown
 
 
 def test_a_time_budget_that_cut_training_short_is_a_note_and_a_blind_model_an_error():
