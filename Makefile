@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: venv demo test docs clean
+.PHONY: venv demo test test-install docs clean
 
 venv: $(STAMP)
 
@@ -20,6 +20,10 @@ demo: venv
 
 test: venv
 	$(BIN)/python -m pytest -q -n 2 --dist loadfile
+
+# The robot's install from the package index in a new environment (left out of `make test`: 6-13 minutes).
+test-install: venv
+	$(BIN)/python -m pytest -q -m index tests/test_packaging.py
 
 # docs/stages/ from the config models (a test fails when they are stale).
 docs: venv

@@ -230,6 +230,26 @@ def map_cmd(w: World, tmp: Path, *extra, rgbd=None) -> list:
             "--resolution", 0.2, "--out", tmp / "out", *extra]
 
 
+def rgbd_bag(w: World, tmp: Path, frames: int = 1, poses: bool = False, **odometry) -> Path:
+    """The bundled RGB-D frame `frames` times as a ROS 2 bag (colour, 16-bit depth, with `poses` PoseStamped
+    or as `odometry` says, see write_rgbd_bag)."""
+    from .deploy.bags import write_rgbd_bag
+
+    folder = tmp / "rgbd"
+    for sub in ("rgb", "depth"):
+        (folder / sub).mkdir(parents=True)
+        for k in range(frames):
+            shutil.copy(next((w.rgbd / sub).glob("*.png")), folder / sub / f"{k}.png")
+    return write_rgbd_bag(folder, tmp / "bag", [np.eye(4)] * frames if poses else None, **odometry)
+
+
+def bag_map(w: World, tmp: Path, *extra, frames: int = 1, depth_topic: str | None = None) -> list:
+    from .deploy.bags import DEPTH, RGB
+
+    return map_cmd(w, tmp, "--rgb-topic", RGB, *(["--depth-topic", depth_topic or DEPTH] if depth_topic != "" else []),
+                   *extra, rgbd=rgbd_bag(w, tmp, frames))
+
+
 def map_with(w: World, tmp: Path, layers: bytes | None = None, **arrays) -> Path:
     """A copy of the map with map.npz replaced by bytes, or some of its arrays replaced."""
     target = copy(w.map, tmp, "map")
@@ -310,6 +330,7 @@ CASES = {
     "poses: text as video": (lambda w, t: poses(w, t, recording=text(t, "clip.mp4", "hello")), ["clip.mp4"]),
     "poses: negative height": (lambda w, t: poses(w, t, "--height", -1.65), ["--height"]),
     "poses: nan height": (lambda w, t: poses(w, t, "--height", "nan"), ["--height"]),
+    "poses: unknown backend": (lambda w, t: poses(w, t, "--height", 1.5, "--backend", "spark"), ["--backend", "local, ray"]),
     "poses: zero keyframe rate": (lambda w, t: poses(w, t, "--keyframes-per-second", 0), ["--keyframes-per-second"]),
     "poses: unknown scale": (lambda w, t: poses(w, t, "--scale", "magic"), ["--scale"]),
     "poses: unknown mapper": (lambda w, t: poses(w, t, "--mapper", "magic"), ["--mapper"]),
@@ -326,6 +347,8 @@ CASES = {
     "poses: profile with unknown key": (lambda w, t: poses(w, t, "--profile", text(t, "p.yaml", "poses:\n  speed: 3\n")), ["speed"]),
     "poses: profile with nan": (lambda w, t: poses(w, t, "--profile", text(t, "p.yaml", "poses:\n  keyframes_per_second: .nan\n")), ["keyframes_per_second"]),
     "poses: profile not yaml": (lambda w, t: poses(w, t, "--profile", text(t, "p.yaml", "poses: [\n")), ["p.yaml"]),
+    "poses: chunk overlap not shorter than the chunk": (lambda w, t: poses(w, t, "--profile", text(
+        t, "p.yaml", "poses:\n  chunk_seconds: 5\n  chunk_overlap_seconds: 5\n")), ["chunk_overlap_seconds", "shorter"]),
     "poses: times of another length": (lambda w, t: poses(w, t, "--times", text(t, "times.txt", "0\n0.1\n")), ["times.txt"]),
     "poses: bad fps": (lambda w, t: ["poses", w.walk / "images", "--fps", 0, "--out", t / "out"], ["--fps"]),
     # footsteps
@@ -433,7 +456,24 @@ CASES = {
     "train: no such init": (lambda w, t: train(w, t, "--init", t / "segformer"), ["segformer"]),
     "train: init with cut weights": (lambda w, t: train(w, t, "--init", cut_segformer(w, t)), ["cannot be read"]),
     "train: empty dataset": (lambda w, t: train(w, t, dataset=dataset_with_manifest(w, t, "")), ["no sample"]),
+    "footsteps: images of mixed sizes": (lambda w, t: footsteps(w, t, RECORDING=mixed_sizes(w, t)), ["one size", "000014.png"]),
+    "predict: images of mixed sizes": (lambda w, t: ["predict", w.run, mixed_sizes(w, t), "--out", t / "out"], ["one size"]),
+    "poses: bag image with a short step": (lambda w, t: ["poses", short_step_bag(t), "--image-topic", "/camera/image", "--height", 1.5, "--out", t / "out"], ["step is 20"]),
+    "annotate: points beyond the PLY header's count": (lambda w, t: annotate(w, t, "--points", text(t, "p.ply", "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nend_header\n1 2 3\n4 5 6\n")), ["p.ply", "more vertex lines"]),
     "train: held output": (lambda w, t: train(w, t) + ["--out", held(t / "held")], ["in use"]),
+    "train: a dataset annotate is writing": (lambda w, t: train(w, t, dataset=held(copy(w.dataset, t, "dataset"))), ["in use", "annotate"]),
+    "poses: held output": (lambda w, t: poses(w, t) + ["--out", held(t / "held")], ["in use"]),
+    "prompt: held output": (lambda w, t: ["prompt", w.walk / "images" / "000000.png", "--points", "10,10", "--out", held(t / "out", ".m.png.lock") / "m.png"], ["in use"]),
+    "telemetry: held output": (lambda w, t: ["telemetry", GOPRO, "--out", held(t / "out")], ["in use"]),
+    "predict: held output": (lambda w, t: ["predict", w.run, w.walk / "images", "--out", held(t / "out")], ["in use"]),
+    "export: held output": (lambda w, t: ["export", w.run, "--out", held(t / "out", ".m.onnx.lock") / "m.onnx"], ["in use"]),
+    "labels: held output": (lambda w, t: ["labels", "convert", w.data / "camvid", held(t / "out"), "--classes", "camvid"], ["in use"]),
+    "evaluate: held output": (lambda w, t: ["evaluate", w.run, "--data", w.labelled, "--out", held(t / "out")], ["in use"]),
+    "map: held output": (lambda w, t: map_cmd(w, t) + ["--out", held(t / "out")], ["in use"]),
+    "navigate: held output": (lambda w, t: navigate(w, t, "--goal", "3,0") + ["--out", held(t / "out")], ["in use"]),
+    "demo: held output": (lambda w, t: ["demo", "--out", held(t / "out")], ["in use"]),
+    "export: calibration from a dataset annotate is writing": (lambda w, t: ["export", w.run, "--out", t / "out" / "m.onnx", "--int8", "--calibration", held(copy(w.dataset, t, "dataset"))], ["in use"]),
+    "review: a dataset annotate is writing": (lambda w, t: ["review", held(copy(w.dataset, t, "dataset"))], ["in use"]),
     # predict
     "predict: no such model": (lambda w, t: ["predict", t / "none", w.walk / "images", "--out", t / "out"], ["does not exist"]),
     "predict: cut weights": (lambda w, t: ["predict", model_folder_with(w, t, "model.safetensors", cut=True), w.walk / "images", "--out", t / "out"], ["cannot be read"]),
@@ -445,6 +485,11 @@ CASES = {
     "predict: out holds other PNGs": (lambda w, t: ["predict", w.run, w.walk / "images", "--out", w.walk / "depth"], ["did not write"]),
     "predict: marker that lists no files": (lambda w, t: ["predict", w.run, w.walk / "images", "--out", (text(t, "out/predict.json", '{"files": "frame_060"}')).parent], ["predict.json is damaged"]),
     "export: calibration frames too dark": (lambda w, t: ["export", w.run, "--out", t / "out" / "m.onnx", "--int8", "--calibration", dark_images(w, t)], ["too dark"]),
+    "predict: model metadata not JSON": (lambda w, t: ["predict", tiny_onnx(t, preprocessing="{size"), w.walk / "images", "--out", t / "out"], ["not a JSON object"]),
+    "predict: model image size 0": (lambda w, t: ["predict", tiny_onnx(t, preprocessing={"image_size": 0}), w.walk / "images", "--out", t / "out"], ["image_size 0"]),
+    "predict: model image size 200000": (lambda w, t: ["predict", tiny_onnx(t, preprocessing={"image_size": 200000}), w.walk / "images", "--out", t / "out"], ["image_size 200000"]),
+    "predict: model channels xyz": (lambda w, t: ["predict", tiny_onnx(t, preprocessing={"image_size": 32, "channels": "xyz"}), w.walk / "images", "--out", t / "out", "--backend", "openvino"], ["channels 'xyz'"]),
+    "predict: model input not pixel_values": (lambda w, t: ["predict", tiny_onnx(t, inputs=("image",)), w.walk / "images", "--out", t / "out"], ["pixel_values"]),
     "predict: out is the input": (lambda w, t: ["predict", w.run, w.walk / "images", "--out", w.walk / "images"], ["input folder"]),
     "predict: unknown backend": (lambda w, t: ["predict", w.run, w.walk / "images", "--out", t / "out", "--backend", "tensorflow"], ["--backend"]),
     "predict: int8 of a PyTorch run": (lambda w, t: ["predict", w.run, w.walk / "images", "--out", t / "out", "--precision", "int8"], ["egotrav export"]),
@@ -490,6 +535,17 @@ CASES = {
     "map: zero up": (lambda w, t: map_cmd(w, t, "--up", "0,0,0"), ["up"]),
     "map: poses fewer than frames": (lambda w, t: map_cmd(w, t, "--poses", text(t, "p.tum", "")), ["p.tum"]),
     "map: without calibration": (lambda w, t: ["map", w.rgbd, "--out", t / "out"], ["--calib"]),
+    "map: bag without a depth topic": (lambda w, t: bag_map(w, t, depth_topic=""), ["--depth-topic"]),
+    "map: bag without that depth topic": (lambda w, t: bag_map(w, t, depth_topic="/nope"), ["/nope", "topics"]),
+    "map: bag's depth topic holds colour": (lambda w, t: bag_map(w, t, depth_topic="/camera/color/image_raw"), ["bgr8"]),
+    "map: bag of several frames without poses": (lambda w, t: bag_map(w, t, frames=2), ["--pose-topic"]),
+    "map: bag with --poses": (lambda w, t: bag_map(w, t, "--poses", w.walk / "trajectory.tum"), ["--pose-topic"]),
+    "map: bag's pose topic holds images": (lambda w, t: bag_map(w, t, "--pose-topic", "/camera/color/image_raw"), ["Odometry"]),
+    "map: odometry the bag does not link to the camera": (lambda w, t: map_cmd(
+        w, t, "--rgb-topic", "/camera/color/image_raw", "--depth-topic", "/camera/depth/image_raw", "--odom-topic", "/odom",
+        rgbd=rgbd_bag(w, t, 2, poses=True, odometry=True, tf_static=False)), ["/tf_static", "base_link"]),
+    "map: topics for a folder": (lambda w, t: map_cmd(w, t, "--rgb-topic", "/camera"), ["not a ROS bag"]),
+    "map: bag out exists": (lambda w, t: map_cmd(w, t, "--bag-out", (t / "run").mkdir() or t / "run"), ["exists"]),
     # navigate
     "navigate: nan goal": (lambda w, t: navigate(w, t, "--goal", "nan,nan"), ["--goal"]),
     "navigate: infinite goal": (lambda w, t: navigate(w, t, "--goal", "inf,0"), ["--goal"]),
@@ -559,6 +615,26 @@ def bag(tmp: Path) -> Path:
     from .poses.bags import write_walk_bag
 
     return write_walk_bag(GOPRO, tmp / "walk.bag", tf_static=False)
+
+
+def mixed_sizes(w: World, tmp: Path) -> Path:
+    """The walk's images with the last one at half size."""
+    folder = copy(w.walk / "images", tmp, "mixed")
+    last = sorted(folder.glob("*.png"))[-1]
+    cv2.imwrite(str(last), cv2.resize(cv2.imread(str(last)), None, fx=0.5, fy=0.5))
+    return folder
+
+
+def short_step_bag(tmp: Path) -> Path:
+    from .io.test_rosbag import write_bag
+
+    return write_bag(tmp / "bag", 2, {0: {"step": 20}}) or tmp / "bag"
+
+
+def tiny_onnx(tmp: Path, **made) -> Path:
+    from .deploy.tiny_onnx import write_tiny_onnx
+
+    return write_tiny_onnx(tmp / "model" / "m.onnx", **made)
 
 
 def sam_folder(tmp: Path) -> Path:

@@ -106,8 +106,7 @@ def test_the_robot_extra_alone_runs_predict_map_and_navigate_without_torch(tmp_p
                   "--backend", "onnxruntime"],
                  ["map", rgbd, "--calib", rgbd / "intrinsics.txt", "--depth-scale", 256, "--up", "ground", "--size", 30,
                   "--resolution", 0.1, "--model", model, "--backend", "onnxruntime", "--out", tmp_path / "map"],
-                 ["navigate", "--map", tmp_path / "map", "--goal", "14,8", "--out", tmp_path / "plan",
-                  "--time-budget", 5]):  # RRT*'s 0.5 s may find no path on a busy machine
+                 ["navigate", "--map", tmp_path / "map", "--goal", "14,8", "--out", tmp_path / "plan"]):
         result = subprocess.run([egotrav, *map(str, verb)], capture_output=True, text=True, env=INSTALLED)
         assert result.returncode == 0, f"egotrav {verb[0]}: {result.stderr}"
     assert len(list((tmp_path / "pred").glob("*.png"))) == 2

@@ -22,6 +22,7 @@ from rich.table import Table
 
 from egotrav import __version__
 from egotrav.errors import Failed, InputError, Interrupted
+from egotrav.io.lock import claimed
 
 app = typer.Typer(no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False,
                   help="Semantic traversability from egocentric walking video, with automatic labels.")
@@ -68,8 +69,8 @@ RecordingArg = Annotated[Optional[Path], typer.Argument(metavar="[RECORDING]", h
 FootstepHeight = Annotated[Optional[float], typer.Option(help=_described("FootstepsConfig", "height",
                                                                           extra=" Default with --poses: the height it measured."))]
 Backend = Annotated[str, typer.Option(help="Estimator runtime: auto | pytorch | onnxruntime | openvino (auto: PyTorch "
-                                      "for a run or model folder; for an exported file OpenVINO on a CPU with "
-                                      "native bf16, ONNX Runtime otherwise).")]
+                                      "for a run or model folder; for an exported file the fastest measured at "
+                                      "its first load on this CPU, kept in MODEL.auto.json beside it).")]
 Precision = Annotated[str, typer.Option(help="auto | fp32 | bf16 | int8 (int8 needs a file exported with --int8; bf16 "
                                         "needs OpenVINO on a CPU with AMX or AVX512-BF16).")]
 Frames = Annotated[Optional[Path], typer.Option("--frames", hidden=True)]  # the recording's older spelling
@@ -248,6 +249,8 @@ def poses(
     imu_topic: ImuTopic = None,
     mapper: Annotated[Optional[str], typer.Option(help="COLMAP mapper: auto | incremental | global [profile default: auto].")] = None,
     profile: Profile = "urban",
+    backend: Annotated[str, typer.Option(help="local | ray (the chunks of a recording longer than poses.chunk_seconds as Ray tasks, one CPU each)")] = "local",
+    ray_address: Annotated[Optional[str], typer.Option(help="Address of a running Ray cluster for --backend ray (its machines must see --out); default: a local Ray.")] = None,
 ) -> None:
     """Metric, gravity-aligned keyframe poses and a camera model from a raw recording (COLMAP, no ORB-SLAM3).
 
@@ -257,9 +260,10 @@ def poses(
     from egotrav.poses.pipeline import run_poses
 
     config = _stage_config(profile, "poses", keyframes_per_second=keyframes_per_second, mapper=mapper)
-    report = run_poses(_recording(recording, times, fps, image_topic, imu_topic), out, config, calib=calib,
-                       calib_format=calib_format, camera_index=camera, height=height, scale=scale,
-                       up=None if up is None else np.array(_up(up)))
+    with claimed(out, "these poses"):
+        report = run_poses(_recording(recording, times, fps, image_topic, imu_topic), out, config, calib=calib,
+                           calib_format=calib_format, camera_index=camera, height=height, scale=scale,
+                           up=None if up is None else np.array(_up(up)), backend=backend, ray_address=ray_address)
     _table(f"poses -> {out}", {
         "registered keyframes": f"{report['registered_keyframes']} of {report['total_keyframes']} ({report['mapper']} mapper)",
         "path length": f"{report['path_length_m']:.2f} m (scale from {report['scale_source']})",
@@ -343,7 +347,8 @@ def prompt(
     from egotrav.annotate.prompt import run_prompt
 
     config = _stage_config(profile, "prompt", model=prompt_model)
-    covered = run_prompt(image, points, out, config)
+    with claimed(out, f"prompt {out.name}", file=True):
+        covered = run_prompt(image, points, out, config)
     Console().print(f"mask: {out} ({covered:.1%} of the image)")
 
 
@@ -358,12 +363,13 @@ def telemetry(
     from egotrav.io.rosbag import is_bag
     from egotrav.telemetry import run_bag_telemetry, run_telemetry
 
-    if is_bag(recording):
-        if imu_topic is None:
-            raise InputError(f"{recording} is a ROS bag: pass --imu-topic to say which IMU to read")
-        summary = run_bag_telemetry(recording, out, imu_topic, image_topic)
-    else:
-        summary = run_telemetry(recording, out)
+    with claimed(out, "this telemetry"):
+        if is_bag(recording):
+            if imu_topic is None:
+                raise InputError(f"{recording} is a ROS bag: pass --imu-topic to say which IMU to read")
+            summary = run_bag_telemetry(recording, out, imu_topic, image_topic)
+        else:
+            summary = run_telemetry(recording, out)
     _table(f"telemetry of {recording.name}", summary)
 
 
@@ -420,8 +426,9 @@ def predict(
     from egotrav.deploy.predict import run_predict
 
     config = _stage_config(profile, "evaluate")
-    _table(f"predict -> {out}", run_predict(model, recording, out, threshold=config.threshold, backend=backend,
-                                            precision=precision))
+    with claimed(out, "these predictions"):
+        summary = run_predict(model, recording, out, threshold=config.threshold, backend=backend, precision=precision)
+    _table(f"predict -> {out}", summary)
 
 
 @app.command()
@@ -435,7 +442,8 @@ def export(
     """Export the estimator to ONNX with dynamic height and width (and OpenVINO IR with --format openvino)."""
     from egotrav.deploy.export import export_onnx
 
-    written = export_onnx(run, out, int8=int8, calibration=calibration, format=format)
+    with claimed(out, f"export {out.name}", file=True):
+        written = export_onnx(run, out, int8=int8, calibration=calibration, format=format)
     Console().print(f"onnx: {written}" + (f"\nopenvino: {written.with_suffix('.xml')}" if format == "openvino" else ""))
 
 
@@ -452,7 +460,9 @@ def labels_convert(
     """Convert class-index labels (CamVid, RELLIS, Cityscapes...) to traversable / non-traversable / ignore."""
     from egotrav.evaluate.labels import convert_labels
 
-    _table(f"labels -> {destination}", convert_labels(source, destination, classes))
+    with claimed(destination, "these labels"):
+        summary = convert_labels(source, destination, classes)
+    _table(f"labels -> {destination}", summary)
 
 
 @app.command()
@@ -471,15 +481,16 @@ def evaluate(
     from egotrav.evaluate.report import evaluate as run_evaluation
 
     config = _stage_config(profile, "evaluate", threshold=threshold)
-    summary = run_evaluation(data, out, model=model, predictions=predictions, threshold=config.threshold,
-                             group_by=group_by, semantic_model=semantic_model, values=values)
+    with claimed(out, "this evaluation"):
+        summary = run_evaluation(data, out, model=model, predictions=predictions, threshold=config.threshold,
+                                 group_by=group_by, semantic_model=semantic_model, values=values)
     _table(f"evaluate -> {out}", {k: v for k, v in summary.items() if k != "groups"})
 
 
 @app.command("map")
 def map_command(
     out: Annotated[Path, typer.Option(help="Map folder: map.npz, one PNG per layer, map.png, map.json.")],
-    recording: Annotated[Optional[Path], typer.Argument(metavar="RGBD", help="Folder with rgb/ and depth/ images of the same names.")] = None,
+    recording: Annotated[Optional[Path], typer.Argument(metavar="RGBD", help="Folder with rgb/ and depth/ images of the same names, or a ROS bag (with --rgb-topic and --depth-topic).")] = None,
     calib: Calib = None,
     poses: Annotated[Optional[Path], typer.Option(help="Camera poses, one per frame in name order: an `egotrav poses` folder or a trajectory file (needed for several frames).")] = None,
     trajectory: Trajectory = None,
@@ -493,6 +504,10 @@ def map_command(
     resolution: Annotated[Optional[float], typer.Option(help=_described("MapConfig", "resolution", "map"))] = None,
     up: Annotated[Optional[str], typer.Option(help="Up in the first camera's frame: x,y,z, or 'ground' for the ground plane in its depth (default 0,-1,0: level).")] = None,
     calib_format: CalibFormat = None,
+    rgb_topic: Annotated[Optional[str], typer.Option("--rgb-topic", "--image-topic", help="Colour image topic of a ROS bag.")] = None,
+    depth_topic: Annotated[Optional[str], typer.Option(help=_recording_help("depth_topic"))] = None,
+    pose_topic: Annotated[Optional[str], typer.Option("--pose-topic", "--odom-topic", help=_recording_help("pose_topic"))] = None,
+    bag_out: Annotated[Optional[Path], typer.Option(help="Also write the run as a ROS 2 bag (MCAP) in this new folder: each frame's traversability (sensor_msgs/Image) and the geometric, semantic and combined layers (nav_msgs/OccupancyGrid).")] = None,
     profile: Profile = "urban",
     rgbd: Annotated[Optional[Path], typer.Option("--rgbd", hidden=True)] = None,
     poses_format: Annotated[Optional[str], typer.Option("--poses-format", hidden=True)] = None,
@@ -502,7 +517,7 @@ def map_command(
 
     folder = _one_of("RGBD", recording, rgbd, "--rgbd")
     if folder is None:
-        raise InputError("give the RGB-D folder (rgb/ and depth/) as the first argument")
+        raise InputError("give the RGB-D folder (rgb/ and depth/) or a ROS bag as the first argument")
     if calib is None:
         raise InputError("pass --calib FILE: the depth camera's intrinsics")
     if poses is not None and poses.is_dir():
@@ -510,11 +525,13 @@ def map_command(
     track = _one_of("--trajectory", trajectory, poses, "--poses FILE")
     fmt = poses_format or trajectory_format
     config = _stage_config(profile, "map", size=size, resolution=resolution, depth_scale=depth_scale)
-    rgbd_input = _recording(folder, trajectory=track, trajectory_format=fmt, calibration=calib,
-                            calibration_format=calib_format)
+    rgbd_input = _recording(folder, image_topic=rgb_topic, trajectory=track, trajectory_format=fmt, calibration=calib,
+                            calibration_format=calib_format, depth_topic=depth_topic, pose_topic=pose_topic)
     ground = up == "ground"
-    summary = run_map(rgbd_input, out, config, model=model, traversability=traversability,
-                      up=None if ground else _up(up), ground_up=ground, backend=backend, precision=precision)
+    with claimed(out, "this map"):
+        summary = run_map(rgbd_input, out, config, model=model, traversability=traversability,
+                          up=None if ground else _up(up), ground_up=ground, backend=backend, precision=precision,
+                          bag_out=bag_out, plan=_stage_config(profile, "plan") if bag_out else None)
     _table(f"map -> {out}", {k: v for k, v in summary.items() if k != "layers"})
 
 
@@ -525,14 +542,16 @@ def navigate(
     goal: Annotated[Optional[str], typer.Option(help="Goal x,y in metres, map frame.")] = None,
     ahead: Annotated[Optional[float], typer.Option(help=_described("PlanConfig", "ahead", "plan"))] = None,
     yaw: Annotated[float, typer.Option(help="Direction of the --ahead goal, degrees left of the robot's heading.")] = 0.0,
+    iterations: Annotated[Optional[int], typer.Option(help=_described("PlanConfig", "iterations", "plan"))] = None,
     time_budget: Annotated[Optional[float], typer.Option(help=_described("PlanConfig", "time_budget_s", "plan"))] = None,
     profile: Profile = "urban",
 ) -> None:
     """Plan a path on a map with RRT*: path length, geometric and semantic traversability in one cost."""
     from egotrav.deploy.navigate import parse_goal, run_navigate
 
-    config = _stage_config(profile, "plan", time_budget_s=time_budget)
-    result = run_navigate(map_dir, out, config, goal=parse_goal(goal), ahead=ahead, yaw_deg=yaw)
+    config = _stage_config(profile, "plan", iterations=iterations, time_budget_s=time_budget)
+    with claimed(out, "this plan", keep_written=True):  # a failed plan is written, then reported
+        result = run_navigate(map_dir, out, config, goal=parse_goal(goal), ahead=ahead, yaw_deg=yaw)
     _table(f"navigate -> {out}", {k: v for k, v in result.items() if k != "weights"})
 
 
@@ -589,7 +608,8 @@ def demo(
     given = {key: value for key, value in (("steps", steps), ("time_budget_s", seconds)) if value is not None}
     training = _validated(type(defaults.train), {**defaults.train.model_dump(), **given},
                           {"time_budget_s": "time_budget"})
-    result = run_demo(out, data, fresh=fresh, config=defaults.model_copy(update={"train": training}))
+    with claimed(out, "this demo", keep_written=True):  # a rerun reuses the stages a refused run finished
+        result = run_demo(out, data, fresh=fresh, config=defaults.model_copy(update={"train": training}))
     for note in result.notes:
         Console().print(f"note: {note}")
     Console().print(f"report: {result.page}")

@@ -93,7 +93,9 @@ class PosesConfig(BaseModel):
                                    "displacements the track's up is judged by (a step or two, so a walker's bob "
                                    "and sway average out).")
     scale_tolerance: float = Field(0.15, gt=0, description="Relative disagreement between scale sources above "
-                                   "which poses.json marks them inconsistent (the scale_sources check).")
+                                   "which poses.json marks them inconsistent (the scale_sources check), and "
+                                   "between the metric scales of a recording's chunks, chained through their "
+                                   "shared keyframes (the scale_along_track check).")
     camera_height_range_m: tuple[float, float] = Field(
         (0.8, 2.2), description="Plausible camera heights above the ground, metres (walking: chest to head "
         "height); a height outside fails the camera_height check. A car's camera is about 1.2-1.8 m.")
@@ -125,6 +127,25 @@ class PosesConfig(BaseModel):
     max_imu_rotation_residual_deg: float = Field(1.0, gt=0, description="Mean angle per keyframe interval the "
                                                  "gyroscope leaves unexplained in the video's rotation, above "
                                                  "which the imu_vs_video check fails (wrong axes or clock).")
+    chunk_seconds: float = Field(120.0, gt=0, description="A recording longer than this is mapped in chunks of "
+                                 "this many seconds, each on its own (its own COLMAP database, scale and checks, "
+                                 "in chunks/NNN/), chained into one trajectory by a similarity fitted on their "
+                                 "shared keyframes; memory and time per keyframe then stay those of a chunk. "
+                                 "Provisional: not yet chosen by measurement on long walks.")
+    chunk_overlap_seconds: float = Field(10.0, gt=0, description="Seconds consecutive chunks share: every frame's "
+                                         "footstep horizon must lie whole inside one chunk, so at least the "
+                                         "longest profile's horizon (4.5 s field) plus a margin for keyframes "
+                                         "that do not register at a chunk's ends.")
+    max_junction_residual: float = Field(0.05, gt=0, description="The junction check between two chunks: the "
+                                         "RMS distance of their shared keyframes after the similarity fit, as a "
+                                         "fraction of the path those keyframes span.")
+
+    @model_validator(mode="after")
+    def _overlap_inside_chunk(self) -> PosesConfig:
+        if self.chunk_overlap_seconds >= self.chunk_seconds:
+            raise ValueError(f"chunk_overlap_seconds ({self.chunk_overlap_seconds}) must be shorter than "
+                             f"chunk_seconds ({self.chunk_seconds})")
+        return self
 
 
 class PromptConfig(BaseModel):
@@ -365,6 +386,11 @@ class MapConfig(BaseModel):
     ground_max_tilt_deg: float = Field(25.0, gt=0, le=90, description="`--up ground`: planes tilted more than this "
                                        "from the camera's -y are not the ground (walls, cars).")
     ground_samples: int = Field(5000, ge=3, description="`--up ground`: depths drawn at random for the plane fit.")
+    sync_tolerance: float = Field(0.02, ge=0, description="A ROS bag's colour frame is paired with the depth image "
+                                  "whose header stamp is nearest, if within this many seconds (a 30 Hz camera's "
+                                  "frames are 0.033 s apart); frames without one are left out and counted.")
+    pipeline: bool = Field(True, description="Run the estimator on the next frame (and read the one after) in "
+                           "threads while the current frame updates the map; the map is the same either way.")
 
 
 class PlanConfig(BaseModel):
@@ -378,7 +404,12 @@ class PlanConfig(BaseModel):
     geometric_limit: float = Field(0.2, ge=0, le=1, description="Cells whose geometric traversability is below "
                                    "this are obstacles.")
     ahead: float = Field(4.0, gt=0, description="Default waypoint distance ahead of the robot, metres (paper: 4 m).")
-    time_budget_s: float = Field(0.5, gt=0, description="Seconds RRT* may spend improving its path.")
+    iterations: int = Field(200, ge=1, description="RRT* iterations (samples drawn) before it stops improving "
+                            "its path: a budget in steps, so a plan does not depend on how busy the machine is. "
+                            "In benchmarks/planner.py 200 kept 10 of 10 paths within 5 % of the grid optimum "
+                            "(100: 9 of 10, worst 1.069).")
+    time_budget_s: float | None = Field(None, gt=0, description="A cap in seconds on top of the iterations (None: "
+                                        "none); a plan it cuts short says so, and is no longer repeatable.")
     planner_range: float | None = Field(None, gt=0, description="Longest single RRT* motion, metres; None: "
                                         "OMPL's choice, a fifth of the map's diagonal (shorter ranges converged "
                                         "slower in benchmarks/planner.py).")
@@ -461,8 +492,8 @@ class DemoConfig(BaseModel):
                                        "so 30 m at 0.1 m cells; KITTI depth PNGs hold 256 units per metre.")
     goal: tuple[float, float] = Field((14.0, 8.0), description="A goal on the sidewalk left of the road, metres "
                                       "ahead and left of the camera.")
-    plan: PlanConfig = Field(PlanConfig(time_budget_s=5.0), description="RRT* to that goal, with 5 s instead of "
-                             "0.5 s: on a busy machine 0.5 s found no path.")
+    plan: PlanConfig = Field(PlanConfig(), description="RRT* to that goal (its iterations, not seconds: with 0.5 "
+                             "s a busy machine found no path).")
 
 
 class Profile(BaseModel):

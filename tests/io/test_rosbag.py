@@ -11,7 +11,8 @@ from egotrav.io.recording import Recording
 IMAGES = [np.random.default_rng(i).integers(0, 255, (6, 8, 3), dtype=np.uint8) for i in range(3)]
 
 
-def messages(store):
+def messages(store, changes: dict | None = None):
+    """The bag's messages; `changes` maps an image's index to fields of its message to replace."""
     Header, Time = store.types["std_msgs/msg/Header"], store.types["builtin_interfaces/msg/Time"]
     Image, Imu = store.types["sensor_msgs/msg/Image"], store.types["sensor_msgs/msg/Imu"]
     Vector3, Quaternion = store.types["geometry_msgs/msg/Vector3"], store.types["geometry_msgs/msg/Quaternion"]
@@ -23,9 +24,9 @@ def messages(store):
 
     for index, rgb in enumerate(IMAGES):
         t = 100.0 + 0.1 * index
-        yield "/camera/image", Image.__msgtype__, t, Image(
-            header=header(t, "camera"), height=6, width=8, encoding="rgb8", is_bigendian=0, step=24,
-            data=rgb.ravel())
+        fields = {"height": 6, "width": 8, "encoding": "rgb8", "is_bigendian": 0, "step": 24, "data": rgb.ravel(),
+                  **(changes or {}).get(index, {})}
+        yield "/camera/image", Image.__msgtype__, t, Image(header=header(t, "camera"), **fields)
     for index in range(5):
         t = 100.0 + 0.05 * index
         yield "/imu", Imu.__msgtype__, t, Imu(
@@ -35,7 +36,7 @@ def messages(store):
             linear_acceleration_covariance=np.zeros(9))
 
 
-def write_bag(path, generation):
+def write_bag(path, generation, changes: dict | None = None):
     if generation == 2:
         from rosbags.rosbag2 import Writer
         store, serialize = get_typestore(Stores.ROS2_HUMBLE), "serialize_cdr"
@@ -46,7 +47,7 @@ def write_bag(path, generation):
         writer = Writer(path)
     with writer:
         connections = {}
-        for topic, msgtype, t, message in messages(store):
+        for topic, msgtype, t, message in messages(store, changes):
             if topic not in connections:
                 connections[topic] = writer.add_connection(topic, msgtype, typestore=store)
             writer.write(connections[topic], int(t * 1e9), getattr(store, serialize)(message, msgtype))
@@ -113,3 +114,73 @@ def test_static_transforms_compose_along_the_tree(tmp_path):
     assert np.allclose(camera_from_imu[:3, :3], expected)
     assert np.allclose(camera_from_imu[:3, 3], 0.0)  # both one metre along the base's x
     assert static_transform(tmp_path / "tf", "camera", "gps") is None
+
+
+def write_rgbd(path, depths: list[tuple[float, str, int, np.ndarray]], rgb_stamps: list[float]):
+    """A ROS 2 bag of 6 x 8 colour frames at `rgb_stamps` and depth images (stamp, encoding, is_bigendian,
+    values) on /depth."""
+    from rosbags.rosbag2 import Writer
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    Header, Time, Image = (store.types[n] for n in ("std_msgs/msg/Header", "builtin_interfaces/msg/Time",
+                                                    "sensor_msgs/msg/Image"))
+
+    def image(t, encoding, bigendian, data, width=8):
+        header = Header(stamp=Time(sec=int(t), nanosec=int(round((t % 1) * 1e9))), frame_id="camera")
+        return Image(header=header, height=6, width=width, encoding=encoding, is_bigendian=bigendian,
+                     step=data.size // 6, data=data.ravel())
+
+    with Writer(path, version=8) as writer:
+        rgb = writer.add_connection("/rgb", Image.__msgtype__, typestore=store)
+        depth = writer.add_connection("/depth", Image.__msgtype__, typestore=store)
+        messages = [(t, rgb, image(t, "bgr8", 0, IMAGES[0])) for t in rgb_stamps]
+        messages += [(t, depth, image(t, encoding, bigendian, values.view(np.uint8)))
+                     for t, encoding, bigendian, values in depths]
+        for t, connection, message in sorted(messages, key=lambda m: m[0]):
+            writer.write(connection, int(t * 1e9), store.serialize_cdr(message, Image.__msgtype__))
+    return path
+
+
+def test_depth_from_a_bag_is_metres_in_each_encoding_paired_by_the_nearest_stamp(tmp_path):
+    from egotrav.io.rosbag import BagRGBD
+
+    millimetres = np.arange(48, dtype=np.uint16).reshape(6, 8) * 100
+    depths = [(100.0, "16UC1", 0, millimetres.astype("<u2")), (100.1, "32FC1", 0, (millimetres / 1000).astype("<f4")),
+              (100.2, "16UC1", 1, millimetres.astype(">u2"))]
+    bag = write_rgbd(tmp_path / "bag", depths, [100.004, 100.098, 100.21, 100.5])
+    source = BagRGBD(bag, "/rgb", "/depth", depth_scale=1000, tolerance=0.02)
+    frames = list(source)
+    assert [round(stamp, 3) for stamp, _, _ in frames] == [100.004, 100.098, 100.21]
+    assert source.skipped == 1  # 100.5 has no depth within 0.02 s
+    expected = np.where(millimetres > 0, millimetres / 1000, np.nan)
+    for _, image, depth in frames:
+        assert image.shape == (6, 8, 3)
+        np.testing.assert_allclose(depth, expected, rtol=1e-6)  # NaN where 0
+
+
+def test_bad_rgbd_and_poses_in_a_bag_are_one_sentence(tmp_path):
+    from egotrav.io.rosbag import BagRGBD, read_bag_trajectory
+
+    bag = write_rgbd(tmp_path / "bag", [(100.0, "8UC1", 0, np.zeros((6, 8), np.uint8))], [100.0])
+    with pytest.raises(InputError, match="'8UC1'; supported: 16UC1"):
+        list(BagRGBD(bag, "/rgb", "/depth", 1000, 0.02))
+    short = write_rgbd(tmp_path / "short", [(100.0, "16UC1", 0, np.zeros((5, 8), np.uint16))], [100.0])
+    with pytest.raises(InputError, match="holds 80 bytes, not 6 rows of 8 16UC1 pixels"):
+        list(BagRGBD(short, "/rgb", "/depth", 1000, 0.02))
+    with pytest.raises(InputError, match="no topic /odom"):
+        read_bag_trajectory(bag, "/odom", "camera")
+    with pytest.raises(InputError, match="holds sensor_msgs/msg/Image, not nav_msgs/msg/Odometry"):
+        read_bag_trajectory(bag, "/rgb", "camera")
+
+
+@pytest.mark.parametrize("index", [0, 1])
+def test_an_image_message_that_is_not_a_whole_image_is_one_sentence(tmp_path, index):
+    """First or mid-run: a step shorter than a row, data shorter than its rows, another size than the first."""
+    for name, changes in {"step": {"step": 20}, "data": {"data": IMAGES[0].ravel()[:100]},
+                          "size": {"width": 4, "step": 12, "data": IMAGES[0][:, :4].ravel()}}.items():
+        bag = tmp_path / name
+        write_bag(bag, 2, {index: changes})
+        named = max(index, 1) if name == "size" else index  # a first image of another size: the second differs
+        with pytest.raises(InputError, match=f"image {named} of /camera/image in {bag}") as refusal:
+            list(Recording(path=bag, image_topic="/camera/image").frames())
+        assert name != "step" or "step is 20" in str(refusal.value)

@@ -10,7 +10,13 @@ const imageUrl = (folder, id) => `files/${folder}/${encodeURIComponent(id)}.png?
 const confidence = (item) => (item.confidence == null ? "–" : item.confidence.toFixed(2));
 
 async function load() {
-  data = await (await fetch("api/dataset")).json();
+  const response = await fetch("api/dataset");
+  data = await response.json();
+  if (!response.ok) {  // review.jsonl edited by hand into something that is not decisions: the server says so
+    $("status").className = "error";
+    $("status").textContent = data.error;
+    return;
+  }
   decisions = data.decisions;
   $("dataset").textContent = data.name;
   const reasons = [...new Set(data.skipped.map((s) => s.reason))].sort();
@@ -125,8 +131,9 @@ function decide(decision) {
     const response = await fetch("api/decision", {
       method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify({ id: item.id, decision }),
     }).catch((error) => ({ ok: false, statusText: error.message }));
+    const reason = response.ok ? "" : ((await response.json?.().catch(() => null))?.error || response.statusText);
     $("status").className = response.ok ? "" : "error";
-    $("status").textContent = response.ok ? `saved: ${item.id} ${decision}` : `not saved (${response.statusText}): ${item.id}`;
+    $("status").textContent = response.ok ? `saved: ${item.id} ${decision}` : `not saved (${reason}): ${item.id}`;
     if (!response.ok) {
       if (before) decisions[item.id] = before; else delete decisions[item.id];
       show(current);
