@@ -64,6 +64,15 @@ def replace_folder(folder: Path, write: Callable[[Path], object]) -> None:
     shutil.rmtree(old, ignore_errors=True)
 
 
+def move_folder(source: Path, target: Path) -> None:
+    """Put a folder written elsewhere (by a library writing several files) in place at `target`, which must
+    not exist: its files are synced first, so the folder appears complete or not at all."""
+    for path in source.rglob("*"):
+        if path.is_file():
+            _sync(path)
+    source.rename(target)
+
+
 def recover_folder(folder: Path) -> None:
     """Undo a swap a kill interrupted: take FOLDER.old/ back if FOLDER/ is gone, drop a half-written .tmp/."""
     temporary, old = folder.with_name(folder.name + ".tmp"), folder.with_name(folder.name + ".old")

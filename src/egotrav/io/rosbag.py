@@ -16,6 +16,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from egotrav.errors import InputError
+from egotrav.files import move_folder
 from egotrav.geometry import make_pose
 from egotrav.io.depth import depth_in_metres
 from egotrav.io.imu import ImuSamples
@@ -290,7 +291,7 @@ class MapBagWriter:
 
     def close(self) -> Path:
         self._writer.close()
-        (self._folder / "bag").rename(self.path)
+        move_folder(self._folder / "bag", self.path)
         self._folder.rmdir()
         return self.path
 
