@@ -4,14 +4,15 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: venv demo test docs clean
+.PHONY: venv demo test test-install docs clean
 
 venv: $(STAMP)
 
-# Re-install only when the project's dependencies change, so repeated runs are quick.
-$(STAMP): pyproject.toml
+# Re-install only when the project's dependencies change, so repeated runs are quick. Every extra, at the
+# exact versions of requirements.lock (pyproject.toml gives the compatible ranges).
+$(STAMP): pyproject.toml requirements.lock
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/python -m pip install --quiet -c requirements.lock -e '.[all,dev]'
 	touch $(STAMP)
 
 demo: venv
@@ -19,6 +20,10 @@ demo: venv
 
 test: venv
 	$(BIN)/python -m pytest -q -n 2 --dist loadfile
+
+# The robot's install from the package index in a new environment (left out of `make test`: 6-13 minutes).
+test-install: venv
+	$(BIN)/python -m pytest -q -m index tests/test_packaging.py
 
 # docs/stages/ from the config models (a test fails when they are stale).
 docs: venv
