@@ -55,8 +55,7 @@ def replace_folder(folder: Path, write: Callable[[Path], object]) -> None:
     shutil.rmtree(temporary, ignore_errors=True)
     temporary.mkdir(parents=True)
     write(temporary)
-    for path in temporary.iterdir():
-        _sync(path)
+    _sync_files(temporary)
     if folder.exists():
         shutil.rmtree(old, ignore_errors=True)
         folder.rename(old)
@@ -67,9 +66,7 @@ def replace_folder(folder: Path, write: Callable[[Path], object]) -> None:
 def move_folder(source: Path, target: Path) -> None:
     """Put a folder written elsewhere (by a library writing several files) in place at `target`, which must
     not exist: its files are synced first, so the folder appears complete or not at all."""
-    for path in source.rglob("*"):
-        if path.is_file():
-            _sync(path)
+    _sync_files(source)
     source.rename(target)
 
 
@@ -85,6 +82,13 @@ def recover_folder(folder: Path) -> None:
 def _sync(path: Path) -> None:
     with open(path, "rb") as stream:
         os.fsync(stream.fileno())
+
+
+def _sync_files(folder: Path) -> None:
+    """Every file under `folder` to disk, before the folder is renamed into place."""
+    for path in folder.rglob("*"):
+        if path.is_file():
+            _sync(path)
 
 
 def write_json(path: str | Path, value) -> Path:
