@@ -16,6 +16,10 @@ import sys
 import threading
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # rich is imported only where a terminal shows the bar
+    from rich.progress import Progress as Bar, TaskID
 
 #: Seconds between plain progress lines when stderr is not a terminal.
 PLAIN_INTERVAL_S = 10.0
@@ -49,11 +53,13 @@ class Progress:
         self._stream = os.fdopen(os.dup(sys.stderr.fileno()), "w", buffering=1)
         self._terminal = self._stream.isatty()
         self._lock = threading.Lock()
-        self._label, self._done, self._total = stage, 0, None
+        self._label, self._done = stage, 0
+        self._total: int | None = None
         self._started = self._last_line = self._phase_started = time.monotonic()
         self.seconds: dict[str, float] = {}  # time spent in each phase so far, for reports and benchmarks
         self._closed = threading.Event()
-        self._bar = self._task = None
+        self._bar: Bar | None = None
+        self._task: TaskID | None = None
         if self._terminal:
             from rich.console import Console
             from rich.progress import BarColumn, MofNCompleteColumn, Progress as Bar, TextColumn, TimeElapsedColumn
@@ -69,14 +75,14 @@ class Progress:
         with self._lock:
             self._close_phase()
             self._label, self._done, self._total = label, 0, total
-            if self._bar is not None:
+            if self._bar is not None and self._task is not None:
                 self._bar.reset(self._task, total=total, description=f"{self.stage}: {label}")
 
     def update(self, done: int, total: int | None = None) -> None:
         with self._lock:
             self._done = done
             self._total = total if total is not None else self._total
-            if self._bar is not None:
+            if self._bar is not None and self._task is not None:
                 self._bar.update(self._task, completed=done, total=self._total)
 
     def advance(self, count: int = 1) -> None:

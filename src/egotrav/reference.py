@@ -17,7 +17,7 @@ from pydantic_core import PydanticUndefined
 from egotrav import config
 
 #: (file, title, what the stage does, profile section(s) and their models, worked example)
-PAGES = [
+PAGES: list[tuple[str, str, str, list, str]] = [
     ("telemetry.md", "Telemetry: `egotrav telemetry`",
      "A GoPro MP4's GPMF track (py-gpmf-parser) as CSV in OpenCV camera axes: IMU (m/s², rad/s), GPS, "
      "gravity, orientation and the stabilisation's image orientation, with a summary and a plot; or a ROS "

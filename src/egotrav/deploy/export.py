@@ -105,7 +105,7 @@ def export_onnx(run: Path, out: Path, int8: bool = False, calibration: Path | No
     model = load_estimator(Path(run))
     preprocessing = {"image_size": model.config.image_size, "image_mean": model.config.image_mean,
                      "image_std": model.config.image_std, "channels": getattr(model.config, "channels", CHANNELS)}
-    if int8:
+    if int8 and calibration is not None:  # --int8 without a calibration was refused above
         from egotrav.deploy.quantize import calibration_frames
 
         frames = calibration_frames(Path(calibration), preprocessing)  # refuses a bad folder before the export

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from functools import lru_cache
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -50,7 +51,7 @@ def _rays(camera: CameraModel, height: int, width: int) -> tuple[np.ndarray, np.
     computed once per camera; separate arrays make the per-frame gathers and products contiguous."""
     u, v = np.meshgrid(np.arange(width, dtype=float), np.arange(height, dtype=float))
     rays = camera.unproject(np.stack([u.ravel(), v.ravel()], axis=1)).astype(np.float32)
-    return tuple(np.ascontiguousarray(rays[:, axis]) for axis in range(3))
+    return np.ascontiguousarray(rays[:, 0]), np.ascontiguousarray(rays[:, 1]), np.ascontiguousarray(rays[:, 2])
 
 
 def ground_up(depth: np.ndarray, camera: CameraModel, config: MapConfig, seed: int = 0) -> np.ndarray:
@@ -113,7 +114,7 @@ class GridMap:
         camera_xyz = [component[valid] * d for component in _rays(camera, height, width)]
         rotation, translation = world_from_camera[:3, :3], world_from_camera[:3, 3]
         # world = R @ camera + t, one row at a time on contiguous vectors; x and y become cell indices.
-        world = [sum(np.float32(rotation[row, k]) * camera_xyz[k] for k in range(3)) + np.float32(translation[row])
+        world: list[Any] = [sum(np.float32(rotation[row, k]) * camera_xyz[k] for k in range(3)) + np.float32(translation[row])
                  for row in range(3)]
         # The cell formula of Grid.cell_of, in float32 on each axis's contiguous vector (several times faster).
         cells, origin, scale = self.grid.cells, self.grid.origin, np.float32(1 / self.grid.resolution)

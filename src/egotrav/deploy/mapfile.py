@@ -11,6 +11,7 @@ import math
 import zipfile
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -86,9 +87,9 @@ class MapFile:
         return self.layers[name]
 
     def write(self, path: str | Path) -> None:
-        write_file(path, lambda temporary: np.savez_compressed(
-            temporary, **self.layers, resolution=np.float64(self.grid.resolution), origin=self.grid.origin,
-            robot=np.asarray(self.robot, float)))
+        arrays: dict[str, Any] = {**self.layers, "resolution": np.float64(self.grid.resolution),
+                                  "origin": self.grid.origin, "robot": np.asarray(self.robot, float)}
+        write_file(path, lambda temporary: np.savez_compressed(temporary, **arrays))
 
     @classmethod
     def read(cls, path: str | Path) -> MapFile:

@@ -232,5 +232,6 @@ def grid_optimum(saved: MapFile, start: np.ndarray, goal: np.ndarray, config: Pl
         chain.append(int(predecessors[chain[-1]]))
     cells = np.array(np.unravel_index(np.array(chain[::-1]), (n, n))).T
     path = field.grid.position_of(cells)
-    return Plan(path, True, float(distances[target]), time_s=elapsed, planner="dijkstra-8",
-                **{key: value for key, value in field.path_terms(path).items() if key != "cost"})
+    terms = field.path_terms(path)
+    return Plan(path, True, float(distances[target]), terms["length"], terms["geometric_cost"],
+                terms["semantic_cost"], elapsed, "dijkstra-8")

@@ -47,7 +47,8 @@ def evaluate(data: Path, out: Path, model: Path | None = None, predictions: Path
     groups = _read_groups(group_by) if group_by else {}
     out = Path(out)
     (out / "pictures").mkdir(parents=True, exist_ok=True)
-    total, by_group, rows, pictures = Counts(), {}, [], {}
+    total, rows, pictures = Counts(), [], {}
+    by_group: dict[str, Counts] = {}
     for stem, image_path, label_path in labelled_pairs(data):
         image = cv2.imread(str(image_path), cv2.IMREAD_COLOR)
         if image is None:
@@ -56,6 +57,7 @@ def evaluate(data: Path, out: Path, model: Path | None = None, predictions: Path
         if runtime is not None:
             prediction = runtime.predict(image)
         else:
+            assert predictions is not None  # one of model, predictions and runtime is given (checked above)
             saved = cv2.imread(str(Path(predictions) / f"{stem}.png"), cv2.IMREAD_GRAYSCALE)
             if saved is None:
                 raise InputError(f"no prediction {stem}.png in {predictions}")

@@ -156,10 +156,12 @@ def _matrix(node: cv2.FileNode, what: str, path: Path, shape: tuple[int, int] | 
             dims = [whole(sizes.at(i)) for i in range(sizes.size())]
         else:
             dims = [whole(node.getNode("rows")), whole(node.getNode("cols"))]
-    if data is None or not data.isSeq() or not dims or any(d is None or d < 1 for d in dims) \
-            or data.size() != math.prod(dims) or not all(data.at(i).isInt() or data.at(i).isReal() for i in range(data.size())):
+    sizes_found = [d for d in dims or [] if d is not None and d >= 1]
+    if data is None or not data.isSeq() or not dims or len(sizes_found) != len(dims) \
+            or data.size() != math.prod(sizes_found) \
+            or not all(data.at(i).isInt() or data.at(i).isReal() for i in range(data.size())):
         raise InputError(f"{path}: {what} is not a whole matrix (its sizes, and that many numbers in data)")
-    matrix = np.array([data.at(i).real() for i in range(data.size())], dtype=float).reshape(dims)
+    matrix = np.array([data.at(i).real() for i in range(data.size())], dtype=float).reshape(sizes_found)
     if shape is not None and matrix.shape != shape:
         raise InputError(f"{path}: {what} must be a {shape[0]} x {shape[1]} matrix, not "
                          f"{' x '.join(map(str, dims))}")
@@ -196,7 +198,8 @@ def read_orbslam3(storage: cv2.FileStorage, path: Path) -> Calibration:
     width, height = _size(storage, "Camera.width", "Camera.height", path)
     transform = storage.getNode("IMU.T_b_c1" if prefix == "Camera1." else "Tbc")
     body_from_camera = np.eye(4) if transform.empty() else _matrix(transform, "the IMU-camera transform", path, (4, 4))
-    camera = CameraModel(*intrinsics, model=model, distortion=distortion, width=width, height=height)
+    fx, fy, cx, cy = intrinsics
+    camera = CameraModel(fx, fy, cx, cy, model=model, distortion=distortion, width=width, height=height)
     return Calibration(camera, body_from_camera, f"orbslam3:{path}")
 
 
@@ -266,7 +269,8 @@ def read_orfd_calib(path: Path) -> Calibration:
     if "cam_K" not in rows or rows["cam_K"].size != 9:
         raise InputError(f"{path} has no 9-number row cam_K")
     k = rows["cam_K"].reshape(3, 3)
-    return Calibration(CameraModel(*(float(v) for v in (k[0, 0], k[1, 1], k[0, 2], k[1, 2]))), np.eye(4), f"orfd:{path}")
+    camera = CameraModel(float(k[0, 0]), float(k[1, 1]), float(k[0, 2]), float(k[1, 2]))
+    return Calibration(camera, np.eye(4), f"orfd:{path}")
 
 
 #: ORB-SLAM3's own monocular example values for the settings its 1.0 reader requires beside the camera

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -71,8 +72,8 @@ def read_points(path: str | Path) -> np.ndarray:
             if alone and len(body) > count * vertex.itemsize:
                 raise InputError(f"{path} holds {len(body) - count * vertex.itemsize} bytes after the {count} vertices "
                                  "its header says: repair its header")
-            rows = np.frombuffer(body, vertex, count=count)
-            columns = {name: rows[name].astype(float) for name in names}
+            records: Any = np.frombuffer(body, vertex, count=count)  # a structured array, indexed by field name
+            columns = {name: records[name].astype(float) for name in names}
         else:
             raise InputError(f"{path}: PLY format {fmt!r} is neither ascii nor binary")
     except InputError:

@@ -37,7 +37,7 @@ class HeuristicBaseline:
             raise InputError(f"the value table {values!r} names no class of {model}: choose the table of the "
                              "model's label set")
         matched = {path.stem: len(set(read_values(str(path))) & set(names)) for path in sorted(VALUE_TABLES.glob("*.yaml"))}
-        best = max(matched, key=matched.get)
+        best = max(matched, key=lambda stem: matched[stem])
         if matched[best] > known:
             raise InputError(f"the value table {values!r} knows {known} of the classes of "
                              f"{model}, the shipped table {best!r} {matched[best]}: choose the table of the "

@@ -60,9 +60,9 @@ def select_keyframes(frames, out: Path, per_second: float, min_parallax_px: floa
                 "frames": int(len(frames.timestamps())), "flow": True}
     if index_file.is_file():
         saved = json.loads(index_file.read_text())
-        keyframes = [Keyframe(**k) for k in saved["keyframes"]]
-        if saved["settings"] == settings and all((out / k.name).is_file() for k in keyframes):
-            return keyframes
+        saved_keyframes = [Keyframe(**k) for k in saved["keyframes"]]
+        if saved["settings"] == settings and all((out / k.name).is_file() for k in saved_keyframes):
+            return saved_keyframes
     out.mkdir(parents=True, exist_ok=True)
     keyframes: list[Keyframe] = []
     last_time, last_grey = -np.inf, None

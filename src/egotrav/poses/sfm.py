@@ -102,24 +102,24 @@ def prior_camera(model: str, width: int, height: int, focal_fraction: float) -> 
 def egotrav_camera(camera: pycolmap.Camera) -> CameraModel:
     """An egotrav camera from a COLMAP one (the fisheye models are Kannala-Brandt, the others radial-tangential)."""
     name, p = camera.model.name, [float(v) for v in camera.params]
-    size = {"width": int(camera.width), "height": int(camera.height)}
-    if name == "SIMPLE_PINHOLE":
-        return CameraModel(p[0], p[0], p[1], p[2], **size)
-    if name == "PINHOLE":
-        return CameraModel(*p, **size)
+    width, height = int(camera.width), int(camera.height)
+    if name in ("SIMPLE_PINHOLE", "SIMPLE_RADIAL", "RADIAL", "SIMPLE_RADIAL_FISHEYE", "RADIAL_FISHEYE"):
+        f, cx, cy = p[:3]
+        fx, fy, k = f, f, p[3:] + [0.0] * 4  # one focal length, then up to 4 radial terms
+    elif name in ("PINHOLE", "OPENCV", "FULL_OPENCV", "OPENCV_FISHEYE"):
+        fx, fy, cx, cy = p[:4]
+        k = p[4:]
+    else:
+        raise InputError(f"COLMAP camera model {name} has no egotrav equivalent")
+    if name in ("SIMPLE_PINHOLE", "PINHOLE"):
+        return CameraModel(fx, fy, cx, cy, width=width, height=height)
     if name in ("SIMPLE_RADIAL", "RADIAL"):
-        k = p[3:] + [0.0] * (5 - len(p))
-        return CameraModel(p[0], p[0], p[1], p[2], "radtan", (k[0], k[1], 0.0, 0.0), **size)
+        return CameraModel(fx, fy, cx, cy, "radtan", (k[0], k[1], 0.0, 0.0), width=width, height=height)
     if name in ("OPENCV", "FULL_OPENCV"):
         if name == "FULL_OPENCV" and any(p[9:]):
             raise InputError("the rational distortion terms k4..k6 of FULL_OPENCV are not supported")
-        return CameraModel(*p[:4], "radtan", tuple(p[4:9]), **size)
-    if name in ("SIMPLE_RADIAL_FISHEYE", "RADIAL_FISHEYE"):
-        k = p[3:] + [0.0] * (7 - len(p))
-        return CameraModel(p[0], p[0], p[1], p[2], "kannala_brandt", tuple(k[:4]), **size)
-    if name == "OPENCV_FISHEYE":
-        return CameraModel(*p[:4], "kannala_brandt", tuple(p[4:8]), **size)
-    raise InputError(f"COLMAP camera model {name} has no egotrav equivalent")
+        return CameraModel(fx, fy, cx, cy, "radtan", tuple(k[:5]), width=width, height=height)
+    return CameraModel(fx, fy, cx, cy, "kannala_brandt", tuple(k[:4]), width=width, height=height)
 
 
 def reconstruct(images: Path, names: list[str], work: Path, config: PosesConfig, width: int, height: int,
@@ -175,7 +175,8 @@ class _Judge:
     keyframes, then by lower badness."""
 
     def __init__(self, enough: int, badness: Callable[[SfmResult], float] | None):
-        self.enough, self._badness, self._known = enough, badness, {}
+        self.enough, self._badness = enough, badness
+        self._known: dict[int, float] = {}
 
     def badness(self, result: SfmResult) -> float:
         if id(result) not in self._known:
@@ -305,6 +306,7 @@ def _result(reconstruction: pycolmap.Reconstruction, total: int, config: PosesCo
             refinement: Refinement | None) -> SfmResult:
     images = sorted(reconstruction.images.values(), key=lambda image: image.name)
     camera = egotrav_camera(next(iter(reconstruction.cameras.values())))
+    assert camera.width is not None and camera.height is not None  # egotrav_camera always gives the size
     poses = []
     for image in images:
         pose = np.eye(4)

@@ -35,7 +35,8 @@ from egotrav.io.dataset import DatasetReader, read_lines
 from egotrav.io.lock import exclusive
 
 REVIEW_NAME = "review.jsonl"
-DECISIONS = ("rejected", "kept")
+DecisionValue = Literal["rejected", "kept"]
+DECISIONS: tuple[DecisionValue, ...] = ("rejected", "kept")
 STATIC = Path(__file__).with_name("static")
 PAGES = {"/": ("index.html", "text/html"), "/review.js": ("review.js", "text/javascript"),
          "/review.css": ("review.css", "text/css")}
@@ -51,7 +52,7 @@ class Decision(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
     id: StrictStr
-    decision: Literal[DECISIONS]
+    decision: DecisionValue
 
 
 def review_entries(dataset: str | Path) -> list[dict]:
@@ -129,16 +130,15 @@ class ReviewServer:
             self._root = self.dataset.resolve()
             self._saving = threading.Lock()
             try:
-                self.httpd = ThreadingHTTPServer((host, port), _Handler)
+                self.httpd = _Server((host, port), _Handler, self)
             except OSError as error:
                 raise InputError(f"cannot serve on {host}:{port} ({error.strerror}): pass another --port") from None
-            self.httpd.review = self
             self._release = stack.pop_all()
         self._thread: threading.Thread | None = None
 
     @property
     def url(self) -> str:
-        host, port = self.httpd.server_address[:2]
+        host, port = str(self.httpd.server_address[0]), self.httpd.server_address[1]
         return f"http://{host}:{port}/"
 
     def local_names(self) -> set[str]:
@@ -197,7 +197,17 @@ class ReviewServer:
         self._release.close()
 
 
+class _Server(ThreadingHTTPServer):
+    """The HTTP server, holding the review it serves for its request handlers."""
+
+    def __init__(self, address: tuple[str, int], handler: type[BaseHTTPRequestHandler], review: ReviewServer):
+        super().__init__(address, handler)
+        self.review = review
+
+
 class _Handler(BaseHTTPRequestHandler):
+    server: _Server
+
     timeout = 30  # seconds a client may stall mid-request before its thread gives up
 
     def do_GET(self) -> None:
@@ -213,8 +223,8 @@ class _Handler(BaseHTTPRequestHandler):
                 self._send(json.dumps(review.state()).encode(), "application/json")
             except InputError as error:  # review.jsonl edited by hand into something that is not decisions
                 self._refuse(HTTPStatus.CONFLICT, str(error))
-        elif (file := review.image(path)) is not None:
-            self._send(file.read_bytes(), "image/png", cache=True)
+        elif (image := review.image(path)) is not None:
+            self._send(image.read_bytes(), "image/png", cache=True)
         else:
             self._refuse(HTTPStatus.NOT_FOUND, "no such page or sample image")
 
