@@ -134,6 +134,65 @@ def read_gopro_telemetry(path: str | Path) -> GoProTelemetry:
                           f"{tags['DVNM'] or 'GoPro'} ({firmware or 'firmware unknown'})")
 
 
+#: A joint between two chapters may leave at most this many IMU sample intervals without a sample: more is a
+#: stretch of the recording that no chapter holds (a chapter cut short), less than none an overlap.
+MAX_JOINT_GAP_SAMPLES = 10
+
+
+def read_recording_telemetry(source: VideoFrames) -> GoProTelemetry:
+    """A GoPro video's telemetry; for a recording in chapters (ChapterFrames) every chapter's, joined on the
+    recording's continuous clock."""
+    from egotrav.io.chapters import ChapterFrames
+
+    if not isinstance(source, ChapterFrames):
+        return read_gopro_telemetry(source.path)
+    parts = []
+    for chapter in source.chapters:
+        try:
+            parts.append(read_gopro_telemetry(chapter.path))
+        except NoTelemetry:
+            parts.append(None)
+    if all(part is None for part in parts):
+        raise NoTelemetry(f"the chapters of {source.path.name} have no GoPro telemetry (GPMF) track")
+    if any(part is None for part in parts):
+        bare = source.chapters[parts.index(None)].path.name
+        raise InputError(f"chapter {bare} has no GoPro telemetry track while the other chapters have one: the "
+                         "recording's IMU would have a hole there (a re-encoded chapter?)")
+    return join_chapters(parts, source.offsets, [chapter.path.name for chapter in source.chapters])
+
+
+def join_chapters(parts: list[GoProTelemetry], offsets: list[float], names: list[str]) -> GoProTelemetry:
+    """Chapters' telemetry as one recording's: every time offset by its chapter's start on the recording's clock.
+    The IMU at each joint must run on without overlap and without a gap of more than MAX_JOINT_GAP_SAMPLES
+    sample intervals: otherwise the chapters are not one continuous recording, which is one sentence."""
+    interval = float(np.median(np.concatenate([np.diff(part.imu.t) for part in parts])))
+    for k in range(1, len(parts)):
+        step = (offsets[k] + parts[k].imu.t[0]) - (offsets[k - 1] + parts[k - 1].imu.t[-1])
+        if step <= 0 or step > MAX_JOINT_GAP_SAMPLES * interval:
+            what = f"overlaps the one before by {-step:.3f} s" if step <= 0 else f"starts {step:.3f} s after the one before ends"
+            raise InputError(f"the IMU of chapter {names[k]} {what}, so {names[k - 1]} and {names[k]} are not one "
+                             "continuous recording (a chapter cut or edited?)")
+
+    def joined(field: str) -> np.ndarray:
+        return np.concatenate([getattr(part, field) + offset for part, offset in zip(parts, offsets)])
+
+    def stacked(field: str) -> np.ndarray:
+        return np.concatenate([getattr(part, field) for part in parts])
+
+    imu = ImuSamples(np.concatenate([part.imu.t + offset for part, offset in zip(parts, offsets)]),
+                     np.concatenate([part.imu.accel for part in parts]), np.concatenate([part.imu.gyro for part in parts]))
+    tracks = [(part.gps, offset) for part, offset in zip(parts, offsets) if part.gps is not None]
+    gps = None
+    if tracks:
+        gps = GpsTrack(*(np.concatenate([getattr(track, name) + (offset if name == "t" else 0) for track, offset in tracks])
+                         for name in ("t", "lat", "lon", "alt", "speed")),
+                       max(track.fix for track, _ in tracks), float(np.median([track.dop for track, _ in tracks])))
+    first = parts[0]
+    return GoProTelemetry(imu, joined("gravity_t"), stacked("gravity"), joined("orientation_t"), stacked("orientation"),
+                          joined("image_orientation_t"), stacked("image_orientation"), gps, joined("frame_times"),
+                          first.fps, first.channel_order, first.channel_order_source, first.camera_name)
+
+
 def channel_order_of(orio: str | None, orin: str | None, device_name: str, firmware: str) -> tuple[str, str]:
     """ACCL/GYRO channel order and where it came from: the ORIO tag (the parser has applied MTRX), else
     ORIN, else GoPro's documented order for the model; a model GoPro does not document is one sentence."""
@@ -175,13 +234,13 @@ def in_image_axes(telemetry: GoProTelemetry) -> GoProTelemetry:
 
 
 def image_axes_telemetry(source) -> GoProTelemetry | None:
-    """The telemetry of a GoPro video source in its stabilised image's axes, or None for anything else
-    (image folders, bags, videos without a GPMF track): what is compared with the video itself. A track
-    that is there but cannot be used (axes unknown, no IMU data) is an InputError, not silence."""
+    """The telemetry of a GoPro video source (its chapters joined) in its stabilised image's axes, or None for
+    anything else (image folders, bags, videos without a GPMF track): what is compared with the video itself. A
+    track that is there but cannot be used (axes unknown, no IMU data) is an InputError, not silence."""
     if not isinstance(source, VideoFrames):
         return None
     try:
-        return in_image_axes(read_gopro_telemetry(source.path))
+        return in_image_axes(read_recording_telemetry(source))
     except NoTelemetry:
         return None
 

@@ -38,6 +38,9 @@ class VideoFrames:
         self.fps = float(stream.average_rate) if stream.average_rate else None
         self.declared_frames = stream.frames or None
         self.metadata = dict(container.metadata)  # container tags, e.g. a GoPro's firmware version
+        # Where the video's clock ends (its last frame's end): the offset of a GoPro chapter that follows it.
+        self.duration = (float(((stream.start_time or 0) + stream.duration) * stream.time_base) if stream.duration
+                         else (container.duration or 0) / av.time_base)
         container.close()
 
     def __iter__(self) -> Iterator[Frame]:

@@ -1,0 +1,157 @@
+"""GoPro chapters: found beside one another, ordered, refused with a chapter missing, joined on one clock; the
+bundled walk cut into three chapters gives the whole walk's path and labels."""
+
+import json
+import shutil
+
+import cv2
+import numpy as np
+import pytest
+
+from egotrav.config import load_profile
+from egotrav.errors import InputError
+from egotrav.io.chapters import ChapterFrames, chapter_of, chapters_beside, checked_chapters, write_chapters
+from egotrav.io.gopro import GoProTelemetry, join_chapters, read_gopro_telemetry, read_recording_telemetry
+from egotrav.io.imu import ImuSamples
+from egotrav.io.recording import Recording
+
+from ..conftest import run_once
+from ..test_cli import egotrav
+from .test_video import write_plain_video
+
+
+def touch(folder, *names):
+    for name in names:
+        (folder / name).write_bytes(b"")
+    return [folder / name for name in names]
+
+
+def test_gopro_chapter_names():
+    assert (chapter_of("GX020042.MP4").recording, chapter_of("GX020042.MP4").number) == ("GX0042", 2)
+    assert (chapter_of("gh010007.mp4").recording, chapter_of("gh010007.mp4").number) == ("GH0007", 1)
+    assert (chapter_of("GOPR0042.MP4").recording, chapter_of("GOPR0042.MP4").number) == ("GOPR0042", 1)
+    assert (chapter_of("GP010042.MP4").recording, chapter_of("GP010042.MP4").number) == ("GOPR0042", 2)
+    assert chapter_of("walk.mp4") is None and chapter_of("GX0100421.MP4") is None
+    assert Recording(path="GX030042.MP4").name == "GX0042" and Recording(path="a/walk.mp4").name == "walk"
+
+
+def test_one_chapter_finds_its_siblings_in_chapter_order(tmp_path, capsys):
+    touch(tmp_path, "GX030042.MP4", "GX010042.MP4", "GX020042.MP4", "GX010043.MP4", "GH010042.MP4", "notes.txt")
+    assert [p.name for p in chapters_beside(tmp_path / "GX030042.MP4")] == ["GX010042.MP4", "GX020042.MP4", "GX030042.MP4"]
+    assert "3 chapters of GoPro recording GX0042" in capsys.readouterr().err
+    assert chapters_beside(tmp_path / "GX010043.MP4") == [tmp_path / "GX010043.MP4"]  # one chapter: a plain video
+    touch(tmp_path, "GOPR0050.MP4", "GP020050.MP4", "GP010050.MP4")
+    assert [p.name for p in chapters_beside(tmp_path / "GP010050.MP4")] == ["GOPR0050.MP4", "GP010050.MP4", "GP020050.MP4"]
+
+
+def test_a_set_with_a_chapter_missing_is_refused(tmp_path):
+    first, third = touch(tmp_path, "GX010042.MP4", "GX030042.MP4")
+    with pytest.raises(InputError, match="chapter 2 of GoPro recording GX0042 is missing .*hole in its clock"):
+        Recording(path=third).frames()
+    with pytest.raises(InputError, match="chapter 2 of GoPro recording GX0042 is missing among the files given"):
+        checked_chapters([third, first])
+    with pytest.raises(InputError, match="2 GoPro recordings"):
+        checked_chapters(touch(tmp_path, "GX010001.MP4", "GX020002.MP4"))
+    with pytest.raises(InputError, match="walk.mp4 is not named as a GoPro chapter"):
+        Recording(path=[first, *touch(tmp_path, "walk.mp4")]).frames()
+
+
+def test_a_missing_chapter_is_one_sentence_from_the_command_line(tmp_path):
+    touch(tmp_path, "GX010042.MP4", "GX030042.MP4")
+    result = egotrav("poses", tmp_path / "GX030042.MP4", "--out", tmp_path / "poses")
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert "chapter 2 of GoPro recording GX0042 is missing" in result.stderr
+    assert not (tmp_path / "poses").exists()
+
+
+def test_chapters_play_as_one_video_on_one_clock(tmp_path):
+    for name in ("GX010007.MP4", "GX020007.MP4", "GX030007.MP4"):
+        write_plain_video(tmp_path / name, frames=5)  # 10 fps: each chapter lasts 0.5 s
+    recording = Recording(path=tmp_path / "GX020007.MP4")
+    frames = recording.frames()
+    assert isinstance(frames, ChapterFrames) and frames.offsets == pytest.approx([0.0, 0.5, 1.0])
+    assert frames.timestamps() == pytest.approx(np.arange(15) / 10)
+    assert [(f.index, round(f.timestamp, 6)) for f in frames] == [(i, round(i / 10, 6)) for i in range(15)]
+    assert frames.declared_frames == 15
+    clock = recording.clock()  # what poses.json keeps: every chapter, so later verbs read the same frames
+    assert [p.name for p in clock.chapters] == ["GX010007.MP4", "GX020007.MP4", "GX030007.MP4"]
+    assert Recording.model_validate(clock.model_dump(mode="json")).same_source(recording)
+    given = Recording(path=[tmp_path / "GX020007.MP4", tmp_path / "GX010007.MP4"])  # a list: just these two
+    assert given.frames().timestamps() == pytest.approx(np.arange(10) / 10) and given.name == "GX0007"
+
+
+def part(imu_t):
+    n = len(imu_t)
+    imu = ImuSamples(np.asarray(imu_t, float), np.zeros((n, 3)), np.zeros((n, 3)))
+    empty, quaternions = np.zeros(0), np.zeros((0, 4))
+    return GoProTelemetry(imu, empty, np.zeros((0, 3)), empty, quaternions, empty, quaternions, None, np.arange(3) / 3,
+                          3.0, "ZXY", "the file's ORIO tag", "GoPro")
+
+
+def test_joined_telemetry_runs_on_and_a_gap_or_an_overlap_is_refused():
+    chapter = part(np.arange(200) * 0.005)  # 1 s at 200 Hz
+    joined = join_chapters([chapter, chapter], [0.0, 1.0], ["GX010001.MP4", "GX020001.MP4"])
+    assert joined.imu.t == pytest.approx(np.arange(400) * 0.005) and len(joined.frame_times) == 6
+    with pytest.raises(InputError, match="GX020001.MP4 overlaps the one before by 0.095 s"):
+        join_chapters([chapter, chapter], [0.0, 0.9], ["GX010001.MP4", "GX020001.MP4"])
+    with pytest.raises(InputError, match="GX020001.MP4 starts 0.505 s after the one before ends"):
+        join_chapters([chapter, chapter], [0.0, 1.5], ["GX010001.MP4", "GX020001.MP4"])
+
+
+# --- the bundled walk in three chapters ----------------------------------------------------------------------
+
+#: One frame in each chapter (the walk is cut at 3.003 s and 7.007 s: frames 90 and 210).
+LABELLED_FRAMES = (60, 150, 250)
+
+
+@pytest.fixture(scope="module")
+def walk_chapters(gopro_video, tmp_path_factory):
+    return write_chapters(gopro_video, tmp_path_factory.mktemp("chapters"), [3.0, 7.0])
+
+
+@pytest.fixture(scope="module")
+def chapter_poses(walk_chapters, tmp_path_factory):
+    """`egotrav poses GX020042.MP4`: the middle chapter, whose siblings are found and joined."""
+    def make(folder):
+        result = egotrav("poses", walk_chapters[1], "--out", folder)
+        assert result.returncode == 0, result.stderr
+        (folder / "stderr.txt").write_text(result.stderr)
+
+    out = run_once(tmp_path_factory, "chapter_poses", make)
+    return out, json.loads((out / "poses.json").read_text())
+
+
+def test_each_chapter_keeps_its_telemetry_and_they_join_into_the_walks(walk_chapters, gopro_video):
+    whole = read_gopro_telemetry(gopro_video)
+    chapters = [read_gopro_telemetry(path) for path in walk_chapters]
+    assert [len(c.frame_times) for c in chapters] == [90, 120, 105]
+    assert all(len(c.imu.t) > 500 and len(c.gravity_t) for c in chapters)
+    joined = read_recording_telemetry(Recording(path=walk_chapters[0]).frames())
+    assert len(joined.imu.t) == len(whole.imu.t) and np.array_equal(joined.imu.gyro, whole.imu.gyro)
+    # GoPro's parser times a chapter's samples from that chapter's payloads alone: within a millisecond or two.
+    assert np.abs(joined.imu.t - whole.imu.t).max() < 0.003
+    assert np.abs(joined.frame_times - whole.frame_times).max() < 1e-9
+
+
+def test_the_walk_in_chapters_has_the_whole_walks_path_and_labels(chapter_poses, gopro_poses, walk_chapters, tmp_path):
+    from egotrav.annotate.pipeline import run_annotate
+    from egotrav.poses.result import recording_from_poses
+
+    (chapters, report), (whole, whole_report) = chapter_poses, gopro_poses
+    assert "joining GX010042.MP4, GX020042.MP4, GX030042.MP4" in (chapters / "stderr.txt").read_text()
+    assert [p.rsplit("/", 1)[1] for p in report["recording"]["chapters"]] == [p.name for p in walk_chapters]
+    assert report["path_length_m"] == pytest.approx(whole_report["path_length_m"], rel=0.01)
+    (tmp_path / "frames.txt").write_text("".join(f"{i}\n" for i in LABELLED_FRAMES))
+    labels = {}
+    for name, poses in (("chapters", chapters), ("whole", whole)):
+        recording, height = recording_from_poses(poses, None, False)
+        base = load_profile("urban")
+        profile = base.model_copy(update={"footsteps": base.footsteps.model_copy(update={"height": height})})
+        summary = run_annotate(recording, tmp_path / name, profile, select=f"list:{tmp_path / 'frames.txt'}")
+        assert summary["written"] == len(LABELLED_FRAMES)
+        records = [json.loads(line) for line in (tmp_path / name / "manifest.jsonl").read_text().splitlines()]
+        labels[name] = {r["frame"]: cv2.imread(str(tmp_path / name / "labels" / f"{r['id']}.png"), 0) for r in records}
+        assert {r["recording"] for r in records} == {"GX0042" if name == "chapters" else "max-heromode"}
+    for frame in LABELLED_FRAMES:
+        ours, theirs = labels["chapters"][frame] > 127, labels["whole"][frame] > 127
+        assert (ours & theirs).sum() / (ours | theirs).sum() > 0.99, frame
