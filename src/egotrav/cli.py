@@ -64,8 +64,9 @@ PosesDir = Annotated[Optional[Path], typer.Option("--poses", help="An `egotrav p
 AcceptFailed = Annotated[bool, typer.Option("--accept-failed-checks", help="Use a --poses folder whose self-checks "
                                              "failed, or a --height far from the one it measured.")]
 Profile = Annotated[str, typer.Option(help="Config profile: urban, field, or a YAML file of the same shape.")]
-RecordingArg = Annotated[Optional[Path], typer.Argument(metavar="[RECORDING]", help="Video, image folder or ROS bag "
-                                                   "(default with --poses: the one it was made from).")]
+RecordingArg = Annotated[Optional[list[Path]], typer.Argument(metavar="[RECORDING]", help="Video, image folder or ROS "
+                                                   "bag, or a GoPro recording's chapter files (default with --poses: "
+                                                   "the one it was made from).")]
 FootstepHeight = Annotated[Optional[float], typer.Option(help=_described("FootstepsConfig", "height",
                                                                           extra=" Default with --poses: the height it measured."))]
 Backend = Annotated[str, typer.Option(help="Estimator runtime: auto | pytorch | onnxruntime | openvino (auto: PyTorch "
@@ -234,7 +235,8 @@ def footsteps(
 
 @app.command()
 def poses(
-    recording: Annotated[Path, typer.Argument(metavar="RECORDING", help="Video file, image folder or ROS bag.")],
+    recording: Annotated[list[Path], typer.Argument(metavar="RECORDING", help="Video file, image folder or ROS bag, or a "
+                                                    "GoPro recording's chapter files (one chapter finds the others).")],
     out: Annotated[Path, typer.Option(help="Folder for trajectory.tum, camera.yaml, points.ply, poses.json, trajectory.png.")],
     calib: Annotated[Optional[Path], typer.Option(help="Calibration file (held fixed); without it the camera is estimated.")] = None,
     calib_format: CalibFormat = None,
@@ -311,6 +313,8 @@ def annotate(
                                                    "its points.ply is used.")] = None,
     depth: Annotated[Optional[Path], typer.Option(metavar="DIR", help="Depth images aligned with the frames, one per "
                                                   "frame in name order (an RGB-D recording), for hidden footsteps.")] = None,
+    recording_name: Annotated[Optional[str], typer.Option(help="The dataset's `recording` column (default: the "
+                                                          "recording's name, GX0042 for a GoPro's chapters).")] = None,
 ) -> None:
     """Label frames automatically: footsteps -> prompts -> mask -> label, resumable, into a dataset folder."""
     from egotrav.annotate.pipeline import run_annotate
@@ -331,7 +335,7 @@ def annotate(
                          "labels: give --semantic-model too")
     summary = run_annotate(inputs, out, resolved, select=select, overlays=_overlays_folder(overlays, overlays_dir,
                                                                                            out / "overlays"),
-                           backend=backend, workers=workers, fresh=fresh)
+                           backend=backend, workers=workers, fresh=fresh, recording_name=recording_name)
     _table(f"annotate -> {out}", summary)
 
 
@@ -375,7 +379,8 @@ def telemetry(
 
 @app.command()
 def train(
-    datasets: Annotated[list[Path], typer.Argument(metavar="DATASET...", help="Dataset folders from egotrav annotate.")],
+    datasets: Annotated[list[Path], typer.Argument(metavar="DATASET...", help="Dataset folders from egotrav annotate, "
+                                                   "or a campaign folder (its labelled recordings' datasets).")],
     out: Annotated[Path, typer.Option(help="Run folder (checkpoints, metrics.csv, TensorBoard, split).")],
     init: Annotated[Optional[str], typer.Option(help=_described("TrainConfig", "init", "train"))] = None,
     epochs: Annotated[Optional[int], typer.Option(help=_described("TrainConfig", "epochs", "train"))] = None,
@@ -384,6 +389,7 @@ def train(
     lr: Annotated[Optional[float], typer.Option(help=_described("TrainConfig", "lr", "train"))] = None,
     image_size: Annotated[Optional[int], typer.Option(help=_described("TrainConfig", "image_size", "train"))] = None,
     val_fraction: Annotated[Optional[float], typer.Option(help=_described("TrainConfig", "val_fraction", "train"))] = None,
+    val_recordings: Annotated[Optional[int], typer.Option(help=_described("TrainConfig", "val_recordings", "train"))] = None,
     seed: Annotated[Optional[int], typer.Option(help=_described("TrainConfig", "seed", "train"))] = None,
     loss: Annotated[Optional[str], typer.Option(help="bce | paper. " + _described("TrainConfig", "loss", "train"))] = None,
     adaptor: Annotated[Optional[str], typer.Option(help=_described("TrainConfig", "adaptor", "train"))] = None,
@@ -409,7 +415,8 @@ def train(
                            image_size=image_size, val_fraction=val_fraction, seed=seed, loss=loss, adaptor=adaptor,
                            backbone=backbone, freeze_backbone=freeze_backbone, augment=False if no_augment else None,
                            time_budget_s=_one_of("--time-budget", time_budget, time_budget_s, "--time-budget-s"),
-                           min_confidence=min_confidence, weight_by_confidence=weight_by_confidence)
+                           min_confidence=min_confidence, weight_by_confidence=weight_by_confidence,
+                           val_recordings=val_recordings)
     _table(f"train -> {out}", run_training(datasets, out, config, resume=resume, fresh=fresh))
 
 

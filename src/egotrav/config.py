@@ -327,6 +327,9 @@ class TrainConfig(BaseModel):
     image_size: int = Field(512, ge=32, description="Training crops are image_size squared; frames are resized "
                             "so their shorter side is this long, in training and at prediction.")
     val_fraction: float = Field(0.1, ge=0, lt=1, description="Share of samples held out for validation.")
+    val_recordings: int | None = Field(None, ge=1, description="Hold this many whole recordings (a campaign's "
+                                       "recordings, or dataset folders), drawn with the seed, out for validation "
+                                       "instead of val_fraction of the samples, so no walk is on both sides.")
     seed: int = Field(0, description="Seeds the split, the data order, the augmentations and the weights.")
     loss: Literal["bce", "paper"] = Field("bce", description="'paper': L2 on non-zero labels plus zero_weight x L1 on zero labels "
                       "(the paper's, for long fine-tuning from pretrained weights); 'bce': binary cross-entropy "

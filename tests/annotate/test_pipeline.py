@@ -178,3 +178,13 @@ def test_a_bad_depth_image_mid_run_is_a_recorded_skip(walk_folder, tmp_path):
     assert '"frame_000009"' in written  # frames after the bad ones were labelled
     run_annotate(recording, tmp_path / "data", profile(), select="every:3")  # resumes: nothing left to do
     assert (tmp_path / "data/manifest.jsonl").read_text() == written
+
+
+def test_records_name_their_recording_and_resuming_as_another_is_refused(walk_folder, tmp_path):
+    annotate(walk_folder, tmp_path / "data", select="every:10", recording_name="walk_1")
+    rows = [json.loads(line) for line in (tmp_path / "data/metadata.jsonl").read_text().splitlines()]
+    assert len(rows) == 2 and {row["recording"] for row in rows} == {"walk_1"}
+    with pytest.raises(InputError, match="holds labels of the recording walk_1, not walk_2: resuming would mix"):
+        annotate(walk_folder, tmp_path / "data", select="every:5", recording_name="walk_2")
+    with pytest.raises(InputError, match="--recording-name must be a plain name"):
+        annotate(walk_folder, tmp_path / "other", recording_name="../walk")

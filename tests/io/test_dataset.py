@@ -3,7 +3,7 @@ import json
 import numpy as np
 import pytest
 
-from egotrav.io.dataset import DatasetWriter, label_to_png, png_to_label
+from egotrav.io.dataset import DatasetReader, DatasetWriter, label_to_png, png_to_label
 
 
 def test_label_png_round_trip_is_within_half_a_step():
@@ -60,3 +60,21 @@ def test_the_dataset_loads_with_hugging_face_datasets_as_image_label_pairs(tmp_p
     assert {"image", "label", "frame", "confidence"} <= set(loaded.column_names) and len(loaded) == 3
     first = loaded.sort("frame")[0]
     assert first["image"].size == (12, 8) and np.array(first["label"])[5, 0] == 255 and first["confidence"] == 0.5
+
+
+def test_the_recording_column_splits_by_walk_and_is_null_in_an_older_dataset(tmp_path, monkeypatch):
+    """New records name their recording in metadata.jsonl; a dataset an older egotrav wrote (no `recording` in
+    its manifest) still opens, reads and loads, its rows' recording null."""
+    monkeypatch.setenv("HF_DATASETS_OFFLINE", "1")
+    folder = tmp_path / "data"
+    writer = DatasetWriter(folder)
+    image, label = np.zeros((8, 12, 3), np.uint8), np.ones((8, 12), np.float32)
+    writer.add("frame_000000", image, label, {"frame": 0})  # as an older egotrav wrote it
+    writer = DatasetWriter(folder)
+    writer.add("frame_000001", image, label, {"frame": 1, "recording": "GX0042"})
+    rows = [json.loads(line) for line in (folder / "metadata.jsonl").read_text().splitlines()]
+    assert [row["recording"] for row in rows] == [None, "GX0042"]
+    assert [sample.id for sample in DatasetReader(folder).samples] == ["frame_000000", "frame_000001"]
+    datasets = pytest.importorskip("datasets", reason="datasets is not installed: pip install -e '.[dev]'")
+    loaded = datasets.load_dataset("imagefolder", data_dir=str(folder), split="train", cache_dir=str(tmp_path / "cache"))
+    assert loaded.filter(lambda row: row["recording"] == "GX0042")["frame"] == [1]

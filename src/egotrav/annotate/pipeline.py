@@ -27,7 +27,7 @@ from egotrav.annotate.refine import apply_rule
 from egotrav.annotate.semantic import load_semantic
 from egotrav.config import Profile, dump_config, require_same_settings
 from egotrav.errors import InputError
-from egotrav.io.dataset import DatasetWriter, clear_dataset, write_png, write_sample
+from egotrav.io.dataset import SAMPLE_ID, DatasetWriter, clear_dataset, write_png, write_sample
 from egotrav.io.depth import read_depth
 from egotrav.io.lock import exclusive
 from egotrav.io.points import read_points
@@ -236,8 +236,9 @@ class Labeller:
         return [outcome for batch in self.label_frames(source, set(indices)) for outcome in batch]
 
 
-def _commit(writer: DatasetWriter, outcome: dict, counts: Counter, scene_inputs: dict) -> None:
-    outcome["record"]["scene_inputs"] = scene_inputs
+def _commit(writer: DatasetWriter, outcome: dict, counts: Counter, stamp: dict) -> None:
+    """Record an outcome with what every record of the dataset carries (`stamp`: its recording, its scene inputs)."""
+    outcome["record"].update(stamp)
     if outcome["skip"] is None:
         writer.commit(outcome["id"], outcome["record"])
     else:
@@ -246,17 +247,23 @@ def _commit(writer: DatasetWriter, outcome: dict, counts: Counter, scene_inputs:
 
 
 def run_annotate(recording: Recording, out: Path, profile: Profile, *, select: str = "keyframes",
-                 overlays: Path | None = None, backend: str = "local", workers: int = 1, fresh: bool = False) -> dict:
+                 overlays: Path | None = None, backend: str = "local", workers: int = 1, fresh: bool = False,
+                 recording_name: str | None = None) -> dict:
     """Label the selected frames of `recording` (which names its trajectory and calibration) into the dataset
     folder `out`, resuming what a previous run with the same settings left; `overlays` is where pictures go.
 
     One writer per dataset (a lock); resuming with other settings would mix two label sets under one
-    config.yaml, so it is refused unless `fresh` starts the dataset over."""
+    config.yaml, so it is refused unless `fresh` starts the dataset over. Every record names its recording
+    (`recording_name`, else the recording's own name, e.g. GX0042 for a GoPro recording's chapters): the
+    dataset's `recording` column, by which a dataset of many walks is filtered and split."""
     started = time.perf_counter()
     if backend not in BACKENDS:
         raise InputError(f"--backend must be one of {', '.join(BACKENDS)}, not {backend!r}")
     if workers < 1:
         raise InputError("--workers must be at least 1")
+    if recording_name is not None and not SAMPLE_ID.fullmatch(recording_name):
+        raise InputError(f"--recording-name must be a plain name (letters, digits, _ . -), not {recording_name!r}")
+    name = recording_name if recording_name is not None else recording.name
     source, track, camera, up = load_inputs(recording, profile.footsteps)
     if isinstance(source, ImageFolderFrames):
         source.tolerant = True  # an unreadable image becomes a recorded skip, not the end of the run
@@ -283,6 +290,11 @@ def run_annotate(recording: Recording, out: Path, profile: Profile, *, select: s
             raise InputError(f"{out} was labelled with other points or depth images (manifest scene_inputs) than "
                              "these: resuming would mix two in one dataset; pass --fresh to start over, or use "
                              "another folder")
+        others = {r.get("recording") for r in writer.records + writer.skipped} - {None, name}
+        if others:
+            raise InputError(f"{out} holds labels of the recording {sorted(others)[0]}, not {name}: resuming would "
+                             "mix two recordings in one dataset; pass --fresh to start over, or use another folder")
+        stamp = {"recording": name, "scene_inputs": inputs}
         dump_config(profile, Path(out) / "config.yaml")
         remaining = sorted(i for i in chosen if f"frame_{i:06d}" not in writer.done)
         counts: Counter = Counter()
@@ -291,12 +303,12 @@ def run_annotate(recording: Recording, out: Path, profile: Profile, *, select: s
             if labeller is not None:
                 for outcomes in labeller.label_frames(source, set(remaining)) if remaining else ():
                     for outcome in outcomes:
-                        _commit(writer, outcome, counts, inputs)
+                        _commit(writer, outcome, counts, stamp)
                     progress.advance(len(outcomes))
             elif remaining:
                 for outcomes in _ray_chunks(remaining, workers, labeller_args, recording):
                     for outcome in outcomes:
-                        _commit(writer, outcome, counts, inputs)
+                        _commit(writer, outcome, counts, stamp)
                     progress.advance(len(outcomes))
         if profile.confidence.neighbour_agreement > 0:
             add_neighbour_agreement(writer, chunks, profile)

@@ -2,7 +2,9 @@
 and from `egotrav annotate` masks/<id>.png (the prompt mask before semantic refinement, 0 or 255) and
 overlays/<id>.png; review.jsonl holds a person's decisions from `egotrav review`. metadata.jsonl pairs each
 image with its label for Hugging Face `datasets` (`load_dataset("imagefolder", data_dir=DATASET)` gives
-`image`, `label`, and the frame, timestamp and confidence), rewritten from the manifest on every open.
+`image`, `label`, and the recording, frame, timestamp and confidence: `recording` names the walk, so a set of
+many walks is filtered and split by walk; null in a dataset an older egotrav wrote), rewritten from the
+manifest on every open.
 
 Every file is written under a temporary name and renamed, and a sample's manifest line is appended only
 after both of its images are in place, so a run killed at any moment leaves no half sample: on reopening,
@@ -112,7 +114,7 @@ def hugging_face_row(record: dict) -> dict:
     """A manifest record as a line of metadata.jsonl: `file_name` becomes the `image` column and
     `label_file_name` the `label` column of an imagefolder dataset."""
     row = {"file_name": f"images/{record['id']}.png", "label_file_name": f"labels/{record['id']}.png"}
-    return row | {key: record.get(key) for key in ("id", "frame", "timestamp", "confidence")}
+    return row | {key: record.get(key) for key in ("id", "recording", "frame", "timestamp", "confidence")}
 
 
 def _first_of_each(records) -> list[dict]:

@@ -1,4 +1,9 @@
-"""Samples of one or more dataset folders as tensors, with a stored, repeatable train/validation split."""
+"""Samples of one or more dataset folders (or of a campaign folder's labelled recordings) as tensors, with a
+stored, repeatable train/validation split: of the samples at random, or of whole recordings.
+
+A sample's name is "<recording>/<sample id>": a campaign's recording name, or a plain dataset folder's name
+(each folder one recording). Neighbouring frames of one walk look alike, so a split by recording is the one
+whose validation loss says how the estimator does on a walk it has not seen."""
 
 from __future__ import annotations
 
@@ -11,15 +16,63 @@ import torch
 from torch.utils.data import Dataset
 
 from egotrav.errors import InputError
-from egotrav.io.dataset import DatasetReader
+from egotrav.files import read_json
+from egotrav.io.dataset import DatasetReader, checked_id
 from egotrav.logs import Progress
 from egotrav.review import decisions
 from egotrav.model.preprocess import preprocess, resize_shorter
 
 
+#: A campaign folder (`egotrav campaign --out DIR`) holds this file, listing its recordings and their datasets.
+CAMPAIGN_FILE = "campaign.json"
+
+
+@dataclass(frozen=True)
+class TrainingRecording:
+    name: str  # the campaign's name of the recording, or the dataset folder's name
+    dataset: Path
+
+
+def training_recordings(folders: list[Path]) -> tuple[list[TrainingRecording], dict[str, str]]:
+    """The recordings to train on with their dataset folders: a campaign folder's recordings whose status is
+    "labelled" (never one left out), and each plain dataset folder as one recording named after it; and the
+    campaign's recordings left out, by name, with their reason."""
+    recordings, left_out = [], {}
+    for folder in map(Path, folders):
+        if not (folder / CAMPAIGN_FILE).is_file():
+            recordings.append(TrainingRecording(folder.name, folder))
+            continue
+        campaign = folder / CAMPAIGN_FILE
+        listed = read_json(campaign, "campaign")
+        entries = listed.get("recordings") if isinstance(listed, dict) else None
+        if not isinstance(entries, list) or not all(isinstance(e, dict) for e in entries):
+            raise InputError(f"{campaign} lists no recordings (a 'recordings' list of objects): it is not a campaign "
+                             "egotrav wrote")
+        labelled = []
+        for number, entry in enumerate(entries, start=1):
+            name = checked_id(entry.get("name"), f"recording {number} of {campaign}")
+            if entry.get("status") != "labelled":
+                left_out[name] = str(entry.get("reason") or entry.get("status"))
+            elif not isinstance(entry.get("dataset"), str):
+                raise InputError(f"recording {name} of {campaign} is labelled but names no dataset folder")
+            else:
+                labelled.append(TrainingRecording(name, folder / entry["dataset"]))
+        if not labelled:
+            raise InputError(f"no recording of the campaign {folder} is labelled, so none can be trained on "
+                             f"(left out: {'; '.join(f'{k}: {v}' for k, v in left_out.items()) or 'none listed'})")
+        recordings += labelled
+    names = [r.name for r in recordings]
+    twice = next((n for n in names if names.count(n) > 1), None)
+    if twice is not None:
+        raise InputError(f"two of the recordings given are named {twice} "
+                         f"({' and '.join(str(r.dataset) for r in recordings if r.name == twice)}): a sample's name "
+                         "begins with its recording's, so each recording needs a name of its own")
+    return recordings, left_out
+
+
 @dataclass(frozen=True)
 class TrainingSample:
-    name: str  # dataset folder name / sample id: unique across the datasets of a run
+    name: str  # recording name / sample id: unique across the recordings of a run
     image: Path
     label: Path
     confidence: float | None  # the label's confidence from annotate, when it recorded one
@@ -27,11 +80,12 @@ class TrainingSample:
 
 def list_samples(folders: list[Path], min_confidence: float | None = None,
                  by_confidence: bool = False) -> tuple[list[TrainingSample], dict]:
-    """The samples of the dataset folders to train on, in manifest order, and how many were left out:
+    """The samples of the dataset (or campaign) folders to train on, in manifest order, and how many were left out:
     those a person rejected in `egotrav review`, and those below `min_confidence`. With a threshold or
     `by_confidence` (a loss weighted by it) every sample kept must have a confidence."""
     samples, left_out = [], {"rejected in review": 0, "below min_confidence": 0}
-    for folder in folders:
+    for recording in training_recordings(folders)[0]:
+        folder = recording.dataset
         reader = DatasetReader(folder)
         rejected = {key for key, decision in decisions(folder).items() if decision == "rejected"}
         unknown = [s.id for s in reader.samples if s.record.get("confidence") is None and s.id not in rejected]
@@ -47,7 +101,7 @@ def list_samples(folders: list[Path], min_confidence: float | None = None,
             if min_confidence is not None and confidence < min_confidence:
                 left_out["below min_confidence"] += 1
                 continue
-            samples.append(TrainingSample(f"{Path(folder).name}/{sample.id}", sample.image, sample.label, confidence))
+            samples.append(TrainingSample(f"{recording.name}/{sample.id}", sample.image, sample.label, confidence))
     if not samples:
         raise InputError(f"no sample of {', '.join(map(str, folders))} is left to train on (left out: {left_out})")
     _check_readable(samples)
@@ -83,6 +137,20 @@ def split(names: list[str], val_fraction: float, seed: int) -> dict[str, list[st
     if count >= len(names):
         raise InputError(f"{len(names)} samples are too few for a validation fraction of {val_fraction}")
     return {"train": sorted(names[i] for i in order[count:]), "val": sorted(names[i] for i in order[:count])}
+
+
+def split_by_recording(names: list[str], count: int, seed: int) -> dict[str, list[str]]:
+    """`count` whole recordings, drawn at random, held out for validation (a name begins with its recording's),
+    and which recordings went where."""
+    recording = {name: name.split("/", 1)[0] for name in names}
+    recordings = sorted(set(recording.values()))
+    if count >= len(recordings):
+        raise InputError(f"--val-recordings {count} would hold out every one of the {len(recordings)} recordings with "
+                         f"samples ({', '.join(recordings)}), leaving none to train on: give at most {len(recordings) - 1}")
+    held = {recordings[i] for i in np.random.default_rng(seed).permutation(len(recordings))[:count]}
+    return {"train": sorted(n for n in names if recording[n] not in held),
+            "val": sorted(n for n in names if recording[n] in held),
+            "recordings": {"train": sorted(set(recordings) - held), "val": sorted(held)}}
 
 
 class TraversabilityDataset(Dataset):

@@ -1,6 +1,7 @@
 """`egotrav train`: seeded, resumable fine-tuning, one process or many (torchrun, DDP: NCCL on GPUs, gloo on CPUs).
 
-A run folder holds `split.json` (the train/validation names and what was left out), `config.yaml`,
+A run folder holds `split.json` (the train/validation names, "<recording>/<sample id>", with the recordings on
+each side when split by recording, and what was left out: samples, and a campaign's recordings), `config.yaml`,
 `metrics.csv` (one row per epoch; `steps` may cut the last one short) and TensorBoard events, `curve.png`,
 `last/` and `best/` (Hugging Face model folders); `last/` also holds `training_state.safetensors` +
 `training_state.json` (optimizer, random state, epoch and the batches done in it, the steps and the metrics
@@ -38,7 +39,7 @@ from egotrav.io.lock import exclusive
 from egotrav.logs import Progress
 from egotrav.model.estimator import TraversabilityEstimator, create_estimator
 from egotrav.train.augment import Augment
-from egotrav.train.data import TraversabilityDataset, list_samples, split
+from egotrav.train.data import TraversabilityDataset, list_samples, split, split_by_recording, training_recordings
 from egotrav.train.loss import metrics, per_sample_loss
 
 METRICS_HEADER = ["epoch", "train_loss", "val_loss", "val_iou", "val_rmse", "seconds"]
@@ -130,6 +131,8 @@ def train(datasets: list[Path], out: Path, config: TrainConfig, resume: bool = F
     if config.batch_size % world:
         raise InputError(f"--batch-size {config.batch_size} does not split over {world} processes")
     samples, left_out = list_samples(datasets, config.min_confidence, config.weight_by_confidence)
+    # A new run's split is drawn (and refused, when it cannot be) before the model loads.
+    new_split = None if resume else _split(samples, left_out, training_recordings(datasets)[1], config)
     with exclusive(out, "this training run") if rank == 0 else contextlib.nullcontext():
         if rank == 0:
             _check_folder(out, config, resume, fresh)
@@ -145,16 +148,22 @@ def train(datasets: list[Path], out: Path, config: TrainConfig, resume: bool = F
             _clear_run(out)
         if dist.is_initialized():
             dist.barrier()
-        return _train(model, samples, left_out, out, config, resume, rank, world)
+        return _train(model, samples, left_out, new_split, out, config, resume, rank, world)
 
 
-def _train(model, samples, left_out: dict, out: Path, config: TrainConfig, resume: bool, rank: int,
-           world: int) -> dict:
+def _split(samples, left_out: dict, recordings_left_out: dict, config: TrainConfig) -> dict:
+    """What split.json holds: whole recordings held out (val_recordings), else a fraction of the samples at random,
+    and what was left out (samples, and a campaign's recordings with their reasons)."""
+    names = [sample.name for sample in samples]
+    parts = (split_by_recording(names, config.val_recordings, config.seed) if config.val_recordings is not None
+             else split(names, config.val_fraction, config.seed))
+    return parts | {"left_out": left_out, "recordings_left_out": recordings_left_out}
+
+
+def _train(model, samples, left_out: dict, new_split: dict | None, out: Path, config: TrainConfig, resume: bool,
+           rank: int, world: int) -> dict:
     by_name = {sample.name: sample for sample in samples}
-    if resume:
-        parts = read_json(out / "split.json", "split")
-    else:
-        parts = {**split(list(by_name), config.val_fraction, config.seed), "left_out": left_out}
+    parts = read_json(out / "split.json", "split") if new_split is None else new_split
     missing = [name for name in parts["train"] + parts["val"] if name not in by_name]
     if missing:
         raise InputError(f"the run in {out} trained on {missing[0]}, which the datasets no longer hold: train with "
