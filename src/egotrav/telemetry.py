@@ -12,7 +12,8 @@ from pathlib import Path
 import numpy as np
 
 from egotrav.geometry import gps_to_local
-from egotrav.io.gopro import GoProTelemetry, gyro_gravity_residual, read_gopro_telemetry
+from egotrav.io.chapters import ChapterFrames, chapters_beside
+from egotrav.io.gopro import GoProTelemetry, gyro_gravity_residual, read_gopro_telemetry, read_recording_telemetry
 from egotrav.files import write_json
 from egotrav.io.imu import timed_columns, write_csv, write_imu_csv
 from egotrav.io.rosbag import BagFrames, read_bag_imu
@@ -72,9 +73,11 @@ def summarise(telemetry: GoProTelemetry) -> dict:
 
 
 def run_telemetry(video: str | Path, out: str | Path) -> dict:
-    """The telemetry stage: CSV files, a summary (telemetry.json) and a picture (telemetry.png) in `out`."""
+    """The telemetry stage: CSV files, a summary (telemetry.json) and a picture (telemetry.png) in `out`; given
+    one chapter of a GoPro recording, every chapter's, joined on the recording's clock."""
     out = Path(out)
-    telemetry = read_gopro_telemetry(video)
+    files = chapters_beside(Path(video))
+    telemetry = read_recording_telemetry(ChapterFrames(files)) if len(files) > 1 else read_gopro_telemetry(video)
     summary = write_telemetry(telemetry, out)
     plot_telemetry(telemetry, out / "telemetry.png")
     write_json(out / "telemetry.json", summary)

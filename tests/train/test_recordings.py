@@ -71,7 +71,8 @@ def test_a_campaign_with_nothing_labelled_is_one_sentence(tmp_path):
     (tmp_path / "campaign.json").write_text(json.dumps({"recordings": [
         {"name": "a", "path": "a.mp4", "status": "left out", "reason": "too short", "poses": "poses/a",
          "dataset": "datasets/a"}]}))
-    with pytest.raises(InputError, match="no recording of the campaign .* is labelled, so none can be trained on .left out: a: too short"):
+    with pytest.raises(InputError, match="no recording of the campaign .* is labelled, so none can be trained on "
+                                         ".left out: a: too short"):
         training_recordings([tmp_path])
 
 

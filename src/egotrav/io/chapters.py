@@ -80,7 +80,8 @@ def checked_chapters(paths) -> list[Path]:
         chapter = chapter_of(path)
         if chapter is None:
             raise InputError(f"{path} is not named as a GoPro chapter (GX010042.MP4, GH020042.MP4, GOPR0042.MP4, "
-                             "GP010042.MP4): several files make one recording only as the chapters of a GoPro recording")
+                             "GP010042.MP4): several files make one recording only as the chapters of a GoPro "
+                             "recording")
         chapters.append(chapter)
     names = sorted({c.recording for c in chapters})
     if len(names) > 1:
@@ -100,7 +101,8 @@ def ordered(chapters: list[Chapter], where: str, advice: str) -> list[Path]:
     missing = sorted(set(range(1, max(numbers) + 1)) - set(numbers))
     if missing:
         raise InputError(f"chapter {missing[0]} of GoPro recording {chapters[0].recording} is missing {where} "
-                         f"(found chapters {', '.join(map(str, numbers))}), which would leave a hole in its clock: {advice}")
+                         f"(found chapters {', '.join(map(str, numbers))}), which would leave a hole in its clock: "
+                         f"{advice}")
     return [c.path for c in chapters]
 
 
@@ -116,7 +118,8 @@ class ChapterFrames(VideoFrames):
                 raise InputError(f"{chapter.path.name} is {chapter.width}x{chapter.height} at {chapter.fps:g} fps but "
                                  f"{first.path.name} is {first.width}x{first.height} at {first.fps:g} fps: they are "
                                  "not chapters of one recording")
-        self.path, self.width, self.height, self.fps, self.metadata = first.path, first.width, first.height, first.fps, first.metadata
+        self.path, self.width, self.height, self.fps = first.path, first.width, first.height, first.fps
+        self.metadata = first.metadata
         declared = [chapter.declared_frames for chapter in self.chapters]
         self.declared_frames = sum(declared) if all(declared) else None
         self.offsets = [float(t) for t in np.cumsum([0.0] + [chapter.duration for chapter in self.chapters[:-1]])]
@@ -135,7 +138,8 @@ class ChapterFrames(VideoFrames):
         return times
 
 
-def write_chapters(video: Path, folder: Path, starts_s: list[float], name: str = "GX{chapter:02d}0042.MP4") -> list[Path]:
+def write_chapters(video: Path, folder: Path, starts_s: list[float],
+                   name: str = "GX{chapter:02d}0042.MP4") -> list[Path]:
     """Cut a GoPro MP4 into chapter files named as a GoPro names them, without re-encoding: its video and its
     GPMF telemetry track (audio and the other tracks are left out), each chapter's clock starting at 0. Chapter
     k+1 starts at the first moment at or after `starts_s[k]` where a video keyframe and a telemetry payload both
@@ -147,8 +151,9 @@ def write_chapters(video: Path, folder: Path, starts_s: list[float], name: str =
         streams = [source.streams.video[0],
                    *[s for s in source.streams.data if "GoPro MET" in s.metadata.get("handler_name", "")]]
         packets = [p for p in source.demux(*streams) if p.dts is not None]
-        shared = sorted(set.intersection(*({round(float(p.pts * p.time_base), 6) for p in packets
-                                            if p.stream.index == stream.index and p.is_keyframe} for stream in streams)))
+        keyframes = [{round(float(p.pts * p.time_base), 6) for p in packets
+                      if p.stream.index == stream.index and p.is_keyframe} for stream in streams]
+        shared = sorted(set.intersection(*keyframes))
         cuts = [0.0] + [next((t for t in shared if t >= start), None) for start in starts_s] + [float("inf")]
         if None in cuts or len(set(cuts)) < len(cuts):
             raise InputError(f"{video} has no distinct keyframe where a telemetry payload starts at or after each of "

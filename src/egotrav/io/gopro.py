@@ -169,7 +169,8 @@ def join_chapters(parts: list[GoProTelemetry], offsets: list[float], names: list
     for k in range(1, len(parts)):
         step = (offsets[k] + parts[k].imu.t[0]) - (offsets[k - 1] + parts[k - 1].imu.t[-1])
         if step <= 0 or step > MAX_JOINT_GAP_SAMPLES * interval:
-            what = f"overlaps the one before by {-step:.3f} s" if step <= 0 else f"starts {step:.3f} s after the one before ends"
+            what = (f"overlaps the one before by {-step:.3f} s" if step <= 0
+                    else f"starts {step:.3f} s after the one before ends")
             raise InputError(f"the IMU of chapter {names[k]} {what}, so {names[k - 1]} and {names[k]} are not one "
                              "continuous recording (a chapter cut or edited?)")
 
@@ -180,12 +181,13 @@ def join_chapters(parts: list[GoProTelemetry], offsets: list[float], names: list
         return np.concatenate([getattr(part, field) for part in parts])
 
     imu = ImuSamples(np.concatenate([part.imu.t + offset for part, offset in zip(parts, offsets)]),
-                     np.concatenate([part.imu.accel for part in parts]), np.concatenate([part.imu.gyro for part in parts]))
+                     np.concatenate([part.imu.accel for part in parts]),
+                     np.concatenate([part.imu.gyro for part in parts]))
     tracks = [(part.gps, offset) for part, offset in zip(parts, offsets) if part.gps is not None]
     gps = None
     if tracks:
-        gps = GpsTrack(*(np.concatenate([getattr(track, name) + (offset if name == "t" else 0) for track, offset in tracks])
-                         for name in ("t", "lat", "lon", "alt", "speed")),
+        gps = GpsTrack(*(np.concatenate([getattr(track, name) + (offset if name == "t" else 0)
+                                         for track, offset in tracks]) for name in ("t", "lat", "lon", "alt", "speed")),
                        max(track.fix for track, _ in tracks), float(np.median([track.dop for track, _ in tracks])))
     first = parts[0]
     return GoProTelemetry(imu, joined("gravity_t"), stacked("gravity"), joined("orientation_t"), stacked("orientation"),

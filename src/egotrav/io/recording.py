@@ -2,8 +2,8 @@
 the verbs after `poses`) the camera trajectory and calibration with their formats.
 
 A video carries its own clock (a GoPro recording split into chapter files is one video: given one chapter,
-its siblings in the same folder are found and joined, see egotrav.io.chapters); an image folder needs a times file or a frame rate; a ROS bag needs its
-image topic (and its IMU topic for metric scale). `egotrav poses` writes the recording into poses.json,
+its siblings in the same folder are found and joined, see egotrav.io.chapters); an image folder needs a
+times file or a frame rate; a ROS bag needs its image topic (and its IMU topic for metric scale). `egotrav poses` writes the recording into poses.json,
 so a later verb given the poses folder reads the same frames on the same clock without the flags being
 repeated, and takes the trajectory and calibration from that folder.
 """
@@ -60,7 +60,8 @@ class Recording(BaseModel):
         """`path` may be a list of files: one is the recording, several are a GoPro recording's chapters."""
         if isinstance(values, dict) and isinstance(values.get("path"), (list, tuple)):
             files = list(values["path"])
-            values = {**values, "path": files[0] if files else None, "chapters": tuple(files) if len(files) > 1 else None}
+            values = {**values, "path": files[0] if files else None,
+                      "chapters": tuple(files) if len(files) > 1 else None}
         return values
 
     @property
@@ -92,9 +93,9 @@ class Recording(BaseModel):
     def clock(self) -> Recording:
         """Only where the frames and their clock come from, with absolute paths: what poses.json keeps."""
         files = self.video_files() if self.path.is_file() else [self.path]
-        return Recording(path=files[0].resolve(), chapters=tuple(f.resolve() for f in files) if len(files) > 1 else None,
-                         times=self.times.resolve() if self.times else None, fps=self.fps,
-                         image_topic=self.image_topic, imu_topic=self.imu_topic)
+        chapters = tuple(f.resolve() for f in files) if len(files) > 1 else None
+        return Recording(path=files[0].resolve(), chapters=chapters, times=self.times.resolve() if self.times else None,
+                         fps=self.fps, image_topic=self.image_topic, imu_topic=self.imu_topic)
 
     def same_source(self, other: Recording) -> bool:
         mine, theirs = self.clock(), other.clock()
