@@ -328,6 +328,10 @@ CASES = {
     # poses
     "poses: no such recording": (lambda w, t: poses(w, t, recording=t / "nowhere"), ["does not exist"]),
     "poses: text as video": (lambda w, t: poses(w, t, recording=text(t, "clip.mp4", "hello")), ["clip.mp4"]),
+    "poses: a GoPro chapter missing": (lambda w, t: poses(w, t, recording=[text(t, f"GX0{k}0042.MP4", "") for k in (1, 3)][1]),
+                                       ["chapter 2 of GoPro recording GX0042 is missing"]),
+    "poses: chapters of two recordings": (lambda w, t: ["poses", text(t, "GX010042.MP4", ""), text(t, "GX020043.MP4", ""),
+                                                        "--out", t / "out"], ["GX0042, GX0043"]),
     "poses: negative height": (lambda w, t: poses(w, t, "--height", -1.65), ["--height"]),
     "poses: nan height": (lambda w, t: poses(w, t, "--height", "nan"), ["--height"]),
     "poses: unknown backend": (lambda w, t: poses(w, t, "--height", 1.5, "--backend", "spark"), ["--backend", "local, ray"]),
@@ -391,6 +395,7 @@ CASES = {
     "annotate: list past the clip": (lambda w, t: annotate(w, t, "--select", frame_list(t, "0\n500\n")), ["500"]),
     "annotate: list missing": (lambda w, t: annotate(w, t, "--select", f"list:{t / 'none.txt'}"), ["does not exist"]),
     "annotate: list of words": (lambda w, t: annotate(w, t, "--select", frame_list(t, "first\n")), ["l.txt"]),
+    "annotate: recording name a path": (lambda w, t: annotate(w, t, "--recording-name", "../walk"), ["--recording-name"]),
     "annotate: empty list": (lambda w, t: annotate(w, t, "--select", frame_list(t, "")), ["no frame"]),
     "annotate: every zero": (lambda w, t: annotate(w, t, "--select", "every:0"), ["--select"]),
     "annotate: unknown selection": (lambda w, t: annotate(w, t, "--select", "best"), ["--select"]),
@@ -428,6 +433,7 @@ CASES = {
     "telemetry: bag without imu topic": (lambda w, t: ["telemetry", bag(t), "--out", t / "out"], ["--imu-topic"]),
     # train
     "train: no such dataset": (lambda w, t: train(w, t, dataset=t / "none"), ["does not exist"]),
+    "train: every recording for validation": (lambda w, t: train(w, t, "--val-recordings", 1), ["--val-recordings 1"]),
     "train: cut manifest line": (lambda w, t: train(w, t, dataset=dataset_with_manifest(w, t, first_manifest_line(w)[:40] + "\n")), ["manifest.jsonl"]),
     "train: random bytes manifest": (lambda w, t: train(w, t, dataset=dataset_with_manifest(w, t, bytes(range(256)))), ["manifest.jsonl"]),
     "train: id climbing out": (lambda w, t: train(w, t, dataset=dataset_with_manifest(w, t, first_manifest_line(w).replace('"frame_000000"', '"../../etc/passwd"'))), ["../../etc/passwd"]),
