@@ -81,7 +81,8 @@ def test_the_runs_split_json_holds_whole_recordings_out(campaign, tmp_path):
     summary = train([campaign], tmp_path / "run", config)
     parts = json.loads((tmp_path / "run" / "split.json").read_text())
     (held,) = parts["recordings"]["val"]
-    assert summary["val_samples"] == 3 and all(name.startswith(f"{held}/") for name in parts["val"])
+    assert summary["val_samples"] == 3 and summary["val_recordings"] == [held]
+    assert all(name.startswith(f"{held}/") for name in parts["val"])
     assert sorted(parts["recordings"]["train"] + [held]) == ["GX0042", "walk_b", "walk_c"]
     assert parts["recordings_left_out"] == {"bad_walk": "the gravity check failed"}
 

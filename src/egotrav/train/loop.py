@@ -244,7 +244,7 @@ def _train(model, samples, left_out: dict, new_split: dict | None, out: Path, co
     return {"epochs_run": epochs_run, "steps": state["steps"], "stopped_by": "time_budget" if capped else
             "steps" if _steps_done(state, config) else "epochs", "best_val_loss": state["best_val_loss"],
             "train_samples": len(train_set), "val_samples": len(val_set), "left_out": sum(left_out.values()),
-            "world_size": world}
+            **({"val_recordings": parts["recordings"]["val"]} if "recordings" in parts else {}), "world_size": world}
 
 
 def _steps_done(state: dict, config: TrainConfig) -> bool:
