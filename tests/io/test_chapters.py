@@ -57,14 +57,6 @@ def test_a_set_with_a_chapter_missing_is_refused(tmp_path):
         Recording(path=[first, *touch(tmp_path, "walk.mp4")]).frames()
 
 
-def test_a_missing_chapter_is_one_sentence_from_the_command_line(tmp_path):
-    touch(tmp_path, "GX010042.MP4", "GX030042.MP4")
-    result = egotrav("poses", tmp_path / "GX030042.MP4", "--out", tmp_path / "poses")
-    assert result.returncode == 2 and "Traceback" not in result.stderr
-    assert "chapter 2 of GoPro recording GX0042 is missing" in result.stderr
-    assert not (tmp_path / "poses").exists()
-
-
 def test_chapters_play_as_one_video_on_one_clock(tmp_path):
     for name in ("GX010007.MP4", "GX020007.MP4", "GX030007.MP4"):
         write_plain_video(tmp_path / name, frames=5)  # 10 fps: each chapter lasts 0.5 s

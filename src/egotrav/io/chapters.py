@@ -53,7 +53,7 @@ def recording_name(path: Path) -> str:
     """A recording's name: its GoPro recording (GX0042) for a chapter file, else the file's stem or the folder's
     name; what the dataset's `recording` column holds."""
     chapter = chapter_of(path)
-    return chapter.recording if chapter else (Path(path).stem if Path(path).suffix else Path(path).name)
+    return chapter.recording if chapter else (Path(path).name if Path(path).is_dir() else Path(path).stem)
 
 
 def chapters_beside(path: Path) -> list[Path]:
