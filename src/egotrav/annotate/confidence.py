@@ -102,7 +102,8 @@ def combine(signals: dict[str, float | None], config: ConfidenceConfig) -> float
         return None
     total = sum(weights[name] for name in present)
     score = sum(weights[name] * value for name, value in present.items()) / total
-    return float(min([score] + [signals[name] for name in config.caps if signals.get(name) is not None]))
+    caps = [cap for name in config.caps if (cap := signals.get(name)) is not None]
+    return float(min([score, *caps]))
 
 
 def visibility(visible: int, hidden: int) -> float | None:

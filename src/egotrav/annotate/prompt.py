@@ -223,7 +223,7 @@ class SamSegmenter:
         frame with several prompt sets) is embedded once."""
         import torch
 
-        slot = {}  # id(image) -> its row among the embedded images
+        slot: dict[int, int] = {}  # id(image) -> its row among the embedded images
         for image in images:
             slot.setdefault(id(image), len(slot))
         unique = list({id(image): image for image in images}.values())

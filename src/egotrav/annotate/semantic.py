@@ -50,7 +50,7 @@ def read_class_map(name_or_path: str, class_names: list[str] | None = None) -> d
         known = {n.lower() for n in class_names}
         scores = {path.stem: sum(n.lower() in known for names in _read(path).values() for n in names)
                   for path in sorted(CLASS_MAPS.glob("*.yaml"))}
-        best = max(scores, key=scores.get)
+        best = max(scores, key=lambda stem: scores[stem])
         if scores[best] == 0:
             raise InputError("no shipped class map matches the model's class names: pass --class-map FILE")
         return _read(CLASS_MAPS / f"{best}.yaml")

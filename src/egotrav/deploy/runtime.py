@@ -228,7 +228,7 @@ class TraversabilityRuntime:
                 except InputError as error:
                     refusal = refusal or error
         if not candidates:
-            raise refusal
+            raise refusal or InputError(f"no backend can serve {path}")
         return candidates
 
     @staticmethod

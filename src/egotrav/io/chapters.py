@@ -121,7 +121,7 @@ class ChapterFrames(VideoFrames):
         self.path, self.width, self.height, self.fps = first.path, first.width, first.height, first.fps
         self.metadata = first.metadata
         declared = [chapter.declared_frames for chapter in self.chapters]
-        self.declared_frames = sum(declared) if all(declared) else None
+        self.declared_frames = sum(d for d in declared if d) if all(declared) else None
         self.offsets = [float(t) for t in np.cumsum([0.0] + [chapter.duration for chapter in self.chapters[:-1]])]
         self.duration = self.offsets[-1] + self.chapters[-1].duration
 

@@ -146,7 +146,7 @@ def read_recording_telemetry(source: VideoFrames) -> GoProTelemetry:
 
     if not isinstance(source, ChapterFrames):
         return read_gopro_telemetry(source.path)
-    parts = []
+    parts: list[GoProTelemetry | None] = []
     for chapter in source.chapters:
         try:
             parts.append(read_gopro_telemetry(chapter.path))
@@ -158,7 +158,8 @@ def read_recording_telemetry(source: VideoFrames) -> GoProTelemetry:
         bare = source.chapters[parts.index(None)].path.name
         raise InputError(f"chapter {bare} has no GoPro telemetry track while the other chapters have one: the "
                          "recording's IMU would have a hole there (a re-encoded chapter?)")
-    return join_chapters(parts, source.offsets, [chapter.path.name for chapter in source.chapters])
+    return join_chapters([part for part in parts if part is not None], source.offsets,
+                         [chapter.path.name for chapter in source.chapters])
 
 
 def join_chapters(parts: list[GoProTelemetry], offsets: list[float], names: list[str]) -> GoProTelemetry:
@@ -186,9 +187,11 @@ def join_chapters(parts: list[GoProTelemetry], offsets: list[float], names: list
     tracks = [(part.gps, offset) for part, offset in zip(parts, offsets) if part.gps is not None]
     gps = None
     if tracks:
-        gps = GpsTrack(*(np.concatenate([getattr(track, name) + (offset if name == "t" else 0)
-                                         for track, offset in tracks]) for name in ("t", "lat", "lon", "alt", "speed")),
-                       max(track.fix for track, _ in tracks), float(np.median([track.dop for track, _ in tracks])))
+        t, lat, lon, alt, speed = (np.concatenate([getattr(track, name) + (offset if name == "t" else 0)
+                                                   for track, offset in tracks])
+                                   for name in ("t", "lat", "lon", "alt", "speed"))
+        gps = GpsTrack(t, lat, lon, alt, speed, max(track.fix for track, _ in tracks),
+                       float(np.median([track.dop for track, _ in tracks])))
     first = parts[0]
     return GoProTelemetry(imu, joined("gravity_t"), stacked("gravity"), joined("orientation_t"), stacked("orientation"),
                           joined("image_orientation_t"), stacked("image_orientation"), gps, joined("frame_times"),

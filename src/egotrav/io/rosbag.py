@@ -76,8 +76,8 @@ def _image(msgtype: str, message, where: str) -> np.ndarray:
         raise InputError(f"{where} is not a whole {message.encoding} image: {width}x{height} pixels need rows (step) "
                          f"of at least {row} bytes and {height} of them, but its step is {step} and it holds "
                          f"{len(message.data)} bytes")
-    pixels = np.asarray(message.data[: height * step], dtype=np.uint8).reshape(height, step)
-    pixels = pixels[:, :row].reshape(height, width, -1)
+    rows = np.asarray(message.data[: height * step], dtype=np.uint8).reshape(height, step)
+    pixels = rows[:, :row].reshape(height, width, -1)
     convert = {"mono8": cv2.COLOR_GRAY2BGR, "rgb8": cv2.COLOR_RGB2BGR, "bgra8": cv2.COLOR_BGRA2BGR, "rgba8": cv2.COLOR_RGBA2BGR}
     return cv2.cvtColor(pixels, convert[message.encoding]) if message.encoding in convert else pixels.copy()
 
@@ -87,7 +87,8 @@ class BagFrames:
 
     def __init__(self, path: str | Path, topic: str):
         self.path, self.topic = Path(path), topic
-        self.height = self.width = None  # the first image's, which every later one must have
+        self.height: int | None = None  # the first image's, which every later one must have
+        self.width: int | None = None
         first = next(iter(self), None)
         if first is None:
             raise InputError(f"{topic} in {path} holds no images")
@@ -186,7 +187,7 @@ class BagRGBD:
         following = next(depths, None)
         for index, (msgtype, message) in enumerate(_messages(self.path, self.rgb_topic, IMAGE_TYPES)):
             stamp = _stamp(message)
-            while following is not None and abs(following[0] - stamp) <= abs(current[0] - stamp):
+            while following is not None and current is not None and abs(following[0] - stamp) <= abs(current[0] - stamp):
                 current, following = following, next(depths, None)
             if current is None or abs(current[0] - stamp) > self.tolerance:
                 self.skipped += 1
@@ -198,7 +199,9 @@ class BagRGBD:
 def read_bag_trajectory(path: str | Path, topic: str, camera_frame: str) -> Trajectory:
     """The camera's trajectory from a topic of nav_msgs/Odometry (the pose of its child_frame_id, carried to
     the camera by the bag's /tf_static) or of geometry_msgs/PoseStamped (taken as the camera's own pose)."""
-    times, poses, child = [], [], None
+    times: list[float] = []
+    poses: list[np.ndarray] = []
+    child = None
     for msgtype, message in _messages(Path(path), topic, POSE_TYPES):
         pose = message.pose if msgtype.endswith("PoseStamped") else message.pose.pose
         if msgtype.endswith("Odometry"):
@@ -206,7 +209,7 @@ def read_bag_trajectory(path: str | Path, topic: str, camera_frame: str) -> Traj
         q, t = pose.orientation, pose.position
         if not times or _stamp(message) > times[-1]:  # a repeated stamp adds nothing
             times.append(_stamp(message))
-            poses.append(make_pose(Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix(), [t.x, t.y, t.z]))
+            poses.append(make_pose(Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix(), np.array([t.x, t.y, t.z])))
     if not times:
         raise InputError(f"{topic} in {path} holds no poses")
     trajectory = Trajectory(np.array(times), np.array(poses), source=f"{topic} in {path}")

@@ -172,7 +172,7 @@ def _check_one_size(files: list[Path]) -> None:
 
     from PIL import Image
 
-    sizes = {}
+    sizes: dict[tuple[int, int], Path] = {}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # a very large image: the decoder is what reads it
         for path in files:

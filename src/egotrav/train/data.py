@@ -98,7 +98,7 @@ def list_samples(folders: list[Path], min_confidence: float | None = None,
             if sample.id in rejected:
                 left_out["rejected in review"] += 1
                 continue
-            if min_confidence is not None and confidence < min_confidence:
+            if min_confidence is not None and confidence is not None and confidence < min_confidence:
                 left_out["below min_confidence"] += 1
                 continue
             samples.append(TrainingSample(f"{recording.name}/{sample.id}", sample.image, sample.label, confidence))
