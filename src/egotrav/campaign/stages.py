@@ -1,0 +1,67 @@
+"""The two stages a campaign runs per recording, through the stages' own entry points: the one place that
+knows their names and arguments (so a renamed entry point is adapted here alone)."""
+
+from __future__ import annotations
+
+import inspect
+from pathlib import Path
+
+from egotrav.annotate.pipeline import run_annotate
+from egotrav.campaign.plan import Settings
+from egotrav.config import load_profile
+from egotrav.errors import InputError
+from egotrav.io.recording import Recording
+from egotrav.poses.pipeline import run_poses
+from egotrav.poses.result import recording_from_poses
+
+#: run_annotate's parameter that writes the recording's name into metadata.jsonl's `recording` column (issue
+#: #21, item 4, added beside this work): passed once run_annotate has it. The one place to change at the merge.
+RECORDING_NAME_PARAMETER = "recording_name"
+
+
+def duration(path: Path, settings: Settings) -> float:
+    """The recording's length in seconds (first to last frame), from its clock alone."""
+    times = recording(path, settings).frames().timestamps()
+    return float(times[-1] - times[0]) if len(times) else 0.0
+
+
+def recording(path: Path, settings: Settings) -> Recording:
+    return Recording(path=path, times=settings.times, fps=settings.fps, image_topic=settings.image_topic,
+                     imu_topic=settings.imu_topic)
+
+
+def poses(path: Path, settings: Settings, out: Path, backend: str = "local", ray_address: str | None = None) -> dict:
+    """`egotrav poses` of one recording into `out` (its finished chunks are not mapped again); the report."""
+    config = section(settings.profile, "poses", keyframes_per_second=settings.keyframes_per_second,
+                     mapper=settings.mapper)
+    return run_poses(recording(path, settings), out, config, calib=settings.calib, calib_format=settings.calib_format,
+                     camera_index=settings.camera, height=settings.height, scale=settings.scale, backend=backend,
+                     ray_address=ray_address)
+
+
+def annotate(name: str, settings: Settings, poses_folder: Path, out: Path, backend: str = "local",
+             fresh: bool = False) -> dict:
+    """`egotrav annotate --poses poses_folder --out out` (resuming what a killed run left unless `fresh`)."""
+    source, height = recording_from_poses(poses_folder, None, settings.accept_failed_checks)
+    profile = load_profile(settings.profile)
+    profile = profile.model_copy(update={
+        "footsteps": section(settings.profile, "footsteps", height=height),
+        "prompt": section(settings.profile, "prompt", model=settings.prompt_model),
+        "refine": section(settings.profile, "refine", semantic_model=settings.semantic_model,
+                          class_map=settings.class_map)})
+    named = {RECORDING_NAME_PARAMETER: name} if RECORDING_NAME_PARAMETER in inspect.signature(run_annotate).parameters else {}
+    return run_annotate(source, out, profile, select=settings.select, overlays=out / "overlays" if settings.overlays else None,
+                        backend=backend, fresh=fresh, **named)
+
+
+def section(profile: str, stage: str, **given):
+    """A stage's config from the profile, with the plan's values that are set (not None) in its place."""
+    from pydantic import ValidationError
+
+    base = getattr(load_profile(profile), stage)
+    try:
+        return type(base).model_validate({**base.model_dump(), **{k: v for k, v in given.items() if v is not None}})
+    except ValidationError as error:
+        problem = error.errors()[0]
+        raise InputError(f"{'.'.join(map(str, problem['loc']))} {problem['msg'].lower()} "
+                         f"(got {problem.get('input')!r})") from None
