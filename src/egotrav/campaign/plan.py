@@ -64,7 +64,7 @@ class PlanFile(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     defaults: dict = {}
-    recordings: list[dict] = Field(min_length=1)
+    recordings: list[dict] = Field(min_length=1)  # each validated as an Entry, to name it in a sentence
 
 
 class Planned(BaseModel):
@@ -91,8 +91,6 @@ def read_plan(plan: Path) -> list[Planned]:
     listed = read_yaml(plan, PlanFile, "campaign plan")
     entries = []
     for index, given in enumerate(listed.recordings):
-        if not isinstance(given, dict):
-            raise InputError(f"{plan}: recordings.{index} must be a mapping such as {{path: walk.mp4}}")
         values = {**listed.defaults, **given}
         for key in PATH_KEYS:
             if isinstance(values.get(key), str):
@@ -122,7 +120,7 @@ def _named(entries: list[tuple[str | None, Path, Settings]]) -> list[Planned]:
     taken: set[str] = set()
     planned = []
     for name, path, settings in entries:
-        base = name or re.sub(r"[^A-Za-z0-9_.-]", "_", path.stem if path.is_file() else path.name)
+        base = name or re.sub(r"[^A-Za-z0-9_.-]", "_", path.name if path.is_dir() else path.stem)
         unique, count = base, 1
         while unique in taken:
             count += 1
