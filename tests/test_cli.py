@@ -12,7 +12,7 @@ from egotrav.synthetic import SyntheticWalk
 
 from .io.test_video import write_plain_video
 
-VERBS = ["poses", "footsteps", "annotate", "prompt", "train", "predict", "export", "evaluate", "telemetry", "demo",
+VERBS = ["poses", "footsteps", "annotate", "campaign", "prompt", "train", "predict", "export", "evaluate", "telemetry", "demo",
          "map", "navigate", "benchmark"]
 
 

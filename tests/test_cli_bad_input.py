@@ -325,6 +325,15 @@ CASES = {
     "unknown flag": (lambda w, t: footsteps(w, t, **{"--wings": 2}), ["--wings"]),
     "a number that is not one": (lambda w, t: train(w, t, "--epochs", "many"), ["--epochs"]),
     "yaw not a number": (lambda w, t: navigate(w, t, "--goal", "1,0", "--yaw", "left"), ["--yaw"]),
+    # campaign
+    "campaign: no such plan": (lambda w, t: ["campaign", t / "none.yaml", "--out", t / "out"], ["none.yaml", "does not exist"]),
+    "campaign: empty plan folder": (lambda w, t: ["campaign", (t / "walks").mkdir() or t / "walks", "--out", t / "out"], ["no recording"]),
+    "campaign: misspelt plan key": (lambda w, t: ["campaign", text(t, "plan.yaml", "recordings:\n  - {path: a.mp4, hieght: 1.45}\n"), "--out", t / "out"], ["recordings.0", "hieght"]),
+    "campaign: plan value out of range": (lambda w, t: ["campaign", text(t, "plan.yaml", "recordings:\n  - {path: a.mp4, fps: 0}\n"), "--out", t / "out"], ["fps", "greater than 0"]),
+    "campaign: plan with an unknown profile": (lambda w, t: ["campaign", text(t, "plan.yaml", "recordings:\n  - {path: a.mp4, profile: desert}\n"), "--out", t / "out"], ["desert"]),
+    "campaign: unknown backend": (lambda w, t: ["campaign", w.walk / "images", "--out", t / "out", "--backend", "spark"], ["spark"]),
+    "campaign: ray address without ray": (lambda w, t: ["campaign", w.walk / "images", "--out", t / "out", "--ray-address", "auto"], ["--backend ray"]),
+    "campaign: held output": (lambda w, t: ["campaign", text(t, "plan.yaml", "recordings:\n  - {path: a.mp4}\n"), "--out", held(t / "held")], ["in use"]),
     # poses
     "poses: no such recording": (lambda w, t: poses(w, t, recording=t / "nowhere"), ["does not exist"]),
     "poses: text as video": (lambda w, t: poses(w, t, recording=text(t, "clip.mp4", "hello")), ["clip.mp4"]),
