@@ -9,6 +9,7 @@ import re
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -24,7 +25,7 @@ STRICT = {"poses": {"max_reprojection_error_px": 0.01}}  # no reconstruction is 
 
 def walk_entry(folder: Path, name: str, **settings) -> dict:
     return {"path": str(folder / "images"), "name": name, "times": str(folder / "times.txt"),
-            "calib": str(folder / "camera.yaml"), "height": 1.36, "select": "every:4", **settings}
+            "calib": str(folder / "camera.yaml"), "height": 1.36, "select": "every:2", **settings}
 
 
 def write_plan(path: Path, recordings: list[dict]) -> Path:
@@ -38,6 +39,19 @@ def campaign(plan: Path, out: Path, kill: str | None = None, *more) -> subproces
         env[KILL_POINT] = kill
     return subprocess.run([sys.executable, "-m", "egotrav.cli", "campaign", str(plan), "--out", str(out), *more],
                           capture_output=True, text=True, env=env)
+
+
+def kill_at_first_sample(plan: Path, out: Path) -> tuple[int, int]:
+    """The campaign killed (-9) as soon as its walk's dataset has a sample: its exit status and the samples
+    it had."""
+    process = subprocess.Popen([sys.executable, "-m", "egotrav.cli", "campaign", str(plan), "--out", str(out)],
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    manifest = out / "datasets/walk/manifest.jsonl"
+    while process.poll() is None and not (manifest.is_file() and manifest.read_text().count("\n") >= 1):
+        time.sleep(0.02)
+    process.kill()
+    process.wait()
+    return process.returncode, manifest.read_text().count("\n")
 
 
 def record(out: Path) -> dict:
@@ -113,13 +127,18 @@ def test_a_kill_at_any_stage_then_the_same_command_loses_and_duplicates_no_sampl
     out, _, _ = finished
     (tmp_path / "broken.mp4").write_bytes(b"\x00\x01 not a video" * 100)
     plan = write_plan(tmp_path / "plan.yaml", [walk_entry(walk, "walk"), {"path": "broken.mp4"}])
-    # In order: right after the walk's poses were recorded, after its labels were written but before they were
-    # recorded, and after the bad file failed but before that was recorded; each run is the same command.
+    # In order: right after the walk's poses were recorded, once its first labels were written (prompts go in
+    # batches of 4 of its 10 frames), after its labels were written but before they were recorded, and after
+    # the bad file failed but before that was recorded; each run is the same command.
     # A recording is offered to training only once its labels are recorded.
-    for point, walk_status in (("walk:poses:recorded", "left out"), ("walk:annotate", "left out"),
-                               ("broken:poses", "labelled")):
-        killed = campaign(plan, tmp_path / "out", point)
-        assert killed.returncode == -9, (point, killed.stderr)
+    for point, walk_status in (("walk:poses:recorded", "left out"), ("first sample", "left out"),
+                               ("walk:annotate", "left out"), ("broken:poses", "labelled")):
+        if point == "first sample":
+            status, written = kill_at_first_sample(plan, tmp_path / "out")
+            assert status == -9 and written >= 1
+        else:
+            killed = campaign(plan, tmp_path / "out", point)
+            assert killed.returncode == -9, (point, killed.stderr)
         entries = record(tmp_path / "out")
         assert (entries["walk"]["status"], entries["broken"]["status"]) == (walk_status, "left out")
         assert entries["broken"]["reason"].startswith("not labelled yet")
@@ -128,6 +147,7 @@ def test_a_kill_at_any_stage_then_the_same_command_loses_and_duplicates_no_sampl
     resumed, whole = samples(tmp_path / "out/datasets/walk"), samples(out / "datasets/walk")
     ids = [r["id"] for r in resumed["manifest.jsonl"] + resumed["skips.jsonl"]]
     assert len(ids) == len(set(ids))
+    assert written < len(whole["manifest.jsonl"])  # the kill came before the walk's last sample
     assert resumed == whole
     entries = record(tmp_path / "out")
     assert entries["walk"]["status"] == "labelled" and entries["broken"]["status"] == "left out"

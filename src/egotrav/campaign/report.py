@@ -34,7 +34,7 @@ class Book:
     def __init__(self, out: Path, planned: list[Planned]):
         self.out, self.planned = Path(out), planned
         self.started = time.perf_counter()
-        self.stage_seconds = 0.0  # the stages run by this process, for egotrav's own overhead
+        self.stage_seconds = 0.0  # time in (or waiting for) the stages: the rest of the wall time is egotrav's own
         earlier = read_json(self.out / RECORD, "campaign record") if (self.out / RECORD).is_file() else {}
         before = {r["name"]: r for r in earlier.get("recordings", []) if isinstance(r, dict) and "name" in r}
         self.entries = {}
@@ -60,7 +60,8 @@ class Book:
         self.say(f"{name}: {stage}")
         self.write()
 
-    def record_poses(self, name: str, fingerprint: str, outcome: dict) -> None:
+    def record_poses(self, name: str, fingerprint: str, outcome: dict, in_driver: bool = True) -> None:
+        """`in_driver`: the poses ran in this process (not in a Ray task), so their time is not egotrav's own."""
         entry, report = self.entries[name], outcome.get("report")
         state = _state(fingerprint, outcome)
         if report is not None:
@@ -72,7 +73,7 @@ class Book:
                           "failed_checks": report["failed_checks"]})
         entry["stages"]["poses"] = state
         entry.setdefault("seconds", {})["poses"] = round(outcome["seconds"], 2)
-        self.stage_seconds += outcome["seconds"]
+        self.stage_seconds += outcome["seconds"] if in_driver else 0.0
         self.say(f"{name}: poses " + (f"left out: {state['error']}" if state["error"] else
                                       f"done in {outcome['seconds']:.0f} s, {entry['keyframes']} keyframes, "
                                       f"{entry['registered_fraction']:.0%} registered"))

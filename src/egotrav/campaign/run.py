@@ -86,9 +86,15 @@ def _on_ray(book: Book, planned: list[Planned], address: str | None) -> None:
         for item in ready:
             _annotate(book, item, "ray")
         while pending:
+            waited = time.perf_counter()
             (finished,), _ = ray.wait(list(pending), num_returns=1)
+            book.stage_seconds += time.perf_counter() - waited  # the driver waiting on stages is not egotrav's time
             item, job = pending.pop(finished)
-            _poses_done(book, item, job, ray.get(finished))
+            try:
+                outcome = ray.get(finished)
+            except ray.exceptions.RayError as error:  # a lost worker: tried again by the next run
+                outcome = {"seconds": 0.0, "error": f"Ray: {error}", "final": False}
+            _poses_done(book, item, job, outcome, in_driver=False)
             _annotate(book, item, "ray")
     finally:
         if started_here:
@@ -123,9 +129,9 @@ def _poses(item: Planned, out: Path, backend: str, address: str | None) -> dict:
     return {"seconds": time.perf_counter() - started, "duration_s": length, "report": report}
 
 
-def _poses_done(book: Book, item: Planned, fingerprint: str, outcome: dict) -> None:
+def _poses_done(book: Book, item: Planned, fingerprint: str, outcome: dict, in_driver: bool = True) -> None:
     _kill_point(item.name, "poses")
-    book.record_poses(item.name, fingerprint, outcome)
+    book.record_poses(item.name, fingerprint, outcome, in_driver)
     _kill_point(item.name, "poses:recorded")
 
 
