@@ -6,9 +6,10 @@ Markdown table.
 The 10 recordings: the GoPro walk as it is (IMU, GPS), two re-encoded 640x360 copies without telemetry (one
 at a higher x264 CRF), the first copy as an image folder, and six synthetic walks (8 s, 320x240, their
 calibration given). `--quick`: the walk and its copies cut to their first 5 s at 424x240 with the lens given
-(the walk itself then has no telemetry either), synthetic walks of 4 s: minutes instead of an hour on 2 cores.
+(the walk itself then has no telemetry either), synthetic walks of 4 s. `--count N`: the first N recordings
+only (the walk, a synthetic walk, the image folder, another synthetic walk, ...).
 
-    nice -n 19 .venv/bin/python benchmarks/campaign.py [--quick] [--skip-ray]
+    nice -n 19 .venv/bin/python benchmarks/campaign.py [--quick] [--count N] [--skip-ray]
 """
 
 from __future__ import annotations
@@ -27,10 +28,10 @@ import cv2
 import psutil
 import yaml
 
+from egotrav.camera import CameraModel
 from egotrav.campaign import stages
 from egotrav.campaign.plan import read_plan
 from egotrav.campaign.run import run_campaign
-from egotrav.camera import CameraModel
 from egotrav.io.calibration import Calibration, write_orbslam3
 from egotrav.io.video import VideoFrames, write_video
 from egotrav.synthetic import SyntheticWalk
@@ -41,16 +42,17 @@ HEIGHT = 1.67  # the walk's camera height, as the poses measure it
 LENS_640 = (286.67, (0.0577, -0.0015, 0.0, 0.0))
 
 
-def make_recordings(work: Path, quick: bool) -> Path:
-    """The 10 recordings and their plan.yaml; returns the plan."""
+def make_recordings(work: Path, quick: bool, count: int = 10) -> Path:
+    """The 10 recordings (the first `count` of them in the plan) and their plan.yaml; returns the plan."""
     width, height, seconds = (424, 240, 5.0) if quick else (640, 360, None)
     video = VideoFrames(VIDEO)
     frames = [cv2.resize(f.image, (width, height), interpolation=cv2.INTER_AREA) for f in video
               if seconds is None or f.timestamp < seconds]
     lens = work / "lens.yaml"
     scale = width / 640
-    write_orbslam3(lens, Calibration(CameraModel(LENS_640[0] * scale, LENS_640[0] * scale, width / 2, height / 2,
-                                                 "kannala_brandt", LENS_640[1], width=width, height=height)), fps=video.fps)
+    camera = CameraModel(LENS_640[0] * scale, LENS_640[0] * scale, width / 2, height / 2, "kannala_brandt",
+                         LENS_640[1], width=width, height=height)
+    write_orbslam3(lens, Calibration(camera), fps=video.fps)
     copies = {"walk_copy": 23, "walk_copy_crf30": 30}
     for name, crf in copies.items():
         write_video(frames, work / f"{name}.mp4", video.fps, crf=crf)
@@ -63,15 +65,18 @@ def make_recordings(work: Path, quick: bool) -> Path:
     if quick:  # the walk cut short: a copy, as a cut loses the telemetry track
         write_video(frames, work / "walk.mp4", video.fps, crf=18)
         recordings = [{"path": str(work / "walk.mp4"), **given}]
+    recordings += [{"path": str(folder), "fps": video.fps, **given}]
     recordings += [{"path": str(work / f"{name}.mp4"), **given} for name in copies]
-    recordings.append({"path": str(folder), "fps": video.fps, **given})
+    synthetic = []
     for k in range(6):
         walk = SyntheticWalk(duration=4.0 if quick else 8.0, fps=5.0, lateral=0.2 + 0.2 * k, speed=1.1 + 0.1 * k)
         out = walk.write(work / f"synthetic_{k}")
-        recordings.append({"path": str(out / "images"), "name": f"synthetic_{k}", "times": str(out / "times.txt"),
-                           "calib": str(out / "camera.yaml"), "height": walk.camera_height})
+        synthetic.append({"path": str(out / "images"), "name": f"synthetic_{k}", "times": str(out / "times.txt"),
+                          "calib": str(out / "camera.yaml"), "height": walk.camera_height})
+    # Interleaved, so that the first few (--count) hold both kinds.
+    mixed = [entry for pair in zip(recordings, synthetic[: len(recordings)], strict=True) for entry in pair] + synthetic[len(recordings):]
     plan = work / "plan.yaml"
-    plan.write_text(yaml.safe_dump({"recordings": recordings}))
+    plan.write_text(yaml.safe_dump({"recordings": mixed[:count]}))
     return plan
 
 
@@ -122,10 +127,12 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--skip-ray", action="store_true")
     parser.add_argument("--work", type=Path, default=None)
+    parser.add_argument("--count", type=int, default=10, help="Only the first COUNT recordings (walk, synthetic, "
+                        "image folder, synthetic, copy, ...): a smaller run on a busy machine.")
     args = parser.parse_args()
     work = args.work or Path(tempfile.mkdtemp(prefix="campaign_benchmark_"))
     work.mkdir(parents=True, exist_ok=True)
-    plan = make_recordings(work, args.quick)
+    plan = make_recordings(work, args.quick, args.count)
     rows = []
     with PeakMemory() as memory:
         alone = stages_alone(plan, work / "alone")
@@ -139,16 +146,18 @@ def main() -> None:
     count = len(read_plan(plan))
     print(f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, {count} recordings"
           f"{' (--quick)' if args.quick else ''}; work folder {work}")
-    print("| run | wall s | against the stages alone | egotrav's own s per recording | labelled | labels | peak memory GB |")
+    print("| run | wall s | against the stages alone | egotrav's own s per recording | labelled | labels "
+          "| peak memory GB |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
     for name, wall, result, peak in rows:
         own = "-" if result is None else f"{result['totals']['this_run']['egotrav_s'] / count:.2f}"
         labelled = "-" if result is None else f"{result['totals']['labelled']} of {count}"
         labels = "-" if result is None else str(result["totals"]["labels_written"])
         print(f"| {name} | {wall:.0f} | {wall / alone:.2f} x | {own} | {labelled} | {labels} | {peak / 1e9:.2f} |")
-    print(f"peak resident memory of this process alone: {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6:.2f} GB")
-    for name, _, result, _ in rows[1:2]:
-        print(json.dumps({r["name"]: r["reason"] for r in result["recordings"] if r["status"] != "labelled"}))
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
+    print(f"peak resident memory of this process alone: {peak:.2f} GB")
+    left_out = rows[1][2]["recordings"]
+    print("left out:", json.dumps({r["name"]: r["reason"] for r in left_out if r["status"] != "labelled"}))
 
 
 if __name__ == "__main__":

@@ -340,9 +340,12 @@ def campaign(
     plan: Annotated[Path, typer.Argument(metavar="PLAN", help="A folder of recordings (videos, image folders, bags), or a "
                                          "YAML file: recordings: [{path: walks/a.mp4, height: 1.45}, ...], whose keys "
                                          "are the flags of poses and annotate without their dashes.")],
-    out: Annotated[Path, typer.Option(help="Campaign folder: poses/NAME/, datasets/NAME/, campaign.json, report.html.")],
-    backend: Annotated[str, typer.Option(help="local | ray (poses as Ray tasks, annotation on Ray actors, one driver)")] = "local",
-    ray_address: Annotated[Optional[str], typer.Option(help="Address of a running Ray cluster for --backend ray (its machines must see --out); default: a local Ray.")] = None,
+    out: Annotated[Path, typer.Option(help="Campaign folder: poses/NAME/, datasets/NAME/, campaign.json, "
+                                      "report.html.")],
+    backend: Annotated[str, typer.Option(help="local | ray (poses as Ray tasks, annotation on Ray actors, "
+                                         "one driver)")] = "local",
+    ray_address: Annotated[Optional[str], typer.Option(help="Address of a running Ray cluster for --backend ray "
+                                                       "(its machines must see --out); default: a local Ray.")] = None,
 ) -> None:
     """Poses then labels for every recording of PLAN, resumable; exit 1 names each recording left out and why."""
     from egotrav.campaign.report import left_out_sentence

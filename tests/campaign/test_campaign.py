@@ -6,7 +6,6 @@ in a browser. Each poses run of the walk takes about 12 s of CPU: four runs in a
 import json
 import os
 import re
-import shutil
 import subprocess
 import sys
 import time

@@ -84,7 +84,8 @@ def read_plan(plan: Path) -> list[Planned]:
     if plan.is_dir():
         paths = sorted(p for p in plan.iterdir() if not p.name.startswith("."))
         if not paths:
-            raise InputError(f"{plan} holds no recording: give a folder of videos, image folders or bags, or a YAML plan")
+            raise InputError(f"{plan} holds no recording: give a folder of videos, image folders or bags, or a "
+                             "YAML plan")
         return _named([(None, path.resolve(), Settings()) for path in paths])
     if not plan.is_file():
         raise InputError(f"plan {plan} does not exist: give a folder of recordings or a YAML plan")

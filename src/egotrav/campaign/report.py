@@ -67,7 +67,8 @@ class Book:
         if report is not None:
             state["failed_checks"] = report["failed_checks"]
             entry.update({"duration_s": round(outcome["duration_s"], 3), "keyframes": report["total_keyframes"],
-                          "registered_fraction": round(report["registered_keyframes"] / max(1, report["total_keyframes"]), 4),
+                          "registered_fraction": round(report["registered_keyframes"]
+                                                       / max(1, report["total_keyframes"]), 4),
                           "path_length_m": round(report["path_length_m"], 3), "scale_source": report["scale_source"],
                           "checks": {check: value["passed"] for check, value in report["checks"].items()},
                           "failed_checks": report["failed_checks"]})

@@ -49,9 +49,10 @@ def annotate(name: str, settings: Settings, poses_folder: Path, out: Path, backe
         "prompt": section(settings.profile, "prompt", model=settings.prompt_model),
         "refine": section(settings.profile, "refine", semantic_model=settings.semantic_model,
                           class_map=settings.class_map)})
-    named = {RECORDING_NAME_PARAMETER: name} if RECORDING_NAME_PARAMETER in inspect.signature(run_annotate).parameters else {}
-    return run_annotate(source, out, profile, select=settings.select, overlays=out / "overlays" if settings.overlays else None,
-                        backend=backend, fresh=fresh, **named)
+    takes_name = RECORDING_NAME_PARAMETER in inspect.signature(run_annotate).parameters
+    return run_annotate(source, out, profile, select=settings.select,
+                        overlays=out / "overlays" if settings.overlays else None, backend=backend, fresh=fresh,
+                        **({RECORDING_NAME_PARAMETER: name} if takes_name else {}))
 
 
 def section(profile: str, stage: str, **given):
