@@ -74,7 +74,8 @@ def make_recordings(work: Path, quick: bool, count: int = 10) -> Path:
         synthetic.append({"path": str(out / "images"), "name": f"synthetic_{k}", "times": str(out / "times.txt"),
                           "calib": str(out / "camera.yaml"), "height": walk.camera_height})
     # Interleaved, so that the first few (--count) hold both kinds.
-    mixed = [entry for pair in zip(recordings, synthetic[: len(recordings)], strict=True) for entry in pair] + synthetic[len(recordings):]
+    pairs = zip(recordings, synthetic[: len(recordings)], strict=True)
+    mixed = [entry for pair in pairs for entry in pair] + synthetic[len(recordings):]
     plan = work / "plan.yaml"
     plan.write_text(yaml.safe_dump({"recordings": mixed[:count]}))
     return plan
