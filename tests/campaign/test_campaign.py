@@ -1,7 +1,7 @@
 """egotrav campaign on tiny recordings: a 4 s synthetic walk (labelled) and a file that is no video (left out);
-resuming after kill -9 at several points; on Ray the same bytes, and the walk under a profile whose
-reprojection limit no reconstruction meets (left out for its failed check, labelled once accepted); the report
-in a browser. Each poses run of the walk takes about 12 s of CPU: four runs in all."""
+resuming after kill -9 at several points; on Ray the same bytes, and the walk in two chunks under a profile
+whose reprojection limit no reconstruction meets (left out for its failed check, labelled once accepted); the
+report in a browser. A poses run of the walk takes about 12 s of CPU (about 20 s in chunks): four runs in all."""
 
 import json
 import os
@@ -11,6 +11,8 @@ import sys
 import time
 from pathlib import Path
 
+import cv2
+import numpy as np
 import pytest
 import yaml
 
@@ -19,7 +21,8 @@ from egotrav.synthetic import SyntheticWalk
 
 from ..review.test_review import CHROMIUM, CHROMIUM_FLAGS
 
-STRICT = {"poses": {"max_reprojection_error_px": 0.01}}  # no reconstruction is that good: a check that fails
+#: Two chunks of the 4 s walk, and a reprojection limit no reconstruction meets: a check that fails.
+STRICT = {"poses": {"chunk_seconds": 3.4, "chunk_overlap_seconds": 3.0, "max_reprojection_error_px": 0.01}}
 
 
 def walk_entry(folder: Path, name: str, **settings) -> dict:
@@ -153,9 +156,8 @@ def test_a_kill_at_any_stage_then_the_same_command_loses_and_duplicates_no_sampl
 
 
 def test_ray_gives_the_same_bytes_and_a_failed_check_is_left_out_until_accepted(finished, walk, tmp_path):
-    """On Ray, the walk and the walk under a profile whose reprojection limit no reconstruction meets; then,
-    accepted, the latter is labelled with the walk's own labels (the limit changes no label) and its poses
-    are kept."""
+    """On Ray, the walk, and the walk in two chunks (Ray tasks of the poses task) under a profile whose
+    reprojection limit no reconstruction meets; then, accepted, the latter is labelled, its poses kept."""
     import ray
 
     out, _, _ = finished
@@ -170,17 +172,23 @@ def test_ray_gives_the_same_bytes_and_a_failed_check_is_left_out_until_accepted(
     assert walk_result["status"] == "labelled"
     assert samples(tmp_path / "ray/datasets/walk") == samples(out / "datasets/walk")
     assert (tmp_path / "ray/poses/walk/trajectory.tum").read_bytes() == (out / "poses/walk/trajectory.tum").read_bytes()
-    assert strict["status"] == "left out" and "reprojection_error" in strict["reason"]
-    assert strict["checks"]["reprojection_error"] is False and not (tmp_path / "ray/datasets/strict").exists()
+    assert strict["status"] == "left out" and "chunk 001 reprojection_error" in strict["reason"]
+    assert strict["checks"]["chunk 000 reprojection_error"] is False and strict["checks"]["junction 000-001"]
+    assert not (tmp_path / "ray/datasets/strict").exists()
 
-    log = tmp_path / "ray/poses/strict/colmap/colmap.log"
+    log = tmp_path / "ray/poses/strict/chunks/001/colmap/colmap.log"
     stamp = log.stat().st_mtime_ns
     recordings[1]["accept_failed_checks"] = True
     accepted = campaign(write_plan(tmp_path / "accepted.yaml", recordings), tmp_path / "ray")
     assert accepted.returncode == 0, accepted.stderr
     assert log.stat().st_mtime_ns == stamp
     assert record(tmp_path / "ray")["strict"]["status"] == "labelled"
-    assert samples(tmp_path / "ray/datasets/strict")["labels"] == samples(out / "datasets/walk")["labels"]
+    chunked, whole = samples(tmp_path / "ray/datasets/strict")["labels"], samples(out / "datasets/walk")["labels"]
+    assert chunked.keys() == whole.keys()
+    for name in whole:  # the chunks' geometry is the whole walk's to within a pixel or so
+        a, b = (cv2.imdecode(np.frombuffer(labels[name], np.uint8), cv2.IMREAD_GRAYSCALE) > 127
+                for labels in (chunked, whole))
+        assert (a & b).sum() / (a | b).sum() > 0.9, name
 
 
 def test_the_report_shows_every_recording_in_a_browser(finished, tmp_path):
