@@ -72,10 +72,14 @@ def test_the_verbs_write_nothing_outside_their_output(tmp_path, data_dir, synthe
     recording = [walk / "images", "--trajectory", walk / "trajectory.tum", "--calib", walk / "camera.yaml",
                  "--times", walk / "times.txt", "--height", 1.36]
     rgbd = data_dir / "kitti_depth"
+    plan = tmp_path / "plan.yaml"
+    plan.write_text(f"recordings:\n  - {{path: {walk / 'images'}, times: {walk / 'times.txt'}, calib: "
+                    f"{walk / 'camera.yaml'}, height: 1.36, select: 'every:5'}}\n")
     verbs = [
         ["poses", walk / "images", "--times", walk / "times.txt", "--calib", walk / "camera.yaml", "--height", 1.36,
          "--out", out / "poses"],
         ["footsteps", *recording, "--out", out / "footsteps" / "footsteps.jsonl"],
+        ["campaign", plan, "--out", out / "campaign"],
         ["annotate", *recording, "--select", "every:5", "--out", out / "dataset"],
         ["prompt", walk / "images" / "000000.png", "--points", "100,200", "--out", out / "prompt" / "mask.png"],
         ["telemetry", data_dir / "gopro_max_walk" / "max-heromode.mp4", "--out", out / "telemetry"],
