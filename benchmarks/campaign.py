@@ -9,7 +9,7 @@ calibration given). `--quick`: the walk and its copies cut to their first 5 s at
 (the walk itself then has no telemetry either), synthetic walks of 4 s. `--count N`: the first N recordings
 only (the walk, a synthetic walk, the image folder, another synthetic walk, ...).
 
-    nice -n 19 .venv/bin/python benchmarks/campaign.py [--quick] [--count N] [--skip-ray]
+    nice -n 19 .venv/bin/python benchmarks/campaign.py [--quick] [--count N] [--backends local,ray] [--skip-alone]
 """
 
 from __future__ import annotations
@@ -126,7 +126,8 @@ def stages_alone(plan: Path, out: Path) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true")
-    parser.add_argument("--skip-ray", action="store_true")
+    parser.add_argument("--backends", default="local,ray", help="The campaign runs to time: local, ray or both.")
+    parser.add_argument("--skip-alone", action="store_true", help="Leave out the stages-alone run.")
     parser.add_argument("--work", type=Path, default=None)
     parser.add_argument("--count", type=int, default=10, help="Only the first COUNT recordings (walk, synthetic, "
                         "image folder, synthetic, copy, ...): a smaller run on a busy machine.")
@@ -134,11 +135,12 @@ def main() -> None:
     work = args.work or Path(tempfile.mkdtemp(prefix="campaign_benchmark_"))
     work.mkdir(parents=True, exist_ok=True)
     plan = make_recordings(work, args.quick, args.count)
-    rows = []
-    with PeakMemory() as memory:
-        alone = stages_alone(plan, work / "alone")
-    rows.append(("stages alone (sum)", alone, None, memory.peak))
-    for backend in ("local",) + (() if args.skip_ray else ("ray",)):
+    rows, alone = [], None
+    if not args.skip_alone:
+        with PeakMemory() as memory:
+            alone = stages_alone(plan, work / "alone")
+        rows.append(("stages alone (sum)", alone, None, memory.peak))
+    for backend in args.backends.split(","):
         started = time.perf_counter()
         with PeakMemory() as memory:
             result = run_campaign(plan, work / backend, backend=backend)
@@ -154,11 +156,14 @@ def main() -> None:
         own = "-" if result is None else f"{result['totals']['this_run']['egotrav_s'] / count:.2f}"
         labelled = "-" if result is None else f"{result['totals']['labelled']} of {count}"
         labels = "-" if result is None else str(result["totals"]["labels_written"])
-        print(f"| {name} | {wall:.0f} | {wall / alone:.2f} x | {own} | {labelled} | {labels} | {peak / 1e9:.2f} |")
+        against = "-" if alone is None else f"{wall / alone:.2f} x"
+        print(f"| {name} | {wall:.0f} | {against} | {own} | {labelled} | {labels} | {peak / 1e9:.2f} |")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
     print(f"peak resident memory of this process alone: {peak:.2f} GB")
-    left_out = rows[1][2]["recordings"]
-    print("left out:", json.dumps({r["name"]: r["reason"] for r in left_out if r["status"] != "labelled"}))
+    for name, _, result, _ in rows:
+        if result is not None:
+            left_out = {r["name"]: r["reason"] for r in result["recordings"] if r["status"] != "labelled"}
+            print(f"{name}, left out: {json.dumps(left_out)}")
 
 
 if __name__ == "__main__":
