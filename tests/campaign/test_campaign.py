@@ -18,6 +18,7 @@ import yaml
 
 from egotrav.campaign.run import KILL_POINT, run_campaign
 from egotrav.synthetic import SyntheticWalk
+from egotrav.train.data import list_samples, training_recordings
 
 from ..review.test_review import CHROMIUM, CHROMIUM_FLAGS
 
@@ -112,6 +113,16 @@ def test_each_recording_has_its_figures_and_a_dataset_named_after_it(finished):
     totals = json.loads((out / "campaign.json").read_text())["totals"]
     assert (totals["recordings"], totals["labelled"], totals["left_out"]) == (2, 1, 1)
     assert totals["labels_written"] == entry["labels_written"] and totals["duration_s"] == pytest.approx(3.8)
+
+
+def test_training_reads_the_campaign_folder_by_recording(finished):
+    out, _, _ = finished
+    rows = [json.loads(line) for line in (out / "datasets/walk/metadata.jsonl").read_text().splitlines()]
+    assert rows and {row["recording"] for row in rows} == {"walk"}
+    recordings, left_out = training_recordings([out])
+    assert [r.name for r in recordings] == ["walk"] and "broken" in left_out
+    names = [sample.name for sample in list_samples([out])[0]]
+    assert len(names) == len(rows) and all(name.startswith("walk/") for name in names)
 
 
 def test_the_same_command_redoes_nothing(finished):

@@ -3,7 +3,6 @@ knows their names and arguments (so a renamed entry point is adapted here alone)
 
 from __future__ import annotations
 
-import inspect
 from pathlib import Path
 
 from egotrav.annotate.pipeline import run_annotate
@@ -13,11 +12,6 @@ from egotrav.errors import InputError
 from egotrav.io.recording import Recording
 from egotrav.poses.pipeline import run_poses
 from egotrav.poses.result import recording_from_poses
-
-#: run_annotate's parameter that writes the recording's name into metadata.jsonl's `recording` column (issue
-#: #21, item 4, added beside this work): passed once run_annotate has it. The one place to change at the merge.
-RECORDING_NAME_PARAMETER = "recording_name"
-
 
 def duration(path: Path, settings: Settings) -> float:
     """The recording's length in seconds (first to last frame), from its clock alone."""
@@ -49,10 +43,9 @@ def annotate(name: str, settings: Settings, poses_folder: Path, out: Path, backe
         "prompt": section(settings.profile, "prompt", model=settings.prompt_model),
         "refine": section(settings.profile, "refine", semantic_model=settings.semantic_model,
                           class_map=settings.class_map)})
-    takes_name = RECORDING_NAME_PARAMETER in inspect.signature(run_annotate).parameters
     return run_annotate(source, out, profile, select=settings.select,
                         overlays=out / "overlays" if settings.overlays else None, backend=backend, fresh=fresh,
-                        **({RECORDING_NAME_PARAMETER: name} if takes_name else {}))
+                        recording_name=name)  # metadata.jsonl's `recording` column: the campaign's name for it
 
 
 def section(profile: str, stage: str, **given):
