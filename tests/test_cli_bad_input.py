@@ -456,6 +456,8 @@ CASES = {
     "train: no such init": (lambda w, t: train(w, t, "--init", t / "segformer"), ["segformer"]),
     "train: init with cut weights": (lambda w, t: train(w, t, "--init", cut_segformer(w, t)), ["cannot be read"]),
     "train: empty dataset": (lambda w, t: train(w, t, dataset=dataset_with_manifest(w, t, "")), ["no sample"]),
+    "train: no such teacher": (lambda w, t: train(w, t, "--teacher", t / "teacher"), ["--teacher", "does not exist"]),
+    "train: teacher on a dataset that names no recording": (lambda w, t: train(w, t, "--teacher", w.run), ["records no recording", "--teacher"]),
     "footsteps: images of mixed sizes": (lambda w, t: footsteps(w, t, RECORDING=mixed_sizes(w, t)), ["one size", "000014.png"]),
     "predict: images of mixed sizes": (lambda w, t: ["predict", w.run, mixed_sizes(w, t), "--out", t / "out"], ["one size"]),
     "poses: bag image with a short step": (lambda w, t: ["poses", short_step_bag(t), "--image-topic", "/camera/image", "--height", 1.5, "--out", t / "out"], ["step is 20"]),

@@ -383,6 +383,8 @@ def train(
     batch_size: Annotated[Optional[int], typer.Option(help=_described("TrainConfig", "batch_size", "train"))] = None,
     lr: Annotated[Optional[float], typer.Option(help=_described("TrainConfig", "lr", "train"))] = None,
     image_size: Annotated[Optional[int], typer.Option(help=_described("TrainConfig", "image_size", "train"))] = None,
+    decoder_width: Annotated[Optional[int], typer.Option(help=_described("TrainConfig", "decoder_width", "train"))] = None,
+    teacher: Annotated[Optional[str], typer.Option(metavar="RUN", help=_described("TrainConfig", "teacher", "train"))] = None,
     val_fraction: Annotated[Optional[float], typer.Option(help=_described("TrainConfig", "val_fraction", "train"))] = None,
     seed: Annotated[Optional[int], typer.Option(help=_described("TrainConfig", "seed", "train"))] = None,
     loss: Annotated[Optional[str], typer.Option(help="bce | paper. " + _described("TrainConfig", "loss", "train"))] = None,
@@ -406,7 +408,8 @@ def train(
     saved = out / "config.yaml"  # a resumed run keeps its own settings unless a flag changes one
     base = read_yaml(saved, TrainConfig, "training run config") if resume and saved.is_file() else None
     config = _stage_config(profile, "train", base=base, init=init, epochs=epochs, steps=steps, batch_size=batch_size, lr=lr,
-                           image_size=image_size, val_fraction=val_fraction, seed=seed, loss=loss, adaptor=adaptor,
+                           image_size=image_size, decoder_width=decoder_width, teacher=teacher,
+                           val_fraction=val_fraction, seed=seed, loss=loss, adaptor=adaptor,
                            backbone=backbone, freeze_backbone=freeze_backbone, augment=False if no_augment else None,
                            time_budget_s=_one_of("--time-budget", time_budget, time_budget_s, "--time-budget-s"),
                            min_confidence=min_confidence, weight_by_confidence=weight_by_confidence)

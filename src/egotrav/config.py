@@ -326,6 +326,10 @@ class TrainConfig(BaseModel):
                                          "whose gradients add up (less memory, same step). None: no split.")
     image_size: int = Field(512, ge=32, description="Training crops are image_size squared; frames are resized "
                             "so their shorter side is this long, in training and at prediction.")
+    decoder_width: int | None = Field(None, ge=4, description="Hidden size of Segformer's decode head; its cost "
+                                      "grows with it times the pixels at 1/4 of the input. None: an init "
+                                      "checkpoint's own, 256 (mit-b0's) from scratch; another width than the "
+                                      "checkpoint's takes its encoder only.")
     val_fraction: float = Field(0.1, ge=0, lt=1, description="Share of samples held out for validation.")
     seed: int = Field(0, description="Seeds the split, the data order, the augmentations and the weights.")
     loss: Literal["bce", "paper"] = Field("bce", description="'paper': L2 on non-zero labels plus zero_weight x L1 on zero labels "
@@ -347,6 +351,11 @@ class TrainConfig(BaseModel):
     weight_by_confidence: bool = Field(False, description="Weigh each sample's loss by its label confidence.")
     val_threshold: float = Field(0.5, ge=0, le=1, description="Predictions at or above this count as traversable "
                                  "in the validation IoU of metrics.csv.")
+    teacher: str | None = Field(None, description="A trained run or model folder (a larger estimator) whose soft "
+                                "predictions on every frame of the datasets' recordings near a training keyframe "
+                                "are learnt beside the automatic labels (distillation). None: labels only.")
+    teacher_weight: float = Field(1.0, ge=0, description="Weight of each teacher-labelled frame's loss against "
+                                  "an automatically labelled keyframe's.")
 
 
 class EvaluateConfig(BaseModel):

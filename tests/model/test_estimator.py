@@ -13,6 +13,21 @@ def test_scratch_estimator_is_mit_b0_sized_and_outputs_probabilities():
     assert out.shape == (2, 1, 64, 96) and 0 <= out.min() and out.max() <= 1
 
 
+def test_a_narrower_decoder_is_smaller_and_keeps_a_checkpoints_encoder(tmp_path):
+    from tests.annotate.tiny_models import save_tiny_segformer
+
+    wide, narrow = create_estimator(), create_estimator(decoder_width=64)
+    assert narrow.segformer.decode_head.linear_fuse.out_channels == 64
+    assert sum(p.numel() for p in narrow.parameters()) < sum(p.numel() for p in wide.parameters())
+    folder = save_tiny_segformer(tmp_path / "segformer", ["road", "sidewalk"])
+    model = create_estimator(init=str(folder), decoder_width=4)
+    from transformers import SegformerForSemanticSegmentation
+
+    source = SegformerForSemanticSegmentation.from_pretrained(folder).segformer.state_dict()
+    assert all(torch.equal(model.segformer.segformer.state_dict()[k], v) for k, v in source.items())
+    assert model.segformer.decode_head.linear_fuse.out_channels == 4
+
+
 def test_unet_adaptor_and_frozen_backbone():
     model = create_estimator(adaptor="unet", freeze_backbone=True)
     assert not any(p.requires_grad for p in model.segformer.parameters())

@@ -139,9 +139,11 @@ def _sam_estimator(init: str, adaptor: str, image_size: int) -> TraversabilityEs
 
 def create_estimator(init: str = "scratch", adaptor: str = "conv1x1", freeze_backbone: bool = False,
                      image_size: int = 512, seed: int = 0, dropout: bool = True,
-                     backbone: str = "segformer") -> TraversabilityEstimator:
+                     backbone: str = "segformer", decoder_width: int | None = None) -> TraversabilityEstimator:
     """A new estimator: random mit-b0 (`scratch`) or a Segformer checkpoint's weights under the adaptor
-    (or, with backbone="sam", a SAM ViT encoder)."""
+    (or, with backbone="sam", a SAM ViT encoder). `decoder_width`: the Segformer decode head's hidden size
+    (None: a checkpoint's own, mit-b0's 256 from scratch); a checkpoint whose head is another width gives
+    its encoder only."""
     torch.manual_seed(seed)
     if backbone == "sam":
         model = _sam_estimator(init, adaptor, image_size)
@@ -150,15 +152,20 @@ def create_estimator(init: str = "scratch", adaptor: str = "conv1x1", freeze_bac
     off = {} if dropout else {"hidden_dropout_prob": 0.0, "attention_probs_dropout_prob": 0.0,
                               "classifier_dropout_prob": 0.0, "drop_path_rate": 0.0}
     if init == "scratch":
-        segformer = SegformerConfig(num_labels=ADE20K_CLASSES, **off).to_dict()
+        segformer = SegformerConfig(num_labels=ADE20K_CLASSES, decoder_hidden_size=decoder_width or 256, **off).to_dict()
         model = TraversabilityEstimator(EstimatorConfig(segformer=segformer, adaptor=adaptor, image_size=image_size))
     else:
         # An encoder-only checkpoint (nvidia/mit-b0) is fine: the decode head is trained here either way.
         segformer = weights.load(SegformerForSemanticSegmentation, init, "Segformer for --init",
                                  may_lack=("decode_head.",))
-        model = TraversabilityEstimator(EstimatorConfig(segformer={**segformer.config.to_dict(), **off},
-                                                        adaptor=adaptor, image_size=image_size))
-        model.segformer.load_state_dict(segformer.state_dict())
+        width = decoder_width or segformer.config.decoder_hidden_size
+        model = TraversabilityEstimator(EstimatorConfig(
+            segformer={**segformer.config.to_dict(), "decoder_hidden_size": width, **off}, adaptor=adaptor,
+            image_size=image_size))
+        if segformer.config.decoder_hidden_size == width:
+            model.segformer.load_state_dict(segformer.state_dict())
+        else:
+            model.segformer.segformer.load_state_dict(segformer.segformer.state_dict())
     if freeze_backbone:
         model.backbone.requires_grad_(False)
     return model

@@ -23,6 +23,7 @@ class TrainingSample:
     image: Path
     label: Path
     confidence: float | None  # the label's confidence from annotate, when it recorded one
+    weight: float = 1.0  # the sample's share of the loss beside the others (a teacher's label: teacher_weight)
 
 
 def list_samples(folders: list[Path], min_confidence: float | None = None,
@@ -87,7 +88,8 @@ def split(names: list[str], val_fraction: float, seed: int) -> dict[str, list[st
 
 class TraversabilityDataset(Dataset):
     """(normalised image, label in [0, 1], weight) triples; `augment` (a callable on image and label) makes
-    training crops; the weight is the label's confidence with `weighted`, else 1."""
+    training crops; the weight is the sample's own, times the label's confidence with `weighted` where it has
+    one (a teacher's label has none)."""
 
     def __init__(self, samples: list[TrainingSample], image_size: int, augment=None, weighted: bool = False):
         self.samples, self.image_size, self.augment, self.weighted = samples, image_size, augment, weighted
@@ -100,7 +102,8 @@ class TraversabilityDataset(Dataset):
         image, label = _read(sample)
         pixels = torch.from_numpy(preprocess(image, self.image_size))
         target = torch.from_numpy(resize_shorter(label, self.image_size, cv2.INTER_LINEAR)).float()[None] / 255
-        weight = torch.tensor(sample.confidence if self.weighted else 1.0, dtype=torch.float32)
+        confidence = sample.confidence if self.weighted and sample.confidence is not None else 1.0
+        weight = torch.tensor(sample.weight * confidence, dtype=torch.float32)
         if self.augment is not None:
             return (*self.augment(pixels, target), weight)
         return centre_crop(pixels, self.image_size), centre_crop(target, self.image_size), weight

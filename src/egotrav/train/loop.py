@@ -40,12 +40,13 @@ from egotrav.model.estimator import TraversabilityEstimator, create_estimator
 from egotrav.train.augment import Augment
 from egotrav.train.data import TraversabilityDataset, list_samples, split
 from egotrav.train.loss import metrics, per_sample_loss
+from egotrav.train.teacher import label_frames, load_teacher, teacher_samples
 
 METRICS_HEADER = ["epoch", "train_loss", "val_loss", "val_iou", "val_rmse", "seconds"]
 #: Settings a resumed run may change: it may train longer.
 RESUMABLE_CHANGES = ("epochs", "steps", "time_budget_s")
 RUN_FILES = ("split.json", "config.yaml", "metrics.csv", "curve.png", "tensorboard", "last", "best", "last.old",
-             "best.old", "last.tmp", "best.tmp")
+             "best.old", "last.tmp", "best.tmp", "teacher")
 
 
 def _distributed() -> tuple[int, int]:
@@ -130,26 +131,27 @@ def train(datasets: list[Path], out: Path, config: TrainConfig, resume: bool = F
     if config.batch_size % world:
         raise InputError(f"--batch-size {config.batch_size} does not split over {world} processes")
     samples, left_out = list_samples(datasets, config.min_confidence, config.weight_by_confidence)
+    teacher = load_teacher(config.teacher, datasets) if config.teacher is not None and rank == 0 else None
     with exclusive(out, "this training run") if rank == 0 else contextlib.nullcontext():
         if rank == 0:
             _check_folder(out, config, resume, fresh)
-        # The model loads (its weights checked) before a file of the run is written or replaced.
+        # The model (and the teacher) load, their weights checked, before a file of the run is written or replaced.
         if resume:
             model = weights.load(TraversabilityEstimator, out / "last", "last checkpoint", own=True)
             if config.freeze_backbone:
                 model.backbone.requires_grad_(False)
         else:
             model = create_estimator(config.init, config.adaptor, config.freeze_backbone, config.image_size,
-                                     config.seed, config.dropout, config.backbone)
+                                     config.seed, config.dropout, config.backbone, config.decoder_width)
         if rank == 0 and fresh:
             _clear_run(out)
         if dist.is_initialized():
             dist.barrier()
-        return _train(model, samples, left_out, out, config, resume, rank, world)
+        return _train(model, samples, left_out, out, config, resume, rank, world, (teacher, datasets))
 
 
 def _train(model, samples, left_out: dict, out: Path, config: TrainConfig, resume: bool, rank: int,
-           world: int) -> dict:
+           world: int, teaching: tuple) -> dict:
     by_name = {sample.name: sample for sample in samples}
     if resume:
         parts = read_json(out / "split.json", "split")
@@ -162,6 +164,14 @@ def _train(model, samples, left_out: dict, out: Path, config: TrainConfig, resum
     if rank == 0:
         write_json(out / "split.json", parts)
         dump_config(config, out / "config.yaml")
+    taught = []
+    if config.teacher is not None:
+        teacher, datasets = teaching
+        if rank == 0:
+            label_frames(teacher, datasets, set(parts["train"]), out / "teacher")
+        if dist.is_initialized():  # the other processes read the labels rank 0 wrote
+            dist.barrier()
+        taught = teacher_samples(datasets, set(parts["train"]), out / "teacher", config.teacher_weight)
 
     device = torch.device(f"cuda:{rank % torch.cuda.device_count()}" if torch.cuda.is_available() else "cpu")
     model.to(device)
@@ -173,7 +183,7 @@ def _train(model, samples, left_out: dict, out: Path, config: TrainConfig, resum
         model = torch.nn.SyncBatchNorm.convert_sync_batchnorm(model)  # batch statistics over every GPU's share
     network = torch.nn.parallel.DistributedDataParallel(model) if world > 1 else model
 
-    train_set = TraversabilityDataset([by_name[n] for n in parts["train"]], config.image_size,
+    train_set = TraversabilityDataset([by_name[n] for n in parts["train"]] + taught, config.image_size,
                                       Augment(config) if config.augment else None, config.weight_by_confidence)
     val_set = TraversabilityDataset([by_name[n] for n in parts["val"]], config.image_size)
     writer = None
@@ -234,8 +244,8 @@ def _train(model, samples, left_out: dict, out: Path, config: TrainConfig, resum
         dist.barrier()
     return {"epochs_run": epochs_run, "steps": state["steps"], "stopped_by": "time_budget" if capped else
             "steps" if _steps_done(state, config) else "epochs", "best_val_loss": state["best_val_loss"],
-            "train_samples": len(train_set), "val_samples": len(val_set), "left_out": sum(left_out.values()),
-            "world_size": world}
+            "train_samples": len(train_set), "teacher_samples": len(taught), "val_samples": len(val_set),
+            "left_out": sum(left_out.values()), "world_size": world}
 
 
 def _steps_done(state: dict, config: TrainConfig) -> bool:

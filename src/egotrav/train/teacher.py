@@ -1,0 +1,102 @@
+"""Distillation (`egotrav train --teacher RUN`): a larger estimator's soft predictions on every frame of the
+datasets' recordings near a training keyframe, learnt beside the keyframes' automatic labels.
+
+A dataset holds keyframes only (annotate labels about one frame in six), but its manifest records each
+sample's recording (`source`) and frame index. So the teacher pass decodes each recording once and labels
+every frame whose nearest sample is a training keyframe, within half the recording's keyframe spacing:
+frames nearer a validation keyframe, or in a stretch a dataset left out (near a hand-labelled frame), stay
+out of training. The frames and the teacher's predictions are a dataset folder of the run (RUN/teacher/);
+a resumed run labels only the frames it does not hold yet.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from egotrav.errors import InputError
+from egotrav.io.dataset import DatasetReader, DatasetWriter
+from egotrav.io.recording import Recording
+from egotrav.io.rosbag import is_bag
+from egotrav.logs import Progress
+from egotrav.train.data import TrainingSample
+
+
+def load_teacher(path: str, datasets: list[Path]):
+    """The teacher's runtime (a run, model folder or exported file), once every recording it is to label is
+    known to be readable; or one sentence, before the run writes anything."""
+    from egotrav.deploy.runtime import TraversabilityRuntime
+
+    if not Path(path).exists():
+        raise InputError(f"--teacher {path} does not exist: give a trained run, a model folder or an exported model")
+    for source in frames_to_teach(datasets, set()):
+        if not Path(source).exists():
+            raise InputError(f"the recording {source} is not there: --teacher labels every frame of the "
+                             "recordings the datasets were annotated from")
+        if is_bag(Path(source)):
+            raise InputError(f"{source} is a ROS bag: --teacher reads the frames of videos and image folders")
+    return TraversabilityRuntime(Path(path))
+
+
+def frames_to_teach(datasets: list[Path], train: set[str]) -> dict[str, list[int]]:
+    """Per recording, the frame indices the teacher labels (see the module docstring); `train`: the names
+    ("folder/id") of the training keyframes."""
+    samples: dict[str, dict[int, bool]] = defaultdict(dict)
+    for folder in datasets:
+        for sample in DatasetReader(folder).samples:
+            source, frame = sample.record.get("source"), sample.record.get("frame")
+            if source is None or frame is None:
+                raise InputError(f"{folder}'s manifest records no recording or frame for {sample.id}: --teacher "
+                                 "needs datasets from egotrav annotate, which record both")
+            name = f"{Path(folder).name}/{sample.id}"
+            samples[source][frame] = samples[source].get(frame, False) or name in train
+    taught = {}
+    for source, marked in samples.items():
+        frames = np.array(sorted(marked))
+        if len(frames) < 2:
+            continue
+        reach = int(np.median(np.diff(frames))) // 2
+        candidates = np.setdiff1d(np.arange(frames[0] - reach, frames[-1] + reach + 1), frames)
+        candidates = candidates[candidates >= 0]
+        distance = np.abs(candidates[:, None] - frames[None, :])
+        nearest = distance == distance.min(1, keepdims=True)
+        is_train = np.array([marked[f] for f in frames])
+        keep = (distance.min(1) <= reach) & np.all(~nearest | is_train[None, :], axis=1)
+        taught[source] = candidates[keep].tolist()
+    return taught
+
+
+def _ids(datasets: list[Path], train: set[str]) -> dict[str, dict[int, str]]:
+    """Per recording, frame index -> the id of its teacher-labelled sample."""
+    wanted = frames_to_teach(datasets, train)
+    return {source: {frame: f"r{number}_frame_{frame:06d}" for frame in frames}
+            for number, (source, frames) in enumerate(sorted(wanted.items()))}
+
+
+def teacher_samples(datasets: list[Path], train: set[str], folder: Path, weight: float) -> list[TrainingSample]:
+    """The teacher-labelled frames `label_frames` wrote into `folder`, as training samples of `weight`."""
+    held = {sample.id: sample for sample in DatasetReader(folder).samples}
+    names = [name for frames in _ids(datasets, train).values() for name in frames.values()]
+    return [TrainingSample(f"{folder.name}/{name}", held[name].image, held[name].label, None, weight)
+            for name in names if name in held]
+
+
+def label_frames(teacher, datasets: list[Path], train: set[str], folder: Path) -> None:
+    """The teacher's prediction on every frame to teach that `folder` does not hold yet."""
+    writer = DatasetWriter(folder)
+    with Progress("train") as progress:
+        for source, frames in _ids(datasets, train).items():
+            todo = {frame: name for frame, name in frames.items() if name not in writer.done}
+            if not todo:
+                continue
+            path = Path(source)
+            progress.phase(f"teacher labels of {path.name}", len(todo))
+            for frame in Recording(path=path, fps=1.0).frames():  # the fps only numbers an image folder's frames
+                if frame.index in todo:
+                    writer.add(todo[frame.index], frame.image, teacher.predict(frame.image),
+                               {"source": source, "frame": frame.index})
+                    progress.advance()
+                if frame.index >= max(todo):
+                    break
