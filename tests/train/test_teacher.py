@@ -13,6 +13,7 @@ from egotrav.deploy.runtime import TraversabilityRuntime
 from egotrav.errors import InputError
 from egotrav.io.dataset import DatasetWriter, read_label
 from egotrav.model.estimator import EstimatorConfig, TraversabilityEstimator
+from egotrav.model.preprocess import resize_shorter
 from egotrav.synthetic import SyntheticWalk
 from egotrav.train.loop import train
 from egotrav.train.teacher import frames_to_teach
@@ -58,7 +59,7 @@ def test_a_student_learns_from_a_teacher_on_every_frame_of_the_recording(tmp_pat
                        {"source": str(frames), "frame": index})
     (frames / "times.txt").write_text("".join(f"{t}\n" for t in WALK.frame_times))
     teacher = tiny_teacher(tmp_path / "teacher")
-    config = TrainConfig(steps=2, batch_size=4, lr=1e-3, image_size=32, val_fraction=0.25, loss="bce",
+    config = TrainConfig(steps=1, batch_size=4, lr=1e-3, image_size=32, val_fraction=0.25, loss="bce",
                          teacher=str(teacher))
     summary = train([tmp_path / "dataset"], tmp_path / "run", config)
 
@@ -66,12 +67,13 @@ def test_a_student_learns_from_a_teacher_on_every_frame_of_the_recording(tmp_pat
     assert summary["teacher_samples"] == len(taught) > 0
     assert summary["train_samples"] == 3 + len(taught)  # 4 keyframes, one for validation
     runtime = TraversabilityRuntime(teacher)
-    for label in taught:
+    for label in taught:  # at the student's size (shorter side 32)
         index = int(label.stem.split("_")[-1])
         assert index % 3  # keyframes keep their automatic labels
-        assert np.abs(read_label(label) - runtime.predict(images[index])).max() <= 0.5 / 255 + 1e-6
+        expected = resize_shorter(runtime.predict(images[index]), 32, cv2.INTER_LINEAR)
+        assert np.abs(read_label(label) - expected).max() <= 0.5 / 255 + 1e-6
         image = cv2.imread(str(tmp_path / "run" / "teacher" / "images" / label.name))
-        assert np.array_equal(image, images[index])
+        assert np.array_equal(image, resize_shorter(images[index], 32, cv2.INTER_AREA))
 
 
 def test_a_teacher_needs_the_recordings_the_dataset_names(tmp_path):

@@ -168,7 +168,7 @@ def _train(model, samples, left_out: dict, out: Path, config: TrainConfig, resum
     if config.teacher is not None:
         teacher, datasets = teaching
         if rank == 0:
-            label_frames(teacher, datasets, set(parts["train"]), out / "teacher")
+            label_frames(teacher, datasets, set(parts["train"]), out / "teacher", config.image_size)
         if dist.is_initialized():  # the other processes read the labels rank 0 wrote
             dist.barrier()
         taught = teacher_samples(datasets, set(parts["train"]), out / "teacher", config.teacher_weight)

@@ -5,8 +5,10 @@ A dataset holds keyframes only (annotate labels about one frame in six), but its
 sample's recording (`source`) and frame index. So the teacher pass decodes each recording once and labels
 every frame whose nearest sample is a training keyframe, within half the recording's keyframe spacing:
 frames nearer a validation keyframe, or in a stretch a dataset left out (near a hand-labelled frame), stay
-out of training. The frames and the teacher's predictions are a dataset folder of the run (RUN/teacher/);
-a resumed run labels only the frames it does not hold yet.
+out of training. The frames and the teacher's predictions (on the whole frame) are a dataset folder of the
+run (RUN/teacher/), kept at the student's training size (shorter side image_size: what its data loader
+makes of them anyway, and a quarter of a full-size frame's disk at 240 px of 480); a resumed run labels only
+the frames it does not hold yet.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from __future__ import annotations
 from collections import defaultdict
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from egotrav.errors import InputError
@@ -21,6 +24,7 @@ from egotrav.io.dataset import DatasetReader, DatasetWriter
 from egotrav.io.recording import Recording
 from egotrav.io.rosbag import is_bag
 from egotrav.logs import Progress
+from egotrav.model.preprocess import resize_shorter
 from egotrav.train.data import TrainingSample
 
 
@@ -83,7 +87,7 @@ def teacher_samples(datasets: list[Path], train: set[str], folder: Path, weight:
             for name in names if name in held]
 
 
-def label_frames(teacher, datasets: list[Path], train: set[str], folder: Path) -> None:
+def label_frames(teacher, datasets: list[Path], train: set[str], folder: Path, image_size: int) -> None:
     """The teacher's prediction on every frame to teach that `folder` does not hold yet."""
     writer = DatasetWriter(folder)
     with Progress("train") as progress:
@@ -95,7 +99,8 @@ def label_frames(teacher, datasets: list[Path], train: set[str], folder: Path) -
             progress.phase(f"teacher labels of {path.name}", len(todo))
             for frame in Recording(path=path, fps=1.0).frames():  # the fps only numbers an image folder's frames
                 if frame.index in todo:
-                    writer.add(todo[frame.index], frame.image, teacher.predict(frame.image),
+                    label = resize_shorter(teacher.predict(frame.image), image_size, cv2.INTER_LINEAR)
+                    writer.add(todo[frame.index], resize_shorter(frame.image, image_size, cv2.INTER_AREA), label,
                                {"source": source, "frame": frame.index})
                     progress.advance()
                 if frame.index >= max(todo):
