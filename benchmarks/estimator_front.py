@@ -9,7 +9,8 @@ frames from 9 s on (a stretch of street not in training). Speed: the row's ONNX 
 on one 640x360 frame, ONNX Runtime and OpenVINO, medians of interleaved rounds (a load on the machine slows
 every row alike), Hz the faster backend's.
 
-Each row is kept in OUT/rows/NAME.json, so a second run only adds rows (and times every row again).
+Each row is kept in OUT/rows/NAME.json, so a second run only adds rows (and times every row again); a
+row's training killed midway resumes from its last checkpoint (the same weights as a run not killed).
 `--teacher SIZExWIDTH --student SIZExWIDTH` adds the student trained with that row's run as its teacher
 (egotrav train --teacher) beside the same student without one.
 
@@ -105,7 +106,8 @@ def run_row(name: str, config: TrainConfig, datasets: list[Path], work: Path, te
     if record.is_file():
         return read_json(record, "front row")
     run = work / "runs" / name
-    summary = train(datasets, run, config, fresh=True)
+    resume = (run / "last" / "training_state.json").is_file()  # a killed benchmark goes on where it stopped
+    summary = train(datasets, run, config, resume=resume, fresh=not resume)
     model = export_onnx(run, run / "model.onnx")
     runtime = TraversabilityRuntime(model, "onnxruntime", "fp32")
     row = {"name": name, "image_size": config.image_size, "decoder_width": config.decoder_width,
