@@ -62,12 +62,15 @@ def frames_to_teach(datasets: list[Path], train: set[str]) -> dict[str, list[int
         if len(frames) < 2:
             continue
         reach = int(np.median(np.diff(frames))) // 2
-        candidates = np.setdiff1d(np.arange(frames[0] - reach, frames[-1] + reach + 1), frames)
-        candidates = candidates[candidates >= 0]
-        distance = np.abs(candidates[:, None] - frames[None, :])
-        nearest = distance == distance.min(1, keepdims=True)
+        candidates = np.setdiff1d(np.arange(max(0, frames[0] - reach), frames[-1] + reach + 1), frames)
         is_train = np.array([marked[f] for f in frames])
-        keep = (distance.min(1) <= reach) & np.all(~nearest | is_train[None, :], axis=1)
+        # Each candidate lies between two keyframes (the ends stand in past the first and the last).
+        right = np.minimum(np.searchsorted(frames, candidates), len(frames) - 1)
+        left = np.maximum(right - 1, 0)
+        to_left, to_right = np.abs(candidates - frames[left]), np.abs(frames[right] - candidates)
+        nearest = np.minimum(to_left, to_right)
+        keep = ((nearest <= reach) & ((to_left > nearest) | is_train[left])
+                & ((to_right > nearest) | is_train[right]))
         taught[source] = candidates[keep].tolist()
     return taught
 
