@@ -9,8 +9,9 @@ frames from 9 s on (a stretch of street not in training). Speed: the row's ONNX 
 on one 640x360 frame, ONNX Runtime and OpenVINO, medians of interleaved rounds (a load on the machine slows
 every row alike), Hz the faster backend's.
 
-Each row is kept in OUT/rows/NAME.json, so a second run only adds rows (and times every row again); a
-row's training killed midway resumes from its last checkpoint (the same weights as a run not killed).
+Each row is kept in OUT/rows/NAME-STEPS.json, so a second run only adds rows (and times every row again); a
+row's training killed midway resumes from its last checkpoint (the same weights as a run not killed), and
+a second run with more --steps trains each row on from where the first stopped.
 `--teacher SIZExWIDTH --student SIZExWIDTH` adds the student trained with that row's run as its teacher
 (egotrav train --teacher) beside the same student without one.
 
@@ -101,8 +102,8 @@ def iou(runtime: TraversabilityRuntime, pairs) -> float:
 
 
 def run_row(name: str, config: TrainConfig, datasets: list[Path], work: Path, tests: dict) -> dict:
-    """Train, export and score one row (kept in OUT/rows/NAME.json)."""
-    record = work / "rows" / f"{name}.json"
+    """Train, export and score one row (kept in OUT/rows/NAME-STEPS.json)."""
+    record = work / "rows" / f"{name}-{config.steps}.json"
     if record.is_file():
         return read_json(record, "front row")
     run = work / "runs" / name
