@@ -306,7 +306,7 @@ class RefineConfig(BaseModel):
 
 
 class TrainConfig(BaseModel):
-    """Fine-tuning the estimator (paper Section III-C). Flag defaults are the paper's settings."""
+    """Fine-tuning the estimator (paper Section III-C). Flag defaults are the paper's settings but image_size."""
 
     model_config = STRICT
 
@@ -324,8 +324,11 @@ class TrainConfig(BaseModel):
     lr: float = Field(1e-5, gt=0, description="AdamW learning rate.")
     micro_batch_size: int | None = Field(None, ge=1, description="Split each process's batch into micro-batches "
                                          "whose gradients add up (less memory, same step). None: no split.")
-    image_size: int = Field(512, ge=32, description="Training crops are image_size squared; frames are resized "
-                            "so their shorter side is this long, in training and at prediction.")
+    image_size: int = Field(240, ge=32, description="Training crops are image_size squared; frames are resized "
+                            "so their shorter side is this long, in training and at prediction. 240 (the paper: "
+                            "512, about 5x slower per frame here), the demo's: in benchmarks/estimator_front.py "
+                            "no smaller size or narrower decoder kept the IoU within 0.01 on both held-out sets "
+                            "(see the README).")
     decoder_width: int | None = Field(None, ge=4, description="Hidden size of Segformer's decode head; its cost "
                                       "grows with it times the pixels at 1/4 of the input. None: an init "
                                       "checkpoint's own, 256 (mit-b0's) from scratch; another width than the "
@@ -491,9 +494,10 @@ class DemoConfig(BaseModel):
     kitti_camera_height_m: float = Field(1.65, gt=0, description="KITTI's camera 0 above the road (its set-up).")
     held_out_s: float = Field(1.0, ge=0, description="Keyframes this close (seconds) to a hand-labelled frame are "
                               "left out of training, so the scores are on frames the estimator did not see.")
-    train: TrainConfig = Field(TrainConfig(loss="bce", epochs=1000, steps=80, batch_size=8, lr=1e-3, image_size=240),
+    train: TrainConfig = Field(TrainConfig(loss="bce", epochs=1000, steps=80, batch_size=8, lr=1e-3),
                                description="Training from scratch for a fixed number of steps, so every machine "
-                                           "trains the same model, at 240 px (the walk is 848x480): 80 steps, 40 "
+                                           "trains the same model, at the training default's 240 px (the walk is "
+                                           "848x480): 80 steps, 40 "
                                            "epochs of the walk's 22 training samples (a quiet 2-core CPU trained 38 "
                                            "in 2 minutes). A time budget, if set, is only a cap.")
     map: MapConfig = Field(MapConfig(size=30, resolution=0.1, depth_scale=256),
