@@ -41,12 +41,13 @@ from egotrav.model.estimator import TraversabilityEstimator, create_estimator
 from egotrav.train.augment import Augment
 from egotrav.train.data import TraversabilityDataset, list_samples, split, split_by_recording, training_recordings
 from egotrav.train.loss import metrics, per_sample_loss
+from egotrav.train.teacher import label_frames, load_teacher, teacher_samples
 
 METRICS_HEADER = ["epoch", "train_loss", "val_loss", "val_iou", "val_rmse", "seconds"]
 #: Settings a resumed run may change: it may train longer.
 RESUMABLE_CHANGES = ("epochs", "steps", "time_budget_s")
 RUN_FILES = ("split.json", "config.yaml", "metrics.csv", "curve.png", "tensorboard", "last", "best", "last.old",
-             "best.old", "last.tmp", "best.tmp")
+             "best.old", "last.tmp", "best.tmp", "teacher")
 
 
 def _distributed() -> tuple[int, int]:
@@ -132,23 +133,26 @@ def train(datasets: list[Path], out: Path, config: TrainConfig, resume: bool = F
         raise InputError(f"--batch-size {config.batch_size} does not split over {world} processes")
     samples, left_out = list_samples(datasets, config.min_confidence, config.weight_by_confidence)
     # A new run's split is drawn (and refused, when it cannot be) before the model loads.
-    new_split = None if resume else _split(samples, left_out, training_recordings(datasets)[1], config)
+    recordings, recordings_left_out = training_recordings(datasets)
+    new_split = None if resume else _split(samples, left_out, recordings_left_out, config)
+    folders = [recording.dataset for recording in recordings]  # a campaign's labelled datasets, or those given
+    teacher = load_teacher(config.teacher, folders) if config.teacher is not None and rank == 0 else None
     with exclusive(out, "this training run") if rank == 0 else contextlib.nullcontext():
         if rank == 0:
             _check_folder(out, config, resume, fresh)
-        # The model loads (its weights checked) before a file of the run is written or replaced.
+        # The model (and the teacher) load, their weights checked, before a file of the run is written or replaced.
         if resume:
             model = weights.load(TraversabilityEstimator, out / "last", "last checkpoint", own=True)
             if config.freeze_backbone:
                 model.backbone.requires_grad_(False)
         else:
             model = create_estimator(config.init, config.adaptor, config.freeze_backbone, config.image_size,
-                                     config.seed, config.dropout, config.backbone)
+                                     config.seed, config.dropout, config.backbone, config.decoder_width)
         if rank == 0 and fresh:
             _clear_run(out)
         if dist.is_initialized():
             dist.barrier()
-        return _train(model, samples, left_out, new_split, out, config, resume, rank, world)
+        return _train(model, samples, left_out, new_split, out, config, resume, rank, world, (teacher, folders))
 
 
 def _split(samples, left_out: dict, recordings_left_out: dict, config: TrainConfig) -> dict:
@@ -161,7 +165,7 @@ def _split(samples, left_out: dict, recordings_left_out: dict, config: TrainConf
 
 
 def _train(model, samples, left_out: dict, new_split: dict | None, out: Path, config: TrainConfig, resume: bool,
-           rank: int, world: int) -> dict:
+           rank: int, world: int, teaching: tuple) -> dict:
     by_name = {sample.name: sample for sample in samples}
     parts = read_json(out / "split.json", "split") if new_split is None else new_split
     missing = [name for name in parts["train"] + parts["val"] if name not in by_name]
@@ -171,6 +175,14 @@ def _train(model, samples, left_out: dict, new_split: dict | None, out: Path, co
     if rank == 0:
         write_json(out / "split.json", parts)
         dump_config(config, out / "config.yaml")
+    taught = []
+    if config.teacher is not None:
+        teacher, datasets = teaching
+        if rank == 0:
+            label_frames(teacher, datasets, set(parts["train"]), out / "teacher", config.image_size)
+        if dist.is_initialized():  # the other processes read the labels rank 0 wrote
+            dist.barrier()
+        taught = teacher_samples(datasets, set(parts["train"]), out / "teacher", config.teacher_weight)
 
     device = torch.device(f"cuda:{rank % torch.cuda.device_count()}" if torch.cuda.is_available() else "cpu")
     model.to(device)
@@ -182,7 +194,7 @@ def _train(model, samples, left_out: dict, new_split: dict | None, out: Path, co
         model = torch.nn.SyncBatchNorm.convert_sync_batchnorm(model)  # batch statistics over every GPU's share
     network = torch.nn.parallel.DistributedDataParallel(model) if world > 1 else model
 
-    train_set = TraversabilityDataset([by_name[n] for n in parts["train"]], config.image_size,
+    train_set = TraversabilityDataset([by_name[n] for n in parts["train"]] + taught, config.image_size,
                                       Augment(config) if config.augment else None, config.weight_by_confidence)
     val_set = TraversabilityDataset([by_name[n] for n in parts["val"]], config.image_size)
     writer = None
@@ -243,7 +255,8 @@ def _train(model, samples, left_out: dict, new_split: dict | None, out: Path, co
         dist.barrier()
     return {"epochs_run": epochs_run, "steps": state["steps"], "stopped_by": "time_budget" if capped else
             "steps" if _steps_done(state, config) else "epochs", "best_val_loss": state["best_val_loss"],
-            "train_samples": len(train_set), "val_samples": len(val_set), "left_out": sum(left_out.values()),
+            "train_samples": len(train_set), "teacher_samples": len(taught), "val_samples": len(val_set),
+            "left_out": sum(left_out.values()),
             **({"val_recordings": parts["recordings"]["val"]} if "recordings" in parts else {}), "world_size": world}
 
 
