@@ -3,7 +3,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from egotrav.geometry import transform_points
-from egotrav.synthetic import CLASSES, SIDEWALK_TOP, SyntheticWalk
+from egotrav.synthetic import CLASSES, SIDEWALK_TOP, CityBlockLoop, SyntheticWalk
 
 
 @pytest.fixture(scope="module")
@@ -59,3 +59,63 @@ def test_write_produces_readable_files(tmp_path):
     assert read_calibration(folder / "camera.yaml").camera == walk.camera
     assert np.allclose(read_tum(folder / "trajectory.tum").poses, walk.trajectory().poses, atol=1e-12)
     assert len(read_imu_csv(folder / "imu.csv").t) == 60
+
+
+@pytest.fixture(scope="module")
+def corner():
+    """The long loop's first corner: a 90-degree left turn at 86.5 s, in a 5 s piece."""
+    return CityBlockLoop(start=84.0, duration=5.0)
+
+
+def test_the_city_block_loop_is_ten_minutes_and_closes():
+    loop = CityBlockLoop(sway=0.0)  # the sway adds 0.4 % to the path
+    assert 600 <= loop.lap_seconds < 610 and CityBlockLoop().duration >= 600
+    points = loop.position(np.linspace(0, loop.lap_seconds, 200_001))
+    steps = np.linalg.norm(np.diff(points[:, :2], axis=0), axis=1)
+    assert np.isclose(steps.sum(), loop.path_length, rtol=1e-5)
+    assert np.linalg.norm(points[-1, :2] - points[0, :2]) < 0.05
+    assert steps.max() < 2 * loop.speed * loop.lap_seconds / 200_000  # no jump where the pieces meet
+
+
+def test_loop_gyroscope_integrates_to_the_turn_and_accelerometer_follows_the_path(corner):
+    imu = corner.imu()
+    assert imu.rate == pytest.approx(200.0)
+    rotation = Rotation.identity()
+    for i in range(len(imu.t) - 1):
+        rotation = rotation * Rotation.from_rotvec(0.5 * (imu.gyro[i] + imu.gyro[i + 1]) * (imu.t[i + 1] - imu.t[i]))
+    ends = corner.rotation(imu.t[[0, -1]])
+    truth = Rotation.from_matrix(ends[0].T @ ends[1])
+    assert truth.magnitude() > np.radians(80)  # the piece holds the turn
+    assert (rotation.inv() * truth).magnitude() < 0.01
+    for index in (100, 500, 900):  # on the straight, in the turn, after it
+        t, h = imu.t[index], 1e-3
+        positions = corner.position(np.array([t - h, t, t + h]))
+        acceleration = (positions[0] - 2 * positions[1] + positions[2]) / h**2
+        expected = corner.rotation(np.array([t]))[0].T @ (acceleration + [0, 0, 9.81])
+        assert np.allclose(imu.accel[index], expected, atol=1e-3)
+    assert np.linalg.norm(imu.accel, axis=1).mean() == pytest.approx(9.81, abs=0.2)
+
+
+def test_loop_frames_see_the_ground_where_it_is_and_the_facade_close_on_the_left(corner):
+    for t in corner.frame_times[::10]:
+        frame = corner.render(t)
+        pose = corner.poses(np.array([t]))[0]
+        ground = np.isin(frame.semantic, [CLASSES.index(n) for n in ("sidewalk", "road", "crosswalk")])
+        v, u = np.nonzero(ground)
+        world = transform_points(pose, corner.camera.unproject(np.stack([u, v], 1).astype(float)) * frame.depth[v, u, None])
+        assert np.all(np.isclose(world[:, 2], SIDEWALK_TOP, atol=1e-6) | np.isclose(world[:, 2], 0.0, atol=1e-6))
+        if t < 86:  # before the turn, the facade runs 1.5 m to the walker's left
+            near_building = np.nonzero((frame.semantic == CLASSES.index("building")) & (frame.depth < 4))[1]
+            assert len(near_building) > 1000 and near_building.mean() < corner.width / 4
+
+
+def test_write_as_video_gives_the_frames_and_the_imu(tmp_path):
+    from egotrav.io.imu import read_imu_csv
+    from egotrav.io.video import VideoFrames
+
+    piece = CityBlockLoop(start=10.0, duration=0.5)
+    folder = piece.write(tmp_path, video=True)
+    video = VideoFrames(folder / "walk.mp4")
+    assert len(video.timestamps()) == 5 and (video.width, video.height) == (piece.width, piece.height)
+    assert not (folder / "images").exists()
+    assert np.allclose(read_imu_csv(folder / "imu.csv").t[:2], [10.0, 10.005])
