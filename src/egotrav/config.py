@@ -56,6 +56,12 @@ class PosesConfig(BaseModel):
         "here at default flags: both registered every keyframe of the GoPro walk, its re-encoded copy and "
         "kitti_turn, incremental in 70-80 % of the global one's time and with 0.59 against 0.65 % ATE on "
         "kitti_turn; on 6 keyframes of KITTI 06 only the global one made a model.")
+    retry_keyframe_factor: float = Field(2.0, ge=1, description="A clip (or chunk) with no acceptable "
+                                         "incremental reconstruction is mapped once more on keyframes chosen at "
+                                         "this many times keyframes_per_second (up to every frame) before any "
+                                         "other mapper is tried; poses.json's keyframe_retry says so. 1: no "
+                                         "retry. Measured: KITTI 06 at 6 keyframes gave the incremental mapper no "
+                                         "model; retried on its 11 frames, it registered all.")
     min_registered_fraction: float = Field(0.95, gt=0, le=1, description="Share of the keyframes a reconstruction "
                                            "must register; below it 'auto' tries the other mapper and the "
                                            "registered check fails.")

@@ -94,11 +94,27 @@ def test_kitti_turn_at_default_flags(data_dir, tmp_path):
 
 def test_the_global_mapper_takes_over_when_the_incremental_one_cannot_start(kitti_dir, tmp_path):
     # Six keyframes of a straight drive: the incremental mapper finds no initial pair, the global one maps them.
-    config = PosesConfig(min_keyframes=3)
+    config = PosesConfig(min_keyframes=3, retry_keyframe_factor=1)
     report = run_poses(kitti_recording(kitti_dir), tmp_path, config, calib=kitti_dir / "calib.txt", height=KITTI_HEIGHT)
     assert report["total_keyframes"] == 6 and report["registered_keyframes"] == 6
     assert report["mapper"] == "global" and "not acceptable" in report["mapper_reason"]
+    assert report["keyframe_retry"] is None
     assert errors_against_truth(tmp_path, kitti_dir)[2] < 0.01  # the shape; six frames give a weaker scale (5 %)
+
+
+def test_denser_keyframes_are_tried_before_another_mapper(kitti_dir, tmp_path):
+    # The same six keyframes, but the retry takes every frame (10 a second, twice the 5 asked for) first
+    # (one seed each: the six fail with every seed).
+    config = PosesConfig(min_keyframes=3, mapping_attempts=1)
+    report = run_poses(kitti_recording(kitti_dir), tmp_path, config, calib=kitti_dir / "calib.txt", height=KITTI_HEIGHT)
+    assert report["mapper"] == "incremental" and report["total_keyframes"] == report["registered_keyframes"] == 11
+    retry = report["keyframe_retry"]
+    assert retry["keyframes_per_second"] == 10.0 and retry["reason"].startswith("incremental 0/6")
+    assert "retried on 11 denser keyframes" in retry["reason"]
+    assert json.loads((tmp_path / "poses.json").read_text())["keyframe_retry"] == retry
+    assert len(list((tmp_path / "keyframes_denser").glob("*.png"))) == 11
+    ate, scale_error, _ = errors_against_truth(tmp_path, kitti_dir)
+    assert ate < 0.01 and abs(scale_error) < 0.05
 
 
 def test_refusals_are_one_sentence(kitti_dir, tmp_path):

@@ -45,7 +45,7 @@ def labels_of(poses, out, frames):
 def test_the_global_mapper_repeats_beside_a_busy_cpu(kitti_dir, tmp_path):
     # Six keyframes of a straight drive: the incremental mapper finds no initial pair, GLOMAP maps them.
     recording = Recording(path=kitti_dir / "image_0", times=kitti_dir / "times.txt")
-    config, calib = PosesConfig(min_keyframes=3), kitti_dir / "calib.txt"
+    config, calib = PosesConfig(min_keyframes=3, retry_keyframe_factor=1), kitti_dir / "calib.txt"
     first = run_poses(recording, tmp_path / "first", config, calib=calib, height=1.65)
     with busy_cpu():
         run_poses(recording, tmp_path / "again", config, calib=calib, height=1.65)

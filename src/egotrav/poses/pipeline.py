@@ -133,18 +133,28 @@ def map_clip(clip: Clip, keyframes: list, rate: float, images: Path, out: Path, 
     `out`; returns the report written as out/poses.json."""
     up, height, gopro, camera = clip.up, clip.camera_height, clip.gopro, clip.camera
     out.mkdir(parents=True, exist_ok=True)
-    stamp = {k.name: k.timestamp for k in keyframes}
 
     def as_trajectory(result) -> Trajectory:
+        stamp = {k.name: k.timestamp for k in keyframes}
         return Trajectory(np.array([stamp[name] for name in result.names]), result.world_from_camera, source="COLMAP")
 
     def badness(result) -> float:
         """How far a reconstruction is from acceptable, in units of its checks' limits (at most 1: fine)."""
         return _badness(result, as_trajectory(result), up, gopro, keyframes, config)
 
+    def denser() -> tuple[Path, list[str]]:
+        """The clip's keyframes chosen again at retry_keyframe_factor times the rate, between its first and
+        last keyframe: what the mapping then goes on with."""
+        nonlocal keyframes
+        span = _Span(clip.recording.frames(), keyframes[0].timestamp, keyframes[-1].timestamp)
+        keyframes = select_keyframes(span, out / "keyframes_denser", rate * config.retry_keyframe_factor,
+                                     config.min_parallax_px)
+        return out / "keyframes_denser", [k.name for k in keyframes]
+
+    retry = config.retry_keyframe_factor > 1 and rate < clip.fps * (1 - 1e-6)  # not every frame a keyframe yet
     with Progress(stage) as progress:
         sfm = reconstruct(images, [k.name for k in keyframes], out / "colmap", config, clip.width, clip.height,
-                          camera, badness, progress)
+                          camera, badness, progress, denser if retry else None)
     track = as_trajectory(sfm)
     cameras = track.positions
     motion = _with_rotation_check(gopro, track) if gopro is not None else _bag_motion(clip.recording, track)
@@ -225,6 +235,8 @@ def map_clip(clip: Clip, keyframes: list, rate: float, images: Path, out: Path, 
         "mapper": sfm.mapper,
         "mapper_reason": sfm.mapper_reason,
         "mapping_attempts": sfm.attempts,
+        "keyframe_retry": None if sfm.keyframe_retry is None else {
+            "reason": sfm.keyframe_retry, "keyframes_per_second": rate * config.retry_keyframe_factor},
         "keyframes_per_second": rate,
         "registered_keyframes": sfm.registered,
         "total_keyframes": sfm.total,
@@ -325,7 +337,7 @@ def map_chunks(clip: Clip, keyframes: list, rate: float, spans: list[tuple[float
         "chunk_overlap_seconds": config.chunk_overlap_seconds,
         "chunks": [{"folder": _chunk_folder(index), "span_s": [round(start, 6), round(end, 6)],
                     "keyframes": r["total_keyframes"], "registered_keyframes": r["registered_keyframes"],
-                    "mapper": r["mapper"], "scale_source": r["scale_source"], "scale_m_per_unit": r["scale_m_per_unit"],
+                    "mapper": r["mapper"], "keyframe_retry": r.get("keyframe_retry"), "scale_source": r["scale_source"], "scale_m_per_unit": r["scale_m_per_unit"],
                     "camera_height_m": r["camera_height_m"], "path_length_m": r["path_length_m"],
                     "seconds": r["seconds"], "failed_checks": r["failed_checks"], "checks": r["checks"]}
                    for index, ((start, end), r) in enumerate(zip(spans, reports))],
@@ -406,6 +418,24 @@ def _ray_chunks(jobs: list[tuple], address: str | None) -> list[dict]:
     finally:
         if started_here:
             ray.shutdown()
+
+
+class _Span:
+    """A recording's frames from `start` to `end` seconds, as select_keyframes reads them."""
+
+    def __init__(self, frames, start: float, end: float):
+        self.frames, self.start, self.end, self.path = frames, start, end, frames.path
+
+    def timestamps(self) -> np.ndarray:
+        times = self.frames.timestamps()
+        return times[(times >= self.start - 1e-6) & (times <= self.end + 1e-6)]
+
+    def __iter__(self):
+        for frame in self.frames:
+            if frame.timestamp > self.end + 1e-6:
+                break
+            if frame.timestamp >= self.start - 1e-6:
+                yield frame
 
 
 def _chunk_folder(index: int) -> str:

@@ -67,6 +67,7 @@ class SfmResult:
     attempts: int = 1  # mappings run, each with the next random seed
     mapper: str = "incremental"  # which COLMAP mapper made it: incremental or global
     mapper_reason: str = ""
+    keyframe_retry: str | None = None  # why the keyframes were made denser and what the first ones gave
     refinement: Refinement | None = None  # None when the camera was given
 
 
@@ -124,15 +125,18 @@ def egotrav_camera(camera: pycolmap.Camera) -> CameraModel:
 
 def reconstruct(images: Path, names: list[str], work: Path, config: PosesConfig, width: int, height: int,
                 calibration: CameraModel | None, badness: Callable[[SfmResult], float] | None,
-                progress: Progress) -> SfmResult:
+                progress: Progress, denser: Callable[[], tuple[Path, list[str]]] | None = None) -> SfmResult:
     """Run COLMAP on the keyframe images; with `calibration` the intrinsics stay fixed throughout.
 
     A reconstruction is acceptable when it registers `min_registered_fraction` of the keyframes and its
     `badness` (how far it disagrees with what else is known of the world's up: the recording's gravity, or a
     level track; in units of the allowed disagreement) is at most 1. Incremental mapping is seeded (a run
-    repeats exactly) and retried with the next seed while not acceptable; `config.mapper` "auto" then runs
-    the global mapper (GLOMAP; a straight drive can offer the incremental one no initial pair) and keeps the
-    better reconstruction. The result says which mapper made it and why. COLMAP's log goes to work/colmap.log.
+    repeats exactly) and retried with the next seed while not acceptable. Then, given `denser` (which
+    chooses denser keyframes and returns their folder and names), the whole mapping runs once more on those
+    before any other mapper is tried: keyframes too far apart is the cheaper thing to rule out (KITTI 06's 6
+    keyframes give the incremental mapper no initial pair; its 11 frames map). `config.mapper`
+    "auto" then runs the global mapper (GLOMAP) and keeps the better reconstruction. The result says which
+    mapper made it, why, and what the denser retry found. COLMAP's log goes to work/colmap.log.
     """
     if len(names) < config.min_model_size:
         raise InputError(f"only {len(names)} keyframes: a reconstruction needs at least {config.min_model_size} "
@@ -141,33 +145,55 @@ def reconstruct(images: Path, names: list[str], work: Path, config: PosesConfig,
         shutil.rmtree(work)
     work.mkdir(parents=True)
     log = work / "colmap.log"
-    judge = _Judge(math.ceil(config.min_registered_fraction * len(names)), badness)
-    tried: dict[str, SfmResult | None] = {}
+    retry = None
     with output_to(log), counting_log(log, progress):
-        pycolmap.set_random_seed(0)  # matching's RANSAC draws random numbers too: a rerun must repeat
-        progress.phase("COLMAP features", len(names))
-        _features(images, names, work / "database.db", config, width, height, calibration)
-        progress.phase("COLMAP matching", len(names))
-        _matches(work / "database.db", config)
-        if config.mapper in ("auto", "incremental"):
-            progress.phase("COLMAP incremental mapping", len(names))
-            tried["incremental"] = _incremental(images, work, config, calibration, len(names), judge, progress)
-        if config.mapper == "global" or (config.mapper == "auto" and not judge.acceptable(tried["incremental"])):
+        first = "global" if config.mapper == "global" else "incremental"  # "auto" starts incremental
+        judge, tried = _mappings(images, names, work, config, (width, height), calibration, badness, progress, first)
+        if denser is not None and not any(judge.acceptable(r) for r in tried.values()):
+            before = _counts(tried, judge, len(names))
+            images, names = denser()
+            retry = f"{before}; retried on {len(names)} denser keyframes"
+            judge, tried = _mappings(images, names, work / "denser", config, (width, height), calibration, badness,
+                                     progress, first)
+        if config.mapper == "auto" and not judge.acceptable(tried["incremental"]):
             progress.phase("COLMAP global mapping")
-            tried["global"] = _global(images, work, config, calibration, len(names))
+            tried["global"] = _global(images, work / "denser" if retry else work, config, calibration, len(names))
     done = {name: result for name, result in tried.items() if result is not None}
     if not done:
         raise InputError(f"COLMAP could not reconstruct the {len(names)} keyframes with the "
-                         f"{' or the '.join(tried)} mapper (too little motion or texture, or too dark)")
+                         f"{' or the '.join(tried)} mapper (too little motion or texture, or too dark)"
+                         + (f" ({retry})" if retry else ""))
     name = max(done, key=lambda n: judge.key(done[n]))
-    counts = "; ".join(f"{n} {r.registered if r else 0}/{len(names)}, disagreement "
-                       f"{'-' if r is None else f'{judge.badness(r):.2f}'}" for n, r in tried.items())
     if len(tried) == 1:
         why = f"the {name} mapper was asked for" if config.mapper == name else "the incremental reconstruction was acceptable"
     else:
         why = "the incremental reconstruction was not acceptable, so the global mapper ran too"
-    return dataclasses.replace(done[name], mapper=name, mapper_reason=f"{why} (registered and disagreement in units of "
-                                                                      f"its limit: {counts})")
+    return dataclasses.replace(done[name], mapper=name, keyframe_retry=retry,
+                               mapper_reason=f"{why} (registered and disagreement in units of its limit: "
+                                             f"{_counts(tried, judge, len(names))})")
+
+
+def _mappings(images: Path, names: list[str], work: Path, config: PosesConfig, size: tuple[int, int],
+              calibration: CameraModel | None, badness: Callable[[SfmResult], float] | None, progress: Progress,
+              mapper: str) -> tuple[_Judge, dict[str, SfmResult | None]]:
+    """Features, matches and `mapper` ("incremental" or "global") on one set of keyframes, in `work`."""
+    work.mkdir(parents=True, exist_ok=True)
+    judge = _Judge(math.ceil(config.min_registered_fraction * len(names)), badness)
+    pycolmap.set_random_seed(0)  # matching's RANSAC draws random numbers too: a rerun must repeat
+    progress.phase("COLMAP features", len(names))
+    _features(images, names, work / "database.db", config, *size, calibration)
+    progress.phase("COLMAP matching", len(names))
+    _matches(work / "database.db", config)
+    if mapper == "incremental":
+        progress.phase("COLMAP incremental mapping", len(names))
+        return judge, {"incremental": _incremental(images, work, config, calibration, len(names), judge, progress)}
+    progress.phase("COLMAP global mapping")
+    return judge, {"global": _global(images, work, config, calibration, len(names))}
+
+
+def _counts(tried: dict[str, SfmResult | None], judge: _Judge, total: int) -> str:
+    return "; ".join(f"{n} {r.registered if r else 0}/{total}, disagreement "
+                     f"{'-' if r is None else f'{judge.badness(r):.2f}'}" for n, r in tried.items())
 
 
 class _Judge:
