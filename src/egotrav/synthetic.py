@@ -161,7 +161,8 @@ class SyntheticWalk:
         rays = camera.unproject(np.stack([u.ravel(), v.ravel()], 1))  # camera z = 1, so hit distance = depth
         pose = self.poses(np.array([t]))[0]
         origin, direction = pose[:3, 3], rays @ pose[:3, :3].T
-        depth, points, label, normal_axis = _cast(origin, direction, self.boxes(origin))
+        boxes = self.boxes(origin)
+        depth, points, label, normal_axis = _cast(origin, direction, boxes, [_rays_near(box, pose, camera) for box in boxes])
         on_ground = label == GRASS
         label[on_ground] = self._ground(points[on_ground, 0], points[on_ground, 1])
         rgb = _shade(points, label, normal_axis, direction, self.detail)
@@ -319,10 +320,32 @@ class CityBlockLoop(SyntheticWalk):
         return np.where(road & stripes, CROSSWALK, np.where(road, ROAD, GRASS))
 
 
-def _cast(origin: np.ndarray, direction: np.ndarray, boxes: tuple[Box, ...]):
+def _rays_near(box: Box, pose: np.ndarray, camera: CameraModel) -> np.ndarray | None:
+    """The indices (row-major pixels) of the rays that can hit `box`: those in the pixel rectangle round the
+    projection of its part in front of the camera (its corners there and where its edges cross the plane
+    just in front), with a pixel's margin."""
+    corners = np.array([[x, y, z] for x in (box.low[0], box.high[0]) for y in (box.low[1], box.high[1])
+                        for z in (box.low[2], box.high[2])])
+    local = (corners - pose[:3, 3]) @ pose[:3, :3]
+    near = 1e-3
+    front = local[:, 2] > near
+    if not front.any():
+        return np.empty(0, int)
+    ends = np.array([(a, a | bit) for a in range(8) for bit in (1, 2, 4) if not a & bit])  # the 12 edges
+    crossing = ends[front[ends[:, 0]] != front[ends[:, 1]]]
+    a, b = local[crossing[:, 0]], local[crossing[:, 1]]
+    local = np.concatenate([local[front], a + ((near - a[:, 2]) / (b[:, 2] - a[:, 2]))[:, None] * (b - a)])
+    u = camera.fx * local[:, 0] / local[:, 2] + camera.cx
+    v = camera.fy * local[:, 1] / local[:, 2] + camera.cy
+    columns = np.arange(max(0, int(np.floor(u.min())) - 1), min(camera.width, int(np.ceil(u.max())) + 2))
+    rows = np.arange(max(0, int(np.floor(v.min())) - 1), min(camera.height, int(np.ceil(v.max())) + 2))
+    return (rows[:, None] * camera.width + columns[None, :]).ravel()
+
+
+def _cast(origin: np.ndarray, direction: np.ndarray, boxes: tuple[Box, ...], candidates: list | None = None):
     """Nearest hit of each ray with the ground plane z = 0 or a box: distance (inf for sky), hit point
     (the origin for sky), class (GRASS for the ground, to be told apart by the caller) and the axis of the
-    face's normal (0-2)."""
+    face's normal (0-2). `candidates`: per box, the indices of the rays that can hit it (None: all)."""
     count = len(direction)
     axis = np.full(count, 2)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -330,18 +353,20 @@ def _cast(origin: np.ndarray, direction: np.ndarray, boxes: tuple[Box, ...]):
         ground = np.where(direction[:, 2] < 0, -origin[2] * inverse[2], np.inf)
         best = np.where(ground > 1e-6, ground, np.inf)
         label = np.where(np.isfinite(best), GRASS, VOID)
-        for box in boxes:
-            slabs = [((low - o) * inv, (high - o) * inv) for low, high, o, inv in zip(box.low, box.high, origin, inverse)]
+        for box, rays in zip(boxes, candidates or [None] * len(boxes)):
+            rays = slice(None) if rays is None else rays
+            slabs = [((low - o) * inv[rays], (high - o) * inv[rays])
+                     for low, high, o, inv in zip(box.low, box.high, origin, inverse)]
             near = [np.minimum(a, b) for a, b in slabs]
             t_enter = np.maximum(np.maximum(near[0], near[1]), near[2])
             t_exit = np.minimum(np.minimum(*(np.maximum(a, b) for a, b in slabs[:2])), np.maximum(*slabs[2]))
-            hit = (t_exit >= t_enter) & (t_enter > 1e-6) & (t_enter < best)
+            hit = (t_exit >= t_enter) & (t_enter > 1e-6) & (t_enter < best[rays])
             if not hit.any():
                 continue
-            best = np.where(hit, t_enter, best)
-            label = np.where(hit, box.label, label)
+            best[rays] = np.where(hit, t_enter, best[rays])
+            label[rays] = np.where(hit, box.label, label[rays])
             entered = np.where(near[0] == t_enter, 0, np.where(near[1] == t_enter, 1, 2))
-            axis = np.where(hit, entered, axis)
+            axis[rays] = np.where(hit, entered, axis[rays])
     points = origin + np.where(np.isfinite(best), best, 0)[:, None] * direction
     # The vertical faces of the raised sidewalk are kerb too.
     label = np.where((label == SIDEWALK) & (axis != 2), KERB, label)
