@@ -188,3 +188,38 @@ def test_ray_maps_the_same_chunks(kitti_chunks):
         local, remote = ((out / name / chunk["folder"] / "trajectory.tum").read_bytes() for name in ("local", "ray"))
         assert local == remote, chunk["folder"]
     assert (out / "local/trajectory.tum").read_bytes() == (out / "ray/trajectory.tum").read_bytes()
+
+
+def made_up_chunks(scale_errors: list[float]) -> list[Trajectory]:
+    """A 50 s stretch of the synthetic city-block loop round its first corner, cut into 20 s chunks
+    overlapping by 10 s, each in a world of its own (turned, shifted) and metric up to its scale error."""
+    from scipy.spatial.transform import Rotation
+
+    from egotrav.synthetic import CityBlockLoop
+
+    loop = CityBlockLoop(start=60.0)
+    rng = np.random.default_rng(0)
+    tracks = []
+    for index, error in enumerate(scale_errors):
+        times = np.round(np.arange(60.0 + 10 * index, 80.0 + 10 * index + 1e-9, 0.2), 6)  # shared: equal
+        poses = loop.poses(times)
+        turn = Rotation.from_euler("z", rng.uniform(-np.pi, np.pi)).as_matrix()
+        poses[:, :3, :3] = turn @ poses[:, :3, :3]
+        poses[:, :3, 3] = (1 + error) * poses[:, :3, 3] @ turn.T + rng.normal(0, 50, 3)
+        tracks.append(Trajectory(times, poses))
+    return tracks
+
+
+def test_scale_along_track_refuses_one_chunk_with_its_scale_off():
+    from egotrav.poses.pipeline import chain_chunks, scale_along_track
+
+    tolerance = PosesConfig().scale_tolerance
+    chain, junctions = chain_chunks(made_up_chunks([0.0, 0.0, 0.0, 0.0]))
+    assert scale_along_track(chain, tolerance).passed and scale_along_track(chain, tolerance).value < 1e-9
+    assert all(j["residual_fraction"] < 1e-9 for j in junctions)
+    # The third chunk's scale 25 % long: its junctions still fit (a similarity absorbs it), the scales do not.
+    chain, junctions = chain_chunks(made_up_chunks([0.0, 0.0, 0.25, 0.0]))
+    check = scale_along_track(chain, tolerance)
+    assert check.passed is False and check.value == pytest.approx(0.25, abs=1e-6)
+    assert all(j["residual_fraction"] < 1e-9 for j in junctions)
+    assert scale_along_track(chain_chunks(made_up_chunks([0.0, 0.1, 0.0]))[0], tolerance).passed  # within 15 %

@@ -286,12 +286,7 @@ def map_chunks(clip: Clip, keyframes: list, rate: float, spans: list[tuple[float
             job[0] = dataclasses.replace(clip, camera=camera)
     reports += _ray_chunks(jobs, ray_address) if backend == "ray" else [map_chunk(*job) for job in jobs]
     tracks = [read_tum(out / _chunk_folder(index) / "trajectory.tum") for index in range(len(spans))]
-    chain, junctions = [(1.0, np.eye(3), np.zeros(3))], []
-    for index in range(1, len(spans)):
-        (scale, rotation, shift), junction = _junction(tracks[index - 1], tracks[index], index)
-        s0, r0, t0 = chain[-1]
-        chain.append((s0 * scale, r0 @ rotation, s0 * r0 @ shift + t0))
-        junctions.append(junction)
+    chain, junctions = chain_chunks(tracks)
     # The overlaps split in the middle: each keyframe comes from one chunk.
     bounds = [-math.inf] + [(spans[k][0] + spans[k - 1][1]) / 2 for k in range(1, len(spans))] + [math.inf]
     parts = []
@@ -318,12 +313,7 @@ def map_chunks(clip: Clip, keyframes: list, rate: float, spans: list[tuple[float
         checks["junction " + "-".join(f"{k:03d}" for k in junction["chunks"])] = Check(
             value=round(value, 4), limit=f"<= {config.max_junction_residual} of the shared path",
             passed=bool(value <= config.max_junction_residual))
-    # Each chunk is metric by its own scale source; chained through the shared keyframes, their scales
-    # should agree: a chunk whose scale is off stands out against the others.
-    scales = [scale for scale, _, _ in chain]
-    spread = max(scales) / min(scales) - 1
-    checks["scale_along_track"] = Check(value=round(spread, 4), limit=f"<= {config.scale_tolerance}",
-                                        passed=bool(spread <= config.scale_tolerance))
+    checks["scale_along_track"] = scale_along_track(chain, config.scale_tolerance)
     sources = sorted({r["scale_source"] for r in reports})
     seconds = dict(seconds_before)
     for r in reports:
@@ -369,6 +359,26 @@ def map_chunks(clip: Clip, keyframes: list, rate: float, spans: list[tuple[float
     gps = None if clip.gopro is None else clip.gopro.gps
     plot_trajectory(merged, _gps_in_world(gps, merged), out / "trajectory.png")
     return report
+
+
+def chain_chunks(tracks: list[Trajectory]) -> tuple[list[tuple[float, np.ndarray, np.ndarray]], list[dict]]:
+    """Each chunk's similarity (scale, rotation, shift) onto the first chunk's world, chained junction by
+    junction, and the junctions' entries for poses.json (see _junction)."""
+    chain, junctions = [(1.0, np.eye(3), np.zeros(3))], []
+    for index in range(1, len(tracks)):
+        (scale, rotation, shift), junction = _junction(tracks[index - 1], tracks[index], index)
+        s0, r0, t0 = chain[-1]
+        chain.append((s0 * scale, r0 @ rotation, s0 * r0 @ shift + t0))
+        junctions.append(junction)
+    return chain, junctions
+
+
+def scale_along_track(chain: list[tuple[float, np.ndarray, np.ndarray]], tolerance: float) -> Check:
+    """Each chunk is metric by its own scale source; chained through the shared keyframes, their scales
+    should agree: a chunk whose scale is off stands out against the others (largest over smallest, less 1)."""
+    scales = [scale for scale, _, _ in chain]
+    spread = max(scales) / min(scales) - 1
+    return Check(value=round(spread, 4), limit=f"<= {tolerance}", passed=bool(spread <= tolerance))
 
 
 def map_chunk(clip: Clip, keyframes: list, rate: float, out: Path, index: int, count: int,
