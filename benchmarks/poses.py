@@ -8,8 +8,17 @@ nothing), and how its time grows with the number of keyframes.
   --height set to the camera height the IMU run measured: length against the IMU run's.
 - Seconds per keyframe for the first third, two thirds and all of the walk's frames (image folders at
   full size, --height): how the time grows toward an hour-long walk.
+- Long walks (issue 20), each `egotrav poses` in a process of its own with chunks forced through a profile
+  (`poses: {chunk_seconds: 20}` by default): the walk's 640x360 copy played forward and back 1x, 4x, 8x
+  and 16x (--height 1.67), and the synthetic loop around a city block (egotrav.synthetic.CityBlockLoop,
+  --height its exact camera height). For each: keyframes, seconds, seconds per keyframe by phase, peak
+  memory, per-chunk trajectory and scale error against ground truth (the loop) or the path against n times
+  the 1x path (the ping-pong clips), the merged trajectory's end-to-end drift, and the wall time an hour of
+  walking would take on 1, 4 and 16 machines from the measured chunk times. Each row is also written to
+  OUT/long/<row>.json as soon as it is done.
 
     .venv/bin/python benchmarks/poses.py [--out out/benchmarks/poses] [--skip-growth]
+    .venv/bin/python benchmarks/poses.py --long 1x,4x,8x,loop [--chunk-seconds 20] [--loop-minutes 10]
 """
 
 from __future__ import annotations
@@ -17,7 +26,10 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import math
 import platform
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -26,7 +38,7 @@ import numpy as np
 
 from egotrav.config import PosesConfig
 from egotrav.io.recording import Recording
-from egotrav.io.trajectory import read_kitti, read_tum
+from egotrav.io.trajectory import Trajectory, read_kitti, read_tum
 from egotrav.io.video import VideoFrames, write_video
 from egotrav.poses.pipeline import run_poses
 
@@ -36,7 +48,12 @@ WALK = DATA / "gopro_max_walk" / "max-heromode.mp4"
 
 def rigid_ate_and_scale(out: Path, folder: Path) -> dict:
     """ATE after a rigid alignment (as % of the path) and the scale error (%) against KITTI's ground truth."""
-    ours, truth = read_tum(out / "trajectory.tum"), read_kitti(folder / "poses.txt", folder / "times.txt")
+    return ate_and_scale(read_tum(out / "trajectory.tum"), read_kitti(folder / "poses.txt", folder / "times.txt"))
+
+
+def ate_and_scale(ours: Trajectory, truth: Trajectory) -> dict:
+    """ATE after a rigid alignment (as % of the path) and the scale error (%) of `ours` against `truth`, at
+    ours' timestamps."""
     gt = truth.positions[np.searchsorted(truth.timestamps, ours.timestamps - 1e-6)]
     centred, centred_gt = ours.positions - ours.positions.mean(0), gt - gt.mean(0)
     u, d, vt = np.linalg.svd(centred_gt.T @ centred)
@@ -113,12 +130,175 @@ def growth(out: Path, height: float) -> list[dict]:
     return rows
 
 
+PINGPONG = {"1x": 1, "4x": 4, "8x": 8, "16x": 16}
+MACHINES = (1, 4, 16)
+
+
+def walk_frames() -> tuple[list[np.ndarray], float]:
+    """The bundled walk at 640x360, as the issue's table re-encoded it (no telemetry track)."""
+    video = VideoFrames(WALK)
+    return [cv2.resize(frame.image, (640, 360), interpolation=cv2.INTER_AREA) for frame in video], video.fps
+
+
+def pingpong(images: list[np.ndarray], fps: float, passes: int, path: Path) -> Path:
+    """The walk played forward, back, forward ... `passes` times as one video."""
+    if not path.is_file():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_video((image for k in range(passes) for image in (images if k % 2 == 0 else images[::-1])), path, fps)
+    return path
+
+
+def poses_process(recording: Path, out: Path, flags: list[str]) -> tuple[dict, float, float, int]:
+    """`egotrav poses` in a process of its own: its report, wall seconds, peak resident memory (MB) and exit
+    status (2 when a check failed: the report is still written). A finished run's measurement (in
+    out/measured.json) is read back instead of being run again."""
+    measured = out / "measured.json"
+    if measured.is_file() and (out / "poses.json").is_file():
+        seconds, peak, code = json.loads(measured.read_text())
+        return json.loads((out / "poses.json").read_text()), seconds, peak, code
+    command = [sys.executable, "-m", "egotrav.cli", "poses", str(recording), "--out", str(out), *flags]
+    started = time.perf_counter()
+    with open(out.parent / f"{out.name}.log", "w") as log:
+        process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)
+        _, status, usage = os.wait4(process.pid, 0)
+    seconds = time.perf_counter() - started
+    code = os.waitstatus_to_exitcode(status)
+    if not (out / "poses.json").is_file():
+        raise SystemExit(f"poses failed on {recording} (exit {code}): see {out.parent / (out.name + '.log')}")
+    measured.write_text(json.dumps([seconds, usage.ru_maxrss / 1024, code]))
+    return json.loads((out / "poses.json").read_text()), seconds, usage.ru_maxrss / 1024, code
+
+
+def chunk_tracks(out: Path, report: dict) -> list[tuple[str, Trajectory]]:
+    """Each chunk's own trajectory (the whole clip's when it is one chunk)."""
+    folders = [c["folder"] for c in report.get("chunks", [])] or ["."]
+    return [(folder, read_tum(out / folder / "trajectory.tum")) for folder in folders]
+
+
+def hour_estimate(report: dict, duration: float, chunk_seconds: float) -> dict:
+    """Wall seconds an hour of walking would take on 1, 4 and 16 machines, from this run's own times (in
+    run_poses, without the process's start): keyframe selection runs once over the whole recording (its
+    measured seconds per second of video), chunk 0 alone (it estimates the camera the others hold fixed),
+    then the other chunks spread over the machines, each taking the measured mean chunk time per second of
+    span; the merge scales with the number of chunks. A clip of one chunk gives its time per second as a
+    chunk's, in chunks of `chunk_seconds`."""
+    selection = report["seconds_by_step"].get("keyframes", 0.0)
+    chunks = report.get("chunks") or [{"span_s": [0.0, duration], "seconds": report["seconds"] - selection}]
+    overlap = PosesConfig().chunk_overlap_seconds
+    per_span_second = np.mean([c["seconds"] / max(c["span_s"][1] - c["span_s"][0], 1e-9) for c in chunks])
+    chunk_time = per_span_second * chunk_seconds
+    count = math.ceil((3600 - overlap) / (chunk_seconds - overlap))
+    merge = max(report["seconds"] - selection - sum(c["seconds"] for c in chunks), 0.0) / len(chunks) * count
+    return {f"{m} machine{'s' if m > 1 else ''}": round(selection / duration * 3600 + merge
+                                                        + chunk_time * (1 + math.ceil((count - 1) / m)))
+            for m in MACHINES}
+
+
+def long_row(recording: Path, out: Path, flags: list[str], duration: float, chunk_seconds: float) -> tuple[dict, dict, Trajectory]:
+    report, seconds, peak, code = poses_process(recording, out, flags)
+    keyframes = report["total_keyframes"]
+    merged = read_tum(out / "trajectory.tum")
+    row = {"keyframes": keyframes, "registered": report["registered_keyframes"], "chunks": len(report.get("chunks", [])) or 1,
+           "seconds": round(seconds, 1), "seconds_per_keyframe": round(seconds / keyframes, 3),
+           "seconds_per_keyframe_by_phase": {step: round(value / keyframes, 3) for step, value in report["seconds_by_step"].items()},
+           "peak_memory_mb": round(peak), "path_m": round(report["path_length_m"], 2), "exit_status": code,
+           "failed_checks": report["failed_checks"], "process_start_and_exit_s": round(seconds - report["seconds"], 1),
+           "hour_of_walking_wall_s": hour_estimate(report, duration, chunk_seconds)}
+    return row, report, merged
+
+
+def pingpong_drift(merged: Trajectory, fps: float, frames: int) -> float:
+    """Metres between the last keyframe and the first pass's keyframe showing the same frame of the walk
+    (the same place): what the chained chunks drifted over the clip."""
+    index = np.round(merged.timestamps * fps).astype(int)
+    source = np.where((index // frames) % 2 == 0, index % frames, frames - 1 - index % frames)
+    first = np.nonzero(index < frames)[0]
+    match = first[np.argmin(np.abs(source[first] - source[-1]))]
+    return float(np.linalg.norm(merged.positions[-1] - merged.positions[match]))
+
+
+def long_walks(rows: list[str], out: Path, chunk_seconds: float, loop_minutes: float) -> dict:
+    """The issue-20 rows, each written to out/<row>.json when done."""
+    out.mkdir(parents=True, exist_ok=True)
+    profile = out / f"chunk{chunk_seconds:g}.yaml"
+    profile.write_text(f"name: chunk{chunk_seconds:g}\nposes:\n  chunk_seconds: {chunk_seconds}\n")
+    results, images = {}, None
+    for name in rows:
+        target = out / f"{name}.json"
+        if name in PINGPONG:
+            if images is None:
+                images, fps = walk_frames()
+            passes = PINGPONG[name]
+            clip = pingpong(images, fps, passes, out / "clips" / f"walk_640x360_{name}.mp4")
+            row, _, merged = long_row(clip, out / f"{name}_c{chunk_seconds:g}", ["--height", "1.67", "--profile", str(profile)],
+                                      passes * len(images) / fps, chunk_seconds)
+            one = results.get("1x") or (json.loads((out / "1x.json").read_text()) if (out / "1x.json").is_file() else None)
+            if one is not None:
+                row["path_vs_n_times_1x_pct"] = round(100 * (row["path_m"] / (passes * one["path_m"]) - 1), 2)
+            if passes > 1:
+                drift = pingpong_drift(merged, fps, len(images))
+                row["end_to_end_drift_m"], row["end_to_end_drift_pct_of_path"] = round(drift, 3), round(100 * drift / row["path_m"], 2)
+        elif name == "loop":
+            from egotrav.synthetic import CityBlockLoop
+
+            walk = CityBlockLoop(duration=60 * loop_minutes)
+            folder = out / f"loop_{loop_minutes:g}min"
+            if not (folder / "walk.mp4").is_file():
+                started = time.perf_counter()
+                walk.write(folder, video=True)
+                render = time.perf_counter() - started
+            else:
+                render = None
+            row, report, merged = long_row(folder / "walk.mp4", out / f"loop_{loop_minutes:g}min_c{chunk_seconds:g}",
+                                           ["--height", f"{walk.camera_height}", "--profile", str(profile)], walk.duration,
+                                           chunk_seconds)
+            row["render_seconds_per_frame"] = None if render is None else round(render / len(walk.frame_times), 4)
+            row["truth_path_m"] = round(walk.path_length, 1)
+            row["per_chunk_vs_truth"] = {}
+            for folder_name, track in chunk_tracks(out / f"loop_{loop_minutes:g}min_c{chunk_seconds:g}", report):
+                truth = Trajectory(track.timestamps, walk.poses(track.timestamps))
+                row["per_chunk_vs_truth"][folder_name] = ate_and_scale(track, truth)
+            errors = [v["ate_pct_of_path"] for v in row["per_chunk_vs_truth"].values()]
+            scales = [abs(v["scale_error_pct"]) for v in row["per_chunk_vs_truth"].values()]
+            row["worst_chunk_ate_pct_of_path"], row["worst_chunk_scale_error_pct"] = max(errors), max(scales)
+            # End-to-end: the merged trajectory aligned rigidly on its first chunk's keyframes, its error at the end.
+            first = merged.timestamps <= merged.timestamps[0] + chunk_seconds / 2
+            truth = walk.poses(merged.timestamps)[:, :3, 3]
+            aligned = rigid_fit(merged.positions[first], truth[first])
+            drift = float(np.linalg.norm(aligned(merged.positions[-1:])[0] - truth[-1]))
+            row["end_to_end_drift_m"], row["end_to_end_drift_pct_of_path"] = round(drift, 3), round(100 * drift / row["path_m"], 2)
+        else:
+            raise SystemExit(f"unknown row {name!r}: choose from {', '.join([*PINGPONG, 'loop'])}")
+        results[name] = row
+        target.write_text(json.dumps(row, indent=2) + "\n")
+        print(name, json.dumps(row), flush=True)
+    return results
+
+
+def rigid_fit(source: np.ndarray, target: np.ndarray):
+    """The rotation and shift taking `source` points onto `target` (least squares), as a function of points."""
+    mean_s, mean_t = source.mean(0), target.mean(0)
+    u, _, vt = np.linalg.svd((target - mean_t).T @ (source - mean_s))
+    rotation = u @ np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))]) @ vt
+    return lambda points: (points - mean_s) @ rotation.T + mean_t
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("out/benchmarks/poses"))
     parser.add_argument("--skip-growth", action="store_true", help="Leave out the keyframe-count runs.")
+    parser.add_argument("--long", help="Only these long-walk rows, comma-separated: 1x, 4x, 8x, 16x, loop "
+                        "(the others are then skipped); 'all' for every one.")
+    parser.add_argument("--quick", action="store_true", help="Only the long-walk rows 1x and 4x.")
+    parser.add_argument("--chunk-seconds", type=float, default=20.0, help="poses.chunk_seconds forced by a profile.")
+    parser.add_argument("--loop-minutes", type=float, default=10.0, help="Length of the synthetic loop.")
     args = parser.parse_args()
     results = {"machine": f"{platform.machine()}, {os.cpu_count()} cores"}
+    if args.quick or args.long:
+        rows = ["1x", "4x"] if args.quick else [*PINGPONG, "loop"] if args.long == "all" else args.long.split(",")
+        results["long walks"] = long_walks(rows, args.out / "long", args.chunk_seconds, args.loop_minutes)
+        print(json.dumps(results, indent=2))
+        return
     results["kitti06"] = kitti("kitti06", args.out / "kitti06")
     results["kitti_turn"] = kitti("kitti_turn", args.out / "kitti_turn")
     imu_run, results["gopro_max_walk"] = gopro(args.out / "gopro")
