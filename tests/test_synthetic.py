@@ -119,3 +119,20 @@ def test_write_as_video_gives_the_frames_and_the_imu(tmp_path):
     assert len(video.timestamps()) == 5 and (video.width, video.height) == (piece.width, piece.height)
     assert not (folder / "images").exists()
     assert np.allclose(read_imu_csv(folder / "imu.csv").t[:2], [10.0, 10.005])
+
+
+def test_write_bag_gives_what_poses_reads(tmp_path):
+    from egotrav.io.recording import Recording
+    from egotrav.io.rosbag import header_frame, read_bag_imu, static_transform
+
+    piece = CityBlockLoop(start=86.0, duration=0.5)
+    bag = piece.write_bag(tmp_path / "walk")
+    frames = Recording(path=bag, image_topic="/camera/image/compressed").frames()
+    assert np.allclose(frames.timestamps(), piece.frame_times)
+    first = next(iter(frames)).image
+    assert first.shape == (piece.height, piece.width, 3)
+    assert np.abs(first.astype(float) - piece.render(86.0).rgb).mean() < 3  # JPEG at quality 95
+    imu, truth = read_bag_imu(bag, "/imu/data"), piece.imu()
+    assert np.allclose(imu.t, truth.t) and np.allclose(imu.accel, truth.accel) and np.allclose(imu.gyro, truth.gyro)
+    camera = header_frame(bag, "/camera/image/compressed", ("sensor_msgs/msg/CompressedImage",))
+    assert np.allclose(static_transform(bag, camera, "imu_link"), np.eye(4))

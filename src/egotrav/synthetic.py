@@ -215,6 +215,19 @@ class SyntheticWalk:
         write_imu_csv(out / "imu.csv", self.imu())
         return out
 
+    def write_bag(self, path: str | Path) -> Path:
+        """The walk as a ROS 2 bag, as a robot records it and `egotrav poses` reads it (`--image-topic
+        /camera/image/compressed --imu-topic /imu/data`): JPEG frames in the camera's optical frame and the
+        IMU in its own frame, mounted in the camera's axes (said on /tf_static)."""
+        from egotrav.io.rosbag import MapBagWriter
+
+        with MapBagWriter(path) as bag:
+            bag.transform(self.start, "camera_optical", "imu_link", np.eye(4), topic="/tf_static")
+            bag.imu("/imu/data", self.imu(), "imu_link")
+            for t in self.frame_times:
+                bag.colour_image("/camera/image/compressed", t, "camera_optical", self.render(t).rgb)
+        return Path(path)
+
 
 @dataclass(frozen=True)
 class CityBlockLoop(SyntheticWalk):

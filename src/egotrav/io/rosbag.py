@@ -1,6 +1,8 @@
 """Images, depth, poses and IMU samples from ROS 1 (.bag) and ROS 2 (folder with metadata.yaml) bags, and a
 mapping run written as a ROS 2 bag (MCAP), with no ROS install.
 
+A recording (camera images, IMU, the sensors' mounting) can be written too, as the synthetic walks do.
+
 Uses the rosbags library, which reads both generations and knows the standard message types.
 """
 
@@ -263,8 +265,27 @@ class MapBagWriter:
             header=self._header(stamp, frame_id), height=height, width=width, encoding="mono8", is_bigendian=0,
             step=width, data=pixels.ravel()), stamp)
 
-    def transform(self, stamp: float, parent: str, child: str, parent_from_child: np.ndarray) -> None:
-        """One transform on /tf (where the camera was in the map when a frame was taken)."""
+    def colour_image(self, topic: str, stamp: float, frame_id: str, image: np.ndarray) -> None:
+        """One BGR camera image as sensor_msgs/CompressedImage (JPEG, quality 95: a long recording stays small)."""
+        ok, data = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, 95])
+        self._write(topic, self.store.types["sensor_msgs/msg/CompressedImage"](
+            header=self._header(stamp, frame_id), format="jpeg", data=data.ravel()), stamp)
+
+    def imu(self, topic: str, samples: ImuSamples, frame_id: str) -> None:
+        """IMU samples as sensor_msgs/Imu (no orientation: its covariance's first entry -1, as the message says)."""
+        types = self.store.types
+        vector, unknown = types["geometry_msgs/msg/Vector3"], np.zeros(9)
+        for t, a, w in zip(samples.t, samples.accel, samples.gyro, strict=True):
+            self._write(topic, types["sensor_msgs/msg/Imu"](
+                header=self._header(t, frame_id), orientation=types["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+                orientation_covariance=np.array([-1.0, *unknown[1:]]), angular_velocity=vector(x=w[0], y=w[1], z=w[2]),
+                angular_velocity_covariance=unknown, linear_acceleration=vector(x=a[0], y=a[1], z=a[2]),
+                linear_acceleration_covariance=unknown), t)
+
+    def transform(self, stamp: float, parent: str, child: str, parent_from_child: np.ndarray,
+                  topic: str = "/tf") -> None:
+        """One transform on /tf (where the camera was in the map when a frame was taken), or on /tf_static
+        (how a sensor is mounted)."""
         types = self.store.types
         x, y, z, w = Rotation.from_matrix(parent_from_child[:3, :3]).as_quat()
         t = parent_from_child[:3, 3]
@@ -272,7 +293,7 @@ class MapBagWriter:
             header=self._header(stamp, parent), child_frame_id=child, transform=types["geometry_msgs/msg/Transform"](
                 translation=types["geometry_msgs/msg/Vector3"](x=float(t[0]), y=float(t[1]), z=float(t[2])),
                 rotation=types["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w)))
-        self._write("/tf", types[TF_TYPE](transforms=[stamped]), stamp)
+        self._write(topic, types[TF_TYPE](transforms=[stamped]), stamp)
 
     def occupancy(self, topic: str, stamp: float, frame_id: str, traversability: np.ndarray, known: np.ndarray,
                   resolution: float, corner: np.ndarray) -> None:
