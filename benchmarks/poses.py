@@ -25,8 +25,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import math
+import os
 import platform
 import subprocess
 import sys
@@ -194,13 +194,16 @@ def hour_estimate(report: dict, duration: float, chunk_seconds: float) -> dict:
             for m in MACHINES}
 
 
-def long_row(recording: Path, out: Path, flags: list[str], duration: float, chunk_seconds: float) -> tuple[dict, dict, Trajectory]:
+def long_row(recording: Path, out: Path, flags: list[str], duration: float,
+             chunk_seconds: float) -> tuple[dict, dict, Trajectory]:
     report, seconds, peak, code = poses_process(recording, out, flags)
     keyframes = report["total_keyframes"]
     merged = read_tum(out / "trajectory.tum")
-    row = {"keyframes": keyframes, "registered": report["registered_keyframes"], "chunks": len(report.get("chunks", [])) or 1,
+    row = {"keyframes": keyframes, "registered": report["registered_keyframes"],
+           "chunks": len(report.get("chunks", [])) or 1,
            "seconds": round(seconds, 1), "seconds_per_keyframe": round(seconds / keyframes, 3),
-           "seconds_per_keyframe_by_phase": {step: round(value / keyframes, 3) for step, value in report["seconds_by_step"].items()},
+           "seconds_per_keyframe_by_phase": {step: round(value / keyframes, 3)
+                                             for step, value in report["seconds_by_step"].items()},
            "peak_memory_mb": round(peak), "path_m": round(report["path_length_m"], 2), "exit_status": code,
            "failed_checks": report["failed_checks"], "process_start_and_exit_s": round(seconds - report["seconds"], 1),
            "hour_of_walking_wall_s": hour_estimate(report, duration, chunk_seconds)}
@@ -230,14 +233,16 @@ def long_walks(rows: list[str], out: Path, chunk_seconds: float, loop_minutes: f
                 images, fps = walk_frames()
             passes = PINGPONG[name]
             clip = pingpong(images, fps, passes, out / "clips" / f"walk_640x360_{name}.mp4")
-            row, _, merged = long_row(clip, out / f"{name}_c{chunk_seconds:g}", ["--height", "1.67", "--profile", str(profile)],
-                                      passes * len(images) / fps, chunk_seconds)
-            one = results.get("1x") or (json.loads((out / "1x.json").read_text()) if (out / "1x.json").is_file() else None)
+            row, _, merged = long_row(clip, out / f"{name}_c{chunk_seconds:g}",
+                                      ["--height", "1.67", "--profile", str(profile)], passes * len(images) / fps,
+                                      chunk_seconds)
+            saved = out / "1x.json"
+            one = results.get("1x") or (json.loads(saved.read_text()) if saved.is_file() else None)
             if one is not None:
                 row["path_vs_n_times_1x_pct"] = round(100 * (row["path_m"] / (passes * one["path_m"]) - 1), 2)
             if passes > 1:
                 drift = pingpong_drift(merged, fps, len(images))
-                row["end_to_end_drift_m"], row["end_to_end_drift_pct_of_path"] = round(drift, 3), round(100 * drift / row["path_m"], 2)
+                row.update(drift_entries(drift, row["path_m"]))
         elif name == "loop":
             from egotrav.synthetic import CityBlockLoop
 
@@ -250,8 +255,8 @@ def long_walks(rows: list[str], out: Path, chunk_seconds: float, loop_minutes: f
             else:
                 render = None
             row, report, merged = long_row(folder / "walk.mp4", out / f"loop_{loop_minutes:g}min_c{chunk_seconds:g}",
-                                           ["--height", f"{walk.camera_height}", "--profile", str(profile)], walk.duration,
-                                           chunk_seconds)
+                                           ["--height", f"{walk.camera_height}", "--profile", str(profile)],
+                                           walk.duration, chunk_seconds)
             row["render_seconds_per_frame"] = None if render is None else round(render / len(walk.frame_times), 4)
             row["truth_path_m"] = round(walk.path_length, 1)
             row["per_chunk_vs_truth"] = {}
@@ -266,13 +271,17 @@ def long_walks(rows: list[str], out: Path, chunk_seconds: float, loop_minutes: f
             truth = walk.poses(merged.timestamps)[:, :3, 3]
             aligned = rigid_fit(merged.positions[first], truth[first])
             drift = float(np.linalg.norm(aligned(merged.positions[-1:])[0] - truth[-1]))
-            row["end_to_end_drift_m"], row["end_to_end_drift_pct_of_path"] = round(drift, 3), round(100 * drift / row["path_m"], 2)
+            row.update(drift_entries(drift, row["path_m"]))
         else:
             raise SystemExit(f"unknown row {name!r}: choose from {', '.join([*PINGPONG, 'loop'])}")
         results[name] = row
         target.write_text(json.dumps(row, indent=2) + "\n")
         print(name, json.dumps(row), flush=True)
     return results
+
+
+def drift_entries(drift: float, path: float) -> dict:
+    return {"end_to_end_drift_m": round(drift, 3), "end_to_end_drift_pct_of_path": round(100 * drift / path, 2)}
 
 
 def rigid_fit(source: np.ndarray, target: np.ndarray):

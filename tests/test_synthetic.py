@@ -102,7 +102,8 @@ def test_loop_frames_see_the_ground_where_it_is_and_the_facade_close_on_the_left
         pose = corner.poses(np.array([t]))[0]
         ground = np.isin(frame.semantic, [CLASSES.index(n) for n in ("sidewalk", "road", "crosswalk")])
         v, u = np.nonzero(ground)
-        world = transform_points(pose, corner.camera.unproject(np.stack([u, v], 1).astype(float)) * frame.depth[v, u, None])
+        rays = corner.camera.unproject(np.stack([u, v], 1).astype(float))
+        world = transform_points(pose, rays * frame.depth[v, u, None])
         assert np.all(np.isclose(world[:, 2], SIDEWALK_TOP, atol=1e-6) | np.isclose(world[:, 2], 0.0, atol=1e-6))
         if t < 86:  # before the turn, the facade runs 1.5 m to the walker's left
             near_building = np.nonzero((frame.semantic == CLASSES.index("building")) & (frame.depth < 4))[1]

@@ -162,7 +162,8 @@ class SyntheticWalk:
         pose = self.poses(np.array([t]))[0]
         origin, direction = pose[:3, 3], rays @ pose[:3, :3].T
         boxes = self.boxes(origin)
-        depth, points, label, normal_axis = _cast(origin, direction, boxes, [_rays_near(box, pose, camera) for box in boxes])
+        nearby = [_rays_near(box, pose, camera) for box in boxes]
+        depth, points, label, normal_axis = _cast(origin, direction, boxes, nearby)
         on_ground = label == GRASS
         label[on_ground] = self._ground(points[on_ground, 0], points[on_ground, 1])
         rgb = _shade(points, label, normal_axis, direction, self.detail)
@@ -293,7 +294,8 @@ class CityBlockLoop(SyntheticWalk):
                  ((-side, -side, 0), (width + side, depth + side, SIDEWALK_TOP), SIDEWALK)]
         # Across the road: a sidewalk strip and a row of buildings on each of the four sides.
         for low, high in (((-far, -far), (width + far, -outer)), ((-far, depth + outer), (width + far, depth + far)),
-                          ((-far, -outer), (-outer, depth + outer)), ((width + outer, -outer), (width + far, depth + outer))):
+                          ((-far, -outer), (-outer, depth + outer)),
+                          ((width + outer, -outer), (width + far, depth + outer))):
             boxes.append(((low[0], low[1], 0), (high[0], high[1], SIDEWALK_TOP), SIDEWALK))
         gap = far + 12
         for low, high in (((-gap, -gap), (width + gap, -far)), ((-gap, depth + far), (width + gap, depth + gap)),
@@ -366,10 +368,10 @@ def _cast(origin: np.ndarray, direction: np.ndarray, boxes: tuple[Box, ...], can
         ground = np.where(direction[:, 2] < 0, -origin[2] * inverse[2], np.inf)
         best = np.where(ground > 1e-6, ground, np.inf)
         label = np.where(np.isfinite(best), GRASS, VOID)
-        for box, rays in zip(boxes, candidates or [None] * len(boxes)):
+        for box, rays in zip(boxes, candidates or [None] * len(boxes), strict=True):
             rays = slice(None) if rays is None else rays
             slabs = [((low - o) * inv[rays], (high - o) * inv[rays])
-                     for low, high, o, inv in zip(box.low, box.high, origin, inverse)]
+                     for low, high, o, inv in zip(box.low, box.high, origin, inverse, strict=True)]
             near = [np.minimum(a, b) for a, b in slabs]
             t_enter = np.maximum(np.maximum(near[0], near[1]), near[2])
             t_exit = np.minimum(np.minimum(*(np.maximum(a, b) for a, b in slabs[:2])), np.maximum(*slabs[2]))

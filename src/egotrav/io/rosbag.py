@@ -275,9 +275,10 @@ class MapBagWriter:
         """IMU samples as sensor_msgs/Imu (no orientation: its covariance's first entry -1, as the message says)."""
         types = self.store.types
         vector, unknown = types["geometry_msgs/msg/Vector3"], np.zeros(9)
+        identity = types["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)
         for t, a, w in zip(samples.t, samples.accel, samples.gyro, strict=True):
             self._write(topic, types["sensor_msgs/msg/Imu"](
-                header=self._header(t, frame_id), orientation=types["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+                header=self._header(t, frame_id), orientation=identity,
                 orientation_covariance=np.array([-1.0, *unknown[1:]]), angular_velocity=vector(x=w[0], y=w[1], z=w[2]),
                 angular_velocity_covariance=unknown, linear_acceleration=vector(x=a[0], y=a[1], z=a[2]),
                 linear_acceleration_covariance=unknown), t)

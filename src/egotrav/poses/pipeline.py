@@ -327,7 +327,8 @@ def map_chunks(clip: Clip, keyframes: list, rate: float, spans: list[tuple[float
         "chunk_overlap_seconds": config.chunk_overlap_seconds,
         "chunks": [{"folder": _chunk_folder(index), "span_s": [round(start, 6), round(end, 6)],
                     "keyframes": r["total_keyframes"], "registered_keyframes": r["registered_keyframes"],
-                    "mapper": r["mapper"], "keyframe_retry": r.get("keyframe_retry"), "scale_source": r["scale_source"], "scale_m_per_unit": r["scale_m_per_unit"],
+                    "mapper": r["mapper"], "keyframe_retry": r.get("keyframe_retry"),
+                    "scale_source": r["scale_source"], "scale_m_per_unit": r["scale_m_per_unit"],
                     "camera_height_m": r["camera_height_m"], "path_length_m": r["path_length_m"],
                     "seconds": r["seconds"], "failed_checks": r["failed_checks"], "checks": r["checks"]}
                    for index, ((start, end), r) in enumerate(zip(spans, reports))],
