@@ -220,7 +220,7 @@ def pingpong_drift(merged: Trajectory, fps: float, frames: int) -> float:
     return float(np.linalg.norm(merged.positions[-1] - merged.positions[match]))
 
 
-def long_walks(rows: list[str], out: Path, chunk_seconds: float, loop_minutes: float) -> dict:
+def long_walks(rows: list[str], out: Path, chunk_seconds: float, loop_minutes: float, loop_start: float = 0.0) -> dict:
     """The issue-20 rows, each written to out/<row>.json when done."""
     out.mkdir(parents=True, exist_ok=True)
     profile = out / f"chunk{chunk_seconds:g}.yaml"
@@ -246,29 +246,31 @@ def long_walks(rows: list[str], out: Path, chunk_seconds: float, loop_minutes: f
         elif name == "loop":
             from egotrav.synthetic import CityBlockLoop
 
-            walk = CityBlockLoop(duration=60 * loop_minutes)
-            folder = out / f"loop_{loop_minutes:g}min"
+            walk = CityBlockLoop(duration=60 * loop_minutes, start=loop_start)
+            piece = f"loop_{loop_minutes:g}min" + (f"_from_{loop_start:g}s" if loop_start else "")
+            folder = out / piece
             if not (folder / "walk.mp4").is_file():
                 started = time.perf_counter()
                 walk.write(folder, video=True)
                 render = time.perf_counter() - started
             else:
                 render = None
-            row, report, merged = long_row(folder / "walk.mp4", out / f"loop_{loop_minutes:g}min_c{chunk_seconds:g}",
+            row, report, merged = long_row(folder / "walk.mp4", out / f"{piece}_c{chunk_seconds:g}",
                                            ["--height", f"{walk.camera_height}", "--profile", str(profile)],
                                            walk.duration, chunk_seconds)
             row["render_seconds_per_frame"] = None if render is None else round(render / len(walk.frame_times), 4)
-            row["truth_path_m"] = round(walk.path_length, 1)
             row["per_chunk_vs_truth"] = {}
-            for folder_name, track in chunk_tracks(out / f"loop_{loop_minutes:g}min_c{chunk_seconds:g}", report):
-                truth = Trajectory(track.timestamps, walk.poses(track.timestamps))
+            # The video's clock starts at 0, the walk's at its start.
+            for folder_name, track in chunk_tracks(out / f"{piece}_c{chunk_seconds:g}", report):
+                truth = Trajectory(track.timestamps, walk.poses(track.timestamps + walk.start))
                 row["per_chunk_vs_truth"][folder_name] = ate_and_scale(track, truth)
             errors = [v["ate_pct_of_path"] for v in row["per_chunk_vs_truth"].values()]
             scales = [abs(v["scale_error_pct"]) for v in row["per_chunk_vs_truth"].values()]
             row["worst_chunk_ate_pct_of_path"], row["worst_chunk_scale_error_pct"] = max(errors), max(scales)
             # End-to-end: the merged trajectory aligned rigidly on its first chunk's keyframes, its error at the end.
             first = merged.timestamps <= merged.timestamps[0] + chunk_seconds / 2
-            truth = walk.poses(merged.timestamps)[:, :3, 3]
+            truth = walk.poses(merged.timestamps + walk.start)[:, :3, 3]
+            row["truth_path_m"] = round(float(np.sum(np.linalg.norm(np.diff(truth, axis=0), axis=1))), 2)
             aligned = rigid_fit(merged.positions[first], truth[first])
             drift = float(np.linalg.norm(aligned(merged.positions[-1:])[0] - truth[-1]))
             row.update(drift_entries(drift, row["path_m"]))
@@ -301,11 +303,14 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="Only the long-walk rows 1x and 4x.")
     parser.add_argument("--chunk-seconds", type=float, default=20.0, help="poses.chunk_seconds forced by a profile.")
     parser.add_argument("--loop-minutes", type=float, default=10.0, help="Length of the synthetic loop.")
+    parser.add_argument("--loop-start", type=float, default=0.0, help="Seconds into the loop its piece starts "
+                        "(70: the first corner comes 16 s in).")
     args = parser.parse_args()
     results = {"machine": f"{platform.machine()}, {os.cpu_count()} cores"}
     if args.quick or args.long:
         rows = ["1x", "4x"] if args.quick else [*PINGPONG, "loop"] if args.long == "all" else args.long.split(",")
-        results["long walks"] = long_walks(rows, args.out / "long", args.chunk_seconds, args.loop_minutes)
+        results["long walks"] = long_walks(rows, args.out / "long", args.chunk_seconds, args.loop_minutes,
+                                           args.loop_start)
         print(json.dumps(results, indent=2))
         return
     results["kitti06"] = kitti("kitti06", args.out / "kitti06")
