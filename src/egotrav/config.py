@@ -49,8 +49,9 @@ class PosesConfig(BaseModel):
     min_parallax_px: float = Field(1.0, ge=0, description="A candidate keyframe whose median optical flow from "
                                    "the last keyframe is below this many pixels (standing still) is skipped.")
     mapper: Literal["auto", "incremental", "global"] = Field(
-        "auto", description="COLMAP's mapper. 'auto': incremental (retried with mapping_attempts seeds), and the "
-        "global one (GLOMAP) as well when no incremental reconstruction is acceptable (it registers less than "
+        "auto", description="COLMAP's mapper. 'auto': incremental (retried with mapping_attempts seeds, then on "
+        "denser keyframes: retry_keyframe_factor), and the global one (GLOMAP) as well when no incremental "
+        "reconstruction is acceptable (it registers less than "
         "min_registered_fraction, or disagrees with the gravity vector or a level track beyond its check's "
         "limit), keeping the better. Measured "
         "here at default flags: both registered every keyframe of the GoPro walk, its re-encoded copy and "
