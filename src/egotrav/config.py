@@ -49,13 +49,20 @@ class PosesConfig(BaseModel):
     min_parallax_px: float = Field(1.0, ge=0, description="A candidate keyframe whose median optical flow from "
                                    "the last keyframe is below this many pixels (standing still) is skipped.")
     mapper: Literal["auto", "incremental", "global"] = Field(
-        "auto", description="COLMAP's mapper. 'auto': incremental (retried with mapping_attempts seeds), and the "
-        "global one (GLOMAP) as well when no incremental reconstruction is acceptable (it registers less than "
+        "auto", description="COLMAP's mapper. 'auto': incremental (retried with mapping_attempts seeds, then on "
+        "denser keyframes: retry_keyframe_factor), and the global one (GLOMAP) as well when no incremental "
+        "reconstruction is acceptable (it registers less than "
         "min_registered_fraction, or disagrees with the gravity vector or a level track beyond its check's "
         "limit), keeping the better. Measured "
         "here at default flags: both registered every keyframe of the GoPro walk, its re-encoded copy and "
         "kitti_turn, incremental in 70-80 % of the global one's time and with 0.59 against 0.65 % ATE on "
         "kitti_turn; on 6 keyframes of KITTI 06 only the global one made a model.")
+    retry_keyframe_factor: float = Field(2.0, ge=1, description="A clip (or chunk) with no acceptable "
+                                         "incremental reconstruction is mapped once more on keyframes chosen at "
+                                         "this many times keyframes_per_second (up to every frame) before any "
+                                         "other mapper is tried; poses.json's keyframe_retry says so. 1: no "
+                                         "retry. Measured: KITTI 06 at 6 keyframes gave the incremental mapper no "
+                                         "model; retried on its 11 frames, it registered all.")
     min_registered_fraction: float = Field(0.95, gt=0, le=1, description="Share of the keyframes a reconstruction "
                                            "must register; below it 'auto' tries the other mapper and the "
                                            "registered check fails.")
