@@ -33,7 +33,8 @@ from transformers import (Mask2FormerConfig, Mask2FormerForUniversalSegmentation
                           SegformerForSemanticSegmentation, SwinConfig)
 
 from egotrav.deploy.export import export_onnx
-from egotrav.deploy.runtime import PREPROCESSING_KEY, TraversabilityRuntime, load_estimator, native_bf16
+from egotrav.deploy.runtime import PREPROCESSING_KEY, TraversabilityRuntime, native_bf16
+from egotrav.model.estimator import load_estimator
 from egotrav.evaluate.metrics import Counts
 from egotrav.model.preprocess import preprocess
 

@@ -26,7 +26,7 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from egotrav.deploy.runtime import OUTPUT_NAME, PRECISION_KEY, PREPROCESSING_KEY, load_estimator
+from egotrav.deploy.runtime import OUTPUT_NAME, PRECISION_KEY, PREPROCESSING_KEY
 from egotrav.errors import InputError
 from egotrav.files import write_file
 from egotrav.model.estimator import TraversabilityEstimator
@@ -102,6 +102,8 @@ def export_onnx(run: Path, out: Path, int8: bool = False, calibration: Path | No
     out = Path(out)
     if out.suffix != ".onnx":
         raise InputError(f"--out must name an .onnx file, not {out}")
+    from egotrav.model.estimator import load_estimator
+
     model = load_estimator(Path(run))
     preprocessing = {"image_size": model.config.image_size, "image_mean": model.config.image_mean,
                      "image_std": model.config.image_std, "channels": getattr(model.config, "channels", CHANNELS)}

@@ -20,7 +20,6 @@ import importlib.util
 import json
 import os
 import statistics
-import sys
 import time
 from pathlib import Path
 
@@ -55,28 +54,6 @@ STATIC_SHAPES = 4
 #: on a 16:9 frame at the training size (a 640x360 frame at 240 px runs at 240x427).
 AUTO_PASSES = 6
 AUTO_ASPECT = 16 / 9
-
-
-def model_folder(path: Path) -> Path:
-    """A run's best checkpoint (else its last), or the model folder itself."""
-    if not path.exists():
-        raise InputError(f"{path} does not exist")
-    for candidate in (path / "best", path / "last", path):
-        if (candidate / "config.json").is_file():
-            if candidate.name == "last" and candidate.parent == path:
-                print(f"egotrav: {path} has no best/ checkpoint (no validation ran), so its last/ is used",
-                      file=sys.stderr)
-            return candidate
-    raise InputError(f"{path} is neither a training run nor a model folder (no config.json)")
-
-
-def load_estimator(path: Path):
-    """The trained estimator (in eval mode) of a run or model folder: safetensors only, every weight present,
-    or one sentence."""
-    from egotrav import weights
-    from egotrav.model.estimator import TraversabilityEstimator
-
-    return weights.load(TraversabilityEstimator, model_folder(path), "traversability estimator", own=True).eval()
 
 
 def native_bf16() -> bool:
@@ -267,6 +244,8 @@ class TraversabilityRuntime:
         if threads:
             torch.set_num_threads(threads)
         device = "cuda" if torch.cuda.is_available() else "cpu"
+        from egotrav.model.estimator import load_estimator
+
         model = load_estimator(path).to(device)
         config = model.config
         settings = checked_preprocessing(path, {"image_size": config.image_size, "image_mean": config.image_mean,

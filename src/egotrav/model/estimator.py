@@ -15,6 +15,9 @@ embeddings fix its input to a square, so frames are resized to that square and t
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import torch
 from torch import nn
 from transformers import (PretrainedConfig, PreTrainedModel, SamVisionConfig, SamVisionModel, SegformerConfig,
@@ -169,3 +172,22 @@ def create_estimator(init: str = "scratch", adaptor: str = "conv1x1", freeze_bac
     if freeze_backbone:
         model.backbone.requires_grad_(False)
     return model
+
+
+def model_folder(path: Path) -> Path:
+    """A run's best checkpoint (else its last), or the model folder itself."""
+    if not path.exists():
+        raise InputError(f"{path} does not exist")
+    for candidate in (path / "best", path / "last", path):
+        if (candidate / "config.json").is_file():
+            if candidate.name == "last" and candidate.parent == path:
+                print(f"egotrav: {path} has no best/ checkpoint (no validation ran), so its last/ is used",
+                      file=sys.stderr)
+            return candidate
+    raise InputError(f"{path} is neither a training run nor a model folder (no config.json)")
+
+
+def load_estimator(path: Path):
+    """The trained estimator (in eval mode) of a run or model folder: safetensors only, every weight present,
+    or one sentence."""
+    return weights.load(TraversabilityEstimator, model_folder(path), "traversability estimator", own=True).eval()

@@ -24,24 +24,42 @@ from egotrav.io.dataset import DatasetReader, DatasetWriter
 from egotrav.io.recording import Recording
 from egotrav.io.rosbag import is_bag
 from egotrav.logs import Progress
-from egotrav.model.preprocess import resize_shorter
+from egotrav.model.estimator import load_estimator
+from egotrav.model.preprocess import CHANNELS, preprocess, resize_shorter
 from egotrav.train.data import TrainingSample
 
 
-def load_teacher(path: str, datasets: list[Path]):
-    """The teacher's runtime (a run, model folder or exported file), once every recording it is to label is
-    known to be readable; or one sentence, before the run writes anything."""
-    from egotrav.deploy.runtime import TraversabilityRuntime
+class Teacher:
+    """A trained estimator (a run or model folder) predicting a frame's traversability as probabilities, on the
+    frame's own pixels, with the preprocessing it was trained with."""
 
+    def __init__(self, path: Path):
+        self.model = load_estimator(path)
+        config = self.model.config
+        self.settings = (config.image_size, config.image_mean, config.image_std, getattr(config, "channels", CHANNELS))
+
+    def predict(self, frame_bgr: np.ndarray) -> np.ndarray:
+        import torch
+
+        pixels = torch.from_numpy(preprocess(frame_bgr, *self.settings)[None])
+        with torch.no_grad():
+            logits = self.model.traversability_logits(pixels)[0, 0].numpy()
+        height, width = frame_bgr.shape[:2]
+        return (1 / (1 + np.exp(-cv2.resize(logits, (width, height), interpolation=cv2.INTER_LINEAR))))
+
+
+def load_teacher(path: str, datasets: list[Path]) -> Teacher:
+    """The teacher (a run or model folder), once every recording it is to label is known to be readable; or
+    one sentence, before the run writes anything."""
     if not Path(path).exists():
-        raise InputError(f"--teacher {path} does not exist: give a trained run, a model folder or an exported model")
+        raise InputError(f"--teacher {path} does not exist: give a trained run or a model folder")
     for source in frames_to_teach(datasets, set()):
         if not Path(source).exists():
             raise InputError(f"the recording {source} is not there: --teacher labels every frame of the "
                              "recordings the datasets were annotated from")
         if is_bag(Path(source)):
             raise InputError(f"{source} is a ROS bag: --teacher reads the frames of videos and image folders")
-    return TraversabilityRuntime(Path(path))
+    return Teacher(Path(path))
 
 
 def frames_to_teach(datasets: list[Path], train: set[str]) -> dict[str, list[int]]:
