@@ -1,5 +1,6 @@
 import contextlib
 import re
+import shutil
 import sys
 import time
 from html.parser import HTMLParser
@@ -8,7 +9,7 @@ import numpy as np
 import pytest
 
 from egotrav import cli, demo
-from egotrav.config import DemoConfig
+from egotrav.config import DemoConfig, PosesConfig
 from egotrav.demo import HELD_OUT, DemoResult, run_demo
 from egotrav.errors import Failed
 from egotrav.evaluate.metrics import Counts
@@ -33,7 +34,18 @@ class References(HTMLParser):
 
 
 def test_demo_report_opens_with_every_picture_a_rerun_reuses_the_stages_and_a_blind_model_fails(tmp_path,
-                                                                                                  monkeypatch):
+                                                                                                  monkeypatch,
+                                                                                                  gopro_poses):
+    # The demo's poses stage is `egotrav poses` of the walk at default flags: the session ran that very
+    # command already (a minute and a half of the suite), so its folder stands in for the stage here.
+    session_poses, report = gopro_poses
+
+    def the_session_poses(recording, out, config):
+        assert recording.path == demo.DEFAULT_DATA / "gopro_max_walk" / "max-heromode.mp4" and config == PosesConfig()
+        shutil.copytree(session_poses, out)
+        return report
+
+    monkeypatch.setattr(demo, "run_poses", the_session_poses)
     result = run_demo(tmp_path / "demo", steps=STEPS)
     page = result.page
     assert page.name == "report.html" and result.notes == ()
