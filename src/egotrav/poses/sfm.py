@@ -40,8 +40,11 @@ pycolmap.logging.logtostderr = True
 #: Mapping and bundle adjustment run on one thread. On all threads, two runs of the bundled walk from the
 #: same database (one beside two busy processes) gave trajectories 6e-14 apart in 317 of their values, so
 #: trajectory.tum differed; on one thread they are byte-identical. Ceres adds up its threads' partial
-#: results in the order they finish. Extraction and matching stay parallel: once images are numbered by
-#: name and each pair's RANSAC is seeded, their results do not depend on which thread finishes first.
+#: results in the order they finish. Matching runs on one thread too: on all threads, the first of six
+#: matchings of the walk's database in one process (beside two busy processes) gave other raw matches for 4
+#: pairs (21 against 487 for one), and the five after it agreed; on one thread four of four agreed, and it
+#: took 45 s instead of 41 s on a quiet 2-core machine. Extraction stays parallel: once images are
+#: numbered by name, its results do not depend on which thread finishes first.
 MAPPING_THREADS = 1
 
 
@@ -254,7 +257,7 @@ def _matches(database: Path, config: PosesConfig) -> None:
     pairing = pycolmap.SequentialPairingOptions()
     pairing.overlap, pairing.quadratic_overlap = config.sequential_overlap, False
     matching = pycolmap.FeatureMatchingOptions()
-    matching.use_gpu = False
+    matching.use_gpu, matching.num_threads = False, MAPPING_THREADS
     # Each pair's geometric verification seeds its own RANSAC: by default a worker thread's first draw seeds
     # it from the clock, and the inliers (and everything after them) then differ from run to run.
     verification = pycolmap.TwoViewGeometryOptions()
