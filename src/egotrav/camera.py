@@ -58,6 +58,13 @@ class CameraModel:
         """The 3 x 3 intrinsic matrix K."""
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
+    @property
+    def size(self) -> tuple[int, int]:
+        """The image's width and height in pixels (needs the image size)."""
+        if self.width is None or self.height is None:
+            raise ValueError("the camera's image size is unknown")
+        return self.width, self.height
+
     def with_size(self, width: int, height: int) -> CameraModel:
         """The same camera with its image size filled in (KITTI calibrations carry none)."""
         return CameraModel(self.fx, self.fy, self.cx, self.cy, self.model, self.distortion, width, height)
@@ -88,11 +95,10 @@ class CameraModel:
 
     def in_image(self, pixels: np.ndarray) -> np.ndarray:
         """Whether each pixel lies inside the image (needs the image size)."""
-        if self.width is None or self.height is None:
-            raise ValueError("the camera's image size is unknown")
+        width, height = self.size
         u, v = pixels[:, 0], pixels[:, 1]
         with np.errstate(invalid="ignore"):
-            return (u >= 0) & (u <= self.width - 1) & (v >= 0) & (v <= self.height - 1)
+            return (u >= 0) & (u <= width - 1) & (v >= 0) & (v <= height - 1)
 
     # --- distortion on normalised coordinates -------------------------------------------------------
 

@@ -303,21 +303,21 @@ class CityBlockLoop(SyntheticWalk):
             boxes.append(((low[0], low[1], 0), (high[0], high[1], 12.0), BUILDING))
         # Along each side: by the kerb every 12 m a bollard or a planter; on the road, parked cars (a gap every
         # third, none near the corners).
-        for corner, heading, length in (((0, 0), (1, 0), width), ((width, 0), (0, 1), depth),
-                                        ((width, depth), (-1, 0), width), ((0, depth), (0, -1), depth)):
-            corner, heading = np.array(corner, float), np.array(heading, float)
+        for corner_xy, heading_xy, length in (((0, 0), (1, 0), width), ((width, 0), (0, 1), depth),
+                                              ((width, depth), (-1, 0), width), ((0, depth), (0, -1), depth)):
+            corner, heading = np.array(corner_xy, float), np.array(heading_xy, float)
             outward = np.array([heading[1], -heading[0]])
             for index, u in enumerate(np.arange(6.0, length, 12.0)):
-                half, tall = (0.1, 1.0) if index % 2 == 0 else (0.4, 0.6)
-                centre = corner + u * heading + (side - 0.5) * outward
-                boxes.append(((*(centre - half), SIDEWALK_TOP), (*(centre + half), SIDEWALK_TOP + tall), OBSTACLE))
+                radius, tall = (0.1, 1.0) if index % 2 == 0 else (0.4, 0.6)
+                post = corner + u * heading + (side - 0.5) * outward
+                boxes.append(((*(post - radius), SIDEWALK_TOP), (*(post + radius), SIDEWALK_TOP + tall), OBSTACLE))
             for index, u in enumerate(np.arange(12.5, length - 8, 25.0)):
                 if index % 3 != 2:
-                    centre, half = corner + u * heading + (side + 1.3) * outward, np.abs(2.25 * heading + 0.9 * outward)
-                    boxes.append(((*(centre - half), 0.0), (*(centre + half), 1.5), OBSTACLE))
-        low = np.array([b[0] for b in boxes], float)
-        high = np.array([b[1] for b in boxes], float)
-        return low, high, np.array([b[2] for b in boxes])
+                    car, extent = corner + u * heading + (side + 1.3) * outward, np.abs(2.25 * heading + 0.9 * outward)
+                    boxes.append(((*(car - extent), 0.0), (*(car + extent), 1.5), OBSTACLE))
+        lows = np.array([b[0] for b in boxes], float)
+        highs = np.array([b[1] for b in boxes], float)
+        return lows, highs, np.array([b[2] for b in boxes])
 
     def boxes(self, origin: np.ndarray) -> tuple[Box, ...]:
         low, high, label = self._world
@@ -352,9 +352,10 @@ def _rays_near(box: Box, pose: np.ndarray, camera: CameraModel) -> np.ndarray | 
     local = np.concatenate([local[front], a + ((near - a[:, 2]) / (b[:, 2] - a[:, 2]))[:, None] * (b - a)])
     u = camera.fx * local[:, 0] / local[:, 2] + camera.cx
     v = camera.fy * local[:, 1] / local[:, 2] + camera.cy
-    columns = np.arange(max(0, int(np.floor(u.min())) - 1), min(camera.width, int(np.ceil(u.max())) + 2))
-    rows = np.arange(max(0, int(np.floor(v.min())) - 1), min(camera.height, int(np.ceil(v.max())) + 2))
-    return (rows[:, None] * camera.width + columns[None, :]).ravel()
+    width, height = camera.size
+    columns = np.arange(max(0, int(np.floor(u.min())) - 1), min(width, int(np.ceil(u.max())) + 2))
+    rows = np.arange(max(0, int(np.floor(v.min())) - 1), min(height, int(np.ceil(v.max())) + 2))
+    return (rows[:, None] * width + columns[None, :]).ravel()
 
 
 def _cast(origin: np.ndarray, direction: np.ndarray, boxes: tuple[Box, ...], candidates: list | None = None):

@@ -21,6 +21,7 @@ import json
 import os
 import statistics
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import cv2
@@ -182,7 +183,8 @@ class TraversabilityRuntime:
         if backend == "pytorch":
             raise InputError(f"{path} is an exported model: --backend pytorch is for a run or model folder")
         self.model = None  # the PyTorch module, for a run or model folder only
-        self.static_shapes, self._threads, self._compiled = static_shapes, threads, {}
+        self._compiled: dict[tuple, Callable[[np.ndarray], np.ndarray]] = {}  # an inference per static input shape
+        self.static_shapes, self._threads = static_shapes, threads
         self.backend = ("openvino" if path.suffix == ".xml" else "onnxruntime") if backend == "auto" else backend
         metadata = self._load_onnxruntime(path) if self.backend == "onnxruntime" else self._read_openvino(path)
         settings = exported_settings(path, metadata, self._graph)
@@ -276,7 +278,7 @@ class TraversabilityRuntime:
             raise InputError(f"{path} is not a loadable ONNX model ({str(error).splitlines()[0]})") from None
         ports = session.get_inputs(), session.get_outputs()
         shapes = [[d if isinstance(d, int) else None for d in port[0].shape] if port else [] for port in ports]
-        self._graph = [i.name for i in ports[0]], [o.name for o in ports[1]], *shapes
+        self._graph = [i.name for i in ports[0]], [o.name for o in ports[1]], shapes[0], shapes[1]
         self.logits = self._graph[1][:1] == [OUTPUT_NAME]
         self._session = session
         return session.get_modelmeta().custom_metadata_map

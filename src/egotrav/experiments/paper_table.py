@@ -227,6 +227,7 @@ class _Bench:
         training = train([dataset], folder / "run", settings, resume=resumable, fresh=not resumable)
         runtime = TraversabilityRuntime(folder / "run")
         model = runtime.model
+        assert model is not None  # a run folder loads the PyTorch module
         pixels = torch.from_numpy(preprocess(self.frame, min(self.frame.shape[:2])))[None]
         with torch.no_grad():
             ms = median_ms(lambda: model(pixel_values=pixels), self.config.latency_repeats)

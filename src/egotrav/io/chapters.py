@@ -154,8 +154,9 @@ def write_chapters(video: Path, folder: Path, starts_s: list[float],
         keyframes = [{round(float(p.pts * p.time_base), 6) for p in packets
                       if p.stream.index == stream.index and p.is_keyframe} for stream in streams]
         shared = sorted(set.intersection(*keyframes))
-        cuts = [0.0] + [next((t for t in shared if t >= start), None) for start in starts_s] + [float("inf")]
-        if None in cuts or len(set(cuts)) < len(cuts):
+        found = [next((t for t in shared if t >= start), None) for start in starts_s]
+        cuts = [0.0, *(t for t in found if t is not None), float("inf")]
+        if len(cuts) < len(starts_s) + 2 or len(set(cuts)) < len(cuts):
             raise InputError(f"{video} has no distinct keyframe where a telemetry payload starts at or after each of "
                              f"{starts_s}: choose other chapter starts")
         files = []

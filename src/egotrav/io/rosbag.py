@@ -92,7 +92,7 @@ class BagFrames:
         self.height: int | None = None  # the first image's, which every later one must have
         self.width: int | None = None
         first = next(iter(self), None)
-        if first is None:
+        if first is None or first.image is None:
             raise InputError(f"{topic} in {path} holds no images")
         self.height, self.width = first.image.shape[:2]
         self.fps = None

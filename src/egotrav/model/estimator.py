@@ -76,7 +76,7 @@ class TraversabilityEstimator(PreTrainedModel):
             self.segformer = SegformerForSemanticSegmentation(SegformerConfig(**config.segformer))
             labels = self.segformer.config.num_labels
         elif config.backbone == "sam":
-            self.sam = SamVisionModel(SamVisionConfig(**config.sam))
+            self.sam = SamVisionModel(SamVisionConfig(**(config.sam or {})))
             labels = self.sam.config.output_channels
         else:
             raise InputError(f"--backbone must be segformer or sam, not {config.backbone!r}")

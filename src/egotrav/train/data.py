@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -19,9 +20,8 @@ from egotrav.errors import InputError
 from egotrav.files import read_json
 from egotrav.io.dataset import DatasetReader, checked_id
 from egotrav.logs import Progress
-from egotrav.review import decisions
 from egotrav.model.preprocess import preprocess, resize_shorter
-
+from egotrav.review import decisions
 
 #: A campaign folder (`egotrav campaign --out DIR`) holds this file, listing its recordings and their datasets.
 CAMPAIGN_FILE = "campaign.json"
@@ -140,7 +140,7 @@ def split(names: list[str], val_fraction: float, seed: int) -> dict[str, list[st
     return {"train": sorted(names[i] for i in order[count:]), "val": sorted(names[i] for i in order[:count])}
 
 
-def split_by_recording(names: list[str], count: int, seed: int) -> dict[str, list[str]]:
+def split_by_recording(names: list[str], count: int, seed: int) -> dict[str, Any]:
     """`count` whole recordings, drawn at random, held out for validation (a name begins with its recording's),
     and which recordings went where."""
     recording = {name: name.split("/", 1)[0] for name in names}
