@@ -15,12 +15,12 @@ import tempfile
 import time
 from pathlib import Path
 
-from egotrav.annotate.footsteps import load_inputs
+from egotrav.annotate.footsteps import with_height
 from egotrav.annotate.pipeline import Labeller, select_frames
 from egotrav.config import PosesConfig, load_profile
 from egotrav.io.recording import Recording
 from egotrav.poses.pipeline import run_poses
-from egotrav.poses.result import recording_from_poses
+from egotrav.io.posed import PosedRecording
 
 VIDEO = Path(__file__).resolve().parents[1] / "data" / "gopro_max_walk" / "max-heromode.mp4"
 
@@ -33,12 +33,12 @@ def main() -> None:
     poses = args.poses or work / "poses"
     if args.poses is None:
         run_poses(Recording(path=VIDEO), poses, PosesConfig())
-    recording, height = recording_from_poses(poses, None, accept_failed_checks=False)
+    posed = PosedRecording.open(poses=poses)
     profile = load_profile("urban")
-    profile = profile.model_copy(update={"footsteps": profile.footsteps.model_copy(update={"height": height})})
-    source, track, camera, _ = load_inputs(recording, profile.footsteps)
+    profile = profile.model_copy(update={"footsteps": with_height(profile.footsteps, posed)})
+    source, track = posed.source, posed.track
     chosen = select_frames("keyframes", source.timestamps(), track.timestamps)
-    labeller = Labeller(work / "data", profile, track, camera, False, str(VIDEO))
+    labeller = Labeller(work / "data", profile, track, posed.camera, False, str(VIDEO))
     (work / "data" / "images").mkdir(parents=True)
     (work / "data" / "labels").mkdir()
     decode, frames, labelled = 0.0, 0, 0

@@ -100,17 +100,17 @@ def gopro_rows() -> list[dict]:
     from egotrav.config import PosesConfig
     from egotrav.io.recording import Recording
     from egotrav.poses.pipeline import run_poses
-    from egotrav.poses.result import recording_from_poses
+    from egotrav.io.posed import PosedRecording
 
     labels = DATA / "gopro_max_walk/labels"
     frames = sorted(int(p.stem.split("_")[1]) for p in (labels / "labels").glob("frame_*.png"))
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         run_poses(Recording(path=DATA / "gopro_max_walk/max-heromode.mp4"), tmp / "poses", PosesConfig())
-        recording, height = recording_from_poses(tmp / "poses", None, accept_failed_checks=False)
-        profile = benchmark_profile(height)
+        posed = PosedRecording.open(poses=tmp / "poses")
+        profile = benchmark_profile(posed.height)
         (tmp / "frames.txt").write_text("".join(f"{f}\n" for f in frames))
-        run_annotate(recording, tmp / "data", profile, select=f"list:{tmp / 'frames.txt'}")
+        run_annotate(posed, tmp / "data", profile, select=f"list:{tmp / 'frames.txt'}")
         records = {json.loads(line)["id"]: json.loads(line) for line in (tmp / "data/manifest.jsonl").read_text().splitlines()}
         rows = []
         for frame in frames:

@@ -12,7 +12,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "src" / "egotrav"
 STAGES = {
     "egotrav": 0, "errors": 0, "files": 0, "weights": 0, "config": 0, "logs": 0, "geometry": 0, "camera": 0, "page": 0, "viz": 0,
     "io": 1, "synthetic": 2, "telemetry": 2, "poses": 3, "annotate": 4, "campaign": 5, "model": 5, "review": 5, "train": 6, "deploy": 6,
-    "evaluate": 7, "experiments": 8, "demo": 9, "reference": 9, "cli": 10,
+    "evaluate": 7, "experiments": 8, "demo": 9, "reference": 9, "cli_shared": 10, "cli": 11,
 }
 
 
@@ -93,3 +93,52 @@ def test_only_egotrav_files_puts_files_in_place():
                     isinstance(node, ast.Attribute) and node.attr == "replace" and getattr(node.value, "id", "") == "os"):
                 wrong.append(f"{path.relative_to(PACKAGE)}:{node.lineno} .{node.attr}")
     assert not wrong, wrong
+
+
+#: What opens calibration, trajectory and telemetry files (a module, or a module's readers by name prefix):
+#: annotate and deploy get a recording's poses as one PosedRecording (or RGBDPoses) from egotrav.io.posed.
+POSE_READERS = {"egotrav.io.calibration": "", "egotrav.io.gopro": "", "egotrav.telemetry": "",
+                "egotrav.io.poses_report": "", "egotrav.io.trajectory": "read_", "egotrav.io.imu": "read_"}
+
+
+def imported_names() -> dict[str, set[str]]:
+    """Each module (dotted name) and what it imports: `module` for a whole module, `module.name` for a name."""
+    found = {}
+    for path in PACKAGE.rglob("*.py"):
+        parts = path.relative_to(PACKAGE.parent).with_suffix("").parts
+        names = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module:
+                names.update(f"{node.module}.{alias.name}" for alias in node.names)
+            elif isinstance(node, ast.Import):
+                names.update(alias.name for alias in node.names)
+        found[".".join(parts)] = names
+    return found
+
+
+def test_annotate_and_deploy_open_no_calibration_trajectory_or_telemetry_file():
+    wrong = [f"{module} -> {name}" for module, names in imported_names().items()
+             if stage(module) in ("annotate", "deploy") for name in names
+             for reader, prefix in POSE_READERS.items()
+             if name == reader or name.startswith(reader + "." + prefix)]
+    assert not wrong, wrong
+
+
+#: The most lines a function may have (its decorators and docstring included): longer ones are steps to name.
+MAX_FUNCTION_LINES = 60
+
+
+def test_no_function_is_longer_than_the_limit():
+    long = []
+    for path in PACKAGE.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                lines = node.end_lineno - node.lineno + 1
+                if lines > MAX_FUNCTION_LINES:
+                    long.append(f"{path.relative_to(PACKAGE)}:{node.lineno} {node.name} ({lines} lines)")
+    assert not long, long
+
+
+def test_the_command_line_is_thin():
+    """cli.py parses, calls and prints; the options and error handling it shares are in cli_shared.py."""
+    assert len((PACKAGE / "cli.py").read_text().splitlines()) <= 400

@@ -108,11 +108,11 @@ def test_labels_convert_has_help():
 
 
 def test_a_height_far_from_the_measured_one_is_refused_unless_accepted():
-    from egotrav.cli import _footstep_height
+    from egotrav.io.posed import checked_height
     from egotrav.errors import InputError
 
-    assert _footstep_height(None, 1.67, False) == 1.67 and _footstep_height(1.6, 1.67, False) == 1.6
-    assert _footstep_height(1.2, None, False) == 1.2  # no poses folder: nothing to compare with
+    assert checked_height(None, 1.67, False) == 1.67 and checked_height(1.6, 1.67, False) == 1.6
+    assert checked_height(1.2, None, False) == 1.2  # no poses folder: nothing to compare with
     with pytest.raises(InputError, match="52.1% off the 1.67 m"):
-        _footstep_height(0.8, 1.67, False)
-    assert _footstep_height(0.8, 1.67, True) == 0.8
+        checked_height(0.8, 1.67, False)
+    assert checked_height(0.8, 1.67, True) == 0.8

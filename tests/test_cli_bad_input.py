@@ -85,7 +85,7 @@ def world(tmp_path_factory, data_dir, synthetic_dataset) -> World:
     convert_labels(data_dir / "camvid", world.labelled, "camvid")
     config = load_profile("urban").map.model_copy(update={"size": 20.0, "resolution": 0.2, "depth_scale": 256.0})
     run_map(Recording(path=world.rgbd, calibration=world.rgbd / "intrinsics.txt"), world.map, config,
-            model=None, traversability=world.rgbd / "traversability", up=None, ground_up=False)
+            model=None, traversability=world.rgbd / "traversability", up=None)
     save_random_semantic_model("segformer", world.ade, ["road", "sidewalk", "grass", "earth", "path", "wall", "sky"],
                                size="tiny")
     return world

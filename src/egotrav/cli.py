@@ -10,180 +10,22 @@ the config field's own description.
 
 from __future__ import annotations
 
-import math
-import sys
 from pathlib import Path
 from typing import Annotated, Optional
 
-import numpy as np
 import typer
 from rich.console import Console
-from rich.table import Table
 
 from egotrav import __version__
-from egotrav.errors import Failed, InputError, Interrupted
+from egotrav.cli_shared import (AcceptFailed, Backend, Calib, CalibFormat, CameraIndex, FootstepHeight, Fps, Frames,
+                                ImageTopic, ImuTopic, PosesDir, Precision, Profile, RecordingArg, Times, Trajectory,
+                                TrajectoryFormat, described, one_of, overlays_folder, posed_recording, recording,
+                                recording_help, run, stage_config, table, up_vector, validated)
+from egotrav.errors import Failed, InputError
 from egotrav.io.lock import claimed
 
 app = typer.Typer(no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False,
                   help="Semantic traversability from egocentric walking video, with automatic labels.")
-console = Console(stderr=True)
-
-
-def _described(model_name: str, field: str, stage: str | None = None, extra: str = "") -> str:
-    """A flag's help: the config field's description, and the urban profile's value when it has a stage."""
-    from egotrav import config
-
-    model = getattr(config, model_name)
-    text = model.model_fields[field].description or ""
-    if stage is not None:
-        value = getattr(getattr(config.load_profile("urban"), stage), field)
-        text += f" [profile default: {value}]"
-    return text + extra
-
-
-# --- the options every verb that reads a recording shares (help from egotrav.io.recording.Recording) --------
-
-def _recording_help(field: str) -> str:
-    from egotrav.io.recording import Recording
-
-    return Recording.model_fields[field].description
-
-
-Times = Annotated[Optional[Path], typer.Option(help=_recording_help("times"))]
-Fps = Annotated[Optional[float], typer.Option(help=_recording_help("fps"))]
-ImageTopic = Annotated[Optional[str], typer.Option(help=_recording_help("image_topic"))]
-ImuTopic = Annotated[Optional[str], typer.Option(help=_recording_help("imu_topic"))]
-Trajectory = Annotated[Optional[Path], typer.Option(help="Camera trajectory file (instead of --poses).")]
-TrajectoryFormat = Annotated[str, typer.Option(help="tum | kitti (with --times) | orbslam3")]
-Calib = Annotated[Optional[Path], typer.Option(help="Calibration file: ORB-SLAM3 or OpenCV YAML, KITTI calib.txt, "
-                                                    "a 'fx fy cx cy' line, ORFD cam_K.")]
-CalibFormat = Annotated[Optional[str], typer.Option(help="orbslam3 | opencv | kitti | intrinsics | orfd (default: from content).")]
-CameraIndex = Annotated[int, typer.Option("--camera", help=_recording_help("camera"))]
-PosesDir = Annotated[Optional[Path], typer.Option("--poses", help="An `egotrav poses` folder: trajectory, camera, "
-                                                                  "height and the recording's clock.")]
-AcceptFailed = Annotated[bool, typer.Option("--accept-failed-checks", help="Use a --poses folder whose self-checks "
-                                             "failed, or a --height far from the one it measured.")]
-Profile = Annotated[str, typer.Option(help="Config profile: urban, field, or a YAML file of the same shape.")]
-RecordingArg = Annotated[Optional[list[Path]], typer.Argument(metavar="[RECORDING]", help="Video, image folder or ROS "
-                                                   "bag, or a GoPro recording's chapter files (default with --poses: "
-                                                   "the one it was made from).")]
-FootstepHeight = Annotated[Optional[float], typer.Option(help=_described("FootstepsConfig", "height",
-                                                                          extra=" Default with --poses: the height it measured."))]
-Backend = Annotated[str, typer.Option(help="Estimator runtime: auto | pytorch | onnxruntime | openvino (auto: PyTorch "
-                                      "for a run or model folder; for an exported file the fastest measured at "
-                                      "its first load on this CPU, kept in MODEL.auto.json beside it).")]
-Precision = Annotated[str, typer.Option(help="auto | fp32 | bf16 | int8 (int8 needs a file exported with --int8; bf16 "
-                                        "needs OpenVINO on a CPU with AMX or AVX512-BF16).")]
-Frames = Annotated[Optional[Path], typer.Option("--frames", hidden=True)]  # the recording's older spelling
-
-
-def _table(title: str, numbers: dict) -> None:
-    """A summary a person reads: numbers rounded, nested values spelled out, printed once (rank 0)."""
-    import os
-
-    if int(os.environ.get("RANK", "0")) != 0:
-        return
-    table = Table(title=title, show_header=False)
-    for key, value in numbers.items():
-        table.add_row(str(key).replace("_", " "), _shown(value))
-    Console().print(table)
-
-
-def _shown(value) -> str:
-    if isinstance(value, bool) or value is None:
-        return str(value)
-    if isinstance(value, float):
-        return f"{value:.4g}"
-    if isinstance(value, dict):
-        return ", ".join(f"{k}: {_shown(v)}" for k, v in value.items()) or "none"
-    if isinstance(value, (list, tuple)):
-        return ", ".join(_shown(v) for v in value)
-    return str(value)
-
-
-def _stage_config(profile: str, stage: str, base=None, **flags):
-    """A stage's config from the profile (or `base`), with every flag the user gave (not None) taking
-    precedence."""
-    from egotrav.config import load_profile
-
-    base = base if base is not None else getattr(load_profile(profile), stage)
-    return _validated(type(base), {**base.model_dump(), **{k: v for k, v in flags.items() if v is not None}})
-
-
-def _validated(model_type, values: dict, flags: dict | None = None):
-    """The model, or one sentence naming the flag that is out of range."""
-    from pydantic import ValidationError
-
-    try:
-        return model_type.model_validate(values)
-    except ValidationError as error:
-        problem = error.errors()[0]
-        name = str(problem["loc"][0]) if problem["loc"] else "input"
-        flag = "--" + (flags or {}).get(name, name).replace("_", "-")
-        raise InputError(f"{flag} {problem['msg'].lower()} (got {problem.get('input')!r})") from None
-
-
-def _recording(path: Path, times: Path | None = None, fps: float | None = None, image_topic: str | None = None,
-               imu_topic: str | None = None, **more):
-    from egotrav.io.recording import Recording
-
-    return _validated(Recording, {"path": path, "times": times, "fps": fps, "image_topic": image_topic,
-                                  "imu_topic": imu_topic, **more},
-                      {"calibration": "calib", "calibration_format": "calib-format"})
-
-
-#: A --height further than this from the height the poses measured moves every footstep off the walked path.
-HEIGHT_TOLERANCE = 0.25
-
-
-def _footstep_height(given: float | None, measured: float | None, accept_failed_checks: bool) -> float | None:
-    """--height, else the height the --poses folder measured; a given height far from the measured one is one
-    sentence unless the user accepts it."""
-    if given is None or measured is None:
-        return measured if given is None else given
-    if not math.isfinite(given) or given <= 0:
-        return given  # the footsteps' config refuses it with its own sentence
-    if abs(given / measured - 1) > HEIGHT_TOLERANCE and not accept_failed_checks:
-        raise InputError(f"--height {given:g} m is {abs(given / measured - 1):.1%} off the {measured:.2f} m the poses "
-                         "measured, which moves every footstep off the walked path: leave --height out to use "
-                         "theirs, or pass --accept-failed-checks to use yours")
-    return given
-
-
-def _inputs(frames, poses, trajectory, calib, trajectory_format, times, calib_format, camera, fps, image_topic,
-            accept_failed_checks):
-    """The Recording (frames, clock, trajectory, calibration) of a verb after poses, and the camera height its
-    --poses folder measured (None without one)."""
-    from egotrav.poses.result import recording_from_poses
-
-    given = None if frames is None else _recording(frames, times, fps, image_topic)
-    if poses is not None:
-        if trajectory is not None or calib is not None:
-            raise InputError("give --poses DIR, or --trajectory FILE with --calib FILE, not both")
-        return recording_from_poses(poses, given, accept_failed_checks)
-    if given is None:
-        raise InputError("give the recording (a video, image folder or bag), or --poses DIR from egotrav poses")
-    if trajectory is None or calib is None:
-        raise InputError("pass --poses DIR, or --trajectory FILE with --calib FILE")
-    return _recording(frames, times, fps, image_topic, trajectory=trajectory, trajectory_format=trajectory_format,
-                      calibration=calib, calibration_format=calib_format, camera=camera), None
-
-
-def _one_of(name: str, new, old, old_name: str):
-    """A flag given under its current name or its older one, not both."""
-    if new is not None and old is not None:
-        raise InputError(f"give {name} or its older spelling {old_name}, not both")
-    return new if new is not None else old
-
-
-def _up(text: str | None):
-    from egotrav.io.trajectory import parse_up
-
-    return None if text is None else tuple(parse_up(text))
-
-
-def _overlays_folder(overlays: bool, overlays_dir: Path | None, default: Path) -> Path | None:
-    return overlays_dir if overlays_dir is not None else (default if overlays else None)
 
 
 def _version(show: bool) -> None:
@@ -210,9 +52,9 @@ def footsteps(
     calib_format: CalibFormat = None,
     camera: CameraIndex = 0,
     height: FootstepHeight = None,
-    horizon: Annotated[Optional[float], typer.Option(help=_described("FootstepsConfig", "horizon", "footsteps"))] = None,
+    horizon: Annotated[Optional[float], typer.Option(help=described("FootstepsConfig", "horizon", "footsteps"))] = None,
     up: Annotated[Optional[str], typer.Option(help="World up direction x,y,z (default: the recording's gravity, else z; KITTI -y).")] = None,
-    prompts: Annotated[Optional[int], typer.Option(help=_described("FootstepsConfig", "prompts", "footsteps"))] = None,
+    prompts: Annotated[Optional[int], typer.Option(help=described("FootstepsConfig", "prompts", "footsteps"))] = None,
     overlays: Annotated[bool, typer.Option("--overlays", help="Write one picture per frame into OUT's folder, <OUT name>_overlays/.")] = False,
     overlays_dir: Annotated[Optional[Path], typer.Option(help="Write the pictures into this folder instead.")] = None,
     fps: Fps = None,
@@ -224,13 +66,12 @@ def footsteps(
     """Project the walker's future footsteps into every frame (paper eq. 1-2)."""
     from egotrav.annotate.footsteps import run_footsteps
 
-    source = _one_of("RECORDING", recording, frames, "--frames")
-    inputs, measured = _inputs(source, poses, trajectory, calib, trajectory_format, times, calib_format, camera,
-                               fps, image_topic, accept_failed_checks)
-    config = _stage_config(profile, "footsteps", height=_footstep_height(height, measured, accept_failed_checks), horizon=horizon,
-                           prompts=prompts, up=_up(up))
-    pictures = _overlays_folder(overlays, overlays_dir, out.with_name(f"{out.stem}_overlays"))
-    _table(f"footsteps -> {out}", run_footsteps(inputs, out, config, overlays=pictures))
+    config = stage_config(profile, "footsteps", horizon=horizon, prompts=prompts, up=up_vector(up))
+    posed = posed_recording(one_of("RECORDING", recording, frames, "--frames"), poses, trajectory, calib,
+                            trajectory_format, times, calib_format, camera, fps, image_topic, height, config.up,
+                            accept_failed_checks)
+    pictures = overlays_folder(overlays, overlays_dir, out.with_name(f"{out.stem}_overlays"))
+    table(f"footsteps -> {out}", run_footsteps(posed, out, config, overlays=pictures))
 
 
 @app.command()
@@ -242,7 +83,7 @@ def poses(
     calib_format: CalibFormat = None,
     camera: CameraIndex = 0,
     height: Annotated[Optional[float], typer.Option(help="Camera height above the ground, metres (for --scale height).")] = None,
-    keyframes_per_second: Annotated[Optional[float], typer.Option(help=_described("PosesConfig", "keyframes_per_second", "poses"))] = None,
+    keyframes_per_second: Annotated[Optional[float], typer.Option(help=described("PosesConfig", "keyframes_per_second", "poses"))] = None,
     scale: Annotated[str, typer.Option(help="auto (imu, then gps, then height) | height | imu | gps")] = "auto",
     up: Annotated[Optional[str], typer.Option(help="Up direction x,y,z in the reconstruction's own frame (rarely known); default: the recording's gravity, else the camera track and the ground.")] = None,
     times: Times = None,
@@ -261,12 +102,12 @@ def poses(
     """
     from egotrav.poses.pipeline import run_poses
 
-    config = _stage_config(profile, "poses", keyframes_per_second=keyframes_per_second, mapper=mapper)
+    config = stage_config(profile, "poses", keyframes_per_second=keyframes_per_second, mapper=mapper)
     with claimed(out, "these poses"):
-        report = run_poses(_recording(recording, times, fps, image_topic, imu_topic), out, config, calib=calib,
+        report = run_poses(recording(recording, times, fps, image_topic, imu_topic), out, config, calib=calib,
                            calib_format=calib_format, camera_index=camera, height=height, scale=scale,
-                           up=None if up is None else np.array(_up(up)), backend=backend, ray_address=ray_address)
-    _table(f"poses -> {out}", {
+                           up=up_vector(up), backend=backend, ray_address=ray_address)
+    table(f"poses -> {out}", {
         "registered keyframes": f"{report['registered_keyframes']} of {report['total_keyframes']} ({report['mapper']} mapper)",
         "path length": f"{report['path_length_m']:.2f} m (scale from {report['scale_source']})",
         **{f"  with scale from {k}": f"{v:.2f} m" for k, v in report["path_length_m_by_source"].items()},
@@ -295,14 +136,14 @@ def annotate(
     height: FootstepHeight = None,
     up: Annotated[Optional[str], typer.Option(help="World up direction x,y,z.")] = None,
     profile: Profile = "urban",
-    prompt_model: Annotated[Optional[str], typer.Option(help=_described("PromptConfig", "model", "prompt"))] = None,
-    semantic_model: Annotated[Optional[str], typer.Option(help=_described("RefineConfig", "semantic_model", "refine"))] = None,
+    prompt_model: Annotated[Optional[str], typer.Option(help=described("PromptConfig", "model", "prompt"))] = None,
+    semantic_model: Annotated[Optional[str], typer.Option(help=described("RefineConfig", "semantic_model", "refine"))] = None,
     select: Annotated[str, typer.Option(help="keyframes (the trajectory's, as in the paper) | all | every:N | list:FILE")] = "keyframes",
     overlays: Annotated[bool, typer.Option("--overlays", help="Write a picture per sample into DATASET/overlays/.")] = False,
     overlays_dir: Annotated[Optional[Path], typer.Option(help="Write the pictures into this folder instead.")] = None,
     backend: Annotated[str, typer.Option(help="local (in this process) | ray (Ray actors, one model copy each)")] = "local",
     workers: Annotated[int, typer.Option(help="Ray actors for --backend ray.")] = 1,
-    class_map: Annotated[Optional[str], typer.Option(help=_described("RefineConfig", "class_map", "refine"))] = None,
+    class_map: Annotated[Optional[str], typer.Option(help=described("RefineConfig", "class_map", "refine"))] = None,
     fps: Fps = None,
     image_topic: ImageTopic = None,
     accept_failed_checks: AcceptFailed = False,
@@ -320,23 +161,18 @@ def annotate(
     from egotrav.annotate.pipeline import run_annotate
     from egotrav.config import load_profile
 
-    source = _one_of("RECORDING", recording, frames, "--frames")
-    inputs, measured = _inputs(source, poses, trajectory, calib, trajectory_format, times, calib_format, camera,
-                               fps, image_topic, accept_failed_checks)
-    if points is not None or depth is not None:
-        inputs = inputs.model_copy(update={"points": points or inputs.points, "depth": depth})
     resolved = load_profile(profile).model_copy(update={
-        "footsteps": _stage_config(profile, "footsteps", height=_footstep_height(height, measured, accept_failed_checks), up=_up(up)),
-        "prompt": _stage_config(profile, "prompt", model=prompt_model),
-        "refine": _stage_config(profile, "refine", semantic_model=semantic_model, class_map=class_map),
+        "footsteps": stage_config(profile, "footsteps", up=up_vector(up)),
+        "prompt": stage_config(profile, "prompt", model=prompt_model),
+        "refine": stage_config(profile, "refine", semantic_model=semantic_model, class_map=class_map),
     })
-    if class_map is not None and resolved.refine.semantic_model == "none":
-        raise InputError("--class-map names the semantic model's classes, but no semantic model refines these "
-                         "labels: give --semantic-model too")
-    summary = run_annotate(inputs, out, resolved, select=select, overlays=_overlays_folder(overlays, overlays_dir,
+    posed = posed_recording(one_of("RECORDING", recording, frames, "--frames"), poses, trajectory, calib,
+                            trajectory_format, times, calib_format, camera, fps, image_topic, height,
+                            resolved.footsteps.up, accept_failed_checks, points=points, depth=depth)
+    summary = run_annotate(posed, out, resolved, select=select, overlays=overlays_folder(overlays, overlays_dir,
                                                                                            out / "overlays"),
                            backend=backend, workers=workers, fresh=fresh, recording_name=recording_name)
-    _table(f"annotate -> {out}", summary)
+    table(f"annotate -> {out}", summary)
 
 
 @app.command()
@@ -356,7 +192,7 @@ def campaign(
     from egotrav.campaign.run import run_campaign
 
     result = run_campaign(plan, out, backend=backend, ray_address=ray_address)
-    _table(f"campaign -> {out}", {k: v for k, v in result["totals"].items() if k != "labels_skipped"})
+    table(f"campaign -> {out}", {k: v for k, v in result["totals"].items() if k != "labels_skipped"})
     if left_out_sentence(result):
         raise Failed(left_out_sentence(result))
 
@@ -366,13 +202,13 @@ def prompt(
     image: Annotated[Path, typer.Argument(help="Image file.")],
     points: Annotated[str, typer.Option(help='Positive prompts "u,v;u,v;u,v" in pixels.')],
     out: Annotated[Path, typer.Option(help="Output mask PNG (255 inside, 0 outside).")],
-    prompt_model: Annotated[Optional[str], typer.Option(help=_described("PromptConfig", "model", "prompt"))] = None,
+    prompt_model: Annotated[Optional[str], typer.Option(help=described("PromptConfig", "model", "prompt"))] = None,
     profile: Profile = "urban",
 ) -> None:
     """Segment one image from positive point prompts (proposals, area filter, largest contour)."""
     from egotrav.annotate.prompt import run_prompt
 
-    config = _stage_config(profile, "prompt", model=prompt_model)
+    config = stage_config(profile, "prompt", model=prompt_model)
     with claimed(out, f"prompt {out.name}", file=True):
         covered = run_prompt(image, points, out, config)
     Console().print(f"mask: {out} ({covered:.1%} of the image)")
@@ -396,7 +232,7 @@ def telemetry(
             summary = run_bag_telemetry(recording, out, imu_topic, image_topic)
         else:
             summary = run_telemetry(recording, out)
-    _table(f"telemetry of {recording.name}", summary)
+    table(f"telemetry of {recording.name}", summary)
 
 
 @app.command()
@@ -404,25 +240,25 @@ def train(
     datasets: Annotated[list[Path], typer.Argument(metavar="DATASET...", help="Dataset folders from egotrav annotate, "
                                                    "or a campaign folder (its labelled recordings' datasets).")],
     out: Annotated[Path, typer.Option(help="Run folder (checkpoints, metrics.csv, TensorBoard, split).")],
-    init: Annotated[Optional[str], typer.Option(help=_described("TrainConfig", "init", "train"))] = None,
-    epochs: Annotated[Optional[int], typer.Option(help=_described("TrainConfig", "epochs", "train"))] = None,
-    steps: Annotated[Optional[int], typer.Option(help=_described("TrainConfig", "steps", "train"))] = None,
-    batch_size: Annotated[Optional[int], typer.Option(help=_described("TrainConfig", "batch_size", "train"))] = None,
-    lr: Annotated[Optional[float], typer.Option(help=_described("TrainConfig", "lr", "train"))] = None,
-    image_size: Annotated[Optional[int], typer.Option(help=_described("TrainConfig", "image_size", "train"))] = None,
-    decoder_width: Annotated[Optional[int], typer.Option(help=_described("TrainConfig", "decoder_width", "train"))] = None,
-    teacher: Annotated[Optional[str], typer.Option(metavar="RUN", help=_described("TrainConfig", "teacher", "train"))] = None,
-    val_fraction: Annotated[Optional[float], typer.Option(help=_described("TrainConfig", "val_fraction", "train"))] = None,
-    val_recordings: Annotated[Optional[int], typer.Option(help=_described("TrainConfig", "val_recordings", "train"))] = None,
-    seed: Annotated[Optional[int], typer.Option(help=_described("TrainConfig", "seed", "train"))] = None,
-    loss: Annotated[Optional[str], typer.Option(help="bce | paper. " + _described("TrainConfig", "loss", "train"))] = None,
-    adaptor: Annotated[Optional[str], typer.Option(help=_described("TrainConfig", "adaptor", "train"))] = None,
-    backbone: Annotated[Optional[str], typer.Option(help=_described("TrainConfig", "backbone", "train"))] = None,
-    freeze_backbone: Annotated[Optional[bool], typer.Option("--freeze-backbone", help=_described("TrainConfig", "freeze_backbone"))] = None,
+    init: Annotated[Optional[str], typer.Option(help=described("TrainConfig", "init", "train"))] = None,
+    epochs: Annotated[Optional[int], typer.Option(help=described("TrainConfig", "epochs", "train"))] = None,
+    steps: Annotated[Optional[int], typer.Option(help=described("TrainConfig", "steps", "train"))] = None,
+    batch_size: Annotated[Optional[int], typer.Option(help=described("TrainConfig", "batch_size", "train"))] = None,
+    lr: Annotated[Optional[float], typer.Option(help=described("TrainConfig", "lr", "train"))] = None,
+    image_size: Annotated[Optional[int], typer.Option(help=described("TrainConfig", "image_size", "train"))] = None,
+    decoder_width: Annotated[Optional[int], typer.Option(help=described("TrainConfig", "decoder_width", "train"))] = None,
+    teacher: Annotated[Optional[str], typer.Option(metavar="RUN", help=described("TrainConfig", "teacher", "train"))] = None,
+    val_fraction: Annotated[Optional[float], typer.Option(help=described("TrainConfig", "val_fraction", "train"))] = None,
+    val_recordings: Annotated[Optional[int], typer.Option(help=described("TrainConfig", "val_recordings", "train"))] = None,
+    seed: Annotated[Optional[int], typer.Option(help=described("TrainConfig", "seed", "train"))] = None,
+    loss: Annotated[Optional[str], typer.Option(help="bce | paper. " + described("TrainConfig", "loss", "train"))] = None,
+    adaptor: Annotated[Optional[str], typer.Option(help=described("TrainConfig", "adaptor", "train"))] = None,
+    backbone: Annotated[Optional[str], typer.Option(help=described("TrainConfig", "backbone", "train"))] = None,
+    freeze_backbone: Annotated[Optional[bool], typer.Option("--freeze-backbone", help=described("TrainConfig", "freeze_backbone"))] = None,
     no_augment: Annotated[bool, typer.Option("--no-augment", help="Switch the augmentations off.")] = False,
-    time_budget: Annotated[Optional[float], typer.Option(help=_described("TrainConfig", "time_budget_s", "train"))] = None,
-    min_confidence: Annotated[Optional[float], typer.Option(help=_described("TrainConfig", "min_confidence", "train"))] = None,
-    weight_by_confidence: Annotated[Optional[bool], typer.Option("--weight-by-confidence", help=_described("TrainConfig", "weight_by_confidence"))] = None,
+    time_budget: Annotated[Optional[float], typer.Option(help=described("TrainConfig", "time_budget_s", "train"))] = None,
+    min_confidence: Annotated[Optional[float], typer.Option(help=described("TrainConfig", "min_confidence", "train"))] = None,
+    weight_by_confidence: Annotated[Optional[bool], typer.Option("--weight-by-confidence", help=described("TrainConfig", "weight_by_confidence"))] = None,
     resume: Annotated[bool, typer.Option(help="Continue from the run's last checkpoint, same data order and "
                                               "the run's own settings.")] = False,
     fresh: Annotated[bool, typer.Option("--fresh", help="Replace a run already in --out instead of refusing.")] = False,
@@ -435,14 +271,14 @@ def train(
 
     saved = out / "config.yaml"  # a resumed run keeps its own settings unless a flag changes one
     base = read_yaml(saved, TrainConfig, "training run config") if resume and saved.is_file() else None
-    config = _stage_config(profile, "train", base=base, init=init, epochs=epochs, steps=steps, batch_size=batch_size, lr=lr,
+    config = stage_config(profile, "train", base=base, init=init, epochs=epochs, steps=steps, batch_size=batch_size, lr=lr,
                            image_size=image_size, decoder_width=decoder_width, teacher=teacher,
                            val_fraction=val_fraction, seed=seed, loss=loss, adaptor=adaptor,
                            backbone=backbone, freeze_backbone=freeze_backbone, augment=False if no_augment else None,
-                           time_budget_s=_one_of("--time-budget", time_budget, time_budget_s, "--time-budget-s"),
+                           time_budget_s=one_of("--time-budget", time_budget, time_budget_s, "--time-budget-s"),
                            min_confidence=min_confidence, weight_by_confidence=weight_by_confidence,
                            val_recordings=val_recordings)
-    _table(f"train -> {out}", run_training(datasets, out, config, resume=resume, fresh=fresh))
+    table(f"train -> {out}", run_training(datasets, out, config, resume=resume, fresh=fresh))
 
 
 @app.command()
@@ -457,10 +293,10 @@ def predict(
     """Per-pixel traversability for every image or frame, as PNGs and colour overlays."""
     from egotrav.deploy.predict import run_predict
 
-    config = _stage_config(profile, "evaluate")
+    config = stage_config(profile, "evaluate")
     with claimed(out, "these predictions"):
         summary = run_predict(model, recording, out, threshold=config.threshold, backend=backend, precision=precision)
-    _table(f"predict -> {out}", summary)
+    table(f"predict -> {out}", summary)
 
 
 @app.command()
@@ -494,7 +330,7 @@ def labels_convert(
 
     with claimed(destination, "these labels"):
         summary = convert_labels(source, destination, classes)
-    _table(f"labels -> {destination}", summary)
+    table(f"labels -> {destination}", summary)
 
 
 @app.command()
@@ -503,7 +339,7 @@ def evaluate(
     out: Annotated[Path, typer.Option(help="Report folder: metrics.json, per_image.csv, report.md, pictures/.")],
     model: Annotated[Optional[Path], typer.Argument(help="Training run, model folder, ONNX file, or 'heuristic'.")] = None,
     predictions: Annotated[Optional[Path], typer.Option(help="Folder of prediction PNGs from egotrav predict.")] = None,
-    threshold: Annotated[Optional[float], typer.Option(help=_described("EvaluateConfig", "threshold", "evaluate"))] = None,
+    threshold: Annotated[Optional[float], typer.Option(help=described("EvaluateConfig", "threshold", "evaluate"))] = None,
     group_by: Annotated[Optional[Path], typer.Option(help="File of 'stem group' lines, e.g. same / different viewpoint.")] = None,
     semantic_model: Annotated[Optional[str], typer.Option(help="For MODEL 'heuristic': a Segformer or Mask2Former id or folder.")] = None,
     values: Annotated[str, typer.Option(help="For MODEL 'heuristic': value table ade20k, mapillary or a YAML file.")] = "ade20k",
@@ -512,11 +348,11 @@ def evaluate(
     """Score an estimator (or the `heuristic` baseline) or saved predictions against human labels, with a report."""
     from egotrav.evaluate.report import evaluate as run_evaluation
 
-    config = _stage_config(profile, "evaluate", threshold=threshold)
+    config = stage_config(profile, "evaluate", threshold=threshold)
     with claimed(out, "this evaluation"):
         summary = run_evaluation(data, out, model=model, predictions=predictions, threshold=config.threshold,
                                  group_by=group_by, semantic_model=semantic_model, values=values)
-    _table(f"evaluate -> {out}", {k: v for k, v in summary.items() if k != "groups"})
+    table(f"evaluate -> {out}", {k: v for k, v in summary.items() if k != "groups"})
 
 
 @app.command("map")
@@ -531,14 +367,14 @@ def map_command(
     traversability: Annotated[Optional[Path], typer.Option(help="Folder of per-pixel traversability PNGs (255 x p), same names.")] = None,
     backend: Backend = "auto",
     precision: Precision = "auto",
-    depth_scale: Annotated[Optional[float], typer.Option(help=_described("MapConfig", "depth_scale", "map"))] = None,
-    size: Annotated[Optional[float], typer.Option(help=_described("MapConfig", "size", "map"))] = None,
-    resolution: Annotated[Optional[float], typer.Option(help=_described("MapConfig", "resolution", "map"))] = None,
+    depth_scale: Annotated[Optional[float], typer.Option(help=described("MapConfig", "depth_scale", "map"))] = None,
+    size: Annotated[Optional[float], typer.Option(help=described("MapConfig", "size", "map"))] = None,
+    resolution: Annotated[Optional[float], typer.Option(help=described("MapConfig", "resolution", "map"))] = None,
     up: Annotated[Optional[str], typer.Option(help="Up in the first camera's frame: x,y,z, or 'ground' for the ground plane in its depth (default 0,-1,0: level).")] = None,
     calib_format: CalibFormat = None,
     rgb_topic: Annotated[Optional[str], typer.Option("--rgb-topic", "--image-topic", help="Colour image topic of a ROS bag.")] = None,
-    depth_topic: Annotated[Optional[str], typer.Option(help=_recording_help("depth_topic"))] = None,
-    pose_topic: Annotated[Optional[str], typer.Option("--pose-topic", "--odom-topic", help=_recording_help("pose_topic"))] = None,
+    depth_topic: Annotated[Optional[str], typer.Option(help=recording_help("depth_topic"))] = None,
+    pose_topic: Annotated[Optional[str], typer.Option("--pose-topic", "--odom-topic", help=recording_help("pose_topic"))] = None,
     bag_out: Annotated[Optional[Path], typer.Option(help="Also write the run as a ROS 2 bag (MCAP) in this new folder: each frame's traversability (sensor_msgs/Image) and the geometric, semantic and combined layers (nav_msgs/OccupancyGrid).")] = None,
     profile: Profile = "urban",
     rgbd: Annotated[Optional[Path], typer.Option("--rgbd", hidden=True)] = None,
@@ -547,24 +383,19 @@ def map_command(
     """Integrate RGB-D frames into a 2.5D grid map with geometric and semantic traversability layers."""
     from egotrav.deploy.navigate import run_map
 
-    folder = _one_of("RGBD", recording, rgbd, "--rgbd")
+    folder = one_of("RGBD", recording, rgbd, "--rgbd")
     if folder is None:
         raise InputError("give the RGB-D folder (rgb/ and depth/) or a ROS bag as the first argument")
-    if calib is None:
-        raise InputError("pass --calib FILE: the depth camera's intrinsics")
-    if poses is not None and poses.is_dir():
-        poses = poses / "trajectory.tum"  # an `egotrav poses` folder
-    track = _one_of("--trajectory", trajectory, poses, "--poses FILE")
+    track = one_of("--trajectory", trajectory, poses, "--poses FILE")
     fmt = poses_format or trajectory_format
-    config = _stage_config(profile, "map", size=size, resolution=resolution, depth_scale=depth_scale)
-    rgbd_input = _recording(folder, image_topic=rgb_topic, trajectory=track, trajectory_format=fmt, calibration=calib,
+    config = stage_config(profile, "map", size=size, resolution=resolution, depth_scale=depth_scale)
+    rgbd_input = recording(folder, image_topic=rgb_topic, trajectory=track, trajectory_format=fmt, calibration=calib,
                             calibration_format=calib_format, depth_topic=depth_topic, pose_topic=pose_topic)
-    ground = up == "ground"
     with claimed(out, "this map"):
         summary = run_map(rgbd_input, out, config, model=model, traversability=traversability,
-                          up=None if ground else _up(up), ground_up=ground, backend=backend, precision=precision,
-                          bag_out=bag_out, plan=_stage_config(profile, "plan") if bag_out else None)
-    _table(f"map -> {out}", {k: v for k, v in summary.items() if k != "layers"})
+                          up=up if up == "ground" else up_vector(up), backend=backend, precision=precision,
+                          bag_out=bag_out, plan=stage_config(profile, "plan") if bag_out else None)
+    table(f"map -> {out}", {k: v for k, v in summary.items() if k != "layers"})
 
 
 @app.command()
@@ -572,19 +403,19 @@ def navigate(
     map_dir: Annotated[Path, typer.Option("--map", help="Map folder written by egotrav map.")],
     out: Annotated[Path, typer.Option(help="Folder for path.csv, plan.json, plan.png.")],
     goal: Annotated[Optional[str], typer.Option(help="Goal x,y in metres, map frame.")] = None,
-    ahead: Annotated[Optional[float], typer.Option(help=_described("PlanConfig", "ahead", "plan"))] = None,
+    ahead: Annotated[Optional[float], typer.Option(help=described("PlanConfig", "ahead", "plan"))] = None,
     yaw: Annotated[float, typer.Option(help="Direction of the --ahead goal, degrees left of the robot's heading.")] = 0.0,
-    iterations: Annotated[Optional[int], typer.Option(help=_described("PlanConfig", "iterations", "plan"))] = None,
-    time_budget: Annotated[Optional[float], typer.Option(help=_described("PlanConfig", "time_budget_s", "plan"))] = None,
+    iterations: Annotated[Optional[int], typer.Option(help=described("PlanConfig", "iterations", "plan"))] = None,
+    time_budget: Annotated[Optional[float], typer.Option(help=described("PlanConfig", "time_budget_s", "plan"))] = None,
     profile: Profile = "urban",
 ) -> None:
     """Plan a path on a map with RRT*: path length, geometric and semantic traversability in one cost."""
     from egotrav.deploy.navigate import parse_goal, run_navigate
 
-    config = _stage_config(profile, "plan", iterations=iterations, time_budget_s=time_budget)
+    config = stage_config(profile, "plan", iterations=iterations, time_budget_s=time_budget)
     with claimed(out, "this plan", keep_written=True):  # a failed plan is written, then reported
         result = run_navigate(map_dir, out, config, goal=parse_goal(goal), ahead=ahead, yaw_deg=yaw)
-    _table(f"navigate -> {out}", {k: v for k, v in result.items() if k != "weights"})
+    table(f"navigate -> {out}", {k: v for k, v in result.items() if k != "weights"})
 
 
 @app.command()
@@ -638,7 +469,7 @@ def demo(
     defaults = DemoConfig()
     seconds = 60 * budget_minutes if budget_minutes is not None else time_budget
     given = {key: value for key, value in (("steps", steps), ("time_budget_s", seconds)) if value is not None}
-    training = _validated(type(defaults.train), {**defaults.train.model_dump(), **given},
+    training = validated(type(defaults.train), {**defaults.train.model_dump(), **given},
                           {"time_budget_s": "time_budget"})
     with claimed(out, "this demo", keep_written=True):  # a rerun reuses the stages a refused run finished
         result = run_demo(out, data, fresh=fresh, config=defaults.model_copy(update={"train": training}))
@@ -653,65 +484,9 @@ def _demo_steps() -> int:
     return DemoConfig().train.steps
 
 
-#: Flags whose older form took a value where the new one is a switch: (verb, flag) -> the new valued flag.
-_OLD_VALUED_FLAGS = {("footsteps", "--overlays"): "--overlays-dir"}
-
-
-def _with_old_spellings(argv: list[str]) -> list[str]:
-    """`footsteps --overlays DIR` (the older form) becomes `--overlays-dir DIR`; a recording file after the
-    switch stays the recording."""
-    verb = next((a for a in argv if not a.startswith("-")), None)
-    rewritten = list(argv)
-    for index, arg in enumerate(argv[:-1]):
-        new = _OLD_VALUED_FLAGS.get((verb, arg))
-        following = argv[index + 1]
-        if new and not following.startswith("-") and not Path(following).is_file():
-            rewritten[index] = new
-    return rewritten
-
-
 def main() -> None:
-    """Entry point: bad input, usage errors included, ends with one sentence on stderr and exit status 2, never
-    a traceback; a result that fails its check (`Failed`) with one sentence and status 1; Ctrl-C during
-    training saves a resumable checkpoint and exits with status 130."""
-    import os
-
-    from typer._click.exceptions import ClickException, NoArgsIsHelpError, UsageError
-
-    os.environ.setdefault("HF_HUB_DISABLE_PROGRESS_BARS", "1")  # egotrav shows its own progress
-    os.environ.setdefault("OPENCV_LOG_LEVEL", "OFF")  # egotrav checks every image it reads and says so itself
-    if "cv2" in sys.modules:  # imported before main() (a test, a caller): the variable came too late
-        sys.modules["cv2"].utils.logging.setLogLevel(0)
-    try:
-        app(args=_with_old_spellings(sys.argv[1:]), prog_name="egotrav", standalone_mode=False)
-    except NoArgsIsHelpError:
-        sys.exit(0)
-    except UsageError as error:
-        _say(error.format_message())
-        sys.exit(2)
-    except InputError as error:
-        _say(str(error))
-        sys.exit(2)
-    except Failed as error:
-        _say(str(error))
-        sys.exit(1)
-    except OSError as error:
-        _say(f"{error.strerror or error}: {error.filename or ''}")
-        sys.exit(2)
-    except (Interrupted, KeyboardInterrupt) as error:
-        _say(str(error) or "interrupted")
-        sys.exit(130)
-    except ClickException as error:
-        _say(error.format_message())
-        sys.exit(2)
-
-
-def _say(sentence: str) -> None:
-    """One error sentence on stderr, printed literally (a path like a[/x] is not markup)."""
-    from rich.text import Text
-
-    console.print(Text.assemble(("egotrav: ", "bold red"), sentence.replace("\n", " ")), highlight=False,
-                  soft_wrap=True)
+    """Entry point (see egotrav.cli_shared.run)."""
+    run(app)
 
 
 if __name__ == "__main__":

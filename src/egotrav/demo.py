@@ -34,10 +34,10 @@ from egotrav.evaluate.report import evaluate
 from egotrav.files import finite, read_json, write_json
 from egotrav.io.dataset import copy_subset
 from egotrav.page import write_report
+from egotrav.io.posed import PosedRecording
 from egotrav.io.recording import Recording
 from egotrav.io.video import VideoFrames
 from egotrav.poses.pipeline import run_poses
-from egotrav.poses.result import recording_from_poses
 from egotrav.telemetry import run_telemetry
 from egotrav.train.loop import train
 
@@ -103,10 +103,11 @@ def run_demo(out: Path, data: Path | None = None, *, steps: int | None = None, t
     results: dict = {}
 
     def kitti_footsteps():
-        footsteps = FootstepsConfig(height=config.kitti_camera_height_m, up=(0.0, -1.0, 0.0))
         recording = Recording(path=kitti / "image_0", times=kitti / "times.txt", trajectory=kitti / "poses.txt",
                               trajectory_format="kitti", calibration=kitti / "calib.txt", calibration_format="kitti")
-        return run_footsteps(recording, out / "kitti" / "footsteps.jsonl", footsteps, overlays=out / "kitti" / "overlays")
+        posed = PosedRecording.open(recording, height=config.kitti_camera_height_m, up=(0.0, -1.0, 0.0))
+        return run_footsteps(posed, out / "kitti" / "footsteps.jsonl", FootstepsConfig(),
+                             overlays=out / "kitti" / "overlays")
 
     results["footsteps_kitti"] = stages.run("footsteps_kitti", "footsteps (KITTI, 11 frames)", kitti_footsteps,
                                              config.model_dump(mode="json", include={"kitti_camera_height_m"}))
@@ -117,18 +118,15 @@ def run_demo(out: Path, data: Path | None = None, *, steps: int | None = None, t
     poses = out / "gopro" / "poses"
 
     def walk_footsteps():
-        recording, height = recording_from_poses(poses, None, accept_failed_checks=False)
-        return run_footsteps(recording, out / "gopro" / "footsteps.jsonl", FootstepsConfig(height=height),
+        return run_footsteps(PosedRecording.open(poses=poses), out / "gopro" / "footsteps.jsonl", FootstepsConfig(),
                              overlays=out / "gopro" / "overlays")
 
     results["footsteps_gopro"] = stages.run("footsteps_gopro", "footsteps (GoPro walk, 315 frames)", walk_footsteps)
 
     def labels():
         shutil.rmtree(out / "gopro" / "dataset", ignore_errors=True)  # labels from other poses would be stale
-        recording, height = recording_from_poses(poses, None, accept_failed_checks=False)
-        profile = load_profile("urban")
-        profile = profile.model_copy(update={"footsteps": profile.footsteps.model_copy(update={"height": height})})
-        return run_annotate(recording, out / "gopro" / "dataset", profile, overlays=out / "gopro" / "dataset" / "overlays")
+        return run_annotate(PosedRecording.open(poses=poses), out / "gopro" / "dataset", load_profile("urban"),
+                            overlays=out / "gopro" / "dataset" / "overlays")
 
     results["labels"] = stages.run("labels", "automatic labels (GoPro keyframes, classical segmenter)", labels)
 
@@ -162,7 +160,7 @@ def run_demo(out: Path, data: Path | None = None, *, steps: int | None = None, t
 
         def mapping():
             summary = run_map(Recording(path=rgbd, calibration=rgbd / "intrinsics.txt"), out / "map", config.map,
-                              model=out / "model.onnx", ground_up=True)
+                              model=out / "model.onnx", up="ground")
             return {"map": summary, "plan": run_navigate(out / "map", out / "plan", config.plan, goal=config.goal)}
 
         results["map"] = stages.run("map", "grid map and RRT* path (KITTI RGB-D frame)", mapping,

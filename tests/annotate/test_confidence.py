@@ -6,6 +6,7 @@ import json
 import numpy as np
 import pytest
 
+from egotrav.io.posed import PosedRecording
 from egotrav.annotate import confidence, pipeline
 from egotrav.config import ConfidenceConfig
 from egotrav.synthetic import OBSTACLE, SyntheticWalk
@@ -99,7 +100,7 @@ def test_prompt_agreement_is_measured_when_it_has_a_weight(tmp_path):
 
     folder = SyntheticWalk(duration=2.0, fps=5.0).write(tmp_path / "walk")
     weighted = profile().model_copy(update={"confidence": ConfidenceConfig(prompt_agreement=0.5)})
-    run_annotate(walk_recording(folder), tmp_path / "data", weighted, select="every:4")
+    run_annotate(PosedRecording.open(walk_recording(folder)), tmp_path / "data", weighted, select="every:4")
     records = [json.loads(line) for line in (tmp_path / "data/manifest.jsonl").read_text().splitlines()]
     assert records and all(0.9 <= r["confidence_signals"]["prompt_agreement"] <= 1 for r in records)
 
@@ -132,7 +133,7 @@ def test_annotate_with_scene_points_records_hidden_footsteps_and_neighbour_agree
     write_ply(tmp_path / "points.ply", points, np.zeros((len(points), 3), np.uint8))
     weighted = profile().model_copy(update={"confidence": ConfidenceConfig(neighbour_agreement=1, footstep_visibility=1)})
     recording = walk_recording(folder).model_copy(update={"points": tmp_path / "points.ply"})
-    run_annotate(recording, tmp_path / "data", weighted, select="every:2")
+    run_annotate(PosedRecording.open(recording), tmp_path / "data", weighted, select="every:2")
     records = [json.loads(line) for line in (tmp_path / "data/manifest.jsonl").read_text().splitlines()]
     assert len(records) >= 3
     for record in records:
@@ -145,7 +146,7 @@ def test_annotate_with_scene_points_records_hidden_footsteps_and_neighbour_agree
 
     # The walk's depth images give the same answer: nothing hides the walker's footsteps.
     with_depth = walk_recording(folder).model_copy(update={"depth": folder / "depth"})
-    run_annotate(with_depth, tmp_path / "depth_data", weighted, select="every:2")
+    run_annotate(PosedRecording.open(with_depth), tmp_path / "depth_data", weighted, select="every:2")
     for line in (tmp_path / "depth_data/manifest.jsonl").read_text().splitlines():
         record = json.loads(line)
         assert record["occluded"] == [] and record["confidence_signals"]["footstep_visibility"] == 1.0
@@ -209,7 +210,7 @@ def test_a_track_bent_behind_an_obstacle_is_seen_through_the_scene_points(tmp_pa
 
     monkeypatch.setattr(pipeline, "footsteps_in_frame", behind_an_obstacle)
     recording = walk_recording(folder).model_copy(update={"points": tmp_path / "points.ply"})
-    run_annotate(recording, tmp_path / "data", profile(), select="every:1")
+    run_annotate(PosedRecording.open(recording), tmp_path / "data", profile(), select="every:1")
     records = {r["frame"]: r for r in map(json.loads, (tmp_path / "data/manifest.jsonl").read_text().splitlines())}
     obstacle = walk.render(walk.frame_times[5]).semantic == OBSTACLE
     hidden = np.array(records[5]["occluded"])

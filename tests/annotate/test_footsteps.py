@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from egotrav.annotate.footsteps import footsteps_in_frame, read_footsteps, run_footsteps
+from egotrav.io.posed import PosedRecording
 from egotrav.io.recording import Recording
 from egotrav.config import FootstepsConfig
 from egotrav.errors import InputError
@@ -98,7 +99,7 @@ def test_run_footsteps_streams_jsonl_overlays_and_counts_skipped_frames(walk, tm
     config = FootstepsConfig(height=walk.camera_height, horizon=1.0)
     recording = Recording(path=folder / "images", times=folder / "times.txt", trajectory=tmp_path / "half.tum",
                           calibration=folder / "camera.yaml")
-    counts = run_footsteps(recording, tmp_path / "out/footsteps.jsonl", config, overlays=tmp_path / "overlays")
+    counts = run_footsteps(PosedRecording.open(recording), tmp_path / "out/footsteps.jsonl", config, overlays=tmp_path / "overlays")
     assert counts["frames"] == 40 and counts["with_pose"] == 20 and counts["skipped_no_pose"] == 20
     records = read_footsteps(tmp_path / "out/footsteps.jsonl")
     assert [r["frame"] for r in records] == list(range(20))
@@ -114,8 +115,8 @@ def test_a_calibration_for_other_frames_is_refused(walk, tmp_path):
     folder = SyntheticWalk(duration=0.3, width=160, height=120).write(tmp_path / "small")
     other = walk.write(tmp_path / "walk")
     with pytest.raises(InputError, match="is for 320x240 images but the frames are 160x120"):
-        run_footsteps(Recording(path=folder / "images", times=folder / "times.txt", trajectory=folder / "trajectory.tum",
-                                calibration=other / "camera.yaml"), tmp_path / "f.jsonl", FootstepsConfig(height=1.36))
+        run_footsteps(PosedRecording.open(Recording(path=folder / "images", times=folder / "times.txt", trajectory=folder / "trajectory.tum",
+                                calibration=other / "camera.yaml")), tmp_path / "f.jsonl", FootstepsConfig(height=1.36))
 
 
 def test_a_trajectory_on_another_clock_is_refused(walk, tmp_path):
@@ -123,8 +124,8 @@ def test_a_trajectory_on_another_clock_is_refused(walk, tmp_path):
     late = read_tum(folder / "trajectory.tum")
     write_tum(tmp_path / "late.tum", type(late)(late.timestamps + 1000, late.poses, late.up))
     with pytest.raises(InputError, match="covers none of the 5 frames"):
-        run_footsteps(Recording(path=folder / "images", times=folder / "times.txt", trajectory=tmp_path / "late.tum",
-                                calibration=folder / "camera.yaml"), tmp_path / "f.jsonl", FootstepsConfig(height=1.36))
+        run_footsteps(PosedRecording.open(Recording(path=folder / "images", times=folder / "times.txt", trajectory=tmp_path / "late.tum",
+                                calibration=folder / "camera.yaml")), tmp_path / "f.jsonl", FootstepsConfig(height=1.36))
 
 
 def test_up_comes_from_the_gopro_gravity_vector_when_the_video_has_one(gopro_video, tmp_path):
@@ -139,8 +140,8 @@ def test_up_comes_from_the_gopro_gravity_vector_when_the_video_has_one(gopro_vid
     write_tum(tmp_path / "walk.tum", Trajectory(times, poses))
     write_orbslam3(tmp_path / "camera.yaml", Calibration(CameraModel(420.0, 420.0, 424.0, 240.0, width=848, height=480)),
                    fps=29.97)
-    counts = run_footsteps(Recording(path=gopro_video, trajectory=tmp_path / "walk.tum",
-                                     calibration=tmp_path / "camera.yaml"), tmp_path / "f.jsonl", FootstepsConfig(height=1.7))
+    counts = run_footsteps(PosedRecording.open(Recording(path=gopro_video, trajectory=tmp_path / "walk.tum",
+                                     calibration=tmp_path / "camera.yaml")), tmp_path / "f.jsonl", FootstepsConfig(height=1.7))
     assert "GoPro gravity" in counts["up"]
     up = np.array(json.loads(counts["up"].split(" from ")[0]))
     assert up[1] < -0.98 and up[2] < -0.05  # camera up, tilted back: the camera looks slightly down

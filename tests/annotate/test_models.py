@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from egotrav.annotate.pipeline import run_annotate
+from egotrav.io.posed import PosedRecording
 from egotrav.io.recording import Recording
 from egotrav.annotate.prompt import SamSegmenter, load_segmenter
 from egotrav.annotate.semantic import SemanticSegmenter, load_semantic, read_class_map
@@ -66,7 +67,7 @@ def test_annotate_with_sam_and_mask2former(models, tmp_path):
     })
     recording = Recording(path=folder / "images", times=folder / "times.txt", trajectory=folder / "trajectory.tum",
                           calibration=folder / "camera.yaml")
-    summary = run_annotate(recording, tmp_path / "data", profile, select="all", overlays=tmp_path / "data" / "overlays")
+    summary = run_annotate(PosedRecording.open(recording), tmp_path / "data", profile, select="all", overlays=tmp_path / "data" / "overlays")
     records = [json.loads(line) for line in (tmp_path / "data/manifest.jsonl").read_text().splitlines()]
     assert summary["selected"] == 4 and len(records) == summary.get("written", 0) >= 1
     assert records[0]["models"] == {"prompt": str(models["sam"]), "semantic": str(models["mask2former"])}

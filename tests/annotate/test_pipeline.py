@@ -11,7 +11,7 @@ from egotrav.annotate.pipeline import run_annotate, select_frames
 from egotrav.config import load_profile
 from egotrav.errors import InputError
 from egotrav.io.recording import Recording
-from egotrav.poses.result import recording_from_poses
+from egotrav.io.posed import PosedRecording
 from egotrav.synthetic import SyntheticWalk
 
 
@@ -31,7 +31,7 @@ def walk_recording(folder):
 
 
 def annotate(folder, out, **options):
-    return run_annotate(walk_recording(folder), out, profile(), **options)
+    return run_annotate(PosedRecording.open(walk_recording(folder)), out, profile(), **options)
 
 
 def test_labels_match_the_synthetic_ground_truth(walk_folder, tmp_path):
@@ -103,10 +103,10 @@ def test_frame_selection():
 
 
 def test_annotate_needs_poses_or_a_trajectory(walk_folder, tmp_path):
-    with pytest.raises(InputError, match="--poses DIR, or --trajectory"):
-        run_annotate(Recording(path=walk_folder / "images", times=walk_folder / "times.txt"), tmp_path, profile())
+    with pytest.raises(InputError, match="give a poses folder from egotrav poses, or a trajectory"):
+        PosedRecording.open(Recording(path=walk_folder / "images", times=walk_folder / "times.txt"))
     with pytest.raises(InputError, match="not an `egotrav poses` folder"):
-        recording_from_poses(tmp_path, None, accept_failed_checks=False)
+        PosedRecording.open(poses=tmp_path)
 
 
 def test_an_unreadable_frame_is_a_recorded_skip(walk_folder, tmp_path):
@@ -132,7 +132,7 @@ def test_resuming_with_other_scene_points_is_refused(walk_folder, tmp_path):
     write_ply(tmp_path / "p.ply", np.array([[0.0, 0, 0]]), np.zeros((1, 3), np.uint8))
     with_points = walk_recording(walk_folder).model_copy(update={"points": tmp_path / "p.ply"})
     with pytest.raises(InputError, match="other points or depth images"):
-        run_annotate(with_points, tmp_path / "data", profile(), select="every:4")
+        run_annotate(PosedRecording.open(with_points), tmp_path / "data", profile(), select="every:4")
 
 
 def test_depth_images_pair_with_frames_by_name_or_natural_order(tmp_path):
@@ -170,13 +170,13 @@ def test_a_bad_depth_image_mid_run_is_a_recorded_skip(walk_folder, tmp_path):
     cv2.imwrite(str(depth / "000003.png"), np.full((60, 80), 2000, np.uint16))
     (depth / "000006.png").write_bytes(b"not a png")
     recording = walk_recording(walk_folder).model_copy(update={"depth": depth})
-    summary = run_annotate(recording, tmp_path / "data", profile(), select="every:3")
+    summary = run_annotate(PosedRecording.open(recording), tmp_path / "data", profile(), select="every:3")
     assert summary["depth image of another size"] == 1 and summary["depth image unreadable"] == 1
     skips = {line["id"]: line["reason"] for line in map(json.loads, (tmp_path / "data/skips.jsonl").read_text().splitlines())}
     assert skips["frame_000003"] == "depth image of another size" and skips["frame_000006"] == "depth image unreadable"
     written = (tmp_path / "data/manifest.jsonl").read_text()
     assert '"frame_000009"' in written  # frames after the bad ones were labelled
-    run_annotate(recording, tmp_path / "data", profile(), select="every:3")  # resumes: nothing left to do
+    run_annotate(PosedRecording.open(recording), tmp_path / "data", profile(), select="every:3")  # resumes: nothing left to do
     assert (tmp_path / "data/manifest.jsonl").read_text() == written
 
 
@@ -186,5 +186,5 @@ def test_records_name_their_recording_and_resuming_as_another_is_refused(walk_fo
     assert len(rows) == 2 and {row["recording"] for row in rows} == {"walk_1"}
     with pytest.raises(InputError, match="holds labels of the recording walk_1, not walk_2: resuming would mix"):
         annotate(walk_folder, tmp_path / "data", select="every:5", recording_name="walk_2")
-    with pytest.raises(InputError, match="--recording-name must be a plain name"):
+    with pytest.raises(InputError, match="recording name must be a plain name"):
         annotate(walk_folder, tmp_path / "other", recording_name="../walk")

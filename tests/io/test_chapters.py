@@ -128,7 +128,7 @@ def test_each_chapter_keeps_its_telemetry_and_they_join_into_the_walks(walk_chap
 
 def test_the_walk_in_chapters_has_the_whole_walks_path_and_labels(chapter_poses, gopro_poses, walk_chapters, tmp_path):
     from egotrav.annotate.pipeline import run_annotate
-    from egotrav.poses.result import recording_from_poses
+    from egotrav.io.posed import PosedRecording
 
     (chapters, report), (whole, whole_report) = chapter_poses, gopro_poses
     assert "joining GX010042.MP4, GX020042.MP4, GX030042.MP4" in (chapters / "stderr.txt").read_text()
@@ -137,10 +137,8 @@ def test_the_walk_in_chapters_has_the_whole_walks_path_and_labels(chapter_poses,
     (tmp_path / "frames.txt").write_text("".join(f"{i}\n" for i in LABELLED_FRAMES))
     labels = {}
     for name, poses in (("chapters", chapters), ("whole", whole)):
-        recording, height = recording_from_poses(poses, None, False)
-        base = load_profile("urban")
-        profile = base.model_copy(update={"footsteps": base.footsteps.model_copy(update={"height": height})})
-        summary = run_annotate(recording, tmp_path / name, profile, select=f"list:{tmp_path / 'frames.txt'}")
+        summary = run_annotate(PosedRecording.open(poses=poses), tmp_path / name, load_profile("urban"),
+                               select=f"list:{tmp_path / 'frames.txt'}")
         assert summary["written"] == len(LABELLED_FRAMES)
         records = [json.loads(line) for line in (tmp_path / name / "manifest.jsonl").read_text().splitlines()]
         labels[name] = {r["frame"]: (r, cv2.imread(str(tmp_path / name / "labels" / f"{r['id']}.png"), 0))

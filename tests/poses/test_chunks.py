@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from egotrav.annotate.footsteps import PoseChunks, Posed, footsteps_in_frame, load_inputs, pose_chunks
+from egotrav.annotate.footsteps import PoseChunks, Posed, footsteps_in_frame, pose_chunks, with_height
 from egotrav.camera import CameraModel
 from egotrav.config import FootstepsConfig, PosesConfig
 from egotrav.errors import InputError
@@ -14,7 +14,8 @@ from egotrav.geometry import make_pose
 from egotrav.io.recording import Recording
 from egotrav.io.trajectory import Trajectory, read_tum
 from egotrav.poses.pipeline import chunk_spans, run_poses
-from egotrav.poses.result import PosesResult, recording_from_poses
+from egotrav.io.posed import PosedRecording
+from egotrav.io.poses_report import PosesResult
 
 HEIGHT = 1.67  # the walk's camera height, as the issue measured it with
 SMALL_CHUNKS = {"chunk_seconds": 8.0, "chunk_overlap_seconds": 3.5}  # two chunks on the 10.5 s walk
@@ -97,16 +98,15 @@ def test_chunked_footsteps_match_the_unchunked_ones(walk_poses, tmp_path):
     differences, counts = [], {}
     steps = {}
     for name in ("whole", "chunked"):
-        recording, height = recording_from_poses(folder / name, None, accept_failed_checks=False)
-        config = FootstepsConfig(height=height, horizon=3.0)
-        counts[name] = run_footsteps(recording, tmp_path / f"{name}.jsonl", config)
-        source, track, camera, _ = load_inputs(recording, config)
-        chunks = pose_chunks(recording, source, track, camera, config)
+        posed = PosedRecording.open(poses=folder / name)
+        config = FootstepsConfig(horizon=3.0)
+        counts[name] = run_footsteps(posed, tmp_path / f"{name}.jsonl", config)
+        chunks = pose_chunks(posed, with_height(config, posed))
         steps[name] = {}
-        for index, t in enumerate(source.timestamps()):
-            posed = chunks.at(t)
-            if posed is not None:
-                steps[name][index] = footsteps_in_frame(posed.track, posed.camera, index, t, posed.config)
+        for index, t in enumerate(posed.source.timestamps()):
+            chunk = chunks.at(t)
+            if chunk is not None:
+                steps[name][index] = footsteps_in_frame(chunk.track, chunk.camera, index, t, chunk.config)
     assert counts["chunked"]["with_pose"] == counts["whole"]["with_pose"] > 300
     assert len(read_footsteps(tmp_path / "chunked.jsonl")) == counts["chunked"]["with_pose"]
     for index, whole in steps["whole"].items():
@@ -120,11 +120,10 @@ def test_chunked_footsteps_match_the_unchunked_ones(walk_poses, tmp_path):
 
 def test_a_horizon_longer_than_the_overlap_is_refused(walk_poses):
     folder, _, _ = walk_poses
-    recording, height = recording_from_poses(folder / "chunked", None, accept_failed_checks=False)
-    config = FootstepsConfig(height=height, horizon=4.5)
-    source, track, camera, _ = load_inputs(recording, config)
+    posed = PosedRecording.open(poses=folder / "chunked")
+    config = FootstepsConfig(height=posed.height, horizon=4.5)
     with pytest.raises(InputError, match="overlapping by 3.5 s, shorter than the footsteps' horizon of 4.5 s"):
-        pose_chunks(recording, source, track, camera, config)
+        pose_chunks(posed, config)
 
 
 def test_chunked_labels_match_the_unchunked_ones(walk_poses, tmp_path):
@@ -137,10 +136,8 @@ def test_chunked_labels_match_the_unchunked_ones(walk_poses, tmp_path):
     (tmp_path / "frames.txt").write_text("60\n200\n")  # one in each chunk
     labels = {}
     for name in ("whole", "chunked"):
-        recording, height = recording_from_poses(folder / name, None, accept_failed_checks=False)
-        profile = load_profile("urban")
-        profile = profile.model_copy(update={"footsteps": profile.footsteps.model_copy(update={"height": height})})
-        summary = run_annotate(recording, tmp_path / name, profile, select=f"list:{tmp_path / 'frames.txt'}")
+        summary = run_annotate(PosedRecording.open(poses=folder / name), tmp_path / name, load_profile("urban"),
+                               select=f"list:{tmp_path / 'frames.txt'}")
         assert summary["written"] == 2
         labels[name] = [cv2.imread(str(tmp_path / name / f"labels/frame_{frame:06d}.png"), cv2.IMREAD_GRAYSCALE) > 127
                         for frame in (60, 200)]

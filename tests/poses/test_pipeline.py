@@ -20,7 +20,8 @@ from egotrav.io.recording import Recording
 from egotrav.io.trajectory import read_kitti, read_tum
 from egotrav.io.video import VideoFrames, write_video
 from egotrav.poses.pipeline import run_poses
-from egotrav.poses.result import PosesResult, recording_from_poses
+from egotrav.io.posed import PosedRecording
+from egotrav.io.poses_report import PosesResult
 
 from ..test_cli import assert_one_sentence, egotrav
 
@@ -79,8 +80,8 @@ def test_a_poses_folder_says_how_it_was_made(kitti_poses, kitti_dir):
     assert (out / "points.ply").read_text().startswith("ply\nformat ascii 1.0\nelement vertex")
     assert cv2.imread(str(out / "trajectory.png")) is not None
     # A later verb needs only the folder: the frames, their clock and the height come with it.
-    recording, height = recording_from_poses(out, None, accept_failed_checks=False)
-    assert recording.times == (kitti_dir / "times.txt").resolve() and height == KITTI_HEIGHT
+    posed = PosedRecording.open(poses=out)
+    assert posed.recording.times == (kitti_dir / "times.txt").resolve() and posed.height == KITTI_HEIGHT
 
 
 def test_kitti_turn_at_default_flags(data_dir, tmp_path):
@@ -200,10 +201,10 @@ def test_other_frames_with_the_poses_must_keep_their_clock(phone_walk, gopro_pos
     clock (the folder read at twice the rate) every frame would meet the wrong pose, so that is refused."""
     folder, fps = phone_walk
     out, _ = gopro_poses
-    same, _ = recording_from_poses(out, Recording(path=folder / "frames", fps=fps), accept_failed_checks=False)
+    same = PosedRecording.open(Recording(path=folder / "frames", fps=fps), out).recording
     assert same.path == folder / "frames" and same.trajectory == out / "trajectory.tum"
     with pytest.raises(InputError, match="does not keep its clock"):
-        recording_from_poses(out, Recording(path=folder / "frames", fps=2 * fps), accept_failed_checks=False)
+        PosedRecording.open(Recording(path=folder / "frames", fps=2 * fps), out)
 
 
 def test_a_bag_gives_frames_imu_and_its_mounting(gopro_video, gopro_poses, tmp_path):
@@ -241,8 +242,7 @@ def test_gopro_footsteps_land_on_the_hand_labelled_sidewalk(gopro_poses, data_di
     from egotrav.config import FootstepsConfig
 
     out, _ = gopro_poses
-    recording, height = recording_from_poses(out, None, accept_failed_checks=False)
-    run_footsteps(recording, tmp_path / "footsteps.jsonl", FootstepsConfig(height=height, horizon=3.0))
+    run_footsteps(PosedRecording.open(poses=out), tmp_path / "footsteps.jsonl", FootstepsConfig(horizon=3.0))
     records = {r["frame"]: r for r in read_footsteps(tmp_path / "footsteps.jsonl")}
     for frame in (60, 200):
         label = cv2.imread(str(data_dir / f"gopro_max_walk/labels/labels/frame_{frame:03d}.png"), cv2.IMREAD_GRAYSCALE)
@@ -273,10 +273,8 @@ def test_gopro_automatic_labels_against_the_hand_labels(gopro_poses, data_dir, t
 
     out, _ = gopro_poses
     (tmp_path / "frames.txt").write_text("60\n200\n")
-    recording, height = recording_from_poses(out, None, accept_failed_checks=False)
-    profile = load_profile("urban")
-    profile = profile.model_copy(update={"footsteps": profile.footsteps.model_copy(update={"height": height})})
-    summary = run_annotate(recording, tmp_path / "data", profile, select=f"list:{tmp_path / 'frames.txt'}")
+    summary = run_annotate(PosedRecording.open(poses=out), tmp_path / "data", load_profile("urban"),
+                           select=f"list:{tmp_path / 'frames.txt'}")
     assert summary["written"] == 2
     for frame in (60, 200):
         truth = cv2.imread(str(data_dir / f"gopro_max_walk/labels/labels/frame_{frame:03d}.png"), cv2.IMREAD_GRAYSCALE)

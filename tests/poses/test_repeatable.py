@@ -10,7 +10,7 @@ from egotrav.annotate.pipeline import run_annotate
 from egotrav.config import FootstepsConfig, PosesConfig, load_profile
 from egotrav.io.recording import Recording
 from egotrav.poses.pipeline import run_poses
-from egotrav.poses.result import recording_from_poses
+from egotrav.io.posed import PosedRecording
 
 from ..conftest import poses_command
 
@@ -30,12 +30,10 @@ def busy_cpu(processes: int = 1):
 
 
 def labels_of(poses, out, frames):
-    recording, height = recording_from_poses(poses, None, accept_failed_checks=False)
+    posed = PosedRecording.open(poses=poses)
     out.mkdir()
-    run_footsteps(recording, out / "footsteps.jsonl", FootstepsConfig(height=height, horizon=3.0))
-    profile = load_profile("urban")
-    profile = profile.model_copy(update={"footsteps": profile.footsteps.model_copy(update={"height": height})})
-    summary = run_annotate(recording, out / "data", profile, select=f"list:{frames}")
+    run_footsteps(posed, out / "footsteps.jsonl", FootstepsConfig(horizon=3.0))
+    summary = run_annotate(posed, out / "data", load_profile("urban"), select=f"list:{frames}")
     assert summary["written"] == 2
     return {path.relative_to(out).as_posix(): path.read_bytes()
             for path in [out / "footsteps.jsonl", *sorted((out / "data").glob("labels/*.png")),

@@ -15,15 +15,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from egotrav.camera import CameraModel, check_image_size
+from egotrav.camera import CameraModel
 from egotrav.config import FootstepsConfig, dump_config
 from egotrav.errors import InputError
 from egotrav.geometry import farthest_point_sampling, invert_pose, transform_points
-from egotrav.io.calibration import read_calibration
-from egotrav.io.gopro import gravity_of, image_axes_telemetry
 from egotrav.io.lock import exclusive
-from egotrav.io.recording import Recording
-from egotrav.io.trajectory import Trajectory, read_trajectory, up_from_gravity
+from egotrav.io.posed import PosedRecording
+from egotrav.io.trajectory import Trajectory
 from egotrav.logs import tracked
 
 
@@ -66,8 +64,7 @@ def footsteps_in_frame(
     `trajectory` is the camera's own (apply any body-to-camera offset before) and must cover `timestamp`.
     """
     _require_height(config)
-    up = np.asarray(config.up, float) if config.up is not None else trajectory.up
-    up = up / np.linalg.norm(up)
+    up = trajectory.up / np.linalg.norm(trajectory.up)
     world_from_camera = trajectory.interpolate([timestamp])[0]
     ahead = (trajectory.timestamps >= timestamp) & (trajectory.timestamps <= timestamp + config.horizon)
     ground = trajectory.positions[ahead] - config.height * up
@@ -108,45 +105,30 @@ class PoseChunks:
         return max(covering, key=lambda chunk: chunk.track.timestamps[-1], default=None)
 
 
-def pose_chunks(recording: Recording, source, track: Trajectory, camera: CameraModel, config: FootstepsConfig,
-                points: np.ndarray | None = None) -> PoseChunks:
-    """The recording's poses as chunks: those of a chunked `egotrav poses` folder whose trajectory.tum it
-    reads (each chunk's trajectory, camera, points, and footstep height in proportion to its own measured
-    one), else the one trajectory. A horizon longer than the chunks' overlap is one sentence."""
-    from egotrav.io.points import read_points
-    from egotrav.poses.result import PosesResult
-
-    folder = Path(recording.trajectory).parent
-    if Path(recording.trajectory).name != "trajectory.tum" or not (folder / "poses.json").is_file():
-        return PoseChunks([Posed(track, camera, config, points)])
-    result = PosesResult.read(folder)
-    if not result.chunks:
-        return PoseChunks([Posed(track, camera, config, points)])
-    if config.horizon > result.chunk_overlap_seconds:
-        raise InputError(f"{folder} was mapped in chunks overlapping by {result.chunk_overlap_seconds:g} s, shorter "
+def pose_chunks(posed: PosedRecording, config: FootstepsConfig) -> PoseChunks:
+    """The recording's poses as chunks: those of a recording mapped in chunks (each chunk's footstep height in
+    proportion to its own measured one), else the one trajectory. A horizon longer than the chunks' overlap
+    is one sentence."""
+    if not posed.chunks:
+        return PoseChunks([Posed(posed.track, posed.camera, config, posed.points)])
+    if config.horizon > posed.chunk_overlap_seconds:
+        raise InputError(f"the poses were mapped in chunks overlapping by {posed.chunk_overlap_seconds:g} s, shorter "
                          f"than the footsteps' horizon of {config.horizon:g} s, so some frames' footsteps would span "
                          "two chunks: map it again with a poses.chunk_overlap_seconds of at least the horizon")
-    if recording.points is not None and Path(recording.points) != folder / "points.ply":
-        raise InputError(f"{folder} was mapped in chunks, each with its own world and points.ply: --points cannot "
-                         "say which chunk its points belong to")
-    telemetry = image_axes_telemetry(source) if config.up is None else None
-    chunks = []
-    for chunk in result.chunk_results():
-        chunk_track = read_trajectory(chunk.trajectory, "tum", None, None if config.up is None else np.asarray(config.up))
-        if telemetry is not None:
-            chunk_track = Trajectory(chunk_track.timestamps, chunk_track.poses,
-                                     up_from_gravity(chunk_track, *gravity_of(telemetry))[0], chunk_track.source)
-        chunk_camera = check_image_size(read_calibration(chunk.calibration).camera, source.width, source.height,
-                                        str(chunk.calibration))
-        height = config.height * chunk.footsteps_height / result.footsteps_height
-        chunk_points = read_points(chunk.folder / "points.ply") if recording.points is not None else None
-        chunks.append(Posed(chunk_track, chunk_camera, config.model_copy(update={"height": height}), chunk_points))
-    return PoseChunks(chunks)
+    return PoseChunks([Posed(chunk.track, chunk.camera, config.model_copy(update={"height": config.height * chunk.height_ratio}),
+                             chunk.points) for chunk in posed.chunks])
+
+
+def with_height(config: FootstepsConfig, posed: PosedRecording) -> FootstepsConfig:
+    """The footsteps' config with the camera height the poses carry (given or measured), else its own."""
+    config = config if posed.height is None else config.model_copy(update={"height": posed.height})
+    _require_height(config)
+    return config
 
 
 def _require_height(config: FootstepsConfig) -> None:
     if config.height is None:
-        raise InputError("the camera height is needed for footsteps: pass --height H (metres)")
+        raise InputError("the camera height is needed for footsteps: give it in metres (no poses folder measured it)")
 
 
 def write_footsteps(
@@ -199,50 +181,15 @@ def read_footsteps(path: str | Path) -> list[dict]:
     return [json.loads(line) for line in Path(path).read_text().splitlines() if line.strip()]
 
 
-def load_inputs(recording: Recording, config: FootstepsConfig):
-    """Frames, the camera's trajectory and its model, checked against each other: (source, track, camera, up).
-
-    ORB-SLAM3 inertial trajectories track the IMU and KITTI's track camera 0, so for those two formats the
-    calibration's body-to-camera offset is applied; a TUM trajectory is taken to be the camera's own.
-    The world's up comes from `config.up` (--up) when set, else from the video's GoPro gravity vector when
-    it has one, else from the trajectory format's convention; `up` says which.
-    """
-    _require_height(config)
-    if recording.trajectory is None or recording.calibration is None:
-        raise InputError("footsteps need a trajectory and a calibration: pass --poses DIR, or --trajectory FILE "
-                         "with --calib FILE")
-    calibration = read_calibration(recording.calibration, recording.calibration_format, recording.camera)
-    up = np.asarray(config.up) if config.up is not None else None
-    track = read_trajectory(recording.trajectory, recording.trajectory_format, recording.times, up)
-    if recording.trajectory_format in ("orbslam3", "kitti"):
-        track = track.with_body_from_camera(calibration.body_from_camera)
-    if len(track.timestamps) < 2:
-        raise InputError(f"{recording.trajectory} holds one pose: footsteps are the camera's later positions, so "
-                         "the trajectory needs at least two")
-    source = recording.frames()
-    times = source.timestamps()
-    if not track.covers(times).any():
-        raise InputError(f"the trajectory ({track.timestamps[0]:.3f} to {track.timestamps[-1]:.3f} s) covers none of "
-                         f"the {len(times)} frames ({times[0]:.3f} to {times[-1]:.3f} s): check that both use the "
-                         "same clock")
-    camera = check_image_size(calibration.camera, source.width, source.height, str(recording.calibration))
-    up_source = "--up" if config.up is not None else f"{recording.trajectory_format} convention"
-    telemetry = image_axes_telemetry(source) if config.up is None else None
-    if telemetry is not None:
-        up, spread = up_from_gravity(track, *gravity_of(telemetry))
-        track = Trajectory(track.timestamps, track.poses, up, track.source)
-        up_source = f"GoPro gravity (spread {spread:.1f} deg)"
-    return source, track, camera, f"{np.round(track.up, 4).tolist()} from {up_source}"
-
-
-def run_footsteps(recording: Recording, out: Path, config: FootstepsConfig, overlays: Path | None = None) -> dict:
-    """The footsteps stage: footsteps.jsonl (and overlays) for every frame of the recording, and its config."""
-    source, track, camera, up = load_inputs(recording, config)
-    chunks = pose_chunks(recording, source, track, camera, config)
+def run_footsteps(posed: PosedRecording, out: Path, config: FootstepsConfig, overlays: Path | None = None) -> dict:
+    """The footsteps stage: footsteps.jsonl (and overlays) for every frame of the recording, and its config;
+    the camera height is the one the poses carry, else the config's."""
+    config = with_height(config, posed)
+    chunks = pose_chunks(posed, config)
     out = Path(out)
     with exclusive(out.parent, f"footsteps {out.name}", name=f".{out.name}.lock"):
-        counts = write_footsteps(source, track, camera, config, out, overlays, chunks)
-    counts["up"] = up
+        counts = write_footsteps(posed.source, posed.track, posed.camera, config, out, overlays, chunks)
+    up = counts["up"] = posed.up
     dump_config(config, Path(out).with_name(Path(out).stem + ".config.yaml"))
     if counts["footsteps"] == 0:
         raise InputError(f"no footstep fell inside the image in any of the {counts['with_pose']} frames with a pose "

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from egotrav.annotate import confidence, scene
-from egotrav.annotate.footsteps import PoseChunks, Posed, footsteps_in_frame, load_inputs, pose_chunks
+from egotrav.annotate.footsteps import PoseChunks, Posed, footsteps_in_frame, pose_chunks, with_height
 from egotrav.annotate.prompt import extended_track, filter_proposals, load_segmenter, walked_corridor
 from egotrav.annotate.refine import apply_rule
 from egotrav.annotate.semantic import load_semantic
@@ -30,7 +30,7 @@ from egotrav.errors import InputError
 from egotrav.io.dataset import SAMPLE_ID, DatasetWriter, clear_dataset, write_png, write_sample
 from egotrav.io.depth import read_depth
 from egotrav.io.lock import exclusive
-from egotrav.io.points import read_points
+from egotrav.io.posed import PosedRecording
 from egotrav.io.recording import Recording
 from egotrav.io.video import ImageFolderFrames
 from egotrav.logs import Progress
@@ -246,78 +246,87 @@ def _commit(writer: DatasetWriter, outcome: dict, counts: Counter, stamp: dict) 
     counts[outcome["skip"] or "written"] += 1
 
 
-def run_annotate(recording: Recording, out: Path, profile: Profile, *, select: str = "keyframes",
+def run_annotate(posed: PosedRecording, out: Path, profile: Profile, *, select: str = "keyframes",
                  overlays: Path | None = None, backend: str = "local", workers: int = 1, fresh: bool = False,
                  recording_name: str | None = None) -> dict:
-    """Label the selected frames of `recording` (which names its trajectory and calibration) into the dataset
-    folder `out`, resuming what a previous run with the same settings left; `overlays` is where pictures go.
+    """Label the selected frames of the posed recording into the dataset folder `out`, resuming what a
+    previous run with the same settings left; `overlays` is where pictures go.
 
     One writer per dataset (a lock); resuming with other settings would mix two label sets under one
     config.yaml, so it is refused unless `fresh` starts the dataset over. Every record names its recording
     (`recording_name`, else the recording's own name, e.g. GX0042 for a GoPro recording's chapters): the
     dataset's `recording` column, by which a dataset of many walks is filtered and split."""
     started = time.perf_counter()
-    if backend not in BACKENDS:
-        raise InputError(f"--backend must be one of {', '.join(BACKENDS)}, not {backend!r}")
-    if workers < 1:
-        raise InputError("--workers must be at least 1")
-    if recording_name is not None and not SAMPLE_ID.fullmatch(recording_name):
-        raise InputError(f"--recording-name must be a plain name (letters, digits, _ . -), not {recording_name!r}")
-    name = recording_name if recording_name is not None else recording.name
-    source, track, camera, up = load_inputs(recording, profile.footsteps)
+    _check_options(backend, workers, recording_name)
+    name = recording_name if recording_name is not None else posed.recording.name
+    profile = profile.model_copy(update={"footsteps": with_height(profile.footsteps, posed)})
+    source = posed.source
     if isinstance(source, ImageFolderFrames):
         source.tolerant = True  # an unreadable image becomes a recorded skip, not the end of the run
-    frame_times = source.timestamps()
-    points = read_points(recording.points) if recording.points is not None else None
-    if points is not None and len(points) == 0:
-        raise InputError(f"{recording.points} holds no finite point, so it cannot say which footsteps are hidden: "
-                         "give a point cloud with points, or move it away to annotate without one")
-    depth_files = depth_images(recording.depth, source, profile.scene.depth_scale) if recording.depth is not None else None
-    chunks = pose_chunks(recording, source, track, camera, profile.footsteps, points)
-    chosen = select_frames(select, frame_times, track.timestamps)
+    depth_files = depth_images(posed.depth, source, profile.scene.depth_scale) if posed.depth is not None else None
+    chunks = pose_chunks(posed, profile.footsteps)
+    chosen = select_frames(select, source.timestamps(), posed.track.timestamps)
     with exclusive(out, "this dataset"):
         if fresh:
             clear_dataset(out)
         require_same_settings(profile, Path(out) / "config.yaml", "dataset", free=UNRELATED_SECTIONS)
-        labeller_args = (out, profile, track, camera, overlays, str(recording.path), points, depth_files, chunks)
+        labeller_args = (out, profile, posed.track, posed.camera, overlays, str(posed.recording.path), posed.points,
+                         depth_files, chunks)
         # The models load (and their weights are checked) before the dataset gets a file.
         labeller = Labeller(*labeller_args) if backend == "local" else None
         writer = DatasetWriter(out)
-        # What the hidden-footstep checks saw is part of every label, so a dataset keeps one answer.
-        inputs = scene_inputs(recording)
-        earlier = {json.dumps(r.get("scene_inputs"), sort_keys=True) for r in writer.records + writer.skipped}
-        if earlier - {json.dumps(inputs, sort_keys=True)}:
-            raise InputError(f"{out} was labelled with other points or depth images (manifest scene_inputs) than "
-                             "these: resuming would mix two in one dataset; pass --fresh to start over, or use "
-                             "another folder")
-        others = {r.get("recording") for r in writer.records + writer.skipped} - {None, name}
-        if others:
-            raise InputError(f"{out} holds labels of the recording {sorted(others)[0]}, not {name}: resuming would "
-                             "mix two recordings in one dataset; pass --fresh to start over, or use another folder")
-        stamp = {"recording": name, "scene_inputs": inputs}
+        stamp = {"recording": name, "scene_inputs": _same_inputs(writer, out, scene_inputs(posed.recording), name)}
         dump_config(profile, Path(out) / "config.yaml")
         remaining = sorted(i for i in chosen if f"frame_{i:06d}" not in writer.done)
-        counts: Counter = Counter()
-        with Progress("annotate") as progress:
-            progress.phase("frames", len(remaining))
-            if labeller is not None:
-                for outcomes in labeller.label_frames(source, set(remaining)) if remaining else ():
-                    for outcome in outcomes:
-                        _commit(writer, outcome, counts, stamp)
-                    progress.advance(len(outcomes))
-            elif remaining:
-                for outcomes in _ray_chunks(remaining, workers, labeller_args, recording):
-                    for outcome in outcomes:
-                        _commit(writer, outcome, counts, stamp)
-                    progress.advance(len(outcomes))
+        if labeller is not None:
+            batches = labeller.label_frames(source, set(remaining)) if remaining else ()
+        else:
+            batches = _ray_chunks(remaining, workers, labeller_args, posed.recording) if remaining else ()
+        counts = _record(batches, writer, stamp, len(remaining))
         if profile.confidence.neighbour_agreement > 0:
             add_neighbour_agreement(writer, chunks, profile)
     if remaining and counts["written"] == 0:
         reasons = ", ".join(f"{count} {reason}" for reason, count in counts.items())
         raise InputError(f"none of the {len(remaining)} frames to label became a sample ({reasons}; each is in "
                          f"{Path(out) / 'skips.jsonl'})")
-    return {"selected": len(chosen), "done_before": len(chosen) - len(remaining), **dict(counts), "up": up,
+    return {"selected": len(chosen), "done_before": len(chosen) - len(remaining), **dict(counts), "up": posed.up,
             "backend": backend, "seconds": round(time.perf_counter() - started, 2)}
+
+
+def _check_options(backend: str, workers: int, recording_name: str | None) -> None:
+    if backend not in BACKENDS:
+        raise InputError(f"the backend must be one of {', '.join(BACKENDS)}, not {backend!r}")
+    if workers < 1:
+        raise InputError(f"the workers must be at least 1, not {workers}")
+    if recording_name is not None and not SAMPLE_ID.fullmatch(recording_name):
+        raise InputError(f"a recording name must be a plain name (letters, digits, _ . -), not {recording_name!r}")
+
+
+def _same_inputs(writer: DatasetWriter, out: Path, inputs: dict, name: str) -> dict:
+    """`inputs`, after refusing a dataset labelled with other scene inputs or of another recording: what the
+    hidden-footstep checks saw is part of every label, so a dataset keeps one answer, and one recording."""
+    earlier = {json.dumps(r.get("scene_inputs"), sort_keys=True) for r in writer.records + writer.skipped}
+    if earlier - {json.dumps(inputs, sort_keys=True)}:
+        raise InputError(f"{out} was labelled with other points or depth images (manifest scene_inputs) than "
+                         "these: resuming would mix two in one dataset; pass --fresh to start over, or use "
+                         "another folder")
+    others = {r.get("recording") for r in writer.records + writer.skipped} - {None, name}
+    if others:
+        raise InputError(f"{out} holds labels of the recording {sorted(others)[0]}, not {name}: resuming would "
+                         "mix two recordings in one dataset; pass --fresh to start over, or use another folder")
+    return inputs
+
+
+def _record(batches, writer: DatasetWriter, stamp: dict, total: int) -> Counter:
+    """Commit every outcome of the batches to the dataset, with progress; the count of each outcome."""
+    counts: Counter = Counter()
+    with Progress("annotate") as progress:
+        progress.phase("frames", total)
+        for outcomes in batches:
+            for outcome in outcomes:
+                _commit(writer, outcome, counts, stamp)
+            progress.advance(len(outcomes))
+    return counts
 
 
 def depth_images(folder: Path, source, depth_scale: float) -> list[Path]:

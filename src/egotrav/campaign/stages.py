@@ -9,9 +9,9 @@ from egotrav.annotate.pipeline import run_annotate
 from egotrav.campaign.plan import Settings
 from egotrav.config import load_profile
 from egotrav.errors import InputError
+from egotrav.io.posed import PosedRecording
 from egotrav.io.recording import Recording
 from egotrav.poses.pipeline import run_poses
-from egotrav.poses.result import recording_from_poses
 
 def duration(path: Path, settings: Settings) -> float:
     """The recording's length in seconds (first to last frame), from its clock alone."""
@@ -36,14 +36,13 @@ def poses(path: Path, settings: Settings, out: Path, backend: str = "local", ray
 def annotate(name: str, settings: Settings, poses_folder: Path, out: Path, backend: str = "local",
              fresh: bool = False) -> dict:
     """`egotrav annotate --poses poses_folder --out out` (resuming what a killed run left unless `fresh`)."""
-    source, height = recording_from_poses(poses_folder, None, settings.accept_failed_checks)
+    posed = PosedRecording.open(poses=poses_folder, accept_failed_checks=settings.accept_failed_checks)
     profile = load_profile(settings.profile)
     profile = profile.model_copy(update={
-        "footsteps": section(settings.profile, "footsteps", height=height),
         "prompt": section(settings.profile, "prompt", model=settings.prompt_model),
         "refine": section(settings.profile, "refine", semantic_model=settings.semantic_model,
                           class_map=settings.class_map)})
-    return run_annotate(source, out, profile, select=settings.select,
+    return run_annotate(posed, out, profile, select=settings.select,
                         overlays=out / "overlays" if settings.overlays else None, backend=backend, fresh=fresh,
                         recording_name=name)  # metadata.jsonl's `recording` column: the campaign's name for it
 

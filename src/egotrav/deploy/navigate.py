@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 import sys
 import time
@@ -20,8 +21,8 @@ from egotrav.deploy.planner import goal_ahead, plan_path
 from egotrav.errors import InputError
 from egotrav.geometry import invert_pose
 from egotrav.files import write_json
-from egotrav.io.calibration import read_calibration
 from egotrav.io.imu import write_csv
+from egotrav.io.posed import RGBDPoses
 from egotrav.io.recording import Recording
 from egotrav.io.rosbag import is_bag
 from egotrav.io.video import IMAGE_SUFFIXES
@@ -49,19 +50,10 @@ def rgbd_pairs(folder: Path) -> list[tuple[str, Path, Path]]:
 def _folder_frames(rgbd: Recording, depth_scale: float):
     """Frames of an RGB-D folder, read as they are asked for: (stem, stamp, BGR image, depth, world_from_camera
     or None), stamped one second apart (a folder has no clock), the poses from the recording's trajectory
-    (one per frame, in name order); and how many frames there are."""
+    (one per frame, in name order); the depth camera; and how many frames there are."""
     pairs = rgbd_pairs(rgbd.path)
-    poses = [None] * len(pairs)
-    if rgbd.trajectory is not None:
-        from egotrav.io.trajectory import read_kitti, read_trajectory
-
-        # Poses pair with frames by order, so KITTI's poses.txt needs no times.txt here.
-        fmt = rgbd.trajectory_format
-        trajectory = read_kitti(rgbd.trajectory, None) if fmt == "kitti" else read_trajectory(rgbd.trajectory, fmt)
-        poses = list(trajectory.poses)
-        if len(poses) != len(pairs):
-            raise InputError(f"{rgbd.trajectory} holds {len(poses)} poses but there are {len(pairs)} RGB-D frames; "
-                             "give one pose per frame, in the frames' name order")
+    opened = RGBDPoses.open(rgbd, len(pairs))
+    poses = opened.poses or [None] * len(pairs)
 
     def frames():
         for index, ((stem, rgb_path, depth_path), pose) in enumerate(zip(pairs, poses)):
@@ -70,7 +62,7 @@ def _folder_frames(rgbd: Recording, depth_scale: float):
                 raise InputError(f"{rgb_path} is not a readable image")
             yield stem, float(index), image, read_depth(depth_path, depth_scale), pose
 
-    return frames(), len(pairs)
+    return frames(), opened.camera, len(pairs)
 
 
 def _bag_frames(rgbd: Recording, config: MapConfig):
@@ -153,63 +145,37 @@ def _write_grids(bag, saved: MapFile, config: MapConfig, plan: PlanConfig, stamp
 
 
 def run_map(rgbd: Recording, out: Path, config: MapConfig, *, model: Path | None = None,
-            traversability: Path | None = None, up=None, ground_up: bool = False, backend: str = "auto",
-            precision: str = "auto", bag_out: Path | None = None, plan: PlanConfig | None = None) -> dict:
+            traversability: Path | None = None, up=None, backend: str = "auto", precision: str = "auto",
+            bag_out: Path | None = None, plan: PlanConfig | None = None) -> dict:
     """Integrate every RGB-D frame of `rgbd` (a folder of rgb/ and depth/ with, for several frames, its
-    trajectory; or a ROS bag's colour, depth and pose topics) into one robot-centric map; write map.npz,
-    pictures, map.json, and with `bag_out` a ROS 2 bag of the run (see MapBagWriter; `plan` weighs its
-    combined layer).
+    trajectory or poses folder; or a ROS bag's colour, depth and pose topics) into one robot-centric map;
+    write map.npz, pictures, map.json, and with `bag_out` a ROS 2 bag of the run (see MapBagWriter; `plan`
+    weighs its combined layer).
 
-    `up` is the up direction in the first camera's frame (None: a level camera); `ground_up` takes it from
-    the ground plane in the first depth image instead. `backend` and `precision` choose the estimator's
-    runtime (see deploy/runtime.py). With `config.pipeline` the next frame is read and estimated while the
-    current one updates the map. The summary's `estimator_hz` is the estimator's rate (median), `loop_hz`
-    the robot's loop rate: frames through the whole loop per second (the median time between two map
-    updates; for a single frame its estimator plus map update).
+    `up` is the up direction in the first camera's frame (None: a level camera), or "ground" for the
+    ground plane in the first depth image. `backend` and `precision` choose the estimator's runtime (see
+    deploy/runtime.py). With `config.pipeline` the next frame is read and estimated while the current one
+    updates the map. The summary's `estimator_hz` is the estimator's rate (median), `loop_hz` the robot's
+    loop rate: frames through the whole loop per second (the median time between two map updates; for a
+    single frame its estimator plus map update).
     """
     if model is not None and traversability is not None:
-        raise InputError("give --model or --traversability, not both")
-    camera = read_calibration(rgbd.calibration, rgbd.calibration_format, rgbd.camera).camera
-    if is_bag(rgbd.path):
-        if rgbd.trajectory is not None:
-            raise InputError("a bag's poses come from its --pose-topic or --odom-topic: --poses and --trajectory are "
-                             "for an RGB-D folder")
-        (frames, frame_id, left_out), count = _bag_frames(rgbd, config), None
-    else:
-        if rgbd.image_topic or rgbd.depth_topic or rgbd.pose_topic:
-            raise InputError(f"{rgbd.path} is not a ROS bag: --rgb-topic, --depth-topic and --pose-topic are for one")
-        frames, count = _folder_frames(rgbd, config.depth_scale)
-        frame_id, left_out = "camera", None
-        if count > 1 and rgbd.trajectory is None:
-            raise InputError(f"{count} RGB-D frames need --poses (an egotrav poses folder, or a trajectory file "
-                             "with one camera pose per frame, in name order)")
+        raise InputError("give a model or a folder of traversability images, not both")
+    frames, camera, count, frame_id, left_out = _frames(rgbd, config)
     runtime = None
     if model is not None:
         from egotrav.deploy.runtime import TraversabilityRuntime
 
         runtime = TraversabilityRuntime(model, backend, precision)
-
-    def estimate(frame):
-        stem, _, image, depth, _ = frame
-        if image.shape[:2] != depth.shape:
-            raise InputError(f"{stem}: the RGB image is {image.shape[1]}x{image.shape[0]} but the depth image is "
-                             f"{depth.shape[1]}x{depth.shape[0]}; they must be pixel-aligned")
-        if camera.width is not None and (camera.width, camera.height) != (image.shape[1], image.shape[0]):
-            raise InputError(f"{rgbd.calibration} is for {camera.width}x{camera.height} images, {stem} is "
-                             f"{image.shape[1]}x{image.shape[0]}")
-        began = time.perf_counter()
-        semantic = _traversability(stem, image, runtime, traversability)
-        if semantic is not None and semantic.shape != depth.shape:
-            semantic = cv2.resize(semantic, (depth.shape[1], depth.shape[0]), interpolation=cv2.INTER_LINEAR)
-        return frame, semantic, 1000 * (time.perf_counter() - began)
-
+    estimate = functools.partial(_estimate, camera=camera, calibration=rgbd.calibration, runtime=runtime,
+                                 traversability=traversability)
     bag = None
     if bag_out is not None:
         from egotrav.io.rosbag import MapBagWriter
 
         bag = MapBagWriter(bag_out)
     try:
-        summary = _integrate(frames, count, estimate, rgbd, out, config, camera, up, ground_up, bag, frame_id, plan)
+        summary = _integrate(frames, count, estimate, rgbd, out, config, camera, up, bag, frame_id, plan)
     except BaseException:
         if bag is not None:
             bag.discard()
@@ -226,8 +192,43 @@ def run_map(rgbd: Recording, out: Path, config: MapConfig, *, model: Path | None
     return summary
 
 
+def _frames(rgbd: Recording, config: MapConfig):
+    """The frames to map, the depth camera, how many frames (None for a bag), the camera's frame id, and a
+    function counting the frames left out (None for a folder)."""
+    if is_bag(rgbd.path):
+        if rgbd.trajectory is not None:
+            raise InputError("a bag's poses come from its --pose-topic or --odom-topic: --poses and --trajectory are "
+                             "for an RGB-D folder")
+        frames, frame_id, left_out = _bag_frames(rgbd, config)
+        return frames, RGBDPoses.open(rgbd, 0).camera, None, frame_id, left_out
+    if rgbd.image_topic or rgbd.depth_topic or rgbd.pose_topic:
+        raise InputError(f"{rgbd.path} is not a ROS bag: --rgb-topic, --depth-topic and --pose-topic are for one")
+    frames, camera, count = _folder_frames(rgbd, config.depth_scale)
+    if count > 1 and rgbd.trajectory is None:
+        raise InputError(f"{count} RGB-D frames need --poses (an egotrav poses folder, or a trajectory file "
+                         "with one camera pose per frame, in name order)")
+    return frames, camera, count, "camera", None
+
+
+def _estimate(frame, camera, calibration: Path, runtime, traversability: Path | None):
+    """A frame, its traversability (the model's or the folder's, at the depth's size, or None) and the
+    milliseconds it took; images and depth of other sizes than each other or the camera are one sentence."""
+    stem, _, image, depth, _ = frame
+    if image.shape[:2] != depth.shape:
+        raise InputError(f"{stem}: the RGB image is {image.shape[1]}x{image.shape[0]} but the depth image is "
+                         f"{depth.shape[1]}x{depth.shape[0]}; they must be pixel-aligned")
+    if camera.width is not None and (camera.width, camera.height) != (image.shape[1], image.shape[0]):
+        raise InputError(f"{calibration} is for {camera.width}x{camera.height} images, {stem} is "
+                         f"{image.shape[1]}x{image.shape[0]}")
+    began = time.perf_counter()
+    semantic = _traversability(stem, image, runtime, traversability)
+    if semantic is not None and semantic.shape != depth.shape:
+        semantic = cv2.resize(semantic, (depth.shape[1], depth.shape[0]), interpolation=cv2.INTER_LINEAR)
+    return frame, semantic, 1000 * (time.perf_counter() - began)
+
+
 def _integrate(frames, count: int | None, estimate, rgbd: Recording, out: Path, config: MapConfig, camera, up,
-               ground_up: bool, bag, frame_id: str, plan: PlanConfig | None) -> dict:
+               bag, frame_id: str, plan: PlanConfig | None) -> dict:
     """run_map's loop and its map files: the frames read and estimated `_ahead` of the map update."""
     read = _ahead(frames, lambda frame: frame, config.pipeline)  # the sensor's side, one frame ahead
     grid, map_from_world, first, last, image, stamp = None, None, None, None, None, 0.0
@@ -235,7 +236,7 @@ def _integrate(frames, count: int | None, estimate, rgbd: Recording, out: Path, 
     for index, ((stem, stamp, image, depth, world), semantic, milliseconds) in enumerate(
             tracked(_ahead(read, estimate, config.pipeline), "map", count)):
         if index == 0:
-            if ground_up:
+            if isinstance(up, str) and up == "ground":
                 up = ground_up_of(depth, camera, config)
             level = level_camera_pose(None if up is None else np.asarray(up, float))
             map_from_world = level if world is None else level @ invert_pose(world)  # the first camera: level

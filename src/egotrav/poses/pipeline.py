@@ -31,7 +31,7 @@ from egotrav.io.rosbag import IMAGE_TYPES, header_frame, is_bag, read_bag_imu, s
 from egotrav.io.trajectory import Trajectory, read_tum, up_from_gravity, write_tum
 from egotrav.logs import Progress
 from egotrav.poses.keyframes import keyframe_rate, select_keyframes
-from egotrav.poses.result import REPORT, Check, evaluate_checks, failed_sentence
+from egotrav.io.poses_report import REPORT, Check, evaluate_checks, failed_sentence
 from egotrav.poses.scale import (camera_from_imu, rotation_residual_deg, scale_from_gps,
                                  scale_from_height, scale_from_imu, similarity, track_slope_deg, track_up,
                                  turn_pairs)

@@ -150,11 +150,3 @@ def _require_same_clock(given: Recording, remembered: Recording, folder: Path) -
         raise InputError(f"{folder} was made from {remembered.path} ({len(theirs)} frames), and {given.path} "
                          f"({len(ours)} frames) does not keep its clock, so its frames would meet the wrong poses: "
                          "give that recording (or leave RECORDING out)")
-
-
-def recording_from_poses(folder: Path, given: Recording | None, accept_failed_checks: bool) -> tuple[Recording, float]:
-    """For verbs given --poses DIR: the recording to read (see PosesResult.applied_to) and the camera height
-    the footsteps use, after refusing a folder whose self-checks failed unless that was accepted."""
-    result = PosesResult.read(folder)
-    result.require_passed(accept_failed_checks)
-    return result.applied_to(given), result.footsteps_height

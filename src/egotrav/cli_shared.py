@@ -1,0 +1,213 @@
+"""What every verb of the `egotrav` command line shares: the options that mean the same in every verb, a
+stage's config from the profile and the flags, the printed summary, and the entry point's handling of bad
+input (one sentence, never a traceback)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from egotrav.errors import Failed, InputError, Interrupted
+
+console = Console(stderr=True)
+
+
+def described(model_name: str, field: str, stage: str | None = None, extra: str = "") -> str:
+    """A flag's help: the config field's description, and the urban profile's value when it has a stage."""
+    from egotrav import config
+
+    model = getattr(config, model_name)
+    text = model.model_fields[field].description or ""
+    if stage is not None:
+        value = getattr(getattr(config.load_profile("urban"), stage), field)
+        text += f" [profile default: {value}]"
+    return text + extra
+
+
+# --- the options every verb that reads a recording shares (help from egotrav.io.recording.Recording) --------
+
+def recording_help(field: str) -> str:
+    from egotrav.io.recording import Recording
+
+    return Recording.model_fields[field].description
+
+
+Times = Annotated[Optional[Path], typer.Option(help=recording_help("times"))]
+Fps = Annotated[Optional[float], typer.Option(help=recording_help("fps"))]
+ImageTopic = Annotated[Optional[str], typer.Option(help=recording_help("image_topic"))]
+ImuTopic = Annotated[Optional[str], typer.Option(help=recording_help("imu_topic"))]
+Trajectory = Annotated[Optional[Path], typer.Option(help="Camera trajectory file (instead of --poses).")]
+TrajectoryFormat = Annotated[str, typer.Option(help="tum | kitti (with --times) | orbslam3")]
+Calib = Annotated[Optional[Path], typer.Option(help="Calibration file: ORB-SLAM3 or OpenCV YAML, KITTI calib.txt, "
+                                                    "a 'fx fy cx cy' line, ORFD cam_K.")]
+CalibFormat = Annotated[Optional[str], typer.Option(help="orbslam3 | opencv | kitti | intrinsics | orfd (default: from content).")]
+CameraIndex = Annotated[int, typer.Option("--camera", help=recording_help("camera"))]
+PosesDir = Annotated[Optional[Path], typer.Option("--poses", help="An `egotrav poses` folder: trajectory, camera, "
+                                                                  "height and the recording's clock.")]
+AcceptFailed = Annotated[bool, typer.Option("--accept-failed-checks", help="Use a --poses folder whose self-checks "
+                                             "failed, or a --height far from the one it measured.")]
+Profile = Annotated[str, typer.Option(help="Config profile: urban, field, or a YAML file of the same shape.")]
+RecordingArg = Annotated[Optional[list[Path]], typer.Argument(metavar="[RECORDING]", help="Video, image folder or ROS "
+                                                   "bag, or a GoPro recording's chapter files (default with --poses: "
+                                                   "the one it was made from).")]
+FootstepHeight = Annotated[Optional[float], typer.Option(help=described("FootstepsConfig", "height",
+                                                                          extra=" Default with --poses: the height it measured."))]
+Backend = Annotated[str, typer.Option(help="Estimator runtime: auto | pytorch | onnxruntime | openvino (auto: PyTorch "
+                                      "for a run or model folder; for an exported file the fastest measured at "
+                                      "its first load on this CPU, kept in MODEL.auto.json beside it).")]
+Precision = Annotated[str, typer.Option(help="auto | fp32 | bf16 | int8 (int8 needs a file exported with --int8; bf16 "
+                                        "needs OpenVINO on a CPU with AMX or AVX512-BF16).")]
+Frames = Annotated[Optional[Path], typer.Option("--frames", hidden=True)]  # the recording's older spelling
+
+
+def table(title: str, numbers: dict) -> None:
+    """A summary a person reads: numbers rounded, nested values spelled out, printed once (rank 0)."""
+    import os
+
+    if int(os.environ.get("RANK", "0")) != 0:
+        return
+    table = Table(title=title, show_header=False)
+    for key, value in numbers.items():
+        table.add_row(str(key).replace("_", " "), shown(value))
+    Console().print(table)
+
+
+def shown(value) -> str:
+    if isinstance(value, bool) or value is None:
+        return str(value)
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    if isinstance(value, dict):
+        return ", ".join(f"{k}: {shown(v)}" for k, v in value.items()) or "none"
+    if isinstance(value, (list, tuple)):
+        return ", ".join(shown(v) for v in value)
+    return str(value)
+
+
+def stage_config(profile: str, stage: str, base=None, **flags):
+    """A stage's config from the profile (or `base`), with every flag the user gave (not None) taking
+    precedence."""
+    from egotrav.config import load_profile
+
+    base = base if base is not None else getattr(load_profile(profile), stage)
+    return validated(type(base), {**base.model_dump(), **{k: v for k, v in flags.items() if v is not None}})
+
+
+def validated(model_type, values: dict, flags: dict | None = None):
+    """The model, or one sentence naming the flag that is out of range."""
+    from pydantic import ValidationError
+
+    try:
+        return model_type.model_validate(values)
+    except ValidationError as error:
+        problem = error.errors()[0]
+        name = str(problem["loc"][0]) if problem["loc"] else "input"
+        flag = "--" + (flags or {}).get(name, name).replace("_", "-")
+        raise InputError(f"{flag} {problem['msg'].lower()} (got {problem.get('input')!r})") from None
+
+
+def recording(path: Path, times: Path | None = None, fps: float | None = None, image_topic: str | None = None,
+               imu_topic: str | None = None, **more):
+    from egotrav.io.recording import Recording
+
+    return validated(Recording, {"path": path, "times": times, "fps": fps, "image_topic": image_topic,
+                                  "imu_topic": imu_topic, **more},
+                      {"calibration": "calib", "calibration_format": "calib-format"})
+
+
+def posed_recording(source, poses, trajectory, calib, trajectory_format, times, calib_format, camera, fps,
+                    image_topic, height, up, accept_failed_checks, points=None, depth=None):
+    """The PosedRecording of a verb after poses: from --poses DIR, or from --trajectory with --calib (which of
+    them, and the camera height given against the measured one, PosedRecording decides)."""
+    from egotrav.io.posed import PosedRecording
+
+    given = None if source is None else recording(source, times, fps, image_topic, trajectory=trajectory,
+                                                  trajectory_format=trajectory_format, calibration=calib,
+                                                  calibration_format=calib_format, camera=camera)
+    return PosedRecording.open(given, poses, height=height, up=up, accept_failed_checks=accept_failed_checks,
+                               points=points, depth=depth)
+
+
+def one_of(name: str, new, old, old_name: str):
+    """A flag given under its current name or its older one, not both."""
+    if new is not None and old is not None:
+        raise InputError(f"give {name} or its older spelling {old_name}, not both")
+    return new if new is not None else old
+
+
+def up_vector(text: str | None):
+    from egotrav.io.trajectory import parse_up
+
+    return None if text is None else tuple(parse_up(text))
+
+
+def overlays_folder(overlays: bool, overlays_dir: Path | None, default: Path) -> Path | None:
+    return overlays_dir if overlays_dir is not None else (default if overlays else None)
+
+
+#: Flags whose older form took a value where the new one is a switch: (verb, flag) -> the new valued flag.
+_OLD_VALUED_FLAGS = {("footsteps", "--overlays"): "--overlays-dir"}
+
+
+def with_old_spellings(argv: list[str]) -> list[str]:
+    """`footsteps --overlays DIR` (the older form) becomes `--overlays-dir DIR`; a recording file after the
+    switch stays the recording."""
+    verb = next((a for a in argv if not a.startswith("-")), None)
+    rewritten = list(argv)
+    for index, arg in enumerate(argv[:-1]):
+        new = _OLD_VALUED_FLAGS.get((verb, arg))
+        following = argv[index + 1]
+        if new and not following.startswith("-") and not Path(following).is_file():
+            rewritten[index] = new
+    return rewritten
+
+
+def run(app: typer.Typer) -> None:
+    """The command line's entry point: bad input, usage errors included, ends with one sentence on stderr and exit status 2, never
+    a traceback; a result that fails its check (`Failed`) with one sentence and status 1; Ctrl-C during
+    training saves a resumable checkpoint and exits with status 130."""
+    import os
+
+    from typer._click.exceptions import ClickException, NoArgsIsHelpError, UsageError
+
+    os.environ.setdefault("HF_HUB_DISABLE_PROGRESS_BARS", "1")  # egotrav shows its own progress
+    os.environ.setdefault("OPENCV_LOG_LEVEL", "OFF")  # egotrav checks every image it reads and says so itself
+    if "cv2" in sys.modules:  # imported before main() (a test, a caller): the variable came too late
+        sys.modules["cv2"].utils.logging.setLogLevel(0)
+    try:
+        app(args=with_old_spellings(sys.argv[1:]), prog_name="egotrav", standalone_mode=False)
+    except NoArgsIsHelpError:
+        sys.exit(0)
+    except UsageError as error:
+        say(error.format_message())
+        sys.exit(2)
+    except InputError as error:
+        say(str(error))
+        sys.exit(2)
+    except Failed as error:
+        say(str(error))
+        sys.exit(1)
+    except OSError as error:
+        say(f"{error.strerror or error}: {error.filename or ''}")
+        sys.exit(2)
+    except (Interrupted, KeyboardInterrupt) as error:
+        say(str(error) or "interrupted")
+        sys.exit(130)
+    except ClickException as error:
+        say(error.format_message())
+        sys.exit(2)
+
+
+def say(sentence: str) -> None:
+    """One error sentence on stderr, printed literally (a path like a[/x] is not markup)."""
+    from rich.text import Text
+
+    console.print(Text.assemble(("egotrav: ", "bold red"), sentence.replace("\n", " ")), highlight=False,
+                  soft_wrap=True)
+
+
