@@ -131,8 +131,34 @@ def map_clip(clip: Clip, keyframes: list, rate: float, images: Path, out: Path, 
              seconds_before: dict, started: float, stage: str = "poses") -> dict:
     """One clip's (or chunk's) keyframes in `images` -> COLMAP -> up -> ground -> scale -> files and checks in
     `out`; returns the report written as out/poses.json."""
-    up, height, gopro, camera = clip.up, clip.camera_height, clip.gopro, clip.camera
     out.mkdir(parents=True, exist_ok=True)
+    sfm, track, keyframes, seconds = _reconstructed(clip, keyframes, rate, images, out, config, stage)
+    motion = _with_rotation_check(clip.gopro, track) if clip.gopro is not None else _bag_motion(clip.recording, track)
+    gravity, up_vector, plane = _levelled(clip, sfm, track, motion, config)
+    metric = _metric(clip, sfm, track, motion, up_vector, plane)
+    write_tum(out / "trajectory.tum", metric.trajectory)
+    write_orbslam3(out / "camera.yaml", Calibration(sfm.camera), fps=clip.fps)
+    write_ply(out / "points.ply", metric.points, sfm.colors)
+    checks = evaluate_checks(_measured(clip, sfm, track, motion, gravity, plane, metric, keyframes), config)
+    report = {"recording": clip.recording.clock().model_dump(mode="json", exclude_defaults=True), **gravity,
+              **_clip_numbers(clip, sfm, motion, plane, metric, rate, config), "checks": checks,
+              "seconds": time.perf_counter() - started,
+              "seconds_by_step": {step: round(value, 2) for step, value in {**seconds_before, **seconds}.items()}}
+    if sfm.registered < sfm.total:
+        report["warning"] = (f"only {sfm.registered} of {sfm.total} keyframes registered: the largest model is kept "
+                             "and the trajectory covers its part of the clip")
+    _write_report(report, out, config)
+    from egotrav.viz import plot_trajectory
+
+    gps = None if motion is None else motion.gps
+    plot_trajectory(metric.trajectory, _gps_in_world(gps, metric.trajectory), out / "trajectory.png")
+    return report
+
+
+def _reconstructed(clip: Clip, keyframes: list, rate: float, images: Path, out: Path, config: PosesConfig,
+                   stage: str):
+    """COLMAP's reconstruction of the keyframes (chosen again, denser, when the first attempt is not
+    acceptable), its camera track, the keyframes it ended with, and the seconds of each step."""
 
     def as_trajectory(result) -> Trajectory:
         stamp = {k.name: k.timestamp for k in keyframes}
@@ -140,7 +166,7 @@ def map_clip(clip: Clip, keyframes: list, rate: float, images: Path, out: Path, 
 
     def badness(result) -> float:
         """How far a reconstruction is from acceptable, in units of its checks' limits (at most 1: fine)."""
-        return _badness(result, as_trajectory(result), up, gopro, keyframes, config)
+        return _badness(result, as_trajectory(result), clip.up, clip.gopro, keyframes, config)
 
     def denser() -> tuple[Path, list[str]]:
         """The clip's keyframes chosen again at retry_keyframe_factor times the rate, between its first and
@@ -154,40 +180,65 @@ def map_clip(clip: Clip, keyframes: list, rate: float, images: Path, out: Path, 
     retry = config.retry_keyframe_factor > 1 and rate < clip.fps * (1 - 1e-6)  # not every frame a keyframe yet
     with Progress(stage) as progress:
         sfm = reconstruct(images, [k.name for k in keyframes], out / "colmap", config, clip.width, clip.height,
-                          camera, badness, progress, denser if retry else None)
-    track = as_trajectory(sfm)
-    cameras = track.positions
-    motion = _with_rotation_check(gopro, track) if gopro is not None else _bag_motion(clip.recording, track)
+                          clip.camera, badness, progress, denser if retry else None)
+    return sfm, as_trajectory(sfm), keyframes, progress.seconds
 
-    report: dict = {"recording": clip.recording.clock().model_dump(mode="json", exclude_defaults=True),
-                    "gravity_spread_deg": None}
-    if up is not None:
-        up_vector, report["gravity_source"] = np.asarray(up, float) / np.linalg.norm(up), "--up"
+
+def _levelled(clip: Clip, sfm, track: Trajectory, motion: Motion | None, config: PosesConfig):
+    """Up (the given one, gravity's, or the camera track's refined by the ground), and the ground plane within
+    max_ground_tilt_deg of it: (poses.json's gravity entries, up, plane)."""
+    cameras = track.positions
+    gravity: dict = {"gravity_spread_deg": None}
+    if clip.up is not None:
+        up_vector, gravity["gravity_source"] = np.asarray(clip.up, float) / np.linalg.norm(clip.up), "--up"
     elif motion is not None:
-        up_vector, report["gravity_spread_deg"] = up_from_gravity(track, motion.gravity_t, motion.gravity)
-        report["gravity_source"] = motion.source
+        up_vector, gravity["gravity_spread_deg"] = up_from_gravity(track, motion.gravity_t, motion.gravity)
+        gravity["gravity_source"] = motion.source
     else:
         up_vector = track_up(track.timestamps, track.poses, config.track_up_prior_weight, config.track_up_span_s)
-        report["gravity_source"] = "the camera track (level motion, the images' up), refined by the ground plane"
+        gravity["gravity_source"] = "the camera track (level motion, the images' up), refined by the ground plane"
     try:
         plane = fit_ground_plane(sfm.points[sfm.ground_candidate], cameras, up_vector, config.ground_inlier_fraction,
                                  config.max_ground_tilt_deg)
     except InputError as error:
         raise InputError(f"{error} within {config.max_ground_tilt_deg} degrees of the up direction "
-                         f"({report['gravity_source']})") from None
-    report["gravity_vs_ground_deg"] = float(np.degrees(np.arccos(np.clip(plane.normal @ up_vector, -1, 1))))
-    if up is None and motion is None:
+                         f"({gravity['gravity_source']})") from None
+    gravity["gravity_vs_ground_deg"] = float(np.degrees(np.arccos(np.clip(plane.normal @ up_vector, -1, 1))))
+    if clip.up is None and motion is None:
         up_vector = plane.normal  # the track gave the direction; the ground's many points make it precise
+    return gravity, up_vector, plane
 
-    # A z-up world whose origin is the ground under the first keyframe; still in COLMAP's units.
+
+@dataclass(frozen=True)
+class _Metric:
+    """A reconstruction in a z-up metric world whose origin is the ground under the first keyframe."""
+
+    estimates: dict[str, float]  # metres per COLMAP unit, by scale source
+    chosen: str  # the scale source used
+    heights: np.ndarray  # each camera's height above the ground, COLMAP units
+    camera_height: float  # metres, median
+    trajectory: Trajectory
+    points: np.ndarray
+
+    @property
+    def factor(self) -> float:
+        return self.estimates[self.chosen]
+
+    @property
+    def path_length(self) -> float:
+        return float(np.sum(np.linalg.norm(np.diff(self.trajectory.positions, axis=0), axis=1)))
+
+
+def _metric(clip: Clip, sfm, track: Trajectory, motion: Motion | None, up_vector: np.ndarray, plane) -> _Metric:
+    """Every available metric scale side by side, and the reconstruction levelled and scaled by the chosen one."""
+    cameras = track.positions
     to_up = rotation_between(up_vector, [0.0, 0.0, 1.0])
     origin = to_up @ cameras[0] - np.array([0.0, 0.0, plane.height(cameras[:1])[0]])
     rotations = np.einsum("ij,njk->nik", to_up, track.poses[:, :3, :3])
     positions = cameras @ to_up.T - origin
-
     estimates = {}
-    if height is not None:
-        estimates["height"] = scale_from_height(height, plane, cameras)
+    if clip.camera_height is not None:
+        estimates["height"] = scale_from_height(clip.camera_height, plane, cameras)
     if motion is not None:
         estimates["imu"] = scale_from_imu(track.timestamps, make_pose(rotations, positions), motion.imu).scale
         if motion.gps is not None and motion.gps.fix >= 2:
@@ -195,42 +246,53 @@ def map_clip(clip: Clip, keyframes: list, rate: float, images: Path, out: Path, 
             estimates["gps"] = scale_from_gps(track.timestamps, positions, gps.t, gps.lat, gps.lon)
     chosen = _choose(clip.scale, estimates)
     factor = estimates[chosen]
-    values = list(estimates.values())
     heights = plane.height(cameras)
-    camera_height = factor * float(np.median(heights))
-    metric = make_pose(rotations, factor * positions)
-    points = factor * (sfm.points @ to_up.T - origin)
-    trajectory = Trajectory(track.timestamps, metric, np.array([0.0, 0.0, 1.0]), "egotrav poses")
-    gps = None if motion is None else motion.gps
+    trajectory = Trajectory(track.timestamps, make_pose(rotations, factor * positions), np.array([0.0, 0.0, 1.0]),
+                            "egotrav poses")
+    return _Metric(estimates, chosen, heights, factor * float(np.median(heights)), trajectory,
+                   factor * (sfm.points @ to_up.T - origin))
 
-    write_tum(out / "trajectory.tum", trajectory)
-    write_orbslam3(out / "camera.yaml", Calibration(sfm.camera), fps=clip.fps)
-    write_ply(out / "points.ply", points, sfm.colors)
-    path_length = float(np.sum(np.linalg.norm(np.diff(metric[:, :3, 3], axis=0), axis=1)))
-    measured = {
+
+def _footsteps_height(clip: Clip, metric: _Metric) -> float:
+    """The camera height footsteps use: the given one when it set the scale, else the measured one."""
+    return clip.camera_height if metric.chosen == "height" else metric.camera_height
+
+
+def _measured(clip: Clip, sfm, track: Trajectory, motion: Motion | None, gravity: dict, plane, metric: _Metric,
+              keyframes: list) -> dict:
+    """The numbers the self-checks judge (see evaluate_checks)."""
+    values = list(metric.estimates.values())
+    return {
         "registered_fraction": sfm.registered / sfm.total, "reprojection_error": sfm.reprojection_error,
-        "gravity_spread": report["gravity_spread_deg"], "ground_vs_up": report["gravity_vs_ground_deg"],
-        "camera_height": height if chosen == "height" else camera_height,
+        "gravity_spread": gravity["gravity_spread_deg"], "ground_vs_up": gravity["gravity_vs_ground_deg"],
+        "camera_height": _footsteps_height(clip, metric),
         "scale_sources": max(values) / min(values) - 1 if len(values) > 1 else None,
-        "track_level": track_slope_deg(cameras, heights),
+        "track_level": track_slope_deg(track.positions, metric.heights),
         "ground_support": plane.inliers / max(1, int(sfm.ground_candidate.sum())),
-        "step_consistency": _step_consistency(sfm.names, cameras, keyframes),
+        "step_consistency": _step_consistency(sfm.names, track.positions, keyframes),
         "camera_estimate": None if sfm.refinement is None else sfm.refinement.focal_change,
         "refinement_gain": None if sfm.refinement is None else sfm.refinement.error_gain,
         "imu_vs_video": None if motion is None else motion.rotation_residual_deg,
     }
-    checks = evaluate_checks(measured, config)
-    report.update({
-        "scale_source": chosen,
+
+
+def _clip_numbers(clip: Clip, sfm, motion: Motion | None, plane, metric: _Metric, rate: float,
+                  config: PosesConfig) -> dict:
+    """poses.json's entries for scale, height, path, mapping and camera of one mapped clip."""
+    values, factor, path_length = list(metric.estimates.values()), metric.factor, metric.path_length
+    refined = {} if sfm.refinement is None else {"focal_change": sfm.refinement.focal_change,
+                                                 "refinement_gain": sfm.refinement.error_gain}
+    return {
+        "scale_source": metric.chosen,
         "scale_m_per_unit": factor,
-        "scale_estimates_m_per_unit": estimates,
-        "path_length_m_by_source": {name: path_length * value / factor for name, value in estimates.items()},
+        "scale_estimates_m_per_unit": metric.estimates,
+        "path_length_m_by_source": {name: path_length * value / factor for name, value in metric.estimates.items()},
         "scale_sources_consistent": bool(max(values) / min(values) - 1 <= config.scale_tolerance),
-        "camera_height_m": camera_height,
-        "camera_height_given_m": height,
-        "camera_height_for_footsteps_m": height if chosen == "height" else camera_height,
+        "camera_height_m": metric.camera_height,
+        "camera_height_given_m": clip.camera_height,
+        "camera_height_for_footsteps_m": _footsteps_height(clip, metric),
         "path_length_m": path_length,
-        "gps_path_length_m": _gps_length(gps, trajectory.timestamps),
+        "gps_path_length_m": _gps_length(None if motion is None else motion.gps, metric.trajectory.timestamps),
         "reprojection_error_px": sfm.reprojection_error,
         "mapper": sfm.mapper,
         "mapper_reason": sfm.mapper_reason,
@@ -242,27 +304,22 @@ def map_clip(clip: Clip, keyframes: list, rate: float, images: Path, out: Path, 
         "total_keyframes": sfm.total,
         "imu": "unused: " + clip.imu_unused if clip.imu_unused else ("none" if motion is None else motion.source),
         "camera": {"model": sfm.camera.model, "fx": sfm.camera.fx, "fy": sfm.camera.fy, "cx": sfm.camera.cx,
-                   "cy": sfm.camera.cy, "distortion": list(sfm.camera.distortion), "estimated": camera is None,
-                   **({} if sfm.refinement is None else {"focal_change": sfm.refinement.focal_change,
-                                                         "refinement_gain": sfm.refinement.error_gain})},
-        "points": int(len(points)),
+                   "cy": sfm.camera.cy, "distortion": list(sfm.camera.distortion), "estimated": clip.camera is None,
+                   **refined},
+        "points": int(len(metric.points)),
         "ground_inliers": plane.inliers,
         "ground_candidates": int(sfm.ground_candidate.sum()),
-        "checks": {name: check.model_dump() for name, check in checks.items()},
-        "seconds": time.perf_counter() - started,
-        "seconds_by_step": {step: round(seconds, 2) for step, seconds in {**seconds_before, **progress.seconds}.items()},
-    })
-    if sfm.registered < sfm.total:
-        report["warning"] = (f"only {sfm.registered} of {sfm.total} keyframes registered: the largest model is kept "
-                             "and the trajectory covers its part of the clip")
+    }
+
+
+def _write_report(report: dict, out: Path, config: PosesConfig) -> None:
+    """poses.json (its checks as dicts, and the sentence naming the failed ones) and the config beside it."""
+    checks = report["checks"]
+    report["checks"] = {name: check.model_dump() for name, check in checks.items()}
     report["failed_checks"] = failed_sentence(checks, out, "results written; footsteps and annotate refuse them "
                                                            "unless given --accept-failed-checks")
     write_json(out / REPORT, report)
     dump_config(config, out / "poses.config.yaml")
-    from egotrav.viz import plot_trajectory
-
-    plot_trajectory(trajectory, _gps_in_world(gps, trajectory), out / "trajectory.png")
-    return report
 
 
 def map_chunks(clip: Clip, keyframes: list, rate: float, spans: list[tuple[float, float]], out: Path,
@@ -274,20 +331,68 @@ def map_chunks(clip: Clip, keyframes: list, rate: float, spans: list[tuple[float
     keyframes both registered, each keyframe taken from the chunk whose share of the recording holds it (the
     overlaps split in the middle). poses.json lists the chunks, their checks and each junction's residual.
     `backend` "ray" maps the chunks as Ray tasks (see _ray_chunks)."""
+    reports = _mapped_chunks(clip, keyframes, rate, spans, out, config, backend, ray_address)
+    tracks = [read_tum(out / _chunk_folder(index) / "trajectory.tum") for index in range(len(spans))]
+    chain, junctions = chain_chunks(tracks)
+    merged = _merged(tracks, chain, spans, out)
+    seconds = dict(seconds_before)
+    for r in reports:
+        for step, value in r["seconds_by_step"].items():
+            seconds[step] = seconds.get(step, 0.0) + value
+    sources = sorted({r["scale_source"] for r in reports})
+    heights = [r["camera_height_m"] for r in reports]
+    chosen = sources[0] if len(sources) == 1 else "+".join(sources)
+    report = {
+        "recording": reports[0]["recording"],
+        "chunk_seconds": config.chunk_seconds,
+        "chunk_overlap_seconds": config.chunk_overlap_seconds,
+        "chunks": [_chunk_entry(index, span, r) for index, (span, r) in enumerate(zip(spans, reports))],
+        "junctions": junctions,
+        "scale_source": chosen,
+        "camera_height_m": float(np.median(heights)),
+        "camera_height_given_m": clip.camera_height,
+        "camera_height_for_footsteps_m": clip.camera_height if chosen == "height" else float(np.median(heights)),
+        "path_length_m": float(np.sum(np.linalg.norm(np.diff(merged.positions, axis=0), axis=1))),
+        "path_length_m_by_source": {},
+        "gravity_source": reports[0]["gravity_source"],
+        "reprojection_error_px": max(r["reprojection_error_px"] for r in reports),
+        "mapper": "+".join(sorted({r["mapper"] for r in reports})),
+        "keyframes_per_second": rate,
+        "registered_keyframes": len(merged.timestamps),
+        "total_keyframes": len(keyframes),
+        "imu": reports[0]["imu"],
+        "camera_source": "--calib" if clip.camera is not None else "estimated in chunk 000, held fixed in the others",
+        "checks": _chunks_checks(reports, junctions, chain, config),
+        "seconds": time.perf_counter() - started,
+        "seconds_by_step": {step: round(value, 2) for step, value in seconds.items()},
+    }
+    _write_report(report, out, config)
+    from egotrav.viz import plot_trajectory
+
+    gps = None if clip.gopro is None else clip.gopro.gps
+    plot_trajectory(merged, _gps_in_world(gps, merged), out / "trajectory.png")
+    return report
+
+
+def _mapped_chunks(clip: Clip, keyframes: list, rate: float, spans: list[tuple[float, float]], out: Path,
+                   config: PosesConfig, backend: str, ray_address: str | None) -> list[dict]:
+    """Each span's report, mapped in this process or as Ray tasks; without a calibration the lens is estimated
+    on the first chunk, then held fixed (estimated in each, three 6 s chunks of the bundled walk's copy gave
+    focal lengths of 284, 287 and 300 px; the whole clip: 287)."""
     jobs = [[clip, [k for k in keyframes if start <= k.timestamp <= end], rate, out, index, len(spans), config]
             for index, (start, end) in enumerate(spans)]
     reports = []
     if clip.camera is None:
-        # One lens: estimated on the first chunk, then held fixed; estimated in each, three 6 s chunks of the
-        # bundled walk's copy gave focal lengths of 284, 287 and 300 px (the whole clip: 287).
         reports.append(map_chunk(*jobs.pop(0)))
         camera = read_calibration(out / _chunk_folder(0) / "camera.yaml").camera
         for job in jobs:
             job[0] = dataclasses.replace(clip, camera=camera)
-    reports += _ray_chunks(jobs, ray_address) if backend == "ray" else [map_chunk(*job) for job in jobs]
-    tracks = [read_tum(out / _chunk_folder(index) / "trajectory.tum") for index in range(len(spans))]
-    chain, junctions = chain_chunks(tracks)
-    # The overlaps split in the middle: each keyframe comes from one chunk.
+    return reports + (_ray_chunks(jobs, ray_address) if backend == "ray" else [map_chunk(*job) for job in jobs])
+
+
+def _merged(tracks: list[Trajectory], chain: list, spans: list[tuple[float, float]], out: Path) -> Trajectory:
+    """The chunks' trajectories chained into one (each keyframe from one chunk: the overlaps split in the
+    middle), written with the chunks' points in its world and the first chunk's camera."""
     bounds = [-math.inf] + [(spans[k][0] + spans[k - 1][1]) / 2 for k in range(1, len(spans))] + [math.inf]
     parts = []
     for track, (scale, rotation, shift), low, high in zip(tracks, chain, bounds[:-1], bounds[1:]):
@@ -305,7 +410,21 @@ def map_chunks(clip: Clip, keyframes: list, rate: float, spans: list[tuple[float
     write_ply(out / "points.ply", np.concatenate([s * c[:, :3] @ r.T + t for c, (s, r, t) in zip(clouds, chain)]),
               np.concatenate([c[:, 3:] for c in clouds]).astype(np.uint8))
     shutil.copyfile(out / _chunk_folder(0) / "camera.yaml", out / "camera.yaml")
+    return merged
 
+
+def _chunk_entry(index: int, span: tuple[float, float], r: dict) -> dict:
+    """A chunk's entry in the chunked recording's poses.json."""
+    return {"folder": _chunk_folder(index), "span_s": [round(span[0], 6), round(span[1], 6)],
+            "keyframes": r["total_keyframes"], "registered_keyframes": r["registered_keyframes"],
+            "mapper": r["mapper"], "keyframe_retry": r.get("keyframe_retry"),
+            "scale_source": r["scale_source"], "scale_m_per_unit": r["scale_m_per_unit"],
+            "camera_height_m": r["camera_height_m"], "path_length_m": r["path_length_m"],
+            "seconds": r["seconds"], "failed_checks": r["failed_checks"], "checks": r["checks"]}
+
+
+def _chunks_checks(reports: list[dict], junctions: list[dict], chain: list, config: PosesConfig) -> dict[str, Check]:
+    """Every chunk's checks, each junction's residual, and the scales' agreement along the track."""
     checks = {f"chunk {index:03d} {name}": Check(**check) for index, r in enumerate(reports)
               for name, check in r["checks"].items()}
     for junction in junctions:
@@ -314,52 +433,7 @@ def map_chunks(clip: Clip, keyframes: list, rate: float, spans: list[tuple[float
             value=round(value, 4), limit=f"<= {config.max_junction_residual} of the shared path",
             passed=bool(value <= config.max_junction_residual))
     checks["scale_along_track"] = scale_along_track(chain, config.scale_tolerance)
-    sources = sorted({r["scale_source"] for r in reports})
-    seconds = dict(seconds_before)
-    for r in reports:
-        for step, value in r["seconds_by_step"].items():
-            seconds[step] = seconds.get(step, 0.0) + value
-    heights = [r["camera_height_m"] for r in reports]
-    chosen = sources[0] if len(sources) == 1 else "+".join(sources)
-    report = {
-        "recording": reports[0]["recording"],
-        "chunk_seconds": config.chunk_seconds,
-        "chunk_overlap_seconds": config.chunk_overlap_seconds,
-        "chunks": [{"folder": _chunk_folder(index), "span_s": [round(start, 6), round(end, 6)],
-                    "keyframes": r["total_keyframes"], "registered_keyframes": r["registered_keyframes"],
-                    "mapper": r["mapper"], "keyframe_retry": r.get("keyframe_retry"),
-                    "scale_source": r["scale_source"], "scale_m_per_unit": r["scale_m_per_unit"],
-                    "camera_height_m": r["camera_height_m"], "path_length_m": r["path_length_m"],
-                    "seconds": r["seconds"], "failed_checks": r["failed_checks"], "checks": r["checks"]}
-                   for index, ((start, end), r) in enumerate(zip(spans, reports))],
-        "junctions": junctions,
-        "scale_source": chosen,
-        "camera_height_m": float(np.median(heights)),
-        "camera_height_given_m": clip.camera_height,
-        "camera_height_for_footsteps_m": clip.camera_height if chosen == "height" else float(np.median(heights)),
-        "path_length_m": float(np.sum(np.linalg.norm(np.diff(merged.positions, axis=0), axis=1))),
-        "path_length_m_by_source": {},
-        "gravity_source": reports[0]["gravity_source"],
-        "reprojection_error_px": max(r["reprojection_error_px"] for r in reports),
-        "mapper": "+".join(sorted({r["mapper"] for r in reports})),
-        "keyframes_per_second": rate,
-        "registered_keyframes": len(merged.timestamps),
-        "total_keyframes": len(keyframes),
-        "imu": reports[0]["imu"],
-        "camera_source": "--calib" if clip.camera is not None else "estimated in chunk 000, held fixed in the others",
-        "checks": {name: check.model_dump() for name, check in checks.items()},
-        "seconds": time.perf_counter() - started,
-        "seconds_by_step": {step: round(value, 2) for step, value in seconds.items()},
-    }
-    report["failed_checks"] = failed_sentence(checks, out, "results written; footsteps and annotate refuse them "
-                                                           "unless given --accept-failed-checks")
-    write_json(out / REPORT, report)
-    dump_config(config, out / "poses.config.yaml")
-    from egotrav.viz import plot_trajectory
-
-    gps = None if clip.gopro is None else clip.gopro.gps
-    plot_trajectory(merged, _gps_in_world(gps, merged), out / "trajectory.png")
-    return report
+    return checks
 
 
 def chain_chunks(tracks: list[Trajectory]) -> tuple[list[tuple[float, np.ndarray, np.ndarray]], list[dict]]:
