@@ -19,7 +19,7 @@ from rich.console import Console
 from egotrav import __version__
 from egotrav.cli_shared import (AcceptFailed, Backend, Calib, CalibFormat, CameraIndex, FootstepHeight, Fps, Frames,
                                 ImageTopic, ImuTopic, PosesDir, Precision, Profile, RecordingArg, Times, Trajectory,
-                                TrajectoryFormat, described, one_of, overlays_folder, posed_recording, recording,
+                                TrajectoryFormat, described, one_of, overlays_folder, posed_recording, make_recording,
                                 recording_help, run, stage_config, table, up_vector, validated)
 from egotrav.errors import Failed, InputError
 from egotrav.io.lock import claimed
@@ -104,22 +104,12 @@ def poses(
 
     config = stage_config(profile, "poses", keyframes_per_second=keyframes_per_second, mapper=mapper)
     with claimed(out, "these poses"):
-        report = run_poses(recording(recording, times, fps, image_topic, imu_topic), out, config, calib=calib,
+        report = run_poses(make_recording(recording, times, fps, image_topic, imu_topic), out, config, calib=calib,
                            calib_format=calib_format, camera_index=camera, height=height, scale=scale,
                            up=up_vector(up), backend=backend, ray_address=ray_address)
-    table(f"poses -> {out}", {
-        "registered keyframes": f"{report['registered_keyframes']} of {report['total_keyframes']} ({report['mapper']} mapper)",
-        "path length": f"{report['path_length_m']:.2f} m (scale from {report['scale_source']})",
-        **{f"  with scale from {k}": f"{v:.2f} m" for k, v in report["path_length_m_by_source"].items()},
-        "camera height": f"{report['camera_height_m']:.2f} m",
-        "up from": report["gravity_source"],
-        "reprojection error": f"{report['reprojection_error_px']:.2f} px",
-        "checks": ", ".join(f"{name} {'ok' if c['passed'] else 'FAILED'}" for name, c in report["checks"].items()
-                            if c["passed"] is not None),
-        "seconds": f"{report['seconds']:.0f}",
-    })
-    if report["failed_checks"]:
-        raise InputError(report["failed_checks"])
+    table(f"poses -> {out}", report.summary())
+    if report.failed_checks:
+        raise InputError(report.failed_checks)
 
 
 @app.command()
@@ -389,7 +379,7 @@ def map_command(
     track = one_of("--trajectory", trajectory, poses, "--poses FILE")
     fmt = poses_format or trajectory_format
     config = stage_config(profile, "map", size=size, resolution=resolution, depth_scale=depth_scale)
-    rgbd_input = recording(folder, image_topic=rgb_topic, trajectory=track, trajectory_format=fmt, calibration=calib,
+    rgbd_input = make_recording(folder, image_topic=rgb_topic, trajectory=track, trajectory_format=fmt, calibration=calib,
                             calibration_format=calib_format, depth_topic=depth_topic, pose_topic=pose_topic)
     with claimed(out, "this map"):
         summary = run_map(rgbd_input, out, config, model=model, traversability=traversability,

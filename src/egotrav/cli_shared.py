@@ -111,7 +111,7 @@ def validated(model_type, values: dict, flags: dict | None = None):
         raise InputError(f"{flag} {problem['msg'].lower()} (got {problem.get('input')!r})") from None
 
 
-def recording(path: Path, times: Path | None = None, fps: float | None = None, image_topic: str | None = None,
+def make_recording(path: Path, times: Path | None = None, fps: float | None = None, image_topic: str | None = None,
                imu_topic: str | None = None, **more):
     from egotrav.io.recording import Recording
 
@@ -126,7 +126,7 @@ def posed_recording(source, poses, trajectory, calib, trajectory_format, times, 
     them, and the camera height given against the measured one, PosedRecording decides)."""
     from egotrav.io.posed import PosedRecording
 
-    given = None if source is None else recording(source, times, fps, image_topic, trajectory=trajectory,
+    given = None if source is None else make_recording(source, times, fps, image_topic, trajectory=trajectory,
                                                   trajectory_format=trajectory_format, calibration=calib,
                                                   calibration_format=calib_format, camera=camera)
     return PosedRecording.open(given, poses, height=height, up=up, accept_failed_checks=accept_failed_checks,

@@ -15,7 +15,7 @@ from egotrav.io.recording import Recording
 from egotrav.io.trajectory import Trajectory, read_tum
 from egotrav.poses.pipeline import chunk_spans, run_poses
 from egotrav.io.posed import PosedRecording
-from egotrav.io.poses_report import PosesResult
+from egotrav.io.poses_report import PosesReport
 
 HEIGHT = 1.67  # the walk's camera height, as the issue measured it with
 SMALL_CHUNKS = {"chunk_seconds": 8.0, "chunk_overlap_seconds": 3.5}  # two chunks on the 10.5 s walk
@@ -73,11 +73,11 @@ def walk_poses(gopro_video, tmp_path_factory):
 
 def test_a_long_recording_is_mapped_in_chunks_and_merged(walk_poses):
     folder, whole, report = walk_poses
-    assert "chunks" not in whole and len(report["chunks"]) == 2
+    assert not whole.chunks and len(report.chunks) == 2
     saved = json.loads((folder / "chunked/poses.json").read_text())
     assert [c["span_s"][0] for c in saved["chunks"]] == [0.0, 4.5]
     for index, chunk in enumerate(saved["chunks"]):
-        own = PosesResult.read(folder / "chunked" / chunk["folder"])  # each chunk is a poses folder of its own
+        own = PosesReport.read(folder / "chunked" / chunk["folder"])  # each chunk is a poses folder of its own
         assert (folder / "chunked" / chunk["folder"] / "colmap/database.db").is_file()
         assert chunk["checks"] == json.loads((own.folder / "poses.json").read_text())["checks"]
         assert f"chunk {index:03d} registered_fraction" in saved["checks"]
@@ -87,8 +87,8 @@ def test_a_long_recording_is_mapped_in_chunks_and_merged(walk_poses):
         assert abs(junction["scale_ratio"] - 1) < 0.1  # each chunk's own height scale agrees with the next
     assert saved["checks"]["scale_along_track"]["passed"] and saved["failed_checks"] is None
     merged = read_tum(folder / "chunked/trajectory.tum")
-    assert len(merged.timestamps) == report["registered_keyframes"] == whole["registered_keyframes"]
-    assert report["path_length_m"] == pytest.approx(whole["path_length_m"], rel=0.05)
+    assert len(merged.timestamps) == report.registered_keyframes == whole.registered_keyframes
+    assert report.path_length_m == pytest.approx(whole.path_length_m, rel=0.05)
 
 
 def test_chunked_footsteps_match_the_unchunked_ones(walk_poses, tmp_path):
@@ -159,12 +159,12 @@ def kitti_chunks(data_dir, tmp_path_factory):
 
 def test_a_finished_chunk_is_never_mapped_again(kitti_chunks):
     recording, config, arguments, out, report = kitti_chunks
-    assert len(report["chunks"]) == 3 and report["failed_checks"] is None
+    assert len(report.chunks) == 3 and report.failed_checks is None
     logs = sorted((out / "local/chunks").glob("*/colmap/colmap.log"))
     stamps = [log.stat().st_mtime_ns for log in logs]
     again = run_poses(recording, out / "local", config, **arguments)
     assert [log.stat().st_mtime_ns for log in logs] == stamps and len(stamps) == 3
-    assert again["chunks"] == report["chunks"] and again["junctions"] == report["junctions"]
+    assert again.chunks == report.chunks and again.junctions == report.junctions
     # A chunk whose record of its settings does not match is mapped again, and only that one.
     (out / "local/chunks/002/chunk.json").write_text("{}")
     run_poses(recording, out / "local", config, **arguments)
@@ -180,8 +180,8 @@ def test_ray_maps_the_same_chunks(kitti_chunks):
         on_ray = run_poses(recording, out / "ray", config, backend="ray", **arguments)
     finally:
         ray.shutdown()
-    assert [c["registered_keyframes"] for c in on_ray["chunks"]] == [c["registered_keyframes"] for c in report["chunks"]]
-    for chunk in report["chunks"]:  # poses repeat byte for byte (test_repeatable.py), in a Ray worker too
+    assert [c["registered_keyframes"] for c in on_ray.chunks] == [c["registered_keyframes"] for c in report.chunks]
+    for chunk in report.chunks:  # poses repeat byte for byte (test_repeatable.py), in a Ray worker too
         local, remote = ((out / name / chunk["folder"] / "trajectory.tum").read_bytes() for name in ("local", "ray"))
         assert local == remote, chunk["folder"]
     assert (out / "local/trajectory.tum").read_bytes() == (out / "ray/trajectory.tum").read_bytes()

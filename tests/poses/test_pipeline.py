@@ -21,7 +21,7 @@ from egotrav.io.trajectory import read_kitti, read_tum
 from egotrav.io.video import VideoFrames, write_video
 from egotrav.poses.pipeline import run_poses
 from egotrav.io.posed import PosedRecording
-from egotrav.io.poses_report import PosesResult
+from egotrav.io.poses_report import PosesReport
 
 from ..test_cli import assert_one_sentence, egotrav
 
@@ -57,14 +57,14 @@ def kitti_poses(kitti_dir, tmp_path_factory):
 
 def test_kitti_at_default_flags_is_metric_and_matches_ground_truth(kitti_poses, kitti_dir):
     out, report = kitti_poses
-    assert report["registered_keyframes"] == report["total_keyframes"] == 11  # a short clip takes every frame
+    assert report.registered_keyframes == report.total_keyframes == 11  # a short clip takes every frame
     ate, scale_error, _ = errors_against_truth(out, kitti_dir)
     assert ate < 0.01 and abs(scale_error) < 0.03  # measured 0.17 % of the path and +0.52 %
     ours = read_tum(out / "trajectory.tum")
     # World z is up: the car drives level, its median height over the fitted ground plane is the given 1.65 m.
     assert np.ptp(ours.positions[:, 2]) < 0.1 and np.median(ours.positions[:, 2]) == pytest.approx(1.65, abs=0.02)
     assert np.abs(ours.poses[:, 2, 2]).max() < 0.05  # the optical axis stays horizontal
-    assert report["failed_checks"] is None and report["mapper"] == "incremental"
+    assert report.failed_checks is None and report.mapper == "incremental"
 
 
 def test_a_poses_folder_says_how_it_was_made(kitti_poses, kitti_dir):
@@ -87,19 +87,19 @@ def test_a_poses_folder_says_how_it_was_made(kitti_poses, kitti_dir):
 def test_kitti_turn_at_default_flags(data_dir, tmp_path):
     folder = data_dir / "kitti_turn"
     report = run_poses(kitti_recording(folder), tmp_path, PosesConfig(), calib=folder / "calib.txt", height=KITTI_HEIGHT)
-    assert report["registered_keyframes"] >= 0.95 * report["total_keyframes"]
+    assert report.registered_keyframes >= 0.95 * report.total_keyframes
     ate, scale_error, _ = errors_against_truth(tmp_path, folder)
     assert ate < 0.01 and abs(scale_error) < 0.03  # measured 0.69 % of the path and -0.28 %
-    assert report["failed_checks"] is None
+    assert report.failed_checks is None
 
 
 def test_the_global_mapper_takes_over_when_the_incremental_one_cannot_start(kitti_dir, tmp_path):
     # Six keyframes of a straight drive: the incremental mapper finds no initial pair, the global one maps them.
     config = PosesConfig(min_keyframes=3, retry_keyframe_factor=1)
     report = run_poses(kitti_recording(kitti_dir), tmp_path, config, calib=kitti_dir / "calib.txt", height=KITTI_HEIGHT)
-    assert report["total_keyframes"] == 6 and report["registered_keyframes"] == 6
-    assert report["mapper"] == "global" and "not acceptable" in report["mapper_reason"]
-    assert report["keyframe_retry"] is None
+    assert report.total_keyframes == 6 and report.registered_keyframes == 6
+    assert report.mapper == "global" and "not acceptable" in report.mapper_reason
+    assert report.keyframe_retry is None
     assert errors_against_truth(tmp_path, kitti_dir)[2] < 0.01  # the shape; six frames give a weaker scale (5 %)
 
 
@@ -108,8 +108,8 @@ def test_denser_keyframes_are_tried_before_another_mapper(kitti_dir, tmp_path):
     # (one seed each: the six fail with every seed).
     config = PosesConfig(min_keyframes=3, mapping_attempts=1)
     report = run_poses(kitti_recording(kitti_dir), tmp_path, config, calib=kitti_dir / "calib.txt", height=KITTI_HEIGHT)
-    assert report["mapper"] == "incremental" and report["total_keyframes"] == report["registered_keyframes"] == 11
-    retry = report["keyframe_retry"]
+    assert report.mapper == "incremental" and report.total_keyframes == report.registered_keyframes == 11
+    retry = report.keyframe_retry
     assert retry["keyframes_per_second"] == 10.0 and retry["reason"].startswith("incremental 0/6")
     assert "retried on 11 denser keyframes" in retry["reason"]
     assert json.loads((tmp_path / "poses.json").read_text())["keyframe_retry"] == retry
@@ -140,7 +140,7 @@ def test_a_failed_check_is_written_said_and_refused_downstream(kitti_dir, tmp_pa
                      kitti_dir / "calib.txt", "--height", 3, "--out", tmp_path / "poses")
     assert_one_sentence(result, "camera_height 3 m", "0.8-2.2 m")
     assert (tmp_path / "poses/trajectory.tum").is_file()
-    assert PosesResult.read(tmp_path / "poses").checks["camera_height"].passed is False
+    assert PosesReport.read(tmp_path / "poses").checks["camera_height"].passed is False
     footsteps = ["footsteps", "--poses", tmp_path / "poses", "--out", tmp_path / "f.jsonl"]
     assert_one_sentence(egotrav(*footsteps), "failed 1 self-check", "--accept-failed-checks")
     assert_one_sentence(egotrav("annotate", "--poses", tmp_path / "poses", "--out", tmp_path / "data"),
@@ -187,11 +187,11 @@ def test_a_walk_without_telemetry_gets_the_imu_runs_length_from_its_height(phone
     _, imu_run = gopro_poses
     recording = Recording(path=folder / "frames", fps=fps) if as_folder else Recording(path=folder / "walk.mp4")
     report = run_poses(recording, tmp_path, PosesConfig(), height=imu_run["camera_height_m"])
-    assert report["registered_keyframes"] >= 0.95 * report["total_keyframes"]
+    assert report.registered_keyframes >= 0.95 * report.total_keyframes
     # Measured +2.6 % (video) and +1.3 % (image folder) against the IMU run: another encoding gives other
     # features, so the lengths differ by more than the repeatability of one input.
-    assert report["path_length_m"] == pytest.approx(imu_run["path_length_m"], rel=0.05)
-    assert report["failed_checks"] is None and report["imu"] == "none"
+    assert report.path_length_m == pytest.approx(imu_run["path_length_m"], rel=0.05)
+    assert report.failed_checks is None and report.imu == "none"
     ours = read_tum(tmp_path / "trajectory.tum")
     assert np.ptp(ours.positions[:, 2]) < 0.2  # level over the flat sidewalk
 
@@ -216,9 +216,9 @@ def test_a_bag_gives_frames_imu_and_its_mounting(gopro_video, gopro_poses, tmp_p
                      "--out", tmp_path / "poses")
     assert result.returncode == 0, result.stderr
     report = json.loads((tmp_path / "poses/poses.json").read_text())
-    assert report["scale_source"] == "imu" and "/tf_static imu_link -> camera_optical" in report["imu"]
-    assert report["path_length_m"] == pytest.approx(gopro["path_length_m"], rel=0.05)
-    assert report["recording"]["image_topic"] == "/camera/image_raw"
+    assert report.scale_source == "imu" and "/tf_static imu_link -> camera_optical" in report.imu
+    assert report.path_length_m == pytest.approx(gopro["path_length_m"], rel=0.05)
+    assert report.recording.image_topic == "/camera/image_raw"
     # The topics are remembered: footsteps read the bag from the poses folder alone.
     footsteps = egotrav("footsteps", "--poses", tmp_path / "poses", "--out", tmp_path / "f.jsonl")
     assert footsteps.returncode == 0, footsteps.stderr

@@ -65,13 +65,12 @@ class Book:
         entry, report = self.entries[name], outcome.get("report")
         state = _state(fingerprint, outcome)
         if report is not None:
-            state["failed_checks"] = report["failed_checks"]
-            entry.update({"duration_s": round(outcome["duration_s"], 3), "keyframes": report["total_keyframes"],
-                          "registered_fraction": round(report["registered_keyframes"]
-                                                       / max(1, report["total_keyframes"]), 4),
-                          "path_length_m": round(report["path_length_m"], 3), "scale_source": report["scale_source"],
-                          "checks": {check: value["passed"] for check, value in report["checks"].items()},
-                          "failed_checks": report["failed_checks"]})
+            state["failed_checks"] = report.failed_checks
+            entry.update({"duration_s": round(outcome["duration_s"], 3), "keyframes": report.total_keyframes,
+                          "registered_fraction": round(report.registered_keyframes / max(1, report.total_keyframes), 4),
+                          "path_length_m": round(report.path_length_m, 3), "scale_source": report.scale_source,
+                          "checks": {name: check.passed for name, check in report.checks.items()},
+                          "failed_checks": report.failed_checks})
         entry["stages"]["poses"] = state
         entry.setdefault("seconds", {})["poses"] = round(outcome["seconds"], 2)
         self.stage_seconds += outcome["seconds"] if in_driver else 0.0

@@ -10,6 +10,7 @@ from egotrav.campaign.plan import Settings
 from egotrav.config import load_profile
 from egotrav.errors import InputError
 from egotrav.io.posed import PosedRecording
+from egotrav.io.poses_report import PosesReport
 from egotrav.io.recording import Recording
 from egotrav.poses.pipeline import run_poses
 
@@ -24,7 +25,8 @@ def recording(path: Path, settings: Settings) -> Recording:
                      imu_topic=settings.imu_topic)
 
 
-def poses(path: Path, settings: Settings, out: Path, backend: str = "local", ray_address: str | None = None) -> dict:
+def poses(path: Path, settings: Settings, out: Path, backend: str = "local",
+          ray_address: str | None = None) -> PosesReport:
     """`egotrav poses` of one recording into `out` (its finished chunks are not mapped again); the report."""
     config = section(settings.profile, "poses", keyframes_per_second=settings.keyframes_per_second,
                      mapper=settings.mapper)

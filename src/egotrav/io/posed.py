@@ -20,7 +20,7 @@ from egotrav.errors import InputError
 from egotrav.io.calibration import read_calibration
 from egotrav.io.gopro import gravity_of, image_axes_telemetry
 from egotrav.io.points import read_points
-from egotrav.io.poses_report import PosesResult
+from egotrav.io.poses_report import PosesReport
 from egotrav.io.recording import Recording
 from egotrav.io.trajectory import Trajectory, read_kitti, read_trajectory, up_from_gravity
 
@@ -107,7 +107,7 @@ def _from_poses_folder(folder: Path, given: Recording | None, height: float | No
                        accept_failed_checks: bool, points: Path | None, depth: Path | None) -> PosedRecording:
     """A poses folder's trajectory is gravity-aligned (z up) when it is written: that is trusted, not derived
     again from the recording's telemetry."""
-    result = PosesResult.read(folder)
+    result = PosesReport.read(folder)
     result.require_passed(accept_failed_checks)
     recording = result.applied_to(given)
     scene = {k: v for k, v in (("points", points), ("depth", depth)) if v is not None}

@@ -1,5 +1,5 @@
-"""The hand-off of `egotrav poses`: poses.json with its self-checks, read back by the verbs that use a poses
-folder (footsteps, annotate), which refuse a folder whose checks failed unless told to accept it.
+"""The hand-off of `egotrav poses`: poses.json (PosesReport) with its self-checks, read back for the verbs that
+use a poses folder (footsteps, annotate, map), which refuse a folder whose checks failed unless told to accept it.
 
 Each check compares one measured number with its limit from the `poses` config section; a check that
 cannot be measured for a recording (gravity spread without gravity data) is recorded as not measured.
@@ -11,11 +11,12 @@ import json
 from pathlib import Path
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import BaseModel, ConfigDict, PrivateAttr, ValidationError, field_serializer
 
 from egotrav.config import PosesConfig
 from egotrav.errors import InputError
 from egotrav.io.recording import Recording
+from egotrav.results import StageReport
 
 REPORT = "poses.json"
 
@@ -69,19 +70,61 @@ def failed_sentence(checks: dict[str, Check], folder: Path, consequence: str) ->
     return f"the poses in {folder} failed {len(failed)} self-check{'s' * (len(failed) > 1)}: {'; '.join(failed)} ({consequence})"
 
 
-class PosesResult(BaseModel):
-    """What later stages need from a poses folder: where its files are, the recording, the camera height."""
+class PosesReport(StageReport):
+    """poses.json: what `egotrav poses` measured and checked, and where a poses folder's files are. A recording
+    mapped whole has the scale, camera and mapping entries; one mapped in chunks lists its `chunks` (each a
+    poses folder of its own) and `junctions` instead. `read(folder)` remembers the folder it was read from."""
 
-    model_config = ConfigDict(extra="ignore")
+    model_config = ConfigDict(frozen=True, extra="ignore")
 
-    folder: Path
     recording: Recording | None = None
+    chunk_seconds: float | None = None
+    chunk_overlap_seconds: float | None = None
+    chunks: list[dict] = []  # a recording mapped in chunks: each one's folder (a poses folder) and time span
+    junctions: list[dict] = []
+    gravity_spread_deg: float | None = None
+    gravity_source: str = ""
+    gravity_vs_ground_deg: float | None = None
     scale_source: str
+    scale_m_per_unit: float | None = None
+    scale_estimates_m_per_unit: dict[str, float] = {}
+    path_length_m_by_source: dict[str, float] = {}
+    scale_sources_consistent: bool | None = None
     camera_height_m: float
     camera_height_given_m: float | None = None
+    camera_height_for_footsteps_m: float | None = None
+    path_length_m: float = 0.0
+    gps_path_length_m: float | None = None
+    reprojection_error_px: float | None = None
+    mapper: str = ""
+    mapper_reason: str | None = None
+    mapping_attempts: int | None = None
+    keyframe_retry: dict | None = None
+    keyframes_per_second: float | None = None
+    registered_keyframes: int = 0
+    total_keyframes: int = 0
+    imu: str = ""
+    camera: dict = {}
+    camera_source: str | None = None
+    points: int | None = None
+    ground_inliers: int | None = None
+    ground_candidates: int | None = None
     checks: dict[str, Check] = {}
-    chunks: list[dict] = []  # a recording mapped in chunks: each one's folder (a poses folder) and time span
-    chunk_overlap_seconds: float | None = None
+    seconds: float = 0.0
+    seconds_by_step: dict[str, float] = {}
+    warning: str | None = None
+    failed_checks: str | None = None
+    _folder: Path | None = PrivateAttr(None)
+
+    @field_serializer("recording")
+    def _clock_only(self, recording: Recording | None):
+        return None if recording is None else recording.model_dump(mode="json", exclude_defaults=True)
+
+    @property
+    def folder(self) -> Path:
+        if self._folder is None:
+            raise ValueError("this poses report was not read from a folder")
+        return self._folder
 
     @property
     def trajectory(self) -> Path:
@@ -97,21 +140,41 @@ class PosesResult(BaseModel):
         given = self.camera_height_given_m
         return given if self.scale_source == "height" and given is not None else self.camera_height_m
 
-    def chunk_results(self) -> list[PosesResult]:
+    def chunk_results(self) -> list[PosesReport]:
         """The chunks of a folder mapped in chunks, each a poses folder of its own, in time order (none for
         one mapped whole)."""
-        return [PosesResult.read(self.folder / chunk["folder"]) for chunk in self.chunks]
+        return [PosesReport.read(self.folder / chunk["folder"]) for chunk in self.chunks]
+
+    def write(self, folder: str | Path) -> Path:
+        return super().write(Path(folder) / REPORT)
 
     @classmethod
-    def read(cls, folder: str | Path) -> PosesResult:
+    def read(cls, folder: str | Path) -> PosesReport:
         folder = Path(folder)
         report = folder / REPORT
         if not (report.is_file() and (folder / "trajectory.tum").is_file() and (folder / "camera.yaml").is_file()):
             raise InputError(f"{folder} is not an `egotrav poses` folder (no poses.json, trajectory.tum and camera.yaml)")
         try:
-            return cls.model_validate({**json.loads(report.read_text()), "folder": folder})
-        except (json.JSONDecodeError, ValidationError, TypeError):
+            result = cls.model_validate(json.loads(report.read_text()))
+        except (json.JSONDecodeError, ValidationError, TypeError, UnicodeDecodeError):
             raise InputError(f"{report} is not a poses report egotrav can read (damaged, or from another tool)") from None
+        result._folder = folder
+        return result
+
+    def summary(self) -> dict[str, str]:
+        """The lines a person reads after `egotrav poses`."""
+        checks = ", ".join(f"{name} {'ok' if c.passed else 'FAILED'}" for name, c in self.checks.items()
+                           if c.passed is not None)
+        return {
+            "registered keyframes": f"{self.registered_keyframes} of {self.total_keyframes} ({self.mapper} mapper)",
+            "path length": f"{self.path_length_m:.2f} m (scale from {self.scale_source})",
+            **{f"  with scale from {k}": f"{v:.2f} m" for k, v in self.path_length_m_by_source.items()},
+            "camera height": f"{self.camera_height_m:.2f} m",
+            "up from": self.gravity_source,
+            "reprojection error": f"{self.reprojection_error_px:.2f} px",
+            "checks": checks,
+            "seconds": f"{self.seconds:.0f}",
+        }
 
     def applied_to(self, given: Recording | None) -> Recording:
         """The recording a later verb reads: the frames given (this folder's own when none; for the same source,
@@ -119,7 +182,7 @@ class PosesResult(BaseModel):
         remembered = self.recording
         if given is None:
             if remembered is None:
-                raise InputError(f"{self.folder} does not say which recording it was made from: pass --frames")
+                raise InputError(f"{self.folder} does not say which recording it was made from: give the recording")
             base = remembered
         elif remembered is not None and given.same_source(remembered):
             clock = ("times", "fps", "image_topic", "imu_topic")

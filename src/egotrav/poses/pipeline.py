@@ -31,7 +31,7 @@ from egotrav.io.rosbag import IMAGE_TYPES, header_frame, is_bag, read_bag_imu, s
 from egotrav.io.trajectory import Trajectory, read_tum, up_from_gravity, write_tum
 from egotrav.logs import Progress
 from egotrav.poses.keyframes import keyframe_rate, select_keyframes
-from egotrav.io.poses_report import REPORT, Check, evaluate_checks, failed_sentence
+from egotrav.io.poses_report import REPORT, Check, PosesReport, evaluate_checks, failed_sentence
 from egotrav.poses.scale import (camera_from_imu, rotation_residual_deg, scale_from_gps,
                                  scale_from_height, scale_from_imu, similarity, track_slope_deg, track_up,
                                  turn_pairs)
@@ -72,7 +72,7 @@ class Clip:
 def run_poses(recording: Recording, out: Path, config: PosesConfig, *, calib: Path | None = None,
               calib_format: str | None = None, camera_index: int = 0, height: float | None = None,
               scale: str = "auto", up: np.ndarray | None = None, backend: str = "local",
-              ray_address: str | None = None) -> dict:
+              ray_address: str | None = None) -> PosesReport:
     """Poses of `recording` into `out`; returns the report also written as poses.json (with its checks).
 
     Keyframes are chosen once for the whole recording; one no longer than `chunk_seconds` is mapped as one
@@ -128,7 +128,7 @@ def chunk_spans(times: np.ndarray, chunk_seconds: float, overlap_seconds: float)
 
 
 def map_clip(clip: Clip, keyframes: list, rate: float, images: Path, out: Path, config: PosesConfig,
-             seconds_before: dict, started: float, stage: str = "poses") -> dict:
+             seconds_before: dict, started: float, stage: str = "poses") -> PosesReport:
     """One clip's (or chunk's) keyframes in `images` -> COLMAP -> up -> ground -> scale -> files and checks in
     `out`; returns the report written as out/poses.json."""
     out.mkdir(parents=True, exist_ok=True)
@@ -147,12 +147,12 @@ def map_clip(clip: Clip, keyframes: list, rate: float, images: Path, out: Path, 
     if sfm.registered < sfm.total:
         report["warning"] = (f"only {sfm.registered} of {sfm.total} keyframes registered: the largest model is kept "
                              "and the trajectory covers its part of the clip")
-    _write_report(report, out, config)
+    written = _write_report(report, out, config)
     from egotrav.viz import plot_trajectory
 
     gps = None if motion is None else motion.gps
     plot_trajectory(metric.trajectory, _gps_in_world(gps, metric.trajectory), out / "trajectory.png")
-    return report
+    return written
 
 
 def _reconstructed(clip: Clip, keyframes: list, rate: float, images: Path, out: Path, config: PosesConfig,
@@ -312,19 +312,19 @@ def _clip_numbers(clip: Clip, sfm, motion: Motion | None, plane, metric: _Metric
     }
 
 
-def _write_report(report: dict, out: Path, config: PosesConfig) -> None:
-    """poses.json (its checks as dicts, and the sentence naming the failed ones) and the config beside it."""
-    checks = report["checks"]
-    report["checks"] = {name: check.model_dump() for name, check in checks.items()}
-    report["failed_checks"] = failed_sentence(checks, out, "results written; footsteps and annotate refuse them "
-                                                           "unless given --accept-failed-checks")
-    write_json(out / REPORT, report)
+def _write_report(report: dict, out: Path, config: PosesConfig) -> PosesReport:
+    """poses.json (with the sentence naming the failed checks) and the config beside it."""
+    report["failed_checks"] = failed_sentence(report["checks"], out, "results written; footsteps and annotate "
+                                                                     "refuse them unless given --accept-failed-checks")
+    written = PosesReport.model_validate(report)
+    written.write(out)
     dump_config(config, out / "poses.config.yaml")
+    return written
 
 
 def map_chunks(clip: Clip, keyframes: list, rate: float, spans: list[tuple[float, float]], out: Path,
                config: PosesConfig, seconds_before: dict, started: float, backend: str = "local",
-               ray_address: str | None = None) -> dict:
+               ray_address: str | None = None) -> PosesReport:
     """A long recording chunk by chunk: each span's keyframes mapped on their own into chunks/NNN/ (a poses
     folder of its own: COLMAP database, scale sources, checks), so memory is that of one chunk; then one
     trajectory.tum with each chunk chained onto the one before by the similarity (Umeyama) fitted on the
@@ -337,13 +337,13 @@ def map_chunks(clip: Clip, keyframes: list, rate: float, spans: list[tuple[float
     merged = _merged(tracks, chain, spans, out)
     seconds = dict(seconds_before)
     for r in reports:
-        for step, value in r["seconds_by_step"].items():
+        for step, value in r.seconds_by_step.items():
             seconds[step] = seconds.get(step, 0.0) + value
-    sources = sorted({r["scale_source"] for r in reports})
-    heights = [r["camera_height_m"] for r in reports]
+    sources = sorted({r.scale_source for r in reports})
+    heights = [r.camera_height_m for r in reports]
     chosen = sources[0] if len(sources) == 1 else "+".join(sources)
     report = {
-        "recording": reports[0]["recording"],
+        "recording": reports[0].recording,
         "chunk_seconds": config.chunk_seconds,
         "chunk_overlap_seconds": config.chunk_overlap_seconds,
         "chunks": [_chunk_entry(index, span, r) for index, (span, r) in enumerate(zip(spans, reports))],
@@ -354,28 +354,28 @@ def map_chunks(clip: Clip, keyframes: list, rate: float, spans: list[tuple[float
         "camera_height_for_footsteps_m": clip.camera_height if chosen == "height" else float(np.median(heights)),
         "path_length_m": float(np.sum(np.linalg.norm(np.diff(merged.positions, axis=0), axis=1))),
         "path_length_m_by_source": {},
-        "gravity_source": reports[0]["gravity_source"],
-        "reprojection_error_px": max(r["reprojection_error_px"] for r in reports),
-        "mapper": "+".join(sorted({r["mapper"] for r in reports})),
+        "gravity_source": reports[0].gravity_source,
+        "reprojection_error_px": max(r.reprojection_error_px for r in reports),
+        "mapper": "+".join(sorted({r.mapper for r in reports})),
         "keyframes_per_second": rate,
         "registered_keyframes": len(merged.timestamps),
         "total_keyframes": len(keyframes),
-        "imu": reports[0]["imu"],
+        "imu": reports[0].imu,
         "camera_source": "--calib" if clip.camera is not None else "estimated in chunk 000, held fixed in the others",
         "checks": _chunks_checks(reports, junctions, chain, config),
         "seconds": time.perf_counter() - started,
         "seconds_by_step": {step: round(value, 2) for step, value in seconds.items()},
     }
-    _write_report(report, out, config)
+    written = _write_report(report, out, config)
     from egotrav.viz import plot_trajectory
 
     gps = None if clip.gopro is None else clip.gopro.gps
     plot_trajectory(merged, _gps_in_world(gps, merged), out / "trajectory.png")
-    return report
+    return written
 
 
 def _mapped_chunks(clip: Clip, keyframes: list, rate: float, spans: list[tuple[float, float]], out: Path,
-                   config: PosesConfig, backend: str, ray_address: str | None) -> list[dict]:
+                   config: PosesConfig, backend: str, ray_address: str | None) -> list[PosesReport]:
     """Each span's report, mapped in this process or as Ray tasks; without a calibration the lens is estimated
     on the first chunk, then held fixed (estimated in each, three 6 s chunks of the bundled walk's copy gave
     focal lengths of 284, 287 and 300 px; the whole clip: 287)."""
@@ -413,20 +413,21 @@ def _merged(tracks: list[Trajectory], chain: list, spans: list[tuple[float, floa
     return merged
 
 
-def _chunk_entry(index: int, span: tuple[float, float], r: dict) -> dict:
+def _chunk_entry(index: int, span: tuple[float, float], r: PosesReport) -> dict:
     """A chunk's entry in the chunked recording's poses.json."""
     return {"folder": _chunk_folder(index), "span_s": [round(span[0], 6), round(span[1], 6)],
-            "keyframes": r["total_keyframes"], "registered_keyframes": r["registered_keyframes"],
-            "mapper": r["mapper"], "keyframe_retry": r.get("keyframe_retry"),
-            "scale_source": r["scale_source"], "scale_m_per_unit": r["scale_m_per_unit"],
-            "camera_height_m": r["camera_height_m"], "path_length_m": r["path_length_m"],
-            "seconds": r["seconds"], "failed_checks": r["failed_checks"], "checks": r["checks"]}
+            "keyframes": r.total_keyframes, "registered_keyframes": r.registered_keyframes,
+            "mapper": r.mapper, "keyframe_retry": r.keyframe_retry,
+            "scale_source": r.scale_source, "scale_m_per_unit": r.scale_m_per_unit,
+            "camera_height_m": r.camera_height_m, "path_length_m": r.path_length_m,
+            "seconds": r.seconds, "failed_checks": r.failed_checks,
+            "checks": {name: check.model_dump() for name, check in r.checks.items()}}
 
 
-def _chunks_checks(reports: list[dict], junctions: list[dict], chain: list, config: PosesConfig) -> dict[str, Check]:
+def _chunks_checks(reports: list[PosesReport], junctions: list[dict], chain: list,
+                   config: PosesConfig) -> dict[str, Check]:
     """Every chunk's checks, each junction's residual, and the scales' agreement along the track."""
-    checks = {f"chunk {index:03d} {name}": Check(**check) for index, r in enumerate(reports)
-              for name, check in r["checks"].items()}
+    checks = {f"chunk {index:03d} {name}": check for index, r in enumerate(reports) for name, check in r.checks.items()}
     for junction in junctions:
         value = junction["residual_fraction"]
         checks["junction " + "-".join(f"{k:03d}" for k in junction["chunks"])] = Check(
@@ -457,7 +458,7 @@ def scale_along_track(chain: list[tuple[float, np.ndarray, np.ndarray]], toleran
 
 
 def map_chunk(clip: Clip, keyframes: list, rate: float, out: Path, index: int, count: int,
-              config: PosesConfig) -> dict:
+              config: PosesConfig) -> PosesReport:
     """One chunk's report: read back when its folder holds a finished mapping of the same keyframes with the
     same settings (a resumed run never maps a chunk twice), else mapped into chunks/NNN/ by map_clip."""
     folder = out / _chunk_folder(index)
@@ -468,7 +469,7 @@ def map_chunk(clip: Clip, keyframes: list, rate: float, out: Path, index: int, c
         "scale": clip.scale, "recording": str(clip.recording.path.resolve())}))
     done = folder / "chunk.json"
     if done.is_file() and (folder / REPORT).is_file() and json.loads(done.read_text()) == settings:
-        return json.loads((folder / REPORT).read_text())
+        return PosesReport.read(folder)
     done.unlink(missing_ok=True)
     try:
         report = map_clip(clip, keyframes, rate, out / "keyframes", folder, config, {}, time.perf_counter(),
@@ -480,7 +481,7 @@ def map_chunk(clip: Clip, keyframes: list, rate: float, out: Path, index: int, c
     return report
 
 
-def _ray_chunks(jobs: list[tuple], address: str | None) -> list[dict]:
+def _ray_chunks(jobs: list[tuple], address: str | None) -> list[PosesReport]:
     """The chunks mapped as Ray tasks, one CPU each, on a local Ray or the cluster at `address` (whose
     machines must all see the poses folder); a chunk's bad input is still one sentence."""
     import ray

@@ -24,6 +24,7 @@ import os
 import shutil
 import signal
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch
@@ -167,23 +168,11 @@ def _split(samples, left_out: dict, recordings_left_out: dict, config: TrainConf
 def _train(model, samples, left_out: dict, new_split: dict | None, out: Path, config: TrainConfig, resume: bool,
            rank: int, world: int, teaching: tuple) -> dict:
     by_name = {sample.name: sample for sample in samples}
-    parts = read_json(out / "split.json", "split") if new_split is None else new_split
-    missing = [name for name in parts["train"] + parts["val"] if name not in by_name]
-    if missing:
-        raise InputError(f"the run in {out} trained on {missing[0]}, which the datasets no longer hold: train with "
-                         "the same datasets, or --fresh")
+    parts = _checked_split(out, new_split, by_name)
     if rank == 0:
         write_json(out / "split.json", parts)
         dump_config(config, out / "config.yaml")
-    taught = []
-    if config.teacher is not None:
-        teacher, datasets = teaching
-        if rank == 0:
-            label_frames(teacher, datasets, set(parts["train"]), out / "teacher", config.image_size)
-        if dist.is_initialized():  # the other processes read the labels rank 0 wrote
-            dist.barrier()
-        taught = teacher_samples(datasets, set(parts["train"]), out / "teacher", config.teacher_weight)
-
+    taught = _teacher_labels(config, teaching, parts, out, rank)
     device = torch.device(f"cuda:{rank % torch.cuda.device_count()}" if torch.cuda.is_available() else "cpu")
     model.to(device)
     optimizer = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=config.lr)
@@ -193,7 +182,6 @@ def _train(model, samples, left_out: dict, new_split: dict | None, out: Path, co
     if world > 1 and device.type == "cuda":
         model = torch.nn.SyncBatchNorm.convert_sync_batchnorm(model)  # batch statistics over every GPU's share
     network = torch.nn.parallel.DistributedDataParallel(model) if world > 1 else model
-
     train_set = TraversabilityDataset([by_name[n] for n in parts["train"]] + taught, config.image_size,
                                       Augment(config) if config.augment else None, config.weight_by_confidence)
     val_set = TraversabilityDataset([by_name[n] for n in parts["val"]], config.image_size)
@@ -202,48 +190,19 @@ def _train(model, samples, left_out: dict, new_split: dict | None, out: Path, co
         from torch.utils.tensorboard import SummaryWriter
 
         writer = SummaryWriter(str(out / "tensorboard"))
-    started, epochs_run, capped = time.perf_counter(), 0, False
-    stop = _StopOnInterrupt()
-    with stop, Progress("train") if rank == 0 else contextlib.nullcontext() as progress:
+    run = _Run(model, network, optimizer, device, out, config, rank, world, writer, time.perf_counter())
+    epochs_run, capped = 0, False
+    with run.stop, Progress("train") if rank == 0 else contextlib.nullcontext() as progress:
         while state["epoch"] < config.epochs and not _steps_done(state, config):
             epoch = state["epoch"]
-            if state["batches_done"] == 0:  # a resumed epoch keeps the random state it was saved with
-                torch.manual_seed(config.seed * 100_003 + epoch + rank)  # augmentations, per epoch and rank
-            generator = torch.Generator().manual_seed(config.seed * 100_003 + epoch)
-            order = torch.randperm(len(train_set), generator=generator).tolist()
-            batches = global_batches(order, config.batch_size, rank, world)
-            _show(progress, config, epoch, len(batches), state, started)
-            network.train()
-            for batch in DataLoader(train_set, batch_sampler=batches[state["batches_done"]:]):
-                state["epoch_losses"].append(_step(network, optimizer, *(t.to(device) for t in batch), config))
-                state["batches_done"] += 1
-                state["steps"] += 1
-                _show(progress, config, epoch, len(batches), state, started)
-                if _steps_done(state, config):
-                    break
-                if stop.requested(world) and state["batches_done"] < len(batches):
-                    if rank == 0:
-                        _checkpoint(out, model, optimizer, state, best=False)
-                    raise Interrupted(f"training stopped in epoch {epoch + 1} after {state['batches_done']} of "
-                                      f"{len(batches)} batches; continue with --resume")
-            losses = state["epoch_losses"]
-            row = {"epoch": epoch + 1, "train_loss": sum(losses) / max(1, len(losses)),
-                   **_validate(model, val_set, config, device), "seconds": round(time.perf_counter() - started, 2)}
-            state.update(epoch=epoch + 1, batches_done=0, epoch_losses=[], history=state["history"] + [row])
+            _run_epoch(run, train_set, state, progress)
+            _end_epoch(run, val_set, state, bool(parts["val"]))
             epochs_run += 1
-            best = state["best_val_loss"] is None or not parts["val"] or row["val_loss"] < state["best_val_loss"]
-            if best:
-                state["best_val_loss"] = row["val_loss"]
-            if rank == 0:
-                _checkpoint(out, model, optimizer, state, best)
-                for key, value in row.items():
-                    if key != "epoch":
-                        writer.add_scalar(key, value, row["epoch"])
             if _steps_done(state, config):
                 break
-            if stop.requested(world):
+            if run.stop.requested(world):
                 raise Interrupted(f"training stopped after epoch {epoch + 1}; continue with --resume")
-            if config.time_budget_s is not None and time.perf_counter() - started > config.time_budget_s:
+            if config.time_budget_s is not None and time.perf_counter() - run.started > config.time_budget_s:
                 capped = state["epoch"] < config.epochs
                 break
     if writer is not None:
@@ -258,6 +217,86 @@ def _train(model, samples, left_out: dict, new_split: dict | None, out: Path, co
             "train_samples": len(train_set), "teacher_samples": len(taught), "val_samples": len(val_set),
             "left_out": sum(left_out.values()),
             **({"val_recordings": parts["recordings"]["val"]} if "recordings" in parts else {}), "world_size": world}
+
+
+def _checked_split(out: Path, new_split: dict | None, by_name: dict) -> dict:
+    """The run's split: the new one, or the one a resumed run saved, whose samples the datasets must still hold."""
+    parts = read_json(out / "split.json", "split") if new_split is None else new_split
+    missing = [name for name in parts["train"] + parts["val"] if name not in by_name]
+    if missing:
+        raise InputError(f"the run in {out} trained on {missing[0]}, which the datasets no longer hold: train with "
+                         "the same datasets, or --fresh")
+    return parts
+
+
+def _teacher_labels(config: TrainConfig, teaching: tuple, parts: dict, out: Path, rank: int) -> list:
+    """The teacher's samples of the training frames (rank 0 labels them, the others read them), or none."""
+    if config.teacher is None:
+        return []
+    teacher, datasets = teaching
+    if rank == 0:
+        label_frames(teacher, datasets, set(parts["train"]), out / "teacher", config.image_size)
+    if dist.is_initialized():  # the other processes read the labels rank 0 wrote
+        dist.barrier()
+    return teacher_samples(datasets, set(parts["train"]), out / "teacher", config.teacher_weight)
+
+
+@dataclass
+class _Run:
+    """What every epoch of a run works with."""
+
+    model: object  # the model itself (what is checkpointed)
+    network: object  # what is trained: the model, or its DistributedDataParallel wrapper
+    optimizer: object
+    device: object
+    out: Path
+    config: TrainConfig
+    rank: int
+    world: int
+    writer: object  # TensorBoard's, on rank 0
+    started: float
+    stop: _StopOnInterrupt = field(default_factory=lambda: _StopOnInterrupt())
+
+
+def _run_epoch(run: _Run, train_set, state: dict, progress) -> None:
+    """The rest of the current epoch's batches (all of them, unless a resumed run stopped inside it), up to
+    the run's steps; Ctrl-C inside the epoch checkpoints it and raises Interrupted."""
+    config, epoch = run.config, state["epoch"]
+    if state["batches_done"] == 0:  # a resumed epoch keeps the random state it was saved with
+        torch.manual_seed(config.seed * 100_003 + epoch + run.rank)  # augmentations, per epoch and rank
+    generator = torch.Generator().manual_seed(config.seed * 100_003 + epoch)
+    order = torch.randperm(len(train_set), generator=generator).tolist()
+    batches = global_batches(order, config.batch_size, run.rank, run.world)
+    _show(progress, config, epoch, len(batches), state, run.started)
+    run.network.train()
+    for batch in DataLoader(train_set, batch_sampler=batches[state["batches_done"]:]):
+        state["epoch_losses"].append(_step(run.network, run.optimizer, *(t.to(run.device) for t in batch), config))
+        state["batches_done"] += 1
+        state["steps"] += 1
+        _show(progress, config, epoch, len(batches), state, run.started)
+        if _steps_done(state, config):
+            break
+        if run.stop.requested(run.world) and state["batches_done"] < len(batches):
+            if run.rank == 0:
+                _checkpoint(run.out, run.model, run.optimizer, state, best=False)
+            raise Interrupted(f"training stopped in epoch {epoch + 1} after {state['batches_done']} of "
+                              f"{len(batches)} batches; continue with --resume")
+
+
+def _end_epoch(run: _Run, val_set, state: dict, validated: bool) -> None:
+    """The epoch's row of metrics (validation included), its checkpoint, and TensorBoard's scalars."""
+    losses = state["epoch_losses"]
+    row = {"epoch": state["epoch"] + 1, "train_loss": sum(losses) / max(1, len(losses)),
+           **_validate(run.model, val_set, run.config, run.device), "seconds": round(time.perf_counter() - run.started, 2)}
+    state.update(epoch=state["epoch"] + 1, batches_done=0, epoch_losses=[], history=state["history"] + [row])
+    best = state["best_val_loss"] is None or not validated or row["val_loss"] < state["best_val_loss"]
+    if best:
+        state["best_val_loss"] = row["val_loss"]
+    if run.rank == 0:
+        _checkpoint(run.out, run.model, run.optimizer, state, best)
+        for key, value in row.items():
+            if key != "epoch":
+                run.writer.add_scalar(key, value, row["epoch"])
 
 
 def _steps_done(state: dict, config: TrainConfig) -> bool:
