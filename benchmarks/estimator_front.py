@@ -32,14 +32,14 @@ import cv2
 import numpy as np
 
 from egotrav.config import DemoConfig, TrainConfig
-from egotrav.deploy.export import export_onnx
+from egotrav.deploy.export import run_export
 from egotrav.deploy.runtime import TraversabilityRuntime
 from egotrav.evaluate.metrics import Counts
 from egotrav.files import read_json, write_json
 from egotrav.io.dataset import DatasetWriter, copy_subset
 from egotrav.io.video import VideoFrames
 from egotrav.synthetic import SyntheticWalk
-from egotrav.train.loop import train
+from egotrav.train.loop import run_train
 from estimator_latency import interleaved_ms
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "gopro_max_walk"
@@ -108,11 +108,11 @@ def run_row(name: str, config: TrainConfig, datasets: list[Path], work: Path, te
         return read_json(record, "front row")
     run = work / "runs" / name
     resume = (run / "last" / "training_state.json").is_file()  # a killed benchmark goes on where it stopped
-    summary = train(datasets, run, config, resume=resume, fresh=not resume)
-    model = export_onnx(run, run / "model.onnx")
+    summary = run_train(datasets, run, config, resume=resume, fresh=not resume)
+    model = run_export(run, run / "model.onnx")
     runtime = TraversabilityRuntime(model, "onnxruntime", "fp32")
     row = {"name": name, "image_size": config.image_size, "decoder_width": config.decoder_width,
-           "teacher": config.teacher, "steps": summary["steps"], "train_samples": summary["train_samples"],
+           "teacher": config.teacher, "steps": summary.steps, "train_samples": summary.train_samples,
            **{f"iou_{key}": round(iou(runtime, pairs), 4) for key, pairs in tests.items()}}
     record.parent.mkdir(exist_ok=True)
     write_json(record, row)

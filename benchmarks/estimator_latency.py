@@ -32,7 +32,7 @@ import torch
 from transformers import (Mask2FormerConfig, Mask2FormerForUniversalSegmentation, SegformerConfig,
                           SegformerForSemanticSegmentation, SwinConfig)
 
-from egotrav.deploy.export import export_onnx
+from egotrav.deploy.export import run_export
 from egotrav.deploy.runtime import PREPROCESSING_KEY, TraversabilityRuntime, native_bf16
 from egotrav.model.estimator import load_estimator
 from egotrav.evaluate.metrics import Counts
@@ -130,8 +130,8 @@ def main() -> None:
     args = parser.parse_args()
 
     folder = Path(tempfile.mkdtemp())
-    fp32 = export_onnx(args.run, folder / "fp32" / "model.onnx", format="openvino")
-    int8 = export_onnx(args.run, folder / "int8" / "model.onnx", int8=True, calibration=args.calibration, format="openvino")
+    fp32 = run_export(args.run, folder / "fp32" / "model.onnx", format="openvino")
+    int8 = run_export(args.run, folder / "int8" / "model.onnx", int8=True, calibration=args.calibration, format="openvino")
     ir32, ir8 = fp32.with_suffix(".xml"), int8.with_suffix(".xml")
     estimators = {"estimator, PyTorch fp32": TraversabilityRuntime(args.run),
                   "estimator, ONNX Runtime fp32, graph before #15": TraversabilityRuntime(

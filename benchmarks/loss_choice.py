@@ -20,7 +20,7 @@ import numpy as np
 from egotrav.config import TrainConfig
 from egotrav.deploy.runtime import TraversabilityRuntime
 from egotrav.io.dataset import copy_subset
-from egotrav.train.loop import train
+from egotrav.train.loop import run_train
 
 LABELS = Path(__file__).resolve().parents[1] / "data" / "gopro_max_walk" / "labels"
 FPS = 30000 / 1001
@@ -56,9 +56,9 @@ def main() -> None:
     for loss in ("paper", "bce"):
         config = TrainConfig(loss=loss, epochs=1000, batch_size=8, lr=1e-3, image_size=240, val_fraction=0.1,
                              time_budget_s=args.seconds)
-        summary = train([data], work / loss, config)
+        summary = run_train([data], work / loss, config)
         scores = iou_on_hand_labels(work / loss)
-        print(f"{loss:6s} epochs {summary['epochs_run']:3d}  IoU on hand labels {np.round(scores, 3).tolist()}  "
+        print(f"{loss:6s} epochs {summary.epochs_run:3d}  IoU on hand labels {np.round(scores, 3).tolist()}  "
               f"mean {np.mean(scores):.3f}")
 
 

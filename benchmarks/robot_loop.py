@@ -32,7 +32,7 @@ import cv2
 import numpy as np
 
 from egotrav.config import MapConfig
-from egotrav.deploy.export import export_onnx
+from egotrav.deploy.export import run_export
 from egotrav.deploy.navigate import run_map
 from egotrav.deploy.runtime import TraversabilityRuntime, cpu_name
 from egotrav.io.recording import Recording
@@ -50,7 +50,7 @@ def demo_like_model(folder: Path) -> Path:
     torch.manual_seed(0)
     config = EstimatorConfig(segformer=SegformerConfig(num_labels=150).to_dict(), image_size=240)
     TraversabilityEstimator(config).eval().save_pretrained(folder / "model")
-    return export_onnx(folder / "model", folder / "model.onnx")
+    return run_export(folder / "model", folder / "model.onnx")
 
 
 def rgbd_walk(folder: Path, frames: int) -> Recording:

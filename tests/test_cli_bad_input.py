@@ -73,13 +73,13 @@ def world(tmp_path_factory, data_dir, synthetic_dataset) -> World:
     from egotrav.config import load_profile
     from egotrav.io.recording import Recording
     from egotrav.model.baselines import save_random_semantic_model
-    from egotrav.train.loop import train
+    from egotrav.train.loop import run_train
 
     root = tmp_path_factory.mktemp("world")
     world = World(root, data_dir)
     SyntheticWalk(duration=3.0, fps=5.0).write(world.walk)
     shutil.copytree(synthetic_dataset, world.dataset)
-    train([world.dataset], world.run, TrainConfig(epochs=1, batch_size=4, image_size=64, val_fraction=0.25, loss="bce"))
+    run_train([world.dataset], world.run, TrainConfig(epochs=1, batch_size=4, image_size=64, val_fraction=0.25, loss="bce"))
     from egotrav.evaluate.labels import convert_labels
 
     convert_labels(data_dir / "camvid", world.labelled, "camvid")
@@ -422,7 +422,7 @@ CASES = {
     "annotate: pickle-only prompt model": (lambda w, t: annotate(w, t, "--prompt-model", sam_pickle_only(t)), ["cannot be read"]),
     "annotate: semantic model without decode head": (lambda w, t: annotate(w, t, "--semantic-model", segformer_without_head(w, t)), ["decode_head"]),
     "annotate: class map the model lacks": (lambda w, t: annotate(w, t, "--semantic-model", w.ade, "--class-map", "cityscapes"), ["cityscapes"]),
-    "annotate: class map without a semantic model": (lambda w, t: annotate(w, t, "--class-map", "martian"), ["--semantic-model"]),
+    "annotate: class map without a semantic model": (lambda w, t: annotate(w, t, "--class-map", "martian"), ["give a semantic model"]),
     "annotate: unknown class map": (lambda w, t: annotate(w, t, "--semantic-model", w.ade, "--class-map", "martian"), ["martian"]),
     "annotate: resumed with another height": (lambda w, t: annotate_twice(w, t, "--height", 0.8), ["height"]),
     "annotate: resumed with another profile": (lambda w, t: annotate_twice(w, t, "--profile", "field"), ["--fresh"]),
@@ -439,7 +439,7 @@ CASES = {
     "telemetry: text as video": (lambda w, t: ["telemetry", text(t, "notes.mp4", "hello"), "--out", t / "out"], ["not a readable video"]),
     "telemetry: video without telemetry": (lambda w, t: ["telemetry", plain_video(w, t), "--out", t / "out"], ["telemetry"]),
     "telemetry: no such file": (lambda w, t: ["telemetry", t / "none.mp4", "--out", t / "out"], ["does not exist"]),
-    "telemetry: bag without imu topic": (lambda w, t: ["telemetry", bag(t), "--out", t / "out"], ["--imu-topic"]),
+    "telemetry: bag without imu topic": (lambda w, t: ["telemetry", bag(t), "--out", t / "out"], ["IMU topic"]),
     # train
     "train: no such dataset": (lambda w, t: train(w, t, dataset=t / "none"), ["does not exist"]),
     "train: every recording for validation": (lambda w, t: train(w, t, "--val-recordings", 1), ["--val-recordings 1"]),

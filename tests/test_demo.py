@@ -74,7 +74,7 @@ def test_demo_report_opens_with_every_picture_a_rerun_reuses_the_stages_and_a_bl
     # The same run scored as a model that calls nothing traversable: an error, not a row of zeros.
     (tmp_path / "demo" / "stages" / "evaluate.json").unlink()
     blind = Counts().add(np.zeros((4, 4)), np.full((4, 4), 255, np.uint8)).summary()
-    monkeypatch.setattr(demo, "evaluate", lambda *args, **kwargs: blind)
+    monkeypatch.setattr(demo, "run_evaluate", lambda *args, **kwargs: blind)
     with pytest.raises(Failed, match="no traversable pixel"):
         run_demo(tmp_path / "demo", steps=STEPS)
     markdown = (page.parent / "report.md").read_text()

@@ -212,16 +212,10 @@ def telemetry(
     image_topic: Annotated[Optional[str], typer.Option(help="Image topic for frames.csv when RECORDING is a ROS bag.")] = None,
 ) -> None:
     """Extract GoPro IMU, gravity, orientation and GPS telemetry, timed on the video clock (or a bag's IMU)."""
-    from egotrav.io.rosbag import is_bag
-    from egotrav.telemetry import run_bag_telemetry, run_telemetry
+    from egotrav.telemetry import run_telemetry
 
     with claimed(out, "this telemetry"):
-        if is_bag(recording):
-            if imu_topic is None:
-                raise InputError(f"{recording} is a ROS bag: pass --imu-topic to say which IMU to read")
-            summary = run_bag_telemetry(recording, out, imu_topic, image_topic)
-        else:
-            summary = run_telemetry(recording, out)
+        summary = run_telemetry(recording, out, imu_topic, image_topic)
     table(f"telemetry of {recording.name}", summary)
 
 
@@ -256,19 +250,16 @@ def train(
     time_budget_s: Annotated[Optional[float], typer.Option("--time-budget-s", hidden=True)] = None,
 ) -> None:
     """Fine-tune the traversability estimator on automatically labelled datasets (torchrun for many processes)."""
-    from egotrav.config import TrainConfig, read_yaml
-    from egotrav.train.loop import train as run_training
+    from egotrav.train.loop import run_train, saved_config
 
-    saved = out / "config.yaml"  # a resumed run keeps its own settings unless a flag changes one
-    base = read_yaml(saved, TrainConfig, "training run config") if resume and saved.is_file() else None
-    config = stage_config(profile, "train", base=base, init=init, epochs=epochs, steps=steps, batch_size=batch_size, lr=lr,
+    config = stage_config(profile, "train", base=saved_config(out) if resume else None, init=init, epochs=epochs, steps=steps, batch_size=batch_size, lr=lr,
                            image_size=image_size, decoder_width=decoder_width, teacher=teacher,
                            val_fraction=val_fraction, seed=seed, loss=loss, adaptor=adaptor,
                            backbone=backbone, freeze_backbone=freeze_backbone, augment=False if no_augment else None,
                            time_budget_s=one_of("--time-budget", time_budget, time_budget_s, "--time-budget-s"),
                            min_confidence=min_confidence, weight_by_confidence=weight_by_confidence,
                            val_recordings=val_recordings)
-    table(f"train -> {out}", run_training(datasets, out, config, resume=resume, fresh=fresh))
+    table(f"train -> {out}", run_train(datasets, out, config, resume=resume, fresh=fresh))
 
 
 @app.command()
@@ -298,10 +289,10 @@ def export(
     format: Annotated[str, typer.Option("--format", help="onnx | openvino (the .onnx file plus OpenVINO IR beside it: .xml and .bin).")] = "onnx",
 ) -> None:
     """Export the estimator to ONNX with dynamic height and width (and OpenVINO IR with --format openvino)."""
-    from egotrav.deploy.export import export_onnx
+    from egotrav.deploy.export import run_export
 
     with claimed(out, f"export {out.name}", file=True):
-        written = export_onnx(run, out, int8=int8, calibration=calibration, format=format)
+        written = run_export(run, out, int8=int8, calibration=calibration, format=format)
     Console().print(f"onnx: {written}" + (f"\nopenvino: {written.with_suffix('.xml')}" if format == "openvino" else ""))
 
 
@@ -336,11 +327,11 @@ def evaluate(
     profile: Profile = "urban",
 ) -> None:
     """Score an estimator (or the `heuristic` baseline) or saved predictions against human labels, with a report."""
-    from egotrav.evaluate.report import evaluate as run_evaluation
+    from egotrav.evaluate.report import run_evaluate
 
     config = stage_config(profile, "evaluate", threshold=threshold)
     with claimed(out, "this evaluation"):
-        summary = run_evaluation(data, out, model=model, predictions=predictions, threshold=config.threshold,
+        summary = run_evaluate(data, out, model=model, predictions=predictions, threshold=config.threshold,
                                  group_by=group_by, semantic_model=semantic_model, values=values)
     table(f"evaluate -> {out}", {k: v for k, v in summary.items() if k != "groups"})
 

@@ -65,10 +65,14 @@ Precision = Annotated[str, typer.Option(help="auto | fp32 | bf16 | int8 (int8 ne
 Frames = Annotated[Optional[Path], typer.Option("--frames", hidden=True)]  # the recording's older spelling
 
 
-def table(title: str, numbers: dict) -> None:
-    """A summary a person reads: numbers rounded, nested values spelled out, printed once (rank 0)."""
+def table(title: str, numbers) -> None:
+    """A summary (a dict, or a stage's typed result) a person reads: numbers rounded, nested values spelled
+    out, printed once (rank 0)."""
     import os
 
+    from egotrav.results import StageReport
+
+    numbers = numbers.to_json() if isinstance(numbers, StageReport) else numbers
     if int(os.environ.get("RANK", "0")) != 0:
         return
     table = Table(title=title, show_header=False)
@@ -106,7 +110,9 @@ def validated(model_type, values: dict, flags: dict | None = None):
         return model_type.model_validate(values)
     except ValidationError as error:
         problem = error.errors()[0]
-        name = str(problem["loc"][0]) if problem["loc"] else "input"
+        if not problem["loc"]:  # a rule across fields: its own sentence says what is wrong
+            raise InputError(problem["msg"].removeprefix("Value error, ")) from None
+        name = str(problem["loc"][0])
         flag = "--" + (flags or {}).get(name, name).replace("_", "-")
         raise InputError(f"{flag} {problem['msg'].lower()} (got {problem.get('input')!r})") from None
 

@@ -311,6 +311,13 @@ class RefineConfig(BaseModel):
     removed_value: float = Field(0.25, ge=0, le=1, description="Label of the removed class inside the prompt "
                                  "mask when the walker used it.")
 
+    @model_validator(mode="after")
+    def _class_map_needs_a_model(self):
+        if self.class_map != "auto" and self.semantic_model == "none":
+            raise ValueError(f"the class map {self.class_map!r} names a semantic model's classes, but no semantic "
+                             "model refines these labels: give a semantic model too")
+        return self
+
 
 class TrainConfig(BaseModel):
     """Fine-tuning the estimator (paper Section III-C). Flag defaults are the paper's settings but image_size."""

@@ -25,12 +25,12 @@ from pathlib import Path
 from egotrav.annotate.footsteps import run_footsteps
 from egotrav.annotate.pipeline import run_annotate
 from egotrav.config import DemoConfig, EvaluateConfig, FootstepsConfig, PosesConfig, load_profile
-from egotrav.deploy.export import export_onnx
+from egotrav.deploy.export import run_export
 from egotrav.deploy.navigate import run_map, run_navigate
 from egotrav.deploy.predict import run_predict
 from egotrav.errors import Failed, InputError
 from egotrav.evaluate.labels import convert_labels
-from egotrav.evaluate.report import evaluate
+from egotrav.evaluate.report import run_evaluate
 from egotrav.files import finite, read_json, write_json
 from egotrav.io.dataset import copy_subset
 from egotrav.page import write_report
@@ -39,7 +39,7 @@ from egotrav.io.recording import Recording
 from egotrav.io.video import VideoFrames
 from egotrav.poses.pipeline import run_poses
 from egotrav.telemetry import run_telemetry
-from egotrav.train.loop import train
+from egotrav.train.loop import run_train
 
 #: The repository's bundled sample data (see data/README.md for sources and licences).
 DEFAULT_DATA = Path(__file__).resolve().parents[2] / "data"
@@ -136,7 +136,7 @@ def run_demo(out: Path, data: Path | None = None, *, steps: int | None = None, t
         shutil.rmtree(out / "gopro" / "train_data", ignore_errors=True)
         kept = copy_subset(out / "gopro" / "dataset", out / "gopro" / "train_data",
                            lambda r: all(abs(r["frame"] - f) / fps > config.held_out_s for f in labelled))
-        return {**train([out / "gopro" / "train_data"], out / "run", config.train, fresh=True),
+        return {**run_train([out / "gopro" / "train_data"], out / "run", config.train, fresh=True),
                 "train_data_samples": kept}
 
     cap = f", capped at {config.train.time_budget_s:.0f} s" if config.train.time_budget_s is not None else ""
@@ -148,15 +148,15 @@ def run_demo(out: Path, data: Path | None = None, *, steps: int | None = None, t
 
     def scores():
         convert_labels(data / "camvid", out / "camvid_eval", "camvid")
-        return {HELD_OUT: evaluate(hand, out / "eval_gopro", model=out / "run"),
-                "CamVid (another city, a car's viewpoint)": evaluate(out / "camvid_eval", out / "eval_camvid",
+        return {HELD_OUT: run_evaluate(hand, out / "eval_gopro", model=out / "run"),
+                "CamVid (another city, a car's viewpoint)": run_evaluate(out / "camvid_eval", out / "eval_camvid",
                                                                      model=out / "run")}
 
     results["scores"] = stages.run("evaluate", "evaluation (GoPro hand labels, CamVid)", scores)
     results["notes"], results["error"] = _verdict(results, config)
     if not results["error"]:  # a model that sees nothing traversable would only fail to find a path
         results["onnx"] = stages.run("export", "ONNX export",
-                                     lambda: {"path": str(export_onnx(out / "run", out / "model.onnx"))})
+                                     lambda: {"path": str(run_export(out / "run", out / "model.onnx"))})
 
         def mapping():
             summary = run_map(Recording(path=rgbd, calibration=rgbd / "intrinsics.txt"), out / "map", config.map,

@@ -11,12 +11,13 @@ from pathlib import Path
 
 import numpy as np
 
+from egotrav.errors import InputError
 from egotrav.geometry import gps_to_local
 from egotrav.io.chapters import ChapterFrames, chapters_beside
 from egotrav.io.gopro import GoProTelemetry, gyro_gravity_residual, read_gopro_telemetry, read_recording_telemetry
 from egotrav.files import write_json
 from egotrav.io.imu import timed_columns, write_csv, write_imu_csv
-from egotrav.io.rosbag import BagFrames, read_bag_imu
+from egotrav.io.rosbag import BagFrames, is_bag, read_bag_imu
 from egotrav.viz import plot_telemetry
 
 
@@ -72,9 +73,15 @@ def summarise(telemetry: GoProTelemetry) -> dict:
     return summary
 
 
-def run_telemetry(video: str | Path, out: str | Path) -> dict:
+def run_telemetry(video: str | Path, out: str | Path, imu_topic: str | None = None,
+                  image_topic: str | None = None) -> dict:
     """The telemetry stage: CSV files, a summary (telemetry.json) and a picture (telemetry.png) in `out`; given
-    one chapter of a GoPro recording, every chapter's, joined on the recording's clock."""
+    one chapter of a GoPro recording, every chapter's, joined on the recording's clock. A ROS bag's IMU topic
+    (and image topic for frames.csv) are read instead (see run_bag_telemetry)."""
+    if is_bag(Path(video)):
+        if imu_topic is None:
+            raise InputError(f"{video} is a ROS bag: say which IMU topic to read")
+        return run_bag_telemetry(video, out, imu_topic, image_topic)
     out = Path(out)
     files = chapters_beside(Path(video))
     telemetry = read_recording_telemetry(ChapterFrames(files)) if len(files) > 1 else read_gopro_telemetry(video)

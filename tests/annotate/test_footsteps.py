@@ -100,12 +100,12 @@ def test_run_footsteps_streams_jsonl_overlays_and_counts_skipped_frames(walk, tm
     recording = Recording(path=folder / "images", times=folder / "times.txt", trajectory=tmp_path / "half.tum",
                           calibration=folder / "camera.yaml")
     counts = run_footsteps(PosedRecording.open(recording), tmp_path / "out/footsteps.jsonl", config, overlays=tmp_path / "overlays")
-    assert counts["frames"] == 40 and counts["with_pose"] == 20 and counts["skipped_no_pose"] == 20
+    assert counts.frames == 40 and counts.with_pose == 20 and counts.skipped_no_pose == 20
     records = read_footsteps(tmp_path / "out/footsteps.jsonl")
     assert [r["frame"] for r in records] == list(range(20))
     assert set(records[0]) == {"frame", "timestamp", "pixels", "depths", "prompts"}
     assert len(records[0]["pixels"]) == len(records[0]["depths"]) and len(records[0]["prompts"]) == 3
-    assert counts["footsteps"] == sum(len(r["pixels"]) for r in records)
+    assert counts.footsteps == sum(len(r["pixels"]) for r in records)
     assert len(list((tmp_path / "overlays").glob("*.png"))) == 20
     saved = (tmp_path / "out/footsteps.config.yaml").read_text()
     assert "horizon: 1.0" in saved and "height: 1.36" in saved
@@ -142,7 +142,7 @@ def test_up_comes_from_the_gopro_gravity_vector_when_the_video_has_one(gopro_vid
                    fps=29.97)
     counts = run_footsteps(PosedRecording.open(Recording(path=gopro_video, trajectory=tmp_path / "walk.tum",
                                      calibration=tmp_path / "camera.yaml")), tmp_path / "f.jsonl", FootstepsConfig(height=1.7))
-    assert "GoPro gravity" in counts["up"]
-    up = np.array(json.loads(counts["up"].split(" from ")[0]))
+    assert "GoPro gravity" in counts.up
+    up = np.array(json.loads(counts.up.split(" from ")[0]))
     assert up[1] < -0.98 and up[2] < -0.05  # camera up, tilted back: the camera looks slightly down
-    assert counts["with_pose"] == 312 and counts["skipped_no_pose"] == 3
+    assert counts.with_pose == 312 and counts.skipped_no_pose == 3

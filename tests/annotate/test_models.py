@@ -69,7 +69,7 @@ def test_annotate_with_sam_and_mask2former(models, tmp_path):
                           calibration=folder / "camera.yaml")
     summary = run_annotate(PosedRecording.open(recording), tmp_path / "data", profile, select="all", overlays=tmp_path / "data" / "overlays")
     records = [json.loads(line) for line in (tmp_path / "data/manifest.jsonl").read_text().splitlines()]
-    assert summary["selected"] == 4 and len(records) == summary.get("written", 0) >= 1
+    assert summary.selected == 4 and len(records) == summary.written >= 1
     assert records[0]["models"] == {"prompt": str(models["sam"]), "semantic": str(models["mask2former"])}
     assert records[0]["rule"] in ("refined", "walked_on_removed")
     overlay = cv2.imread(str(tmp_path / "data/overlays" / f"{records[0]['id']}.png"))

@@ -36,9 +36,9 @@ def annotate(folder, out, **options):
 
 def test_labels_match_the_synthetic_ground_truth(walk_folder, tmp_path):
     summary = annotate(walk_folder, tmp_path / "data", select="all", overlays=tmp_path / "data" / "overlays")
-    assert summary["selected"] == 20
+    assert summary.selected == 20
     # The last 3 s have ever fewer footsteps ahead; the final frames have none in view.
-    assert summary["written"] >= 10 and summary["written"] + summary.get("no footsteps in view", 0) == 20
+    assert summary.written >= 10 and summary.written + summary.outcomes.get("no footsteps in view", 0) == 20
     records = [json.loads(line) for line in (tmp_path / "data/manifest.jsonl").read_text().splitlines()]
     assert {"id", "source", "frame", "timestamp", "footsteps", "prompts", "rule", "models"} <= set(records[0])
     assert records[0]["rule"] == "prompt_mask" and records[0]["models"] == {"prompt": "classical", "semantic": "none"}
@@ -46,7 +46,7 @@ def test_labels_match_the_synthetic_ground_truth(walk_folder, tmp_path):
         label = cv2.imread(str(tmp_path / "data/labels" / f"{record['id']}.png"), cv2.IMREAD_GRAYSCALE) > 127
         truth = cv2.imread(str(walk_folder / "traversability" / f"{record['frame']:06d}.png"), cv2.IMREAD_GRAYSCALE) > 127
         assert (label & truth).sum() / (label | truth).sum() > 0.9
-    assert len(list((tmp_path / "data/overlays").glob("*.png"))) == summary["written"]
+    assert len(list((tmp_path / "data/overlays").glob("*.png"))) == summary.written
     assert (tmp_path / "data/config.yaml").is_file()
 
 
@@ -65,7 +65,7 @@ def test_a_killed_run_resumes_where_it_stopped(walk_folder, tmp_path, monkeypatc
         annotate(walk_folder, tmp_path / "data", select="every:2")
     monkeypatch.setattr(pipeline.Labeller, "label_batch", original)
     summary = annotate(walk_folder, tmp_path / "data", select="every:2")
-    assert summary["done_before"] == batches[0] == profile().prompt.batch_size
+    assert summary.done_before == batches[0] == profile().prompt.batch_size
     fresh = annotate(walk_folder, tmp_path / "fresh", select="every:2")
     assert_same_dataset(tmp_path / "data", tmp_path / "fresh")
     assert fresh["done_before"] == 0
@@ -89,7 +89,7 @@ def test_the_ray_backend_writes_the_same_dataset(walk_folder, tmp_path):
     finally:
         ray.shutdown()
     local = annotate(walk_folder, tmp_path / "local", select="all")
-    assert summary["backend"] == "ray" and summary["written"] == local["written"]
+    assert summary.backend == "ray" and summary.written == local.written
     assert_same_dataset(tmp_path / "ray", tmp_path / "local")
 
 

@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 
 from egotrav.config import TrainConfig
-from egotrav.deploy.export import export_onnx
+from egotrav.deploy.export import run_export
 from egotrav.deploy.predict import run_predict
 from egotrav.deploy.runtime import TraversabilityRuntime
 from egotrav.errors import InputError
 from egotrav.model.estimator import TraversabilityEstimator
-from egotrav.train.loop import train
+from egotrav.train.loop import run_train
 
 #: Measured: static int8 moves predictions of the briefly trained test model by about 0.004.
 INT8_TOLERANCE = 0.02
@@ -22,7 +22,7 @@ INT8_TOLERANCE = 0.02
 @pytest.fixture(scope="module")
 def run(synthetic_dataset, tmp_path_factory):
     out = tmp_path_factory.mktemp("run")
-    train([synthetic_dataset], out, TrainConfig(epochs=2, batch_size=4, lr=1e-3, image_size=64, val_fraction=0.25, loss="bce"))
+    run_train([synthetic_dataset], out, TrainConfig(epochs=2, batch_size=4, lr=1e-3, image_size=64, val_fraction=0.25, loss="bce"))
     return out
 
 
@@ -41,8 +41,8 @@ def test_onnx_matches_pytorch_at_any_size(run, synthetic_dataset, tmp_path):
     import torch
 
     pytorch = TraversabilityRuntime(run)
-    fp32 = TraversabilityRuntime(export_onnx(run, tmp_path / "model.onnx"))
-    int8 = TraversabilityRuntime(export_onnx(run, tmp_path / "model_int8.onnx", int8=True, calibration=synthetic_dataset))
+    fp32 = TraversabilityRuntime(run_export(run, tmp_path / "model.onnx"))
+    int8 = TraversabilityRuntime(run_export(run, tmp_path / "model_int8.onnx", int8=True, calibration=synthetic_dataset))
     model = TraversabilityEstimator.from_pretrained(run / "best").eval()
     session = onnxruntime.InferenceSession(str(tmp_path / "model.onnx"), providers=["CPUExecutionProvider"])
     rng = np.random.default_rng(0)
@@ -65,7 +65,7 @@ def test_an_int8_graph_that_strays_from_fp32_is_refused(run, synthetic_dataset, 
     from egotrav.deploy.quantize import calibration_frames, check_int8, quantize_int8
     from egotrav.deploy.runtime import PREPROCESSING_KEY
 
-    graph = onnx.load(str(export_onnx(run, tmp_path / "model.onnx")))
+    graph = onnx.load(str(run_export(run, tmp_path / "model.onnx")))
     preprocessing = json.loads({p.key: p.value for p in graph.metadata_props}[PREPROCESSING_KEY])
     frames = calibration_frames(synthetic_dataset, preprocessing)
     assert check_int8(graph, quantize_int8(graph, frames), frames) < 0.02

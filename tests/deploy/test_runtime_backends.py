@@ -10,11 +10,11 @@ import torch
 from transformers import SegformerConfig
 
 from egotrav.config import TrainConfig
-from egotrav.deploy.export import FoldedSegformer, export_onnx
+from egotrav.deploy.export import FoldedSegformer, run_export
 from egotrav.deploy.runtime import TraversabilityRuntime
 from egotrav.errors import InputError
 from egotrav.model.estimator import EstimatorConfig, TraversabilityEstimator
-from egotrav.train.loop import train
+from egotrav.train.loop import run_train
 
 #: Measured: static int8 moves the briefly trained model's predictions by about 0.004.
 INT8_TOLERANCE = 0.02
@@ -43,10 +43,10 @@ def exports(tmp_path_factory, synthetic_dataset):
     """A briefly trained run (random weights predict nearly one value everywhere, which would hide int8's
     error) and its fp32 and int8 exports, each with OpenVINO IR beside it."""
     folder = tmp_path_factory.mktemp("exports")
-    train([synthetic_dataset], folder / "run", TrainConfig(epochs=2, batch_size=4, lr=1e-3, image_size=64,
+    run_train([synthetic_dataset], folder / "run", TrainConfig(epochs=2, batch_size=4, lr=1e-3, image_size=64,
                                                            val_fraction=0.25, loss="bce"))
-    fp32 = export_onnx(folder / "run", folder / "fp32" / "model.onnx", format="openvino")
-    int8 = export_onnx(folder / "run", folder / "int8" / "model.onnx", int8=True, calibration=synthetic_dataset,
+    fp32 = run_export(folder / "run", folder / "fp32" / "model.onnx", format="openvino")
+    int8 = run_export(folder / "run", folder / "int8" / "model.onnx", int8=True, calibration=synthetic_dataset,
                        format="openvino")
     return {"model": folder / "run", "fp32": fp32, "int8": int8}
 
@@ -112,11 +112,11 @@ def test_bad_choices_are_one_sentence(exports, tmp_path):
         (lambda: TraversabilityRuntime(exports["fp32"].with_suffix(".xml"), "onnxruntime"), "is OpenVINO IR"),
         (lambda: TraversabilityRuntime(exports["model"], "openvino"), "is a PyTorch model"),
         (lambda: TraversabilityRuntime(exports["fp32"], "onnxruntime").predict(np.zeros((8, 8), np.uint8)), "H x W x 3"),
-        (lambda: export_onnx(exports["model"], tmp_path / "m.onnx", int8=True), "--int8 needs --calibration"),
-        (lambda: export_onnx(exports["model"], tmp_path / "m.onnx", int8=True, calibration=tmp_path), "holds no images"),
-        (lambda: export_onnx(exports["model"], tmp_path / "m.onnx", calibration=tmp_path), "--calibration is for --int8"),
-        (lambda: export_onnx(exports["model"], tmp_path / "m.onnx", format="tflite"), "--format must be one of"),
-        (lambda: export_onnx(exports["model"], tmp_path / "m.xml"), "--out must name an .onnx file"),
+        (lambda: run_export(exports["model"], tmp_path / "m.onnx", int8=True), "--int8 needs --calibration"),
+        (lambda: run_export(exports["model"], tmp_path / "m.onnx", int8=True, calibration=tmp_path), "holds no images"),
+        (lambda: run_export(exports["model"], tmp_path / "m.onnx", calibration=tmp_path), "--calibration is for --int8"),
+        (lambda: run_export(exports["model"], tmp_path / "m.onnx", format="tflite"), "--format must be one of"),
+        (lambda: run_export(exports["model"], tmp_path / "m.xml"), "--out must name an .onnx file"),
     ]
     for call, message in refusals:
         with pytest.raises(InputError, match=message):

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from egotrav.deploy import runtime as runtime_module
-from egotrav.deploy.export import export_onnx
+from egotrav.deploy.export import run_export
 from egotrav.deploy.runtime import TraversabilityRuntime
 from egotrav.errors import InputError
 
@@ -26,7 +26,7 @@ def onnx(tmp_path_factory):
     with torch.no_grad():  # random weights predict about 0.5 everywhere; a steeper head spreads the output
         model.adaptor.weight.mul_(300)
     model.save_pretrained(folder / "model")
-    return export_onnx(folder / "model", folder / "model.onnx", format="openvino")
+    return run_export(folder / "model", folder / "model.onnx", format="openvino")
 
 
 def frame(size, seed=0):

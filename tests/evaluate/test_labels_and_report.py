@@ -7,7 +7,7 @@ import pytest
 
 from egotrav.errors import InputError
 from egotrav.evaluate.labels import convert_labels, read_label_map
-from egotrav.evaluate.report import evaluate
+from egotrav.evaluate.report import run_evaluate
 
 
 @pytest.fixture(scope="module")
@@ -35,7 +35,7 @@ def test_perfect_predictions_score_perfectly_and_the_report_shows_them(camvid, t
         cv2.imwrite(str(predictions / label.name), np.where(binary == 255, 255, 0).astype(np.uint8))
     groups = tmp_path / "groups.txt"
     groups.write_text("0001TP_008550 same\n0001TP_008640 same\nSeq05VD_f00000 different\n")
-    summary = evaluate(camvid, tmp_path / "report", predictions=predictions, group_by=groups)
+    summary = run_evaluate(camvid, tmp_path / "report", predictions=predictions, group_by=groups)
     assert summary["iou"] == 1.0 and summary["rmse"] == 0.0 and summary["precision"] == 1.0 and summary["images"] == 5
     assert set(summary["groups"]) == {"same", "different"} and summary["groups"]["same"]["images"] == 2
     saved = json.loads((tmp_path / "report/metrics.json").read_text())
@@ -50,13 +50,13 @@ def test_perfect_predictions_score_perfectly_and_the_report_shows_them(camvid, t
 
 def test_evaluate_a_model_and_refuse_bad_input(camvid, synthetic_dataset, tmp_path):
     from egotrav.config import TrainConfig
-    from egotrav.train.loop import train
+    from egotrav.train.loop import run_train
 
-    train([synthetic_dataset], tmp_path / "run", TrainConfig(epochs=1, batch_size=4, lr=1e-3, image_size=64))
-    summary = evaluate(camvid, tmp_path / "report", model=tmp_path / "run")
+    run_train([synthetic_dataset], tmp_path / "run", TrainConfig(epochs=1, batch_size=4, lr=1e-3, image_size=64))
+    summary = run_evaluate(camvid, tmp_path / "report", model=tmp_path / "run")
     assert summary["images"] == 5 and 0 <= summary["rmse"] <= 1
     assert "null" in (tmp_path / "report/metrics.json").read_text() or summary["precision"] == summary["precision"]
     with pytest.raises(InputError, match="not both"):
-        evaluate(camvid, tmp_path / "x")
+        run_evaluate(camvid, tmp_path / "x")
     with pytest.raises(InputError, match="no prediction"):
-        evaluate(camvid, tmp_path / "y", predictions=tmp_path)
+        run_evaluate(camvid, tmp_path / "y", predictions=tmp_path)

@@ -139,7 +139,7 @@ def test_the_walk_in_chapters_has_the_whole_walks_path_and_labels(chapter_poses,
     for name, poses in (("chapters", chapters), ("whole", whole)):
         summary = run_annotate(PosedRecording.open(poses=poses), tmp_path / name, load_profile("urban"),
                                select=f"list:{tmp_path / 'frames.txt'}")
-        assert summary["written"] == len(LABELLED_FRAMES)
+        assert summary.written == len(LABELLED_FRAMES)
         records = [json.loads(line) for line in (tmp_path / name / "manifest.jsonl").read_text().splitlines()]
         labels[name] = {r["frame"]: (r, cv2.imread(str(tmp_path / name / "labels" / f"{r['id']}.png"), 0))
                         for r in records}

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from egotrav.errors import InputError
-from egotrav.evaluate.report import evaluate
+from egotrav.evaluate.report import run_evaluate
 from egotrav.model.baselines import HeuristicBaseline, read_values
 from tests.annotate.tiny_models import save_tiny_segformer
 
@@ -33,10 +33,10 @@ def test_evaluate_scores_the_heuristic(tmp_path, data_dir):
 
     convert_labels(data_dir / "camvid", tmp_path / "camvid", "camvid")
     folder = save_tiny_segformer(tmp_path / "segformer", ["road", "sidewalk", "grass", "sky"])
-    summary = evaluate(tmp_path / "camvid", tmp_path / "report", model="heuristic", semantic_model=str(folder))
+    summary = run_evaluate(tmp_path / "camvid", tmp_path / "report", model="heuristic", semantic_model=str(folder))
     assert summary["images"] == 5
     with pytest.raises(InputError, match="--semantic-model"):
-        evaluate(tmp_path / "camvid", tmp_path / "r2", model="heuristic")
+        run_evaluate(tmp_path / "camvid", tmp_path / "r2", model="heuristic")
 
 
 def test_the_papers_rellis_value_tables():

@@ -107,8 +107,8 @@ def test_chunked_footsteps_match_the_unchunked_ones(walk_poses, tmp_path):
             chunk = chunks.at(t)
             if chunk is not None:
                 steps[name][index] = footsteps_in_frame(chunk.track, chunk.camera, index, t, chunk.config)
-    assert counts["chunked"]["with_pose"] == counts["whole"]["with_pose"] > 300
-    assert len(read_footsteps(tmp_path / "chunked.jsonl")) == counts["chunked"]["with_pose"]
+    assert counts["chunked"].with_pose == counts["whole"].with_pose > 300
+    assert len(read_footsteps(tmp_path / "chunked.jsonl")) == counts["chunked"].with_pose
     for index, whole in steps["whole"].items():
         chunked = steps["chunked"][index]
         shared, here, there = np.intersect1d(whole.times, chunked.times, return_indices=True)
@@ -138,7 +138,7 @@ def test_chunked_labels_match_the_unchunked_ones(walk_poses, tmp_path):
     for name in ("whole", "chunked"):
         summary = run_annotate(PosedRecording.open(poses=folder / name), tmp_path / name, load_profile("urban"),
                                select=f"list:{tmp_path / 'frames.txt'}")
-        assert summary["written"] == 2
+        assert summary.written == 2
         labels[name] = [cv2.imread(str(tmp_path / name / f"labels/frame_{frame:06d}.png"), cv2.IMREAD_GRAYSCALE) > 127
                         for frame in (60, 200)]
     for whole, chunked in zip(labels["whole"], labels["chunked"]):

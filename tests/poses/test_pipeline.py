@@ -275,7 +275,7 @@ def test_gopro_automatic_labels_against_the_hand_labels(gopro_poses, data_dir, t
     (tmp_path / "frames.txt").write_text("60\n200\n")
     summary = run_annotate(PosedRecording.open(poses=out), tmp_path / "data", load_profile("urban"),
                            select=f"list:{tmp_path / 'frames.txt'}")
-    assert summary["written"] == 2
+    assert summary.written == 2
     for frame in (60, 200):
         truth = cv2.imread(str(data_dir / f"gopro_max_walk/labels/labels/frame_{frame:03d}.png"), cv2.IMREAD_GRAYSCALE)
         label = cv2.imread(str(tmp_path / f"data/labels/frame_{frame:06d}.png"), cv2.IMREAD_GRAYSCALE) > 127

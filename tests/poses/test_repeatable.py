@@ -34,7 +34,7 @@ def labels_of(poses, out, frames):
     out.mkdir()
     run_footsteps(posed, out / "footsteps.jsonl", FootstepsConfig(horizon=3.0))
     summary = run_annotate(posed, out / "data", load_profile("urban"), select=f"list:{frames}")
-    assert summary["written"] == 2
+    assert summary.written == 2
     return {path.relative_to(out).as_posix(): path.read_bytes()
             for path in [out / "footsteps.jsonl", *sorted((out / "data").glob("labels/*.png")),
                          *sorted((out / "data").glob("masks/*.png"))]}

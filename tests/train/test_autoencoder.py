@@ -20,8 +20,8 @@ def test_training_lowers_the_error_on_walked_areas_and_saves(synthetic_dataset, 
 
 
 def test_evaluate_takes_an_autoencoder_folder(synthetic_dataset, tmp_path, data_dir):
-    from egotrav.evaluate.report import evaluate
+    from egotrav.evaluate.report import run_evaluate
 
     train_autoencoder(list_samples([synthetic_dataset])[0], tmp_path / "model", 64, AutoencoderConfig(time_budget_s=0.5))
-    summary = evaluate(data_dir / "gopro_max_walk" / "labels", tmp_path / "eval", model=tmp_path / "model")
+    summary = run_evaluate(data_dir / "gopro_max_walk" / "labels", tmp_path / "eval", model=tmp_path / "model")
     assert summary["images"] == 2 and 0 <= summary["rmse"] <= 1

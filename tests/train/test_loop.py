@@ -16,7 +16,7 @@ import torch
 from egotrav.config import TrainConfig
 from egotrav.model.estimator import TraversabilityEstimator, create_estimator
 from egotrav.train import loop
-from egotrav.train.loop import global_batches, train
+from egotrav.train.loop import global_batches, run_train
 
 SMALL = dict(batch_size=4, lr=1e-3, image_size=64, val_fraction=0.25, loss="bce")
 
@@ -36,8 +36,8 @@ def same(a, b, atol=0.0):
 
 def test_two_runs_with_one_seed_are_identical(synthetic_dataset, tmp_path):
     config = TrainConfig(epochs=2, **SMALL)
-    train([synthetic_dataset], tmp_path / "a", config)
-    train([synthetic_dataset], tmp_path / "b", config)
+    run_train([synthetic_dataset], tmp_path / "a", config)
+    run_train([synthetic_dataset], tmp_path / "b", config)
     assert losses(tmp_path / "a") == losses(tmp_path / "b")
     assert same(weights(tmp_path / "a" / "last"), weights(tmp_path / "b" / "last"))
     assert (tmp_path / "a" / "split.json").read_text() == (tmp_path / "b" / "split.json").read_text()
@@ -46,9 +46,9 @@ def test_two_runs_with_one_seed_are_identical(synthetic_dataset, tmp_path):
 
 
 def test_resume_continues_with_the_same_data_order(synthetic_dataset, tmp_path):
-    train([synthetic_dataset], tmp_path / "whole", TrainConfig(epochs=3, **SMALL))
-    train([synthetic_dataset], tmp_path / "parts", TrainConfig(epochs=1, **SMALL))
-    train([synthetic_dataset], tmp_path / "parts", TrainConfig(epochs=3, **SMALL), resume=True)
+    run_train([synthetic_dataset], tmp_path / "whole", TrainConfig(epochs=3, **SMALL))
+    run_train([synthetic_dataset], tmp_path / "parts", TrainConfig(epochs=1, **SMALL))
+    run_train([synthetic_dataset], tmp_path / "parts", TrainConfig(epochs=3, **SMALL), resume=True)
     assert losses(tmp_path / "parts") == losses(tmp_path / "whole")
     assert same(weights(tmp_path / "parts" / "last"), weights(tmp_path / "whole" / "last"))
 
@@ -66,8 +66,8 @@ DDP_SCRIPT = """
 import sys
 from pathlib import Path
 from egotrav.config import TrainConfig
-from egotrav.train.loop import train
-train([Path(sys.argv[1])], Path(sys.argv[2]), TrainConfig(epochs=2, augment=False, dropout=False, batch_size=4,
+from egotrav.train.loop import run_train
+run_train([Path(sys.argv[1])], Path(sys.argv[2]), TrainConfig(epochs=2, augment=False, dropout=False, batch_size=4,
       micro_batch_size=int(sys.argv[3]), lr=1e-3, image_size=64, val_fraction=0.25, loss="bce"))
 """
 
@@ -105,7 +105,7 @@ KILLABLE = TrainConfig(epochs=3, **{**SMALL, "batch_size": 2})
 @pytest.fixture(scope="module")
 def uninterrupted(synthetic_dataset, tmp_path_factory):
     run = tmp_path_factory.mktemp("uninterrupted")
-    train([synthetic_dataset], run, KILLABLE)
+    run_train([synthetic_dataset], run, KILLABLE)
     return run
 
 
@@ -141,9 +141,9 @@ def test_a_run_killed_at_any_moment_resumes_to_the_same_weights(moment, syntheti
     with monkeypatch.context() as patch:
         _dies(patch, *KILL_POINTS[moment])
         with pytest.raises(Killed):
-            train([synthetic_dataset], run, KILLABLE)
+            run_train([synthetic_dataset], run, KILLABLE)
     assert (run / "best" / "model.safetensors").is_file() or not (run / "last").exists()
-    train([synthetic_dataset], run, KILLABLE, resume=(run / "last").exists() or (run / "last.old").exists())
+    run_train([synthetic_dataset], run, KILLABLE, resume=(run / "last").exists() or (run / "last.old").exists())
     assert losses(run) == losses(uninterrupted)  # one row per epoch, the same numbers
     assert same(weights(run / "last"), weights(uninterrupted / "last"))
     assert same(weights(run / "best"), weights(uninterrupted / "best"))
@@ -152,27 +152,27 @@ def test_a_run_killed_at_any_moment_resumes_to_the_same_weights(moment, syntheti
 
 def test_a_fresh_run_into_an_old_run_replaces_it_whole(synthetic_dataset, uninterrupted, tmp_path):
     run = tmp_path / "run"
-    train([synthetic_dataset], run, TrainConfig(epochs=5, **SMALL))
-    train([synthetic_dataset], run, KILLABLE, fresh=True)
+    run_train([synthetic_dataset], run, TrainConfig(epochs=5, **SMALL))
+    run_train([synthetic_dataset], run, KILLABLE, fresh=True)
     assert losses(run) == losses(uninterrupted)  # no row of the old run's five epochs is left
 
 
 def test_steps_stop_inside_an_epoch_and_a_resume_continues_to_more_steps(synthetic_dataset, tmp_path):
     """Three batches an epoch: 3 steps are exactly one epoch's weights, 4 end one batch into the second epoch,
     and a resumed run with 6 stops two batches into the third."""
-    one_epoch = train([synthetic_dataset], tmp_path / "epoch", KILLABLE.model_copy(update={"epochs": 1}))
-    three = train([synthetic_dataset], tmp_path / "three", KILLABLE.model_copy(update={"steps": 3}))
+    one_epoch = run_train([synthetic_dataset], tmp_path / "epoch", KILLABLE.model_copy(update={"epochs": 1}))
+    three = run_train([synthetic_dataset], tmp_path / "three", KILLABLE.model_copy(update={"steps": 3}))
     assert same(weights(tmp_path / "three" / "last"), weights(tmp_path / "epoch" / "last"))
-    assert (one_epoch["stopped_by"], three["stopped_by"], three["steps"]) == ("epochs", "steps", 3)
-    four = train([synthetic_dataset], tmp_path / "four", KILLABLE.model_copy(update={"steps": 4}))
-    assert (four["steps"], four["epochs_run"], len(losses(tmp_path / "four"))) == (4, 2, 2)
-    more = train([synthetic_dataset], tmp_path / "four", KILLABLE.model_copy(update={"steps": 6}), resume=True)
-    assert (more["steps"], more["epochs_run"], more["stopped_by"]) == (6, 1, "steps")
+    assert (one_epoch.stopped_by, three.stopped_by, three.steps) == ("epochs", "steps", 3)
+    four = run_train([synthetic_dataset], tmp_path / "four", KILLABLE.model_copy(update={"steps": 4}))
+    assert (four.steps, four.epochs_run, len(losses(tmp_path / "four"))) == (4, 2, 2)
+    more = run_train([synthetic_dataset], tmp_path / "four", KILLABLE.model_copy(update={"steps": 6}), resume=True)
+    assert (more.steps, more.epochs_run, more.stopped_by) == (6, 1, "steps")
 
 
 def test_a_time_budget_caps_the_steps_and_says_it_did(synthetic_dataset, tmp_path):
-    capped = train([synthetic_dataset], tmp_path / "run", KILLABLE.model_copy(update={"steps": 9, "time_budget_s": 1e-6}))
-    assert (capped["stopped_by"], capped["steps"], capped["epochs_run"]) == ("time_budget", 3, 1)
+    capped = run_train([synthetic_dataset], tmp_path / "run", KILLABLE.model_copy(update={"steps": 9, "time_budget_s": 1e-6}))
+    assert (capped.stopped_by, capped.steps, capped.epochs_run) == ("time_budget", 3, 1)
 
 
 def test_ctrl_c_saves_a_checkpoint_and_exits_within_seconds(synthetic_dataset, uninterrupted, tmp_path):
@@ -200,6 +200,6 @@ def test_ctrl_c_saves_a_checkpoint_and_exits_within_seconds(synthetic_dataset, u
     assert 1 <= state["epoch"] < 400
     # The uninterrupted run's three epochs; resumed here with --epochs 3 when the stop came before their end.
     if state["epoch"] < 3 or (state["epoch"] == 3 and state["batches_done"] == 0):
-        train([synthetic_dataset], run, KILLABLE, resume=True)
+        run_train([synthetic_dataset], run, KILLABLE, resume=True)
         assert losses(run)[:3] == losses(uninterrupted)
         assert same(weights(run / "last"), weights(uninterrupted / "last"))

@@ -10,7 +10,7 @@ from egotrav.config import TrainConfig
 from egotrav.errors import InputError
 from egotrav.io.dataset import DatasetWriter
 from egotrav.train.data import list_samples, split_by_recording, training_recordings
-from egotrav.train.loop import train
+from egotrav.train.loop import run_train
 
 
 def tiny_dataset(folder, frames=3, seed=0):
@@ -78,10 +78,10 @@ def test_a_campaign_with_nothing_labelled_is_one_sentence(tmp_path):
 
 def test_the_runs_split_json_holds_whole_recordings_out(campaign, tmp_path):
     config = TrainConfig(steps=1, batch_size=2, image_size=32, val_recordings=1, augment=False, loss="bce")
-    summary = train([campaign], tmp_path / "run", config)
+    summary = run_train([campaign], tmp_path / "run", config)
     parts = json.loads((tmp_path / "run" / "split.json").read_text())
     (held,) = parts["recordings"]["val"]
-    assert summary["val_samples"] == 3 and summary["val_recordings"] == [held]
+    assert summary.val_samples == 3 and summary.val_recordings == [held]
     assert all(name.startswith(f"{held}/") for name in parts["val"])
     assert sorted(parts["recordings"]["train"] + [held]) == ["GX0042", "walk_b", "walk_c"]
     assert parts["recordings_left_out"] == {"bad_walk": "the gravity check failed"}
@@ -90,5 +90,5 @@ def test_the_runs_split_json_holds_whole_recordings_out(campaign, tmp_path):
 def test_too_many_validation_recordings_is_refused_before_a_file_is_written(campaign, tmp_path):
     config = TrainConfig(steps=1, batch_size=2, image_size=32, val_recordings=3)
     with pytest.raises(InputError, match="--val-recordings 3 would hold out every one of the 3 recordings"):
-        train([campaign], tmp_path / "run", config)
+        run_train([campaign], tmp_path / "run", config)
     assert not (tmp_path / "run").exists()

@@ -15,7 +15,7 @@ from egotrav.io.dataset import DatasetWriter, read_label
 from egotrav.model.estimator import EstimatorConfig, TraversabilityEstimator
 from egotrav.model.preprocess import resize_shorter
 from egotrav.synthetic import SyntheticWalk
-from egotrav.train.loop import train
+from egotrav.train.loop import run_train
 from egotrav.train.teacher import frames_to_teach
 
 WALK = SyntheticWalk(duration=1.2, fps=10.0, width=64, height=48)
@@ -61,11 +61,11 @@ def test_a_student_learns_from_a_teacher_on_every_frame_of_the_recording(tmp_pat
     teacher = tiny_teacher(tmp_path / "teacher")
     config = TrainConfig(steps=1, batch_size=4, lr=1e-3, image_size=32, val_fraction=0.25, loss="bce",
                          teacher=str(teacher))
-    summary = train([tmp_path / "dataset"], tmp_path / "run", config)
+    summary = run_train([tmp_path / "dataset"], tmp_path / "run", config)
 
     taught = sorted((tmp_path / "run" / "teacher" / "labels").glob("*.png"))
-    assert summary["teacher_samples"] == len(taught) > 0
-    assert summary["train_samples"] == 3 + len(taught)  # 4 keyframes, one for validation
+    assert summary.teacher_samples == len(taught) > 0
+    assert summary.train_samples == 3 + len(taught)  # 4 keyframes, one for validation
     runtime = TraversabilityRuntime(teacher)
     for label in taught:  # at the student's size (shorter side 32)
         index = int(label.stem.split("_")[-1])
@@ -79,5 +79,5 @@ def test_a_student_learns_from_a_teacher_on_every_frame_of_the_recording(tmp_pat
 def test_a_teacher_needs_the_recordings_the_dataset_names(tmp_path):
     dataset = keyframes(tmp_path / "data", str(tmp_path / "gone.mp4"), [0, 6, 12])
     with pytest.raises(InputError, match="gone.mp4 is not there"):
-        train([dataset], tmp_path / "run", TrainConfig(image_size=32, teacher=str(tiny_teacher(tmp_path / "t"))))
+        run_train([dataset], tmp_path / "run", TrainConfig(image_size=32, teacher=str(tiny_teacher(tmp_path / "t"))))
     assert not (tmp_path / "run").exists()

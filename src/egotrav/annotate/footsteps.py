@@ -23,6 +23,7 @@ from egotrav.io.lock import exclusive
 from egotrav.io.posed import PosedRecording
 from egotrav.io.trajectory import Trajectory
 from egotrav.logs import tracked
+from egotrav.results import StageReport
 
 
 @dataclass(frozen=True)
@@ -181,7 +182,20 @@ def read_footsteps(path: str | Path) -> list[dict]:
     return [json.loads(line) for line in Path(path).read_text().splitlines() if line.strip()]
 
 
-def run_footsteps(posed: PosedRecording, out: Path, config: FootstepsConfig, overlays: Path | None = None) -> dict:
+class FootstepsReport(StageReport):
+    """What the footsteps stage did: frames read, those with a pose, those skipped without one, those with no
+    footstep in view, footsteps in all, and the world's up in words."""
+
+    frames: int
+    with_pose: int
+    skipped_no_pose: int
+    without_visible_footsteps: int
+    footsteps: int
+    up: str
+
+
+def run_footsteps(posed: PosedRecording, out: Path, config: FootstepsConfig,
+                  overlays: Path | None = None) -> FootstepsReport:
     """The footsteps stage: footsteps.jsonl (and overlays) for every frame of the recording, and its config;
     the camera height is the one the poses carry, else the config's."""
     config = with_height(config, posed)
@@ -189,9 +203,9 @@ def run_footsteps(posed: PosedRecording, out: Path, config: FootstepsConfig, ove
     out = Path(out)
     with exclusive(out.parent, f"footsteps {out.name}", name=f".{out.name}.lock"):
         counts = write_footsteps(posed.source, posed.track, posed.camera, config, out, overlays, chunks)
-    up = counts["up"] = posed.up
     dump_config(config, Path(out).with_name(Path(out).stem + ".config.yaml"))
     if counts["footsteps"] == 0:
         raise InputError(f"no footstep fell inside the image in any of the {counts['with_pose']} frames with a pose "
-                         f"(written to {out}): check the camera height, the up direction ({up}) and the calibration")
-    return counts
+                         f"(written to {out}): check the camera height, the up direction ({posed.up}) and the "
+                         "calibration")
+    return FootstepsReport(**counts, up=posed.up)

@@ -34,6 +34,7 @@ from egotrav.io.posed import PosedRecording
 from egotrav.io.recording import Recording
 from egotrav.io.video import ImageFolderFrames
 from egotrav.logs import Progress
+from egotrav.results import StageReport
 
 BACKENDS = ("local", "ray")
 #: Profile sections that do not change labels: a dataset resumed with other values of these is still one set.
@@ -246,9 +247,40 @@ def _commit(writer: DatasetWriter, outcome: dict, counts: Counter, stamp: dict) 
     counts[outcome["skip"] or "written"] += 1
 
 
+class AnnotateReport(StageReport):
+    """What the annotate stage did: frames selected, those done by an earlier run, each outcome of this run's
+    frames ("written", or a skip reason) with its count, the world's up, the backend and the seconds. Its
+    JSON has the outcomes among the other keys, as the summary always had."""
+
+    selected: int
+    done_before: int
+    outcomes: dict[str, int]
+    up: str
+    backend: str
+    seconds: float
+
+    @property
+    def written(self) -> int:
+        return self.outcomes.get("written", 0)
+
+    @property
+    def skipped(self) -> dict[str, int]:
+        return {reason: count for reason, count in self.outcomes.items() if reason != "written"}
+
+    def to_json(self) -> dict:
+        return {"selected": self.selected, "done_before": self.done_before, **self.outcomes, "up": self.up,
+                "backend": self.backend, "seconds": self.seconds}
+
+    @classmethod
+    def from_json(cls, values: dict, what: str = "annotate summary") -> AnnotateReport:
+        fixed = ("selected", "done_before", "up", "backend", "seconds")
+        return super().from_json({**{k: values.get(k) for k in fixed},
+                                  "outcomes": {k: v for k, v in values.items() if k not in fixed}}, what)
+
+
 def run_annotate(posed: PosedRecording, out: Path, profile: Profile, *, select: str = "keyframes",
                  overlays: Path | None = None, backend: str = "local", workers: int = 1, fresh: bool = False,
-                 recording_name: str | None = None) -> dict:
+                 recording_name: str | None = None) -> AnnotateReport:
     """Label the selected frames of the posed recording into the dataset folder `out`, resuming what a
     previous run with the same settings left; `overlays` is where pictures go.
 
@@ -289,8 +321,8 @@ def run_annotate(posed: PosedRecording, out: Path, profile: Profile, *, select: 
         reasons = ", ".join(f"{count} {reason}" for reason, count in counts.items())
         raise InputError(f"none of the {len(remaining)} frames to label became a sample ({reasons}; each is in "
                          f"{Path(out) / 'skips.jsonl'})")
-    return {"selected": len(chosen), "done_before": len(chosen) - len(remaining), **dict(counts), "up": posed.up,
-            "backend": backend, "seconds": round(time.perf_counter() - started, 2)}
+    return AnnotateReport(selected=len(chosen), done_before=len(chosen) - len(remaining), outcomes=dict(counts),
+                          up=posed.up, backend=backend, seconds=round(time.perf_counter() - started, 2))
 
 
 def _check_options(backend: str, workers: int, recording_name: str | None) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from egotrav.annotate.pipeline import run_annotate
+from egotrav.annotate.pipeline import AnnotateReport, run_annotate
 from egotrav.campaign.plan import Settings
 from egotrav.config import load_profile
 from egotrav.errors import InputError
@@ -36,7 +36,7 @@ def poses(path: Path, settings: Settings, out: Path, backend: str = "local",
 
 
 def annotate(name: str, settings: Settings, poses_folder: Path, out: Path, backend: str = "local",
-             fresh: bool = False) -> dict:
+             fresh: bool = False) -> AnnotateReport:
     """`egotrav annotate --poses poses_folder --out out` (resuming what a killed run left unless `fresh`)."""
     posed = PosedRecording.open(poses=poses_folder, accept_failed_checks=settings.accept_failed_checks)
     profile = load_profile(settings.profile)

@@ -87,7 +87,7 @@ def export_graph(model: TraversabilityEstimator) -> nn.Module:
     return (FoldedSegformer(model) if foldable else Logits(model)).eval()
 
 
-def export_onnx(run: Path, out: Path, int8: bool = False, calibration: Path | None = None,
+def run_export(run: Path, out: Path, int8: bool = False, calibration: Path | None = None,
                 format: str = "onnx") -> Path:
     """Write `out` (.onnx) and, with format="openvino", OpenVINO IR beside it (`out` with .xml and .bin).
     int8 needs `calibration`, a dataset folder (or image folder) of the run's kind of frames."""

@@ -35,7 +35,7 @@ def labelled_pairs(data: Path) -> list[tuple[str, Path, Path]]:
     return pairs
 
 
-def evaluate(data: Path, out: Path, model: Path | None = None, predictions: Path | None = None,
+def run_evaluate(data: Path, out: Path, model: Path | None = None, predictions: Path | None = None,
              threshold: float = 0.5, group_by: Path | None = None, semantic_model: str | None = None,
              values: str = "ade20k", runtime=None) -> dict:
     """Score a model (run, model folder, ONNX, or `heuristic` with a semantic model and a value table),

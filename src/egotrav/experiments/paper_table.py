@@ -28,7 +28,7 @@ import torch
 
 from egotrav.config import BENCHMARK_ROWS, BenchmarkConfig, dump_config, read_yaml, require_same_settings
 from egotrav.errors import InputError
-from egotrav.evaluate.report import evaluate, labelled_pairs
+from egotrav.evaluate.report import run_evaluate, labelled_pairs
 from egotrav.files import write_json, write_text
 from egotrav.io.dataset import DatasetReader, DatasetWriter, write_sample
 from egotrav.io.lock import exclusive
@@ -209,12 +209,12 @@ class _Bench:
         return self._heuristic(row, folder)
 
     def _scores(self, runtime, folder: Path) -> dict:
-        return evaluate(self.config.labelled, folder / "eval", runtime=runtime, threshold=self.config.evaluate.threshold)
+        return run_evaluate(self.config.labelled, folder / "eval", runtime=runtime, threshold=self.config.evaluate.threshold)
 
     def _trained(self, row: Row, folder: Path) -> dict:
         from egotrav.deploy.runtime import TraversabilityRuntime
         from egotrav.model.preprocess import preprocess
-        from egotrav.train.loop import train
+        from egotrav.train.loop import run_train
 
         if row.labels == "masks" and any(sample.mask is None for sample in self.dataset.samples):
             return {"skipped": "the dataset lacks prompt masks in masks/ (made before egotrav annotate kept them)"}
@@ -224,7 +224,7 @@ class _Bench:
         dataset = self._labels(row.labels)
         # A row killed during its training continues where it stopped; any other run folder starts over.
         resumable = (folder / "run" / "last" / "training_state.json").is_file() and _same(settings, folder / "run")
-        training = train([dataset], folder / "run", settings, resume=resumable, fresh=not resumable)
+        training = run_train([dataset], folder / "run", settings, resume=resumable, fresh=not resumable)
         runtime = TraversabilityRuntime(folder / "run")
         model = runtime.model
         pixels = torch.from_numpy(preprocess(self.frame, min(self.frame.shape[:2])))[None]
@@ -239,7 +239,7 @@ class _Bench:
             notes.append(f"the SAM encoder sees each frame resized to a {model.sam.config.image_size} px square")
         return {**self._scores(runtime, folder), "time_ms": round(ms, 1),
                 "parameters_m": round(sum(p.numel() for p in model.parameters()) / 1e6, 2),
-                "epochs": training["epochs_run"], "note": "; ".join(notes)}
+                "epochs": training.epochs_run, "note": "; ".join(notes)}
 
     def _autoencoder(self, folder: Path) -> dict:
         from egotrav.model.autoencoder import AutoencoderRuntime

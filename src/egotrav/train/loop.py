@@ -33,11 +33,12 @@ from safetensors.torch import load_file, save_file
 from torch.utils.data import DataLoader
 
 from egotrav import weights
-from egotrav.config import TrainConfig, dump_config, require_same_settings
+from egotrav.config import TrainConfig, dump_config, read_yaml, require_same_settings
 from egotrav.errors import InputError, Interrupted
 from egotrav.files import read_json, recover_folder, replace_folder, write_json, write_text
 from egotrav.io.lock import exclusive
 from egotrav.logs import Progress
+from egotrav.results import StageReport
 from egotrav.model.estimator import TraversabilityEstimator, create_estimator
 from egotrav.train.augment import Augment
 from egotrav.train.data import TraversabilityDataset, list_samples, split, split_by_recording, training_recordings
@@ -126,7 +127,14 @@ def _clear_run(out: Path) -> None:
         shutil.rmtree(path) if path.is_dir() else path.unlink(missing_ok=True)
 
 
-def train(datasets: list[Path], out: Path, config: TrainConfig, resume: bool = False, fresh: bool = False) -> dict:
+def saved_config(out: Path) -> TrainConfig | None:
+    """The settings a run in `out` saved (a resumed run keeps them unless told otherwise), or None."""
+    saved = Path(out) / "config.yaml"
+    return read_yaml(saved, TrainConfig, "training run config") if saved.is_file() else None
+
+
+def run_train(datasets: list[Path], out: Path, config: TrainConfig, resume: bool = False,
+              fresh: bool = False) -> TrainReport:
     """Train into the run folder `out`; returns what a person checks first (epochs run, best loss, samples)."""
     rank, world = _distributed()
     out = Path(out)
@@ -166,7 +174,7 @@ def _split(samples, left_out: dict, recordings_left_out: dict, config: TrainConf
 
 
 def _train(model, samples, left_out: dict, new_split: dict | None, out: Path, config: TrainConfig, resume: bool,
-           rank: int, world: int, teaching: tuple) -> dict:
+           rank: int, world: int, teaching: tuple) -> TrainReport:
     by_name = {sample.name: sample for sample in samples}
     parts = _checked_split(out, new_split, by_name)
     if rank == 0:
@@ -212,11 +220,29 @@ def _train(model, samples, left_out: dict, new_split: dict | None, out: Path, co
         plot_training_curve(out / "metrics.csv", out / "curve.png")
     if dist.is_initialized():
         dist.barrier()
-    return {"epochs_run": epochs_run, "steps": state["steps"], "stopped_by": "time_budget" if capped else
-            "steps" if _steps_done(state, config) else "epochs", "best_val_loss": state["best_val_loss"],
-            "train_samples": len(train_set), "teacher_samples": len(taught), "val_samples": len(val_set),
-            "left_out": sum(left_out.values()),
-            **({"val_recordings": parts["recordings"]["val"]} if "recordings" in parts else {}), "world_size": world}
+    return TrainReport(epochs_run=epochs_run, steps=state["steps"], stopped_by="time_budget" if capped else
+                       "steps" if _steps_done(state, config) else "epochs", best_val_loss=state["best_val_loss"],
+                       train_samples=len(train_set), teacher_samples=len(taught), val_samples=len(val_set),
+                       left_out=sum(left_out.values()),
+                       **({"val_recordings": parts["recordings"]["val"]} if "recordings" in parts else {}),
+                       world_size=world)
+
+
+class TrainReport(StageReport):
+    """What a training run did: epochs and optimiser steps run, what stopped it (steps, epochs, or the time
+    budget), the best validation loss, the samples trained on (the teacher's among them), validated on and
+    left out, the recordings held out for validation (when split by recording), and the processes."""
+
+    epochs_run: int
+    steps: int
+    stopped_by: str
+    best_val_loss: float | None
+    train_samples: int
+    teacher_samples: int
+    val_samples: int
+    left_out: int
+    val_recordings: list | None = None
+    world_size: int
 
 
 def _checked_split(out: Path, new_split: dict | None, by_name: dict) -> dict:
