@@ -13,6 +13,8 @@ from egotrav.config import DemoConfig, PosesConfig
 from egotrav.demo import HELD_OUT, DemoResult, run_demo
 from egotrav.errors import Failed
 from egotrav.evaluate.metrics import Counts
+from egotrav.io.poses_report import PosesReport
+from egotrav.train.loop import TrainReport
 
 #: Enough optimiser steps from scratch for a model that finds the sidewalk (fewer predict nothing traversable).
 STEPS = 20
@@ -38,12 +40,12 @@ def test_demo_report_opens_with_every_picture_a_rerun_reuses_the_stages_and_a_bl
                                                                                                   gopro_poses):
     # The demo's poses stage is `egotrav poses` of the walk at default flags: the session ran that very
     # command already (a minute and a half of the suite), so its folder stands in for the stage here.
-    session_poses, report = gopro_poses
+    session_poses, _ = gopro_poses
 
     def the_session_poses(recording, out, config):
         assert recording.path == demo.DEFAULT_DATA / "gopro_max_walk" / "max-heromode.mp4" and config == PosesConfig()
         shutil.copytree(session_poses, out)
-        return report
+        return PosesReport.read(out)
 
     monkeypatch.setattr(demo, "run_poses", the_session_poses)
     result = run_demo(tmp_path / "demo", steps=STEPS)
@@ -85,14 +87,15 @@ def test_demo_report_opens_with_every_picture_a_rerun_reuses_the_stages_and_a_bl
 
 def test_a_time_budget_that_cut_training_short_is_a_note_and_a_blind_model_an_error():
     scores = {HELD_OUT: {"predicted_traversable": 0, "images": 2}}
-    training = {"stopped_by": "time_budget", "steps": 12}
+    training = TrainReport(epochs_run=1, steps=12, stopped_by="time_budget", best_val_loss=None, train_samples=8,
+                           teacher_samples=0, val_samples=2, left_out=0, world_size=1)
     config = DemoConfig(train=DemoConfig().train.model_copy(update={"time_budget_s": 30.0}))
-    notes, error = demo._verdict({"training": training, "scores": scores}, config)
+    notes, error = demo._verdict(training, scores[HELD_OUT], config)
     assert notes == [f"the time budget of 30 s cut training short after 12 of {config.train.steps} steps: this "
                      "model is not the one another machine trains"]
     assert error.startswith("the estimator predicts no traversable pixel on the 2 held-out")
-    training["stopped_by"], scores[HELD_OUT]["predicted_traversable"] = "steps", 1
-    assert demo._verdict({"training": training, "scores": scores}, config) == ([], None)
+    scores[HELD_OUT]["predicted_traversable"] = 1
+    assert demo._verdict(training.model_copy(update={"stopped_by": "steps"}), scores[HELD_OUT], config) == ([], None)
 
 
 @pytest.mark.parametrize("outcome", ["note", "failed"])

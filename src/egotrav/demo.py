@@ -22,8 +22,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from egotrav.annotate.footsteps import run_footsteps
-from egotrav.annotate.pipeline import run_annotate
+from egotrav.annotate.footsteps import FootstepsReport, run_footsteps
+from egotrav.annotate.pipeline import AnnotateReport, run_annotate
 from egotrav.config import DemoConfig, EvaluateConfig, FootstepsConfig, PosesConfig, load_profile
 from egotrav.deploy.export import run_export
 from egotrav.deploy.navigate import run_map, run_navigate
@@ -35,11 +35,13 @@ from egotrav.files import finite, read_json, write_json
 from egotrav.io.dataset import copy_subset
 from egotrav.page import write_report
 from egotrav.io.posed import PosedRecording
+from egotrav.io.poses_report import PosesReport
 from egotrav.io.recording import Recording
 from egotrav.io.video import VideoFrames
 from egotrav.poses.pipeline import run_poses
 from egotrav.telemetry import run_telemetry
-from egotrav.train.loop import run_train
+from egotrav.results import StageReport
+from egotrav.train.loop import TrainReport, run_train
 
 #: The repository's bundled sample data (see data/README.md for sources and licences).
 DEFAULT_DATA = Path(__file__).resolve().parents[2] / "data"
@@ -55,6 +57,13 @@ class DemoResult:
     notes: tuple[str, ...]
 
 
+class DemoTraining(TrainReport):
+    """The demo's training result: the run's, and the samples of the walk's dataset it could train on (those
+    not within held_out_s of a hand-labelled frame)."""
+
+    train_data_samples: int
+
+
 class _Stages:
     """Runs each stage at most once: its JSON result is kept, and reused while nothing before it changed and
     it would run on the same data with the same settings."""
@@ -67,21 +76,60 @@ class _Stages:
         self.timings: list[tuple[str, float, bool]] = []
         self.reusing, self.data = True, str(data)
 
-    def run(self, key: str, title: str, work, settings: dict | None = None):
-        """`work()`'s result, or the saved one; `settings`: the demo settings the stage depends on."""
+    def run(self, key: str, title: str, work, settings: dict | None = None, kind: type[StageReport] | None = None):
+        """`work()`'s result, or the saved one; `settings`: the demo settings the stage depends on; `kind`: the
+        stage's typed result (None: a plain dict)."""
         record = self.folder / f"{key}.json"
         inputs = {"data": self.data, "settings": settings}
         saved = read_json(record, "stage record") if self.reusing and record.is_file() else {}
         if saved.get("inputs") == inputs:
             self.timings.append((title, saved["seconds"], True))
-            return saved["result"]
+            return saved["result"] if kind is None else kind.from_json(saved["result"], f"stage record {record}")
         self.reusing = False  # every later stage depends on this one's fresh output
         started = time.perf_counter()
-        result = finite(work())
+        result = work()
         seconds = time.perf_counter() - started
-        write_json(record, {"result": result, "seconds": seconds, "inputs": inputs})
+        write_json(record, {"result": _json(result), "seconds": seconds, "inputs": inputs})
         self.timings.append((title, seconds, False))
         return result
+
+
+def _json(value):
+    """A stage's result (typed, or dicts of typed ones) as JSON."""
+    if isinstance(value, StageReport):
+        return value.to_json()
+    if isinstance(value, dict):
+        return {key: _json(item) for key, item in value.items()}
+    return finite(value)
+
+
+@dataclass(frozen=True)
+class _Samples:
+    """Where the bundled samples are, and where the demo writes."""
+
+    data: Path
+    out: Path
+    config: DemoConfig
+
+    @property
+    def kitti(self) -> Path:
+        return self.data / "kitti06"
+
+    @property
+    def gopro(self) -> Path:
+        return self.data / "gopro_max_walk" / "max-heromode.mp4"
+
+    @property
+    def hand(self) -> Path:
+        return self.data / "gopro_max_walk" / "labels"
+
+    @property
+    def rgbd(self) -> Path:
+        return self.data / "kitti_depth"
+
+    @property
+    def poses(self) -> Path:
+        return self.out / "gopro" / "poses"
 
 
 def run_demo(out: Path, data: Path | None = None, *, steps: int | None = None, time_budget_s: float | None = None,
@@ -92,15 +140,28 @@ def run_demo(out: Path, data: Path | None = None, *, steps: int | None = None, t
     given = {"steps": steps, "time_budget_s": time_budget_s}
     config = config.model_copy(update={"train": config.train.model_copy(
         update={k: v for k, v in given.items() if v is not None})})
-    data = Path(data) if data is not None else DEFAULT_DATA
-    kitti, gopro = data / "kitti06", data / "gopro_max_walk" / "max-heromode.mp4"
-    hand, rgbd = data / "gopro_max_walk" / "labels", data / "kitti_depth"
-    if not kitti.is_dir() or not gopro.is_file() or not rgbd.is_dir():
-        raise InputError(f"the bundled samples are not in {data} (expected kitti06/, gopro_max_walk/, kitti_depth/)")
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    stages = _Stages(out, fresh, data)
-    results: dict = {}
+    samples = _Samples(Path(data) if data is not None else DEFAULT_DATA, Path(out), config)
+    if not samples.kitti.is_dir() or not samples.gopro.is_file() or not samples.rgbd.is_dir():
+        raise InputError(f"the bundled samples are not in {samples.data} (expected kitti06/, gopro_max_walk/, "
+                         "kitti_depth/)")
+    samples.out.mkdir(parents=True, exist_ok=True)
+    stages = _Stages(samples.out, fresh, samples.data)
+    results = _labelling_stages(stages, samples)
+    results.update(_estimator_stages(stages, samples))
+    results["notes"], results["error"] = _verdict(results["training"], results["scores"][HELD_OUT], config)
+    if not results["error"]:  # a model that sees nothing traversable would only fail to find a path
+        results.update(_robot_stages(stages, samples))
+    results["seconds"] = {title: round(seconds, 2) for title, seconds, _ in stages.timings}
+    write_json(samples.out / "demo.json", _json(results))
+    _, page = write_report(_report(results, samples.out, stages.timings, config), samples.out, "egotrav demo report")
+    if results["error"]:
+        raise Failed(f"{results['error']} (report: {page})")
+    return DemoResult(page, tuple(results["notes"]))
+
+
+def _labelling_stages(stages: _Stages, samples: _Samples) -> dict:
+    """Footsteps on KITTI; the walk's telemetry, poses, footsteps and automatic labels."""
+    out, kitti, config = samples.out, samples.kitti, samples.config
 
     def kitti_footsteps():
         recording = Recording(path=kitti / "image_0", times=kitti / "times.txt", trajectory=kitti / "poses.txt",
@@ -109,83 +170,89 @@ def run_demo(out: Path, data: Path | None = None, *, steps: int | None = None, t
         return run_footsteps(posed, out / "kitti" / "footsteps.jsonl", FootstepsConfig(),
                              overlays=out / "kitti" / "overlays")
 
-    results["footsteps_kitti"] = stages.run("footsteps_kitti", "footsteps (KITTI, 11 frames)", kitti_footsteps,
-                                             config.model_dump(mode="json", include={"kitti_camera_height_m"}))
-    results["telemetry"] = stages.run("telemetry", "telemetry (GoPro walk)",
-                                      lambda: run_telemetry(gopro, out / "gopro" / "telemetry"))
-    results["poses"] = stages.run("poses", "poses (GoPro walk, COLMAP, IMU scale)",
-                                  lambda: run_poses(Recording(path=gopro), out / "gopro" / "poses", PosesConfig()))
-    poses = out / "gopro" / "poses"
-
-    def walk_footsteps():
-        return run_footsteps(PosedRecording.open(poses=poses), out / "gopro" / "footsteps.jsonl", FootstepsConfig(),
-                             overlays=out / "gopro" / "overlays")
-
-    results["footsteps_gopro"] = stages.run("footsteps_gopro", "footsteps (GoPro walk, 315 frames)", walk_footsteps)
-
     def labels():
         shutil.rmtree(out / "gopro" / "dataset", ignore_errors=True)  # labels from other poses would be stale
-        return run_annotate(PosedRecording.open(poses=poses), out / "gopro" / "dataset", load_profile("urban"),
-                            overlays=out / "gopro" / "dataset" / "overlays")
+        return run_annotate(PosedRecording.open(poses=samples.poses), out / "gopro" / "dataset",
+                            load_profile("urban"), overlays=out / "gopro" / "dataset" / "overlays")
 
-    results["labels"] = stages.run("labels", "automatic labels (GoPro keyframes, classical segmenter)", labels)
+    return {
+        "footsteps_kitti": stages.run("footsteps_kitti", "footsteps (KITTI, 11 frames)", kitti_footsteps,
+                                      config.model_dump(mode="json", include={"kitti_camera_height_m"}),
+                                      FootstepsReport),
+        "telemetry": stages.run("telemetry", "telemetry (GoPro walk)",
+                                lambda: run_telemetry(samples.gopro, out / "gopro" / "telemetry")),
+        "poses": stages.run("poses", "poses (GoPro walk, COLMAP, IMU scale)",
+                            lambda: run_poses(Recording(path=samples.gopro), samples.poses, PosesConfig()),
+                            kind=PosesReport),
+        "footsteps_gopro": stages.run("footsteps_gopro", "footsteps (GoPro walk, 315 frames)",
+                                      lambda: run_footsteps(PosedRecording.open(poses=samples.poses),
+                                                            out / "gopro" / "footsteps.jsonl", FootstepsConfig(),
+                                                            overlays=out / "gopro" / "overlays"),
+                                      kind=FootstepsReport),
+        "labels": stages.run("labels", "automatic labels (GoPro keyframes, classical segmenter)", labels,
+                             kind=AnnotateReport),
+    }
 
-    def training():
-        fps = VideoFrames(gopro).fps
+
+def _estimator_stages(stages: _Stages, samples: _Samples) -> dict:
+    """A from-scratch estimator trained on the walk's labels (the hand-labelled frames held out), its
+    predictions on them, and its scores on them and on CamVid."""
+    out, hand, config = samples.out, samples.hand, samples.config
+
+    def training() -> DemoTraining:
+        fps = VideoFrames(samples.gopro).fps
         labelled = [int(p.stem.split("_")[1]) for p in (hand / "labels").glob("*.png")]
         shutil.rmtree(out / "gopro" / "train_data", ignore_errors=True)
         kept = copy_subset(out / "gopro" / "dataset", out / "gopro" / "train_data",
                            lambda r: all(abs(r["frame"] - f) / fps > config.held_out_s for f in labelled))
-        return {**run_train([out / "gopro" / "train_data"], out / "run", config.train, fresh=True),
-                "train_data_samples": kept}
+        report = run_train([out / "gopro" / "train_data"], out / "run", config.train, fresh=True)
+        return DemoTraining(**report.model_dump(exclude_unset=True), train_data_samples=kept)
 
-    cap = f", capped at {config.train.time_budget_s:.0f} s" if config.train.time_budget_s is not None else ""
-    results["training"] = stages.run("training", f"training from scratch ({config.train.steps} steps{cap})", training,
-                                     config.model_dump(mode="json", include={"train", "held_out_s"}))
-    results["predictions"] = stages.run("predict", "prediction on the held-out hand-labelled frames",
-                                        lambda: run_predict(out / "run", hand / "images", out / "predictions",
-                                                            threshold=EvaluateConfig().threshold))
-
-    def scores():
-        convert_labels(data / "camvid", out / "camvid_eval", "camvid")
+    def scores() -> dict:
+        convert_labels(samples.data / "camvid", out / "camvid_eval", "camvid")
         return {HELD_OUT: run_evaluate(hand, out / "eval_gopro", model=out / "run"),
                 "CamVid (another city, a car's viewpoint)": run_evaluate(out / "camvid_eval", out / "eval_camvid",
-                                                                     model=out / "run")}
+                                                                         model=out / "run")}
 
-    results["scores"] = stages.run("evaluate", "evaluation (GoPro hand labels, CamVid)", scores)
-    results["notes"], results["error"] = _verdict(results, config)
-    if not results["error"]:  # a model that sees nothing traversable would only fail to find a path
-        results["onnx"] = stages.run("export", "ONNX export",
-                                     lambda: {"path": str(run_export(out / "run", out / "model.onnx"))})
-
-        def mapping():
-            summary = run_map(Recording(path=rgbd, calibration=rgbd / "intrinsics.txt"), out / "map", config.map,
-                              model=out / "model.onnx", up="ground")
-            return {"map": summary, "plan": run_navigate(out / "map", out / "plan", config.plan, goal=config.goal)}
-
-        results["map"] = stages.run("map", "grid map and RRT* path (KITTI RGB-D frame)", mapping,
-                                    config.model_dump(mode="json", include={"map", "goal", "plan"}))
-    results["seconds"] = {title: round(seconds, 2) for title, seconds, _ in stages.timings}
-    write_json(out / "demo.json", results)
-    _, page = write_report(_report(results, out, stages.timings, config), out, "egotrav demo report")
-    if results["error"]:
-        raise Failed(f"{results['error']} (report: {page})")
-    return DemoResult(page, tuple(results["notes"]))
+    cap = f", capped at {config.train.time_budget_s:.0f} s" if config.train.time_budget_s is not None else ""
+    return {
+        "training": stages.run("training", f"training from scratch ({config.train.steps} steps{cap})", training,
+                               config.model_dump(mode="json", include={"train", "held_out_s"}), DemoTraining),
+        "predictions": stages.run("predict", "prediction on the held-out hand-labelled frames",
+                                  lambda: run_predict(out / "run", hand / "images", out / "predictions",
+                                                      threshold=EvaluateConfig().threshold)),
+        "scores": stages.run("evaluate", "evaluation (GoPro hand labels, CamVid)", scores),
+    }
 
 
-def _verdict(results: dict, config: DemoConfig) -> tuple[list[str], str | None]:
+def _robot_stages(stages: _Stages, samples: _Samples) -> dict:
+    """The estimator exported to ONNX, a grid map of the KITTI RGB-D frame with it, and a path on the map."""
+    out, config = samples.out, samples.config
+
+    def mapping() -> dict:
+        summary = run_map(Recording(path=samples.rgbd, calibration=samples.rgbd / "intrinsics.txt"), out / "map",
+                          config.map, model=out / "model.onnx", up="ground")
+        return {"map": summary, "plan": run_navigate(out / "map", out / "plan", config.plan, goal=config.goal)}
+
+    return {
+        "onnx": stages.run("export", "ONNX export", lambda: {"path": str(run_export(out / "run", out / "model.onnx"))}),
+        "map": stages.run("map", "grid map and RRT* path (KITTI RGB-D frame)", mapping,
+                          config.model_dump(mode="json", include={"map", "goal", "plan"})),
+    }
+
+
+def _verdict(training: TrainReport, held_out: dict, config: DemoConfig) -> tuple[list[str], str | None]:
     """What the reader must be told: a time budget that cut training short, and a model that predicts no
     traversable pixel on the held-out frames (an error: its scores would read as a result)."""
-    training, held_out = results["training"], results["scores"][HELD_OUT]
     notes = []
-    if training["stopped_by"] == "time_budget":
+    if training.stopped_by == "time_budget":
         notes.append(f"the time budget of {config.train.time_budget_s:g} s cut training short after "
-                     f"{training['steps']} of {config.train.steps} steps: this model is not the one another "
+                     f"{training.steps} of {config.train.steps} steps: this model is not the one another "
                      "machine trains")
     error = None
     if held_out["predicted_traversable"] == 0:
         error = (f"the estimator predicts no traversable pixel on the {held_out['images']} held-out hand-labelled "
-                 f"frames after {training['steps']} training steps, so its scores mean nothing")
+                 f"frames after {training.steps} training steps, so its scores mean nothing")
     return notes, error
 
 
@@ -194,14 +261,8 @@ def _number(value) -> str:
 
 
 def _report(results: dict, out: Path, timings: list[tuple[str, float, bool]], config: DemoConfig) -> list[tuple]:
-    counts, telemetry, poses = results["footsteps_kitti"], results["telemetry"], results["poses"]
-    walk, labels, training = results["footsteps_gopro"], results["labels"], results["training"]
-    lengths = poses["path_length_m_by_source"]
-    overlays = sorted((out / "gopro" / "dataset" / "overlays").glob("*.png"))
-    shown = [overlays[len(overlays) // 4], overlays[(3 * len(overlays)) // 4]] if len(overlays) >= 2 else overlays
-    skipped = {k: v for k, v in labels.items() if k not in ("selected", "done_before", "written", "up", "seconds", "backend")}
-    predictions = sorted((out / "predictions" / "overlays").glob("*.png"))
-    blocks = [
+    """The report's blocks (see egotrav.page), section by section."""
+    return [
         ("h1", "egotrav demo report"),
         *([("h2", "Error"), ("p", f"Error: {results['error']}.")] if results["error"] else []),
         *[("p", f"Note: {note}.") for note in results["notes"]],
@@ -209,37 +270,68 @@ def _report(results: dict, out: Path, timings: list[tuple[str, float, bool]], co
               "in training. The estimator is trained from scratch for a few minutes on one 10-second walk: a check "
               "that the pipeline works end to end, not the paper's result (the paper fine-tunes an ADE20K-trained "
               "Segformer on 2 h 20 min of video)."),
+        *_kitti_section(results["footsteps_kitti"], config),
+        *_walk_section(results, out),
+        *_estimator_section(results, out, config),
+        *_robot(results, config),
+        ("h2", "Run time (this machine)"),
+        ("table", ["stage", "seconds", "this run"],
+         [[title, f"{seconds:.1f}", "reused" if reused else "ran"] for title, seconds, reused in timings]),
+        *_repeat_section(),
+    ]
+
+
+def _kitti_section(counts: FootstepsReport, config: DemoConfig) -> list[tuple]:
+    return [
         ("h2", "Footsteps on KITTI odometry 06 (ground-truth poses)"),
         ("p", f"Camera 0 at {config.kitti_camera_height_m} m above the road, horizon 3 s, 3 prompts by farthest point "
               "sampling. "
-              f"{counts['with_pose']} of {counts['frames']} frames have a pose; {counts['footsteps']} footsteps in all; "
-              f"{counts['without_visible_footsteps']} frames (the last ones: no future pose far enough ahead) show none."),
+              f"{counts.with_pose} of {counts.frames} frames have a pose; {counts.footsteps} footsteps in all; "
+              f"{counts.without_visible_footsteps} frames (the last ones: no future pose far enough ahead) show none."),
         ("img", "kitti/overlays/frame_000000.png", "KITTI frame 0: footsteps from near in time (yellow) to far "
                                                     "(purple); white rings are the prompts"),
+    ]
+
+
+def _walk_section(results: dict, out: Path) -> list[tuple]:
+    """The walk's telemetry, its poses and footsteps, and its automatic labels."""
+    telemetry, poses, walk, labels = results["telemetry"], results["poses"], results["footsteps_gopro"], results["labels"]
+    overlays = sorted((out / "gopro" / "dataset" / "overlays").glob("*.png"))
+    shown = [overlays[len(overlays) // 4], overlays[(3 * len(overlays)) // 4]] if len(overlays) >= 2 else overlays
+    lengths = ", ".join(f"{k} {v:.2f} m" for k, v in poses.path_length_m_by_source.items())
+    return [
         ("h2", "GoPro walk telemetry"),
         ("table", ["quantity", "value"], [[key, value] for key, value in telemetry.items()]),
         ("img", "gopro/telemetry/telemetry.png", "accelerometer, gyroscope and GPS track of the walk"),
         ("h2", "GoPro walk: poses from the raw video, and its footsteps"),
-        ("p", f"COLMAP registered {poses['registered_keyframes']} of {poses['total_keyframes']} keyframes with no "
-              f"calibration (estimated {poses['camera']['model']} lens, f = {poses['camera']['fx']:.1f} px); up from "
-              f"the {poses['gravity_source']} ({poses['gravity_vs_ground_deg']:.1f} deg from the fitted ground plane). "
-              f"Metric scale from {poses['scale_source']}: the walk is {poses['path_length_m']:.2f} m (every source: "
-              + ", ".join(f"{k} {v:.2f} m" for k, v in lengths.items()) + f"; the raw GPS track "
-              f"{poses['gps_path_length_m']:.2f} m), and the camera is {poses['camera_height_m']:.2f} m above the ground."),
+        ("p", f"COLMAP registered {poses.registered_keyframes} of {poses.total_keyframes} keyframes with no "
+              f"calibration (estimated {poses.camera['model']} lens, f = {poses.camera['fx']:.1f} px); up from "
+              f"the {poses.gravity_source} ({poses.gravity_vs_ground_deg:.1f} deg from the fitted ground plane). "
+              f"Metric scale from {poses.scale_source}: the walk is {poses.path_length_m:.2f} m (every source: "
+              f"{lengths}; the raw GPS track {poses.gps_path_length_m:.2f} m), and the camera is "
+              f"{poses.camera_height_m:.2f} m above the ground."),
         ("img", "gopro/poses/trajectory.png", "the camera trajectory from the video, with the GPS track"),
-        ("p", f"{walk['footsteps']} footsteps over {walk['with_pose']} frames, with that measured height:"),
+        ("p", f"{walk.footsteps} footsteps over {walk.with_pose} frames, with that measured height:"),
         ("img", "gopro/overlays/frame_000060.png", "footsteps on GoPro frame 60 (hand-labelled, held out of training)"),
         ("h2", "Automatic labels (GoPro keyframes)"),
-        ("p", f"{labels.get('written', 0)} of {labels['selected']} keyframes labelled with the classical prompt "
-              f"segmenter and no semantic refinement; skipped: {skipped or 'none'}."),
+        ("p", f"{labels.written} of {labels.selected} keyframes labelled with the classical prompt "
+              f"segmenter and no semantic refinement; skipped: {labels.skipped or 'none'}."),
         *[("img", f"gopro/dataset/overlays/{p.name}", f"automatic label of {p.stem}: footsteps and prompts, the "
                                                        "prompt mask, the label") for p in shown],
+    ]
+
+
+def _estimator_section(results: dict, out: Path, config: DemoConfig) -> list[tuple]:
+    """The estimator's training, its predictions on the held-out frames, and its scores."""
+    training = results["training"]
+    predictions = sorted((out / "predictions" / "overlays").glob("*.png"))
+    return [
         ("h2", "A from-scratch estimator trained on those labels"),
         ("p", f"Segformer-b0 + 1x1 conv + sigmoid, random initialisation, binary cross-entropy, "
-              f"{training['steps']} optimiser steps of {config.train.batch_size} samples ({training['epochs_run']} "
-              f"epochs) on {training['train_samples']} samples ({training['val_samples']} for validation; keyframes "
+              f"{training.steps} optimiser steps of {config.train.batch_size} samples ({training.epochs_run} "
+              f"epochs) on {training.train_samples} samples ({training.val_samples} for validation; keyframes "
               "within 1 s of a hand-labelled frame left out)"
-              + (" before the time budget cut it short." if training["stopped_by"] == "time_budget" else ".")),
+              + (" before the time budget cut it short." if training.stopped_by == "time_budget" else ".")),
         ("img", "run/curve.png", "training and validation loss, validation IoU"),
         ("p", "Its predictions on the hand-labelled frames, which it never saw (frame, then traversability from "
               "purple 0 to yellow 1):"),
@@ -250,10 +342,12 @@ def _report(results: dict, out: Path, timings: list[tuple[str, float, bool]], co
           for name, s in results["scores"].items()]),
         ("p", "Full reports with the best and worst images: [GoPro](eval_gopro/report.md), "
               "[CamVid](eval_camvid/report.md)." + (" The ONNX export is `model.onnx`." if "onnx" in results else "")),
-        *_robot(results, config),
-        ("h2", "Run time (this machine)"),
-        ("table", ["stage", "seconds", "this run"],
-         [[title, f"{seconds:.1f}", "reused" if reused else "ran"] for title, seconds, reused in timings]),
+    ]
+
+
+def _repeat_section() -> list[tuple]:
+    """How to run the same on one's own data with the paper's models."""
+    return [
         ("h2", "Repeat on your own data, with the paper's models"),
         ("p", "The paper's models, by Hugging Face id: SAM `facebook/sam-vit-huge` (prompted segmentation), "
               "Mask2Former `facebook/mask2former-swin-large-mapillary-vistas-semantic` (refinement), Segformer "
@@ -278,7 +372,6 @@ def _report(results: dict, out: Path, timings: list[tuple[str, float, bool]], co
             "    --semantic-model facebook/mask2former-swin-large-mapillary-vistas-semantic",
         ])),
     ]
-    return blocks
 
 
 def _robot(results: dict, config: DemoConfig) -> list[tuple]:
