@@ -15,7 +15,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from egotrav.annotate.footsteps import with_height
+from egotrav.annotate.footsteps import for_poses
 from egotrav.annotate.pipeline import Labeller, select_frames
 from egotrav.config import PosesConfig, load_profile
 from egotrav.io.recording import Recording
@@ -35,7 +35,7 @@ def main() -> None:
         run_poses(Recording(path=VIDEO), poses, PosesConfig())
     posed = PosedRecording.open(poses=poses)
     profile = load_profile("urban")
-    profile = profile.model_copy(update={"footsteps": with_height(profile.footsteps, posed)})
+    profile = profile.model_copy(update={"footsteps": for_poses(profile.footsteps, posed)})
     source, track = posed.source, posed.track
     chosen = select_frames("keyframes", source.timestamps(), track.timestamps)
     labeller = Labeller(work / "data", profile, track, posed.camera, False, str(VIDEO))

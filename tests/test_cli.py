@@ -105,14 +105,3 @@ def test_prompt_writes_a_mask(data_dir, tmp_path):
 def test_labels_convert_has_help():
     result = egotrav("labels", "convert", "--help")
     assert result.returncode == 0 and "--classes" in result.stdout
-
-
-def test_a_height_far_from_the_measured_one_is_refused_unless_accepted():
-    from egotrav.io.posed import checked_height
-    from egotrav.errors import InputError
-
-    assert checked_height(None, 1.67, False) == 1.67 and checked_height(1.6, 1.67, False) == 1.6
-    assert checked_height(1.2, None, False) == 1.2  # no poses folder: nothing to compare with
-    with pytest.raises(InputError, match="52.1% off the 1.67 m"):
-        checked_height(0.8, 1.67, False)
-    assert checked_height(0.8, 1.67, True) == 0.8

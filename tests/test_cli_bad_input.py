@@ -80,9 +80,9 @@ def world(tmp_path_factory, data_dir, synthetic_dataset) -> World:
     SyntheticWalk(duration=3.0, fps=5.0).write(world.walk)
     shutil.copytree(synthetic_dataset, world.dataset)
     run_train([world.dataset], world.run, TrainConfig(epochs=1, batch_size=4, image_size=64, val_fraction=0.25, loss="bce"))
-    from egotrav.evaluate.labels import convert_labels
+    from egotrav.evaluate.labels import run_labels_convert
 
-    convert_labels(data_dir / "camvid", world.labelled, "camvid")
+    run_labels_convert(data_dir / "camvid", world.labelled, "camvid")
     config = load_profile("urban").map.model_copy(update={"size": 20.0, "resolution": 0.2, "depth_scale": 256.0})
     run_map(Recording(path=world.rgbd, calibration=world.rgbd / "intrinsics.txt"), world.map, config,
             model=None, traversability=world.rgbd / "traversability", up=None)

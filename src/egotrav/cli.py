@@ -275,10 +275,10 @@ def labels_convert(
     classes: Annotated[str, typer.Option(help="Class map: camvid, rellis, or a YAML file (traversable, ignore).")],
 ) -> None:
     """Convert class-index labels (CamVid, RELLIS, Cityscapes...) to traversable / non-traversable / ignore."""
-    from egotrav.evaluate.labels import convert_labels
+    from egotrav.evaluate.labels import run_labels_convert
 
     with claimed(destination, "these labels"):
-        summary = convert_labels(source, destination, classes)
+        summary = run_labels_convert(source, destination, classes)
     table(f"labels -> {destination}", summary)
 
 

@@ -29,7 +29,7 @@ from egotrav.deploy.export import run_export
 from egotrav.deploy.navigate import run_map, run_navigate
 from egotrav.deploy.predict import run_predict
 from egotrav.errors import Failed, InputError
-from egotrav.evaluate.labels import convert_labels
+from egotrav.evaluate.labels import run_labels_convert
 from egotrav.evaluate.report import run_evaluate
 from egotrav.files import finite, read_json, write_json
 from egotrav.io.dataset import copy_subset
@@ -209,7 +209,7 @@ def _estimator_stages(stages: _Stages, samples: _Samples) -> dict:
         return DemoTraining(**report.model_dump(exclude_unset=True), train_data_samples=kept)
 
     def scores() -> dict:
-        convert_labels(samples.data / "camvid", out / "camvid_eval", "camvid")
+        run_labels_convert(samples.data / "camvid", out / "camvid_eval", "camvid")
         return {HELD_OUT: run_evaluate(hand, out / "eval_gopro", model=out / "run"),
                 "CamVid (another city, a car's viewpoint)": run_evaluate(out / "camvid_eval", out / "eval_camvid",
                                                                          model=out / "run")}

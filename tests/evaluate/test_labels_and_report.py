@@ -6,14 +6,14 @@ import numpy as np
 import pytest
 
 from egotrav.errors import InputError
-from egotrav.evaluate.labels import convert_labels, read_label_map
+from egotrav.evaluate.labels import run_labels_convert, read_label_map
 from egotrav.evaluate.report import run_evaluate
 
 
 @pytest.fixture(scope="module")
 def camvid(data_dir, tmp_path_factory):
     out = tmp_path_factory.mktemp("camvid")
-    assert convert_labels(data_dir / "camvid", out, "camvid") == {"converted": 5, "without_label": 0}
+    assert run_labels_convert(data_dir / "camvid", out, "camvid") == {"converted": 5, "without_label": 0}
     return out
 
 

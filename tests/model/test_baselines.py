@@ -29,9 +29,9 @@ def test_heuristic_baseline_looks_up_each_pixels_class(tmp_path):
 
 
 def test_evaluate_scores_the_heuristic(tmp_path, data_dir):
-    from egotrav.evaluate.labels import convert_labels
+    from egotrav.evaluate.labels import run_labels_convert
 
-    convert_labels(data_dir / "camvid", tmp_path / "camvid", "camvid")
+    run_labels_convert(data_dir / "camvid", tmp_path / "camvid", "camvid")
     folder = save_tiny_segformer(tmp_path / "segformer", ["road", "sidewalk", "grass", "sky"])
     summary = run_evaluate(tmp_path / "camvid", tmp_path / "report", model="heuristic", semantic_model=str(folder))
     assert summary["images"] == 5

@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from egotrav.annotate.footsteps import PoseChunks, Posed, footsteps_in_frame, pose_chunks, with_height
+from egotrav.annotate.footsteps import PoseChunks, Posed, footsteps_in_frame, pose_chunks, for_poses
 from egotrav.camera import CameraModel
 from egotrav.config import FootstepsConfig, PosesConfig
 from egotrav.errors import InputError
@@ -101,7 +101,7 @@ def test_chunked_footsteps_match_the_unchunked_ones(walk_poses, tmp_path):
         posed = PosedRecording.open(poses=folder / name)
         config = FootstepsConfig(horizon=3.0)
         counts[name] = run_footsteps(posed, tmp_path / f"{name}.jsonl", config)
-        chunks = pose_chunks(posed, with_height(config, posed))
+        chunks = pose_chunks(posed, for_poses(config, posed))
         steps[name] = {}
         for index, t in enumerate(posed.source.timestamps()):
             chunk = chunks.at(t)

@@ -120,8 +120,15 @@ def pose_chunks(posed: PosedRecording, config: FootstepsConfig) -> PoseChunks:
                              chunk.points) for chunk in posed.chunks])
 
 
-def with_height(config: FootstepsConfig, posed: PosedRecording) -> FootstepsConfig:
-    """The footsteps' config with the camera height the poses carry (given or measured), else its own."""
+def for_poses(config: FootstepsConfig, posed: PosedRecording) -> FootstepsConfig:
+    """The footsteps' config for these poses: with the camera height they carry (given or measured), else its
+    own. Up reaches the footsteps one way, as the poses' trajectory's: an up in the config that is not the
+    poses' own is refused (give it when opening the recording)."""
+    if config.up is not None:
+        up = np.asarray(config.up, float)
+        if float(up @ posed.track.up) < (1 - 1e-6) * np.linalg.norm(up) * np.linalg.norm(posed.track.up):
+            raise InputError(f"the footsteps' up {list(config.up)} is not the poses' up ({posed.up}): give it when "
+                             "opening the recording with its poses")
     config = config if posed.height is None else config.model_copy(update={"height": posed.height})
     _require_height(config)
     return config
@@ -198,7 +205,7 @@ def run_footsteps(posed: PosedRecording, out: Path, config: FootstepsConfig,
                   overlays: Path | None = None) -> FootstepsReport:
     """The footsteps stage: footsteps.jsonl (and overlays) for every frame of the recording, and its config;
     the camera height is the one the poses carry, else the config's."""
-    config = with_height(config, posed)
+    config = for_poses(config, posed)
     chunks = pose_chunks(posed, config)
     out = Path(out)
     with exclusive(out.parent, f"footsteps {out.name}", name=f".{out.name}.lock"):

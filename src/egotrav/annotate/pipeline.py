@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from egotrav.annotate import confidence, scene
-from egotrav.annotate.footsteps import PoseChunks, Posed, footsteps_in_frame, pose_chunks, with_height
+from egotrav.annotate.footsteps import PoseChunks, Posed, footsteps_in_frame, pose_chunks, for_poses
 from egotrav.annotate.prompt import extended_track, filter_proposals, load_segmenter, walked_corridor
 from egotrav.annotate.refine import apply_rule
 from egotrav.annotate.semantic import load_semantic
@@ -291,7 +291,7 @@ def run_annotate(posed: PosedRecording, out: Path, profile: Profile, *, select: 
     started = time.perf_counter()
     _check_options(backend, workers, recording_name)
     name = recording_name if recording_name is not None else posed.recording.name
-    profile = profile.model_copy(update={"footsteps": with_height(profile.footsteps, posed)})
+    profile = profile.model_copy(update={"footsteps": for_poses(profile.footsteps, posed)})
     source = posed.source
     if isinstance(source, ImageFolderFrames):
         source.tolerant = True  # an unreadable image becomes a recorded skip, not the end of the run

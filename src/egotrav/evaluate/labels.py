@@ -43,7 +43,7 @@ def binary_label(classes: np.ndarray, label_map: dict[str, list[int]]) -> np.nda
     return label
 
 
-def convert_labels(source: Path, destination: Path, classes: str) -> dict:
+def run_labels_convert(source: Path, destination: Path, classes: str) -> dict:
     """SRC/images + SRC/labels (class indices, same stems) to DST/images + DST/labels (0/255/128)."""
     label_map = read_label_map(classes)
     images, labels = Path(source) / "images", Path(source) / "labels"
