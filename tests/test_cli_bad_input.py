@@ -439,7 +439,7 @@ CASES = {
     "telemetry: text as video": (lambda w, t: ["telemetry", text(t, "notes.mp4", "hello"), "--out", t / "out"], ["not a readable video"]),
     "telemetry: video without telemetry": (lambda w, t: ["telemetry", plain_video(w, t), "--out", t / "out"], ["telemetry"]),
     "telemetry: no such file": (lambda w, t: ["telemetry", t / "none.mp4", "--out", t / "out"], ["does not exist"]),
-    "telemetry: bag without imu topic": (lambda w, t: ["telemetry", bag(t), "--out", t / "out"], ["IMU topic"]),
+    "telemetry: bag without imu topic": (lambda w, t: ["telemetry", bag(t), "--out", t / "out"], ["--imu-topic"]),
     # train
     "train: no such dataset": (lambda w, t: train(w, t, dataset=t / "none"), ["does not exist"]),
     "train: every recording for validation": (lambda w, t: train(w, t, "--val-recordings", 1), ["--val-recordings 1"]),

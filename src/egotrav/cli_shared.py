@@ -193,7 +193,8 @@ def run(app: typer.Typer) -> None:
         say(error.format_message())
         sys.exit(2)
     except InputError as error:
-        say(str(error))
+        flag = None if error.value is None else f"--{error.value.replace('_', '-')}"
+        say(str(error) if flag is None or flag in str(error) else f"{error} ({flag})")
         sys.exit(2)
     except Failed as error:
         say(str(error))

@@ -80,7 +80,7 @@ def run_telemetry(video: str | Path, out: str | Path, imu_topic: str | None = No
     (and image topic for frames.csv) are read instead (see run_bag_telemetry)."""
     if is_bag(Path(video)):
         if imu_topic is None:
-            raise InputError(f"{video} is a ROS bag: say which IMU topic to read")
+            raise InputError(f"{video} is a ROS bag: say which IMU topic to read", "imu_topic")
         return run_bag_telemetry(video, out, imu_topic, image_topic)
     out = Path(out)
     files = chapters_beside(Path(video))

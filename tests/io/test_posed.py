@@ -40,9 +40,9 @@ def test_a_poses_folder_gives_its_frames_measured_height_and_trusted_alignment(w
     assert np.allclose(posed.track.up, [0, 0, 1]) and posed.up_source == "the poses' gravity alignment"
     with pytest.raises(InputError, match="not both"):
         PosedRecording.open(Recording(path=walk / "images", trajectory=walk / "trajectory.tum"), walk)
-    with pytest.raises(InputError, match="21.4% off the 1.40 m"):
-        PosedRecording.open(poses=walk, height=1.1)
-    assert PosedRecording.open(poses=walk, height=1.1, accept_failed_checks=True).height == 1.1
+    with pytest.raises(InputError, match="28.6% off the 1.40 m"):
+        PosedRecording.open(poses=walk, height=1.0)
+    assert PosedRecording.open(poses=walk, height=1.0, accept_failed_checks=True).height == 1.0
 
 
 def test_a_height_far_from_the_measured_one_is_refused_unless_accepted():

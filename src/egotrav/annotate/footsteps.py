@@ -136,7 +136,8 @@ def for_poses(config: FootstepsConfig, posed: PosedRecording) -> FootstepsConfig
 
 def _require_height(config: FootstepsConfig) -> None:
     if config.height is None:
-        raise InputError("the camera height is needed for footsteps: give it in metres (no poses folder measured it)")
+        raise InputError("the camera height is needed for footsteps: give it in metres (no poses folder measured it)",
+                         "height")
 
 
 def write_footsteps(
