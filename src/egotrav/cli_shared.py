@@ -15,6 +15,8 @@ from rich.table import Table
 from egotrav.errors import Failed, InputError, Interrupted
 
 console = Console(stderr=True)
+#: The flags whose names are not those of the values they give (see InputError.value).
+FLAGS = {"calibration": "calib"}
 
 
 def described(model_name: str, field: str, stage: str | None = None, extra: str = "") -> str:
@@ -193,7 +195,7 @@ def run(app: typer.Typer) -> None:
         say(error.format_message())
         sys.exit(2)
     except InputError as error:
-        flag = None if error.value is None else f"--{error.value.replace('_', '-')}"
+        flag = None if error.value is None else f"--{FLAGS.get(error.value, error.value).replace('_', '-')}"
         say(str(error) if flag is None or flag in str(error) else f"{error} ({flag})")
         sys.exit(2)
     except Failed as error:

@@ -327,11 +327,12 @@ def run_annotate(posed: PosedRecording, out: Path, profile: Profile, *, select: 
 
 def _check_options(backend: str, workers: int, recording_name: str | None) -> None:
     if backend not in BACKENDS:
-        raise InputError(f"the backend must be one of {', '.join(BACKENDS)}, not {backend!r}")
+        raise InputError(f"the backend must be one of {', '.join(BACKENDS)}, not {backend!r}", "backend")
     if workers < 1:
-        raise InputError(f"the workers must be at least 1, not {workers}")
+        raise InputError(f"the workers must be at least 1, not {workers}", "workers")
     if recording_name is not None and not SAMPLE_ID.fullmatch(recording_name):
-        raise InputError(f"a recording name must be a plain name (letters, digits, _ . -), not {recording_name!r}")
+        raise InputError(f"a recording name must be a plain name (letters, digits, _ . -), not {recording_name!r}",
+                         "recording_name")
 
 
 def _same_inputs(writer: DatasetWriter, out: Path, inputs: dict, name: str) -> dict:

@@ -76,6 +76,8 @@ class PosedRecording:
         `recording` names. `height` is the camera height given by the user (refused when far from the one a
         poses folder measured, unless `accept_failed_checks`), `up` the world's up if the user knows it;
         `points` and `depth` the scene's points (a poses folder's points.ply when not given) and depth images."""
+        if height is not None and not (np.isfinite(height) and height > 0):
+            raise InputError(f"a camera height must be a finite number greater than 0 (metres), not {height}", "height")
         up = None if up is None else np.asarray(up, float) / np.linalg.norm(up)
         if poses is not None:
             if recording is not None and (recording.trajectory is not None or recording.calibration is not None):
@@ -85,7 +87,8 @@ class PosedRecording:
             raise InputError("no recording given: a video, image folder or bag, or a poses folder from egotrav poses")
         if recording.trajectory is None or recording.calibration is None:
             raise InputError("the recording's poses are missing: give a poses folder from egotrav poses, or a "
-                             "trajectory with a calibration")
+                             "trajectory with a calibration",
+                             "calibration" if recording.calibration is None else "trajectory")
         scene = {k: v for k, v in (("points", points), ("depth", depth)) if v is not None}
         return _from_files(recording.model_copy(update=scene), height, up)
 
@@ -95,7 +98,7 @@ def checked_height(given: float | None, measured: float | None, accept_failed_ch
     HEIGHT_TOLERANCE) is one sentence unless the user accepts it."""
     if given is None or measured is None:
         return measured if given is None else given
-    off = abs(given / measured - 1) if np.isfinite(given) and given > 0 else 0.0  # the config refuses the others
+    off = abs(given / measured - 1)
     if off > HEIGHT_TOLERANCE and not accept_failed_checks:
         raise InputError(f"a camera height of {given:g} m is {off:.1%} off the {measured:.2f} m the poses measured, "
                          "which moves every footstep off the walked path: leave it out to use theirs, or accept the "
@@ -196,7 +199,7 @@ class RGBDPoses:
         """`frames`: how many RGB-D frames the folder holds (poses pair with them by order, so KITTI's
         poses.txt needs no times.txt here); a trajectory that is a folder is an `egotrav poses` folder."""
         if rgbd.calibration is None:
-            raise InputError("the depth camera's intrinsics are missing: a calibration file is needed")
+            raise InputError("the depth camera's intrinsics are missing: a calibration file is needed", "calibration")
         camera = read_calibration(rgbd.calibration, rgbd.calibration_format, rgbd.camera).camera
         if rgbd.trajectory is None:
             return cls(camera, None)
