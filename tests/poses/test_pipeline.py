@@ -201,10 +201,10 @@ def test_other_frames_with_the_poses_must_keep_their_clock(phone_walk, gopro_pos
     clock (the folder read at twice the rate) every frame would meet the wrong pose, so that is refused."""
     folder, fps = phone_walk
     out, _ = gopro_poses
-    same = PosedRecording.open(Recording(path=folder / "frames", fps=fps), out).recording
+    same = PosesReport.read(out).applied_to(Recording(path=folder / "frames", fps=fps))
     assert same.path == folder / "frames" and same.trajectory == out / "trajectory.tum"
     with pytest.raises(InputError, match="does not keep its clock"):
-        PosedRecording.open(Recording(path=folder / "frames", fps=2 * fps), out)
+        PosesReport.read(out).applied_to(Recording(path=folder / "frames", fps=2 * fps))
 
 
 def test_a_bag_gives_frames_imu_and_its_mounting(gopro_video, gopro_poses, tmp_path):
