@@ -215,7 +215,7 @@ def test_a_bag_gives_frames_imu_and_its_mounting(gopro_video, gopro_poses, tmp_p
     result = egotrav("poses", bag, "--image-topic", "/camera/image_raw", "--imu-topic", "/imu/data",
                      "--out", tmp_path / "poses")
     assert result.returncode == 0, result.stderr
-    report = json.loads((tmp_path / "poses/poses.json").read_text())
+    report = PosesReport.read(tmp_path / "poses")
     assert report.scale_source == "imu" and "/tf_static imu_link -> camera_optical" in report.imu
     assert report.path_length_m == pytest.approx(gopro["path_length_m"], rel=0.05)
     assert report.recording.image_topic == "/camera/image_raw"
