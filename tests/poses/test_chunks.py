@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from egotrav.annotate.footsteps import PoseChunks, Posed, footsteps_in_frame, load_inputs, pose_chunks
+from egotrav.annotate.footsteps import PoseChunks, Posed, footsteps_in_frame, pose_chunks, for_poses
 from egotrav.camera import CameraModel
 from egotrav.config import FootstepsConfig, PosesConfig
 from egotrav.errors import InputError
@@ -14,7 +14,8 @@ from egotrav.geometry import make_pose
 from egotrav.io.recording import Recording
 from egotrav.io.trajectory import Trajectory, read_tum
 from egotrav.poses.pipeline import chunk_spans, run_poses
-from egotrav.poses.result import PosesResult, recording_from_poses
+from egotrav.io.posed import PosedRecording
+from egotrav.io.poses_report import PosesReport
 
 HEIGHT = 1.67  # the walk's camera height, as the issue measured it with
 SMALL_CHUNKS = {"chunk_seconds": 8.0, "chunk_overlap_seconds": 3.5}  # two chunks on the 10.5 s walk
@@ -72,11 +73,11 @@ def walk_poses(gopro_video, tmp_path_factory):
 
 def test_a_long_recording_is_mapped_in_chunks_and_merged(walk_poses):
     folder, whole, report = walk_poses
-    assert "chunks" not in whole and len(report["chunks"]) == 2
+    assert not whole.chunks and len(report.chunks) == 2
     saved = json.loads((folder / "chunked/poses.json").read_text())
     assert [c["span_s"][0] for c in saved["chunks"]] == [0.0, 4.5]
     for index, chunk in enumerate(saved["chunks"]):
-        own = PosesResult.read(folder / "chunked" / chunk["folder"])  # each chunk is a poses folder of its own
+        own = PosesReport.read(folder / "chunked" / chunk["folder"])  # each chunk is a poses folder of its own
         assert (folder / "chunked" / chunk["folder"] / "colmap/database.db").is_file()
         assert chunk["checks"] == json.loads((own.folder / "poses.json").read_text())["checks"]
         assert f"chunk {index:03d} registered_fraction" in saved["checks"]
@@ -86,8 +87,8 @@ def test_a_long_recording_is_mapped_in_chunks_and_merged(walk_poses):
         assert abs(junction["scale_ratio"] - 1) < 0.1  # each chunk's own height scale agrees with the next
     assert saved["checks"]["scale_along_track"]["passed"] and saved["failed_checks"] is None
     merged = read_tum(folder / "chunked/trajectory.tum")
-    assert len(merged.timestamps) == report["registered_keyframes"] == whole["registered_keyframes"]
-    assert report["path_length_m"] == pytest.approx(whole["path_length_m"], rel=0.05)
+    assert len(merged.timestamps) == report.registered_keyframes == whole.registered_keyframes
+    assert report.path_length_m == pytest.approx(whole.path_length_m, rel=0.05)
 
 
 def test_chunked_footsteps_match_the_unchunked_ones(walk_poses, tmp_path):
@@ -97,18 +98,17 @@ def test_chunked_footsteps_match_the_unchunked_ones(walk_poses, tmp_path):
     differences, counts = [], {}
     steps = {}
     for name in ("whole", "chunked"):
-        recording, height = recording_from_poses(folder / name, None, accept_failed_checks=False)
-        config = FootstepsConfig(height=height, horizon=3.0)
-        counts[name] = run_footsteps(recording, tmp_path / f"{name}.jsonl", config)
-        source, track, camera, _ = load_inputs(recording, config)
-        chunks = pose_chunks(recording, source, track, camera, config)
+        posed = PosedRecording.open(poses=folder / name)
+        config = FootstepsConfig(horizon=3.0)
+        counts[name] = run_footsteps(posed, tmp_path / f"{name}.jsonl", config)
+        chunks = pose_chunks(posed, for_poses(config, posed))
         steps[name] = {}
-        for index, t in enumerate(source.timestamps()):
-            posed = chunks.at(t)
-            if posed is not None:
-                steps[name][index] = footsteps_in_frame(posed.track, posed.camera, index, t, posed.config)
-    assert counts["chunked"]["with_pose"] == counts["whole"]["with_pose"] > 300
-    assert len(read_footsteps(tmp_path / "chunked.jsonl")) == counts["chunked"]["with_pose"]
+        for index, t in enumerate(posed.source.timestamps()):
+            chunk = chunks.at(t)
+            if chunk is not None:
+                steps[name][index] = footsteps_in_frame(chunk.track, chunk.camera, index, t, chunk.config)
+    assert counts["chunked"].with_pose == counts["whole"].with_pose > 300
+    assert len(read_footsteps(tmp_path / "chunked.jsonl")) == counts["chunked"].with_pose
     for index, whole in steps["whole"].items():
         chunked = steps["chunked"][index]
         shared, here, there = np.intersect1d(whole.times, chunked.times, return_indices=True)
@@ -120,11 +120,10 @@ def test_chunked_footsteps_match_the_unchunked_ones(walk_poses, tmp_path):
 
 def test_a_horizon_longer_than_the_overlap_is_refused(walk_poses):
     folder, _, _ = walk_poses
-    recording, height = recording_from_poses(folder / "chunked", None, accept_failed_checks=False)
-    config = FootstepsConfig(height=height, horizon=4.5)
-    source, track, camera, _ = load_inputs(recording, config)
+    posed = PosedRecording.open(poses=folder / "chunked")
+    config = FootstepsConfig(height=posed.height, horizon=4.5)
     with pytest.raises(InputError, match="overlapping by 3.5 s, shorter than the footsteps' horizon of 4.5 s"):
-        pose_chunks(recording, source, track, camera, config)
+        pose_chunks(posed, config)
 
 
 def test_chunked_labels_match_the_unchunked_ones(walk_poses, tmp_path):
@@ -137,11 +136,9 @@ def test_chunked_labels_match_the_unchunked_ones(walk_poses, tmp_path):
     (tmp_path / "frames.txt").write_text("60\n200\n")  # one in each chunk
     labels = {}
     for name in ("whole", "chunked"):
-        recording, height = recording_from_poses(folder / name, None, accept_failed_checks=False)
-        profile = load_profile("urban")
-        profile = profile.model_copy(update={"footsteps": profile.footsteps.model_copy(update={"height": height})})
-        summary = run_annotate(recording, tmp_path / name, profile, select=f"list:{tmp_path / 'frames.txt'}")
-        assert summary["written"] == 2
+        summary = run_annotate(PosedRecording.open(poses=folder / name), tmp_path / name, load_profile("urban"),
+                               select=f"list:{tmp_path / 'frames.txt'}")
+        assert summary.written == 2
         labels[name] = [cv2.imread(str(tmp_path / name / f"labels/frame_{frame:06d}.png"), cv2.IMREAD_GRAYSCALE) > 127
                         for frame in (60, 200)]
     for whole, chunked in zip(labels["whole"], labels["chunked"]):
@@ -162,12 +159,12 @@ def kitti_chunks(data_dir, tmp_path_factory):
 
 def test_a_finished_chunk_is_never_mapped_again(kitti_chunks):
     recording, config, arguments, out, report = kitti_chunks
-    assert len(report["chunks"]) == 3 and report["failed_checks"] is None
+    assert len(report.chunks) == 3 and report.failed_checks is None
     logs = sorted((out / "local/chunks").glob("*/colmap/colmap.log"))
     stamps = [log.stat().st_mtime_ns for log in logs]
     again = run_poses(recording, out / "local", config, **arguments)
     assert [log.stat().st_mtime_ns for log in logs] == stamps and len(stamps) == 3
-    assert again["chunks"] == report["chunks"] and again["junctions"] == report["junctions"]
+    assert again.chunks == report.chunks and again.junctions == report.junctions
     # A chunk whose record of its settings does not match is mapped again, and only that one.
     (out / "local/chunks/002/chunk.json").write_text("{}")
     run_poses(recording, out / "local", config, **arguments)
@@ -183,8 +180,8 @@ def test_ray_maps_the_same_chunks(kitti_chunks):
         on_ray = run_poses(recording, out / "ray", config, backend="ray", **arguments)
     finally:
         ray.shutdown()
-    assert [c["registered_keyframes"] for c in on_ray["chunks"]] == [c["registered_keyframes"] for c in report["chunks"]]
-    for chunk in report["chunks"]:  # poses repeat byte for byte (test_repeatable.py), in a Ray worker too
+    assert [c["registered_keyframes"] for c in on_ray.chunks] == [c["registered_keyframes"] for c in report.chunks]
+    for chunk in report.chunks:  # poses repeat byte for byte (test_repeatable.py), in a Ray worker too
         local, remote = ((out / name / chunk["folder"] / "trajectory.tum").read_bytes() for name in ("local", "ray"))
         assert local == remote, chunk["folder"]
     assert (out / "local/trajectory.tum").read_bytes() == (out / "ray/trajectory.tum").read_bytes()

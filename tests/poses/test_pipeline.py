@@ -20,7 +20,8 @@ from egotrav.io.recording import Recording
 from egotrav.io.trajectory import read_kitti, read_tum
 from egotrav.io.video import VideoFrames, write_video
 from egotrav.poses.pipeline import run_poses
-from egotrav.poses.result import PosesResult, recording_from_poses
+from egotrav.io.posed import PosedRecording
+from egotrav.io.poses_report import PosesReport
 
 from ..test_cli import assert_one_sentence, egotrav
 
@@ -56,14 +57,14 @@ def kitti_poses(kitti_dir, tmp_path_factory):
 
 def test_kitti_at_default_flags_is_metric_and_matches_ground_truth(kitti_poses, kitti_dir):
     out, report = kitti_poses
-    assert report["registered_keyframes"] == report["total_keyframes"] == 11  # a short clip takes every frame
+    assert report.registered_keyframes == report.total_keyframes == 11  # a short clip takes every frame
     ate, scale_error, _ = errors_against_truth(out, kitti_dir)
     assert ate < 0.01 and abs(scale_error) < 0.03  # measured 0.17 % of the path and +0.52 %
     ours = read_tum(out / "trajectory.tum")
     # World z is up: the car drives level, its median height over the fitted ground plane is the given 1.65 m.
     assert np.ptp(ours.positions[:, 2]) < 0.1 and np.median(ours.positions[:, 2]) == pytest.approx(1.65, abs=0.02)
     assert np.abs(ours.poses[:, 2, 2]).max() < 0.05  # the optical axis stays horizontal
-    assert report["failed_checks"] is None and report["mapper"] == "incremental"
+    assert report.failed_checks is None and report.mapper == "incremental"
 
 
 def test_a_poses_folder_says_how_it_was_made(kitti_poses, kitti_dir):
@@ -79,26 +80,26 @@ def test_a_poses_folder_says_how_it_was_made(kitti_poses, kitti_dir):
     assert (out / "points.ply").read_text().startswith("ply\nformat ascii 1.0\nelement vertex")
     assert cv2.imread(str(out / "trajectory.png")) is not None
     # A later verb needs only the folder: the frames, their clock and the height come with it.
-    recording, height = recording_from_poses(out, None, accept_failed_checks=False)
-    assert recording.times == (kitti_dir / "times.txt").resolve() and height == KITTI_HEIGHT
+    posed = PosedRecording.open(poses=out)
+    assert posed.recording.times == (kitti_dir / "times.txt").resolve() and posed.height == KITTI_HEIGHT
 
 
 def test_kitti_turn_at_default_flags(data_dir, tmp_path):
     folder = data_dir / "kitti_turn"
     report = run_poses(kitti_recording(folder), tmp_path, PosesConfig(), calib=folder / "calib.txt", height=KITTI_HEIGHT)
-    assert report["registered_keyframes"] >= 0.95 * report["total_keyframes"]
+    assert report.registered_keyframes >= 0.95 * report.total_keyframes
     ate, scale_error, _ = errors_against_truth(tmp_path, folder)
     assert ate < 0.01 and abs(scale_error) < 0.03  # measured 0.69 % of the path and -0.28 %
-    assert report["failed_checks"] is None
+    assert report.failed_checks is None
 
 
 def test_the_global_mapper_takes_over_when_the_incremental_one_cannot_start(kitti_dir, tmp_path):
     # Six keyframes of a straight drive: the incremental mapper finds no initial pair, the global one maps them.
     config = PosesConfig(min_keyframes=3, retry_keyframe_factor=1)
     report = run_poses(kitti_recording(kitti_dir), tmp_path, config, calib=kitti_dir / "calib.txt", height=KITTI_HEIGHT)
-    assert report["total_keyframes"] == 6 and report["registered_keyframes"] == 6
-    assert report["mapper"] == "global" and "not acceptable" in report["mapper_reason"]
-    assert report["keyframe_retry"] is None
+    assert report.total_keyframes == 6 and report.registered_keyframes == 6
+    assert report.mapper == "global" and "not acceptable" in report.mapper_reason
+    assert report.keyframe_retry is None
     assert errors_against_truth(tmp_path, kitti_dir)[2] < 0.01  # the shape; six frames give a weaker scale (5 %)
 
 
@@ -107,8 +108,8 @@ def test_denser_keyframes_are_tried_before_another_mapper(kitti_dir, tmp_path):
     # (one seed each: the six fail with every seed).
     config = PosesConfig(min_keyframes=3, mapping_attempts=1)
     report = run_poses(kitti_recording(kitti_dir), tmp_path, config, calib=kitti_dir / "calib.txt", height=KITTI_HEIGHT)
-    assert report["mapper"] == "incremental" and report["total_keyframes"] == report["registered_keyframes"] == 11
-    retry = report["keyframe_retry"]
+    assert report.mapper == "incremental" and report.total_keyframes == report.registered_keyframes == 11
+    retry = report.keyframe_retry
     assert retry["keyframes_per_second"] == 10.0 and retry["reason"].startswith("incremental 0/6")
     assert "retried on 11 denser keyframes" in retry["reason"]
     assert json.loads((tmp_path / "poses.json").read_text())["keyframe_retry"] == retry
@@ -139,7 +140,7 @@ def test_a_failed_check_is_written_said_and_refused_downstream(kitti_dir, tmp_pa
                      kitti_dir / "calib.txt", "--height", 3, "--out", tmp_path / "poses")
     assert_one_sentence(result, "camera_height 3 m", "0.8-2.2 m")
     assert (tmp_path / "poses/trajectory.tum").is_file()
-    assert PosesResult.read(tmp_path / "poses").checks["camera_height"].passed is False
+    assert PosesReport.read(tmp_path / "poses").checks["camera_height"].passed is False
     footsteps = ["footsteps", "--poses", tmp_path / "poses", "--out", tmp_path / "f.jsonl"]
     assert_one_sentence(egotrav(*footsteps), "failed 1 self-check", "--accept-failed-checks")
     assert_one_sentence(egotrav("annotate", "--poses", tmp_path / "poses", "--out", tmp_path / "data"),
@@ -186,11 +187,11 @@ def test_a_walk_without_telemetry_gets_the_imu_runs_length_from_its_height(phone
     _, imu_run = gopro_poses
     recording = Recording(path=folder / "frames", fps=fps) if as_folder else Recording(path=folder / "walk.mp4")
     report = run_poses(recording, tmp_path, PosesConfig(), height=imu_run["camera_height_m"])
-    assert report["registered_keyframes"] >= 0.95 * report["total_keyframes"]
+    assert report.registered_keyframes >= 0.95 * report.total_keyframes
     # Measured +2.6 % (video) and +1.3 % (image folder) against the IMU run: another encoding gives other
     # features, so the lengths differ by more than the repeatability of one input.
-    assert report["path_length_m"] == pytest.approx(imu_run["path_length_m"], rel=0.05)
-    assert report["failed_checks"] is None and report["imu"] == "none"
+    assert report.path_length_m == pytest.approx(imu_run["path_length_m"], rel=0.05)
+    assert report.failed_checks is None and report.imu == "none"
     ours = read_tum(tmp_path / "trajectory.tum")
     assert np.ptp(ours.positions[:, 2]) < 0.2  # level over the flat sidewalk
 
@@ -200,10 +201,10 @@ def test_other_frames_with_the_poses_must_keep_their_clock(phone_walk, gopro_pos
     clock (the folder read at twice the rate) every frame would meet the wrong pose, so that is refused."""
     folder, fps = phone_walk
     out, _ = gopro_poses
-    same, _ = recording_from_poses(out, Recording(path=folder / "frames", fps=fps), accept_failed_checks=False)
+    same = PosesReport.read(out).applied_to(Recording(path=folder / "frames", fps=fps))
     assert same.path == folder / "frames" and same.trajectory == out / "trajectory.tum"
     with pytest.raises(InputError, match="does not keep its clock"):
-        recording_from_poses(out, Recording(path=folder / "frames", fps=2 * fps), accept_failed_checks=False)
+        PosesReport.read(out).applied_to(Recording(path=folder / "frames", fps=2 * fps))
 
 
 def test_a_bag_gives_frames_imu_and_its_mounting(gopro_video, gopro_poses, tmp_path):
@@ -214,10 +215,10 @@ def test_a_bag_gives_frames_imu_and_its_mounting(gopro_video, gopro_poses, tmp_p
     result = egotrav("poses", bag, "--image-topic", "/camera/image_raw", "--imu-topic", "/imu/data",
                      "--out", tmp_path / "poses")
     assert result.returncode == 0, result.stderr
-    report = json.loads((tmp_path / "poses/poses.json").read_text())
-    assert report["scale_source"] == "imu" and "/tf_static imu_link -> camera_optical" in report["imu"]
-    assert report["path_length_m"] == pytest.approx(gopro["path_length_m"], rel=0.05)
-    assert report["recording"]["image_topic"] == "/camera/image_raw"
+    report = PosesReport.read(tmp_path / "poses")
+    assert report.scale_source == "imu" and "/tf_static imu_link -> camera_optical" in report.imu
+    assert report.path_length_m == pytest.approx(gopro["path_length_m"], rel=0.05)
+    assert report.recording.image_topic == "/camera/image_raw"
     # The topics are remembered: footsteps read the bag from the poses folder alone.
     footsteps = egotrav("footsteps", "--poses", tmp_path / "poses", "--out", tmp_path / "f.jsonl")
     assert footsteps.returncode == 0, footsteps.stderr
@@ -241,8 +242,7 @@ def test_gopro_footsteps_land_on_the_hand_labelled_sidewalk(gopro_poses, data_di
     from egotrav.config import FootstepsConfig
 
     out, _ = gopro_poses
-    recording, height = recording_from_poses(out, None, accept_failed_checks=False)
-    run_footsteps(recording, tmp_path / "footsteps.jsonl", FootstepsConfig(height=height, horizon=3.0))
+    run_footsteps(PosedRecording.open(poses=out), tmp_path / "footsteps.jsonl", FootstepsConfig(horizon=3.0))
     records = {r["frame"]: r for r in read_footsteps(tmp_path / "footsteps.jsonl")}
     for frame in (60, 200):
         label = cv2.imread(str(data_dir / f"gopro_max_walk/labels/labels/frame_{frame:03d}.png"), cv2.IMREAD_GRAYSCALE)
@@ -273,11 +273,9 @@ def test_gopro_automatic_labels_against_the_hand_labels(gopro_poses, data_dir, t
 
     out, _ = gopro_poses
     (tmp_path / "frames.txt").write_text("60\n200\n")
-    recording, height = recording_from_poses(out, None, accept_failed_checks=False)
-    profile = load_profile("urban")
-    profile = profile.model_copy(update={"footsteps": profile.footsteps.model_copy(update={"height": height})})
-    summary = run_annotate(recording, tmp_path / "data", profile, select=f"list:{tmp_path / 'frames.txt'}")
-    assert summary["written"] == 2
+    summary = run_annotate(PosedRecording.open(poses=out), tmp_path / "data", load_profile("urban"),
+                           select=f"list:{tmp_path / 'frames.txt'}")
+    assert summary.written == 2
     for frame in (60, 200):
         truth = cv2.imread(str(data_dir / f"gopro_max_walk/labels/labels/frame_{frame:03d}.png"), cv2.IMREAD_GRAYSCALE)
         label = cv2.imread(str(tmp_path / f"data/labels/frame_{frame:06d}.png"), cv2.IMREAD_GRAYSCALE) > 127
