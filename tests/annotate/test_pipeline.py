@@ -68,7 +68,7 @@ def test_a_killed_run_resumes_where_it_stopped(walk_folder, tmp_path, monkeypatc
     assert summary.done_before == batches[0] == profile().prompt.batch_size
     fresh = annotate(walk_folder, tmp_path / "fresh", select="every:2")
     assert_same_dataset(tmp_path / "data", tmp_path / "fresh")
-    assert fresh["done_before"] == 0
+    assert fresh.done_before == 0
 
 
 def assert_same_dataset(first, second):
@@ -116,7 +116,7 @@ def test_an_unreadable_frame_is_a_recorded_skip(walk_folder, tmp_path):
     shutil.copytree(walk_folder, folder)
     (folder / "images" / "000003.png").write_bytes(b"not a png")
     summary = annotate(folder, tmp_path / "data", select="every:3")
-    assert summary["decode error"] == 1
+    assert summary.outcomes["decode error"] == 1
     skips = [json.loads(line) for line in (tmp_path / "data/skips.jsonl").read_text().splitlines()]
     assert {"id": "frame_000003", "reason": "decode error"}.items() <= skips[0].items()
 
@@ -171,7 +171,7 @@ def test_a_bad_depth_image_mid_run_is_a_recorded_skip(walk_folder, tmp_path):
     (depth / "000006.png").write_bytes(b"not a png")
     recording = walk_recording(walk_folder).model_copy(update={"depth": depth})
     summary = run_annotate(PosedRecording.open(recording), tmp_path / "data", profile(), select="every:3")
-    assert summary["depth image of another size"] == 1 and summary["depth image unreadable"] == 1
+    assert summary.outcomes["depth image of another size"] == 1 and summary.outcomes["depth image unreadable"] == 1
     skips = {line["id"]: line["reason"] for line in map(json.loads, (tmp_path / "data/skips.jsonl").read_text().splitlines())}
     assert skips["frame_000003"] == "depth image of another size" and skips["frame_000006"] == "depth image unreadable"
     written = (tmp_path / "data/manifest.jsonl").read_text()

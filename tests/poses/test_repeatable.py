@@ -47,7 +47,7 @@ def test_the_global_mapper_repeats_beside_a_busy_cpu(kitti_dir, tmp_path):
     first = run_poses(recording, tmp_path / "first", config, calib=calib, height=1.65)
     with busy_cpu():
         run_poses(recording, tmp_path / "again", config, calib=calib, height=1.65)
-    assert first["mapper"] == "global"
+    assert first.mapper == "global"
     for name in ("trajectory.tum", "points.ply"):
         assert (tmp_path / "first" / name).read_bytes() == (tmp_path / "again" / name).read_bytes(), name
 
