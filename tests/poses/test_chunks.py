@@ -19,6 +19,9 @@ from egotrav.io.poses_report import PosesReport
 
 HEIGHT = 1.67  # the walk's camera height, as the issue measured it with
 SMALL_CHUNKS = {"chunk_seconds": 8.0, "chunk_overlap_seconds": 3.5}  # two chunks on the 10.5 s walk
+#: No denser-keyframe retry: on this copy every mapping retried at twice the keyframes and the fixture took
+#: 941 s; what is measured here is what the chunking changes, the same settings on both sides.
+NO_RETRY = {"retry_keyframe_factor": 1}
 
 
 def test_chunks_overlap_by_the_overlap_and_the_last_runs_to_the_end():
@@ -66,8 +69,8 @@ def walk_poses(gopro_video, tmp_path_factory):
     lens = CameraModel(286.67, 286.67, 320.0, 180.0, "kannala_brandt", (0.0577, -0.0015, 0.0, 0.0), width=640, height=360)
     write_orbslam3(folder / "camera.yaml", Calibration(lens), fps=video.fps)
     recording, given = Recording(path=folder / "walk.mp4"), {"height": HEIGHT, "calib": folder / "camera.yaml"}
-    whole = run_poses(recording, folder / "whole", PosesConfig(), **given)
-    chunked = run_poses(recording, folder / "chunked", PosesConfig(**SMALL_CHUNKS), **given)
+    whole = run_poses(recording, folder / "whole", PosesConfig(**NO_RETRY), **given)
+    chunked = run_poses(recording, folder / "chunked", PosesConfig(**SMALL_CHUNKS, **NO_RETRY), **given)
     return folder, whole, chunked
 
 
