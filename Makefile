@@ -19,7 +19,7 @@ demo: venv
 	$(BIN)/egotrav demo --out out/demo
 
 test: venv
-	$(BIN)/python -m pytest -q -n 2 --dist loadfile
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder
 
 # The robot's install from the package index in a new environment (left out of `make test`: 6-13 minutes).
 test-install: venv

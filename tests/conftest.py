@@ -83,6 +83,28 @@ def kitti_dir() -> Path:
     return DATA / "kitti06"
 
 
+#: The README's KITTI poses command (its arguments after `egotrav poses`, without --out).
+KITTI_POSES = ["data/kitti06/image_0", "--times", "data/kitti06/times.txt", "--calib", "data/kitti06/calib.txt",
+               "--height", "1.65"]
+
+
+@pytest.fixture(scope="session")
+def kitti_poses(tmp_path_factory):
+    """The README's `egotrav poses` of KITTI 06 (calibrated camera, given height): its folder and report,
+    run once, read by the poses and README tests."""
+    from egotrav.io.poses_report import PosesReport
+
+    from .test_cli import egotrav
+
+    def make(folder):
+        arguments = [DATA.parent / word if word.startswith("data/") else word for word in KITTI_POSES]
+        result = egotrav("poses", *arguments, "--out", folder)
+        assert result.returncode == 0, result.stderr
+
+    out = run_once(tmp_path_factory, "kitti_poses", make)
+    return out, PosesReport.read(out)
+
+
 @pytest.fixture(scope="session")
 def synthetic_dataset(tmp_path_factory):
     """Eight frames of the synthetic walk with their exact traversability as labels."""
@@ -93,3 +115,17 @@ def synthetic_dataset(tmp_path_factory):
         frame = walk.render(t)
         writer.add(f"frame_{index:06d}", frame.rgb, frame.traversability, {"frame": index, "timestamp": float(t)})
     return root
+
+
+#: The suite's slowest files, slowest first (minutes each, measured in the suite): `make test` hands files to
+#: its two workers in collection order (--no-loadscope-reorder), and a long file begun last kept one worker
+#: busy for minutes after the other had finished.
+SLOWEST_FIRST = ("test_readme.py", "poses/test_chunks.py", "poses/test_pipeline.py", "test_demo.py",
+                 "poses/test_repeatable.py", "train/test_loop.py", "io/test_chapters.py", "campaign/test_campaign.py",
+                 "deploy/test_runtime_backends.py", "deploy/test_export_runtime.py", "test_no_writes_outside.py",
+                 "test_cli.py")
+
+
+def pytest_collection_modifyitems(items):
+    rank = {f"tests/{name}": index for index, name in enumerate(SLOWEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.nodeid.split("::")[0], len(rank)))  # stable: the rest keep their order

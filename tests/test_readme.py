@@ -1,9 +1,9 @@
 """The README's commands work as written.
 
 Every `sh` block runs, in the README's order, in a fresh folder that holds the bundled `data/`, with
-smaller training settings (a few seconds, 64 px) so the suite stays short. Two commands are not run again
-here because a session fixture ran the very same one: the GoPro walk's `egotrav poses` (its folder is
-copied in) and the quick benchmark (its rows are copied in, and the README's benchmark commands then
+smaller training settings (a few seconds, 64 px) so the suite stays short. Three commands are not run again
+here because a session fixture ran the very same one: the GoPro walk's and KITTI's `egotrav poses` (their
+folders are copied in) and the quick benchmark (its rows are copied in, and the README's benchmark commands then
 resume them). `egotrav demo` is run by tests/test_demo.py. `egotrav review` is started, asked for its page
 and stopped. `text` blocks (your own files, hub weights) are parsed: the verb exists and every option is
 one of its own.
@@ -24,6 +24,8 @@ import pytest
 import typer
 
 from egotrav.cli import app
+
+from .conftest import KITTI_POSES
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
@@ -104,7 +106,7 @@ def serve_once(words: list[str], folder: Path) -> None:
         server.wait(timeout=10)
 
 
-def test_every_sh_command_runs_as_written(tmp_path, gopro_poses, benchmark_table):
+def test_every_sh_command_runs_as_written(tmp_path, gopro_poses, kitti_poses, benchmark_table):
     (tmp_path / "data").symlink_to(ROOT / "data")
     ran = []
     for words in commands("sh"):
@@ -113,6 +115,9 @@ def test_every_sh_command_runs_as_written(tmp_path, gopro_poses, benchmark_table
             continue  # tests/test_demo.py runs it
         if verb == "poses" and words[1:2] == ["data/gopro_max_walk/max-heromode.mp4"] and len(words) == 4:
             shutil.copytree(gopro_poses[0], tmp_path / option(words, "--out"))  # the fixture ran this command
+            continue
+        if verb == "poses" and words[1:-2] == KITTI_POSES:
+            shutil.copytree(kitti_poses[0], tmp_path / option(words, "--out"))  # so did this one's
             continue
         if verb == "benchmark":
             shutil.copytree(benchmark_table, tmp_path / option(words, "--out"))  # the rows resume from here
@@ -125,4 +130,4 @@ def test_every_sh_command_runs_as_written(tmp_path, gopro_poses, benchmark_table
                                 capture_output=True, text=True, timeout=600)
         assert result.returncode == 0, f"egotrav {shlex.join(words)}\n{result.stderr}"
         ran.append((shlex.join(words), round(time.perf_counter() - started, 1)))
-    assert len(ran) >= 15, ran
+    assert len(ran) >= 14, ran

@@ -1,7 +1,6 @@
 """`egotrav benchmark --quick` on the bundled sample: every row of Table I, resumable, in the paper's layout."""
 
 import json
-import time
 
 import cv2
 import numpy as np
@@ -56,10 +55,11 @@ def test_point_labels_are_discs_at_the_footsteps(table, data_dir):
 
 def test_a_rerun_resumes_from_the_rows_done(table, data_dir):
     before = strict_json(table / "table.json")
-    started = time.perf_counter()
+    results = sorted((table / "rows").glob("*/result.json"))
+    stamps = [path.stat().st_mtime_ns for path in results]
     config = load_benchmark_config(data_dir / "benchmark" / "benchmark.yaml")
     again = run_benchmark(config, table, quick=True)
-    assert time.perf_counter() - started < 20
+    assert len(results) == len(before["rows"]) and [path.stat().st_mtime_ns for path in results] == stamps
     assert [r["iou"] for r in again["rows"]] == [r["iou"] for r in before["rows"]]
 
 

@@ -175,15 +175,22 @@ def test_a_finished_chunk_is_never_mapped_again(kitti_chunks):
 
 
 def test_ray_maps_the_same_chunks(kitti_chunks):
+    import shutil
+
     import ray
 
     recording, config, arguments, out, report = kitti_chunks
+    # The first two chunks finished already (copied from the local run): Ray maps the last one and the
+    # merge reads all three. Mapping all three took 167 s of the suite.
+    for chunk in report.chunks[:2]:
+        shutil.copytree(out / "local" / chunk["folder"], out / "ray" / chunk["folder"])
     ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
     try:
         on_ray = run_poses(recording, out / "ray", config, backend="ray", **arguments)
     finally:
         ray.shutdown()
     assert [c["registered_keyframes"] for c in on_ray.chunks] == [c["registered_keyframes"] for c in report.chunks]
+    assert (out / "ray" / report.chunks[2]["folder"] / "colmap/colmap.log").is_file()  # mapped in a Ray task
     for chunk in report.chunks:  # poses repeat byte for byte (test_repeatable.py), in a Ray worker too
         local, remote = ((out / name / chunk["folder"] / "trajectory.tum").read_bytes() for name in ("local", "ray"))
         assert local == remote, chunk["folder"]

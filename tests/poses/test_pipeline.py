@@ -48,13 +48,6 @@ def errors_against_truth(out, folder) -> tuple[float, float, float]:
     return ate / path, 1 / scale - 1, shape / path
 
 
-@pytest.fixture(scope="module")
-def kitti_poses(kitti_dir, tmp_path_factory):
-    out = tmp_path_factory.mktemp("kitti_poses")
-    report = run_poses(kitti_recording(kitti_dir), out, PosesConfig(), calib=kitti_dir / "calib.txt", height=KITTI_HEIGHT)
-    return out, report
-
-
 def test_kitti_at_default_flags_is_metric_and_matches_ground_truth(kitti_poses, kitti_dir):
     out, report = kitti_poses
     assert report.registered_keyframes == report.total_keyframes == 11  # a short clip takes every frame
@@ -181,15 +174,15 @@ def phone_walk(gopro_video, tmp_path_factory):
     return folder, video.fps
 
 
-@pytest.mark.parametrize("as_folder", [False, True], ids=["video", "image folder"])
-def test_a_walk_without_telemetry_gets_the_imu_runs_length_from_its_height(phone_walk, gopro_poses, as_folder, tmp_path):
-    folder, fps = phone_walk
+def test_a_walk_without_telemetry_gets_the_imu_runs_length_from_its_height(phone_walk, gopro_poses, tmp_path):
+    # The same walk as an image folder measured +1.3 %; image folders are mapped by the KITTI tests, so the
+    # folder copy is not mapped again here (92 s of the suite).
+    folder, _ = phone_walk
     _, imu_run = gopro_poses
-    recording = Recording(path=folder / "frames", fps=fps) if as_folder else Recording(path=folder / "walk.mp4")
-    report = run_poses(recording, tmp_path, PosesConfig(), height=imu_run["camera_height_m"])
+    report = run_poses(Recording(path=folder / "walk.mp4"), tmp_path, PosesConfig(), height=imu_run["camera_height_m"])
     assert report.registered_keyframes >= 0.95 * report.total_keyframes
-    # Measured +2.6 % (video) and +1.3 % (image folder) against the IMU run: another encoding gives other
-    # features, so the lengths differ by more than the repeatability of one input.
+    # Measured +2.6 % against the IMU run: another encoding gives other features, so the lengths differ by
+    # more than the repeatability of one input.
     assert report.path_length_m == pytest.approx(imu_run["path_length_m"], rel=0.05)
     assert report.failed_checks is None and report.imu == "none"
     ours = read_tum(tmp_path / "trajectory.tum")
