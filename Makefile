@@ -18,7 +18,11 @@ $(STAMP): pyproject.toml requirements.lock
 demo: venv
 	$(BIN)/egotrav demo --out out/demo
 
+# Lint, format and type checks first (seconds), then the tests (minutes).
 test: venv
+	$(BIN)/ruff check src
+	$(BIN)/ruff format --check src
+	$(BIN)/mypy
 	$(BIN)/python -m pytest -q -n 2 --dist loadfile
 
 # The robot's install from the package index in a new environment (left out of `make test`: 6-13 minutes).
