@@ -19,10 +19,33 @@ import typer
 from rich.console import Console
 
 from egotrav import __version__, cli_robot
-from egotrav.cli_shared import (AcceptFailed, Calib, CalibFormat, CameraIndex, FootstepHeight, Fps, Frames,
-                                ImageTopic, ImuTopic, PosesDir, Profile, RecordingArg, Times, Trajectory,
-                                TrajectoryFormat, described, one_of, overlays_folder, posed_recording, make_recording,
-                                run, stage_config, table, up_vector, validated)
+from egotrav.cli_shared import (
+    AcceptFailed,
+    Calib,
+    CalibFormat,
+    CameraIndex,
+    FootstepHeight,
+    Fps,
+    Frames,
+    ImageTopic,
+    ImuTopic,
+    PosesDir,
+    Profile,
+    RecordingArg,
+    Times,
+    Trajectory,
+    TrajectoryFormat,
+    described,
+    make_recording,
+    one_of,
+    overlays_folder,
+    posed_recording,
+    run,
+    stage_config,
+    table,
+    up_vector,
+    validated,
+)
 from egotrav.errors import Failed, InputError
 from egotrav.io.lock import claimed
 

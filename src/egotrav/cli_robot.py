@@ -6,11 +6,25 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated, Optional
 
-from rich.console import Console
 import typer
+from rich.console import Console
 
-from egotrav.cli_shared import (Backend, Calib, CalibFormat, Precision, Profile, Trajectory, TrajectoryFormat,
-                                described, make_recording, one_of, recording_help, stage_config, table, up_vector)
+from egotrav.cli_shared import (
+    Backend,
+    Calib,
+    CalibFormat,
+    Precision,
+    Profile,
+    Trajectory,
+    TrajectoryFormat,
+    described,
+    make_recording,
+    one_of,
+    recording_help,
+    stage_config,
+    table,
+    up_vector,
+)
 from egotrav.errors import InputError
 from egotrav.io.lock import claimed
 

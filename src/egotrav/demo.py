@@ -33,14 +33,14 @@ from egotrav.evaluate.labels import run_labels_convert
 from egotrav.evaluate.report import run_evaluate
 from egotrav.files import finite, read_json, write_json
 from egotrav.io.dataset import copy_subset
-from egotrav.page import write_report
 from egotrav.io.posed import PosedRecording
 from egotrav.io.poses_report import PosesReport
 from egotrav.io.recording import Recording
 from egotrav.io.video import VideoFrames
+from egotrav.page import write_report
 from egotrav.poses.pipeline import run_poses
-from egotrav.telemetry import run_telemetry
 from egotrav.results import StageReport
+from egotrav.telemetry import run_telemetry
 from egotrav.train.loop import TrainReport, run_train
 
 #: The repository's bundled sample data (see data/README.md for sources and licences).

@@ -12,10 +12,10 @@ from pathlib import Path
 import numpy as np
 
 from egotrav.errors import InputError
+from egotrav.files import write_json
 from egotrav.geometry import gps_to_local
 from egotrav.io.chapters import ChapterFrames, chapters_beside
 from egotrav.io.gopro import GoProTelemetry, gyro_gravity_residual, read_gopro_telemetry, read_recording_telemetry
-from egotrav.files import write_json
 from egotrav.io.imu import timed_columns, write_csv, write_imu_csv
 from egotrav.io.rosbag import BagFrames, is_bag, read_bag_imu
 from egotrav.viz import plot_telemetry

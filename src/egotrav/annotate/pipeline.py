@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from egotrav.annotate import confidence, scene
-from egotrav.annotate.footsteps import PoseChunks, Posed, footsteps_in_frame, pose_chunks, for_poses
+from egotrav.annotate.footsteps import PoseChunks, Posed, footsteps_in_frame, for_poses, pose_chunks
 from egotrav.annotate.prompt import extended_track, filter_proposals, load_segmenter, walked_corridor
 from egotrav.annotate.refine import apply_rule
 from egotrav.annotate.semantic import load_semantic

@@ -14,6 +14,7 @@ from egotrav.io.poses_report import PosesReport
 from egotrav.io.recording import Recording
 from egotrav.poses.pipeline import run_poses
 
+
 def duration(path: Path, settings: Settings) -> float:
     """The recording's length in seconds (first to last frame), from its clock alone."""
     times = recording(path, settings).frames().timestamps()

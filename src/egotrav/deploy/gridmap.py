@@ -19,8 +19,8 @@ import numpy as np
 
 from egotrav.camera import CameraModel
 from egotrav.config import MapConfig
-from egotrav.errors import InputError
 from egotrav.deploy.mapfile import Grid, MapFile
+from egotrav.errors import InputError
 from egotrav.geometry import fit_ground_plane, rotation_between
 
 #: Layers saved in map.npz; the first five are the accumulated ones, the rest are derived from them.

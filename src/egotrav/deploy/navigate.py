@@ -14,13 +14,13 @@ import numpy as np
 
 from egotrav.config import MapConfig, PlanConfig, dump_config
 from egotrav.deploy.gridmap import LAYERS, GridMap, level_camera_pose
-from egotrav.io.depth import read_depth
 from egotrav.deploy.gridmap import ground_up as ground_up_of
 from egotrav.deploy.mapfile import MapFile
 from egotrav.deploy.planner import goal_ahead, plan_path
 from egotrav.errors import InputError
-from egotrav.geometry import invert_pose
 from egotrav.files import write_json
+from egotrav.geometry import invert_pose
+from egotrav.io.depth import read_depth
 from egotrav.io.imu import write_csv
 from egotrav.io.posed import RGBDPoses
 from egotrav.io.recording import Recording

@@ -14,8 +14,8 @@ import cv2
 import numpy as np
 
 from egotrav.errors import InputError
-from egotrav.files import write_json, write_text
 from egotrav.evaluate.metrics import IGNORE, NON_TRAVERSABLE, TRAVERSABLE, Counts
+from egotrav.files import write_json, write_text
 from egotrav.io.dataset import write_png
 from egotrav.io.video import IMAGE_SUFFIXES
 

@@ -28,7 +28,7 @@ import torch
 
 from egotrav.config import BENCHMARK_ROWS, BenchmarkConfig, dump_config, read_yaml, require_same_settings
 from egotrav.errors import InputError
-from egotrav.evaluate.report import run_evaluate, labelled_pairs
+from egotrav.evaluate.report import labelled_pairs, run_evaluate
 from egotrav.files import write_json, write_text
 from egotrav.io.dataset import DatasetReader, DatasetWriter, write_sample
 from egotrav.io.lock import exclusive
@@ -262,8 +262,12 @@ class _Bench:
                 "note": f"reconstruction MSE < {autoencoder.threshold} is traversable"}
 
     def _heuristic(self, row: Row, folder: Path) -> dict:
-        from egotrav.model.baselines import (CLASS_COUNTS, HeuristicBaseline, save_random_semantic_model,
-                                             value_table_classes)
+        from egotrav.model.baselines import (
+            CLASS_COUNTS,
+            HeuristicBaseline,
+            save_random_semantic_model,
+            value_table_classes,
+        )
 
         kind = "segformer" if row.name == "segformer_heuristic" else "mask2former"
         values = self.config.segformer_values if kind == "segformer" else self.config.mask2former_values

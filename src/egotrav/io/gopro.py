@@ -24,7 +24,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
 from scipy.spatial.transform import Rotation, Slerp
 
 from egotrav.errors import InputError

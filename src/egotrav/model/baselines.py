@@ -61,8 +61,15 @@ def save_random_semantic_model(kind: str, folder: Path, names: list[str], size: 
     stand-in. Without weights at hand (no network), this runs a baseline's code and times its architecture;
     its scores are those of random weights."""
     import torch
-    from transformers import (Mask2FormerConfig, Mask2FormerForUniversalSegmentation, Mask2FormerImageProcessor,
-                              SegformerConfig, SegformerForSemanticSegmentation, SegformerImageProcessor, SwinConfig)
+    from transformers import (
+        Mask2FormerConfig,
+        Mask2FormerForUniversalSegmentation,
+        Mask2FormerImageProcessor,
+        SegformerConfig,
+        SegformerForSemanticSegmentation,
+        SegformerImageProcessor,
+        SwinConfig,
+    )
 
     labels = {"id2label": dict(enumerate(names)), "label2id": {n: i for i, n in enumerate(names)}}
     torch.manual_seed(0)

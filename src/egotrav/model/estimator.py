@@ -20,8 +20,14 @@ from pathlib import Path
 
 import torch
 from torch import nn
-from transformers import (PretrainedConfig, PreTrainedModel, SamVisionConfig, SamVisionModel, SegformerConfig,
-                          SegformerForSemanticSegmentation)
+from transformers import (
+    PretrainedConfig,
+    PreTrainedModel,
+    SamVisionConfig,
+    SamVisionModel,
+    SegformerConfig,
+    SegformerForSemanticSegmentation,
+)
 from transformers.utils import logging as transformers_logging
 
 from egotrav import weights

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+
 from egotrav.files import write_json
 from egotrav.logs import Progress
 

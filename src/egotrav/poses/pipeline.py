@@ -26,15 +26,23 @@ from egotrav.io.calibration import Calibration, read_calibration, write_orbslam3
 from egotrav.io.gopro import GpsTrack, gravity_of, image_axes_telemetry
 from egotrav.io.imu import ImuSamples, gravity_from_accelerometer
 from egotrav.io.points import write_ply
+from egotrav.io.poses_report import REPORT, Check, PosesReport, evaluate_checks, failed_sentence
 from egotrav.io.recording import Recording
 from egotrav.io.rosbag import IMAGE_TYPES, header_frame, is_bag, read_bag_imu, static_transform
 from egotrav.io.trajectory import Trajectory, read_tum, up_from_gravity, write_tum
 from egotrav.logs import Progress
 from egotrav.poses.keyframes import keyframe_rate, select_keyframes
-from egotrav.io.poses_report import REPORT, Check, PosesReport, evaluate_checks, failed_sentence
-from egotrav.poses.scale import (camera_from_imu, rotation_residual_deg, scale_from_gps,
-                                 scale_from_height, scale_from_imu, similarity, track_slope_deg, track_up,
-                                 turn_pairs)
+from egotrav.poses.scale import (
+    camera_from_imu,
+    rotation_residual_deg,
+    scale_from_gps,
+    scale_from_height,
+    scale_from_imu,
+    similarity,
+    track_slope_deg,
+    track_up,
+    turn_pairs,
+)
 from egotrav.poses.sfm import reconstruct
 
 SCALE_SOURCES = ("auto", "height", "imu", "gps")

@@ -10,8 +10,6 @@ refines focal length and distortion over all views.
 
 from __future__ import annotations
 
-import cv2  # noqa: F401  OpenCV's image libraries must load before pycolmap's: the other order crashes PNG writes
-
 import dataclasses
 import itertools
 import math
@@ -21,6 +19,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+import cv2  # noqa: F401  OpenCV's image libraries must load before pycolmap's: the other order crashes PNG writes
 import numpy as np
 import pycolmap
 

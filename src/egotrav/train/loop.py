@@ -38,8 +38,8 @@ from egotrav.errors import InputError, Interrupted
 from egotrav.files import read_json, recover_folder, replace_folder, write_json, write_text
 from egotrav.io.lock import exclusive
 from egotrav.logs import Progress
-from egotrav.results import StageReport
 from egotrav.model.estimator import TraversabilityEstimator, create_estimator
+from egotrav.results import StageReport
 from egotrav.train.augment import Augment
 from egotrav.train.data import TraversabilityDataset, list_samples, split, split_by_recording, training_recordings
 from egotrav.train.loss import metrics, per_sample_loss
