@@ -133,11 +133,12 @@ class _Samples:
 
 
 def run_demo(out: Path, data: Path | None = None, *, steps: int | None = None, time_budget_s: float | None = None,
-             fresh: bool = False, config: DemoConfig = DemoConfig()) -> DemoResult:
+             fresh: bool = False, config: DemoConfig | None = None) -> DemoResult:
     """Every stage on the bundled samples; training runs `steps` optimiser steps (default the config's),
     capped at `time_budget_s` seconds if given. Raises `Failed`, after writing the report, when the model
     predicts nothing traversable on the held-out frames."""
     given = {"steps": steps, "time_budget_s": time_budget_s}
+    config = config or DemoConfig()
     config = config.model_copy(update={"train": config.train.model_copy(
         update={k: v for k, v in given.items() if v is not None})})
     samples = _Samples(Path(data) if data is not None else DEFAULT_DATA, Path(out), config)

@@ -23,7 +23,7 @@ def draw_footsteps(image: np.ndarray, footsteps, horizon: float) -> np.ndarray:
     if len(footsteps.pixels):
         ahead = np.clip((footsteps.times - footsteps.timestamp) / horizon, 0, 1)
         colours = cv2.applyColorMap((255 * (1 - ahead)).astype(np.uint8).reshape(-1, 1), cv2.COLORMAP_PLASMA)[:, 0]
-        for (u, v), colour in zip(footsteps.pixels, colours):
+        for (u, v), colour in zip(footsteps.pixels, colours, strict=True):
             cv2.circle(picture, (round(u), round(v)), 3 * scale, tuple(int(c) for c in colour), -1, cv2.LINE_AA)
     for number, (u, v) in enumerate(footsteps.prompts, start=1):
         centre = (round(u), round(v))
@@ -181,7 +181,7 @@ def plot_map(saved, image_bgr: np.ndarray | None, path, path_xy: np.ndarray | No
     panels = (["frame"] if image_bgr is not None else []) + [n for n in ("elevation", "geometric", "semantic")
                                                              if n in saved.layers]
     figure, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 5), constrained_layout=True, squeeze=False)
-    for axis, name in zip(axes[0], panels):
+    for axis, name in zip(axes[0], panels, strict=True):
         if name == "frame":
             axis.imshow(cv2.cvtColor(image_bgr, cv2.COLOR_BGR2RGB))
             axis.set(title="camera frame", xticks=[], yticks=[])

@@ -143,9 +143,9 @@ class Labeller:
             proposals = self.segmenter.propose_batch([pending[k][0].image for k, _ in jobs], [s for _, s in jobs],
                                                      [pending[k][3] for k, _ in jobs])
         subsets = [[] for _ in pending]
-        for (k, _), candidates in zip(jobs[len(pending):], proposals[len(pending):]):
+        for (k, _), candidates in zip(jobs[len(pending):], proposals[len(pending):], strict=True):
             subsets[k].append(filter_proposals(candidates, self.profile.prompt))
-        for (frame, outcome, steps, _, view, posed), candidates, others in zip(pending, proposals, subsets):
+        for (frame, outcome, steps, _, view, posed), candidates, others in zip(pending, proposals[: len(pending)], subsets, strict=True):
             self._finish(frame, outcome, steps, view, posed, candidates, others)
         return outcomes
 

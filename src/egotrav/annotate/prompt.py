@@ -80,7 +80,7 @@ class ClassicalSegmenter:
         return [cv2.resize(m.astype(np.uint8), (width, height), interpolation=cv2.INTER_NEAREST) > 0 for m in masks]
 
     def propose_batch(self, images: list, points: list, corridors: list) -> list[list[np.ndarray]]:
-        return [self.propose(i, p, c) for i, p, c in zip(images, points, corridors)]
+        return [self.propose(i, p, c) for i, p, c in zip(images, points, corridors, strict=True)]
 
     def _grabcut(self, grey: np.ndarray, seeds: np.ndarray, corridor: np.ndarray | None) -> np.ndarray:
         height, width = grey.shape
@@ -137,7 +137,7 @@ def walked_corridor(shape: tuple[int, int], pixels: np.ndarray, depths: np.ndarr
     region = np.zeros(shape, np.uint8)
     radii = np.maximum(1, np.round(fx * width_m / 2 / depths)).astype(int)
     centres = np.round(pixels).astype(int)
-    for i, ((u, v), radius) in enumerate(zip(centres, radii)):
+    for i, ((u, v), radius) in enumerate(zip(centres, radii, strict=True)):
         cv2.circle(region, (int(u), int(v)), int(radius), 1, -1)
         if i + 1 < len(centres):
             thickness = int(max(1, radius + radii[i + 1]))
@@ -228,14 +228,14 @@ class SamSegmenter:
             slot.setdefault(id(image), len(slot))
         unique = list({id(image): image for image in images}.values())
         greys = [_grey(image) for image in unique]
-        for image, prompts in zip(images, points):
+        for image, prompts in zip(images, points, strict=True):
             _check_inside(prompts, image.shape[1], image.shape[0])
         inputs = self.processor.image_processor([cv2.cvtColor(g, cv2.COLOR_GRAY2RGB) for g in greys], return_tensors="pt")
         dtype = self.model.dtype  # a float16 checkpoint runs in float16
         with torch.no_grad():
             embeddings = self.model.get_image_embeddings(inputs["pixel_values"].to(self.device, dtype=dtype))
         results = []
-        for image, prompts in zip(images, points):
+        for image, prompts in zip(images, points, strict=True):
             i = slot[id(image)]
             original, resized = inputs["original_sizes"][i : i + 1], inputs["reshaped_input_sizes"][i : i + 1]
             # Each axis by its own ratio, as the processor resizes them (rounding makes them differ).

@@ -64,7 +64,7 @@ class FoldedSegformer(nn.Module):
     def forward(self, pixel_values: torch.Tensor) -> torch.Tensor:
         features = self.encoder(pixel_values, output_hidden_states=True).hidden_states
         hidden = self.stages[0](features[0])
-        for stage, feature in zip(self.stages[1:], features[1:]):
+        for stage, feature in zip(self.stages[1:], features[1:], strict=True):
             hidden = hidden + nn.functional.interpolate(stage(feature), size=features[0].shape[-2:], mode="bilinear",
                                                         align_corners=False)
         return self.classifier(torch.relu(hidden))

@@ -56,7 +56,7 @@ def _folder_frames(rgbd: Recording, depth_scale: float):
     poses = opened.poses or [None] * len(pairs)
 
     def frames():
-        for index, ((stem, rgb_path, depth_path), pose) in enumerate(zip(pairs, poses)):
+        for index, ((stem, rgb_path, depth_path), pose) in enumerate(zip(pairs, poses, strict=True)):
             image = cv2.imread(str(rgb_path), cv2.IMREAD_COLOR)
             if image is None:
                 raise InputError(f"{rgb_path} is not a readable image")

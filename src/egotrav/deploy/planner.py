@@ -96,7 +96,7 @@ class CostField:
     def path_terms(self, path: np.ndarray) -> dict[str, float]:
         """Length and the two traversability integrals of a polyline, and its total cost."""
         length = geometric = semantic = 0.0
-        for a, b in zip(path[:-1], path[1:]):
+        for a, b in zip(path[:-1], path[1:], strict=False):
             step, i, j = self._samples(a, b)
             length += step
             geometric += step * float(self.geometric_penalty[i, j].mean())

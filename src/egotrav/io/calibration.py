@@ -295,8 +295,8 @@ def write_orbslam3(path: str | Path, calibration: Calibration, fps: float) -> No
     kind = "KannalaBrandt8" if camera.model == "kannala_brandt" else "PinHole"
     names = ("k1", "k2", "k3", "k4") if camera.model == "kannala_brandt" else ("k1", "k2", "p1", "p2", "k3")
     lines = ["%YAML:1.0", "---", 'File.version: "1.0"', f'Camera.type: "{kind}"']
-    lines += [f"Camera1.{name}: {float(value)!r}" for name, value in zip(("fx", "fy", "cx", "cy"), (camera.fx, camera.fy, camera.cx, camera.cy))]
-    lines += [f"Camera1.{name}: {float(value)!r}" for name, value in zip(names, camera.distortion)]
+    lines += [f"Camera1.{name}: {float(value)!r}" for name, value in zip(("fx", "fy", "cx", "cy"), (camera.fx, camera.fy, camera.cx, camera.cy), strict=True)]
+    lines += [f"Camera1.{name}: {float(value)!r}" for name, value in zip(names, camera.distortion, strict=False)]
     lines += [f"Camera.width: {int(camera.width)}", f"Camera.height: {int(camera.height)}",
               f"Camera.fps: {max(1, round(fps))}", "Camera.RGB: 0  # 0: BGR frames, as OpenCV reads images"]
     lines += [f"{key}: {value!r}" for key, value in ORBSLAM3_DEFAULTS.items()]

@@ -127,13 +127,13 @@ class ChapterFrames(VideoFrames):
 
     def __iter__(self) -> Iterator[Frame]:
         index = 0
-        for chapter, offset in zip(self.chapters, self.offsets):
+        for chapter, offset in zip(self.chapters, self.offsets, strict=True):
             for frame in chapter:
                 yield Frame(index, frame.timestamp + offset, frame.image)
                 index += 1
 
     def timestamps(self) -> np.ndarray:
-        times = np.concatenate([chapter.timestamps() + offset for chapter, offset in zip(self.chapters, self.offsets)])
+        times = np.concatenate([chapter.timestamps() + offset for chapter, offset in zip(self.chapters, self.offsets, strict=True)])
         check_clock(times, f"the chapters {', '.join(c.path.name for c in self.chapters)}")
         return times
 
@@ -160,7 +160,7 @@ def write_chapters(video: Path, folder: Path, starts_s: list[float],
             raise InputError(f"{video} has no distinct keyframe where a telemetry payload starts at or after each of "
                              f"{starts_s}: choose other chapter starts")
         files = []
-        for chapter, (begin, end) in enumerate(zip(cuts[:-1], cuts[1:]), start=1):
+        for chapter, (begin, end) in enumerate(zip(cuts[:-1], cuts[1:], strict=False), start=1):
             files.append(Path(folder) / name.format(chapter=chapter))
             with av.open(str(files[-1]), "w", format="mp4") as out:
                 copies = {stream.index: out.add_stream_from_template(stream) for stream in streams}

@@ -175,15 +175,15 @@ def join_chapters(parts: list[GoProTelemetry], offsets: list[float], names: list
                              "continuous recording (a chapter cut or edited?)")
 
     def joined(field: str) -> np.ndarray:
-        return np.concatenate([getattr(part, field) + offset for part, offset in zip(parts, offsets)])
+        return np.concatenate([getattr(part, field) + offset for part, offset in zip(parts, offsets, strict=True)])
 
     def stacked(field: str) -> np.ndarray:
         return np.concatenate([getattr(part, field) for part in parts])
 
-    imu = ImuSamples(np.concatenate([part.imu.t + offset for part, offset in zip(parts, offsets)]),
+    imu = ImuSamples(np.concatenate([part.imu.t + offset for part, offset in zip(parts, offsets, strict=True)]),
                      np.concatenate([part.imu.accel for part in parts]),
                      np.concatenate([part.imu.gyro for part in parts]))
-    tracks = [(part.gps, offset) for part, offset in zip(parts, offsets) if part.gps is not None]
+    tracks = [(part.gps, offset) for part, offset in zip(parts, offsets, strict=True) if part.gps is not None]
     gps = None
     if tracks:
         t, lat, lon, alt, speed = (np.concatenate([getattr(track, name) + (offset if name == "t" else 0)

@@ -15,7 +15,7 @@ def write_ply(path: Path, points: np.ndarray, colors: np.ndarray) -> None:
     """ASCII PLY with x y z and RGB per point, readable by MeshLab, CloudCompare and Open3D."""
     header = ["ply", "format ascii 1.0", f"element vertex {len(points)}", "property float x", "property float y",
               "property float z", "property uchar red", "property uchar green", "property uchar blue", "end_header"]
-    body = [f"{x:.5f} {y:.5f} {z:.5f} {r} {g} {b}" for (x, y, z), (r, g, b) in zip(points, colors)]
+    body = [f"{x:.5f} {y:.5f} {z:.5f} {r} {g} {b}" for (x, y, z), (r, g, b) in zip(points, colors, strict=True)]
     write_text(path, "\n".join(header + body) + "\n")
 
 

@@ -191,6 +191,6 @@ def write_tum(path: str | Path, trajectory: Trajectory) -> None:
     """Write TUM text with full float precision, so a write-read round trip is exact to 1e-12."""
     quat = rotations_to_quaternions(trajectory.poses[:, :3, :3])
     lines = ["# timestamp tx ty tz qx qy qz qw (camera-to-world, metres, seconds)"]
-    for t, position, q in zip(trajectory.timestamps, trajectory.positions, quat):
+    for t, position, q in zip(trajectory.timestamps, trajectory.positions, quat, strict=True):
         lines.append(" ".join(repr(float(v)) for v in (t, *position, *q)))
     write_text(path, "\n".join(lines) + "\n")

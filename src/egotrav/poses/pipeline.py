@@ -354,7 +354,7 @@ def map_chunks(clip: Clip, keyframes: list, rate: float, spans: list[tuple[float
         "recording": reports[0].recording,
         "chunk_seconds": config.chunk_seconds,
         "chunk_overlap_seconds": config.chunk_overlap_seconds,
-        "chunks": [_chunk_entry(index, span, r) for index, (span, r) in enumerate(zip(spans, reports))],
+        "chunks": [_chunk_entry(index, span, r) for index, (span, r) in enumerate(zip(spans, reports, strict=True))],
         "junctions": junctions,
         "scale_source": chosen,
         "camera_height_m": float(np.median(heights)),
@@ -403,7 +403,7 @@ def _merged(tracks: list[Trajectory], chain: list, spans: list[tuple[float, floa
     middle), written with the chunks' points in its world and the first chunk's camera."""
     bounds = [-math.inf] + [(spans[k][0] + spans[k - 1][1]) / 2 for k in range(1, len(spans))] + [math.inf]
     parts = []
-    for track, (scale, rotation, shift), low, high in zip(tracks, chain, bounds[:-1], bounds[1:]):
+    for track, (scale, rotation, shift), low, high in zip(tracks, chain, bounds[:-1], bounds[1:], strict=True):
         own = (track.timestamps >= low) & (track.timestamps < high)
         poses = track.poses[own].copy()
         poses[:, :3, :3] = rotation @ poses[:, :3, :3]
@@ -415,7 +415,7 @@ def _merged(tracks: list[Trajectory], chain: list, spans: list[tuple[float, floa
     # The chunks' points (write_ply's own ASCII rows under its 10 header lines) in the merged world, to look at.
     clouds = [np.loadtxt(out / _chunk_folder(index) / "points.ply", skiprows=10, ndmin=2).reshape(-1, 6)
               for index in range(len(spans))]
-    write_ply(out / "points.ply", np.concatenate([s * c[:, :3] @ r.T + t for c, (s, r, t) in zip(clouds, chain)]),
+    write_ply(out / "points.ply", np.concatenate([s * c[:, :3] @ r.T + t for c, (s, r, t) in zip(clouds, chain, strict=True)]),
               np.concatenate([c[:, 3:] for c in clouds]).astype(np.uint8))
     shutil.copyfile(out / _chunk_folder(0) / "camera.yaml", out / "camera.yaml")
     return merged
@@ -584,7 +584,7 @@ def _step_consistency(names: list[str], cameras: np.ndarray, keyframes) -> float
     flow = {k.name: k.flow_px for k in keyframes}
     order = {k.name: i for i, k in enumerate(keyframes)}
     ratios = [float(np.linalg.norm(cameras[i + 1] - cameras[i])) / flow[b]
-              for i, (a, b) in enumerate(zip(names[:-1], names[1:]))
+              for i, (a, b) in enumerate(zip(names[:-1], names[1:], strict=False))
               if order[b] == order[a] + 1 and flow[b] and flow[b] > 0]
     if len(ratios) < 3:
         return None

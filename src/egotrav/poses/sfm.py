@@ -280,7 +280,7 @@ def _incremental(images: Path, work: Path, config: PosesConfig, calibration: Cam
         output.mkdir()
         registered = itertools.count(3)  # the initial pair registers two images before the first callback
         models = pycolmap.incremental_mapping(work / "database.db", images, output, mapping,
-                                              next_image_callback=lambda: progress.update(next(registered)))
+                                              next_image_callback=lambda counter=registered: progress.update(next(counter)))
         if not models:
             continue
         reconstruction = max(models.values(), key=lambda r: r.num_reg_images())

@@ -15,10 +15,11 @@ from egotrav.model.autoencoder import DenoisingAutoencoder, to_unit
 from egotrav.train.data import TraversabilityDataset
 
 
-def train_autoencoder(samples: list, out: Path, image_size: int, config: AutoencoderConfig = AutoencoderConfig(),
+def train_autoencoder(samples: list, out: Path, image_size: int, config: AutoencoderConfig | None = None,
                       seed: int = 0) -> dict:
     """Train on the walked areas (label >= config.walked_label) of `samples` for config.time_budget_s seconds;
     save to `out`."""
+    config = config or AutoencoderConfig()
     torch.manual_seed(seed)
     model = DenoisingAutoencoder()
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)

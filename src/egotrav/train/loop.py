@@ -395,7 +395,7 @@ def _step(network, optimizer, images: torch.Tensor, labels: torch.Tensor, weight
     """One optimizer step over a batch, as micro-batches whose gradients add up to the batch mean's."""
     optimizer.zero_grad()
     size = config.micro_batch_size or len(images)
-    parts = list(zip(images.split(size), labels.split(size), weights.split(size)))
+    parts = list(zip(images.split(size), labels.split(size), weights.split(size), strict=True))
     total = 0.0
     for number, (part_images, part_labels, part_weights) in enumerate(parts):
         last = number == len(parts) - 1
