@@ -392,7 +392,7 @@ def demo(
     Console().print(f"report: {result.page}")
 
 
-def _demo_steps() -> int:
+def _demo_steps() -> int | None:
     from egotrav.config import DemoConfig
 
     return DemoConfig().train.steps

@@ -36,7 +36,7 @@ def described(model_name: str, field: str, stage: str | None = None, extra: str 
 def recording_help(field: str) -> str:
     from egotrav.io.recording import Recording
 
-    return Recording.model_fields[field].description
+    return Recording.model_fields[field].description or ""
 
 
 Times = Annotated[Optional[Path], typer.Option(help=recording_help("times"))]
@@ -119,7 +119,7 @@ def validated(model_type, values: dict, flags: dict | None = None):
         raise InputError(f"{flag} {problem['msg'].lower()} (got {problem.get('input')!r})") from None
 
 
-def make_recording(path: Path, times: Path | None = None, fps: float | None = None, image_topic: str | None = None,
+def make_recording(path: Path | list[Path], times: Path | None = None, fps: float | None = None, image_topic: str | None = None,
                imu_topic: str | None = None, **more):
     from egotrav.io.recording import Recording
 
@@ -165,7 +165,7 @@ _OLD_VALUED_FLAGS = {("footsteps", "--overlays"): "--overlays-dir"}
 def with_old_spellings(argv: list[str]) -> list[str]:
     """`footsteps --overlays DIR` (the older form) becomes `--overlays-dir DIR`; a recording file after the
     switch stays the recording."""
-    verb = next((a for a in argv if not a.startswith("-")), None)
+    verb = next((a for a in argv if not a.startswith("-")), "")
     rewritten = list(argv)
     for index, arg in enumerate(argv[:-1]):
         new = _OLD_VALUED_FLAGS.get((verb, arg))

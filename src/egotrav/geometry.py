@@ -52,7 +52,7 @@ def interpolate_poses(times: np.ndarray, poses: np.ndarray, query: np.ndarray) -
     return make_pose(slerp(query).as_matrix(), positions)
 
 
-def rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def rotation_between(a: np.ndarray | list[float], b: np.ndarray | list[float]) -> np.ndarray:
     """The smallest rotation taking direction a onto direction b (3 x 3)."""
     a = np.asarray(a, float) / np.linalg.norm(a)
     b = np.asarray(b, float) / np.linalg.norm(b)

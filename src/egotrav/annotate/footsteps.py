@@ -112,11 +112,13 @@ def pose_chunks(posed: PosedRecording, config: FootstepsConfig) -> PoseChunks:
     is one sentence."""
     if not posed.chunks:
         return PoseChunks([Posed(posed.track, posed.camera, config, posed.points)])
-    if config.horizon > posed.chunk_overlap_seconds:
-        raise InputError(f"the poses were mapped in chunks overlapping by {posed.chunk_overlap_seconds:g} s, shorter "
+    height = _require_height(config)
+    overlap = posed.chunk_overlap_seconds or 0.0  # a poses folder mapped in chunks records it
+    if config.horizon > overlap:
+        raise InputError(f"the poses were mapped in chunks overlapping by {overlap:g} s, shorter "
                          f"than the footsteps' horizon of {config.horizon:g} s, so some frames' footsteps would span "
                          "two chunks: map it again with a poses.chunk_overlap_seconds of at least the horizon")
-    return PoseChunks([Posed(chunk.track, chunk.camera, config.model_copy(update={"height": config.height * chunk.height_ratio}),
+    return PoseChunks([Posed(chunk.track, chunk.camera, config.model_copy(update={"height": height * chunk.height_ratio}),
                              chunk.points) for chunk in posed.chunks])
 
 
@@ -134,10 +136,11 @@ def for_poses(config: FootstepsConfig, posed: PosedRecording) -> FootstepsConfig
     return config
 
 
-def _require_height(config: FootstepsConfig) -> None:
+def _require_height(config: FootstepsConfig) -> float:
     if config.height is None:
         raise InputError("the camera height is needed for footsteps: give it in metres (no poses folder measured it)",
                          "height")
+    return config.height
 
 
 def write_footsteps(
@@ -179,7 +182,7 @@ def write_footsteps(
             counts["without_visible_footsteps"] += int(len(result.pixels) == 0)
             stream.write(json.dumps(result.to_json()) + "\n")
             stream.flush()
-            if image is not None:
+            if image is not None and overlays is not None:
                 picture = draw_footsteps(image, result, config.horizon)
                 cv2.imwrite(str(Path(overlays) / f"frame_{index:06d}.png"), picture)
     return counts

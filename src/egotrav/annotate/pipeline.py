@@ -15,7 +15,7 @@ import hashlib
 import json
 import re
 import time
-from collections import Counter
+from collections import Counter, defaultdict
 from pathlib import Path
 
 import numpy as np
@@ -88,7 +88,7 @@ class Labeller:
         self.overlays, self.source_name, self.depth_files = overlays, source_name, depth_files
         self.segmenter = load_segmenter(profile.prompt)
         self.semantic = load_semantic(profile.refine.semantic_model, profile.refine.class_map)
-        self.seconds: Counter = Counter()  # time spent in each step, for benchmarks/annotate.py
+        self.seconds: defaultdict[str, float] = defaultdict(float)  # each step's time, for benchmarks/annotate.py
 
     @contextlib.contextmanager
     def _step(self, name: str):
@@ -142,7 +142,7 @@ class Labeller:
         with self._step("prompt model"):
             proposals = self.segmenter.propose_batch([pending[k][0].image for k, _ in jobs], [s for _, s in jobs],
                                                      [pending[k][3] for k, _ in jobs])
-        subsets = [[] for _ in pending]
+        subsets: list[list[np.ndarray | None]] = [[] for _ in pending]
         for (k, _), candidates in zip(jobs[len(pending):], proposals[len(pending):], strict=True):
             subsets[k].append(filter_proposals(candidates, self.profile.prompt))
         for (frame, outcome, steps, _, view, posed), candidates, others in zip(pending, proposals[: len(pending)], subsets, strict=True):
@@ -343,7 +343,7 @@ def _same_inputs(writer: DatasetWriter, out: Path, inputs: dict, name: str) -> d
         raise InputError(f"{out} was labelled with other points or depth images (manifest scene_inputs) than "
                          "these: resuming would mix two in one dataset; pass --fresh to start over, or use "
                          "another folder")
-    others = {r.get("recording") for r in writer.records + writer.skipped} - {None, name}
+    others = {r["recording"] for r in writer.records + writer.skipped if r.get("recording") is not None} - {name}
     if others:
         raise InputError(f"{out} holds labels of the recording {sorted(others)[0]}, not {name}: resuming would "
                          "mix two recordings in one dataset; pass --fresh to start over, or use another folder")
@@ -386,11 +386,11 @@ def depth_images(folder: Path, source, depth_scale: float) -> list[Path]:
 
 def scene_inputs(recording: Recording) -> dict:
     """What the hidden-footstep checks read, by content (a file replaced under the same name is another input)."""
-    points = recording.points
-    depth = sorted(Path(recording.depth).iterdir()) if recording.depth is not None else None
+    points, folder = recording.points, recording.depth
+    depth = sorted(Path(folder).iterdir()) if folder is not None else None
     return {"points": None if points is None else {"path": str(Path(points).resolve()),
                                                     "sha256": hashlib.sha256(Path(points).read_bytes()).hexdigest()},
-            "depth": None if depth is None else {"path": str(Path(recording.depth).resolve()), "files": len(depth),
+            "depth": None if folder is None or depth is None else {"path": str(Path(folder).resolve()), "files": len(depth),
                                                  "bytes": sum(p.stat().st_size for p in depth if p.is_file())}}
 
 

@@ -151,6 +151,7 @@ def _annotate(book: Book, item: Planned, backend: str) -> None:
     fresh = state.get("fingerprint") not in (None, fingerprint)  # other settings or other poses: start over
     book.start(item.name, "annotate", fingerprint)
     started = time.perf_counter()
+    outcome: dict[str, object]
     try:
         summary = stages.annotate(item.name, item.settings, book.out / "poses" / item.name,
                                   book.out / "datasets" / item.name, backend, fresh=fresh)

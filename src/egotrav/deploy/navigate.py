@@ -6,7 +6,9 @@ import functools
 import math
 import sys
 import time
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
@@ -53,7 +55,7 @@ def _folder_frames(rgbd: Recording, depth_scale: float):
     (one per frame, in name order); the depth camera; and how many frames there are."""
     pairs = rgbd_pairs(rgbd.path)
     opened = RGBDPoses.open(rgbd, len(pairs))
-    poses = opened.poses or [None] * len(pairs)
+    poses: Sequence[np.ndarray | None] = opened.poses if opened.poses else [None] * len(pairs)
 
     def frames():
         for index, ((stem, rgb_path, depth_path), pose) in enumerate(zip(pairs, poses, strict=True)):
@@ -210,7 +212,7 @@ def _frames(rgbd: Recording, config: MapConfig):
     return frames, camera, count, "camera", None
 
 
-def _estimate(frame, camera, calibration: Path, runtime, traversability: Path | None):
+def _estimate(frame, camera, calibration: Path | None, runtime, traversability: Path | None):
     """A frame, its traversability (the model's or the folder's, at the depth's size, or None) and the
     milliseconds it took; images and depth of other sizes than each other or the camera are one sentence."""
     stem, _, image, depth, _ = frame
@@ -227,57 +229,82 @@ def _estimate(frame, camera, calibration: Path, runtime, traversability: Path | 
     return frame, semantic, 1000 * (time.perf_counter() - began)
 
 
+@dataclass
+class _Mapped:
+    """What run_map's loop leaves: the map, the first and last camera poses in its frame, the last frame's image
+    and stamp, the depth points integrated, and each frame's estimator and update milliseconds and end time."""
+
+    grid: GridMap
+    map_from_world: np.ndarray  # the map frame: level, at the first camera
+    first: np.ndarray
+    last: np.ndarray
+    image: np.ndarray
+    stamp: float
+    points: int = 0
+    estimator_ms: list[float] = field(default_factory=list)
+    update_ms: list[float] = field(default_factory=list)
+    updated: list[float] = field(default_factory=list)
+
+
 def _integrate(frames, count: int | None, estimate, rgbd: Recording, out: Path, config: MapConfig, camera, up,
                bag, frame_id: str, plan: PlanConfig | None) -> dict:
     """run_map's loop and its map files: the frames read and estimated `_ahead` of the map update."""
     read = _ahead(frames, lambda frame: frame, config.pipeline)  # the sensor's side, one frame ahead
-    grid, map_from_world, first, last, image, stamp = None, None, None, None, None, 0.0
-    points, estimator_ms, update_ms, updated = 0, [], [], []
-    for index, ((stem, stamp, image, depth, world), semantic, milliseconds) in enumerate(
-            tracked(_ahead(read, estimate, config.pipeline), "map", count)):
-        if index == 0:
+    mapped = None
+    for (_, stamp, image, depth, world), semantic, milliseconds in tracked(_ahead(read, estimate, config.pipeline),
+                                                                          "map", count):
+        if mapped is None:
             if isinstance(up, str) and up == "ground":
                 up = ground_up_of(depth, camera, config)
             level = level_camera_pose(None if up is None else np.asarray(up, float))
             map_from_world = level if world is None else level @ invert_pose(world)  # the first camera: level
-            grid = GridMap(config, center=tuple(level[:2, 3]))
+            first = map_from_world if world is None else map_from_world @ world
+            mapped = _Mapped(GridMap(config, center=tuple(level[:2, 3])), map_from_world, first, first, image, stamp)
         elif world is None:
             raise InputError(f"{rgbd.path} has several RGB-D frames: they need poses (--pose-topic or --odom-topic "
                              "for a bag)")
-        last = map_from_world if world is None else map_from_world @ world
-        first = last if first is None else first
+        mapped.last = mapped.map_from_world if world is None else mapped.map_from_world @ world
+        mapped.image, mapped.stamp = image, stamp
         began = time.perf_counter()
-        grid.move_to(tuple(last[:2, 3]))
-        points += grid.integrate(depth, camera, last, semantic)
-        update_ms.append(1000 * (time.perf_counter() - began))
-        estimator_ms.append(milliseconds)
+        mapped.grid.move_to(tuple(mapped.last[:2, 3]))
+        mapped.points += mapped.grid.integrate(depth, camera, mapped.last, semantic)
+        mapped.update_ms.append(1000 * (time.perf_counter() - began))
+        mapped.estimator_ms.append(milliseconds)
         if bag is not None:
-            bag.transform(stamp, MAP_FRAME, frame_id, last)
+            bag.transform(stamp, MAP_FRAME, frame_id, mapped.last)
             if semantic is not None:
                 bag.image(IMAGE_TOPIC, stamp, frame_id, semantic)
-        updated.append(time.perf_counter())
-    if grid is None:
+        mapped.updated.append(time.perf_counter())
+    if mapped is None:
         raise InputError(f"{rgbd.path} gave no RGB-D frame to map")
-    if points == 0:
+    return _map_files(mapped, out, config, bag, plan)
+
+
+def _map_files(mapped: _Mapped, out: Path, config: MapConfig, bag, plan: PlanConfig | None) -> dict:
+    """The map, its pictures and config (and the bag's grids) in `out`; the summary run_map returns."""
+    if mapped.points == 0:
         raise InputError(f"no valid depth fell inside the {config.size} m map (check --depth-scale, now "
                          f"{config.depth_scale} units per metre, and --size)")
+    last = mapped.last
     heading = math.atan2(last[1, 2], last[0, 2])  # the optical axis (camera z) seen from above
     out.mkdir(parents=True, exist_ok=True)
-    saved = grid.save(out / "map.npz", robot=np.array([last[0, 3], last[1, 3], heading]))
+    saved = mapped.grid.save(out / "map.npz", robot=np.array([last[0, 3], last[1, 3], heading]))
     if bag is not None:
-        _write_grids(bag, saved, config, plan or PlanConfig(), stamp)
+        _write_grids(bag, saved, config, plan or PlanConfig(), mapped.stamp)
     from egotrav.viz import plot_layer, plot_map
 
     for name in LAYERS:
         plot_layer(saved, name, out / f"{name}.png")
-    plot_map(saved, image, out / "map.png")
+    plot_map(saved, mapped.image, out / "map.png")
     dump_config(config, out / "config.yaml")
     layers = saved.layers
     observed = layers["observed"] > 0
-    loop_ms = 1000 * np.diff(updated) if len(updated) > 1 else [estimator_ms[0] + update_ms[0]]
+    estimator_ms, update_ms = mapped.estimator_ms, mapped.update_ms
+    loop_ms = 1000 * np.diff(mapped.updated) if len(mapped.updated) > 1 else [estimator_ms[0] + update_ms[0]]
     return {
-        "frames": len(updated), "points": points, "cells": int(saved.grid.cells), "resolution": saved.grid.resolution,
-        "observed_cells": int(observed.sum()), "up_in_first_camera": np.round(first[2, :3], 4).tolist(),
+        "frames": len(mapped.updated), "points": mapped.points, "cells": int(saved.grid.cells),
+        "resolution": saved.grid.resolution, "observed_cells": int(observed.sum()),
+        "up_in_first_camera": np.round(mapped.first[2, :3], 4).tolist(),
         "median_ground_elevation": round(float(np.nanmedian(layers["elevation_mean"])), 3),
         "integrate_ms_mean": round(float(np.mean(update_ms)), 2),
         "estimator_hz": round(1000 / max(float(np.median(estimator_ms)), 1e-3), 1),

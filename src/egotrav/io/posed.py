@@ -21,7 +21,7 @@ from egotrav.io.calibration import read_calibration
 from egotrav.io.gopro import gravity_of, image_axes_telemetry
 from egotrav.io.points import read_points
 from egotrav.io.poses_report import PosesReport
-from egotrav.io.recording import Recording
+from egotrav.io.recording import FrameSource, Recording
 from egotrav.io.trajectory import Trajectory, read_kitti, read_trajectory, up_from_gravity
 
 #: A given camera height further than this (a fraction) from the one the poses measured moves every
@@ -47,7 +47,7 @@ class PosedRecording:
     chunks, `chunk_overlap_seconds` then their overlap."""
 
     recording: Recording
-    source: object  # the frame source: VideoFrames, ImageFolderFrames, ChapterFrames or BagFrames
+    source: FrameSource
     track: Trajectory
     camera: CameraModel
     height: float | None
@@ -85,10 +85,6 @@ class PosedRecording:
             return _from_poses_folder(Path(poses), recording, height, up, accept_failed_checks, points, depth)
         if recording is None:
             raise InputError("no recording given: a video, image folder or bag, or a poses folder from egotrav poses")
-        if recording.trajectory is None or recording.calibration is None:
-            raise InputError("the recording's poses are missing: give a poses folder from egotrav poses, or a "
-                             "trajectory with a calibration",
-                             "calibration" if recording.calibration is None else "trajectory")
         scene = {k: v for k, v in (("points", points), ("depth", depth)) if v is not None}
         return _from_files(recording.model_copy(update=scene), height, up)
 
@@ -119,16 +115,16 @@ def _from_poses_folder(folder: Path, given: Recording | None, height: float | No
     measured = result.footsteps_height
     chosen = checked_height(height, measured, accept_failed_checks)
     height_source = f"measured by egotrav poses in {folder}" if height is None else "given"
-    points = _points(recording)
-    chunks = ()
+    scene_points = _points(recording)
+    chunks: tuple[PoseChunk, ...] = ()
     if result.chunks:
         if recording.points is not None and Path(recording.points) != folder / "points.ply":
             raise InputError(f"{folder} was mapped in chunks, each with its own world and points.ply: the points "
                              f"{recording.points} cannot say which chunk they belong to")
-        chunks = tuple(_chunk(chunk, result.footsteps_height, source, up, points is not None)
+        chunks = tuple(_chunk(chunk, result.footsteps_height, source, up, scene_points is not None)
                        for chunk in result.chunk_results())
     up_source = "the given up" if up is not None else "the poses' gravity alignment"
-    return PosedRecording(recording, source, track, camera, chosen, height_source, up_source, points, chunks,
+    return PosedRecording(recording, source, track, camera, chosen, height_source, up_source, scene_points, chunks,
                           result.chunk_overlap_seconds)
 
 
@@ -159,6 +155,10 @@ def _opened(recording: Recording, up: np.ndarray | None):
 
     ORB-SLAM3 inertial trajectories track the IMU and KITTI's track camera 0, so for those two formats the
     calibration's body-to-camera offset is applied; a TUM trajectory is taken to be the camera's own."""
+    if recording.trajectory is None or recording.calibration is None:
+        raise InputError("the recording's poses are missing: give a poses folder from egotrav poses, or a "
+                         "trajectory with a calibration",
+                         "calibration" if recording.calibration is None else "trajectory")
     calibration = read_calibration(recording.calibration, recording.calibration_format, recording.camera)
     track = read_trajectory(recording.trajectory, recording.trajectory_format, recording.times, up)
     if recording.trajectory_format in ("orbslam3", "kitti"):

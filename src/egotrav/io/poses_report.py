@@ -149,7 +149,8 @@ class PosesReport(StageReport):
         return super().write(Path(folder) / REPORT)
 
     @classmethod
-    def read(cls, folder: str | Path) -> PosesReport:
+    def read(cls, folder: str | Path, what: str = "poses report") -> PosesReport:
+        """The report of the poses folder `folder` (StageReport.read takes the file itself)."""
         folder = Path(folder)
         report = folder / REPORT
         if not (report.is_file() and (folder / "trajectory.tum").is_file() and (folder / "camera.yaml").is_file()):
@@ -157,7 +158,7 @@ class PosesReport(StageReport):
         try:
             result = cls.model_validate(json.loads(report.read_text()))
         except (json.JSONDecodeError, ValidationError, TypeError, UnicodeDecodeError):
-            raise InputError(f"{report} is not a poses report egotrav can read (damaged, or from another tool)") from None
+            raise InputError(f"{report} is not a {what} egotrav can read (damaged, or from another tool)") from None
         result._folder = folder
         return result
 

@@ -20,6 +20,9 @@ from egotrav.io.chapters import ChapterFrames, chapters_beside, checked_chapters
 from egotrav.io.rosbag import BagFrames, is_bag
 from egotrav.io.video import ImageFolderFrames, VideoFrames
 
+#: What Recording.frames opens (a GoPro recording's chapters are a VideoFrames too: ChapterFrames).
+FrameSource = VideoFrames | ImageFolderFrames | BagFrames
+
 TrajectoryFormat = Literal["tum", "kitti", "orbslam3"]
 CalibrationFormat = Literal["orbslam3", "opencv", "kitti", "intrinsics", "orfd"]
 

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from egotrav.errors import InputError
 from egotrav.files import write_text
@@ -61,12 +62,12 @@ class Trajectory:
     def positions(self) -> np.ndarray:
         return self.poses[:, :3, 3]
 
-    def covers(self, times: np.ndarray) -> np.ndarray:
+    def covers(self, times: ArrayLike) -> np.ndarray:
         """Which query times lie inside the trajectory's time span (where interpolation is allowed)."""
         times = np.asarray(times, dtype=float)
         return (times >= self.timestamps[0]) & (times <= self.timestamps[-1])
 
-    def interpolate(self, times: np.ndarray) -> np.ndarray:
+    def interpolate(self, times: ArrayLike) -> np.ndarray:
         """Poses at the given times (linear position, SLERP rotation); refuses to extrapolate."""
         times = np.atleast_1d(np.asarray(times, dtype=float))
         if not np.all(self.covers(times)):

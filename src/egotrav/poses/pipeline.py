@@ -263,7 +263,8 @@ def _metric(clip: Clip, sfm, track: Trajectory, motion: Motion | None, up_vector
 
 def _footsteps_height(clip: Clip, metric: _Metric) -> float:
     """The camera height footsteps use: the given one when it set the scale, else the measured one."""
-    return clip.camera_height if metric.chosen == "height" else metric.camera_height
+    given = clip.camera_height
+    return given if metric.chosen == "height" and given is not None else metric.camera_height
 
 
 def _measured(clip: Clip, sfm, track: Trajectory, motion: Motion | None, gravity: dict, plane, metric: _Metric,
@@ -363,7 +364,7 @@ def map_chunks(clip: Clip, keyframes: list, rate: float, spans: list[tuple[float
         "path_length_m": float(np.sum(np.linalg.norm(np.diff(merged.positions, axis=0), axis=1))),
         "path_length_m_by_source": {},
         "gravity_source": reports[0].gravity_source,
-        "reprojection_error_px": max(r.reprojection_error_px for r in reports),
+        "reprojection_error_px": max(r.reprojection_error_px for r in reports if r.reprojection_error_px is not None),
         "mapper": "+".join(sorted({r.mapper for r in reports})),
         "keyframes_per_second": rate,
         "registered_keyframes": len(merged.timestamps),
@@ -387,14 +388,17 @@ def _mapped_chunks(clip: Clip, keyframes: list, rate: float, spans: list[tuple[f
     """Each span's report, mapped in this process or as Ray tasks; without a calibration the lens is estimated
     on the first chunk, then held fixed (estimated in each, three 6 s chunks of the bundled walk's copy gave
     focal lengths of 284, 287 and 300 px; the whole clip: 287)."""
-    jobs = [[clip, [k for k in keyframes if start <= k.timestamp <= end], rate, out, index, len(spans), config]
-            for index, (start, end) in enumerate(spans)]
-    reports = []
+    chunk_keyframes = [[k for k in keyframes if start <= k.timestamp <= end] for start, end in spans]
+
+    def job(index: int, chunk_clip: Clip) -> ChunkJob:
+        return chunk_clip, chunk_keyframes[index], rate, out, index, len(spans), config
+
+    reports, first = [], 0
     if clip.camera is None:
-        reports.append(map_chunk(*jobs.pop(0)))
-        camera = read_calibration(out / _chunk_folder(0) / "camera.yaml").camera
-        for job in jobs:
-            job[0] = dataclasses.replace(clip, camera=camera)
+        reports.append(map_chunk(*job(0, clip)))
+        clip = dataclasses.replace(clip, camera=read_calibration(out / _chunk_folder(0) / "camera.yaml").camera)
+        first = 1
+    jobs = [job(index, clip) for index in range(first, len(spans))]
     return reports + (_ray_chunks(jobs, ray_address) if backend == "ray" else [map_chunk(*job) for job in jobs])
 
 
@@ -465,6 +469,10 @@ def scale_along_track(chain: list[tuple[float, np.ndarray, np.ndarray]], toleran
     return Check(value=round(spread, 4), limit=f"<= {tolerance}", passed=bool(spread <= tolerance))
 
 
+#: map_chunk's arguments for one chunk (a Ray task's too).
+ChunkJob = tuple[Clip, list, float, Path, int, int, PosesConfig]
+
+
 def map_chunk(clip: Clip, keyframes: list, rate: float, out: Path, index: int, count: int,
               config: PosesConfig) -> PosesReport:
     """One chunk's report: read back when its folder holds a finished mapping of the same keyframes with the
@@ -489,7 +497,7 @@ def map_chunk(clip: Clip, keyframes: list, rate: float, out: Path, index: int, c
     return report
 
 
-def _ray_chunks(jobs: list[tuple], address: str | None) -> list[PosesReport]:
+def _ray_chunks(jobs: list[ChunkJob], address: str | None) -> list[PosesReport]:
     """The chunks mapped as Ray tasks, one CPU each, on a local Ray or the cluster at `address` (whose
     machines must all see the poses folder); a chunk's bad input is still one sentence."""
     import ray
@@ -614,7 +622,7 @@ def _with_rotation_check(motion: Motion, track: Trajectory) -> Motion:
 def _bag_motion(recording: Recording, track: Trajectory) -> Motion | None:
     """A bag's IMU topic in the camera's axes: turned by the bag's /tf_static from the IMU's frame to the
     images' (ROS images are in their optical frame), else by the rotation its gyroscope shares with the video."""
-    if recording.imu_topic is None:
+    if recording.imu_topic is None or recording.image_topic is None:  # a bag's frames need an image topic
         return None
     raw = read_bag_imu(recording.path, recording.imu_topic)
     camera_frame = header_frame(recording.path, recording.image_topic, IMAGE_TYPES)

@@ -26,6 +26,7 @@ import signal
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import torch
 import torch.distributed as dist
@@ -44,6 +45,9 @@ from egotrav.train.augment import Augment
 from egotrav.train.data import TraversabilityDataset, list_samples, split, split_by_recording, training_recordings
 from egotrav.train.loss import metrics, per_sample_loss
 from egotrav.train.teacher import label_frames, load_teacher, teacher_samples
+
+if TYPE_CHECKING:
+    from torch.utils.tensorboard import SummaryWriter
 
 METRICS_HEADER = ["epoch", "train_loss", "val_loss", "val_iou", "val_rmse", "seconds"]
 #: Settings a resumed run may change: it may train longer.
@@ -184,7 +188,7 @@ def _train(model, samples, left_out: dict, new_split: dict | None, out: Path, co
     device = torch.device(f"cuda:{rank % torch.cuda.device_count()}" if torch.cuda.is_available() else "cpu")
     model.to(device)
     optimizer = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=config.lr)
-    state = load_training_state(out / "last", optimizer) if resume else {
+    state: dict = load_training_state(out / "last", optimizer) if resume else {
         "epoch": 0, "batches_done": 0, "steps": 0, "epoch_losses": [], "best_val_loss": None, "history": []}
     state.setdefault("steps", 0)  # a checkpoint from before steps were counted
     if world > 1 and device.type == "cuda":
@@ -271,15 +275,15 @@ def _teacher_labels(config: TrainConfig, teaching: tuple, parts: dict, out: Path
 class _Run:
     """What every epoch of a run works with."""
 
-    model: object  # the model itself (what is checkpointed)
-    network: object  # what is trained: the model, or its DistributedDataParallel wrapper
-    optimizer: object
-    device: object
+    model: torch.nn.Module  # the model itself (what is checkpointed)
+    network: torch.nn.Module  # what is trained: the model, or its DistributedDataParallel wrapper
+    optimizer: torch.optim.Optimizer
+    device: torch.device
     out: Path
     config: TrainConfig
     rank: int
     world: int
-    writer: object  # TensorBoard's, on rank 0
+    writer: SummaryWriter | None  # TensorBoard's, on rank 0
     started: float
     stop: _StopOnInterrupt = field(default_factory=lambda: _StopOnInterrupt())
 
@@ -296,7 +300,8 @@ def _run_epoch(run: _Run, train_set, state: dict, progress) -> None:
     _show(progress, config, epoch, len(batches), state, run.started)
     run.network.train()
     for batch in DataLoader(train_set, batch_sampler=batches[state["batches_done"]:]):
-        state["epoch_losses"].append(_step(run.network, run.optimizer, *(t.to(run.device) for t in batch), config))
+        images, labels, loss_weights = (t.to(run.device) for t in batch)
+        state["epoch_losses"].append(_step(run.network, run.optimizer, images, labels, loss_weights, config))
         state["batches_done"] += 1
         state["steps"] += 1
         _show(progress, config, epoch, len(batches), state, run.started)
@@ -320,6 +325,7 @@ def _end_epoch(run: _Run, val_set, state: dict, validated: bool) -> None:
         state["best_val_loss"] = row["val_loss"]
     if run.rank == 0:
         _checkpoint(run.out, run.model, run.optimizer, state, best)
+    if run.writer is not None:  # rank 0's
         for key, value in row.items():
             if key != "epoch":
                 run.writer.add_scalar(key, value, row["epoch"])
