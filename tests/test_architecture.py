@@ -12,7 +12,8 @@ PACKAGE = Path(__file__).resolve().parents[1] / "src" / "egotrav"
 STAGES = {
     "egotrav": 0, "errors": 0, "files": 0, "results": 0, "weights": 0, "config": 0, "logs": 0, "geometry": 0, "camera": 0, "page": 0, "viz": 0,
     "io": 1, "synthetic": 2, "telemetry": 2, "poses": 3, "annotate": 4, "campaign": 5, "model": 5, "review": 5, "train": 6, "deploy": 6,
-    "evaluate": 7, "experiments": 8, "demo": 9, "reference": 9, "cli_shared": 10, "cli_robot": 11, "cli": 12,
+    "evaluate": 7, "experiments": 8, "demo": 9, "reference": 9, "cli_options": 10, "cli_shared": 10, "cli_robot": 11,
+    "cli_evaluate": 11, "cli": 12,
 }
 
 
@@ -140,5 +141,6 @@ def test_no_function_is_longer_than_the_limit():
 
 
 def test_the_command_line_is_thin():
-    """cli.py parses, calls and prints; the options and error handling it shares are in cli_shared.py."""
+    """cli.py parses, calls and prints; its flags are declared in cli_options.py, what it shares (error handling
+    included) is in cli_shared.py."""
     assert len((PACKAGE / "cli.py").read_text().splitlines()) <= 400

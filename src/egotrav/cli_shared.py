@@ -1,12 +1,12 @@
-"""What every verb of the `egotrav` command line shares: the options that mean the same in every verb, a
-stage's config from the profile and the flags, the printed summary, and the entry point's handling of bad
-input (one sentence, never a traceback)."""
+"""What every verb of the `egotrav` command line shares: a stage's config from the profile and the flags, the
+recording a verb reads, the printed summary, and the entry point's handling of bad input (one sentence, never
+a traceback). The flags themselves are declared in egotrav.cli_options."""
 
 from __future__ import annotations
 
 import sys
+from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Annotated, Optional
 
 import typer
 from rich.console import Console
@@ -17,54 +17,6 @@ from egotrav.errors import Failed, InputError, Interrupted
 console = Console(stderr=True)
 #: The flags whose names are not those of the values they give (see InputError.value).
 FLAGS = {"calibration": "calib"}
-
-
-def described(model_name: str, field: str, stage: str | None = None, extra: str = "") -> str:
-    """A flag's help: the config field's description, and the urban profile's value when it has a stage."""
-    from egotrav import config
-
-    model = getattr(config, model_name)
-    text = model.model_fields[field].description or ""
-    if stage is not None:
-        value = getattr(getattr(config.load_profile("urban"), stage), field)
-        text += f" [profile default: {value}]"
-    return text + extra
-
-
-# --- the options every verb that reads a recording shares (help from egotrav.io.recording.Recording) --------
-
-def recording_help(field: str) -> str:
-    from egotrav.io.recording import Recording
-
-    return Recording.model_fields[field].description or ""
-
-
-Times = Annotated[Optional[Path], typer.Option(help=recording_help("times"))]
-Fps = Annotated[Optional[float], typer.Option(help=recording_help("fps"))]
-ImageTopic = Annotated[Optional[str], typer.Option(help=recording_help("image_topic"))]
-ImuTopic = Annotated[Optional[str], typer.Option(help=recording_help("imu_topic"))]
-Trajectory = Annotated[Optional[Path], typer.Option(help="Camera trajectory file (instead of --poses).")]
-TrajectoryFormat = Annotated[str, typer.Option(help="tum | kitti (with --times) | orbslam3")]
-Calib = Annotated[Optional[Path], typer.Option(help="Calibration file: ORB-SLAM3 or OpenCV YAML, KITTI calib.txt, "
-                                                    "a 'fx fy cx cy' line, ORFD cam_K.")]
-CalibFormat = Annotated[Optional[str], typer.Option(help="orbslam3 | opencv | kitti | intrinsics | orfd (default: from content).")]
-CameraIndex = Annotated[int, typer.Option("--camera", help=recording_help("camera"))]
-PosesDir = Annotated[Optional[Path], typer.Option("--poses", help="An `egotrav poses` folder: trajectory, camera, "
-                                                                  "height and the recording's clock.")]
-AcceptFailed = Annotated[bool, typer.Option("--accept-failed-checks", help="Use a --poses folder whose self-checks "
-                                             "failed, or a --height far from the one it measured.")]
-Profile = Annotated[str, typer.Option(help="Config profile: urban, field, or a YAML file of the same shape.")]
-RecordingArg = Annotated[Optional[list[Path]], typer.Argument(metavar="[RECORDING]", help="Video, image folder or ROS "
-                                                   "bag, or a GoPro recording's chapter files (default with --poses: "
-                                                   "the one it was made from).")]
-FootstepHeight = Annotated[Optional[float], typer.Option(help=described("FootstepsConfig", "height",
-                                                                          extra=" Default with --poses: the height it measured."))]
-Backend = Annotated[str, typer.Option(help="Estimator runtime: auto | pytorch | onnxruntime | openvino (auto: PyTorch "
-                                      "for a run or model folder; for an exported file the fastest measured at "
-                                      "its first load on this CPU, kept in MODEL.auto.json beside it).")]
-Precision = Annotated[str, typer.Option(help="auto | fp32 | bf16 | int8 (int8 needs a file exported with --int8; bf16 "
-                                        "needs OpenVINO on a CPU with AMX or AVX512-BF16).")]
-Frames = Annotated[Optional[Path], typer.Option("--frames", hidden=True)]  # the recording's older spelling
 
 
 def table(title: str, numbers) -> None:
@@ -128,17 +80,57 @@ def make_recording(path: Path | list[Path], times: Path | None = None, fps: floa
                       {"calibration": "calib", "calibration_format": "calib-format"})
 
 
-def posed_recording(source, poses, trajectory, calib, trajectory_format, times, calib_format, camera, fps,
-                    image_topic, height, up, accept_failed_checks, points=None, depth=None):
+@dataclass(frozen=True)
+class PosedFlags:
+    """The flags every verb that reads a recording with its poses takes (footsteps, annotate), under the same
+    names in each: the recording (or its older spelling --frames) and its clock, and where its poses come
+    from: --poses DIR, or --trajectory with --calib. `of` picks them from the verb's parsed flags."""
+
+    recording: list[Path] | None
+    frames: Path | None
+    poses: Path | None
+    trajectory: Path | None
+    trajectory_format: str
+    calib: Path | None
+    calib_format: str | None
+    camera: int
+    times: Path | None
+    fps: float | None
+    image_topic: str | None
+    height: float | None
+    accept_failed_checks: bool
+
+    @classmethod
+    def of(cls, params: dict) -> PosedFlags:
+        """From a verb's parsed flags by name (typer.Context.params)."""
+        return cls(**{flag.name: params[flag.name] for flag in fields(cls)})
+
+
+def posed_recording(flags: PosedFlags, up, points: Path | None = None, depth: Path | None = None):
     """The PosedRecording of a verb after poses: from --poses DIR, or from --trajectory with --calib (which of
     them, and the camera height given against the measured one, PosedRecording decides)."""
     from egotrav.io.posed import PosedRecording
 
-    given = None if source is None else make_recording(source, times, fps, image_topic, trajectory=trajectory,
-                                                  trajectory_format=trajectory_format, calibration=calib,
-                                                  calibration_format=calib_format, camera=camera)
-    return PosedRecording.open(given, poses, height=height, up=up, accept_failed_checks=accept_failed_checks,
-                               points=points, depth=depth)
+    source = one_of("RECORDING", flags.recording, flags.frames, "--frames")
+    given = None if source is None else make_recording(source, flags.times, flags.fps, flags.image_topic,
+                                                       trajectory=flags.trajectory,
+                                                       trajectory_format=flags.trajectory_format,
+                                                       calibration=flags.calib, calibration_format=flags.calib_format,
+                                                       camera=flags.camera)
+    return PosedRecording.open(given, flags.poses, height=flags.height, up=up,
+                               accept_failed_checks=flags.accept_failed_checks, points=points, depth=depth)
+
+
+def annotate_profile(profile: str, up: str | None, prompt_model: str | None, semantic_model: str | None,
+                     class_map: str | None):
+    """The profile annotate runs with: its footsteps, prompt and refine stages with the flags given."""
+    from egotrav.config import load_profile
+
+    return load_profile(profile).model_copy(update={
+        "footsteps": stage_config(profile, "footsteps", up=up_vector(up)),
+        "prompt": stage_config(profile, "prompt", model=prompt_model),
+        "refine": stage_config(profile, "refine", semantic_model=semantic_model, class_map=class_map),
+    })
 
 
 def one_of(name: str, new, old, old_name: str):
