@@ -82,7 +82,8 @@ def footsteps(
     from egotrav.annotate.footsteps import run_footsteps
 
     config = stage_config(profile, "footsteps", horizon=horizon, prompts=prompts, up=up_vector(up))
-    posed = posed_recording(PosedFlags.of(ctx.params), config.up)
+    source = one_of("RECORDING", recording, frames, "--frames")
+    posed = posed_recording(source, PosedFlags.of(ctx.params), config.up)
     pictures = overlays_folder(overlays, overlays_dir, out.with_name(f"{out.stem}_overlays"))
     table(f"footsteps -> {out}", run_footsteps(posed, out, config, overlays=pictures))
 
@@ -160,7 +161,8 @@ def annotate(
     from egotrav.annotate.pipeline import run_annotate
 
     resolved = annotate_profile(profile, up, prompt_model, semantic_model, class_map)
-    posed = posed_recording(PosedFlags.of(ctx.params), resolved.footsteps.up, points, depth)
+    source = one_of("RECORDING", recording, frames, "--frames")
+    posed = posed_recording(source, PosedFlags.of(ctx.params), resolved.footsteps.up, points, depth)
     pictures = overlays_folder(overlays, overlays_dir, out / "overlays")
     summary = run_annotate(posed, out, resolved, select=select, overlays=pictures, backend=backend, workers=workers,
                            fresh=fresh, recording_name=recording_name)

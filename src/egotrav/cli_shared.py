@@ -83,11 +83,10 @@ def make_recording(path: Path | list[Path], times: Path | None = None, fps: floa
 @dataclass(frozen=True)
 class PosedFlags:
     """The flags every verb that reads a recording with its poses takes (footsteps, annotate), under the same
-    names in each: the recording (or its older spelling --frames) and its clock, and where its poses come
-    from: --poses DIR, or --trajectory with --calib. `of` picks them from the verb's parsed flags."""
+    names in each: the recording's clock, and where its poses come from: --poses DIR, or --trajectory with
+    --calib. `of` picks them from the verb's parsed flags (none is a list, so click's value of each is the
+    one the verb gets)."""
 
-    recording: list[Path] | None
-    frames: Path | None
     poses: Path | None
     trajectory: Path | None
     trajectory_format: str
@@ -106,12 +105,13 @@ class PosedFlags:
         return cls(**{flag.name: params[flag.name] for flag in fields(cls)})
 
 
-def posed_recording(flags: PosedFlags, up, points: Path | None = None, depth: Path | None = None):
-    """The PosedRecording of a verb after poses: from --poses DIR, or from --trajectory with --calib (which of
-    them, and the camera height given against the measured one, PosedRecording decides)."""
+def posed_recording(source: list[Path] | None, flags: PosedFlags, up, points: Path | None = None,
+                    depth: Path | None = None):
+    """The PosedRecording of a verb after poses: the recording `source` (default with --poses: the one it was
+    made from) with its poses from --poses DIR, or from --trajectory with --calib (which of them, and the
+    camera height given against the measured one, PosedRecording decides)."""
     from egotrav.io.posed import PosedRecording
 
-    source = one_of("RECORDING", flags.recording, flags.frames, "--frames")
     given = None if source is None else make_recording(source, flags.times, flags.fps, flags.image_topic,
                                                        trajectory=flags.trajectory,
                                                        trajectory_format=flags.trajectory_format,
@@ -168,9 +168,9 @@ def with_old_spellings(argv: list[str]) -> list[str]:
 
 
 def run(app: typer.Typer) -> None:
-    """The command line's entry point: bad input, usage errors included, ends with one sentence on stderr and exit status 2, never
-    a traceback; a result that fails its check (`Failed`) with one sentence and status 1; Ctrl-C during
-    training saves a resumable checkpoint and exits with status 130."""
+    """The command line's entry point: bad input, usage errors included, ends with one sentence on stderr and
+    exit status 2, never a traceback; a result that fails its check (`Failed`) with one sentence and status 1;
+    Ctrl-C during training saves a resumable checkpoint and exits with status 130."""
     import os
 
     from typer._click.exceptions import ClickException, NoArgsIsHelpError, UsageError
