@@ -192,16 +192,7 @@ class Labeller:
         with self._step("rules"):
             label = apply_rule(mask, steps.pixels, roles, self.profile.refine)
             record.update({"rule": label.rule, "models": {"prompt": prompt.model, "semantic": self.profile.refine.semantic_model}})
-            signals = {"prompt_agreement": confidence.mask_agreement(mask, others),
-                       "footstep_coverage": confidence.footstep_coverage(label.values, steps.pixels),
-                       "colour_consistency": confidence.colour_consistency(frame.image, label.values, steps.pixels,
-                                                                           self.profile.confidence),
-                       "footstep_visibility": None if record["occluded"] is None else confidence.visibility(
-                           len(steps.pixels), len(steps.occluded)),
-                       "on_ground": None if not np.isfinite(steps.ground) else confidence.on_ground(
-                           label.values, posed.track.interpolate([frame.timestamp])[0], posed.camera, posed.track.up,
-                           steps.ground, self.profile.confidence),
-                       "neighbour_agreement": None}  # filled in once every sample is written
+            signals = self._signals(frame, steps, posed, mask, label.values, others, record["occluded"] is not None)
             score = confidence.combine(signals, self.profile.confidence)
             record.update({"confidence": None if score is None else round(score, 4),
                            "confidence_signals": {k: None if v is None else round(v, 4) for k, v in signals.items()}})
@@ -216,6 +207,23 @@ class Labeller:
                 self.overlays.mkdir(parents=True, exist_ok=True)
                 write_png(self.overlays / f"{outcome['id']}.png",
                           draw_annotation(frame.image, steps, mask, label.values, footsteps.horizon, roles))
+
+    def _signals(self, frame, steps, posed: Posed, mask: np.ndarray, values: np.ndarray, others: list,
+                 occlusion_checked: bool) -> dict:
+        """The confidence signals of one label (see egotrav.annotate.confidence); neighbour_agreement is filled
+        in once every sample is written."""
+        config = self.profile.confidence
+        on_ground = None
+        if np.isfinite(steps.ground):
+            camera_pose = posed.track.interpolate([frame.timestamp])[0]
+            on_ground = confidence.on_ground(values, camera_pose, posed.camera, posed.track.up, steps.ground, config)
+        return {"prompt_agreement": confidence.mask_agreement(mask, others),
+                "footstep_coverage": confidence.footstep_coverage(values, steps.pixels),
+                "colour_consistency": confidence.colour_consistency(frame.image, values, steps.pixels, config),
+                "footstep_visibility": confidence.visibility(len(steps.pixels), len(steps.occluded))
+                if occlusion_checked else None,
+                "on_ground": on_ground,
+                "neighbour_agreement": None}
 
     def label_frames(self, frames, wanted: set[int]):
         """Outcome lists, one per batch of `prompt.batch_size` wanted frames of an iterable of frames."""
@@ -302,8 +310,7 @@ def run_annotate(posed: PosedRecording, out: Path, profile: Profile, *, select: 
         if fresh:
             clear_dataset(out)
         require_same_settings(profile, Path(out) / "config.yaml", "dataset", free=UNRELATED_SECTIONS)
-        labeller_args = (out, profile, posed.track, posed.camera, overlays, str(posed.recording.path), posed.points,
-                         depth_files, chunks)
+        labeller_args = _labeller_args(out, profile, posed, overlays, depth_files, chunks)
         # The models load (and their weights are checked) before the dataset gets a file.
         labeller = Labeller(*labeller_args) if backend == "local" else None
         writer = DatasetWriter(out)
@@ -317,12 +324,24 @@ def run_annotate(posed: PosedRecording, out: Path, profile: Profile, *, select: 
         counts = _record(batches, writer, stamp, len(remaining))
         if profile.confidence.neighbour_agreement > 0:
             add_neighbour_agreement(writer, chunks, profile)
+    _require_a_sample(remaining, counts, out)
+    return AnnotateReport(selected=len(chosen), done_before=len(chosen) - len(remaining), outcomes=dict(counts),
+                          up=posed.up, backend=backend, seconds=round(time.perf_counter() - started, 2))
+
+
+def _labeller_args(out: Path, profile: Profile, posed: PosedRecording, overlays: Path | None, depth_files,
+                   chunks: PoseChunks) -> tuple:
+    """What a Labeller is made from, in this process or in each Ray actor."""
+    return (out, profile, posed.track, posed.camera, overlays, str(posed.recording.path), posed.points, depth_files,
+            chunks)
+
+
+def _require_a_sample(remaining: list[int], counts: Counter, out: Path) -> None:
+    """A run that had frames to label and wrote none of them is one sentence, with the skips' reasons."""
     if remaining and counts["written"] == 0:
         reasons = ", ".join(f"{count} {reason}" for reason, count in counts.items())
         raise InputError(f"none of the {len(remaining)} frames to label became a sample ({reasons}; each is in "
                          f"{Path(out) / 'skips.jsonl'})")
-    return AnnotateReport(selected=len(chosen), done_before=len(chosen) - len(remaining), outcomes=dict(counts),
-                          up=posed.up, backend=backend, seconds=round(time.perf_counter() - started, 2))
 
 
 def _check_options(backend: str, workers: int, recording_name: str | None) -> None:

@@ -180,18 +180,7 @@ def _sparkline(histogram: dict | None) -> str:
 def page_blocks(document: dict) -> list[tuple]:
     """report.html's blocks (egotrav.page): totals, one table row per recording, then the reasons."""
     total = document["totals"]
-    rows = []
-    for r in document["recordings"]:
-        checks = r.get("checks")
-        failed = [name for name, passed in (checks or {}).items() if passed is False]
-        seconds = r.get("seconds", {})
-        rows.append([r["name"], r["status"], _figure(r.get("duration_s"), "{:.1f} s"), _figure(r.get("keyframes")),
-                     _figure(r.get("registered_fraction"), "{:.0%}"),
-                     "-" if checks is None else ("failed: " + ", ".join(failed) if failed else "passed"),
-                     _figure(r.get("labels_written")),
-                     ", ".join(f"{n} {reason}" for reason, n in r.get("labels_skipped", {}).items()) or "-",
-                     _sparkline(r.get("confidence_histogram")),
-                     _figure(seconds.get("poses"), "{:.0f}"), _figure(seconds.get("annotate"), "{:.0f}")])
+    rows = [_table_row(r) for r in document["recordings"]]
     blocks = [("h1", "Campaign"),
               ("p", f"{total['recordings']} recordings ({total['duration_s']:.0f} s of video): {total['labelled']} "
                     f"labelled, {total['left_out']} left out of the training set; {total['keyframes']} keyframes, "
@@ -205,6 +194,20 @@ def page_blocks(document: dict) -> list[tuple]:
     blocks.append(("p", "Each recording's poses are in `poses/NAME/`, its labels in `datasets/NAME/`; "
                         "`campaign.json` holds every figure of this page."))
     return blocks
+
+
+def _table_row(r: dict) -> list[str]:
+    """One recording's row of report.html's table."""
+    checks = r.get("checks")
+    failed = [name for name, passed in (checks or {}).items() if passed is False]
+    seconds = r.get("seconds", {})
+    return [r["name"], r["status"], _figure(r.get("duration_s"), "{:.1f} s"), _figure(r.get("keyframes")),
+            _figure(r.get("registered_fraction"), "{:.0%}"),
+            "-" if checks is None else ("failed: " + ", ".join(failed) if failed else "passed"),
+            _figure(r.get("labels_written")),
+            ", ".join(f"{n} {reason}" for reason, n in r.get("labels_skipped", {}).items()) or "-",
+            _sparkline(r.get("confidence_histogram")),
+            _figure(seconds.get("poses"), "{:.0f}"), _figure(seconds.get("annotate"), "{:.0f}")]
 
 
 def left_out_sentence(document: dict) -> str | None:

@@ -87,6 +87,23 @@ def export_graph(model: TraversabilityEstimator) -> nn.Module:
     return (FoldedSegformer(model) if foldable else Logits(model)).eval()
 
 
+def _float_graph(model):
+    """The estimator traced into an ONNX graph with dynamic batch, height and width, kept in memory (an int8
+    export leaves no other file behind)."""
+    import onnx
+
+    size = model.config.image_size
+    buffer = io.BytesIO()
+    with warnings.catch_warnings():  # the tracer warns about Python control flow it freezes; tests check the graph
+        warnings.simplefilter("ignore")
+        torch.onnx.export(export_graph(model), (torch.zeros(1, 3, size, size),), buffer,
+                          input_names=["pixel_values"], output_names=[OUTPUT_NAME],
+                          dynamic_axes={"pixel_values": {0: "batch", 2: "height", 3: "width"},
+                                        OUTPUT_NAME: {0: "batch", 2: "logit_height", 3: "logit_width"}},
+                          opset_version=OPSET, dynamo=False)
+    return onnx.load_from_string(buffer.getvalue())
+
+
 def run_export(run: Path, out: Path, int8: bool = False, calibration: Path | None = None,
                 format: str = "onnx") -> Path:
     """Write `out` (.onnx) and, with format="openvino", OpenVINO IR beside it (`out` with .xml and .bin).
@@ -111,16 +128,7 @@ def run_export(run: Path, out: Path, int8: bool = False, calibration: Path | Non
         from egotrav.deploy.quantize import calibration_frames
 
         frames = calibration_frames(Path(calibration), preprocessing)  # refuses a bad folder before the export
-    size = model.config.image_size
-    buffer = io.BytesIO()  # the float graph stays in memory: an int8 export leaves no other file behind
-    with warnings.catch_warnings():  # the tracer warns about Python control flow it freezes; tests check the graph
-        warnings.simplefilter("ignore")
-        torch.onnx.export(export_graph(model), (torch.zeros(1, 3, size, size),), buffer,
-                          input_names=["pixel_values"], output_names=[OUTPUT_NAME],
-                          dynamic_axes={"pixel_values": {0: "batch", 2: "height", 3: "width"},
-                                        OUTPUT_NAME: {0: "batch", 2: "logit_height", 3: "logit_width"}},
-                          opset_version=OPSET, dynamo=False)
-    graph = onnx.load_from_string(buffer.getvalue())
+    graph = _float_graph(model)
     if int8:
         from egotrav.deploy.quantize import check_int8, quantize_int8
 

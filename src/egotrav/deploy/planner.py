@@ -146,16 +146,7 @@ def plan_path(saved: MapFile, start: np.ndarray, goal: np.ndarray, config: PlanC
     ou.setLogLevel(ou.LOG_WARN)
     _seed_once(ou, config.seed)
 
-    space = ob.RealVectorStateSpace(2)
-    bounds = ob.RealVectorBounds(2)
-    for axis in range(2):
-        bounds.setLow(axis, float(field.bounds[0][axis]))
-        bounds.setHigh(axis, float(field.bounds[1][axis]))
-    space.setBounds(bounds)
-    info = ob.SpaceInformation(space)
-    info.setStateValidityChecker(lambda state: field.is_valid(state[0], state[1]))
-    info.setStateValidityCheckingResolution(field.resolution / 2 / float(np.max(field.bounds[1] - field.bounds[0])))
-    info.setup()
+    space, info = _plane(ob, field)
 
     class TraversabilityObjective(ob.OptimizationObjective):
         def motionCost(self, a, b):  # noqa: N802 (OMPL's name)
@@ -190,6 +181,21 @@ def plan_path(saved: MapFile, start: np.ndarray, goal: np.ndarray, config: PlanC
         terms = {"cost": math.inf, "length": 0.0, "geometric_cost": 0.0, "semantic_cost": 0.0}
     return Plan(path, solved, time_s=elapsed, planner="ompl.RRTstar", iterations=iterations,
                 cut_short=iterations < config.iterations, **terms)
+
+
+def _plane(ob, field: CostField):
+    """OMPL's state space over the map's extent and its space information, states valid where `field` says."""
+    space = ob.RealVectorStateSpace(2)
+    bounds = ob.RealVectorBounds(2)
+    for axis in range(2):
+        bounds.setLow(axis, float(field.bounds[0][axis]))
+        bounds.setHigh(axis, float(field.bounds[1][axis]))
+    space.setBounds(bounds)
+    info = ob.SpaceInformation(space)
+    info.setStateValidityChecker(lambda state: field.is_valid(state[0], state[1]))
+    info.setStateValidityCheckingResolution(field.resolution / 2 / float(np.max(field.bounds[1] - field.bounds[0])))
+    info.setup()
+    return space, info
 
 
 def grid_optimum(saved: MapFile, start: np.ndarray, goal: np.ndarray, config: PlanConfig) -> Plan:

@@ -54,14 +54,7 @@ def run_evaluate(data: Path, out: Path, model: Path | None = None, predictions: 
         if image is None:
             raise InputError(f"{image_path} is not a readable image")
         label = read_human_label(label_path)
-        if runtime is not None:
-            prediction = runtime.predict(image)
-        else:
-            assert predictions is not None  # one of model, predictions and runtime is given (checked above)
-            saved = cv2.imread(str(Path(predictions) / f"{stem}.png"), cv2.IMREAD_GRAYSCALE)
-            if saved is None:
-                raise InputError(f"no prediction {stem}.png in {predictions}")
-            prediction = saved.astype(np.float32) / 255
+        prediction = runtime.predict(image) if runtime is not None else _saved_prediction(stem, predictions)
         if prediction.shape != label.shape:
             raise InputError(f"the prediction for {stem} is {prediction.shape[::-1]} but its label {label.shape[::-1]}")
         counts = Counts().add(prediction, label, threshold)
@@ -76,17 +69,30 @@ def run_evaluate(data: Path, out: Path, model: Path | None = None, predictions: 
     if by_group:
         summary["groups"] = {name: counts.summary() for name, counts in sorted(by_group.items())}
     write_json(out / "metrics.json", summary)
-    table = io.StringIO()
-    writer = csv.DictWriter(table, ["image", "group", "iou", "precision", "recall", "rmse"])
-    writer.writeheader()
-    writer.writerows(rows)
-    write_text(out / "per_image.csv", table.getvalue())
+    _write_per_image(out / "per_image.csv", rows)
     ranked = sorted(rows, key=lambda r: (np.nan_to_num(r["iou"], nan=-1.0), r["image"]))
     shown = {r["image"] for r in ranked[:SHOWN] + ranked[-SHOWN:]}
     for stem in shown:
         write_png(out / "pictures" / f"{stem}.png", pictures[stem])
     write_text(out / "report.md", _report(summary, ranked, model or predictions or type(runtime).__name__, data, threshold))
     return summary
+
+
+def _saved_prediction(stem: str, predictions: Path | None) -> np.ndarray:
+    """The prediction PNG of `stem` in the folder `predictions`, as probabilities."""
+    assert predictions is not None  # one of model, predictions and runtime is given (run_evaluate checks)
+    saved = cv2.imread(str(Path(predictions) / f"{stem}.png"), cv2.IMREAD_GRAYSCALE)
+    if saved is None:
+        raise InputError(f"no prediction {stem}.png in {predictions}")
+    return saved.astype(np.float32) / 255
+
+
+def _write_per_image(path: Path, rows: list[dict]) -> None:
+    table = io.StringIO()
+    writer = csv.DictWriter(table, ["image", "group", "iou", "precision", "recall", "rmse"])
+    writer.writeheader()
+    writer.writerows(rows)
+    write_text(path, table.getvalue())
 
 
 def read_human_label(path: Path) -> np.ndarray:

@@ -165,14 +165,7 @@ def join_chapters(parts: list[GoProTelemetry], offsets: list[float], names: list
     """Chapters' telemetry as one recording's: every time offset by its chapter's start on the recording's clock.
     The IMU at each joint must run on without overlap and without a gap of more than MAX_JOINT_GAP_SAMPLES
     sample intervals: otherwise the chapters are not one continuous recording, which is one sentence."""
-    interval = float(np.median(np.concatenate([np.diff(part.imu.t) for part in parts])))
-    for k in range(1, len(parts)):
-        step = (offsets[k] + parts[k].imu.t[0]) - (offsets[k - 1] + parts[k - 1].imu.t[-1])
-        if step <= 0 or step > MAX_JOINT_GAP_SAMPLES * interval:
-            what = (f"overlaps the one before by {-step:.3f} s" if step <= 0
-                    else f"starts {step:.3f} s after the one before ends")
-            raise InputError(f"the IMU of chapter {names[k]} {what}, so {names[k - 1]} and {names[k]} are not one "
-                             "continuous recording (a chapter cut or edited?)")
+    _check_joints(parts, offsets, names)
 
     def joined(field: str) -> np.ndarray:
         return np.concatenate([getattr(part, field) + offset for part, offset in zip(parts, offsets, strict=True)])
@@ -195,6 +188,17 @@ def join_chapters(parts: list[GoProTelemetry], offsets: list[float], names: list
     return GoProTelemetry(imu, joined("gravity_t"), stacked("gravity"), joined("orientation_t"), stacked("orientation"),
                           joined("image_orientation_t"), stacked("image_orientation"), gps, joined("frame_times"),
                           first.fps, first.channel_order, first.channel_order_source, first.camera_name)
+
+
+def _check_joints(parts: list[GoProTelemetry], offsets: list[float], names: list[str]) -> None:
+    interval = float(np.median(np.concatenate([np.diff(part.imu.t) for part in parts])))
+    for k in range(1, len(parts)):
+        step = (offsets[k] + parts[k].imu.t[0]) - (offsets[k - 1] + parts[k - 1].imu.t[-1])
+        if step <= 0 or step > MAX_JOINT_GAP_SAMPLES * interval:
+            what = (f"overlaps the one before by {-step:.3f} s" if step <= 0
+                    else f"starts {step:.3f} s after the one before ends")
+            raise InputError(f"the IMU of chapter {names[k]} {what}, so {names[k - 1]} and {names[k]} are not one "
+                             "continuous recording (a chapter cut or edited?)")
 
 
 def channel_order_of(orio: str | None, orin: str | None, device_name: str, firmware: str) -> tuple[str, str]:

@@ -25,6 +25,28 @@ _PLY_TYPES = {"char": "i1", "uchar": "u1", "short": "i2", "ushort": "u2", "int":
               "int32": "i4", "uint32": "u4", "float32": "f4", "float64": "f8"}
 
 
+def _vertex_header(path: Path, header: list[str]) -> tuple[int, list[tuple[str, str]], list[str | None]]:
+    """A PLY header's vertex count, the vertices' (name, numpy type) properties, and every element's name;
+    a header without a first vertex element of x, y and z numbers is one sentence."""
+    count, properties, element, elements = None, [], None, []
+    for line in header:
+        words = line.split()
+        if words[:1] == ["element"]:
+            element = words[1] if len(words) > 1 else None
+            elements.append(element)
+            if element == "vertex" and len(words) == 3 and words[2].isdigit():
+                count = int(words[2])
+            elif count is None:
+                raise InputError(f"{path}: the vertex element (element vertex N) must come first")
+        elif words[:1] == ["property"] and element == "vertex":
+            if len(words) != 3 or words[1] not in _PLY_TYPES:
+                raise InputError(f"{path}: vertex property {' '.join(words[1:])!r} is not a plain number")
+            properties.append((words[2], _PLY_TYPES[words[1]]))
+    if count is None or not {"x", "y", "z"} <= {name for name, _ in properties}:
+        raise InputError(f"{path} has no vertex element with x, y and z")
+    return count, properties, elements
+
+
 def read_points(path: str | Path) -> np.ndarray:
     """The N x 3 vertex positions of a PLY file (ASCII or binary), with non-finite rows dropped."""
     path = Path(path)
@@ -40,23 +62,8 @@ def read_points(path: str | Path) -> np.ndarray:
     newline = data.find(b"\n", end)
     body = data[newline + 1:] if newline >= 0 else b""
     fmt = next((line.split()[1] for line in header if line.startswith("format ") and len(line.split()) > 1), "")
-    count, properties, element, elements = None, [], None, []
-    for line in header:
-        words = line.split()
-        if words[:1] == ["element"]:
-            element = words[1] if len(words) > 1 else None
-            elements.append(element)
-            if element == "vertex" and len(words) == 3 and words[2].isdigit():
-                count = int(words[2])
-            elif count is None:
-                raise InputError(f"{path}: the vertex element (element vertex N) must come first")
-        elif words[:1] == ["property"] and element == "vertex":
-            if len(words) != 3 or words[1] not in _PLY_TYPES:
-                raise InputError(f"{path}: vertex property {' '.join(words[1:])!r} is not a plain number")
-            properties.append((words[2], _PLY_TYPES[words[1]]))
+    count, properties, elements = _vertex_header(path, header)
     names = [name for name, _ in properties]
-    if count is None or not {"x", "y", "z"} <= set(names):
-        raise InputError(f"{path} has no vertex element with x, y and z")
     # With the vertices alone in the file, what follows them can only be vertices the header does not count.
     alone = elements == ["vertex"]
     try:

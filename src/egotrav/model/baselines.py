@@ -61,43 +61,46 @@ def save_random_semantic_model(kind: str, folder: Path, names: list[str], size: 
     stand-in. Without weights at hand (no network), this runs a baseline's code and times its architecture;
     its scores are those of random weights."""
     import torch
-    from transformers import (
-        Mask2FormerConfig,
-        Mask2FormerForUniversalSegmentation,
-        Mask2FormerImageProcessor,
-        SegformerConfig,
-        SegformerForSemanticSegmentation,
-        SegformerImageProcessor,
-        SwinConfig,
-    )
 
     labels = {"id2label": dict(enumerate(names)), "label2id": {n: i for i, n in enumerate(names)}}
     torch.manual_seed(0)
     if kind == "segformer":
-        tiny = dict(num_encoder_blocks=2, depths=[1, 1], sr_ratios=[2, 1], hidden_sizes=[8, 16], patch_sizes=[7, 3],
-                    strides=[4, 2], num_attention_heads=[1, 1], mlp_ratios=[2, 2], decoder_hidden_size=16)
-        config = SegformerConfig(num_labels=len(names), **labels, **(tiny if size == "tiny" else {}))
-        SegformerForSemanticSegmentation(config).save_pretrained(folder)
-        side = 64 if size == "tiny" else 512
-        SegformerImageProcessor(size={"height": side, "width": side}).save_pretrained(folder)
+        _save_random_segformer(folder, labels, size)
     elif kind == "mask2former":
-        if size == "tiny":
-            swin = SwinConfig(image_size=64, patch_size=4, embed_dim=16, depths=[1, 1, 1, 1], num_heads=[1, 1, 1, 1],
-                              window_size=4, out_features=["stage1", "stage2", "stage3", "stage4"])
-            extra = dict(feature_size=32, mask_feature_size=32, hidden_dim=32, encoder_feedforward_dim=64,
-                         dim_feedforward=64, encoder_layers=1, decoder_layers=2, num_attention_heads=2, num_queries=8,
-                         common_stride=4)
-            processor = {"shortest_edge": 64, "longest_edge": 128}
-        else:
-            swin = SwinConfig(embed_dim=96, depths=[2, 2, 6, 2], num_heads=[3, 6, 12, 24],
-                              out_features=["stage1", "stage2", "stage3", "stage4"])
-            extra, processor = {}, {"shortest_edge": 360, "longest_edge": 640}
-        config = Mask2FormerConfig(backbone_config=swin.to_dict(), use_pretrained_backbone=False, **labels, **extra)
-        Mask2FormerForUniversalSegmentation(config).save_pretrained(folder)
-        Mask2FormerImageProcessor(size=processor).save_pretrained(folder)
+        _save_random_mask2former(folder, labels, size)
     else:
         raise InputError(f"no random {kind!r} model: use segformer or mask2former")
     return Path(folder)
+
+
+def _save_random_segformer(folder: Path, labels: dict, size: str) -> None:
+    from transformers import SegformerConfig, SegformerForSemanticSegmentation, SegformerImageProcessor
+
+    tiny = dict(num_encoder_blocks=2, depths=[1, 1], sr_ratios=[2, 1], hidden_sizes=[8, 16], patch_sizes=[7, 3],
+                strides=[4, 2], num_attention_heads=[1, 1], mlp_ratios=[2, 2], decoder_hidden_size=16)
+    config = SegformerConfig(num_labels=len(labels["id2label"]), **labels, **(tiny if size == "tiny" else {}))
+    SegformerForSemanticSegmentation(config).save_pretrained(folder)
+    side = 64 if size == "tiny" else 512
+    SegformerImageProcessor(size={"height": side, "width": side}).save_pretrained(folder)
+
+
+def _save_random_mask2former(folder: Path, labels: dict, size: str) -> None:
+    from transformers import Mask2FormerConfig, Mask2FormerForUniversalSegmentation, Mask2FormerImageProcessor, SwinConfig
+
+    if size == "tiny":
+        swin = SwinConfig(image_size=64, patch_size=4, embed_dim=16, depths=[1, 1, 1, 1], num_heads=[1, 1, 1, 1],
+                          window_size=4, out_features=["stage1", "stage2", "stage3", "stage4"])
+        extra = dict(feature_size=32, mask_feature_size=32, hidden_dim=32, encoder_feedforward_dim=64,
+                     dim_feedforward=64, encoder_layers=1, decoder_layers=2, num_attention_heads=2, num_queries=8,
+                     common_stride=4)
+        processor = {"shortest_edge": 64, "longest_edge": 128}
+    else:
+        swin = SwinConfig(embed_dim=96, depths=[2, 2, 6, 2], num_heads=[3, 6, 12, 24],
+                          out_features=["stage1", "stage2", "stage3", "stage4"])
+        extra, processor = {}, {"shortest_edge": 360, "longest_edge": 640}
+    config = Mask2FormerConfig(backbone_config=swin.to_dict(), use_pretrained_backbone=False, **labels, **extra)
+    Mask2FormerForUniversalSegmentation(config).save_pretrained(folder)
+    Mask2FormerImageProcessor(size=processor).save_pretrained(folder)
 
 
 def value_table_classes(values: str, count: int) -> list[str]:

@@ -160,9 +160,14 @@ def reconstruct(images: Path, names: list[str], work: Path, config: PosesConfig,
         if config.mapper == "auto" and not judge.acceptable(tried["incremental"]):
             progress.phase("COLMAP global mapping")
             tried["global"] = _global(images, work / "denser" if retry else work, config, calibration, len(names))
+    return _best(tried, judge, len(names), config, retry)
+
+
+def _best(tried: dict, judge, keyframes: int, config: PosesConfig, retry: str | None) -> SfmResult:
+    """The best of the mappers' reconstructions (`tried`: None for one that failed), saying which and why."""
     done = {name: result for name, result in tried.items() if result is not None}
     if not done:
-        raise InputError(f"COLMAP could not reconstruct the {len(names)} keyframes with the "
+        raise InputError(f"COLMAP could not reconstruct the {keyframes} keyframes with the "
                          f"{' or the '.join(tried)} mapper (too little motion or texture, or too dark)"
                          + (f" ({retry})" if retry else ""))
     name = max(done, key=lambda n: judge.key(done[n]))
@@ -172,7 +177,7 @@ def reconstruct(images: Path, names: list[str], work: Path, config: PosesConfig,
         why = "the incremental reconstruction was not acceptable, so the global mapper ran too"
     return dataclasses.replace(done[name], mapper=name, keyframe_retry=retry,
                                mapper_reason=f"{why} (registered and disagreement in units of its limit: "
-                                             f"{_counts(tried, judge, len(names))})")
+                                             f"{_counts(tried, judge, keyframes)})")
 
 
 def _mappings(images: Path, names: list[str], work: Path, config: PosesConfig, size: tuple[int, int],

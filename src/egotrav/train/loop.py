@@ -188,9 +188,7 @@ def _train(model, samples, left_out: dict, new_split: dict | None, out: Path, co
     device = torch.device(f"cuda:{rank % torch.cuda.device_count()}" if torch.cuda.is_available() else "cpu")
     model.to(device)
     optimizer = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=config.lr)
-    state: dict = load_training_state(out / "last", optimizer) if resume else {
-        "epoch": 0, "batches_done": 0, "steps": 0, "epoch_losses": [], "best_val_loss": None, "history": []}
-    state.setdefault("steps", 0)  # a checkpoint from before steps were counted
+    state = _starting_state(out, optimizer, resume)
     if world > 1 and device.type == "cuda":
         model = torch.nn.SyncBatchNorm.convert_sync_batchnorm(model)  # batch statistics over every GPU's share
     network = torch.nn.parallel.DistributedDataParallel(model) if world > 1 else model
@@ -203,20 +201,7 @@ def _train(model, samples, left_out: dict, new_split: dict | None, out: Path, co
 
         writer = SummaryWriter(str(out / "tensorboard"))
     run = _Run(model, network, optimizer, device, out, config, rank, world, writer, time.perf_counter())
-    epochs_run, capped = 0, False
-    with run.stop, Progress("train") if rank == 0 else contextlib.nullcontext() as progress:
-        while state["epoch"] < config.epochs and not _steps_done(state, config):
-            epoch = state["epoch"]
-            _run_epoch(run, train_set, state, progress)
-            _end_epoch(run, val_set, state, bool(parts["val"]))
-            epochs_run += 1
-            if _steps_done(state, config):
-                break
-            if run.stop.requested(world):
-                raise Interrupted(f"training stopped after epoch {epoch + 1}; continue with --resume")
-            if config.time_budget_s is not None and time.perf_counter() - run.started > config.time_budget_s:
-                capped = state["epoch"] < config.epochs
-                break
+    epochs_run, capped = _epochs(run, train_set, val_set, state, bool(parts["val"]))
     if writer is not None:
         writer.close()
         from egotrav.viz import plot_training_curve
@@ -230,6 +215,34 @@ def _train(model, samples, left_out: dict, new_split: dict | None, out: Path, co
                        left_out=sum(left_out.values()),
                        **({"val_recordings": parts["recordings"]["val"]} if "recordings" in parts else {}),
                        world_size=world)
+
+
+def _starting_state(out: Path, optimizer: torch.optim.Optimizer, resume: bool) -> dict:
+    """The training state to go on from: the last checkpoint's when resuming, else a new run's."""
+    state: dict = load_training_state(out / "last", optimizer) if resume else {
+        "epoch": 0, "batches_done": 0, "steps": 0, "epoch_losses": [], "best_val_loss": None, "history": []}
+    state.setdefault("steps", 0)  # a checkpoint from before steps were counted
+    return state
+
+
+def _epochs(run: _Run, train_set, val_set, state: dict, validated: bool) -> tuple[int, bool]:
+    """Epochs until the config's epochs, steps or time budget end training: how many ran, and whether the time
+    budget cut it short. Ctrl-C between epochs raises Interrupted."""
+    config, epochs_run, capped = run.config, 0, False
+    with run.stop, Progress("train") if run.rank == 0 else contextlib.nullcontext() as progress:
+        while state["epoch"] < config.epochs and not _steps_done(state, config):
+            epoch = state["epoch"]
+            _run_epoch(run, train_set, state, progress)
+            _end_epoch(run, val_set, state, validated)
+            epochs_run += 1
+            if _steps_done(state, config):
+                break
+            if run.stop.requested(run.world):
+                raise Interrupted(f"training stopped after epoch {epoch + 1}; continue with --resume")
+            if config.time_budget_s is not None and time.perf_counter() - run.started > config.time_budget_s:
+                capped = state["epoch"] < config.epochs
+                break
+    return epochs_run, capped
 
 
 class TrainReport(StageReport):
