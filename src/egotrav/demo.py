@@ -356,10 +356,12 @@ def _repeat_section() -> list[tuple]:
               "baseline). They download on first use; each command also takes a local folder."),
         ("code", "\n".join([
             "egotrav telemetry WALK.MP4 --out out/telemetry",
-            "egotrav poses WALK.MP4 --out out/poses                      # --height H for a video without IMU/GPS",
+            "egotrav poses WALK.MP4 --out out/poses                      "
+            "# --height H for a video without IMU/GPS",
             "egotrav annotate --frames WALK.MP4 --poses out/poses --out out/dataset \\",
             "    --prompt-model facebook/sam-vit-huge \\",
-            "    --semantic-model facebook/mask2former-swin-large-mapillary-vistas-semantic --class-map mapillary",
+            "    --semantic-model facebook/mask2former-swin-large-mapillary-vistas-semantic "
+            "--class-map mapillary",
             "egotrav train out/dataset --out out/run --init nvidia/segformer-b0-finetuned-ade-512-512",
             "egotrav predict out/run FRAMES_OR_VIDEO --out out/predictions",
             "egotrav labels convert HUMAN_LABELS out/eval_set --classes camvid",
@@ -383,8 +385,9 @@ def _robot(results: dict, config: DemoConfig) -> list[tuple]:
     plan, built = results["map"]["plan"], results["map"]["map"]
     return [
         ("h2", "On a robot: grid map and path"),
-        ("p", f"The bundled KITTI RGB-D frame (LiDAR depth) in a {config.map.size:.0f} m map of {config.map.resolution} m "
-              f"cells, levelled by its ground plane (ground at {built['median_ground_elevation']} m), with the ONNX "
+        ("p", f"The bundled KITTI RGB-D frame (LiDAR depth) in a {config.map.size:.0f} m map of "
+              f"{config.map.resolution} m cells, levelled by its ground plane (ground at "
+              f"{built['median_ground_elevation']} m), with the ONNX "
               f"estimator's traversability as the semantic layer; RRT* to the goal {list(config.goal)} m in "
               f"{plan['time_s']} s: length {plan['length']} m, cost {plan['cost']} (geometric term "
               f"{plan['geometric_cost']}, semantic term {plan['semantic_cost']}). A model trained on one sidewalk "

@@ -13,10 +13,14 @@ from pathlib import Path
 
 from egotrav.files import write_text
 
-STYLE = """body{font-family:system-ui,sans-serif;max-width:980px;margin:2em auto;padding:0 1em;line-height:1.5;color:#222}
-img{max-width:100%;border:1px solid #ddd;margin:.3em 0}figure{margin:1em 0}figcaption{color:#555;font-size:.9em}
-table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #ccc;padding:.25em .6em;text-align:left}
-th{background:#f4f4f4}code,pre{background:#f6f6f6;border-radius:3px}pre{padding:.8em;overflow-x:auto}"""
+#: The style sheet of every page, one line per group of rules.
+_STYLE_LINES = (
+    "body{font-family:system-ui,sans-serif;max-width:980px;margin:2em auto;padding:0 1em;line-height:1.5;color:#222}",
+    "img{max-width:100%;border:1px solid #ddd;margin:.3em 0}figure{margin:1em 0}figcaption{color:#555;font-size:.9em}",
+    "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #ccc;padding:.25em .6em;text-align:left}",
+    "th{background:#f4f4f4}code,pre{background:#f6f6f6;border-radius:3px}pre{padding:.8em;overflow-x:auto}",
+)
+STYLE = "\n".join(_STYLE_LINES)
 
 
 def _inline_html(text: str) -> str:

@@ -30,7 +30,8 @@ def draw_footsteps(image: np.ndarray, footsteps, horizon: float) -> np.ndarray:
         cv2.circle(picture, centre, 8 * scale, (255, 255, 255), 2 * scale, cv2.LINE_AA)
         cv2.putText(picture, str(number), (centre[0] + 9 * scale, centre[1] - 9 * scale),
                     cv2.FONT_HERSHEY_SIMPLEX, 0.5 * scale, (255, 255, 255), scale, cv2.LINE_AA)
-    caption = f"frame {footsteps.frame}  t={footsteps.timestamp:.2f}s  {len(footsteps.pixels)} footsteps, {len(footsteps.prompts)} prompts"
+    caption = (f"frame {footsteps.frame}  t={footsteps.timestamp:.2f}s  {len(footsteps.pixels)} footsteps, "
+               f"{len(footsteps.prompts)} prompts")
     cv2.rectangle(picture, (0, 0), (picture.shape[1], 22 * scale), (0, 0, 0), -1)
     cv2.putText(picture, caption, (6, 16 * scale), cv2.FONT_HERSHEY_SIMPLEX, 0.5 * scale, (255, 255, 255), scale, cv2.LINE_AA)
     return picture

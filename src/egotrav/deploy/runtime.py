@@ -9,9 +9,9 @@ same ONNX file. Neither imports torch or transformers; only a PyTorch run does. 
 compiled for each input size it meets (static shapes: ONNX Runtime with its free dimensions fixed, OpenVINO
 reshaped, with the latency hint and one stream), and the last `STATIC_SHAPES` sizes stay compiled: on a
 2-core AVX2 CPU, OpenVINO ran the demo's network 2x faster static than dynamic; ONNX Runtime was not
-faster static (benchmarks/robot_loop.py). `auto` measures every backend and precision that can serve the file on a frame of the
-training size, a few passes each, and keeps the fastest; the choice is kept beside the model (see
-`AutoChoice`), so only the first load on a machine measures.
+faster static (benchmarks/robot_loop.py). `auto` measures every backend and precision that can serve the
+file on a frame of the training size, a few passes each, and keeps the fastest; the choice is kept beside
+the model (see `AutoChoice`), so only the first load on a machine measures.
 """
 
 from __future__ import annotations

@@ -315,7 +315,8 @@ def markdown_table(table: dict) -> str:
         return "-" if value is None or (isinstance(value, float) and not np.isfinite(value)) else f"{value:.3f}"
 
     def pair(row: dict, key: str) -> str:
-        return f"{number(row.get(key))} ({number(row.get(key + '_traversable'))} / {number(row.get(key + '_non_traversable'))})"
+        traversable, non_traversable = number(row.get(key + "_traversable")), number(row.get(key + "_non_traversable"))
+        return f"{number(row.get(key))} ({traversable} / {non_traversable})"
 
     lines = ["# Semantic traversability: the paper's Table I, measured by egotrav", "",
              f"Trained on `{table['dataset']}` ({table['train_samples']} automatically labelled samples), scored on "
@@ -323,7 +324,8 @@ def markdown_table(table: dict) -> str:
              f"Training per row: {table['training']['time_budget_s']} s at {table['training']['image_size']} px, "
              f"loss {table['training']['loss']}{' (--quick)' if table['quick'] else ''}. Time: median ms of one "
              f"{table['latency_frame']} frame on this machine.", "",
-             "| Method | Time (ms) | Params (M) | Precision (trav. / non-trav.) | Recall (trav. / non-trav.) | IoU | RMSE | Note |",
+             "| Method | Time (ms) | Params (M) | Precision (trav. / non-trav.) | Recall (trav. / non-trav.) "
+             "| IoU | RMSE | Note |",
              "| --- | ---: | ---: | --- | --- | ---: | ---: | --- |"]
     for row in table["rows"]:
         if "skipped" in row:

@@ -3,9 +3,10 @@ the verbs after `poses`) the camera trajectory and calibration with their format
 
 A video carries its own clock (a GoPro recording split into chapter files is one video: given one chapter,
 its siblings in the same folder are found and joined, see egotrav.io.chapters); an image folder needs a
-times file or a frame rate; a ROS bag needs its image topic (and its IMU topic for metric scale). `egotrav poses` writes the recording into poses.json,
-so a later verb given the poses folder reads the same frames on the same clock without the flags being
-repeated, and takes the trajectory and calibration from that folder.
+times file or a frame rate; a ROS bag needs its image topic (and its IMU topic for metric scale).
+`egotrav poses` writes the recording into poses.json, so a later verb given the poses folder reads the same
+frames on the same clock without the flags being repeated, and takes the trajectory and calibration from
+that folder.
 """
 
 from __future__ import annotations

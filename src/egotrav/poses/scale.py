@@ -28,11 +28,12 @@ def track_up(times: np.ndarray, world_from_camera: np.ndarray, prior_weight: flo
 
     A walker or a car moves nearly level, so up is the direction its motion avoids: the smallest
     eigenvector of the scatter of the unit displacements over `span_s` (long enough to average a walker's
-    bob and sway over a step or two; at most a quarter of the clip). A straight track leaves the roll about itself free; the cameras' own
-    image-up axis (-y, averaged), made perpendicular to the main motion so that a camera pitched down does
-    not tilt the answer, settles it with weight `prior_weight` and gives the sign. Measured: 0.05 degrees
-    on the synthetic walk (exact), 1.3 against GoPro's gravity vector on the bundled walk, 2.4 on kitti_turn
-    (its road climbs a metre); the ground plane, sought within max_ground_tilt_deg of it, then refines it.
+    bob and sway over a step or two; at most a quarter of the clip). A straight track leaves the roll about
+    itself free; the cameras' own image-up axis (-y, averaged), made perpendicular to the main motion so
+    that a camera pitched down does not tilt the answer, settles it with weight `prior_weight` and gives the
+    sign. Measured: 0.05 degrees on the synthetic walk (exact), 1.3 against GoPro's gravity vector on the
+    bundled walk, 2.4 on kitti_turn (its road climbs a metre); the ground plane, sought within
+    max_ground_tilt_deg of it, then refines it.
     """
     image_up = -world_from_camera[:, :3, 1].mean(axis=0)
     positions, times = world_from_camera[:, :3, 3], np.asarray(times, float)
