@@ -67,8 +67,8 @@ def failed_sentence(checks: dict[str, Check], folder: Path, consequence: str) ->
     failed = [check.sentence(name) for name, check in checks.items() if check.passed is False]
     if not failed:
         return None
-    checks = f"{len(failed)} self-check{'s' * (len(failed) > 1)}"
-    return f"the poses in {folder} failed {checks}: {'; '.join(failed)} ({consequence})"
+    how_many = f"{len(failed)} self-check{'s' * (len(failed) > 1)}"
+    return f"the poses in {folder} failed {how_many}: {'; '.join(failed)} ({consequence})"
 
 
 class PosesReport(StageReport):
