@@ -38,8 +38,12 @@ from egotrav.cli_shared import (
 from egotrav.errors import Failed, InputError
 from egotrav.io.lock import claimed
 
-app = typer.Typer(no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False,
-                  help="Semantic traversability from egocentric walking video, with automatic labels.")
+app = typer.Typer(
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    help="Semantic traversability from egocentric walking video, with automatic labels.",
+)
 
 
 def _version(show: bool) -> None:
@@ -49,8 +53,11 @@ def _version(show: bool) -> None:
 
 
 @app.callback()
-def _main(version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True,
-                                                help="Print the version and exit.")] = False) -> None:
+def _main(
+    version: Annotated[
+        bool, typer.Option("--version", callback=_version, is_eager=True, help="Print the version and exit.")
+    ] = False,
+) -> None:
     """Semantic traversability from egocentric walking video, with automatic labels."""
 
 
@@ -118,8 +125,19 @@ def poses(
     config = stage_config(profile, "poses", keyframes_per_second=keyframes_per_second, mapper=mapper)
     with claimed(out, "these poses"):
         given = make_recording(recording, times, fps, image_topic, imu_topic)
-        report = run_poses(given, out, config, calib=calib, calib_format=calib_format, camera_index=camera,
-                           height=height, scale=scale, up=up_vector(up), backend=backend, ray_address=ray_address)
+        report = run_poses(
+            given,
+            out,
+            config,
+            calib=calib,
+            calib_format=calib_format,
+            camera_index=camera,
+            height=height,
+            scale=scale,
+            up=up_vector(up),
+            backend=backend,
+            ray_address=ray_address,
+        )
     table(f"poses -> {out}", report.summary())
     if report.failed_checks:
         raise InputError(report.failed_checks)
@@ -164,8 +182,17 @@ def annotate(
     source = one_of("RECORDING", recording, frames, "--frames")
     posed = posed_recording(source, PosedFlags.of(ctx.params), resolved.footsteps.up, points, depth)
     pictures = overlays_folder(overlays, overlays_dir, out / "overlays")
-    summary = run_annotate(posed, out, resolved, select=select, overlays=pictures, backend=backend, workers=workers,
-                           fresh=fresh, recording_name=recording_name)
+    summary = run_annotate(
+        posed,
+        out,
+        resolved,
+        select=select,
+        overlays=pictures,
+        backend=backend,
+        workers=workers,
+        fresh=fresh,
+        recording_name=recording_name,
+    )
     table(f"annotate -> {out}", summary)
 
 
@@ -309,8 +336,9 @@ def demo(
     defaults = DemoConfig()
     seconds = 60 * budget_minutes if budget_minutes is not None else time_budget
     given = {key: value for key, value in (("steps", steps), ("time_budget_s", seconds)) if value is not None}
-    training = validated(type(defaults.train), {**defaults.train.model_dump(), **given},
-                         {"time_budget_s": "time_budget"})
+    training = validated(
+        type(defaults.train), {**defaults.train.model_dump(), **given}, {"time_budget_s": "time_budget"}
+    )
     with claimed(out, "this demo", keep_written=True):  # a rerun reuses the stages a refused run finished
         result = run_demo(out, data, fresh=fresh, config=defaults.model_copy(update={"train": training}))
     for note in result.notes:

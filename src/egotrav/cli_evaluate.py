@@ -40,8 +40,16 @@ def evaluate(
 
     config = stage_config(profile, "evaluate", threshold=threshold)
     with claimed(out, "this evaluation"):
-        summary = run_evaluate(data, out, model=model, predictions=predictions, threshold=config.threshold,
-                               group_by=group_by, semantic_model=semantic_model, values=values)
+        summary = run_evaluate(
+            data,
+            out,
+            model=model,
+            predictions=predictions,
+            threshold=config.threshold,
+            group_by=group_by,
+            semantic_model=semantic_model,
+            values=values,
+        )
     table(f"evaluate -> {out}", {k: v for k, v in summary.items() if k != "groups"})
 
 

@@ -160,15 +160,11 @@ PosesBackend = Annotated[
 AnnotateOut = Annotated[Path, typer.Option(help="Dataset folder (images/, labels/, manifest.jsonl, config.yaml).")]
 AnnotateUp = Annotated[Optional[str], typer.Option(help="World up direction x,y,z.")]
 SemanticModel = Annotated[Optional[str], typer.Option(help=described("RefineConfig", "semantic_model", "refine"))]
-Select = Annotated[
-    str, typer.Option(help="keyframes (the trajectory's, as in the paper) | all | every:N | list:FILE")
-]
+Select = Annotated[str, typer.Option(help="keyframes (the trajectory's, as in the paper) | all | every:N | list:FILE")]
 AnnotateOverlays = Annotated[
     bool, typer.Option("--overlays", help="Write a picture per sample into DATASET/overlays/.")
 ]
-AnnotateBackend = Annotated[
-    str, typer.Option(help="local (in this process) | ray (Ray actors, one model copy each)")
-]
+AnnotateBackend = Annotated[str, typer.Option(help="local (in this process) | ray (Ray actors, one model copy each)")]
 Workers = Annotated[int, typer.Option(help="Ray actors for --backend ray.")]
 ClassMap = Annotated[Optional[str], typer.Option(help=described("RefineConfig", "class_map", "refine"))]
 AnnotateFresh = Annotated[
@@ -276,17 +272,13 @@ LabelsDestination = Annotated[
 ]
 Classes = Annotated[str, typer.Option(help="Class map: camvid, rellis, or a YAML file (traversable, ignore).")]
 LabelledSet = Annotated[Path, typer.Option(help="Labelled set: images/ and labels/ (0, 255, 128 = ignore).")]
-EvaluateOut = Annotated[
-    Path, typer.Option(help="Report folder: metrics.json, per_image.csv, report.md, pictures/.")
-]
+EvaluateOut = Annotated[Path, typer.Option(help="Report folder: metrics.json, per_image.csv, report.md, pictures/.")]
 EvaluatedModel = Annotated[
     Optional[Path], typer.Argument(help="Training run, model folder, ONNX file, or 'heuristic'.")
 ]
 Predictions = Annotated[Optional[Path], typer.Option(help="Folder of prediction PNGs from egotrav predict.")]
 Threshold = Annotated[Optional[float], typer.Option(help=described("EvaluateConfig", "threshold", "evaluate"))]
-GroupBy = Annotated[
-    Optional[Path], typer.Option(help="File of 'stem group' lines, e.g. same / different viewpoint.")
-]
+GroupBy = Annotated[Optional[Path], typer.Option(help="File of 'stem group' lines, e.g. same / different viewpoint.")]
 HeuristicModel = Annotated[
     Optional[str], typer.Option(help="For MODEL 'heuristic': a Segformer or Mask2Former id or folder.")
 ]
@@ -296,18 +288,10 @@ HeuristicValues = Annotated[
 
 # --- benchmark, review and demo -----------------------------------------------------------------------------
 
-BenchmarkConfig = Annotated[
-    Path, typer.Option(help="Benchmark YAML: dataset, labelled set, rows, training, models.")
-]
-BenchmarkOut = Annotated[
-    Path, typer.Option(help="Folder for table.md, table.json and rows/<row>/ (runs, scores).")
-]
-Quick = Annotated[
-    bool, typer.Option(help="CI-sized: 8 s of training per row at 96 px, tiny random heuristic models.")
-]
-BenchmarkInit = Annotated[
-    Optional[str], typer.Option(help="Pretrained Segformer (id or folder) for the trained rows.")
-]
+BenchmarkConfig = Annotated[Path, typer.Option(help="Benchmark YAML: dataset, labelled set, rows, training, models.")]
+BenchmarkOut = Annotated[Path, typer.Option(help="Folder for table.md, table.json and rows/<row>/ (runs, scores).")]
+Quick = Annotated[bool, typer.Option(help="CI-sized: 8 s of training per row at 96 px, tiny random heuristic models.")]
+BenchmarkInit = Annotated[Optional[str], typer.Option(help="Pretrained Segformer (id or folder) for the trained rows.")]
 BenchmarkSemanticModels = Annotated[
     Optional[list[str]],
     typer.Option(help="Segformer (ADE20K) and/or Mask2Former (Mapillary) for the heuristic rows; repeatable."),
@@ -319,9 +303,7 @@ Port = Annotated[
 ]
 OpenBrowser = Annotated[bool, typer.Option("--open", help="Open the page in a browser.")]
 DemoOut = Annotated[Path, typer.Option(help="Folder for every output, report.html and report.md.")]
-DemoData = Annotated[
-    Optional[Path], typer.Option(help="Bundled sample data folder (default: the repository's data/).")
-]
+DemoData = Annotated[Optional[Path], typer.Option(help="Bundled sample data folder (default: the repository's data/).")]
 DemoSteps = Annotated[
     Optional[int],
     typer.Option(
@@ -335,16 +317,12 @@ DemoTimeBudget = Annotated[
         "this machine's speed, and the report says so."
     ),
 ]
-DemoFresh = Annotated[
-    bool, typer.Option(help="Start over instead of reusing the stages a previous run finished.")
-]
+DemoFresh = Annotated[bool, typer.Option(help="Start over instead of reusing the stages a previous run finished.")]
 BudgetMinutes = Annotated[Optional[float], typer.Option("--budget-minutes", hidden=True)]
 
 # --- predict, export, map and navigate (egotrav.cli_robot) ------------------------------------------------------
 
-PredictModel = Annotated[
-    Path, typer.Argument(metavar="RUN_OR_ONNX", help="Training run, model folder or ONNX file.")
-]
+PredictModel = Annotated[Path, typer.Argument(metavar="RUN_OR_ONNX", help="Training run, model folder or ONNX file.")]
 PredictRecording = Annotated[Path, typer.Argument(metavar="RECORDING", help="Image folder or video file.")]
 PredictOut = Annotated[Path, typer.Option(help="Folder for traversability PNGs (255 x p) and overlays/.")]
 ExportRun = Annotated[Path, typer.Argument(help="Training run or model folder.")]
@@ -369,8 +347,7 @@ RGBDArg = Annotated[
     Optional[Path],
     typer.Argument(
         metavar="RGBD",
-        help="Folder with rgb/ and depth/ images of the same names, or a ROS bag (with --rgb-topic and "
-        "--depth-topic).",
+        help="Folder with rgb/ and depth/ images of the same names, or a ROS bag (with --rgb-topic and --depth-topic).",
     ),
 ]
 MapPoses = Annotated[
@@ -401,9 +378,7 @@ RGBTopic = Annotated[
     Optional[str], typer.Option("--rgb-topic", "--image-topic", help="Colour image topic of a ROS bag.")
 ]
 DepthTopic = Annotated[Optional[str], typer.Option(help=recording_help("depth_topic"))]
-PoseTopic = Annotated[
-    Optional[str], typer.Option("--pose-topic", "--odom-topic", help=recording_help("pose_topic"))
-]
+PoseTopic = Annotated[Optional[str], typer.Option("--pose-topic", "--odom-topic", help=recording_help("pose_topic"))]
 BagOut = Annotated[
     Optional[Path],
     typer.Option(

@@ -87,9 +87,18 @@ def map_command(
     )
     with claimed(out, "this map"):
         plan = stage_config(profile, "plan") if bag_out else None
-        summary = run_map(rgbd_input, out, config, model=model, traversability=traversability,
-                          up=up if up == "ground" else up_vector(up), backend=backend, precision=precision,
-                          bag_out=bag_out, plan=plan)
+        summary = run_map(
+            rgbd_input,
+            out,
+            config,
+            model=model,
+            traversability=traversability,
+            up=up if up == "ground" else up_vector(up),
+            backend=backend,
+            precision=precision,
+            bag_out=bag_out,
+            plan=plan,
+        )
     table(f"map -> {out}", {k: v for k, v in summary.items() if k != "layers"})
 
 

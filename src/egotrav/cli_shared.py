@@ -71,13 +71,21 @@ def validated(model_type, values: dict, flags: dict | None = None):
         raise InputError(f"{flag} {problem['msg'].lower()} (got {problem.get('input')!r})") from None
 
 
-def make_recording(path: Path | list[Path], times: Path | None = None, fps: float | None = None, image_topic: str | None = None,
-               imu_topic: str | None = None, **more):
+def make_recording(
+    path: Path | list[Path],
+    times: Path | None = None,
+    fps: float | None = None,
+    image_topic: str | None = None,
+    imu_topic: str | None = None,
+    **more,
+):
     from egotrav.io.recording import Recording
 
-    return validated(Recording, {"path": path, "times": times, "fps": fps, "image_topic": image_topic,
-                                  "imu_topic": imu_topic, **more},
-                      {"calibration": "calib", "calibration_format": "calib-format"})
+    return validated(
+        Recording,
+        {"path": path, "times": times, "fps": fps, "image_topic": image_topic, "imu_topic": imu_topic, **more},
+        {"calibration": "calib", "calibration_format": "calib-format"},
+    )
 
 
 @dataclass(frozen=True)
@@ -105,32 +113,53 @@ class PosedFlags:
         return cls(**{flag.name: params[flag.name] for flag in fields(cls)})
 
 
-def posed_recording(source: list[Path] | None, flags: PosedFlags, up, points: Path | None = None,
-                    depth: Path | None = None):
+def posed_recording(
+    source: list[Path] | None, flags: PosedFlags, up, points: Path | None = None, depth: Path | None = None
+):
     """The PosedRecording of a verb after poses: the recording `source` (default with --poses: the one it was
     made from) with its poses from --poses DIR, or from --trajectory with --calib (which of them, and the
     camera height given against the measured one, PosedRecording decides)."""
     from egotrav.io.posed import PosedRecording
 
-    given = None if source is None else make_recording(source, flags.times, flags.fps, flags.image_topic,
-                                                       trajectory=flags.trajectory,
-                                                       trajectory_format=flags.trajectory_format,
-                                                       calibration=flags.calib, calibration_format=flags.calib_format,
-                                                       camera=flags.camera)
-    return PosedRecording.open(given, flags.poses, height=flags.height, up=up,
-                               accept_failed_checks=flags.accept_failed_checks, points=points, depth=depth)
+    given = (
+        None
+        if source is None
+        else make_recording(
+            source,
+            flags.times,
+            flags.fps,
+            flags.image_topic,
+            trajectory=flags.trajectory,
+            trajectory_format=flags.trajectory_format,
+            calibration=flags.calib,
+            calibration_format=flags.calib_format,
+            camera=flags.camera,
+        )
+    )
+    return PosedRecording.open(
+        given,
+        flags.poses,
+        height=flags.height,
+        up=up,
+        accept_failed_checks=flags.accept_failed_checks,
+        points=points,
+        depth=depth,
+    )
 
 
-def annotate_profile(profile: str, up: str | None, prompt_model: str | None, semantic_model: str | None,
-                     class_map: str | None):
+def annotate_profile(
+    profile: str, up: str | None, prompt_model: str | None, semantic_model: str | None, class_map: str | None
+):
     """The profile annotate runs with: its footsteps, prompt and refine stages with the flags given."""
     from egotrav.config import load_profile
 
-    return load_profile(profile).model_copy(update={
-        "footsteps": stage_config(profile, "footsteps", up=up_vector(up)),
-        "prompt": stage_config(profile, "prompt", model=prompt_model),
-        "refine": stage_config(profile, "refine", semantic_model=semantic_model, class_map=class_map),
-    })
+    return load_profile(profile).model_copy(
+        update={
+            "footsteps": stage_config(profile, "footsteps", up=up_vector(up)),
+            "prompt": stage_config(profile, "prompt", model=prompt_model),
+            "refine": stage_config(profile, "refine", semantic_model=semantic_model, class_map=class_map),
+        }
+    )
 
 
 def one_of(name: str, new, old, old_name: str):
@@ -208,7 +237,6 @@ def say(sentence: str) -> None:
     """One error sentence on stderr, printed literally (a path like a[/x] is not markup)."""
     from rich.text import Text
 
-    console.print(Text.assemble(("egotrav: ", "bold red"), sentence.replace("\n", " ")), highlight=False,
-                  soft_wrap=True)
-
-
+    console.print(
+        Text.assemble(("egotrav: ", "bold red"), sentence.replace("\n", " ")), highlight=False, soft_wrap=True
+    )

@@ -107,9 +107,15 @@ class Plane:
         return points @ self.normal + self.offset
 
 
-def fit_ground_plane(points: np.ndarray, cameras: np.ndarray, up: np.ndarray | None = None,
-                     inlier_fraction: float = 0.02, max_tilt_deg: float = 25.0, iterations: int = 1000,
-                     seed: int = 0) -> Plane:
+def fit_ground_plane(
+    points: np.ndarray,
+    cameras: np.ndarray,
+    up: np.ndarray | None = None,
+    inlier_fraction: float = 0.02,
+    max_tilt_deg: float = 25.0,
+    iterations: int = 1000,
+    seed: int = 0,
+) -> Plane:
     """The ground under the walk: the plane below the cameras that most points lie on.
 
     The inlier distance scales with each candidate's median camera height, so no unit is assumed; with

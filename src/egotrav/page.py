@@ -57,17 +57,23 @@ def to_html(blocks: list[tuple], title: str) -> str:
             body.append(f"<p>{_inline_html(content[0])}</p>")
         elif kind == "img":
             path, caption = content
-            body.append(f'<figure><img src="{html.escape(str(path))}" alt="{html.escape(caption)}">'
-                        f"<figcaption>{_inline_html(caption)}</figcaption></figure>")
+            body.append(
+                f'<figure><img src="{html.escape(str(path))}" alt="{html.escape(caption)}">'
+                f"<figcaption>{_inline_html(caption)}</figcaption></figure>"
+            )
         elif kind == "table":
             header, rows = content
             head = "".join(f"<th>{_inline_html(cell)}</th>" for cell in header)
-            cells = "".join("<tr>" + "".join(f"<td>{_inline_html(cell)}</td>" for cell in row) + "</tr>" for row in rows)
+            cells = "".join(
+                "<tr>" + "".join(f"<td>{_inline_html(cell)}</td>" for cell in row) + "</tr>" for row in rows
+            )
             body.append(f"<table><tr>{head}</tr>{cells}</table>")
         elif kind == "code":
             body.append(f"<pre><code>{html.escape(content[0])}</code></pre>")
-    return (f"<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{html.escape(title)}</title>"
-            f"<style>{STYLE}</style></head><body>\n" + "\n".join(body) + "\n</body></html>\n")
+    return (
+        f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>'
+        f"<style>{STYLE}</style></head><body>\n" + "\n".join(body) + "\n</body></html>\n"
+    )
 
 
 def write_report(blocks: list[tuple], folder: Path, title: str) -> tuple[Path, Path]:

@@ -27,8 +27,19 @@ VOID, ROAD, SIDEWALK, CROSSWALK, GRASS, KERB, OBSTACLE, BUILDING = range(len(CLA
 #: Ground-truth traversability for a pedestrian robot: sidewalk and crosswalk preferred, nothing else.
 TRAVERSABILITY = np.array([0, 0, 1, 1, 0, 0, 0, 0], dtype=np.float32)
 #: Base colours (BGR) per class.
-COLOURS = np.array([[235, 206, 135], [70, 70, 75], [170, 180, 185], [235, 235, 235], [60, 140, 70],
-                    [200, 200, 200], [40, 80, 140], [150, 190, 215]], dtype=np.float32)
+COLOURS = np.array(
+    [
+        [235, 206, 135],
+        [70, 70, 75],
+        [170, 180, 185],
+        [235, 235, 235],
+        [60, 140, 70],
+        [200, 200, 200],
+        [40, 80, 140],
+        [150, 190, 215],
+    ],
+    dtype=np.float32,
+)
 SIDEWALK_TOP = 0.12  # metres: the sidewalk and kerb are raised above the road and grass
 GRAVITY = 9.81
 
@@ -83,7 +94,9 @@ class SyntheticWalk:
     @property
     def camera(self) -> CameraModel:
         focal = 0.6 * self.width
-        return CameraModel(focal, focal, self.width / 2 - 0.5, self.height / 2 - 0.5, width=self.width, height=self.height)
+        return CameraModel(
+            focal, focal, self.width / 2 - 0.5, self.height / 2 - 0.5, width=self.width, height=self.height
+        )
 
     @property
     def frame_times(self) -> np.ndarray:
@@ -98,8 +111,9 @@ class SyntheticWalk:
         point, direction, _ = self._centre(self.speed * t)
         offset = self.lateral + self.sway * np.sin(w * t / 2)
         left = np.stack([-direction[:, 1], direction[:, 0]], -1)
-        return np.column_stack([point + offset[:, None] * left,
-                                SIDEWALK_TOP + self.camera_height + self.bob * np.sin(w * t)])
+        return np.column_stack(
+            [point + offset[:, None] * left, SIDEWALK_TOP + self.camera_height + self.bob * np.sin(w * t)]
+        )
 
     def acceleration(self, t: np.ndarray) -> np.ndarray:
         """d2/dt2 of centre + a(t) left(s(t)): on a path of curvature k at speed v, dT/dt = k v left and
@@ -290,21 +304,34 @@ class CityBlockLoop(SyntheticWalk):
         width, depth = self.block
         side, road = self.sidewalk, self.road
         outer, far = side + road, side + road + side
-        boxes = [((0, 0, 0), (width, depth, 15.0), BUILDING),
-                 ((-side, -side, 0), (width + side, depth + side, SIDEWALK_TOP), SIDEWALK)]
+        boxes = [
+            ((0, 0, 0), (width, depth, 15.0), BUILDING),
+            ((-side, -side, 0), (width + side, depth + side, SIDEWALK_TOP), SIDEWALK),
+        ]
         # Across the road: a sidewalk strip and a row of buildings on each of the four sides.
-        for low, high in (((-far, -far), (width + far, -outer)), ((-far, depth + outer), (width + far, depth + far)),
-                          ((-far, -outer), (-outer, depth + outer)),
-                          ((width + outer, -outer), (width + far, depth + outer))):
+        for low, high in (
+            ((-far, -far), (width + far, -outer)),
+            ((-far, depth + outer), (width + far, depth + far)),
+            ((-far, -outer), (-outer, depth + outer)),
+            ((width + outer, -outer), (width + far, depth + outer)),
+        ):
             boxes.append(((low[0], low[1], 0), (high[0], high[1], SIDEWALK_TOP), SIDEWALK))
         gap = far + 12
-        for low, high in (((-gap, -gap), (width + gap, -far)), ((-gap, depth + far), (width + gap, depth + gap)),
-                          ((-gap, -far), (-far, depth + far)), ((width + far, -far), (width + gap, depth + far))):
+        for low, high in (
+            ((-gap, -gap), (width + gap, -far)),
+            ((-gap, depth + far), (width + gap, depth + gap)),
+            ((-gap, -far), (-far, depth + far)),
+            ((width + far, -far), (width + gap, depth + far)),
+        ):
             boxes.append(((low[0], low[1], 0), (high[0], high[1], 12.0), BUILDING))
         # Along each side: by the kerb every 12 m a bollard or a planter; on the road, parked cars (a gap every
         # third, none near the corners).
-        for corner_xy, heading_xy, length in (((0, 0), (1, 0), width), ((width, 0), (0, 1), depth),
-                                              ((width, depth), (-1, 0), width), ((0, depth), (0, -1), depth)):
+        for corner_xy, heading_xy, length in (
+            ((0, 0), (1, 0), width),
+            ((width, 0), (0, 1), depth),
+            ((width, depth), (-1, 0), width),
+            ((0, depth), (0, -1), depth),
+        ):
             corner, heading = np.array(corner_xy, float), np.array(heading_xy, float)
             outward = np.array([heading[1], -heading[0]])
             for index, u in enumerate(np.arange(6.0, length, 12.0)):
@@ -339,8 +366,14 @@ def _rays_near(box: Box, pose: np.ndarray, camera: CameraModel) -> np.ndarray | 
     """The indices (row-major pixels) of the rays that can hit `box`: those in the pixel rectangle round the
     projection of its part in front of the camera (its corners there and where its edges cross the plane
     just in front), with a pixel's margin."""
-    corners = np.array([[x, y, z] for x in (box.low[0], box.high[0]) for y in (box.low[1], box.high[1])
-                        for z in (box.low[2], box.high[2])])
+    corners = np.array(
+        [
+            [x, y, z]
+            for x in (box.low[0], box.high[0])
+            for y in (box.low[1], box.high[1])
+            for z in (box.low[2], box.high[2])
+        ]
+    )
     local = (corners - pose[:3, 3]) @ pose[:3, :3]
     near = 1e-3
     front = local[:, 2] > near
@@ -371,8 +404,10 @@ def _cast(origin: np.ndarray, direction: np.ndarray, boxes: tuple[Box, ...], can
         label = np.where(np.isfinite(best), GRASS, VOID)
         for box, rays in zip(boxes, candidates or [None] * len(boxes), strict=True):
             rays = slice(None) if rays is None else rays
-            slabs = [((low - o) * inv[rays], (high - o) * inv[rays])
-                     for low, high, o, inv in zip(box.low, box.high, origin, inverse, strict=True)]
+            slabs = [
+                ((low - o) * inv[rays], (high - o) * inv[rays])
+                for low, high, o, inv in zip(box.low, box.high, origin, inverse, strict=True)
+            ]
             near = [np.minimum(a, b) for a, b in slabs]
             t_enter = np.maximum(np.maximum(near[0], near[1]), near[2])
             t_exit = np.minimum(np.minimum(*(np.maximum(a, b) for a, b in slabs[:2])), np.maximum(*slabs[2]))
@@ -394,8 +429,9 @@ def _noise(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.modf(np.abs(np.sin(a * 12.9898 + b * 78.233)) * 43758.5453)[0]
 
 
-def _shade(points: np.ndarray, label: np.ndarray, axis: np.ndarray, direction: np.ndarray,
-           detail: bool = False) -> np.ndarray:
+def _shade(
+    points: np.ndarray, label: np.ndarray, axis: np.ndarray, direction: np.ndarray, detail: bool = False
+) -> np.ndarray:
     x, y, z = points[:, 0], points[:, 1], points[:, 2]
     colour = COLOURS[label].copy()
     fine = _noise(np.floor(x / 0.04), np.floor(y / 0.04))

@@ -30,10 +30,13 @@ def write_telemetry(telemetry: GoProTelemetry, out: str | Path) -> dict:
     frames = np.column_stack([np.arange(len(telemetry.frame_times)), telemetry.frame_times])
     write_csv(out / "frames.csv", "index,t", frames, ["%d", *timed_columns(0)])
     if len(telemetry.gravity):
-        write_csv(out / "gravity.csv", "t,x,y,z", np.column_stack([telemetry.gravity_t, telemetry.gravity]),
-                  timed_columns(3))
-    for name, t, quaternions in (("orientation", telemetry.orientation_t, telemetry.orientation),
-                                 ("image_orientation", telemetry.image_orientation_t, telemetry.image_orientation)):
+        write_csv(
+            out / "gravity.csv", "t,x,y,z", np.column_stack([telemetry.gravity_t, telemetry.gravity]), timed_columns(3)
+        )
+    for name, t, quaternions in (
+        ("orientation", telemetry.orientation_t, telemetry.orientation),
+        ("image_orientation", telemetry.image_orientation_t, telemetry.image_orientation),
+    ):
         if len(quaternions):
             write_csv(out / f"{name}.csv", "t,qw,qx,qy,qz", np.column_stack([t, quaternions]), timed_columns(4))
     gps = telemetry.gps
@@ -46,35 +49,43 @@ def summarise(telemetry: GoProTelemetry) -> dict:
     """The numbers a person checks first: duration, frame rate, IMU rate, GPS fix and distance walked."""
     imu, gps = telemetry.imu, telemetry.gps
     summary = {
-        "duration_s": float(telemetry.frame_times[-1] - telemetry.frame_times[0]) if len(telemetry.frame_times) else 0.0,
+        "duration_s": float(telemetry.frame_times[-1] - telemetry.frame_times[0])
+        if len(telemetry.frame_times)
+        else 0.0,
         "frames": int(len(telemetry.frame_times)),
         "fps": round(telemetry.fps, 3),
         "imu_samples": int(len(imu.t)),
         "imu_rate_hz": round(imu.rate, 1),
         "camera": telemetry.camera_name,
         "imu_axes": f"OpenCV camera axes from channel order {telemetry.channel_order} "
-                    f"({telemetry.channel_order_source})",
+        f"({telemetry.channel_order_source})",
         "gravity_samples": int(len(telemetry.gravity)),
-        "mean_gravity_camera": [round(float(v), 4) for v in telemetry.gravity.mean(axis=0)] if len(telemetry.gravity) else None,
+        "mean_gravity_camera": [round(float(v), 4) for v in telemetry.gravity.mean(axis=0)]
+        if len(telemetry.gravity)
+        else None,
         "gyro_gravity_residual": round(gyro_gravity_residual(imu, telemetry.gravity_t, telemetry.gravity), 3)
-        if len(telemetry.gravity) > 2 else None,
+        if len(telemetry.gravity) > 2
+        else None,
         "gps_samples": 0,
     }
     if gps is not None:
         local = gps_to_local(gps.lat, gps.lon)
-        summary.update({
-            "gps_samples": int(len(gps.t)),
-            "gps_rate_hz": round((len(gps.t) - 1) / (gps.t[-1] - gps.t[0]), 1) if len(gps.t) > 1 else 0.0,
-            "gps_fix": {0: "none", 2: "2D", 3: "3D"}.get(gps.fix, str(gps.fix)),
-            "gps_dop": round(gps.dop, 2),
-            "gps_path_m": round(float(np.sum(np.linalg.norm(np.diff(local, axis=0), axis=1))), 2),
-            "gps_mean_speed_mps": round(float(np.mean(gps.speed)), 2),
-        })
+        summary.update(
+            {
+                "gps_samples": int(len(gps.t)),
+                "gps_rate_hz": round((len(gps.t) - 1) / (gps.t[-1] - gps.t[0]), 1) if len(gps.t) > 1 else 0.0,
+                "gps_fix": {0: "none", 2: "2D", 3: "3D"}.get(gps.fix, str(gps.fix)),
+                "gps_dop": round(gps.dop, 2),
+                "gps_path_m": round(float(np.sum(np.linalg.norm(np.diff(local, axis=0), axis=1))), 2),
+                "gps_mean_speed_mps": round(float(np.mean(gps.speed)), 2),
+            }
+        )
     return summary
 
 
-def run_telemetry(video: str | Path, out: str | Path, imu_topic: str | None = None,
-                  image_topic: str | None = None) -> dict:
+def run_telemetry(
+    video: str | Path, out: str | Path, imu_topic: str | None = None, image_topic: str | None = None
+) -> dict:
     """The telemetry stage: CSV files, a summary (telemetry.json) and a picture (telemetry.png) in `out`; given
     one chapter of a GoPro recording, every chapter's, joined on the recording's clock. A ROS bag's IMU topic
     (and image topic for frames.csv) are read instead (see run_bag_telemetry)."""
@@ -97,12 +108,22 @@ def run_bag_telemetry(bag: str | Path, out: str | Path, imu_topic: str, image_to
     out.mkdir(parents=True, exist_ok=True)
     imu = read_bag_imu(bag, imu_topic)
     write_imu_csv(out / "imu.csv", imu)
-    summary = {"imu_samples": int(len(imu.t)), "imu_rate_hz": round(imu.rate, 1), "imu_axes": imu.frame,
-               "duration_s": round(float(imu.t[-1] - imu.t[0]), 3)}
+    summary = {
+        "imu_samples": int(len(imu.t)),
+        "imu_rate_hz": round(imu.rate, 1),
+        "imu_axes": imu.frame,
+        "duration_s": round(float(imu.t[-1] - imu.t[0]), 3),
+    }
     if image_topic is not None:
         times = BagFrames(bag, image_topic).timestamps()
-        write_csv(out / "frames.csv", "index,t", np.column_stack([np.arange(len(times)), times]),
-                  ["%d", *timed_columns(0)])
-        summary.update({"frames": int(len(times)), "fps": round((len(times) - 1) / (times[-1] - times[0]), 3) if len(times) > 1 else 0.0})
+        write_csv(
+            out / "frames.csv", "index,t", np.column_stack([np.arange(len(times)), times]), ["%d", *timed_columns(0)]
+        )
+        summary.update(
+            {
+                "frames": int(len(times)),
+                "fps": round((len(times) - 1) / (times[-1] - times[0]), 3) if len(times) > 1 else 0.0,
+            }
+        )
     write_json(out / "telemetry.json", summary)
     return summary

@@ -28,12 +28,24 @@ def draw_footsteps(image: np.ndarray, footsteps, horizon: float) -> np.ndarray:
     for number, (u, v) in enumerate(footsteps.prompts, start=1):
         centre = (round(u), round(v))
         cv2.circle(picture, centre, 8 * scale, (255, 255, 255), 2 * scale, cv2.LINE_AA)
-        cv2.putText(picture, str(number), (centre[0] + 9 * scale, centre[1] - 9 * scale),
-                    cv2.FONT_HERSHEY_SIMPLEX, 0.5 * scale, (255, 255, 255), scale, cv2.LINE_AA)
-    caption = (f"frame {footsteps.frame}  t={footsteps.timestamp:.2f}s  {len(footsteps.pixels)} footsteps, "
-               f"{len(footsteps.prompts)} prompts")
+        cv2.putText(
+            picture,
+            str(number),
+            (centre[0] + 9 * scale, centre[1] - 9 * scale),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.5 * scale,
+            (255, 255, 255),
+            scale,
+            cv2.LINE_AA,
+        )
+    caption = (
+        f"frame {footsteps.frame}  t={footsteps.timestamp:.2f}s  {len(footsteps.pixels)} footsteps, "
+        f"{len(footsteps.prompts)} prompts"
+    )
     cv2.rectangle(picture, (0, 0), (picture.shape[1], 22 * scale), (0, 0, 0), -1)
-    cv2.putText(picture, caption, (6, 16 * scale), cv2.FONT_HERSHEY_SIMPLEX, 0.5 * scale, (255, 255, 255), scale, cv2.LINE_AA)
+    cv2.putText(
+        picture, caption, (6, 16 * scale), cv2.FONT_HERSHEY_SIMPLEX, 0.5 * scale, (255, 255, 255), scale, cv2.LINE_AA
+    )
     return picture
 
 
@@ -57,8 +69,12 @@ def plot_telemetry(telemetry, path) -> None:
         east, north = gps_to_local(gps.lat, gps.lon).T
         points = axes[2].scatter(east, north, c=gps.t, s=8, cmap="viridis")
         figure.colorbar(points, ax=axes[2], label="video time (s)")
-        axes[2].set(title=f"GPS track ({gps.fix}D fix)" if gps.fix else "GPS track (no fix)",
-                    xlabel="east (m)", ylabel="north (m)", aspect="equal")
+        axes[2].set(
+            title=f"GPS track ({gps.fix}D fix)" if gps.fix else "GPS track (no fix)",
+            xlabel="east (m)",
+            ylabel="north (m)",
+            aspect="equal",
+        )
         axes[2].grid(alpha=0.3)
     else:
         axes[2].set_axis_off()
@@ -88,8 +104,14 @@ def plot_trajectory(trajectory, gps_xy, path) -> None:
 ROLE_COLOURS = {"crosswalk": (80, 220, 80), "road": (60, 60, 230), "vegetation": (40, 160, 40)}
 
 
-def draw_annotation(image: np.ndarray, footsteps, mask: np.ndarray, label: np.ndarray, horizon: float,
-                    roles: dict[str, np.ndarray] | None = None) -> np.ndarray:
+def draw_annotation(
+    image: np.ndarray,
+    footsteps,
+    mask: np.ndarray,
+    label: np.ndarray,
+    horizon: float,
+    roles: dict[str, np.ndarray] | None = None,
+) -> np.ndarray:
     """Panels like the paper's Fig. 3: footsteps and prompts, the prompt mask, the semantic roles (when a
     semantic model ran) and the final label."""
     panels = [draw_footsteps(image, footsteps, horizon)]
@@ -142,10 +164,18 @@ def plot_training_curve(metrics_csv, path) -> None:
 
 
 #: Colour maps and ranges of the map layers drawn by plot_layer (None: the layer's own range).
-MAP_LAYER_STYLE = {"elevation": ("terrain", None), "elevation_mean": ("terrain", None), "count": ("magma", None),
-                   "semantic": ("RdYlGn", (0, 1)), "semantic_count": ("magma", None), "slope": ("inferno", (0, 45)),
-                   "step": ("inferno", (0, 0.3)), "roughness": ("inferno", (0, 0.1)), "geometric": ("RdYlGn", (0, 1)),
-                   "observed": ("gray", (0, 1))}
+MAP_LAYER_STYLE = {
+    "elevation": ("terrain", None),
+    "elevation_mean": ("terrain", None),
+    "count": ("magma", None),
+    "semantic": ("RdYlGn", (0, 1)),
+    "semantic_count": ("magma", None),
+    "slope": ("inferno", (0, 45)),
+    "step": ("inferno", (0, 0.3)),
+    "roughness": ("inferno", (0, 0.1)),
+    "geometric": ("RdYlGn", (0, 1)),
+    "observed": ("gray", (0, 1)),
+}
 
 
 def _map_axes(axis, saved, name: str, title: str | None = None):
@@ -174,13 +204,15 @@ def plot_layer(saved, name: str, path) -> None:
     plt.close(figure)
 
 
-def plot_map(saved, image_bgr: np.ndarray | None, path, path_xy: np.ndarray | None = None,
-             goal: np.ndarray | None = None) -> None:
+def plot_map(
+    saved, image_bgr: np.ndarray | None, path, path_xy: np.ndarray | None = None, goal: np.ndarray | None = None
+) -> None:
     """The camera frame (when given), elevation, geometric and semantic layers side by side; a planned path
     and its goal drawn on the traversability layers (the paper's Fig. 6 layout)."""
     plt = _pyplot()
-    panels = (["frame"] if image_bgr is not None else []) + [n for n in ("elevation", "geometric", "semantic")
-                                                             if n in saved.layers]
+    panels = (["frame"] if image_bgr is not None else []) + [
+        n for n in ("elevation", "geometric", "semantic") if n in saved.layers
+    ]
     figure, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 5), constrained_layout=True, squeeze=False)
     for axis, name in zip(axes[0], panels, strict=True):
         if name == "frame":

@@ -46,8 +46,10 @@ def load(model_class, name: str | Path, what: str, own: bool = False, may_lack: 
             raise InputError(f"{folder} holds no model weights (model.safetensors) for the {what}")
         if not has_safetensors:
             if own:
-                raise InputError(f"{folder} holds only pytorch_model.bin, a pickle; egotrav's own models are "
-                                 "safetensors: export it again with this version")
+                raise InputError(
+                    f"{folder} holds only pytorch_model.bin, a pickle; egotrav's own models are "
+                    "safetensors: export it again with this version"
+                )
             safetensors = False
     with quiet_transformers():
         try:
@@ -57,18 +59,28 @@ def load(model_class, name: str | Path, what: str, own: bool = False, may_lack: 
                 safetensors = False  # a hub model without them
                 model, info = _from_pretrained(model_class, name, False, kwargs)
             else:
-                raise InputError(f"no {what} {str(name)!r}: give a Hugging Face model id (with network access) or "
-                                 "a local model folder") from None
-    lacking = [key for key in list(info.get("missing_keys", [])) + [k for k, *_ in info.get("mismatched_keys", [])]
-               if not key.startswith(may_lack)]
+                raise InputError(
+                    f"no {what} {str(name)!r}: give a Hugging Face model id (with network access) or "
+                    "a local model folder"
+                ) from None
+    lacking = [
+        key
+        for key in list(info.get("missing_keys", [])) + [k for k, *_ in info.get("mismatched_keys", [])]
+        if not key.startswith(may_lack)
+    ]
     if lacking:
         modules = sorted({".".join(key.split(".")[:2]) for key in lacking})
-        raise InputError(f"the {what} {name} lacks {len(lacking)} of its weights or holds them in another shape "
-                         f"(in {', '.join(modules[:4])}{' ...' if len(modules) > 4 else ''}): they would start "
-                         "random; use a complete checkpoint of this architecture")
+        raise InputError(
+            f"the {what} {name} lacks {len(lacking)} of its weights or holds them in another shape "
+            f"(in {', '.join(modules[:4])}{' ...' if len(modules) > 4 else ''}): they would start "
+            "random; use a complete checkpoint of this architecture"
+        )
     if not safetensors:
-        print(f"egotrav: {name} has no safetensors; its pytorch_model.bin was loaded with torch's weights_only "
-              "loader (tensors only, no code ran)", file=sys.stderr)
+        print(
+            f"egotrav: {name} has no safetensors; its pytorch_model.bin was loaded with torch's weights_only "
+            "loader (tensors only, no code ran)",
+            file=sys.stderr,
+        )
     return model
 
 
@@ -80,4 +92,6 @@ def _from_pretrained(model_class, name, safetensors: bool, kwargs):
     except Exception as error:  # safetensors, torch and transformers each raise their own types for damage
         if isinstance(error, InputError):
             raise
-        raise InputError(f"the weights of {name} cannot be read ({type(error).__name__}: damaged or cut short?)") from None
+        raise InputError(
+            f"the weights of {name} cannot be read ({type(error).__name__}: damaged or cut short?)"
+        ) from None

@@ -72,8 +72,9 @@ def footstep_coverage(values: np.ndarray, pixels: np.ndarray) -> float | None:
     return float((values[v, u] > 0).mean())
 
 
-def colour_consistency(image: np.ndarray, values: np.ndarray, pixels: np.ndarray,
-                       config: ConfidenceConfig) -> float | None:
+def colour_consistency(
+    image: np.ndarray, values: np.ndarray, pixels: np.ndarray, config: ConfidenceConfig
+) -> float | None:
     """Share of the label's pixels (value above 0) whose Lab colour is within `config.colour_sigmas` standard
     deviations (per channel, at least `config.colour_min_spread`) of the mean colour under the footsteps
     (disks of `config.colour_sample_radius` of the image width around each)."""
@@ -111,8 +112,14 @@ def visibility(visible: int, hidden: int) -> float | None:
     return visible / (visible + hidden) if visible + hidden else None
 
 
-def _ground_rays(shape: tuple[int, int], world_from_camera: np.ndarray, camera: CameraModel, up: np.ndarray,
-                 ground: float, max_distance: float):
+def _ground_rays(
+    shape: tuple[int, int],
+    world_from_camera: np.ndarray,
+    camera: CameraModel,
+    up: np.ndarray,
+    ground: float,
+    max_distance: float,
+):
     """A grid of pixels (160 columns) and, for each, where its line of sight meets the plane
     {x . up = ground} and whether it does so in front of the camera within `max_distance`."""
     height, width = shape
@@ -126,8 +133,14 @@ def _ground_rays(shape: tuple[int, int], world_from_camera: np.ndarray, camera: 
     return v.ravel(), u.ravel(), centre + np.where(seen, reach, 0)[:, None] * directions, seen
 
 
-def on_ground(values: np.ndarray, world_from_camera: np.ndarray, camera: CameraModel, up: np.ndarray,
-              ground: float, config: ConfidenceConfig) -> float | None:
+def on_ground(
+    values: np.ndarray,
+    world_from_camera: np.ndarray,
+    camera: CameraModel,
+    up: np.ndarray,
+    ground: float,
+    config: ConfidenceConfig,
+) -> float | None:
     """Share of the label's grid pixels (value above 0) that look at the ground plane within
     `config.ground_max_distance_m`; None for an empty label."""
     v, u, _, seen = _ground_rays(values.shape, world_from_camera, camera, up, ground, config.ground_max_distance_m)
@@ -135,9 +148,16 @@ def on_ground(values: np.ndarray, world_from_camera: np.ndarray, camera: CameraM
     return float(seen[inside].mean()) if inside.any() else None
 
 
-def ground_agreement(label: np.ndarray, world_from_camera: np.ndarray, other: np.ndarray,
-                     other_from_camera: np.ndarray, camera: CameraModel, up: np.ndarray, ground: float,
-                     config: ConfidenceConfig) -> float | None:
+def ground_agreement(
+    label: np.ndarray,
+    world_from_camera: np.ndarray,
+    other: np.ndarray,
+    other_from_camera: np.ndarray,
+    camera: CameraModel,
+    up: np.ndarray,
+    ground: float,
+    config: ConfidenceConfig,
+) -> float | None:
     """IoU of two frames' traversable pixels (label > 0) over the ground both see, nearer than
     `config.neighbour_max_distance_m`: a grid of `label`'s pixels is cast onto the plane {x . up = ground},
     which the other camera sees through a homography (its distortion included). None when that common
@@ -146,8 +166,14 @@ def ground_agreement(label: np.ndarray, world_from_camera: np.ndarray, other: np
     return _agreement(label, rays, other, other_from_camera, camera, config)
 
 
-def _agreement(label: np.ndarray, rays, other: np.ndarray, other_from_camera: np.ndarray, camera: CameraModel,
-               config: ConfidenceConfig) -> float | None:
+def _agreement(
+    label: np.ndarray,
+    rays,
+    other: np.ndarray,
+    other_from_camera: np.ndarray,
+    camera: CameraModel,
+    config: ConfidenceConfig,
+) -> float | None:
     """ground_agreement with `label`'s grid already cast onto the ground (`rays`, from _ground_rays)."""
     v, u, points, seen = rays
     there, in_front = camera.project(transform_points(invert_pose(other_from_camera), points), min_depth=0.1)
@@ -162,8 +188,9 @@ def _agreement(label: np.ndarray, rays, other: np.ndarray, other_from_camera: np
     return float((mine & theirs).sum() / union)
 
 
-def neighbour_agreements(records: list[dict], labels: dict, track, camera: CameraModel,
-                         config: ConfidenceConfig) -> dict[str, float | None]:
+def neighbour_agreements(
+    records: list[dict], labels: dict, track, camera: CameraModel, config: ConfidenceConfig
+) -> dict[str, float | None]:
     """`neighbour_agreement` per sample id: the mean ground agreement with the `config.neighbour_count`
     nearest earlier and later samples each that are between `neighbour_min_gap_s` and `neighbour_max_gap_s`
     away in time (a frame a few milliseconds away would agree with any label). `labels` maps an id to a
@@ -175,13 +202,14 @@ def neighbour_agreements(records: list[dict], labels: dict, track, camera: Camer
     for i, record in enumerate(ordered):
         gaps = np.abs(times - times[i])
         usable = (gaps >= config.neighbour_min_gap_s) & (gaps <= config.neighbour_max_gap_s)
-        earlier, later = np.flatnonzero(usable[:i])[::-1], i + 1 + np.flatnonzero(usable[i + 1:])
-        neighbours = [*earlier[:config.neighbour_count], *later[:config.neighbour_count]]
+        earlier, later = np.flatnonzero(usable[:i])[::-1], i + 1 + np.flatnonzero(usable[i + 1 :])
+        neighbours = [*earlier[: config.neighbour_count], *later[: config.neighbour_count]]
         scores = []
         if neighbours:  # this sample's grid is cast onto its ground once, for all of its neighbours
             label = labels[record["id"]]()
-            rays = _ground_rays(label.shape, poses[i], camera, track.up, record["ground_height"],
-                                config.neighbour_max_distance_m)
+            rays = _ground_rays(
+                label.shape, poses[i], camera, track.up, record["ground_height"], config.neighbour_max_distance_m
+            )
             for j in neighbours:
                 score = _agreement(label, rays, labels[ordered[j]["id"]](), poses[j], camera, config)
                 if score is not None:

@@ -53,8 +53,14 @@ class FrameFootsteps:
         sampled again from the rest."""
         pixels = self.pixels[~hidden]
         chosen = pixels[farthest_point_sampling(pixels, prompts)] if len(pixels) else np.zeros((0, 2))
-        return replace(self, pixels=pixels, depths=self.depths[~hidden], times=self.times[~hidden], prompts=chosen,
-                       occluded=np.concatenate([self.occluded, self.pixels[hidden]]))
+        return replace(
+            self,
+            pixels=pixels,
+            depths=self.depths[~hidden],
+            times=self.times[~hidden],
+            prompts=chosen,
+            occluded=np.concatenate([self.occluded, self.pixels[hidden]]),
+        )
 
 
 def footsteps_in_frame(
@@ -74,8 +80,15 @@ def footsteps_in_frame(
     visible = in_front & camera.in_image(pixels)
     pixels = pixels[visible]
     prompts = pixels[farthest_point_sampling(pixels, config.prompts)] if len(pixels) else np.zeros((0, 2))
-    return FrameFootsteps(frame, timestamp, pixels, in_camera[visible, 2], trajectory.timestamps[ahead][visible], prompts,
-                          float(np.median(ground @ up)) if len(ground) else float("nan"))
+    return FrameFootsteps(
+        frame,
+        timestamp,
+        pixels,
+        in_camera[visible, 2],
+        trajectory.timestamps[ahead][visible],
+        prompts,
+        float(np.median(ground @ up)) if len(ground) else float("nan"),
+    )
 
 
 @dataclass(frozen=True)
@@ -115,11 +128,22 @@ def pose_chunks(posed: PosedRecording, config: FootstepsConfig) -> PoseChunks:
     height = _require_height(config)
     overlap = posed.chunk_overlap_seconds or 0.0  # a poses folder mapped in chunks records it
     if config.horizon > overlap:
-        raise InputError(f"the poses were mapped in chunks overlapping by {overlap:g} s, shorter "
-                         f"than the footsteps' horizon of {config.horizon:g} s, so some frames' footsteps would span "
-                         "two chunks: map it again with a poses.chunk_overlap_seconds of at least the horizon")
-    return PoseChunks([Posed(chunk.track, chunk.camera, config.model_copy(update={"height": height * chunk.height_ratio}),
-                             chunk.points) for chunk in posed.chunks])
+        raise InputError(
+            f"the poses were mapped in chunks overlapping by {overlap:g} s, shorter "
+            f"than the footsteps' horizon of {config.horizon:g} s, so some frames' footsteps would span "
+            "two chunks: map it again with a poses.chunk_overlap_seconds of at least the horizon"
+        )
+    return PoseChunks(
+        [
+            Posed(
+                chunk.track,
+                chunk.camera,
+                config.model_copy(update={"height": height * chunk.height_ratio}),
+                chunk.points,
+            )
+            for chunk in posed.chunks
+        ]
+    )
 
 
 def for_poses(config: FootstepsConfig, posed: PosedRecording) -> FootstepsConfig:
@@ -129,8 +153,10 @@ def for_poses(config: FootstepsConfig, posed: PosedRecording) -> FootstepsConfig
     if config.up is not None:
         up = np.asarray(config.up, float)
         if float(up @ posed.track.up) < (1 - 1e-6) * np.linalg.norm(up) * np.linalg.norm(posed.track.up):
-            raise InputError(f"the footsteps' up {list(config.up)} is not the poses' up ({posed.up}): give it when "
-                             "opening the recording with its poses")
+            raise InputError(
+                f"the footsteps' up {list(config.up)} is not the poses' up ({posed.up}): give it when "
+                "opening the recording with its poses"
+            )
     config = config if posed.height is None else config.model_copy(update={"height": posed.height})
     _require_height(config)
     return config
@@ -138,8 +164,9 @@ def for_poses(config: FootstepsConfig, posed: PosedRecording) -> FootstepsConfig
 
 def _require_height(config: FootstepsConfig) -> float:
     if config.height is None:
-        raise InputError("the camera height is needed for footsteps: give it in metres (no poses folder measured it)",
-                         "height")
+        raise InputError(
+            "the camera height is needed for footsteps: give it in metres (no poses folder measured it)", "height"
+        )
     return config.height
 
 
@@ -205,8 +232,9 @@ class FootstepsReport(StageReport):
     up: str
 
 
-def run_footsteps(posed: PosedRecording, out: Path, config: FootstepsConfig,
-                  overlays: Path | None = None) -> FootstepsReport:
+def run_footsteps(
+    posed: PosedRecording, out: Path, config: FootstepsConfig, overlays: Path | None = None
+) -> FootstepsReport:
     """The footsteps stage: footsteps.jsonl (and overlays) for every frame of the recording, and its config;
     the camera height is the one the poses carry, else the config's."""
     config = for_poses(config, posed)
@@ -216,7 +244,9 @@ def run_footsteps(posed: PosedRecording, out: Path, config: FootstepsConfig,
         counts = write_footsteps(posed.source, posed.track, posed.camera, config, out, overlays, chunks)
     dump_config(config, Path(out).with_name(Path(out).stem + ".config.yaml"))
     if counts["footsteps"] == 0:
-        raise InputError(f"no footstep fell inside the image in any of the {counts['with_pose']} frames with a pose "
-                         f"(written to {out}): check the camera height, the up direction ({posed.up}) and the "
-                         "calibration")
+        raise InputError(
+            f"no footstep fell inside the image in any of the {counts['with_pose']} frames with a pose "
+            f"(written to {out}): check the camera height, the up direction ({posed.up}) and the "
+            "calibration"
+        )
     return FootstepsReport(**counts, up=posed.up)

@@ -68,7 +68,9 @@ def select_frames(how: str, frame_times: np.ndarray, keyframe_times: np.ndarray)
             raise InputError(f"{path} must hold one frame index per line") from None
         outside = sorted(i for i in listed if not 0 <= i < len(frame_times))
         if outside:
-            raise InputError(f"{path} names frame {outside[0]}, but the recording has frames 0 to {len(frame_times) - 1}")
+            raise InputError(
+                f"{path} names frame {outside[0]}, but the recording has frames 0 to {len(frame_times) - 1}"
+            )
         if not listed:
             raise InputError(f"{path} names no frame")
         return listed
@@ -80,9 +82,18 @@ class Labeller:
     Each frame's geometry (footsteps, scene points, ground) comes from one chunk of `chunks` when the poses
     were mapped in chunks, else from `track`, `camera` and `points`."""
 
-    def __init__(self, out: Path, profile: Profile, track, camera, overlays: Path | None, source_name: str,
-                 points: np.ndarray | None = None, depth_files: list[Path] | None = None,
-                 chunks: PoseChunks | None = None):
+    def __init__(
+        self,
+        out: Path,
+        profile: Profile,
+        track,
+        camera,
+        overlays: Path | None,
+        source_name: str,
+        points: np.ndarray | None = None,
+        depth_files: list[Path] | None = None,
+        chunks: PoseChunks | None = None,
+    ):
         self.out, self.profile = Path(out), profile
         self.chunks = chunks or PoseChunks([Posed(track, camera, profile.footsteps, points)])
         self.overlays, self.source_name, self.depth_files = overlays, source_name, depth_files
@@ -123,9 +134,14 @@ class Labeller:
                     outcome["skip"] = hidden
                     continue
                 steps, view, checked = hidden
-                record.update({"footsteps": np.round(steps.pixels, 2).tolist(), "prompts": np.round(steps.prompts, 2).tolist(),
-                               "occluded": np.round(steps.occluded, 2).tolist() if checked else None,
-                               "ground_height": round(steps.ground, 4) if np.isfinite(steps.ground) else None})
+                record.update(
+                    {
+                        "footsteps": np.round(steps.pixels, 2).tolist(),
+                        "prompts": np.round(steps.prompts, 2).tolist(),
+                        "occluded": np.round(steps.occluded, 2).tolist() if checked else None,
+                        "ground_height": round(steps.ground, 4) if np.isfinite(steps.ground) else None,
+                    }
+                )
                 track = extended_track(steps.pixels, steps.depths, posed.camera, shape, prompt.corridor_extension_m)
                 corridor = walked_corridor(shape, *track, posed.camera.fx, prompt.corridor_width_m)
             if len(steps.prompts) == 0:
@@ -140,12 +156,15 @@ class Labeller:
         if self.profile.confidence.prompt_agreement > 0:
             jobs += [(k, subset) for k, p in enumerate(pending) for subset in confidence.prompt_subsets(p[2].prompts)]
         with self._step("prompt model"):
-            proposals = self.segmenter.propose_batch([pending[k][0].image for k, _ in jobs], [s for _, s in jobs],
-                                                     [pending[k][3] for k, _ in jobs])
+            proposals = self.segmenter.propose_batch(
+                [pending[k][0].image for k, _ in jobs], [s for _, s in jobs], [pending[k][3] for k, _ in jobs]
+            )
         subsets: list[list[np.ndarray | None]] = [[] for _ in pending]
-        for (k, _), candidates in zip(jobs[len(pending):], proposals[len(pending):], strict=True):
+        for (k, _), candidates in zip(jobs[len(pending) :], proposals[len(pending) :], strict=True):
             subsets[k].append(filter_proposals(candidates, self.profile.prompt))
-        for (frame, outcome, steps, _, view, posed), candidates, others in zip(pending, proposals[: len(pending)], subsets, strict=True):
+        for (frame, outcome, steps, _, view, posed), candidates, others in zip(
+            pending, proposals[: len(pending)], subsets, strict=True
+        ):
             self._finish(frame, outcome, steps, view, posed, candidates, others)
         return outcomes
 
@@ -155,8 +174,14 @@ class Labeller:
         image cannot be read or is not of the frame's size (the first was checked before the run started)."""
         config, view, checked = self.profile.scene, None, False
         if posed.points is not None and np.isfinite(steps.ground):
-            view = scene.points_in_view(posed.points, posed.track.interpolate([frame.timestamp])[0], posed.camera,
-                                        posed.track.up, steps.ground, config)
+            view = scene.points_in_view(
+                posed.points,
+                posed.track.interpolate([frame.timestamp])[0],
+                posed.camera,
+                posed.track.up,
+                steps.ground,
+                config,
+            )
             hidden = scene.hidden_footsteps(steps.pixels, steps.depths, view, frame.image.shape[1], config)
             steps, checked = steps.without(hidden, self.profile.footsteps.prompts), True
         if self.depth_files is not None:
@@ -170,8 +195,9 @@ class Labeller:
             steps, checked = steps.without(hidden, self.profile.footsteps.prompts), True
         return steps, view, checked
 
-    def _finish(self, frame, outcome: dict, steps, view, posed: Posed, proposals: list[np.ndarray],
-                others: list) -> None:
+    def _finish(
+        self, frame, outcome: dict, steps, view, posed: Posed, proposals: list[np.ndarray], others: list
+    ) -> None:
         """Filters, the off-ground cut, semantic refinement, the label rule, the confidence and the sample's
         files for one segmented frame (`view`: the scene's points in it, or None; `posed`: its chunk's poses;
         `others`: the masks of its prompt subsets)."""
@@ -191,11 +217,17 @@ class Labeller:
             roles = self.semantic.roles(frame.image) if self.semantic is not None else None
         with self._step("rules"):
             label = apply_rule(mask, steps.pixels, roles, self.profile.refine)
-            record.update({"rule": label.rule, "models": {"prompt": prompt.model, "semantic": self.profile.refine.semantic_model}})
+            record.update(
+                {"rule": label.rule, "models": {"prompt": prompt.model, "semantic": self.profile.refine.semantic_model}}
+            )
             signals = self._signals(frame, steps, posed, mask, label.values, others, record["occluded"] is not None)
             score = confidence.combine(signals, self.profile.confidence)
-            record.update({"confidence": None if score is None else round(score, 4),
-                           "confidence_signals": {k: None if v is None else round(v, 4) for k, v in signals.items()}})
+            record.update(
+                {
+                    "confidence": None if score is None else round(score, 4),
+                    "confidence_signals": {k: None if v is None else round(v, 4) for k, v in signals.items()},
+                }
+            )
         with self._step("writing"):
             write_sample(self.out, outcome["id"], frame.image, label.values)
             # The prompt mask before refinement: the labels of the paper's "without refinement" ablation.
@@ -205,11 +237,14 @@ class Labeller:
                 from egotrav.viz import draw_annotation
 
                 self.overlays.mkdir(parents=True, exist_ok=True)
-                write_png(self.overlays / f"{outcome['id']}.png",
-                          draw_annotation(frame.image, steps, mask, label.values, footsteps.horizon, roles))
+                write_png(
+                    self.overlays / f"{outcome['id']}.png",
+                    draw_annotation(frame.image, steps, mask, label.values, footsteps.horizon, roles),
+                )
 
-    def _signals(self, frame, steps, posed: Posed, mask: np.ndarray, values: np.ndarray, others: list,
-                 occlusion_checked: bool) -> dict:
+    def _signals(
+        self, frame, steps, posed: Posed, mask: np.ndarray, values: np.ndarray, others: list, occlusion_checked: bool
+    ) -> dict:
         """The confidence signals of one label (see egotrav.annotate.confidence); neighbour_agreement is filled
         in once every sample is written."""
         config = self.profile.confidence
@@ -217,13 +252,16 @@ class Labeller:
         if np.isfinite(steps.ground):
             camera_pose = posed.track.interpolate([frame.timestamp])[0]
             on_ground = confidence.on_ground(values, camera_pose, posed.camera, posed.track.up, steps.ground, config)
-        return {"prompt_agreement": confidence.mask_agreement(mask, others),
-                "footstep_coverage": confidence.footstep_coverage(values, steps.pixels),
-                "colour_consistency": confidence.colour_consistency(frame.image, values, steps.pixels, config),
-                "footstep_visibility": confidence.visibility(len(steps.pixels), len(steps.occluded))
-                if occlusion_checked else None,
-                "on_ground": on_ground,
-                "neighbour_agreement": None}
+        return {
+            "prompt_agreement": confidence.mask_agreement(mask, others),
+            "footstep_coverage": confidence.footstep_coverage(values, steps.pixels),
+            "colour_consistency": confidence.colour_consistency(frame.image, values, steps.pixels, config),
+            "footstep_visibility": confidence.visibility(len(steps.pixels), len(steps.occluded))
+            if occlusion_checked
+            else None,
+            "on_ground": on_ground,
+            "neighbour_agreement": None,
+        }
 
     def label_frames(self, frames, wanted: set[int]):
         """Outcome lists, one per batch of `prompt.batch_size` wanted frames of an iterable of frames."""
@@ -276,19 +314,35 @@ class AnnotateReport(StageReport):
         return {reason: count for reason, count in self.outcomes.items() if reason != "written"}
 
     def to_json(self) -> dict:
-        return {"selected": self.selected, "done_before": self.done_before, **self.outcomes, "up": self.up,
-                "backend": self.backend, "seconds": self.seconds}
+        return {
+            "selected": self.selected,
+            "done_before": self.done_before,
+            **self.outcomes,
+            "up": self.up,
+            "backend": self.backend,
+            "seconds": self.seconds,
+        }
 
     @classmethod
     def from_json(cls, values: dict, what: str = "annotate summary") -> AnnotateReport:
         fixed = ("selected", "done_before", "up", "backend", "seconds")
-        return super().from_json({**{k: values.get(k) for k in fixed},
-                                  "outcomes": {k: v for k, v in values.items() if k not in fixed}}, what)
+        return super().from_json(
+            {**{k: values.get(k) for k in fixed}, "outcomes": {k: v for k, v in values.items() if k not in fixed}}, what
+        )
 
 
-def run_annotate(posed: PosedRecording, out: Path, profile: Profile, *, select: str = "keyframes",
-                 overlays: Path | None = None, backend: str = "local", workers: int = 1, fresh: bool = False,
-                 recording_name: str | None = None) -> AnnotateReport:
+def run_annotate(
+    posed: PosedRecording,
+    out: Path,
+    profile: Profile,
+    *,
+    select: str = "keyframes",
+    overlays: Path | None = None,
+    backend: str = "local",
+    workers: int = 1,
+    fresh: bool = False,
+    recording_name: str | None = None,
+) -> AnnotateReport:
     """Label the selected frames of the posed recording into the dataset folder `out`, resuming what a
     previous run with the same settings left; `overlays` is where pictures go.
 
@@ -325,23 +379,41 @@ def run_annotate(posed: PosedRecording, out: Path, profile: Profile, *, select: 
         if profile.confidence.neighbour_agreement > 0:
             add_neighbour_agreement(writer, chunks, profile)
     _require_a_sample(remaining, counts, out)
-    return AnnotateReport(selected=len(chosen), done_before=len(chosen) - len(remaining), outcomes=dict(counts),
-                          up=posed.up, backend=backend, seconds=round(time.perf_counter() - started, 2))
+    return AnnotateReport(
+        selected=len(chosen),
+        done_before=len(chosen) - len(remaining),
+        outcomes=dict(counts),
+        up=posed.up,
+        backend=backend,
+        seconds=round(time.perf_counter() - started, 2),
+    )
 
 
-def _labeller_args(out: Path, profile: Profile, posed: PosedRecording, overlays: Path | None, depth_files,
-                   chunks: PoseChunks) -> tuple:
+def _labeller_args(
+    out: Path, profile: Profile, posed: PosedRecording, overlays: Path | None, depth_files, chunks: PoseChunks
+) -> tuple:
     """What a Labeller is made from, in this process or in each Ray actor."""
-    return (out, profile, posed.track, posed.camera, overlays, str(posed.recording.path), posed.points, depth_files,
-            chunks)
+    return (
+        out,
+        profile,
+        posed.track,
+        posed.camera,
+        overlays,
+        str(posed.recording.path),
+        posed.points,
+        depth_files,
+        chunks,
+    )
 
 
 def _require_a_sample(remaining: list[int], counts: Counter, out: Path) -> None:
     """A run that had frames to label and wrote none of them is one sentence, with the skips' reasons."""
     if remaining and counts["written"] == 0:
         reasons = ", ".join(f"{count} {reason}" for reason, count in counts.items())
-        raise InputError(f"none of the {len(remaining)} frames to label became a sample ({reasons}; each is in "
-                         f"{Path(out) / 'skips.jsonl'})")
+        raise InputError(
+            f"none of the {len(remaining)} frames to label became a sample ({reasons}; each is in "
+            f"{Path(out) / 'skips.jsonl'})"
+        )
 
 
 def _check_options(backend: str, workers: int, recording_name: str | None) -> None:
@@ -350,8 +422,9 @@ def _check_options(backend: str, workers: int, recording_name: str | None) -> No
     if workers < 1:
         raise InputError(f"the workers must be at least 1, not {workers}", "workers")
     if recording_name is not None and not SAMPLE_ID.fullmatch(recording_name):
-        raise InputError(f"a recording name must be a plain name (letters, digits, _ . -), not {recording_name!r}",
-                         "recording_name")
+        raise InputError(
+            f"a recording name must be a plain name (letters, digits, _ . -), not {recording_name!r}", "recording_name"
+        )
 
 
 def _same_inputs(writer: DatasetWriter, out: Path, inputs: dict, name: str) -> dict:
@@ -359,13 +432,17 @@ def _same_inputs(writer: DatasetWriter, out: Path, inputs: dict, name: str) -> d
     hidden-footstep checks saw is part of every label, so a dataset keeps one answer, and one recording."""
     earlier = {json.dumps(r.get("scene_inputs"), sort_keys=True) for r in writer.records + writer.skipped}
     if earlier - {json.dumps(inputs, sort_keys=True)}:
-        raise InputError(f"{out} was labelled with other points or depth images (manifest scene_inputs) than "
-                         "these: resuming would mix two in one dataset; pass --fresh to start over, or use "
-                         "another folder")
+        raise InputError(
+            f"{out} was labelled with other points or depth images (manifest scene_inputs) than "
+            "these: resuming would mix two in one dataset; pass --fresh to start over, or use "
+            "another folder"
+        )
     others = {r["recording"] for r in writer.records + writer.skipped if r.get("recording") is not None} - {name}
     if others:
-        raise InputError(f"{out} holds labels of the recording {sorted(others)[0]}, not {name}: resuming would "
-                         "mix two recordings in one dataset; pass --fresh to start over, or use another folder")
+        raise InputError(
+            f"{out} holds labels of the recording {sorted(others)[0]}, not {name}: resuming would "
+            "mix two recordings in one dataset; pass --fresh to start over, or use another folder"
+        )
     return inputs
 
 
@@ -387,19 +464,25 @@ def depth_images(folder: Path, source, depth_scale: float) -> list[Path]:
     the others as they are read."""
     if not Path(folder).is_dir():
         raise InputError(f"--depth {folder} is not a folder of depth images")
-    files = sorted((p for p in Path(folder).iterdir() if p.suffix.lower() in (".png", ".tif", ".tiff", ".npy")),
-                   key=lambda p: [int(part) if part.isdigit() else part for part in re.split(r"(\d+)", p.stem)])
+    files = sorted(
+        (p for p in Path(folder).iterdir() if p.suffix.lower() in (".png", ".tif", ".tiff", ".npy")),
+        key=lambda p: [int(part) if part.isdigit() else part for part in re.split(r"(\d+)", p.stem)],
+    )
     frames = len(source.timestamps())
     if len(files) != frames:
-        raise InputError(f"--depth {folder} holds {len(files)} depth images for {frames} frames: it needs one per "
-                         "frame, in the frames' order")
+        raise InputError(
+            f"--depth {folder} holds {len(files)} depth images for {frames} frames: it needs one per "
+            "frame, in the frames' order"
+        )
     by_name = {p.stem: p for p in files}
     if isinstance(source, ImageFolderFrames) and set(by_name) == {p.stem for p in source.files}:
         files = [by_name[p.stem] for p in source.files]
     height, width = read_depth(files[0], depth_scale).shape
     if (width, height) != (source.width, source.height):
-        raise InputError(f"{files[0]} is {width}x{height}, but the frames are {source.width}x{source.height}: the "
-                         "depth must be aligned to them")
+        raise InputError(
+            f"{files[0]} is {width}x{height}, but the frames are {source.width}x{source.height}: the "
+            "depth must be aligned to them"
+        )
     return files
 
 
@@ -407,10 +490,18 @@ def scene_inputs(recording: Recording) -> dict:
     """What the hidden-footstep checks read, by content (a file replaced under the same name is another input)."""
     points, folder = recording.points, recording.depth
     depth = sorted(Path(folder).iterdir()) if folder is not None else None
-    return {"points": None if points is None else {"path": str(Path(points).resolve()),
-                                                    "sha256": hashlib.sha256(Path(points).read_bytes()).hexdigest()},
-            "depth": None if folder is None or depth is None else {"path": str(Path(folder).resolve()), "files": len(depth),
-                                                 "bytes": sum(p.stat().st_size for p in depth if p.is_file())}}
+    return {
+        "points": None
+        if points is None
+        else {"path": str(Path(points).resolve()), "sha256": hashlib.sha256(Path(points).read_bytes()).hexdigest()},
+        "depth": None
+        if folder is None or depth is None
+        else {
+            "path": str(Path(folder).resolve()),
+            "files": len(depth),
+            "bytes": sum(p.stat().st_size for p in depth if p.is_file()),
+        },
+    }
 
 
 def add_neighbour_agreement(writer: DatasetWriter, chunks: PoseChunks, profile: Profile) -> None:
@@ -422,7 +513,8 @@ def add_neighbour_agreement(writer: DatasetWriter, chunks: PoseChunks, profile: 
     records = [r for r in writer.records if r.get("ground_height") is not None and "confidence_signals" in r]
     # Samples are visited in time order, so a small cache reads each label once.
     read = functools.lru_cache(maxsize=4 * profile.confidence.neighbour_count + 4)(
-        lambda sample_id: read_label(writer.root / "labels" / f"{sample_id}.png"))
+        lambda sample_id: read_label(writer.root / "labels" / f"{sample_id}.png")
+    )
     labels = {r["id"]: functools.partial(read, r["id"]) for r in records}
     scores = {}
     for chunk in chunks.chunks:

@@ -95,8 +95,15 @@ class ClassicalSegmenter:
             cv2.circle(labels, (round(u), round(v)), radius, cv2.GC_FGD, -1)
         background, foreground = np.zeros((1, 65)), np.zeros((1, 65))
         cv2.setRNGSeed(0)  # GrabCut's mixture initialisation is random: keep proposals repeatable
-        cv2.grabCut(cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR), labels, None, background, foreground,
-                    self.config.grabcut_iterations, cv2.GC_INIT_WITH_MASK)
+        cv2.grabCut(
+            cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR),
+            labels,
+            None,
+            background,
+            foreground,
+            self.config.grabcut_iterations,
+            cv2.GC_INIT_WITH_MASK,
+        )
         return (labels == cv2.GC_FGD) | (labels == cv2.GC_PR_FGD)
 
     def _flood(self, grey: np.ndarray, seeds: np.ndarray) -> np.ndarray:
@@ -109,8 +116,9 @@ class ClassicalSegmenter:
         return mask[1:-1, 1:-1] > 0
 
 
-def extended_track(pixels: np.ndarray, depths: np.ndarray, camera, shape: tuple[int, int],
-                   length_m: float, step_m: float = 0.25) -> tuple[np.ndarray, np.ndarray]:
+def extended_track(
+    pixels: np.ndarray, depths: np.ndarray, camera, shape: tuple[int, int], length_m: float, step_m: float = 0.25
+) -> tuple[np.ndarray, np.ndarray]:
     """The footstep track (pixels and depths) carried on past its last footstep, straight along the
     direction of its later half, for up to `length_m` metres while it stays in front of the camera and in
     view: the horizon ends the footsteps, not the path, so the corridor prior should not end there."""
@@ -128,8 +136,9 @@ def extended_track(pixels: np.ndarray, depths: np.ndarray, camera, shape: tuple[
     return np.vstack([pixels, projected[inside]]), np.concatenate([depths, ahead[inside, 2]])
 
 
-def walked_corridor(shape: tuple[int, int], pixels: np.ndarray, depths: np.ndarray, fx: float,
-                    width_m: float) -> np.ndarray | None:
+def walked_corridor(
+    shape: tuple[int, int], pixels: np.ndarray, depths: np.ndarray, fx: float, width_m: float
+) -> np.ndarray | None:
     """The image region a walker of `width_m` sweeps along the footstep track (each footstep's half width
     projected at its depth, joined segment by segment); None without footsteps or width."""
     if width_m <= 0 or len(pixels) == 0:
@@ -186,8 +195,9 @@ def filter_proposals(proposals: list[np.ndarray], config: PromptConfig) -> np.nd
     return None if chosen is None else largest_contour(chosen, config.fill_holes)
 
 
-def segment(segmenter, image: np.ndarray, points: np.ndarray, config: PromptConfig,
-            corridor: np.ndarray | None = None) -> np.ndarray | None:
+def segment(
+    segmenter, image: np.ndarray, points: np.ndarray, config: PromptConfig, corridor: np.ndarray | None = None
+) -> np.ndarray | None:
     """Step 3 whole: proposals, area filter, contour filter; None when no proposal is large enough."""
     return filter_proposals(segmenter.propose(image, points, corridor), config)
 
@@ -208,7 +218,9 @@ class SamSegmenter:
             try:
                 self.processor = SamProcessor.from_pretrained(model)
             except OSError:
-                raise InputError(f"the SAM model {model} has no processor settings (preprocessor_config.json)") from None
+                raise InputError(
+                    f"the SAM model {model} has no processor settings (preprocessor_config.json)"
+                ) from None
         self.name = model
         self.device = device or ("cuda" if torch.cuda.is_available() else "cpu")
         self.model.to(self.device)
@@ -230,7 +242,9 @@ class SamSegmenter:
         greys = [_grey(image) for image in unique]
         for image, prompts in zip(images, points, strict=True):
             _check_inside(prompts, image.shape[1], image.shape[0])
-        inputs = self.processor.image_processor([cv2.cvtColor(g, cv2.COLOR_GRAY2RGB) for g in greys], return_tensors="pt")
+        inputs = self.processor.image_processor(
+            [cv2.cvtColor(g, cv2.COLOR_GRAY2RGB) for g in greys], return_tensors="pt"
+        )
         dtype = self.model.dtype  # a float16 checkpoint runs in float16
         with torch.no_grad():
             embeddings = self.model.get_image_embeddings(inputs["pixel_values"].to(self.device, dtype=dtype))
@@ -239,7 +253,9 @@ class SamSegmenter:
             i = slot[id(image)]
             original, resized = inputs["original_sizes"][i : i + 1], inputs["reshaped_input_sizes"][i : i + 1]
             # Each axis by its own ratio, as the processor resizes them (rounding makes them differ).
-            scale = np.array([float(resized[0, 1]) / float(original[0, 1]), float(resized[0, 0]) / float(original[0, 0])])
+            scale = np.array(
+                [float(resized[0, 1]) / float(original[0, 1]), float(resized[0, 0]) / float(original[0, 0])]
+            )
             scaled = torch.tensor(prompts * scale, dtype=dtype)[None, None].to(self.device)
             with torch.no_grad():
                 outputs = self.model(image_embeddings=embeddings[i : i + 1], input_points=scaled, multimask_output=True)

@@ -23,8 +23,9 @@ class Label:
     footsteps_inside: float | None  # fraction of footsteps inside the refined mask
 
 
-def apply_rule(prompt_mask: np.ndarray, footsteps: np.ndarray, roles: dict[str, np.ndarray] | None,
-               config: RefineConfig) -> Label:
+def apply_rule(
+    prompt_mask: np.ndarray, footsteps: np.ndarray, roles: dict[str, np.ndarray] | None, config: RefineConfig
+) -> Label:
     """The soft label for one frame; `roles` maps role names to boolean masks (None: no semantic model)."""
     if roles is None:
         return Label(prompt_mask.astype(np.float32), "prompt_mask", None)

@@ -40,8 +40,14 @@ class PointsInView:
     heights: np.ndarray  # K, metres above the local ground
 
 
-def points_in_view(points: np.ndarray, world_from_camera: np.ndarray, camera: CameraModel, up: np.ndarray,
-                   ground: float, config: SceneConfig) -> PointsInView:
+def points_in_view(
+    points: np.ndarray,
+    world_from_camera: np.ndarray,
+    camera: CameraModel,
+    up: np.ndarray,
+    ground: float,
+    config: SceneConfig,
+) -> PointsInView:
     """The points the camera at `world_from_camera` sees in its image (nearer than `config.max_depth_m`),
     with their heights above the ground plane {x: x . up = ground}."""
     in_camera = transform_points(invert_pose(world_from_camera), points)
@@ -50,8 +56,9 @@ def points_in_view(points: np.ndarray, world_from_camera: np.ndarray, camera: Ca
     return PointsInView(pixels[keep], in_camera[keep, 2], points[keep] @ up - ground)
 
 
-def hidden_footsteps(pixels: np.ndarray, depths: np.ndarray, view: PointsInView, width: int,
-                     config: SceneConfig) -> np.ndarray:
+def hidden_footsteps(
+    pixels: np.ndarray, depths: np.ndarray, view: PointsInView, width: int, config: SceneConfig
+) -> np.ndarray:
     """Which footsteps (K x 2 pixels at K camera depths) have at least `occlusion_min_points` points above
     the ground and `occlusion_margin_m` nearer within `occlusion_radius` of their pixel."""
     hidden = np.zeros(len(pixels), bool)

@@ -26,8 +26,9 @@ def _load_model(name: str):
         try:
             kind = AutoConfig.from_pretrained(name).model_type
         except (OSError, ValueError):
-            raise InputError(f"no model {name!r}: give a Hugging Face model id (with network access) or a local "
-                             "model folder") from None
+            raise InputError(
+                f"no model {name!r}: give a Hugging Face model id (with network access) or a local model folder"
+            ) from None
     if kind == "mask2former":
         from transformers import Mask2FormerForUniversalSegmentation as Model
     elif kind == "segformer":
@@ -39,7 +40,9 @@ def _load_model(name: str):
         try:
             return model, AutoImageProcessor.from_pretrained(name)
         except OSError:
-            raise InputError(f"the semantic model {name} has no processor settings (preprocessor_config.json)") from None
+            raise InputError(
+                f"the semantic model {name} has no processor settings (preprocessor_config.json)"
+            ) from None
 
 
 def read_class_map(name_or_path: str, class_names: list[str] | None = None) -> dict[str, list[str]]:
@@ -48,8 +51,10 @@ def read_class_map(name_or_path: str, class_names: list[str] | None = None) -> d
         if not class_names:
             raise InputError("class map 'auto' needs the model's class names")
         known = {n.lower() for n in class_names}
-        scores = {path.stem: sum(n.lower() in known for names in _read(path).values() for n in names)
-                  for path in sorted(CLASS_MAPS.glob("*.yaml"))}
+        scores = {
+            path.stem: sum(n.lower() in known for names in _read(path).values() for n in names)
+            for path in sorted(CLASS_MAPS.glob("*.yaml"))
+        }
         best = max(scores, key=lambda stem: scores[stem])
         if scores[best] == 0:
             raise InputError("no shipped class map matches the model's class names: pass --class-map FILE")
@@ -78,10 +83,14 @@ class SemanticSegmenter:
         # classes it has would never fire: the map is for another label set.
         empty = sorted(role for role, names in roles.items() if names and not any(n.lower() in lookup for n in names))
         if empty:
-            raise InputError(f"the class map {class_map!r} names no class of {model} for the role "
-                             f"{', '.join(empty)} (it names {', '.join(roles[empty[0]][:3])}): choose the class "
-                             "map of the model's label set")
-        self.role_ids = {role: [lookup[n.lower()] for n in names if n.lower() in lookup] for role, names in roles.items()}
+            raise InputError(
+                f"the class map {class_map!r} names no class of {model} for the role "
+                f"{', '.join(empty)} (it names {', '.join(roles[empty[0]][:3])}): choose the class "
+                "map of the model's label set"
+            )
+        self.role_ids = {
+            role: [lookup[n.lower()] for n in names if n.lower() in lookup] for role, names in roles.items()
+        }
 
     def classes(self, image_bgr: np.ndarray) -> np.ndarray:
         """H x W class indices into `class_names`."""

@@ -56,8 +56,11 @@ class Settings(BaseModel):
 
 class Entry(Settings):
     path: Path
-    name: str | None = Field(None, pattern=r"^[A-Za-z0-9_-][A-Za-z0-9_.-]{0,99}$",
-                             description="The recording's name (default: its file stem or folder name).")
+    name: str | None = Field(
+        None,
+        pattern=r"^[A-Za-z0-9_-][A-Za-z0-9_.-]{0,99}$",
+        description="The recording's name (default: its file stem or folder name).",
+    )
 
 
 class PlanFile(BaseModel):
@@ -84,8 +87,9 @@ def read_plan(plan: Path) -> list[Planned]:
     if plan.is_dir():
         paths = sorted(p for p in plan.iterdir() if not p.name.startswith("."))
         if not paths:
-            raise InputError(f"{plan} holds no recording: give a folder of videos, image folders or bags, or a "
-                             "YAML plan")
+            raise InputError(
+                f"{plan} holds no recording: give a folder of videos, image folders or bags, or a YAML plan"
+            )
         return _named([(None, path.resolve(), Settings()) for path in paths])
     if not plan.is_file():
         raise InputError(f"plan {plan} does not exist: give a folder of recordings or a YAML plan")
@@ -112,8 +116,9 @@ def _validated(plan: Path, index: int, values: dict) -> Entry:
     except ValidationError as error:
         problem = error.errors()[0]
         key = ".".join(map(str, problem["loc"])) or "the entry"
-        raise InputError(f"{plan}: recordings.{index} ({values.get('path', 'no path')}): {key}: "
-                         f"{problem['msg'].lower()}") from None
+        raise InputError(
+            f"{plan}: recordings.{index} ({values.get('path', 'no path')}): {key}: {problem['msg'].lower()}"
+        ) from None
 
 
 def _named(entries: list[tuple[str | None, Path, Settings]]) -> list[Planned]:

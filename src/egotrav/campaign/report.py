@@ -42,11 +42,16 @@ class Book:
             old = before.get(item.name, {})
             same = old.get("path") == str(item.path)
             self.entries[item.name] = {
-                "name": item.name, "path": str(item.path), "status": "left out", "reason": NOT_DONE,
-                "poses": f"poses/{item.name}", "dataset": f"datasets/{item.name}",
+                "name": item.name,
+                "path": str(item.path),
+                "status": "left out",
+                "reason": NOT_DONE,
+                "poses": f"poses/{item.name}",
+                "dataset": f"datasets/{item.name}",
                 "settings": item.settings.model_dump(mode="json", exclude_defaults=True),
                 **({key: old[key] for key in FIGURES if key in old} if same else {}),
-                "stages": old.get("stages", {}) if same else {}}
+                "stages": old.get("stages", {}) if same else {},
+            }
 
     def stage(self, name: str, stage: str) -> dict:
         return self.entries[name]["stages"].get(stage, {})
@@ -66,17 +71,29 @@ class Book:
         state = _state(fingerprint, outcome)
         if report is not None:
             state["failed_checks"] = report.failed_checks
-            entry.update({"duration_s": round(outcome["duration_s"], 3), "keyframes": report.total_keyframes,
-                          "registered_fraction": round(report.registered_keyframes / max(1, report.total_keyframes), 4),
-                          "path_length_m": round(report.path_length_m, 3), "scale_source": report.scale_source,
-                          "checks": {name: check.passed for name, check in report.checks.items()},
-                          "failed_checks": report.failed_checks})
+            entry.update(
+                {
+                    "duration_s": round(outcome["duration_s"], 3),
+                    "keyframes": report.total_keyframes,
+                    "registered_fraction": round(report.registered_keyframes / max(1, report.total_keyframes), 4),
+                    "path_length_m": round(report.path_length_m, 3),
+                    "scale_source": report.scale_source,
+                    "checks": {name: check.passed for name, check in report.checks.items()},
+                    "failed_checks": report.failed_checks,
+                }
+            )
         entry["stages"]["poses"] = state
         entry.setdefault("seconds", {})["poses"] = round(outcome["seconds"], 2)
         self.stage_seconds += outcome["seconds"] if in_driver else 0.0
-        self.say(f"{name}: poses " + (f"left out: {state['error']}" if state["error"] else
-                                      f"done in {outcome['seconds']:.0f} s, {entry['keyframes']} keyframes, "
-                                      f"{entry['registered_fraction']:.0%} registered"))
+        self.say(
+            f"{name}: poses "
+            + (
+                f"left out: {state['error']}"
+                if state["error"]
+                else f"done in {outcome['seconds']:.0f} s, {entry['keyframes']} keyframes, "
+                f"{entry['registered_fraction']:.0%} registered"
+            )
+        )
         self.write()
 
     def record_annotate(self, name: str, fingerprint: str, outcome: dict) -> None:
@@ -85,8 +102,14 @@ class Book:
         entry.setdefault("seconds", {})["annotate"] = round(outcome["seconds"], 2)
         self.stage_seconds += outcome["seconds"]
         entry.update(dataset_figures(self.out / entry["dataset"]))
-        self.say(f"{name}: annotate " + (f"left out: {state['error']}" if state["error"] else
-                                         f"done in {outcome['seconds']:.0f} s, {entry['labels_written']} labels"))
+        self.say(
+            f"{name}: annotate "
+            + (
+                f"left out: {state['error']}"
+                if state["error"]
+                else f"done in {outcome['seconds']:.0f} s, {entry['labels_written']} labels"
+            )
+        )
         self.write()
 
     def say(self, text: str) -> None:
@@ -109,10 +132,17 @@ class Book:
         recordings = []
         for entry in self.entries.values():
             status, reason = self._status(entry)
-            recordings.append({**entry, "status": "left out" if status == "running" else status,
-                               "reason": NOT_DONE if status == "running" else reason})
-        return {"recordings": recordings, "totals": totals(recordings, time.perf_counter() - self.started,
-                                                           self.stage_seconds)}
+            recordings.append(
+                {
+                    **entry,
+                    "status": "left out" if status == "running" else status,
+                    "reason": NOT_DONE if status == "running" else reason,
+                }
+            )
+        return {
+            "recordings": recordings,
+            "totals": totals(recordings, time.perf_counter() - self.started, self.stage_seconds),
+        }
 
     def write(self) -> None:
         document = self.document()
@@ -124,17 +154,39 @@ class Book:
         self.write()
         document = self.document()
         total = document["totals"]
-        self.say(f"{total['labelled']} labelled, {total['left_out']} left out, {total['labels_written']} labels; "
-                 f"{self.out / 'report.html'}")
+        self.say(
+            f"{total['labelled']} labelled, {total['left_out']} left out, {total['labels_written']} labels; "
+            f"{self.out / 'report.html'}"
+        )
 
 
 #: The figures each stage gives.
-STAGE_FIGURES = {"poses": ("duration_s", "keyframes", "registered_fraction", "path_length_m", "scale_source", "checks",
-                           "failed_checks"),
-                 "annotate": ("labels_written", "labels_skipped", "confidence_histogram")}
+STAGE_FIGURES = {
+    "poses": (
+        "duration_s",
+        "keyframes",
+        "registered_fraction",
+        "path_length_m",
+        "scale_source",
+        "checks",
+        "failed_checks",
+    ),
+    "annotate": ("labels_written", "labels_skipped", "confidence_histogram"),
+}
 #: Per-recording figures kept from an earlier run of the same campaign when a stage is not run again.
-FIGURES = ("duration_s", "keyframes", "registered_fraction", "path_length_m", "scale_source", "checks",
-           "failed_checks", "labels_written", "labels_skipped", "confidence_histogram", "seconds")
+FIGURES = (
+    "duration_s",
+    "keyframes",
+    "registered_fraction",
+    "path_length_m",
+    "scale_source",
+    "checks",
+    "failed_checks",
+    "labels_written",
+    "labels_skipped",
+    "confidence_histogram",
+    "seconds",
+)
 
 
 def _state(fingerprint: str, outcome: dict) -> dict:
@@ -148,9 +200,15 @@ def dataset_figures(folder: Path) -> dict:
     records, skipped = read_lines(folder / "manifest.jsonl"), read_lines(folder / "skips.jsonl")
     scores = [r["confidence"] for r in records if r.get("confidence") is not None]
     counts, _ = np.histogram(scores, CONFIDENCE_BINS)
-    return {"labels_written": len(records), "labels_skipped": dict(Counter(r.get("reason") for r in skipped)),
-            "confidence_histogram": {"bins": CONFIDENCE_BINS.round(2).tolist(), "counts": counts.tolist(),
-                                     "without_confidence": len(records) - len(scores)}}
+    return {
+        "labels_written": len(records),
+        "labels_skipped": dict(Counter(r.get("reason") for r in skipped)),
+        "confidence_histogram": {
+            "bins": CONFIDENCE_BINS.round(2).tolist(),
+            "counts": counts.tolist(),
+            "without_confidence": len(records) - len(scores),
+        },
+    }
 
 
 def totals(recordings: list[dict], wall_s: float, stage_s: float) -> dict:
@@ -160,14 +218,22 @@ def totals(recordings: list[dict], wall_s: float, stage_s: float) -> dict:
     for r in recordings:
         seconds.update(r.get("seconds", {}))
         skipped.update(r.get("labels_skipped", {}))
-    return {"recordings": len(recordings), "labelled": len(labelled), "left_out": len(recordings) - len(labelled),
-            "duration_s": round(sum(r.get("duration_s", 0.0) for r in recordings), 3),
-            "labelled_duration_s": round(sum(r.get("duration_s", 0.0) for r in labelled), 3),
-            "keyframes": sum(r.get("keyframes", 0) for r in recordings),
-            "labels_written": sum(r.get("labels_written", 0) for r in labelled),
-            "labels_skipped": dict(skipped), "seconds_by_stage": {k: round(v, 2) for k, v in seconds.items()},
-            "this_run": {"wall_s": round(wall_s, 2), "stages_s": round(stage_s, 2),
-                         "egotrav_s": round(wall_s - stage_s, 2)}}
+    return {
+        "recordings": len(recordings),
+        "labelled": len(labelled),
+        "left_out": len(recordings) - len(labelled),
+        "duration_s": round(sum(r.get("duration_s", 0.0) for r in recordings), 3),
+        "labelled_duration_s": round(sum(r.get("duration_s", 0.0) for r in labelled), 3),
+        "keyframes": sum(r.get("keyframes", 0) for r in recordings),
+        "labels_written": sum(r.get("labels_written", 0) for r in labelled),
+        "labels_skipped": dict(skipped),
+        "seconds_by_stage": {k: round(v, 2) for k, v in seconds.items()},
+        "this_run": {
+            "wall_s": round(wall_s, 2),
+            "stages_s": round(stage_s, 2),
+            "egotrav_s": round(wall_s - stage_s, 2),
+        },
+    }
 
 
 def _sparkline(histogram: dict | None) -> str:
@@ -181,18 +247,44 @@ def page_blocks(document: dict) -> list[tuple]:
     """report.html's blocks (egotrav.page): totals, one table row per recording, then the reasons."""
     total = document["totals"]
     rows = [_table_row(r) for r in document["recordings"]]
-    blocks = [("h1", "Campaign"),
-              ("p", f"{total['recordings']} recordings ({total['duration_s']:.0f} s of video): {total['labelled']} "
-                    f"labelled, {total['left_out']} left out of the training set; {total['keyframes']} keyframes, "
-                    f"{total['labels_written']} labels written. Seconds by stage: "
-                    + (", ".join(f"{k} {v:.0f}" for k, v in total["seconds_by_stage"].items()) or "none") + "."),
-              ("table", ["recording", "status", "duration", "keyframes", "registered", "checks", "labels", "skipped",
-                         "confidence 0-1", "poses s", "annotate s"], rows)]
+    blocks = [
+        ("h1", "Campaign"),
+        (
+            "p",
+            f"{total['recordings']} recordings ({total['duration_s']:.0f} s of video): {total['labelled']} "
+            f"labelled, {total['left_out']} left out of the training set; {total['keyframes']} keyframes, "
+            f"{total['labels_written']} labels written. Seconds by stage: "
+            + (", ".join(f"{k} {v:.0f}" for k, v in total["seconds_by_stage"].items()) or "none")
+            + ".",
+        ),
+        (
+            "table",
+            [
+                "recording",
+                "status",
+                "duration",
+                "keyframes",
+                "registered",
+                "checks",
+                "labels",
+                "skipped",
+                "confidence 0-1",
+                "poses s",
+                "annotate s",
+            ],
+            rows,
+        ),
+    ]
     left_out = [r for r in document["recordings"] if r["status"] == "left out"]
     if left_out:
         blocks += [("h2", "Left out"), ("table", ["recording", "reason"], [[r["name"], r["reason"]] for r in left_out])]
-    blocks.append(("p", "Each recording's poses are in `poses/NAME/`, its labels in `datasets/NAME/`; "
-                        "`campaign.json` holds every figure of this page."))
+    blocks.append(
+        (
+            "p",
+            "Each recording's poses are in `poses/NAME/`, its labels in `datasets/NAME/`; "
+            "`campaign.json` holds every figure of this page.",
+        )
+    )
     return blocks
 
 
@@ -201,13 +293,19 @@ def _table_row(r: dict) -> list[str]:
     checks = r.get("checks")
     failed = [name for name, passed in (checks or {}).items() if passed is False]
     seconds = r.get("seconds", {})
-    return [r["name"], r["status"], _figure(r.get("duration_s"), "{:.1f} s"), _figure(r.get("keyframes")),
-            _figure(r.get("registered_fraction"), "{:.0%}"),
-            "-" if checks is None else ("failed: " + ", ".join(failed) if failed else "passed"),
-            _figure(r.get("labels_written")),
-            ", ".join(f"{n} {reason}" for reason, n in r.get("labels_skipped", {}).items()) or "-",
-            _sparkline(r.get("confidence_histogram")),
-            _figure(seconds.get("poses"), "{:.0f}"), _figure(seconds.get("annotate"), "{:.0f}")]
+    return [
+        r["name"],
+        r["status"],
+        _figure(r.get("duration_s"), "{:.1f} s"),
+        _figure(r.get("keyframes")),
+        _figure(r.get("registered_fraction"), "{:.0%}"),
+        "-" if checks is None else ("failed: " + ", ".join(failed) if failed else "passed"),
+        _figure(r.get("labels_written")),
+        ", ".join(f"{n} {reason}" for reason, n in r.get("labels_skipped", {}).items()) or "-",
+        _sparkline(r.get("confidence_histogram")),
+        _figure(seconds.get("poses"), "{:.0f}"),
+        _figure(seconds.get("annotate"), "{:.0f}"),
+    ]
 
 
 def left_out_sentence(document: dict) -> str | None:
@@ -215,8 +313,9 @@ def left_out_sentence(document: dict) -> str | None:
     left_out = [r for r in document["recordings"] if r["status"] != "labelled"]
     if not left_out:
         return None
-    return (f"{len(left_out)} of {len(document['recordings'])} recordings left out of the training set: "
-            + "; ".join(f"{r['name']} ({r['reason']})" for r in left_out))
+    return f"{len(left_out)} of {len(document['recordings'])} recordings left out of the training set: " + "; ".join(
+        f"{r['name']} ({r['reason']})" for r in left_out
+    )
 
 
 def _figure(value, form: str = "{}") -> str:

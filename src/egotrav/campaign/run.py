@@ -33,8 +33,19 @@ from egotrav.io.lock import claimed
 
 BACKENDS = ("local", "ray")
 #: The plan keys that change a recording's poses (with the profile's poses section); the others change its labels.
-POSES_KEYS = ("times", "fps", "image_topic", "imu_topic", "calib", "calib_format", "camera", "height", "scale",
-              "keyframes_per_second", "mapper")
+POSES_KEYS = (
+    "times",
+    "fps",
+    "image_topic",
+    "imu_topic",
+    "calib",
+    "calib_format",
+    "camera",
+    "height",
+    "scale",
+    "keyframes_per_second",
+    "mapper",
+)
 #: Tests set this to NAME:STAGE (killed when the stage returns, before it is recorded) or NAME:STAGE:recorded
 #: (killed right after it is recorded), to check that a kill -9 there loses and duplicates nothing.
 KILL_POINT = "EGOTRAV_CAMPAIGN_KILL"
@@ -153,8 +164,14 @@ def _annotate(book: Book, item: Planned, backend: str) -> None:
     started = time.perf_counter()
     outcome: dict[str, object]
     try:
-        summary = stages.annotate(item.name, item.settings, book.out / "poses" / item.name,
-                                  book.out / "datasets" / item.name, backend, fresh=fresh)
+        summary = stages.annotate(
+            item.name,
+            item.settings,
+            book.out / "poses" / item.name,
+            book.out / "datasets" / item.name,
+            backend,
+            fresh=fresh,
+        )
         outcome = {"summary": summary}
     except (InputError, Failed) as error:
         outcome = {"error": str(error), "final": True}

@@ -22,32 +22,60 @@ def duration(path: Path, settings: Settings) -> float:
 
 
 def recording(path: Path, settings: Settings) -> Recording:
-    return Recording(path=path, times=settings.times, fps=settings.fps, image_topic=settings.image_topic,
-                     imu_topic=settings.imu_topic)
+    return Recording(
+        path=path,
+        times=settings.times,
+        fps=settings.fps,
+        image_topic=settings.image_topic,
+        imu_topic=settings.imu_topic,
+    )
 
 
-def poses(path: Path, settings: Settings, out: Path, backend: str = "local",
-          ray_address: str | None = None) -> PosesReport:
+def poses(
+    path: Path, settings: Settings, out: Path, backend: str = "local", ray_address: str | None = None
+) -> PosesReport:
     """`egotrav poses` of one recording into `out` (its finished chunks are not mapped again); the report."""
-    config = section(settings.profile, "poses", keyframes_per_second=settings.keyframes_per_second,
-                     mapper=settings.mapper)
-    return run_poses(recording(path, settings), out, config, calib=settings.calib, calib_format=settings.calib_format,
-                     camera_index=settings.camera, height=settings.height, scale=settings.scale, backend=backend,
-                     ray_address=ray_address)
+    config = section(
+        settings.profile, "poses", keyframes_per_second=settings.keyframes_per_second, mapper=settings.mapper
+    )
+    return run_poses(
+        recording(path, settings),
+        out,
+        config,
+        calib=settings.calib,
+        calib_format=settings.calib_format,
+        camera_index=settings.camera,
+        height=settings.height,
+        scale=settings.scale,
+        backend=backend,
+        ray_address=ray_address,
+    )
 
 
-def annotate(name: str, settings: Settings, poses_folder: Path, out: Path, backend: str = "local",
-             fresh: bool = False) -> AnnotateReport:
+def annotate(
+    name: str, settings: Settings, poses_folder: Path, out: Path, backend: str = "local", fresh: bool = False
+) -> AnnotateReport:
     """`egotrav annotate --poses poses_folder --out out` (resuming what a killed run left unless `fresh`)."""
     posed = PosedRecording.open(poses=poses_folder, accept_failed_checks=settings.accept_failed_checks)
     profile = load_profile(settings.profile)
-    profile = profile.model_copy(update={
-        "prompt": section(settings.profile, "prompt", model=settings.prompt_model),
-        "refine": section(settings.profile, "refine", semantic_model=settings.semantic_model,
-                          class_map=settings.class_map)})
-    return run_annotate(posed, out, profile, select=settings.select,
-                        overlays=out / "overlays" if settings.overlays else None, backend=backend, fresh=fresh,
-                        recording_name=name)  # metadata.jsonl's `recording` column: the campaign's name for it
+    profile = profile.model_copy(
+        update={
+            "prompt": section(settings.profile, "prompt", model=settings.prompt_model),
+            "refine": section(
+                settings.profile, "refine", semantic_model=settings.semantic_model, class_map=settings.class_map
+            ),
+        }
+    )
+    return run_annotate(
+        posed,
+        out,
+        profile,
+        select=settings.select,
+        overlays=out / "overlays" if settings.overlays else None,
+        backend=backend,
+        fresh=fresh,
+        recording_name=name,
+    )  # metadata.jsonl's `recording` column: the campaign's name for it
 
 
 def section(profile: str, stage: str, **given):
@@ -59,5 +87,6 @@ def section(profile: str, stage: str, **given):
         return type(base).model_validate({**base.model_dump(), **{k: v for k, v in given.items() if v is not None}})
     except ValidationError as error:
         problem = error.errors()[0]
-        raise InputError(f"{'.'.join(map(str, problem['loc']))} {problem['msg'].lower()} "
-                         f"(got {problem.get('input')!r})") from None
+        raise InputError(
+            f"{'.'.join(map(str, problem['loc']))} {problem['msg'].lower()} (got {problem.get('input')!r})"
+        ) from None

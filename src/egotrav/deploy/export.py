@@ -51,7 +51,7 @@ class FoldedSegformer(nn.Module):
             fuse = head.linear_fuse.weight[:, :, 0, 0].double() * scale[:, None]
             self.stages = nn.ModuleList()
             for index, projection in enumerate(head.linear_projections):
-                block = fuse[:, (stages - 1 - index) * hidden:(stages - index) * hidden]  # concatenated deepest first
+                block = fuse[:, (stages - 1 - index) * hidden : (stages - index) * hidden]  # concatenated deepest first
                 conv = nn.Conv2d(projection.proj.in_features, hidden, 1)
                 conv.weight.copy_((block @ projection.proj.weight.double())[:, :, None, None])
                 conv.bias.copy_(block @ projection.proj.bias.double() + (shift if index == 0 else 0))
@@ -65,8 +65,9 @@ class FoldedSegformer(nn.Module):
         features = self.encoder(pixel_values, output_hidden_states=True).hidden_states
         hidden = self.stages[0](features[0])
         for stage, feature in zip(self.stages[1:], features[1:], strict=True):
-            hidden = hidden + nn.functional.interpolate(stage(feature), size=features[0].shape[-2:], mode="bilinear",
-                                                        align_corners=False)
+            hidden = hidden + nn.functional.interpolate(
+                stage(feature), size=features[0].shape[-2:], mode="bilinear", align_corners=False
+            )
         return self.classifier(torch.relu(hidden))
 
 
@@ -96,16 +97,23 @@ def _float_graph(model):
     buffer = io.BytesIO()
     with warnings.catch_warnings():  # the tracer warns about Python control flow it freezes; tests check the graph
         warnings.simplefilter("ignore")
-        torch.onnx.export(export_graph(model), (torch.zeros(1, 3, size, size),), buffer,
-                          input_names=["pixel_values"], output_names=[OUTPUT_NAME],
-                          dynamic_axes={"pixel_values": {0: "batch", 2: "height", 3: "width"},
-                                        OUTPUT_NAME: {0: "batch", 2: "logit_height", 3: "logit_width"}},
-                          opset_version=OPSET, dynamo=False)
+        torch.onnx.export(
+            export_graph(model),
+            (torch.zeros(1, 3, size, size),),
+            buffer,
+            input_names=["pixel_values"],
+            output_names=[OUTPUT_NAME],
+            dynamic_axes={
+                "pixel_values": {0: "batch", 2: "height", 3: "width"},
+                OUTPUT_NAME: {0: "batch", 2: "logit_height", 3: "logit_width"},
+            },
+            opset_version=OPSET,
+            dynamo=False,
+        )
     return onnx.load_from_string(buffer.getvalue())
 
 
-def run_export(run: Path, out: Path, int8: bool = False, calibration: Path | None = None,
-                format: str = "onnx") -> Path:
+def run_export(run: Path, out: Path, int8: bool = False, calibration: Path | None = None, format: str = "onnx") -> Path:
     """Write `out` (.onnx) and, with format="openvino", OpenVINO IR beside it (`out` with .xml and .bin).
     int8 needs `calibration`, a dataset folder (or image folder) of the run's kind of frames."""
     import onnx
@@ -122,8 +130,12 @@ def run_export(run: Path, out: Path, int8: bool = False, calibration: Path | Non
     from egotrav.model.estimator import load_estimator
 
     model = load_estimator(Path(run))
-    preprocessing = {"image_size": model.config.image_size, "image_mean": model.config.image_mean,
-                     "image_std": model.config.image_std, "channels": getattr(model.config, "channels", CHANNELS)}
+    preprocessing = {
+        "image_size": model.config.image_size,
+        "image_mean": model.config.image_mean,
+        "image_std": model.config.image_std,
+        "channels": getattr(model.config, "channels", CHANNELS),
+    }
     if int8 and calibration is not None:  # --int8 without a calibration was refused above
         from egotrav.deploy.quantize import calibration_frames
 
@@ -134,8 +146,11 @@ def run_export(run: Path, out: Path, int8: bool = False, calibration: Path | Non
 
         float_graph, graph = graph, quantize_int8(graph, frames)
         difference = check_int8(float_graph, graph, frames)
-        print(f"egotrav export: int8 probabilities differ from fp32 by {difference:.4f} on average on the calibration "
-              "frames", file=sys.stderr)
+        print(
+            f"egotrav export: int8 probabilities differ from fp32 by {difference:.4f} on average on the calibration "
+            "frames",
+            file=sys.stderr,
+        )
     graph.metadata_props.add(key=PREPROCESSING_KEY, value=json.dumps(preprocessing))
     graph.metadata_props.add(key=PRECISION_KEY, value="int8" if int8 else "fp32")
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -24,8 +24,18 @@ from egotrav.errors import InputError
 from egotrav.geometry import fit_ground_plane, rotation_between
 
 #: Layers saved in map.npz; the first five are the accumulated ones, the rest are derived from them.
-LAYERS = ("elevation", "elevation_mean", "count", "semantic", "semantic_count",
-          "slope", "step", "roughness", "geometric", "observed")
+LAYERS = (
+    "elevation",
+    "elevation_mean",
+    "count",
+    "semantic",
+    "semantic_count",
+    "slope",
+    "step",
+    "roughness",
+    "geometric",
+    "observed",
+)
 
 #: The camera's optical axes (x right, y down, z forward) in the map's axes (x forward, y left, z up).
 MAP_FROM_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
@@ -60,16 +70,19 @@ def ground_up(depth: np.ndarray, camera: CameraModel, config: MapConfig, seed: i
     the road."""
     height, width = depth.shape
     lower = np.zeros_like(depth, dtype=bool)
-    lower[int(round((1 - config.ground_image_fraction) * height)):] = True
+    lower[int(round((1 - config.ground_image_fraction) * height)) :] = True
     flat = np.flatnonzero(lower.ravel() & np.isfinite(depth.ravel()))
     if flat.size < 3:
-        raise InputError(f"too few valid depths in the lower {config.ground_image_fraction:.0%} of the image to find "
-                         "the ground plane")
+        raise InputError(
+            f"too few valid depths in the lower {config.ground_image_fraction:.0%} of the image to find "
+            "the ground plane"
+        )
     chosen = np.random.default_rng(seed).choice(flat, min(config.ground_samples, flat.size), replace=False)
     rays = np.stack([component[chosen] for component in _rays(camera, height, width)], axis=1)
     points = rays * depth.ravel()[chosen, None]
-    plane = fit_ground_plane(points, np.zeros((1, 3)), up=np.array([0.0, -1.0, 0.0]),
-                             max_tilt_deg=config.ground_max_tilt_deg, seed=seed)
+    plane = fit_ground_plane(
+        points, np.zeros((1, 3)), up=np.array([0.0, -1.0, 0.0]), max_tilt_deg=config.ground_max_tilt_deg, seed=seed
+    )
     return plane.normal
 
 
@@ -94,28 +107,38 @@ class GridMap:
         if not shift.any():
             return
         self.grid = self.grid.shifted(shift)
-        for name, empty in (("elevation", -np.inf), ("elevation_sum", 0), ("count", 0),
-                            ("semantic_sum", 0), ("semantic_count", 0)):
+        for name, empty in (
+            ("elevation", -np.inf),
+            ("elevation_sum", 0),
+            ("count", 0),
+            ("semantic_sum", 0),
+            ("semantic_count", 0),
+        ):
             setattr(self, name, _shifted(getattr(self, name), shift, empty))
 
     # --- integration ------------------------------------------------------------------------------
 
-    def integrate(self, depth: np.ndarray, camera: CameraModel, world_from_camera: np.ndarray,
-                  semantic: np.ndarray | None = None) -> int:
+    def integrate(
+        self, depth: np.ndarray, camera: CameraModel, world_from_camera: np.ndarray, semantic: np.ndarray | None = None
+    ) -> int:
         """Add one depth image (metres, NaN unknown) seen from `world_from_camera`; `semantic` is the
         per-pixel traversability in [0, 1] of the same size. Returns the number of points that fell in."""
         height, width = depth.shape
         if semantic is not None and semantic.shape != depth.shape:
-            raise InputError(f"the traversability image is {semantic.shape[1]}x{semantic.shape[0]} but the depth "
-                             f"image is {width}x{height}")
+            raise InputError(
+                f"the traversability image is {semantic.shape[1]}x{semantic.shape[0]} but the depth "
+                f"image is {width}x{height}"
+            )
         flat_depth = depth.ravel()
         valid = np.flatnonzero((flat_depth > self.config.min_depth) & (flat_depth < self.config.max_depth))
         d = flat_depth[valid].astype(np.float32)
         camera_xyz = [component[valid] * d for component in _rays(camera, height, width)]
         rotation, translation = world_from_camera[:3, :3], world_from_camera[:3, 3]
         # world = R @ camera + t, one row at a time on contiguous vectors; x and y become cell indices.
-        world: list[Any] = [sum(np.float32(rotation[row, k]) * camera_xyz[k] for k in range(3)) + np.float32(translation[row])
-                 for row in range(3)]
+        world: list[Any] = [
+            sum(np.float32(rotation[row, k]) * camera_xyz[k] for k in range(3)) + np.float32(translation[row])
+            for row in range(3)
+        ]
         # The cell formula of Grid.cell_of, in float32 on each axis's contiguous vector (several times faster).
         cells, origin, scale = self.grid.cells, self.grid.origin, np.float32(1 / self.grid.resolution)
         i = np.floor((world[0] - np.float32(origin[0])) * scale + np.float32(0.5)).astype(np.int64)
@@ -130,9 +153,14 @@ class GridMap:
         if semantic is not None:
             values = semantic.ravel()[valid[inside]]
             known = np.isfinite(values)
-            self.semantic_sum += np.bincount(index[known], weights=values[known], minlength=size).reshape(
-                self.count.shape).astype(np.float32)
-            self.semantic_count += np.bincount(index[known], minlength=size).reshape(self.count.shape).astype(np.float32)
+            self.semantic_sum += (
+                np.bincount(index[known], weights=values[known], minlength=size)
+                .reshape(self.count.shape)
+                .astype(np.float32)
+            )
+            self.semantic_count += (
+                np.bincount(index[known], minlength=size).reshape(self.count.shape).astype(np.float32)
+            )
         return int(index.size)
 
     # --- layers -----------------------------------------------------------------------------------
@@ -145,8 +173,15 @@ class GridMap:
             mean = np.where(observed, self.elevation_sum / self.count, np.nan).astype(np.float32)
         semantic = footprint_mean(self.semantic_sum, self.semantic_count, self.grid.resolution, self.config)
         geometry = geometric_traversability(mean, self.grid.resolution, self.config)
-        return {"elevation": elevation, "elevation_mean": mean, "count": self.count.copy(), "semantic": semantic,
-                "semantic_count": self.semantic_count.copy(), **geometry, "observed": observed.astype(np.float32)}
+        return {
+            "elevation": elevation,
+            "elevation_mean": mean,
+            "count": self.count.copy(),
+            "semantic": semantic,
+            "semantic_count": self.semantic_count.copy(),
+            **geometry,
+            "observed": observed.astype(np.float32),
+        }
 
     def save(self, path: str | Path, robot: np.ndarray | None = None) -> MapFile:
         """Write map.npz (see MapFile): every layer, the grid and `robot` (x, y, heading in radians of the last
@@ -202,13 +237,20 @@ def geometric_traversability(elevation: np.ndarray, resolution: float, config: M
         slope = np.where(np.isfinite(tangent), np.degrees(np.arctan(tangent)), np.float32(0))
         residual = np.where(observed, z - local_mean, np.float32(0))
         roughness = np.sqrt(box(residual * residual) / weight)
-        step = (cv2.dilate(np.where(observed, elevation, np.float32(-np.inf)), square)
-                - cv2.erode(np.where(observed, elevation, np.float32(np.inf)), square))
-        score = np.maximum(np.maximum(slope / np.float32(config.max_slope_deg), step / np.float32(config.max_step)),
-                           roughness / np.float32(config.max_roughness))
+        step = cv2.dilate(np.where(observed, elevation, np.float32(-np.inf)), square) - cv2.erode(
+            np.where(observed, elevation, np.float32(np.inf)), square
+        )
+        score = np.maximum(
+            np.maximum(slope / np.float32(config.max_slope_deg), step / np.float32(config.max_step)),
+            roughness / np.float32(config.max_roughness),
+        )
     geometric = np.where(known, np.clip(1 - score, 0, 1), np.float32(config.unobserved_geometric))
-    return {"slope": np.where(known, slope, nan), "step": np.where(known, step, nan),
-            "roughness": np.where(known, roughness, nan), "geometric": geometric.astype(np.float32)}
+    return {
+        "slope": np.where(known, slope, nan),
+        "step": np.where(known, step, nan),
+        "roughness": np.where(known, roughness, nan),
+        "geometric": geometric.astype(np.float32),
+    }
 
 
 def _gradient(values: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:

@@ -34,8 +34,9 @@ class Grid:
         if not (math.isfinite(self.resolution) and self.resolution > 0):
             raise InputError(f"a map's cells must be a positive number of metres, not {self.resolution}")
         if not 3 <= self.cells <= MAX_CELLS:
-            raise InputError(f"a map of {self.cells} cells a side is outside 3..{MAX_CELLS} (check the map's size "
-                             "and resolution)")
+            raise InputError(
+                f"a map of {self.cells} cells a side is outside 3..{MAX_CELLS} (check the map's size and resolution)"
+            )
         if np.asarray(self.origin).shape != (2,) or not np.all(np.isfinite(self.origin)):
             raise InputError("a map's origin must be two finite numbers x, y")
 
@@ -44,8 +45,10 @@ class Grid:
         """The grid of side `size` metres (rounded to whole cells) centred on `centre` (x, y)."""
         cells = size / resolution if resolution > 0 else math.inf
         if not math.isfinite(cells) or cells > MAX_CELLS:
-            raise InputError(f"a {size} m map with {resolution} m cells would have {cells:.0f} cells a side, more "
-                             f"than {MAX_CELLS}: use coarser cells or a smaller map")
+            raise InputError(
+                f"a {size} m map with {resolution} m cells would have {cells:.0f} cells a side, more "
+                f"than {MAX_CELLS}: use coarser cells or a smaller map"
+            )
         cells = int(round(cells))
         return cls(cells, resolution, np.asarray(centre, float) - (cells - 1) / 2 * resolution)
 
@@ -87,8 +90,12 @@ class MapFile:
         return self.layers[name]
 
     def write(self, path: str | Path) -> None:
-        arrays: dict[str, Any] = {**self.layers, "resolution": np.float64(self.grid.resolution),
-                                  "origin": self.grid.origin, "robot": np.asarray(self.robot, float)}
+        arrays: dict[str, Any] = {
+            **self.layers,
+            "resolution": np.float64(self.grid.resolution),
+            "origin": self.grid.origin,
+            "robot": np.asarray(self.robot, float),
+        }
         write_file(path, lambda temporary: np.savez_compressed(temporary, **arrays))
 
     @classmethod

@@ -42,7 +42,9 @@ def rgbd_pairs(folder: Path) -> list[tuple[str, Path, Path]]:
         raise InputError(f"{rgb_dir} holds no images")
     pairs = []
     for rgb in rgbs:
-        depth = next((p for p in (depth_dir / f"{rgb.stem}{s}" for s in (".png", ".tiff", ".tif", ".npy")) if p.is_file()), None)
+        depth = next(
+            (p for p in (depth_dir / f"{rgb.stem}{s}" for s in (".png", ".tiff", ".tif", ".npy")) if p.is_file()), None
+        )
         if depth is None:
             raise InputError(f"{rgb.name} has no depth image {rgb.stem}.png in {depth_dir}")
         pairs.append((rgb.stem, rgb, depth))
@@ -139,16 +141,29 @@ def _write_grids(bag, saved: MapFile, config: MapConfig, plan: PlanConfig, stamp
     known = {"geometric": np.isfinite(saved["slope"]), "semantic": box(saved["semantic_count"]) > 0}
     known["combined"] = known["geometric"] & known["semantic"]
     costs, weights = CostField(saved, plan), plan.w_geometric + plan.w_semantic
-    layers = {"geometric": saved["geometric"], "semantic": saved["semantic"],
-              "combined": np.where(costs.valid, 1 - costs.per_metre / weights if weights else 1.0, 0.0)}
+    layers = {
+        "geometric": saved["geometric"],
+        "semantic": saved["semantic"],
+        "combined": np.where(costs.valid, 1 - costs.per_metre / weights if weights else 1.0, 0.0),
+    }
     corner = saved.grid.bounds[0]
     for name, values in layers.items():  # rows along x here, along y in an OccupancyGrid: transposed
         bag.occupancy(GRID_TOPIC.format(name), stamp, MAP_FRAME, values.T, known[name].T, saved.grid.resolution, corner)
 
 
-def run_map(rgbd: Recording, out: Path, config: MapConfig, *, model: Path | None = None,
-            traversability: Path | None = None, up=None, backend: str = "auto", precision: str = "auto",
-            bag_out: Path | None = None, plan: PlanConfig | None = None) -> dict:
+def run_map(
+    rgbd: Recording,
+    out: Path,
+    config: MapConfig,
+    *,
+    model: Path | None = None,
+    traversability: Path | None = None,
+    up=None,
+    backend: str = "auto",
+    precision: str = "auto",
+    bag_out: Path | None = None,
+    plan: PlanConfig | None = None,
+) -> dict:
     """Integrate every RGB-D frame of `rgbd` (a folder of rgb/ and depth/ with, for several frames, its
     trajectory or poses folder; or a ROS bag's colour, depth and pose topics) into one robot-centric map;
     write map.npz, pictures, map.json, and with `bag_out` a ROS 2 bag of the run (see MapBagWriter; `plan`
@@ -169,8 +184,9 @@ def run_map(rgbd: Recording, out: Path, config: MapConfig, *, model: Path | None
         from egotrav.deploy.runtime import TraversabilityRuntime
 
         runtime = TraversabilityRuntime(model, backend, precision)
-    estimate = functools.partial(_estimate, camera=camera, calibration=rgbd.calibration, runtime=runtime,
-                                 traversability=traversability)
+    estimate = functools.partial(
+        _estimate, camera=camera, calibration=rgbd.calibration, runtime=runtime, traversability=traversability
+    )
     bag = None
     if bag_out is not None:
         from egotrav.io.rosbag import MapBagWriter
@@ -184,8 +200,9 @@ def run_map(rgbd: Recording, out: Path, config: MapConfig, *, model: Path | None
         raise
     if bag is not None:
         summary["bag"] = str(bag.close())
-    summary["semantic"] = (f"model ({runtime.backend} {runtime.precision})" if runtime
-                           else ("images" if traversability else "none"))
+    summary["semantic"] = (
+        f"model ({runtime.backend} {runtime.precision})" if runtime else ("images" if traversability else "none")
+    )
     if summary["semantic"] == "none":
         del summary["estimator_hz"]  # nothing was estimated
     if left_out is not None:
@@ -199,16 +216,20 @@ def _frames(rgbd: Recording, config: MapConfig):
     function counting the frames left out (None for a folder)."""
     if is_bag(rgbd.path):
         if rgbd.trajectory is not None:
-            raise InputError("a bag's poses come from its --pose-topic or --odom-topic: --poses and --trajectory are "
-                             "for an RGB-D folder")
+            raise InputError(
+                "a bag's poses come from its --pose-topic or --odom-topic: --poses and --trajectory are "
+                "for an RGB-D folder"
+            )
         frames, frame_id, left_out = _bag_frames(rgbd, config)
         return frames, RGBDPoses.open(rgbd, 0).camera, None, frame_id, left_out
     if rgbd.image_topic or rgbd.depth_topic or rgbd.pose_topic:
         raise InputError(f"{rgbd.path} is not a ROS bag: --rgb-topic, --depth-topic and --pose-topic are for one")
     frames, camera, count = _folder_frames(rgbd, config.depth_scale)
     if count > 1 and rgbd.trajectory is None:
-        raise InputError(f"{count} RGB-D frames need --poses (an egotrav poses folder, or a trajectory file "
-                         "with one camera pose per frame, in name order)")
+        raise InputError(
+            f"{count} RGB-D frames need --poses (an egotrav poses folder, or a trajectory file "
+            "with one camera pose per frame, in name order)"
+        )
     return frames, camera, count, "camera", None
 
 
@@ -217,11 +238,14 @@ def _estimate(frame, camera, calibration: Path | None, runtime, traversability: 
     milliseconds it took; images and depth of other sizes than each other or the camera are one sentence."""
     stem, _, image, depth, _ = frame
     if image.shape[:2] != depth.shape:
-        raise InputError(f"{stem}: the RGB image is {image.shape[1]}x{image.shape[0]} but the depth image is "
-                         f"{depth.shape[1]}x{depth.shape[0]}; they must be pixel-aligned")
+        raise InputError(
+            f"{stem}: the RGB image is {image.shape[1]}x{image.shape[0]} but the depth image is "
+            f"{depth.shape[1]}x{depth.shape[0]}; they must be pixel-aligned"
+        )
     if camera.width is not None and (camera.width, camera.height) != (image.shape[1], image.shape[0]):
-        raise InputError(f"{calibration} is for {camera.width}x{camera.height} images, {stem} is "
-                         f"{image.shape[1]}x{image.shape[0]}")
+        raise InputError(
+            f"{calibration} is for {camera.width}x{camera.height} images, {stem} is {image.shape[1]}x{image.shape[0]}"
+        )
     began = time.perf_counter()
     semantic = _traversability(stem, image, runtime, traversability)
     if semantic is not None and semantic.shape != depth.shape:
@@ -246,13 +270,25 @@ class _Mapped:
     updated: list[float] = field(default_factory=list)
 
 
-def _integrate(frames, count: int | None, estimate, rgbd: Recording, out: Path, config: MapConfig, camera, up,
-               bag, frame_id: str, plan: PlanConfig | None) -> dict:
+def _integrate(
+    frames,
+    count: int | None,
+    estimate,
+    rgbd: Recording,
+    out: Path,
+    config: MapConfig,
+    camera,
+    up,
+    bag,
+    frame_id: str,
+    plan: PlanConfig | None,
+) -> dict:
     """run_map's loop and its map files: the frames read and estimated `_ahead` of the map update."""
     read = _ahead(frames, lambda frame: frame, config.pipeline)  # the sensor's side, one frame ahead
     mapped = None
-    for (_, stamp, image, depth, world), semantic, milliseconds in tracked(_ahead(read, estimate, config.pipeline),
-                                                                          "map", count):
+    for (_, stamp, image, depth, world), semantic, milliseconds in tracked(
+        _ahead(read, estimate, config.pipeline), "map", count
+    ):
         if mapped is None:
             if isinstance(up, str) and up == "ground":
                 up = ground_up_of(depth, camera, config)
@@ -261,8 +297,9 @@ def _integrate(frames, count: int | None, estimate, rgbd: Recording, out: Path, 
             first = map_from_world if world is None else map_from_world @ world
             mapped = _Mapped(GridMap(config, center=tuple(level[:2, 3])), map_from_world, first, first, image, stamp)
         elif world is None:
-            raise InputError(f"{rgbd.path} has several RGB-D frames: they need poses (--pose-topic or --odom-topic "
-                             "for a bag)")
+            raise InputError(
+                f"{rgbd.path} has several RGB-D frames: they need poses (--pose-topic or --odom-topic for a bag)"
+            )
         mapped.last = mapped.map_from_world if world is None else mapped.map_from_world @ world
         mapped.image, mapped.stamp = image, stamp
         began = time.perf_counter()
@@ -283,8 +320,10 @@ def _integrate(frames, count: int | None, estimate, rgbd: Recording, out: Path, 
 def _map_files(mapped: _Mapped, out: Path, config: MapConfig, bag, plan: PlanConfig | None) -> dict:
     """The map, its pictures and config (and the bag's grids) in `out`; the summary run_map returns."""
     if mapped.points == 0:
-        raise InputError(f"no valid depth fell inside the {config.size} m map (check --depth-scale, now "
-                         f"{config.depth_scale} units per metre, and --size)")
+        raise InputError(
+            f"no valid depth fell inside the {config.size} m map (check --depth-scale, now "
+            f"{config.depth_scale} units per metre, and --size)"
+        )
     last = mapped.last
     heading = math.atan2(last[1, 2], last[0, 2])  # the optical axis (camera z) seen from above
     out.mkdir(parents=True, exist_ok=True)
@@ -302,13 +341,17 @@ def _map_files(mapped: _Mapped, out: Path, config: MapConfig, bag, plan: PlanCon
     estimator_ms, update_ms = mapped.estimator_ms, mapped.update_ms
     loop_ms = 1000 * np.diff(mapped.updated) if len(mapped.updated) > 1 else [estimator_ms[0] + update_ms[0]]
     return {
-        "frames": len(mapped.updated), "points": mapped.points, "cells": int(saved.grid.cells),
-        "resolution": saved.grid.resolution, "observed_cells": int(observed.sum()),
+        "frames": len(mapped.updated),
+        "points": mapped.points,
+        "cells": int(saved.grid.cells),
+        "resolution": saved.grid.resolution,
+        "observed_cells": int(observed.sum()),
         "up_in_first_camera": np.round(mapped.first[2, :3], 4).tolist(),
         "median_ground_elevation": round(float(np.nanmedian(layers["elevation_mean"])), 3),
         "integrate_ms_mean": round(float(np.mean(update_ms)), 2),
         "estimator_hz": round(1000 / max(float(np.median(estimator_ms)), 1e-3), 1),
-        "loop_hz": round(1000 / max(float(np.median(loop_ms)), 1e-3), 1), "pipeline": config.pipeline,
+        "loop_hz": round(1000 / max(float(np.median(loop_ms)), 1e-3), 1),
+        "pipeline": config.pipeline,
         "layers": list(LAYERS),
     }
 
@@ -326,8 +369,14 @@ def parse_goal(text: str | None) -> tuple[float, float] | None:
     return goal
 
 
-def run_navigate(map_dir: Path, out: Path, config: PlanConfig, goal: tuple[float, float] | None = None,
-                 ahead: float | None = None, yaw_deg: float = 0.0) -> dict:
+def run_navigate(
+    map_dir: Path,
+    out: Path,
+    config: PlanConfig,
+    goal: tuple[float, float] | None = None,
+    ahead: float | None = None,
+    yaw_deg: float = 0.0,
+) -> dict:
     """Plan from the map's robot pose to `goal` (map frame) or to the point `ahead` metres away at `yaw_deg`;
     write path.csv, plan.json and plan.png. A failed plan is written too, then reported as an error."""
     if goal is not None and ahead is not None:
@@ -340,23 +389,35 @@ def run_navigate(map_dir: Path, out: Path, config: PlanConfig, goal: tuple[float
     saved = MapFile.read(map_dir)
     robot = saved.robot
     start = robot[:2]
-    target = np.asarray(goal, float) if goal is not None else goal_ahead(
-        start, float(robot[2]), ahead if ahead is not None else config.ahead, math.radians(yaw_deg))
+    target = (
+        np.asarray(goal, float)
+        if goal is not None
+        else goal_ahead(start, float(robot[2]), ahead if ahead is not None else config.ahead, math.radians(yaw_deg))
+    )
     plan = plan_path(saved, start, target, config)
     out.mkdir(parents=True, exist_ok=True)
     write_csv(out / "path.csv", "x,y", plan.path.reshape(-1, 2), "%.4f")
-    result = {"start": np.round(start, 3).tolist(), "goal": np.round(target, 3).tolist(), **plan.summary(),
-              "weights": {"length": config.w_length, "geometric": config.w_geometric, "semantic": config.w_semantic},
-              "time_budget_s": config.time_budget_s}
+    result = {
+        "start": np.round(start, 3).tolist(),
+        "goal": np.round(target, 3).tolist(),
+        **plan.summary(),
+        "weights": {"length": config.w_length, "geometric": config.w_geometric, "semantic": config.w_semantic},
+        "time_budget_s": config.time_budget_s,
+    }
     if plan.cut_short:
-        print(f"the time cap of {config.time_budget_s} s stopped RRT* after {plan.iterations} of its "
-              f"{config.iterations} iterations: this plan depends on the machine's speed and load", file=sys.stderr)
+        print(
+            f"the time cap of {config.time_budget_s} s stopped RRT* after {plan.iterations} of its "
+            f"{config.iterations} iterations: this plan depends on the machine's speed and load",
+            file=sys.stderr,
+        )
     write_json(out / "plan.json", result)  # an unsolved plan's infinite cost becomes null
     from egotrav.viz import plot_map
 
     plot_map(saved, None, out / "plan.png", plan.path, target)
     dump_config(config, out / "config.yaml")
     if not plan.solved:
-        raise InputError(f"no path from ({start[0]:.2f}, {start[1]:.2f}) to ({target[0]:.2f}, {target[1]:.2f}) m "
-                         f"found in {plan.iterations} RRT* iterations (written to {out / 'plan.json'} as unsolved)")
+        raise InputError(
+            f"no path from ({start[0]:.2f}, {start[1]:.2f}) to ({target[0]:.2f}, {target[1]:.2f}) m "
+            f"found in {plan.iterations} RRT* iterations (written to {out / 'plan.json'} as unsolved)"
+        )
     return result

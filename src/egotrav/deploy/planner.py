@@ -61,7 +61,7 @@ class CostField:
         # neighbour: a motion between clear states never enters an obstacle cell, not even at a corner.
         self.clear = ndimage.binary_erosion(self.valid, np.ones((3, 3), bool), border_value=1)
         self.endpoints: set[tuple[int, int]] = set()  # start and goal cells, allowed when merely valid
-        self.per_metre = (config.w_geometric * self.geometric_penalty + config.w_semantic * self.semantic_penalty)
+        self.per_metre = config.w_geometric * self.geometric_penalty + config.w_semantic * self.semantic_penalty
         self.bounds = self.grid.bounds
 
     def cell(self, x: float, y: float) -> tuple[int, int]:
@@ -108,11 +108,15 @@ class CostField:
         i, j = self.cell(*xy)
         if not (0 <= i < self.cells and 0 <= j < self.cells):
             low, high = self.bounds
-            raise InputError(f"the {what} ({xy[0]:.2f}, {xy[1]:.2f}) m is outside the map, which spans x "
-                             f"{low[0]:.2f}..{high[0]:.2f} m and y {low[1]:.2f}..{high[1]:.2f} m")
+            raise InputError(
+                f"the {what} ({xy[0]:.2f}, {xy[1]:.2f}) m is outside the map, which spans x "
+                f"{low[0]:.2f}..{high[0]:.2f} m and y {low[1]:.2f}..{high[1]:.2f} m"
+            )
         if not self.valid[i, j]:
-            raise InputError(f"the {what} ({xy[0]:.2f}, {xy[1]:.2f}) m lies in an untraversable cell (geometric "
-                             f"traversability {1 - self.geometric_penalty[i, j]:.2f} < {self.config.geometric_limit})")
+            raise InputError(
+                f"the {what} ({xy[0]:.2f}, {xy[1]:.2f}) m lies in an untraversable cell (geometric "
+                f"traversability {1 - self.geometric_penalty[i, j]:.2f} < {self.config.geometric_limit})"
+            )
 
 
 _SEEDED: list[int] = []
@@ -167,8 +171,9 @@ def plan_path(saved: MapFile, start: np.ndarray, goal: np.ndarray, config: PlanC
     began = time.perf_counter()
     cap = math.inf if config.time_budget_s is None else config.time_budget_s
     done = itertools.count(1)  # OMPL asks once per iteration whether to stop
-    planner.solve(ob.PlannerTerminationCondition(
-        lambda: next(done) > config.iterations or time.perf_counter() - began > cap))
+    planner.solve(
+        ob.PlannerTerminationCondition(lambda: next(done) > config.iterations or time.perf_counter() - began > cap)
+    )
     elapsed = time.perf_counter() - began
     iterations = int(planner.numIterations())
     solved = bool(problem.hasExactSolution())
@@ -179,8 +184,15 @@ def plan_path(saved: MapFile, start: np.ndarray, goal: np.ndarray, config: PlanC
     else:
         path = np.zeros((0, 2))
         terms = {"cost": math.inf, "length": 0.0, "geometric_cost": 0.0, "semantic_cost": 0.0}
-    return Plan(path, solved, time_s=elapsed, planner="ompl.RRTstar", iterations=iterations,
-                cut_short=iterations < config.iterations, **terms)
+    return Plan(
+        path,
+        solved,
+        time_s=elapsed,
+        planner="ompl.RRTstar",
+        iterations=iterations,
+        cut_short=iterations < config.iterations,
+        **terms,
+    )
 
 
 def _plane(ob, field: CostField):
@@ -217,7 +229,7 @@ def grid_optimum(saved: MapFile, start: np.ndarray, goal: np.ndarray, config: Pl
     index = np.arange(n * n).reshape(n, n)
     rows, cols, weights = [], [], []
     for di, dj in ((0, 1), (1, 0), (1, 1), (1, -1)):
-        a = index[max(0, -di):n - max(0, di), max(0, -dj):n - max(0, dj)].ravel()
+        a = index[max(0, -di) : n - max(0, di), max(0, -dj) : n - max(0, dj)].ravel()
         b = a + di * n + dj  # the neighbour of cell a at offset (di, dj)
         both = field.valid.ravel()[a] & field.valid.ravel()[b]
         a, b = a[both], b[both]
@@ -239,5 +251,13 @@ def grid_optimum(saved: MapFile, start: np.ndarray, goal: np.ndarray, config: Pl
     cells = np.array(np.unravel_index(np.array(chain[::-1]), (n, n))).T
     path = field.grid.position_of(cells)
     terms = field.path_terms(path)
-    return Plan(path, True, float(distances[target]), terms["length"], terms["geometric_cost"],
-                terms["semantic_cost"], elapsed, "dijkstra-8")
+    return Plan(
+        path,
+        True,
+        float(distances[target]),
+        terms["length"],
+        terms["geometric_cost"],
+        terms["semantic_cost"],
+        elapsed,
+        "dijkstra-8",
+    )

@@ -19,8 +19,15 @@ from egotrav.logs import tracked
 MARKER = "predict.json"
 
 
-def run_predict(model: Path, source: Path, out: Path, threshold: float, fps: float = 1.0, backend: str = "auto",
-                precision: str = "auto") -> dict:
+def run_predict(
+    model: Path,
+    source: Path,
+    out: Path,
+    threshold: float,
+    fps: float = 1.0,
+    backend: str = "auto",
+    precision: str = "auto",
+) -> dict:
     """Predict every image of a folder (named by file stem) or every frame of a video (frame_NNNNNN); the
     summary's traversable share counts predictions at or above `threshold`. `backend` and `precision` are
     TraversabilityRuntime's."""
@@ -34,8 +41,10 @@ def run_predict(model: Path, source: Path, out: Path, threshold: float, fps: flo
     names = [p.stem for p in frames.files] if not isinstance(frames, VideoFrames) else None
     if names is not None and len(set(names)) < len(names):
         twice = sorted({n for n in names if names.count(n) > 1})[0]
-        raise InputError(f"{source} holds two images named {twice} (with different suffixes), whose predictions "
-                         f"would both be {twice}.png: rename one")
+        raise InputError(
+            f"{source} holds two images named {twice} (with different suffixes), whose predictions "
+            f"would both be {twice}.png: rename one"
+        )
     if Path(out).resolve() == source.resolve():
         raise InputError(f"--out {out} is the input folder: predictions would overwrite the images")
     earlier = _earlier_predictions(Path(out))
@@ -58,8 +67,12 @@ def run_predict(model: Path, source: Path, out: Path, threshold: float, fps: flo
         for path in (out / f"{stale}.png", out / "overlays" / f"{stale}.png"):
             path.unlink(missing_ok=True)
     write_json(out / MARKER, {"model": str(model), "source": str(source), "files": sorted(written)})
-    return {"frames": count, "mean_traversable_fraction": round(float(np.mean(traversable)), 4) if traversable else 0.0,
-            "backend": runtime.backend, "precision": runtime.precision}
+    return {
+        "frames": count,
+        "mean_traversable_fraction": round(float(np.mean(traversable)), 4) if traversable else 0.0,
+        "backend": runtime.backend,
+        "precision": runtime.precision,
+    }
 
 
 def _earlier_predictions(out: Path) -> list[str]:
@@ -73,11 +86,15 @@ def _earlier_predictions(out: Path) -> list[str]:
         except (json.JSONDecodeError, AttributeError, UnicodeDecodeError):
             files = None
         if not isinstance(files, list) or not all(isinstance(name, str) for name in files):
-            raise InputError(f"{marker} is damaged (it must list the files predict wrote): delete it and the "
-                             "predictions beside it, or choose another --out folder")
+            raise InputError(
+                f"{marker} is damaged (it must list the files predict wrote): delete it and the "
+                "predictions beside it, or choose another --out folder"
+            )
         return [name for name in files if "/" not in name and "\\" not in name and name not in ("", ".", "..")]
     found = [*out.glob("*.png"), *(out / "overlays").glob("*.png")]
     if found:
-        raise InputError(f"{out} already holds {len(found)} PNG files that egotrav predict did not write: "
-                         "choose an empty or new --out folder")
+        raise InputError(
+            f"{out} already holds {len(found)} PNG files that egotrav predict did not write: "
+            "choose an empty or new --out folder"
+        )
     return []

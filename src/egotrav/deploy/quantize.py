@@ -62,16 +62,28 @@ def calibration_frames(folder: Path, preprocessing: dict, limit: int = CALIBRATI
         if grey.std() < BLANK_STD or not MEAN_GREY[0] <= grey.mean() <= MEAN_GREY[1]:
             unusable.append(path)
             continue
-        frames.append(preprocess(image, preprocessing["image_size"], preprocessing["image_mean"],
-                                 preprocessing["image_std"], preprocessing["channels"])[None])
+        frames.append(
+            preprocess(
+                image,
+                preprocessing["image_size"],
+                preprocessing["image_mean"],
+                preprocessing["image_std"],
+                preprocessing["channels"],
+            )[None]
+        )
     if len(unusable) >= len(frames):
-        raise InputError(f"{len(unusable)} of the {len(unusable) + len(frames)} calibration images of {folder} are "
-                         f"blank, too dark or too bright (grey spread under {BLANK_STD:g}, or mean outside "
-                         f"{MEAN_GREY[0]:g}-{MEAN_GREY[1]:g}): int8 ranges learnt from them would clip real frames; "
-                         "give frames of the run's kind")
+        raise InputError(
+            f"{len(unusable)} of the {len(unusable) + len(frames)} calibration images of {folder} are "
+            f"blank, too dark or too bright (grey spread under {BLANK_STD:g}, or mean outside "
+            f"{MEAN_GREY[0]:g}-{MEAN_GREY[1]:g}): int8 ranges learnt from them would clip real frames; "
+            "give frames of the run's kind"
+        )
     if unusable:
-        print(f"egotrav export: {len(unusable)} blank, too dark or too bright calibration images left out "
-              f"(first {unusable[0].name})", file=sys.stderr)
+        print(
+            f"egotrav export: {len(unusable)} blank, too dark or too bright calibration images left out "
+            f"(first {unusable[0].name})",
+            file=sys.stderr,
+        )
     return frames
 
 
@@ -80,17 +92,21 @@ def check_int8(float_graph, int8_graph, frames: list[np.ndarray]) -> float:
     calibration frames; one sentence when it exceeds INT8_TOLERANCE (the int8 export is then not written)."""
     import onnxruntime
 
-    sessions = [onnxruntime.InferenceSession(g.SerializeToString(), providers=["CPUExecutionProvider"])
-                for g in (float_graph, int8_graph)]
+    sessions = [
+        onnxruntime.InferenceSession(g.SerializeToString(), providers=["CPUExecutionProvider"])
+        for g in (float_graph, int8_graph)
+    ]
     differences = []
     for pixels in evenly_spaced(frames, CHECK_FRAMES):
         fp32, int8 = (1 / (1 + np.exp(-s.run(None, {"pixel_values": pixels})[0])) for s in sessions)
         differences.append(float(np.abs(fp32 - int8).mean()))
     difference = float(np.mean(differences))
     if difference > INT8_TOLERANCE:
-        raise InputError(f"the int8 model's probabilities differ from fp32 by {difference:.3f} on average on the "
-                         f"calibration frames (more than {INT8_TOLERANCE}): not written; calibrate on more, and "
-                         "more varied, frames of the run's kind")
+        raise InputError(
+            f"the int8 model's probabilities differ from fp32 by {difference:.3f} on average on the "
+            f"calibration frames (more than {INT8_TOLERANCE}): not written; calibrate on more, and "
+            "more varied, frames of the run's kind"
+        )
     return difference
 
 
@@ -102,7 +118,10 @@ def quantize_int8(model, frames: list[np.ndarray]):
     # Per-tensor activations: NNCF would quantise each depthwise convolution's input per channel, but in
     # Segformer's Mix-FFN that quantiser lands before the tokens are reshaped into an image, on the token
     # axis, which ties the graph to the calibration frames' size.
-    per_tensor = AdvancedQuantizationParameters(activations_quantization_params=QuantizationParameters(per_channel=False))
+    per_tensor = AdvancedQuantizationParameters(
+        activations_quantization_params=QuantizationParameters(per_channel=False)
+    )
     dataset = nncf.Dataset(frames, lambda pixels: {"pixel_values": pixels})
-    return nncf.quantize(model, dataset, model_type=nncf.ModelType.TRANSFORMER, subset_size=len(frames),
-                         advanced_parameters=per_tensor)
+    return nncf.quantize(
+        model, dataset, model_type=nncf.ModelType.TRANSFORMER, subset_size=len(frames), advanced_parameters=per_tensor
+    )

@@ -84,8 +84,13 @@ class AutoChoice:
     def __init__(self, path: Path, candidates: list[tuple[str, str]], threads: int | None):
         stat = path.stat()
         self.file = path.with_name(f"{path.name}.auto.json")
-        self.key = {"size": stat.st_size, "mtime_ns": stat.st_mtime_ns, "cpu": cpu_name(),
-                    "threads": threads or os.cpu_count(), "candidates": [" ".join(c) for c in candidates]}
+        self.key = {
+            "size": stat.st_size,
+            "mtime_ns": stat.st_mtime_ns,
+            "cpu": cpu_name(),
+            "threads": threads or os.cpu_count(),
+            "candidates": [" ".join(c) for c in candidates],
+        }
 
     def read(self) -> tuple[str, str] | None:
         try:
@@ -119,12 +124,21 @@ def exported_settings(path: Path, metadata: dict, graph: tuple[list[str], list[s
     `graph`: the input and output names, and the first input's and output's shapes (None for a free axis)."""
     inputs, outputs, input_shape, output_shape = graph
     if inputs != [INPUT_NAME] or not outputs or outputs[0] not in OUTPUT_NAMES:
-        raise InputError(f"{path} is not a graph egotrav export wrote: its inputs are {inputs} and its first output "
-                         f"{outputs[:1]}, not [{INPUT_NAME!r}] and {OUTPUT_NAME!r}")
-    if len(input_shape) != 4 or input_shape[1] not in (3, None) or len(output_shape) != 4 or output_shape[1] not in (1, None):
+        raise InputError(
+            f"{path} is not a graph egotrav export wrote: its inputs are {inputs} and its first output "
+            f"{outputs[:1]}, not [{INPUT_NAME!r}] and {OUTPUT_NAME!r}"
+        )
+    if (
+        len(input_shape) != 4
+        or input_shape[1] not in (3, None)
+        or len(output_shape) != 4
+        or output_shape[1] not in (1, None)
+    ):
         shown = [["?" if d is None else d for d in shape] for shape in (input_shape, output_shape)]
-        raise InputError(f"{path} is not a graph egotrav export wrote: it takes {shown[0]} and gives {shown[1]}, not "
-                         "N x 3 x H x W frames and N x 1 x h x w traversability")
+        raise InputError(
+            f"{path} is not a graph egotrav export wrote: it takes {shown[0]} and gives {shown[1]}, not "
+            "N x 3 x H x W frames and N x 1 x h x w traversability"
+        )
     if PREPROCESSING_KEY not in metadata:
         raise InputError(f"{path} was not exported by egotrav export (no preprocessing metadata)")
     try:
@@ -133,8 +147,16 @@ def exported_settings(path: Path, metadata: dict, graph: tuple[list[str], list[s
         settings = None
     if not isinstance(settings, dict):
         raise InputError(f"{path}'s {PREPROCESSING_KEY} metadata is not a JSON object: export the model again")
-    return checked_preprocessing(path, {"image_mean": list(IMAGE_MEAN), "image_std": list(IMAGE_STD), "channels": CHANNELS,
-                                        **settings, "precision": metadata.get(PRECISION_KEY, "fp32")})
+    return checked_preprocessing(
+        path,
+        {
+            "image_mean": list(IMAGE_MEAN),
+            "image_std": list(IMAGE_STD),
+            "channels": CHANNELS,
+            **settings,
+            "precision": metadata.get(PRECISION_KEY, "fp32"),
+        },
+    )
 
 
 def checked_preprocessing(path: Path, settings: dict) -> dict:
@@ -142,8 +164,10 @@ def checked_preprocessing(path: Path, settings: dict) -> dict:
     value out of range: an exported file's metadata or a model folder's config.json edited by hand."""
     size, (low, high) = settings.get("image_size"), IMAGE_SIZES
     mean, std = settings["image_mean"], settings["image_std"]
-    three = [isinstance(v, (list, tuple)) and len(v) == 3 and all(type(x) in (int, float) and np.isfinite(x) for x in v)
-             for v in (mean, std)]
+    three = [
+        isinstance(v, (list, tuple)) and len(v) == 3 and all(type(x) in (int, float) and np.isfinite(x) for x in v)
+        for v in (mean, std)
+    ]
     if type(size) is not int or not low <= size <= high:
         problem = f"image_size {size!r}, not a whole number from {low} to {high}"
     elif settings["channels"] not in CHANNEL_ORDERS:
@@ -168,8 +192,14 @@ class TraversabilityRuntime:
     --int8). `static_shapes`: how many input sizes stay compiled; 0 runs one dynamic-shape network for all
     sizes. One thread at a time may call `predict`."""
 
-    def __init__(self, path: str | Path, backend: str = "auto", precision: str = "auto", threads: int | None = None,
-                 static_shapes: int = STATIC_SHAPES):
+    def __init__(
+        self,
+        path: str | Path,
+        backend: str = "auto",
+        precision: str = "auto",
+        threads: int | None = None,
+        static_shapes: int = STATIC_SHAPES,
+    ):
         path = Path(path)
         if backend not in BACKENDS:
             raise InputError(f"--backend must be one of {', '.join(BACKENDS)}, not {backend!r}")
@@ -223,7 +253,13 @@ class TraversabilityRuntime:
         """The precisions `auto` measures on `backend`: the file's own, and bf16 on OpenVINO where native."""
         if asked != "auto":
             return [asked]
-        return [weights] if weights == "int8" else ["fp32", "bf16"] if backend == "openvino" and native_bf16() else ["fp32"]
+        return (
+            [weights]
+            if weights == "int8"
+            else ["fp32", "bf16"]
+            if backend == "openvino" and native_bf16()
+            else ["fp32"]
+        )
 
     def _precision(self, path: Path, asked: str, weights: str, backend: str) -> str:
         """The precision asked for where the file and the backend can run it, or one sentence."""
@@ -233,14 +269,18 @@ class TraversabilityRuntime:
         if asked != "int8" and weights == "int8":
             raise InputError(f"{path} has int8 weights, so it runs at int8, not {asked}")
         if asked == "bf16" and not bf16:
-            raise InputError("bf16 needs the openvino backend on a CPU with AMX or AVX512-BF16"
-                             + ("" if native_bf16() else ", and this CPU has neither"))
+            raise InputError(
+                "bf16 needs the openvino backend on a CPU with AMX or AVX512-BF16"
+                + ("" if native_bf16() else ", and this CPU has neither")
+            )
         return asked
 
     def _load_pytorch(self, path: Path, backend: str, precision: str, threads: int | None) -> None:
         if backend not in ("auto", "pytorch") or precision not in ("auto", "fp32"):
-            raise InputError(f"{path} is a PyTorch model, which runs at fp32 as it is: export it with egotrav export "
-                             f"to choose a backend or precision")
+            raise InputError(
+                f"{path} is a PyTorch model, which runs at fp32 as it is: export it with egotrav export "
+                f"to choose a backend or precision"
+            )
         import torch
 
         if threads:
@@ -250,9 +290,16 @@ class TraversabilityRuntime:
 
         model = load_estimator(path).to(device)
         config = model.config
-        settings = checked_preprocessing(path, {"image_size": config.image_size, "image_mean": config.image_mean,
-                                                "image_std": config.image_std, "precision": "fp32",
-                                                "channels": getattr(config, "channels", CHANNELS)})
+        settings = checked_preprocessing(
+            path,
+            {
+                "image_size": config.image_size,
+                "image_mean": config.image_mean,
+                "image_std": config.image_std,
+                "precision": "fp32",
+                "channels": getattr(config, "channels", CHANNELS),
+            },
+        )
         self.image_size, self.mean, self.std = settings["image_size"], settings["image_mean"], settings["image_std"]
         self.channels = settings["channels"]
         self.backend, self.precision, self.logits, self.model = "pytorch", "fp32", True, model
@@ -297,8 +344,10 @@ class TraversabilityRuntime:
         import openvino
 
         if path.suffix == ".xml" and not path.with_suffix(".bin").is_file():
-            raise InputError(f"{path.with_suffix('.bin')}, the weights of {path.name}, is missing: keep the .xml and "
-                             ".bin that egotrav export wrote side by side")
+            raise InputError(
+                f"{path.with_suffix('.bin')}, the weights of {path.name}, is missing: keep the .xml and "
+                ".bin that egotrav export wrote side by side"
+            )
         self._core = openvino.Core()
         try:
             self._network = self._core.read_model(str(path))
@@ -388,8 +437,12 @@ class TraversabilityRuntime:
         dynamic) and compiled for latency, one stream."""
         # int8 networks keep some layers in float: those run at bf16 where the CPU has it natively
         bf16 = self.precision == "bf16" or (self.precision == "int8" and native_bf16())
-        config = {"PERFORMANCE_HINT": "LATENCY", "NUM_STREAMS": "1",
-                  "INFERENCE_PRECISION_HINT": "bf16" if bf16 else "f32", **openvino_cache()}
+        config = {
+            "PERFORMANCE_HINT": "LATENCY",
+            "NUM_STREAMS": "1",
+            "INFERENCE_PRECISION_HINT": "bf16" if bf16 else "f32",
+            **openvino_cache(),
+        }
         if self._threads:
             config["INFERENCE_NUM_THREADS"] = self._threads
 
@@ -406,7 +459,9 @@ class TraversabilityRuntime:
     def predict(self, frame_bgr: np.ndarray) -> np.ndarray:
         """H x W float32 traversability in [0, 1] for a BGR uint8 frame of any size."""
         if not isinstance(frame_bgr, np.ndarray) or frame_bgr.ndim != 3 or frame_bgr.shape[2] != 3:
-            raise InputError(f"a frame must be an H x W x 3 BGR image, not {getattr(frame_bgr, 'shape', type(frame_bgr))}")
+            raise InputError(
+                f"a frame must be an H x W x 3 BGR image, not {getattr(frame_bgr, 'shape', type(frame_bgr))}"
+            )
         pixels = preprocess(frame_bgr, self.image_size, self.mean, self.std, self.channels)[None]
         output = np.asarray(self._infer(pixels), np.float32)[0, 0]
         height, width = frame_bgr.shape[:2]

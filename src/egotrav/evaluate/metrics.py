@@ -51,8 +51,14 @@ class Counts:
             return a / b if b else float("nan")
 
         pixels = self.tp + self.fp + self.fn + self.tn
-        precision = {"traversable": ratio(self.tp, self.tp + self.fp), "non_traversable": ratio(self.tn, self.tn + self.fn)}
-        recall = {"traversable": ratio(self.tp, self.tp + self.fn), "non_traversable": ratio(self.tn, self.tn + self.fp)}
+        precision = {
+            "traversable": ratio(self.tp, self.tp + self.fp),
+            "non_traversable": ratio(self.tn, self.tn + self.fn),
+        }
+        recall = {
+            "traversable": ratio(self.tp, self.tp + self.fn),
+            "non_traversable": ratio(self.tn, self.tn + self.fp),
+        }
         return {
             "precision": (precision["traversable"] + precision["non_traversable"]) / 2,
             "recall": (recall["traversable"] + recall["non_traversable"]) / 2,

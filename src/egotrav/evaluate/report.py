@@ -28,16 +28,26 @@ def labelled_pairs(data: Path) -> list[tuple[str, Path, Path]]:
         raise InputError(f"labelled set {data} does not exist")
     if not images.is_dir() or not labels.is_dir():
         raise InputError(f"{data} is not a labelled set (images/ and labels/)")
-    pairs = [(p.stem, p, labels / f"{p.stem}.png") for p in sorted(images.iterdir()) if p.suffix.lower() in IMAGE_SUFFIXES]
+    pairs = [
+        (p.stem, p, labels / f"{p.stem}.png") for p in sorted(images.iterdir()) if p.suffix.lower() in IMAGE_SUFFIXES
+    ]
     pairs = [pair for pair in pairs if pair[2].is_file()]
     if not pairs:
         raise InputError(f"no image in {images} has a label in {labels}")
     return pairs
 
 
-def run_evaluate(data: Path, out: Path, model: Path | None = None, predictions: Path | None = None,
-             threshold: float = 0.5, group_by: Path | None = None, semantic_model: str | None = None,
-             values: str = "ade20k", runtime=None) -> dict:
+def run_evaluate(
+    data: Path,
+    out: Path,
+    model: Path | None = None,
+    predictions: Path | None = None,
+    threshold: float = 0.5,
+    group_by: Path | None = None,
+    semantic_model: str | None = None,
+    values: str = "ade20k",
+    runtime=None,
+) -> dict:
     """Score a model (run, model folder, ONNX, or `heuristic` with a semantic model and a value table),
     saved prediction PNGs (matched by stem), or any `runtime` with a `predict(frame_bgr)` method."""
     if (model is None) + (predictions is None) + (runtime is None) != 2:
@@ -63,7 +73,13 @@ def run_evaluate(data: Path, out: Path, model: Path | None = None, predictions: 
         if group is not None:
             by_group.setdefault(group, Counts())
             by_group[group] += counts
-        rows.append({"image": stem, "group": group or "", **{k: counts.summary()[k] for k in ("iou", "precision", "recall", "rmse")}})
+        rows.append(
+            {
+                "image": stem,
+                "group": group or "",
+                **{k: counts.summary()[k] for k in ("iou", "precision", "recall", "rmse")},
+            }
+        )
         pictures[stem] = _picture(image, label, prediction, threshold)
     summary = total.summary()
     if by_group:
@@ -74,7 +90,9 @@ def run_evaluate(data: Path, out: Path, model: Path | None = None, predictions: 
     shown = {r["image"] for r in ranked[:SHOWN] + ranked[-SHOWN:]}
     for stem in shown:
         write_png(out / "pictures" / f"{stem}.png", pictures[stem])
-    write_text(out / "report.md", _report(summary, ranked, model or predictions or type(runtime).__name__, data, threshold))
+    write_text(
+        out / "report.md", _report(summary, ranked, model or predictions or type(runtime).__name__, data, threshold)
+    )
     return summary
 
 
@@ -102,13 +120,17 @@ def read_human_label(path: Path) -> np.ndarray:
     if label is None:
         raise InputError(f"{path} is not a readable label image")
     if label.ndim != 2 or label.dtype != np.uint8:
-        raise InputError(f"{path} is a {label.dtype} image with {1 if label.ndim == 2 else label.shape[2]} channels; "
-                         "labels are single-channel 8-bit (0, 255, 128 = ignore)")
+        raise InputError(
+            f"{path} is a {label.dtype} image with {1 if label.ndim == 2 else label.shape[2]} channels; "
+            "labels are single-channel 8-bit (0, 255, 128 = ignore)"
+        )
     found = set(np.unique(label).tolist()) - {NON_TRAVERSABLE, TRAVERSABLE, IGNORE}
     if found:
         shown = ", ".join(map(str, sorted(found)[:6])) + (" ..." if len(found) > 6 else "")
-        raise InputError(f"{path} holds the values {shown} besides 0, 255 and 128: class-index labels need "
-                         "`egotrav labels convert` first")
+        raise InputError(
+            f"{path} holds the values {shown} besides 0, 255 and 128: class-index labels need "
+            "`egotrav labels convert` first"
+        )
     return label
 
 
@@ -148,7 +170,9 @@ def _picture(image: np.ndarray, label: np.ndarray, prediction: np.ndarray, thres
     truth[label == IGNORE] = 128
     heat = cv2.applyColorMap(np.round(255 * np.clip(prediction, 0, 1)).astype(np.uint8), cv2.COLORMAP_VIRIDIS)
     predicted = cv2.addWeighted(image, 0.45, heat, 0.55, 0)
-    contours, _ = cv2.findContours((prediction >= threshold).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    contours, _ = cv2.findContours(
+        (prediction >= threshold).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE
+    )
     cv2.drawContours(predicted, contours, -1, (255, 255, 255), 1)
     return np.concatenate([image, truth, predicted], axis=1)
 
@@ -157,20 +181,42 @@ def _report(summary: dict, ranked: list[dict], source, data: Path, threshold: fl
     def number(value):
         return "-" if value != value else f"{value:.3f}"
 
-    lines = [f"# Evaluation of {source}", "", f"Labelled set: `{data}`, {summary['images']} images, "
-             f"{summary['pixels']} pixels scored; traversable at or above {threshold}.", "",
-             "| set | precision (trav. / non-trav.) | recall (trav. / non-trav.) | IoU | RMSE |", "| --- | --- | --- | --- | --- |"]
+    lines = [
+        f"# Evaluation of {source}",
+        "",
+        f"Labelled set: `{data}`, {summary['images']} images, "
+        f"{summary['pixels']} pixels scored; traversable at or above {threshold}.",
+        "",
+        "| set | precision (trav. / non-trav.) | recall (trav. / non-trav.) | IoU | RMSE |",
+        "| --- | --- | --- | --- | --- |",
+    ]
     blocks = [("all", summary)] + list(summary.get("groups", {}).items())
     for name, s in blocks:
-        lines.append(f"| {name} | {number(s['precision'])} ({number(s['precision_traversable'])} / "
-                     f"{number(s['precision_non_traversable'])}) | {number(s['recall'])} ({number(s['recall_traversable'])} / "
-                     f"{number(s['recall_non_traversable'])}) | {number(s['iou'])} | {number(s['rmse'])} |")
-    lines += ["", "Precision and recall are the mean of the two classes, as in the paper; IoU is the traversable class's.",
-              "", "## Worst images", ""]
+        lines.append(
+            f"| {name} | {number(s['precision'])} ({number(s['precision_traversable'])} / "
+            f"{number(s['precision_non_traversable'])}) | {number(s['recall'])} ({number(s['recall_traversable'])} / "
+            f"{number(s['recall_non_traversable'])}) | {number(s['iou'])} | {number(s['rmse'])} |"
+        )
+    lines += [
+        "",
+        "Precision and recall are the mean of the two classes, as in the paper; IoU is the traversable class's.",
+        "",
+        "## Worst images",
+        "",
+    ]
     for row in ranked[:SHOWN]:
-        lines += [f"IoU {number(row['iou'])}: `{row['image']}` (image, human label, prediction)", "",
-                  f"![{row['image']}](pictures/{row['image']}.png)", ""]
+        lines += [
+            f"IoU {number(row['iou'])}: `{row['image']}` (image, human label, prediction)",
+            "",
+            f"![{row['image']}](pictures/{row['image']}.png)",
+            "",
+        ]
     lines += ["## Best images", ""]
     for row in reversed(ranked[-SHOWN:]):
-        lines += [f"IoU {number(row['iou'])}: `{row['image']}`", "", f"![{row['image']}](pictures/{row['image']}.png)", ""]
+        lines += [
+            f"IoU {number(row['iou'])}: `{row['image']}`",
+            "",
+            f"![{row['image']}](pictures/{row['image']}.png)",
+            "",
+        ]
     return "\n".join(lines)

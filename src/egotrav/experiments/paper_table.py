@@ -49,19 +49,31 @@ class Row:
     changes: dict = field(default_factory=dict)  # TrainConfig fields this row sets
 
 
-ROWS = {row.name: row for row in (
-    Row("ours", "[Segformer + 1x1 conv] + Area labels", "train"),
-    Row("point_labels", "[Segformer + 1x1 conv] + Point labels", "train", labels="points"),
-    Row("autoencoder", "Autoencoder", "autoencoder"),
-    Row("segformer_heuristic", "Segformer + Heuristic", "heuristic"),
-    Row("mask2former_heuristic", "Mask2Former + Heuristic", "heuristic"),
-    Row("no_refinement", "[Segformer + 1x1 conv] + Area labels (w/o refinement)", "train", labels="masks"),
-    Row("scratch", "[Segformer (scratch) + 1x1 conv] + Area labels", "train", changes={"init": "scratch"}),
-    Row("frozen_conv1x1", "[Segformer (freeze) + 1x1 conv] + Area labels", "train", changes={"freeze_backbone": True}),
-    Row("frozen_unet", "[Segformer (freeze) + U-Net] + Area labels", "train",
-        changes={"freeze_backbone": True, "adaptor": "unet"}),
-    Row("mobilesam", "[MobileSAM] + Area labels", "train", changes={"backbone": "sam"}),
-)}
+ROWS = {
+    row.name: row
+    for row in (
+        Row("ours", "[Segformer + 1x1 conv] + Area labels", "train"),
+        Row("point_labels", "[Segformer + 1x1 conv] + Point labels", "train", labels="points"),
+        Row("autoencoder", "Autoencoder", "autoencoder"),
+        Row("segformer_heuristic", "Segformer + Heuristic", "heuristic"),
+        Row("mask2former_heuristic", "Mask2Former + Heuristic", "heuristic"),
+        Row("no_refinement", "[Segformer + 1x1 conv] + Area labels (w/o refinement)", "train", labels="masks"),
+        Row("scratch", "[Segformer (scratch) + 1x1 conv] + Area labels", "train", changes={"init": "scratch"}),
+        Row(
+            "frozen_conv1x1",
+            "[Segformer (freeze) + 1x1 conv] + Area labels",
+            "train",
+            changes={"freeze_backbone": True},
+        ),
+        Row(
+            "frozen_unet",
+            "[Segformer (freeze) + U-Net] + Area labels",
+            "train",
+            changes={"freeze_backbone": True, "adaptor": "unet"},
+        ),
+        Row("mobilesam", "[MobileSAM] + Area labels", "train", changes={"backbone": "sam"}),
+    )
+}
 assert tuple(ROWS) == BENCHMARK_ROWS
 
 
@@ -86,8 +98,9 @@ def semantic_overrides(models: list[str]) -> dict:
         try:
             kind = AutoConfig.from_pretrained(model).model_type
         except (OSError, ValueError):
-            raise InputError(f"no semantic model {model!r}: give a Hugging Face id (with network access) or a "
-                             "local model folder") from None
+            raise InputError(
+                f"no semantic model {model!r}: give a Hugging Face id (with network access) or a local model folder"
+            ) from None
         if kind not in fields:
             raise InputError(f"{model} is a {kind} model; the heuristic rows take a segformer or a mask2former")
         updates[fields[kind]] = model
@@ -109,8 +122,12 @@ def median_ms(run, repeats: int, warmup: int = 1) -> float:
 def run_benchmark(config: BenchmarkConfig, out: Path, quick: bool = False, fresh: bool = False) -> dict:
     """Run the configured rows (skipping those done unless `fresh`); write table.md and table.json."""
     if quick:
-        config = config.model_copy(update={"train": config.train.model_copy(update=QUICK_TRAIN),
-                                           "latency_repeats": min(config.latency_repeats, QUICK_REPEATS)})
+        config = config.model_copy(
+            update={
+                "train": config.train.model_copy(update=QUICK_TRAIN),
+                "latency_repeats": min(config.latency_repeats, QUICK_REPEATS),
+            }
+        )
     DatasetReader(config.dataset)  # one sentence now if the dataset is not one
     labelled_pairs(config.labelled)  # one sentence now if the labelled set is not one
     out = Path(out)
@@ -141,12 +158,17 @@ def _run_rows(config: BenchmarkConfig, out: Path, quick: bool, fresh: bool) -> d
         done.parent.mkdir(parents=True, exist_ok=True)
         write_json(done, result)
         results[name] = result
-    table = {"machine": f"{platform.machine()}, {os.cpu_count()} CPUs, torch {torch.__version__}",
-             "quick": quick, "dataset": _shown(config.dataset), "labelled": _shown(config.labelled),
-             "train_samples": bench.samples, "labelled_images": len(labelled_pairs(config.labelled)),
-             "training": {key: getattr(config.train, key) for key in ("time_budget_s", "image_size", "epochs", "loss")},
-             "latency_frame": f"{config.latency_width}x{config.latency_height}",
-             "rows": [results[name] for name in config.rows]}
+    table = {
+        "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, torch {torch.__version__}",
+        "quick": quick,
+        "dataset": _shown(config.dataset),
+        "labelled": _shown(config.labelled),
+        "train_samples": bench.samples,
+        "labelled_images": len(labelled_pairs(config.labelled)),
+        "training": {key: getattr(config.train, key) for key in ("time_budget_s", "image_size", "epochs", "loss")},
+        "latency_frame": f"{config.latency_width}x{config.latency_height}",
+        "rows": [results[name] for name in config.rows],
+    }
     write_json(out / "table.json", table)
     write_text(out / "table.md", markdown_table(table))
     return table
@@ -209,7 +231,9 @@ class _Bench:
         return self._heuristic(row, folder)
 
     def _scores(self, runtime, folder: Path) -> dict:
-        return run_evaluate(self.config.labelled, folder / "eval", runtime=runtime, threshold=self.config.evaluate.threshold)
+        return run_evaluate(
+            self.config.labelled, folder / "eval", runtime=runtime, threshold=self.config.evaluate.threshold
+        )
 
     def _trained(self, row: Row, folder: Path) -> dict:
         from egotrav.deploy.runtime import TraversabilityRuntime
@@ -238,9 +262,13 @@ class _Bench:
             notes.append("so the frozen backbone is random")
         if row.name == "mobilesam":
             notes.append(f"the SAM encoder sees each frame resized to a {model.sam.config.image_size} px square")
-        return {**self._scores(runtime, folder), "time_ms": round(ms, 1),
-                "parameters_m": round(sum(p.numel() for p in model.parameters()) / 1e6, 2),
-                "epochs": training.epochs_run, "note": "; ".join(notes)}
+        return {
+            **self._scores(runtime, folder),
+            "time_ms": round(ms, 1),
+            "parameters_m": round(sum(p.numel() for p in model.parameters()) / 1e6, 2),
+            "epochs": training.epochs_run,
+            "note": "; ".join(notes),
+        }
 
     def _autoencoder(self, folder: Path) -> dict:
         from egotrav.model.autoencoder import AutoencoderRuntime
@@ -251,15 +279,24 @@ class _Bench:
         autoencoder = self.config.autoencoder
         if settings.time_budget_s is not None:
             autoencoder = autoencoder.model_copy(update={"time_budget_s": settings.time_budget_s})
-        training = train_autoencoder(list_samples([Path(self.config.dataset)])[0], folder / "model",
-                                     settings.image_size, autoencoder, seed=settings.seed)
+        training = train_autoencoder(
+            list_samples([Path(self.config.dataset)])[0],
+            folder / "model",
+            settings.image_size,
+            autoencoder,
+            seed=settings.seed,
+        )
         runtime = AutoencoderRuntime(folder / "model")
         frame = torch.from_numpy(cv2.cvtColor(self.frame, cv2.COLOR_BGR2RGB)).permute(2, 0, 1).float()[None] / 255
         with torch.no_grad():
             ms = median_ms(lambda: runtime.model(frame), self.config.latency_repeats)
-        return {**self._scores(runtime, folder), "time_ms": round(ms, 1),
-                "parameters_m": round(training["parameters"] / 1e6, 2), "epochs": training["epochs"],
-                "note": f"reconstruction MSE < {autoencoder.threshold} is traversable"}
+        return {
+            **self._scores(runtime, folder),
+            "time_ms": round(ms, 1),
+            "parameters_m": round(training["parameters"] / 1e6, 2),
+            "epochs": training["epochs"],
+            "note": f"reconstruction MSE < {autoencoder.threshold} is traversable",
+        }
 
     def _heuristic(self, row: Row, folder: Path) -> dict:
         from egotrav.model.baselines import (
@@ -275,15 +312,24 @@ class _Bench:
         note = f"value table {values} (the paper's footnote)"
         if model is None:
             size = "tiny" if self.quick else "paper"
-            model = str(save_random_semantic_model(kind, folder / "random_model",
-                                                   value_table_classes(values, CLASS_COUNTS[kind]), size))
-            note = (f"random weights ({size} architecture; no semantic model given): its time and size are "
-                    "measured, its scores are chance")
+            model = str(
+                save_random_semantic_model(
+                    kind, folder / "random_model", value_table_classes(values, CLASS_COUNTS[kind]), size
+                )
+            )
+            note = (
+                f"random weights ({size} architecture; no semantic model given): its time and size are "
+                "measured, its scores are chance"
+            )
         baseline = HeuristicBaseline(model, values)
         ms = median_ms(lambda: baseline.predict(self.frame), self.config.latency_repeats)
         parameters = sum(p.numel() for p in baseline.segmenter.model.parameters())
-        return {**self._scores(baseline, folder), "time_ms": round(ms, 1), "parameters_m": round(parameters / 1e6, 2),
-                "note": note}
+        return {
+            **self._scores(baseline, folder),
+            "time_ms": round(ms, 1),
+            "parameters_m": round(parameters / 1e6, 2),
+            "note": note,
+        }
 
     def _labels(self, kind: str) -> Path:
         """The dataset a row learns from: the annotated one, or one derived from it (built once)."""
@@ -303,8 +349,9 @@ class _Bench:
             else:
                 label = cv2.imread(str(sample.mask), cv2.IMREAD_GRAYSCALE)
             write_sample(destination, sample.id, image, label.astype(np.float32) / 255)
-            writer.commit(sample.id, {**{k: v for k, v in sample.record.items() if k != "id"},
-                                      "rule": f"benchmark {kind}"})
+            writer.commit(
+                sample.id, {**{k: v for k, v in sample.record.items() if k != "id"}, "rule": f"benchmark {kind}"}
+            )
         return destination
 
 
@@ -318,19 +365,25 @@ def markdown_table(table: dict) -> str:
         traversable, non_traversable = number(row.get(key + "_traversable")), number(row.get(key + "_non_traversable"))
         return f"{number(row.get(key))} ({traversable} / {non_traversable})"
 
-    lines = ["# Semantic traversability: the paper's Table I, measured by egotrav", "",
-             f"Trained on `{table['dataset']}` ({table['train_samples']} automatically labelled samples), scored on "
-             f"`{table['labelled']}` ({table['labelled_images']} human-labelled images). Machine: {table['machine']}. "
-             f"Training per row: {table['training']['time_budget_s']} s at {table['training']['image_size']} px, "
-             f"loss {table['training']['loss']}{' (--quick)' if table['quick'] else ''}. Time: median ms of one "
-             f"{table['latency_frame']} frame on this machine.", "",
-             "| Method | Time (ms) | Params (M) | Precision (trav. / non-trav.) | Recall (trav. / non-trav.) "
-             "| IoU | RMSE | Note |",
-             "| --- | ---: | ---: | --- | --- | ---: | ---: | --- |"]
+    lines = [
+        "# Semantic traversability: the paper's Table I, measured by egotrav",
+        "",
+        f"Trained on `{table['dataset']}` ({table['train_samples']} automatically labelled samples), scored on "
+        f"`{table['labelled']}` ({table['labelled_images']} human-labelled images). Machine: {table['machine']}. "
+        f"Training per row: {table['training']['time_budget_s']} s at {table['training']['image_size']} px, "
+        f"loss {table['training']['loss']}{' (--quick)' if table['quick'] else ''}. Time: median ms of one "
+        f"{table['latency_frame']} frame on this machine.",
+        "",
+        "| Method | Time (ms) | Params (M) | Precision (trav. / non-trav.) | Recall (trav. / non-trav.) "
+        "| IoU | RMSE | Note |",
+        "| --- | ---: | ---: | --- | --- | ---: | ---: | --- |",
+    ]
     for row in table["rows"]:
         if "skipped" in row:
             lines.append(f"| {row['method']} | - | - | - | - | - | - | not run: {row['skipped']} |")
             continue
-        lines.append(f"| {row['method']} | {row['time_ms']:.1f} | {row['parameters_m']:.2f} | {pair(row, 'precision')} | "
-                     f"{pair(row, 'recall')} | {number(row.get('iou'))} | {number(row.get('rmse'))} | {row.get('note', '')} |")
+        lines.append(
+            f"| {row['method']} | {row['time_ms']:.1f} | {row['parameters_m']:.2f} | {pair(row, 'precision')} | "
+            f"{pair(row, 'recall')} | {number(row.get('iou'))} | {number(row.get('rmse'))} | {row.get('note', '')} |"
+        )
     return "\n".join(lines) + "\n"

@@ -62,8 +62,9 @@ def _read(path: Path, fmt: str, camera_index: int) -> Calibration:
     try:
         return read_orbslam3(storage, path) if fmt == "orbslam3" else read_opencv(storage, path)
     except cv2.error:  # a key of the wrong kind: a matrix cut short, a scalar where a map belongs
-        raise InputError(f"{path} is damaged: one of its values is not of the kind its key needs (a matrix cut "
-                         "short?)") from None
+        raise InputError(
+            f"{path} is damaged: one of its values is not of the kind its key needs (a matrix cut short?)"
+        ) from None
     finally:
         storage.release()
 
@@ -80,8 +81,10 @@ def _guess_format(path: Path) -> str:
         return "orfd"
     if len(_number_lines(text)[:1]) == 1 and len(_number_lines(text)[0]) == 4:
         return "intrinsics"
-    raise InputError(f"{path} is not a calibration egotrav knows (ORB-SLAM3 settings, OpenCV YAML, KITTI calib.txt, "
-                     "a 'fx fy cx cy' line, ORFD cam_K)")
+    raise InputError(
+        f"{path} is not a calibration egotrav knows (ORB-SLAM3 settings, OpenCV YAML, KITTI calib.txt, "
+        "a 'fx fy cx cy' line, ORFD cam_K)"
+    )
 
 
 def _text(path: Path) -> str:
@@ -145,6 +148,7 @@ def _matrix(node: cv2.FileNode, what: str, path: Path, shape: tuple[int, int] | 
     """An `!!opencv-matrix` (rows, cols, data) or `!!opencv-nd-matrix` (sizes, data) read element by element:
     OpenCV's own FileNode.mat() aborts the whole process on some damaged matrices, where this is one
     sentence. `shape`: the one it must have."""
+
     def whole(value: cv2.FileNode) -> int | None:
         number = value.real() if not value.empty() and (value.isInt() or value.isReal()) else None
         return int(number) if number is not None and math.isfinite(number) and number == int(number) else None
@@ -157,14 +161,18 @@ def _matrix(node: cv2.FileNode, what: str, path: Path, shape: tuple[int, int] | 
         else:
             dims = [whole(node.getNode("rows")), whole(node.getNode("cols"))]
     sizes_found = [d for d in dims or [] if d is not None and d >= 1]
-    if data is None or not data.isSeq() or not dims or len(sizes_found) != len(dims) \
-            or data.size() != math.prod(sizes_found) \
-            or not all(data.at(i).isInt() or data.at(i).isReal() for i in range(data.size())):
+    if (
+        data is None
+        or not data.isSeq()
+        or not dims
+        or len(sizes_found) != len(dims)
+        or data.size() != math.prod(sizes_found)
+        or not all(data.at(i).isInt() or data.at(i).isReal() for i in range(data.size()))
+    ):
         raise InputError(f"{path}: {what} is not a whole matrix (its sizes, and that many numbers in data)")
     matrix = np.array([data.at(i).real() for i in range(data.size())], dtype=float).reshape(sizes_found)
     if shape is not None and matrix.shape != shape:
-        raise InputError(f"{path}: {what} must be a {shape[0]} x {shape[1]} matrix, not "
-                         f"{' x '.join(map(str, dims))}")
+        raise InputError(f"{path}: {what} must be a {shape[0]} x {shape[1]} matrix, not {' x '.join(map(str, dims))}")
     return matrix
 
 
@@ -213,8 +221,9 @@ def read_opencv(storage: cv2.FileStorage, path: Path) -> Calibration:
         raise InputError(f"{path} has no camera_matrix")
     matrix = _matrix(matrix_node, "camera_matrix", path, (3, 3))
     coefficients_node = storage.getNode("distortion_coefficients")
-    coefficients = () if coefficients_node.empty() else tuple(_matrix(coefficients_node, "distortion_coefficients",
-                                                                      path).ravel())
+    coefficients = (
+        () if coefficients_node.empty() else tuple(_matrix(coefficients_node, "distortion_coefficients", path).ravel())
+    )
     model_node = storage.getNode("distortion_model")
     fisheye = not model_node.empty() and model_node.string().lower() in ("fisheye", "equidistant", "kannala_brandt")
     if fisheye:
@@ -276,11 +285,21 @@ def read_orfd_calib(path: Path) -> Calibration:
 #: ORB-SLAM3's own monocular example values for the settings its 1.0 reader requires beside the camera
 #: (Settings::readORB and Settings::readViewer in src/Settings.cc; the viewer's are required while it runs).
 ORBSLAM3_DEFAULTS = {
-    "ORBextractor.nFeatures": 1000, "ORBextractor.scaleFactor": 1.2, "ORBextractor.nLevels": 8,
-    "ORBextractor.iniThFAST": 20, "ORBextractor.minThFAST": 7,
-    "Viewer.KeyFrameSize": 0.05, "Viewer.KeyFrameLineWidth": 1.0, "Viewer.GraphLineWidth": 0.9,
-    "Viewer.PointSize": 2.0, "Viewer.CameraSize": 0.08, "Viewer.CameraLineWidth": 3.0,
-    "Viewer.ViewpointX": 0.0, "Viewer.ViewpointY": -0.7, "Viewer.ViewpointZ": -1.8, "Viewer.ViewpointF": 500.0,
+    "ORBextractor.nFeatures": 1000,
+    "ORBextractor.scaleFactor": 1.2,
+    "ORBextractor.nLevels": 8,
+    "ORBextractor.iniThFAST": 20,
+    "ORBextractor.minThFAST": 7,
+    "Viewer.KeyFrameSize": 0.05,
+    "Viewer.KeyFrameLineWidth": 1.0,
+    "Viewer.GraphLineWidth": 0.9,
+    "Viewer.PointSize": 2.0,
+    "Viewer.CameraSize": 0.08,
+    "Viewer.CameraLineWidth": 3.0,
+    "Viewer.ViewpointX": 0.0,
+    "Viewer.ViewpointY": -0.7,
+    "Viewer.ViewpointZ": -1.8,
+    "Viewer.ViewpointF": 500.0,
 }
 
 
@@ -295,10 +314,17 @@ def write_orbslam3(path: str | Path, calibration: Calibration, fps: float) -> No
     kind = "KannalaBrandt8" if camera.model == "kannala_brandt" else "PinHole"
     names = ("k1", "k2", "k3", "k4") if camera.model == "kannala_brandt" else ("k1", "k2", "p1", "p2", "k3")
     lines = ["%YAML:1.0", "---", 'File.version: "1.0"', f'Camera.type: "{kind}"']
-    lines += [f"Camera1.{name}: {float(value)!r}" for name, value in zip(("fx", "fy", "cx", "cy"), (camera.fx, camera.fy, camera.cx, camera.cy), strict=True)]
+    lines += [
+        f"Camera1.{name}: {float(value)!r}"
+        for name, value in zip(("fx", "fy", "cx", "cy"), (camera.fx, camera.fy, camera.cx, camera.cy), strict=True)
+    ]
     lines += [f"Camera1.{name}: {float(value)!r}" for name, value in zip(names, camera.distortion, strict=False)]
-    lines += [f"Camera.width: {int(camera.width)}", f"Camera.height: {int(camera.height)}",
-              f"Camera.fps: {max(1, round(fps))}", "Camera.RGB: 0  # 0: BGR frames, as OpenCV reads images"]
+    lines += [
+        f"Camera.width: {int(camera.width)}",
+        f"Camera.height: {int(camera.height)}",
+        f"Camera.fps: {max(1, round(fps))}",
+        "Camera.RGB: 0  # 0: BGR frames, as OpenCV reads images",
+    ]
     lines += [f"{key}: {value!r}" for key, value in ORBSLAM3_DEFAULTS.items()]
     if not np.allclose(calibration.body_from_camera, np.eye(4)):
         data = ", ".join(repr(float(v)) for v in calibration.body_from_camera.ravel())

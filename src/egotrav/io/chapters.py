@@ -62,13 +62,19 @@ def chapters_beside(path: Path) -> list[Path]:
     chapter = chapter_of(path)
     if chapter is None or not Path(path).parent.is_dir():
         return [Path(path)]
-    siblings = [c for c in map(chapter_of, sorted(Path(path).parent.iterdir()))
-                if c is not None and c.recording == chapter.recording and c.path.is_file()]
+    siblings = [
+        c
+        for c in map(chapter_of, sorted(Path(path).parent.iterdir()))
+        if c is not None and c.recording == chapter.recording and c.path.is_file()
+    ]
     files = ordered(siblings, f"in {Path(path).parent}", "put every chapter of the recording in one folder")
     if len(files) > 1 and tuple(files) not in _announced:
         _announced.add(tuple(files))
-        print(f"egotrav: {Path(path).name} is one of the {len(files)} chapters of GoPro recording {chapter.recording}; "
-              f"joining {', '.join(f.name for f in files)} into one recording", file=sys.stderr)
+        print(
+            f"egotrav: {Path(path).name} is one of the {len(files)} chapters of GoPro recording {chapter.recording}; "
+            f"joining {', '.join(f.name for f in files)} into one recording",
+            file=sys.stderr,
+        )
     return files
 
 
@@ -79,14 +85,18 @@ def checked_chapters(paths) -> list[Path]:
     for path in map(Path, paths):
         chapter = chapter_of(path)
         if chapter is None:
-            raise InputError(f"{path} is not named as a GoPro chapter (GX010042.MP4, GH020042.MP4, GOPR0042.MP4, "
-                             "GP010042.MP4): several files make one recording only as the chapters of a GoPro "
-                             "recording")
+            raise InputError(
+                f"{path} is not named as a GoPro chapter (GX010042.MP4, GH020042.MP4, GOPR0042.MP4, "
+                "GP010042.MP4): several files make one recording only as the chapters of a GoPro "
+                "recording"
+            )
         chapters.append(chapter)
     names = sorted({c.recording for c in chapters})
     if len(names) > 1:
-        raise InputError(f"the files given are chapters of {len(names)} GoPro recordings ({', '.join(names)}), "
-                         "not of one: give one recording's chapters")
+        raise InputError(
+            f"the files given are chapters of {len(names)} GoPro recordings ({', '.join(names)}), "
+            "not of one: give one recording's chapters"
+        )
     return ordered(chapters, "among the files given", "give every chapter of the recording")
 
 
@@ -96,13 +106,17 @@ def ordered(chapters: list[Chapter], where: str, advice: str) -> list[Path]:
     numbers = [c.number for c in chapters]
     if len(set(numbers)) < len(numbers):
         twice = next(n for n in numbers if numbers.count(n) > 1)
-        raise InputError(f"chapter {twice} of GoPro recording {chapters[0].recording} is there twice {where} "
-                         f"({', '.join(c.path.name for c in chapters if c.number == twice)}): keep one")
+        raise InputError(
+            f"chapter {twice} of GoPro recording {chapters[0].recording} is there twice {where} "
+            f"({', '.join(c.path.name for c in chapters if c.number == twice)}): keep one"
+        )
     missing = sorted(set(range(1, max(numbers) + 1)) - set(numbers))
     if missing:
-        raise InputError(f"chapter {missing[0]} of GoPro recording {chapters[0].recording} is missing {where} "
-                         f"(found chapters {', '.join(map(str, numbers))}), which would leave a hole in its clock: "
-                         f"{advice}")
+        raise InputError(
+            f"chapter {missing[0]} of GoPro recording {chapters[0].recording} is missing {where} "
+            f"(found chapters {', '.join(map(str, numbers))}), which would leave a hole in its clock: "
+            f"{advice}"
+        )
     return [c.path for c in chapters]
 
 
@@ -115,9 +129,11 @@ class ChapterFrames(VideoFrames):
         first = self.chapters[0]
         for chapter in self.chapters[1:]:
             if (chapter.width, chapter.height) != (first.width, first.height) or chapter.fps != first.fps:
-                raise InputError(f"{chapter.path.name} is {chapter.width}x{chapter.height} at {chapter.fps:g} fps but "
-                                 f"{first.path.name} is {first.width}x{first.height} at {first.fps:g} fps: they are "
-                                 "not chapters of one recording")
+                raise InputError(
+                    f"{chapter.path.name} is {chapter.width}x{chapter.height} at {chapter.fps:g} fps but "
+                    f"{first.path.name} is {first.width}x{first.height} at {first.fps:g} fps: they are "
+                    "not chapters of one recording"
+                )
         self.path, self.width, self.height, self.fps = first.path, first.width, first.height, first.fps
         self.metadata = first.metadata
         declared = [chapter.declared_frames for chapter in self.chapters]
@@ -133,13 +149,16 @@ class ChapterFrames(VideoFrames):
                 index += 1
 
     def timestamps(self) -> np.ndarray:
-        times = np.concatenate([chapter.timestamps() + offset for chapter, offset in zip(self.chapters, self.offsets, strict=True)])
+        times = np.concatenate(
+            [chapter.timestamps() + offset for chapter, offset in zip(self.chapters, self.offsets, strict=True)]
+        )
         check_clock(times, f"the chapters {', '.join(c.path.name for c in self.chapters)}")
         return times
 
 
-def write_chapters(video: Path, folder: Path, starts_s: list[float],
-                   name: str = "GX{chapter:02d}0042.MP4") -> list[Path]:
+def write_chapters(
+    video: Path, folder: Path, starts_s: list[float], name: str = "GX{chapter:02d}0042.MP4"
+) -> list[Path]:
     """Cut a GoPro MP4 into chapter files named as a GoPro names them, without re-encoding: its video and its
     GPMF telemetry track (audio and the other tracks are left out), each chapter's clock starting at 0. Chapter
     k+1 starts at the first moment at or after `starts_s[k]` where a video keyframe and a telemetry payload both
@@ -148,17 +167,23 @@ def write_chapters(video: Path, folder: Path, starts_s: list[float],
     import av
 
     with av.open(str(video)) as source:
-        streams = [source.streams.video[0],
-                   *[s for s in source.streams.data if "GoPro MET" in s.metadata.get("handler_name", "")]]
+        streams = [
+            source.streams.video[0],
+            *[s for s in source.streams.data if "GoPro MET" in s.metadata.get("handler_name", "")],
+        ]
         packets = [p for p in source.demux(*streams) if p.dts is not None]
-        keyframes = [{round(float(p.pts * p.time_base), 6) for p in packets
-                      if p.stream.index == stream.index and p.is_keyframe} for stream in streams]
+        keyframes = [
+            {round(float(p.pts * p.time_base), 6) for p in packets if p.stream.index == stream.index and p.is_keyframe}
+            for stream in streams
+        ]
         shared = sorted(set.intersection(*keyframes))
         found = [next((t for t in shared if t >= start), None) for start in starts_s]
         cuts = [0.0, *(t for t in found if t is not None), float("inf")]
         if len(cuts) < len(starts_s) + 2 or len(set(cuts)) < len(cuts):
-            raise InputError(f"{video} has no distinct keyframe where a telemetry payload starts at or after each of "
-                             f"{starts_s}: choose other chapter starts")
+            raise InputError(
+                f"{video} has no distinct keyframe where a telemetry payload starts at or after each of "
+                f"{starts_s}: choose other chapter starts"
+            )
         files = []
         for chapter, (begin, end) in enumerate(zip(cuts[:-1], cuts[1:], strict=False), start=1):
             files.append(Path(folder) / name.format(chapter=chapter))

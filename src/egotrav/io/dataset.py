@@ -34,6 +34,7 @@ SAMPLE_ID = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9_.-]{0,199}")
 
 def write_png(path: Path, image: np.ndarray) -> None:
     """Write a PNG atomically (temporary name in the same folder, then rename)."""
+
     def write(temporary: Path) -> None:
         if not cv2.imwrite(str(temporary), image):
             raise OSError(f"could not write {path}")
@@ -82,7 +83,9 @@ class DatasetWriter:
         self.done = {r["id"] for r in self.records} | {r["id"] for r in self.skipped}
 
     def _complete(self, sample_id: str) -> bool:
-        return (self.root / "images" / f"{sample_id}.png").is_file() and (self.root / "labels" / f"{sample_id}.png").is_file()
+        return (self.root / "images" / f"{sample_id}.png").is_file() and (
+            self.root / "labels" / f"{sample_id}.png"
+        ).is_file()
 
     def add(self, sample_id: str, image: np.ndarray, label: np.ndarray, record: dict) -> None:
         write_sample(self.root, sample_id, image, label)
@@ -146,8 +149,10 @@ def read_lines(path: Path) -> list[dict]:
             record = None
         if not isinstance(record, dict):
             if any(rest.strip() for rest in lines[number:]) or not line.startswith("{"):
-                raise InputError(f"{path} line {number} is damaged (not a JSON object, nor one cut short by a "
-                                 "kill): repair or delete that line, or pass --fresh to start over")
+                raise InputError(
+                    f"{path} line {number} is damaged (not a JSON object, nor one cut short by a "
+                    "kill): repair or delete that line, or pass --fresh to start over"
+                )
             break  # the last line, cut short by a kill: its sample is done again
         records.append(record)
     return records
@@ -162,8 +167,17 @@ def _append(path: Path, record: dict) -> None:
 
 
 #: What a dataset folder holds; `clear_dataset` removes exactly these (and nothing else the user put there).
-DATASET_ENTRIES = ("images", "labels", "masks", "overlays", "manifest.jsonl", "skips.jsonl", "metadata.jsonl",
-                   "config.yaml", "review.jsonl")
+DATASET_ENTRIES = (
+    "images",
+    "labels",
+    "masks",
+    "overlays",
+    "manifest.jsonl",
+    "skips.jsonl",
+    "metadata.jsonl",
+    "config.yaml",
+    "review.jsonl",
+)
 
 
 def clear_dataset(root: Path) -> None:
@@ -204,8 +218,10 @@ class DatasetReader:
             record = _record(line, manifest, number)
             sample_id = checked_id(record.get("id"), f"{manifest} line {number}")
             if sample_id in seen:
-                raise InputError(f"{manifest} lists {sample_id} twice (line {number}): two runs wrote into one "
-                                 "dataset; annotate it again with --fresh")
+                raise InputError(
+                    f"{manifest} lists {sample_id} twice (line {number}): two runs wrote into one "
+                    "dataset; annotate it again with --fresh"
+                )
             seen.add(sample_id)
             image, label = self.root / "images" / f"{sample_id}.png", self.root / "labels" / f"{sample_id}.png"
             if not image.is_file() or not label.is_file():
@@ -236,8 +252,10 @@ def _record(line: str, path: Path, number: int) -> dict:
     try:
         record = json.loads(line)
     except json.JSONDecodeError:
-        raise InputError(f"{path} line {number} is not a JSON object (cut short by a kill, or damaged): "
-                         "run the same egotrav annotate command again to repair it") from None
+        raise InputError(
+            f"{path} line {number} is not a JSON object (cut short by a kill, or damaged): "
+            "run the same egotrav annotate command again to repair it"
+        ) from None
     if not isinstance(record, dict):
         raise InputError(f"{path} line {number} is not a JSON object")
     return record

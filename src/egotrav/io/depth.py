@@ -16,7 +16,9 @@ def read_depth(path: str | Path, depth_scale: float) -> np.ndarray:
     camera writes 16 bits: 8 bits is a picture of the depth, not the depth)."""
     path = Path(path)
     try:
-        raw = np.load(path, allow_pickle=False) if path.suffix == ".npy" else cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        raw = (
+            np.load(path, allow_pickle=False) if path.suffix == ".npy" else cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        )
     except (ValueError, OSError, EOFError):
         raise InputError(f"{path} is not a readable .npy array of depths in metres") from None
     if raw is None or raw.ndim != 2:
@@ -27,8 +29,10 @@ def read_depth(path: str | Path, depth_scale: float) -> np.ndarray:
 def depth_in_metres(raw: np.ndarray, depth_scale: float, what: str) -> np.ndarray:
     """A depth array from a file or a bag's message as metres (float32, NaN where unknown)."""
     if raw.dtype.kind == "b" or raw.dtype == np.uint8 or raw.dtype.kind not in "uif":
-        raise InputError(f"{what} holds {raw.dtype} values: depth must be 16-bit integers ({depth_scale:g} per "
-                         "metre, --depth-scale) or floats in metres")
+        raise InputError(
+            f"{what} holds {raw.dtype} values: depth must be 16-bit integers ({depth_scale:g} per "
+            "metre, --depth-scale) or floats in metres"
+        )
     depth = raw.astype(np.float32)
     if raw.dtype.kind in "ui":
         depth /= depth_scale

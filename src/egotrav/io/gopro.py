@@ -42,8 +42,15 @@ _GOPRO_TO_OPENCV = {"X": (0, -1.0), "Z": (1, -1.0), "Y": (2, -1.0)}
 DOCUMENTED_CHANNEL_ORDERS = {"HERO5": "ZXY", "FUSION": "yXZ", "HERO6": "YxZ", "HERO7": "YxZ", "HERO8": "YxZ"}
 #: The model from the firmware version GoPro writes into the MP4 (FIRM, e.g. HD5.02.02.60.00), for the
 #: models whose device name (DVNM) is only "Camera".
-FIRMWARE_MODELS = {"HD5": "HERO5", "HX1": "HERO5", "FS1": "FUSION", "HD6": "HERO6", "HD7": "HERO7", "HD8": "HERO8",
-                   "H19": "MAX"}
+FIRMWARE_MODELS = {
+    "HD5": "HERO5",
+    "HX1": "HERO5",
+    "FS1": "FUSION",
+    "HD6": "HERO6",
+    "HD7": "HERO7",
+    "HD8": "HERO8",
+    "H19": "MAX",
+}
 
 
 class NoTelemetry(InputError):
@@ -126,11 +133,30 @@ def read_gopro_telemetry(path: str | Path) -> GoProTelemetry:
         gravity = gravity / np.linalg.norm(gravity, axis=1, keepdims=True)
     track = None
     if len(gps):
-        track = GpsTrack(gps_t, gps[:, 0], gps[:, 1], gps[:, 2], gps[:, 3],
-                         int(fix.max()) if len(fix) else 0, float(np.median(precision)) / 100 if len(precision) else float("nan"))
-    return GoProTelemetry(imu, gravity_t, gravity, orientation_t, orientation, image_orientation_t,
-                          image_orientation, track, video.timestamps(), video.fps or 0.0, order, order_source,
-                          f"{tags['DVNM'] or 'GoPro'} ({firmware or 'firmware unknown'})")
+        track = GpsTrack(
+            gps_t,
+            gps[:, 0],
+            gps[:, 1],
+            gps[:, 2],
+            gps[:, 3],
+            int(fix.max()) if len(fix) else 0,
+            float(np.median(precision)) / 100 if len(precision) else float("nan"),
+        )
+    return GoProTelemetry(
+        imu,
+        gravity_t,
+        gravity,
+        orientation_t,
+        orientation,
+        image_orientation_t,
+        image_orientation,
+        track,
+        video.timestamps(),
+        video.fps or 0.0,
+        order,
+        order_source,
+        f"{tags['DVNM'] or 'GoPro'} ({firmware or 'firmware unknown'})",
+    )
 
 
 #: A joint between two chapters may leave at most this many IMU sample intervals without a sample: more is a
@@ -155,10 +181,13 @@ def read_recording_telemetry(source: VideoFrames) -> GoProTelemetry:
         raise NoTelemetry(f"the chapters of {source.path.name} have no GoPro telemetry (GPMF) track")
     if any(part is None for part in parts):
         bare = source.chapters[parts.index(None)].path.name
-        raise InputError(f"chapter {bare} has no GoPro telemetry track while the other chapters have one: the "
-                         "recording's IMU would have a hole there (a re-encoded chapter?)")
-    return join_chapters([part for part in parts if part is not None], source.offsets,
-                         [chapter.path.name for chapter in source.chapters])
+        raise InputError(
+            f"chapter {bare} has no GoPro telemetry track while the other chapters have one: the "
+            "recording's IMU would have a hole there (a re-encoded chapter?)"
+        )
+    return join_chapters(
+        [part for part in parts if part is not None], source.offsets, [chapter.path.name for chapter in source.chapters]
+    )
 
 
 def join_chapters(parts: list[GoProTelemetry], offsets: list[float], names: list[str]) -> GoProTelemetry:
@@ -173,21 +202,43 @@ def join_chapters(parts: list[GoProTelemetry], offsets: list[float], names: list
     def stacked(field: str) -> np.ndarray:
         return np.concatenate([getattr(part, field) for part in parts])
 
-    imu = ImuSamples(np.concatenate([part.imu.t + offset for part, offset in zip(parts, offsets, strict=True)]),
-                     np.concatenate([part.imu.accel for part in parts]),
-                     np.concatenate([part.imu.gyro for part in parts]))
+    imu = ImuSamples(
+        np.concatenate([part.imu.t + offset for part, offset in zip(parts, offsets, strict=True)]),
+        np.concatenate([part.imu.accel for part in parts]),
+        np.concatenate([part.imu.gyro for part in parts]),
+    )
     tracks = [(part.gps, offset) for part, offset in zip(parts, offsets, strict=True) if part.gps is not None]
     gps = None
     if tracks:
-        t, lat, lon, alt, speed = (np.concatenate([getattr(track, name) + (offset if name == "t" else 0)
-                                                   for track, offset in tracks])
-                                   for name in ("t", "lat", "lon", "alt", "speed"))
-        gps = GpsTrack(t, lat, lon, alt, speed, max(track.fix for track, _ in tracks),
-                       float(np.median([track.dop for track, _ in tracks])))
+        t, lat, lon, alt, speed = (
+            np.concatenate([getattr(track, name) + (offset if name == "t" else 0) for track, offset in tracks])
+            for name in ("t", "lat", "lon", "alt", "speed")
+        )
+        gps = GpsTrack(
+            t,
+            lat,
+            lon,
+            alt,
+            speed,
+            max(track.fix for track, _ in tracks),
+            float(np.median([track.dop for track, _ in tracks])),
+        )
     first = parts[0]
-    return GoProTelemetry(imu, joined("gravity_t"), stacked("gravity"), joined("orientation_t"), stacked("orientation"),
-                          joined("image_orientation_t"), stacked("image_orientation"), gps, joined("frame_times"),
-                          first.fps, first.channel_order, first.channel_order_source, first.camera_name)
+    return GoProTelemetry(
+        imu,
+        joined("gravity_t"),
+        stacked("gravity"),
+        joined("orientation_t"),
+        stacked("orientation"),
+        joined("image_orientation_t"),
+        stacked("image_orientation"),
+        gps,
+        joined("frame_times"),
+        first.fps,
+        first.channel_order,
+        first.channel_order_source,
+        first.camera_name,
+    )
 
 
 def _check_joints(parts: list[GoProTelemetry], offsets: list[float], names: list[str]) -> None:
@@ -195,10 +246,15 @@ def _check_joints(parts: list[GoProTelemetry], offsets: list[float], names: list
     for k in range(1, len(parts)):
         step = (offsets[k] + parts[k].imu.t[0]) - (offsets[k - 1] + parts[k - 1].imu.t[-1])
         if step <= 0 or step > MAX_JOINT_GAP_SAMPLES * interval:
-            what = (f"overlaps the one before by {-step:.3f} s" if step <= 0
-                    else f"starts {step:.3f} s after the one before ends")
-            raise InputError(f"the IMU of chapter {names[k]} {what}, so {names[k - 1]} and {names[k]} are not one "
-                             "continuous recording (a chapter cut or edited?)")
+            what = (
+                f"overlaps the one before by {-step:.3f} s"
+                if step <= 0
+                else f"starts {step:.3f} s after the one before ends"
+            )
+            raise InputError(
+                f"the IMU of chapter {names[k]} {what}, so {names[k - 1]} and {names[k]} are not one "
+                "continuous recording (a chapter cut or edited?)"
+            )
 
 
 def channel_order_of(orio: str | None, orin: str | None, device_name: str, firmware: str) -> tuple[str, str]:
@@ -212,9 +268,11 @@ def channel_order_of(orio: str | None, orin: str | None, device_name: str, firmw
     model = next((m for m in DOCUMENTED_CHANNEL_ORDERS if m in named), None)
     model = model or FIRMWARE_MODELS.get(firmware[:3].upper())
     if model not in DOCUMENTED_CHANNEL_ORDERS:
-        raise InputError(f"the GoPro {device_name or 'camera'} (firmware {firmware or 'unknown'}) writes no ORIO axis "
-                         "order and GoPro documents none for it (HERO5-HERO8 and Fusion only), so its IMU axes "
-                         "are unknown")
+        raise InputError(
+            f"the GoPro {device_name or 'camera'} (firmware {firmware or 'unknown'}) writes no ORIO axis "
+            "order and GoPro documents none for it (HERO5-HERO8 and Fusion only), so its IMU axes "
+            "are unknown"
+        )
     return DOCUMENTED_CHANNEL_ORDERS[model], f"GoPro's documented order for the {model}"
 
 
@@ -269,7 +327,10 @@ def _first_string(pgfp, handle, key: str) -> str | None:
         ok, stream = pgfp.GPMF_Init(payload, size)
         if ok != pgfp.GPMF_ERROR.GPMF_OK:
             continue
-        if pgfp.GPMF_FindNext(stream, pgfp.Str2FourCC(key), pgfp.GPMF_RECURSE_LEVELS_AND_TOLERANT) == pgfp.GPMF_ERROR.GPMF_OK:
+        if (
+            pgfp.GPMF_FindNext(stream, pgfp.Str2FourCC(key), pgfp.GPMF_RECURSE_LEVELS_AND_TOLERANT)
+            == pgfp.GPMF_ERROR.GPMF_OK
+        ):
             raw = pgfp.GPMF_RawData(stream)
             return (raw if isinstance(raw, bytes) else bytes(raw)).split(b"\0")[0].decode("ascii", "replace").strip()
     return None

@@ -28,8 +28,10 @@ def exclusive(folder: str | Path, what: str = "writing", name: str = LOCK_NAME):
         try:
             fcntl.flock(descriptor, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            raise InputError(f"{folder} is in use by another egotrav process: wait for it to finish, or choose "
-                             f"another folder for {what}") from None
+            raise InputError(
+                f"{folder} is in use by another egotrav process: wait for it to finish, or choose "
+                f"another folder for {what}"
+            ) from None
         yield folder
     finally:
         os.close(descriptor)  # closing the descriptor releases the lock
@@ -87,5 +89,7 @@ def refuse_in_use(folder: str | Path) -> None:
     """One sentence when another process is writing the dataset folder a verb is about to read: it would read
     samples that are not finished, or not there yet."""
     if in_use(folder):
-        raise InputError(f"{folder} is in use by another egotrav process (an annotate run writing it, or its review "
-                         "page): read it once that has finished")
+        raise InputError(
+            f"{folder} is in use by another egotrav process (an annotate run writing it, or its review "
+            "page): read it once that has finished"
+        )

@@ -13,16 +13,41 @@ from egotrav.files import write_text
 
 def write_ply(path: Path, points: np.ndarray, colors: np.ndarray) -> None:
     """ASCII PLY with x y z and RGB per point, readable by MeshLab, CloudCompare and Open3D."""
-    header = ["ply", "format ascii 1.0", f"element vertex {len(points)}", "property float x", "property float y",
-              "property float z", "property uchar red", "property uchar green", "property uchar blue", "end_header"]
+    header = [
+        "ply",
+        "format ascii 1.0",
+        f"element vertex {len(points)}",
+        "property float x",
+        "property float y",
+        "property float z",
+        "property uchar red",
+        "property uchar green",
+        "property uchar blue",
+        "end_header",
+    ]
     body = [f"{x:.5f} {y:.5f} {z:.5f} {r} {g} {b}" for (x, y, z), (r, g, b) in zip(points, colors, strict=True)]
     write_text(path, "\n".join(header + body) + "\n")
 
 
 #: PLY property types and their numpy types.
-_PLY_TYPES = {"char": "i1", "uchar": "u1", "short": "i2", "ushort": "u2", "int": "i4", "uint": "u4",
-              "float": "f4", "double": "f8", "int8": "i1", "uint8": "u1", "int16": "i2", "uint16": "u2",
-              "int32": "i4", "uint32": "u4", "float32": "f4", "float64": "f8"}
+_PLY_TYPES = {
+    "char": "i1",
+    "uchar": "u1",
+    "short": "i2",
+    "ushort": "u2",
+    "int": "i4",
+    "uint": "u4",
+    "float": "f4",
+    "double": "f8",
+    "int8": "i1",
+    "uint8": "u1",
+    "int16": "i2",
+    "uint16": "u2",
+    "int32": "i4",
+    "uint32": "u4",
+    "float32": "f4",
+    "float64": "f8",
+}
 
 
 def _vertex_header(path: Path, header: list[str]) -> tuple[int, list[tuple[str, str]], list[str | None]]:
@@ -60,7 +85,7 @@ def read_points(path: str | Path) -> np.ndarray:
         raise InputError(f"{path} is not a PLY point cloud (it must start with 'ply' and have an end_header line)")
     header = data[:end].decode("ascii", errors="replace").splitlines()
     newline = data.find(b"\n", end)
-    body = data[newline + 1:] if newline >= 0 else b""
+    body = data[newline + 1 :] if newline >= 0 else b""
     fmt = next((line.split()[1] for line in header if line.startswith("format ") and len(line.split()) > 1), "")
     count, properties, elements = _vertex_header(path, header)
     names = [name for name, _ in properties]
@@ -77,8 +102,10 @@ def read_points(path: str | Path) -> np.ndarray:
             order = "<" if fmt == "binary_little_endian" else ">"
             vertex = np.dtype([(n, order + t) for n, t in properties])
             if alone and len(body) > count * vertex.itemsize:
-                raise InputError(f"{path} holds {len(body) - count * vertex.itemsize} bytes after the {count} vertices "
-                                 "its header says: repair its header")
+                raise InputError(
+                    f"{path} holds {len(body) - count * vertex.itemsize} bytes after the {count} vertices "
+                    "its header says: repair its header"
+                )
             records: Any = np.frombuffer(body, vertex, count=count)  # a structured array, indexed by field name
             columns = {name: records[name].astype(float) for name in names}
         else:

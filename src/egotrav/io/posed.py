@@ -68,9 +68,17 @@ class PosedRecording:
         return f"{np.round(self.track.up, 4).tolist()} from {self.up_source}"
 
     @classmethod
-    def open(cls, recording: Recording | None = None, poses: Path | None = None, *, height: float | None = None,
-             up=None, accept_failed_checks: bool = False, points: Path | None = None,
-             depth: Path | None = None) -> PosedRecording:
+    def open(
+        cls,
+        recording: Recording | None = None,
+        poses: Path | None = None,
+        *,
+        height: float | None = None,
+        up=None,
+        accept_failed_checks: bool = False,
+        points: Path | None = None,
+        depth: Path | None = None,
+    ) -> PosedRecording:
         """The recording with its poses: from the `egotrav poses` folder `poses` (with the frames of
         `recording` when given, else the ones it was made from), or from the trajectory and calibration
         `recording` names. `height` is the camera height given by the user (refused when far from the one a
@@ -96,14 +104,23 @@ def checked_height(given: float | None, measured: float | None, accept_failed_ch
         return measured if given is None else given
     off = abs(given / measured - 1)
     if off > HEIGHT_TOLERANCE and not accept_failed_checks:
-        raise InputError(f"a camera height of {given:g} m is {off:.1%} off the {measured:.2f} m the poses measured, "
-                         "which moves every footstep off the walked path: leave it out to use theirs, or accept the "
-                         "failed check to use yours")
+        raise InputError(
+            f"a camera height of {given:g} m is {off:.1%} off the {measured:.2f} m the poses measured, "
+            "which moves every footstep off the walked path: leave it out to use theirs, or accept the "
+            "failed check to use yours"
+        )
     return given
 
 
-def _from_poses_folder(folder: Path, given: Recording | None, height: float | None, up: np.ndarray | None,
-                       accept_failed_checks: bool, points: Path | None, depth: Path | None) -> PosedRecording:
+def _from_poses_folder(
+    folder: Path,
+    given: Recording | None,
+    height: float | None,
+    up: np.ndarray | None,
+    accept_failed_checks: bool,
+    points: Path | None,
+    depth: Path | None,
+) -> PosedRecording:
     """A poses folder's trajectory is gravity-aligned (z up) when it is written: that is trusted, not derived
     again from the recording's telemetry."""
     result = PosesReport.read(folder)
@@ -119,19 +136,34 @@ def _from_poses_folder(folder: Path, given: Recording | None, height: float | No
     chunks: tuple[PoseChunk, ...] = ()
     if result.chunks:
         if recording.points is not None and Path(recording.points) != folder / "points.ply":
-            raise InputError(f"{folder} was mapped in chunks, each with its own world and points.ply: the points "
-                             f"{recording.points} cannot say which chunk they belong to")
-        chunks = tuple(_chunk(chunk, result.footsteps_height, source, up, scene_points is not None)
-                       for chunk in result.chunk_results())
+            raise InputError(
+                f"{folder} was mapped in chunks, each with its own world and points.ply: the points "
+                f"{recording.points} cannot say which chunk they belong to"
+            )
+        chunks = tuple(
+            _chunk(chunk, result.footsteps_height, source, up, scene_points is not None)
+            for chunk in result.chunk_results()
+        )
     up_source = "the given up" if up is not None else "the poses' gravity alignment"
-    return PosedRecording(recording, source, track, camera, chosen, height_source, up_source, scene_points, chunks,
-                          result.chunk_overlap_seconds)
+    return PosedRecording(
+        recording,
+        source,
+        track,
+        camera,
+        chosen,
+        height_source,
+        up_source,
+        scene_points,
+        chunks,
+        result.chunk_overlap_seconds,
+    )
 
 
 def _chunk(chunk, whole_height: float, source, up: np.ndarray | None, with_points: bool) -> PoseChunk:
     track = read_trajectory(chunk.trajectory, "tum", None, up)
-    camera = check_image_size(read_calibration(chunk.calibration).camera, source.width, source.height,
-                              str(chunk.calibration))
+    camera = check_image_size(
+        read_calibration(chunk.calibration).camera, source.width, source.height, str(chunk.calibration)
+    )
     points = read_points(chunk.folder / "points.ply") if with_points else None
     return PoseChunk(track, camera, chunk.footsteps_height / whole_height, points)
 
@@ -146,8 +178,16 @@ def _from_files(recording: Recording, height: float | None, up: np.ndarray | Non
         gravity_up, spread = up_from_gravity(track, *gravity_of(telemetry))
         track = Trajectory(track.timestamps, track.poses, gravity_up, track.source)
         up_source = f"GoPro gravity (spread {spread:.1f} deg)"
-    return PosedRecording(recording, source, track, camera, height, "given" if height is not None else "none",
-                          up_source, _points(recording))
+    return PosedRecording(
+        recording,
+        source,
+        track,
+        camera,
+        height,
+        "given" if height is not None else "none",
+        up_source,
+        _points(recording),
+    )
 
 
 def _opened(recording: Recording, up: np.ndarray | None):
@@ -156,22 +196,28 @@ def _opened(recording: Recording, up: np.ndarray | None):
     ORB-SLAM3 inertial trajectories track the IMU and KITTI's track camera 0, so for those two formats the
     calibration's body-to-camera offset is applied; a TUM trajectory is taken to be the camera's own."""
     if recording.trajectory is None or recording.calibration is None:
-        raise InputError("the recording's poses are missing: give a poses folder from egotrav poses, or a "
-                         "trajectory with a calibration",
-                         "calibration" if recording.calibration is None else "trajectory")
+        raise InputError(
+            "the recording's poses are missing: give a poses folder from egotrav poses, or a "
+            "trajectory with a calibration",
+            "calibration" if recording.calibration is None else "trajectory",
+        )
     calibration = read_calibration(recording.calibration, recording.calibration_format, recording.camera)
     track = read_trajectory(recording.trajectory, recording.trajectory_format, recording.times, up)
     if recording.trajectory_format in ("orbslam3", "kitti"):
         track = track.with_body_from_camera(calibration.body_from_camera)
     if len(track.timestamps) < 2:
-        raise InputError(f"{recording.trajectory} holds one pose: footsteps are the camera's later positions, so "
-                         "the trajectory needs at least two")
+        raise InputError(
+            f"{recording.trajectory} holds one pose: footsteps are the camera's later positions, so "
+            "the trajectory needs at least two"
+        )
     source = recording.frames()
     times = source.timestamps()
     if not track.covers(times).any():
-        raise InputError(f"the trajectory ({track.timestamps[0]:.3f} to {track.timestamps[-1]:.3f} s) covers none of "
-                         f"the {len(times)} frames ({times[0]:.3f} to {times[-1]:.3f} s): check that both use the "
-                         "same clock")
+        raise InputError(
+            f"the trajectory ({track.timestamps[0]:.3f} to {track.timestamps[-1]:.3f} s) covers none of "
+            f"the {len(times)} frames ({times[0]:.3f} to {times[-1]:.3f} s): check that both use the "
+            "same clock"
+        )
     camera = check_image_size(calibration.camera, source.width, source.height, str(recording.calibration))
     return source, track, camera
 
@@ -181,8 +227,10 @@ def _points(recording: Recording) -> np.ndarray | None:
         return None
     points = read_points(recording.points)
     if len(points) == 0:
-        raise InputError(f"{recording.points} holds no finite point, so it cannot say which footsteps are hidden: "
-                         "give a point cloud with points, or move it away to annotate without one")
+        raise InputError(
+            f"{recording.points} holds no finite point, so it cannot say which footsteps are hidden: "
+            "give a point cloud with points, or move it away to annotate without one"
+        )
     return points
 
 
@@ -209,6 +257,8 @@ class RGBDPoses:
         trajectory = read_kitti(path, None) if fmt == "kitti" else read_trajectory(path, fmt)
         poses = list(trajectory.poses)
         if len(poses) != frames:
-            raise InputError(f"{path} holds {len(poses)} poses but there are {frames} RGB-D frames; "
-                             "give one pose per frame, in the frames' name order")
+            raise InputError(
+                f"{path} holds {len(poses)} poses but there are {frames} RGB-D frames; "
+                "give one pose per frame, in the frames' name order"
+            )
         return cls(camera, poses)

@@ -38,27 +38,49 @@ def evaluate_checks(measured: dict[str, float | None], config: PosesConfig) -> d
     in `measured` is the camera_estimate check's second number."""
     low, high = config.camera_height_range_m
     limits = {
-        "registered_fraction": (lambda v: v >= config.min_registered_fraction, f">= {config.min_registered_fraction}", ""),
-        "reprojection_error": (lambda v: v <= config.max_reprojection_error_px, f"<= {config.max_reprojection_error_px} px", " px"),
-        "gravity_spread": (lambda v: v <= config.max_gravity_spread_deg, f"<= {config.max_gravity_spread_deg} deg", " deg"),
+        "registered_fraction": (
+            lambda v: v >= config.min_registered_fraction,
+            f">= {config.min_registered_fraction}",
+            "",
+        ),
+        "reprojection_error": (
+            lambda v: v <= config.max_reprojection_error_px,
+            f"<= {config.max_reprojection_error_px} px",
+            " px",
+        ),
+        "gravity_spread": (
+            lambda v: v <= config.max_gravity_spread_deg,
+            f"<= {config.max_gravity_spread_deg} deg",
+            " deg",
+        ),
         "ground_vs_up": (lambda v: v <= config.max_ground_tilt_deg, f"<= {config.max_ground_tilt_deg} deg", " deg"),
         "camera_height": (lambda v: low <= v <= high, f"{low}-{high} m", " m"),
         "scale_sources": (lambda v: v <= config.scale_tolerance, f"<= {config.scale_tolerance}", ""),
         "track_level": (lambda v: v <= config.max_track_slope_deg, f"<= {config.max_track_slope_deg} deg", " deg"),
         "ground_support": (lambda v: v >= config.min_ground_support, f">= {config.min_ground_support}", ""),
         "step_consistency": (lambda v: v <= config.max_step_ratio, f"<= {config.max_step_ratio}", ""),
-        "camera_estimate": (lambda v: v <= config.max_focal_change or
-                            (measured.get("refinement_gain") or 0.0) >= config.min_refinement_gain,
-                            f"focal within {config.max_focal_change} of its prior, unless the fit gains "
-                            f"{config.min_refinement_gain}", ""),
-        "imu_vs_video": (lambda v: v <= config.max_imu_rotation_residual_deg,
-                         f"<= {config.max_imu_rotation_residual_deg} deg", " deg"),
+        "camera_estimate": (
+            lambda v: (
+                v <= config.max_focal_change or (measured.get("refinement_gain") or 0.0) >= config.min_refinement_gain
+            ),
+            f"focal within {config.max_focal_change} of its prior, unless the fit gains {config.min_refinement_gain}",
+            "",
+        ),
+        "imu_vs_video": (
+            lambda v: v <= config.max_imu_rotation_residual_deg,
+            f"<= {config.max_imu_rotation_residual_deg} deg",
+            " deg",
+        ),
     }
     checks = {}
     for name, (passes, limit, unit) in limits.items():
         value = measured.get(name)
-        checks[name] = Check(value=None if value is None else round(float(value), 4), limit=limit,
-                             passed=None if value is None else bool(passes(value)), unit=unit)
+        checks[name] = Check(
+            value=None if value is None else round(float(value), 4),
+            limit=limit,
+            passed=None if value is None else bool(passes(value)),
+            unit=unit,
+        )
     return checks
 
 
@@ -155,7 +177,9 @@ class PosesReport(StageReport):
         folder = Path(folder)
         report = folder / REPORT
         if not (report.is_file() and (folder / "trajectory.tum").is_file() and (folder / "camera.yaml").is_file()):
-            raise InputError(f"{folder} is not an `egotrav poses` folder (no poses.json, trajectory.tum and camera.yaml)")
+            raise InputError(
+                f"{folder} is not an `egotrav poses` folder (no poses.json, trajectory.tum and camera.yaml)"
+            )
         try:
             result = cls.model_validate(json.loads(report.read_text()))
         except (json.JSONDecodeError, ValidationError, TypeError, UnicodeDecodeError):
@@ -165,8 +189,9 @@ class PosesReport(StageReport):
 
     def summary(self) -> dict[str, str]:
         """The lines a person reads after `egotrav poses`."""
-        checks = ", ".join(f"{name} {'ok' if c.passed else 'FAILED'}" for name, c in self.checks.items()
-                           if c.passed is not None)
+        checks = ", ".join(
+            f"{name} {'ok' if c.passed else 'FAILED'}" for name, c in self.checks.items() if c.passed is not None
+        )
         return {
             "registered keyframes": f"{self.registered_keyframes} of {self.total_keyframes} ({self.mapper} mapper)",
             "path length": f"{self.path_length_m:.2f} m (scale from {self.scale_source})",
@@ -194,9 +219,15 @@ class PosesReport(StageReport):
                 _require_same_clock(given, remembered, self.folder)
             base = given
         points = self.folder / "points.ply"
-        return base.model_copy(update={"trajectory": self.trajectory, "trajectory_format": "tum",
-                                       "calibration": self.calibration, "calibration_format": "orbslam3",
-                                       "points": base.points or (points if points.is_file() else None)})
+        return base.model_copy(
+            update={
+                "trajectory": self.trajectory,
+                "trajectory_format": "tum",
+                "calibration": self.calibration,
+                "calibration_format": "orbslam3",
+                "points": base.points or (points if points.is_file() else None),
+            }
+        )
 
     def require_passed(self, accept_failed: bool) -> None:
         """One sentence when a check failed and the user did not accept that."""
@@ -212,6 +243,8 @@ def _require_same_clock(given: Recording, remembered: Recording, folder: Path) -
     ours, theirs = given.frames().timestamps(), remembered.frames().timestamps()
     spacing = float(np.median(np.diff(theirs))) if len(theirs) > 1 else 1.0
     if len(ours) != len(theirs) or np.abs(np.asarray(ours) - np.asarray(theirs)).max() > spacing / 2:
-        raise InputError(f"{folder} was made from {remembered.path} ({len(theirs)} frames), and {given.path} "
-                         f"({len(ours)} frames) does not keep its clock, so its frames would meet the wrong poses: "
-                         "give that recording (or leave RECORDING out)")
+        raise InputError(
+            f"{folder} was made from {remembered.path} ({len(theirs)} frames), and {given.path} "
+            f"({len(ours)} frames) does not keep its clock, so its frames would meet the wrong poses: "
+            "give that recording (or leave RECORDING out)"
+        )

@@ -34,29 +34,45 @@ class Recording(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
-    path: Path = Field(description="Video file, image folder or ROS bag (for a GoPro recording in chapters, its first "
-                       "chapter).")
-    chapters: tuple[Path, ...] | None = Field(None, description="The chapter files of a GoPro recording (GX010042.MP4, "
-                                              "GX020042.MP4, ...), in order, joined into one recording; None: a "
-                                              "chapter's siblings are found in its folder.")
+    path: Path = Field(
+        description="Video file, image folder or ROS bag (for a GoPro recording in chapters, its first chapter)."
+    )
+    chapters: tuple[Path, ...] | None = Field(
+        None,
+        description="The chapter files of a GoPro recording (GX010042.MP4, "
+        "GX020042.MP4, ...), in order, joined into one recording; None: a "
+        "chapter's siblings are found in its folder.",
+    )
     times: Path | None = Field(None, description="Timestamps file for an image folder (one per image, seconds).")
     fps: float | None = Field(None, gt=0, description="Frame rate of an image folder without a times file.")
     image_topic: str | None = Field(None, description="Image topic of a ROS bag.")
     imu_topic: str | None = Field(None, description="IMU topic of a ROS bag (sensor_msgs/Imu), for metric scale.")
-    depth_topic: str | None = Field(None, description="Depth image topic of a ROS bag (sensor_msgs/Image, 16UC1 in "
-                                    "map.depth_scale units per metre or 32FC1 metres), pixel-aligned with the images.")
-    pose_topic: str | None = Field(None, description="Pose topic of a ROS bag: nav_msgs/Odometry (carried to the "
-                                   "camera by /tf_static) or geometry_msgs/PoseStamped (the camera's pose).")
+    depth_topic: str | None = Field(
+        None,
+        description="Depth image topic of a ROS bag (sensor_msgs/Image, 16UC1 in "
+        "map.depth_scale units per metre or 32FC1 metres), pixel-aligned with the images.",
+    )
+    pose_topic: str | None = Field(
+        None,
+        description="Pose topic of a ROS bag: nav_msgs/Odometry (carried to the "
+        "camera by /tf_static) or geometry_msgs/PoseStamped (the camera's pose).",
+    )
     trajectory: Path | None = Field(None, description="Camera trajectory file.")
     trajectory_format: TrajectoryFormat = Field("tum", description="tum, kitti (with times) or orbslam3.")
     calibration: Path | None = Field(None, description="Calibration file.")
     calibration_format: CalibrationFormat | None = Field(None, description="None: told from the file's content.")
     camera: int = Field(0, ge=0, le=3, description="KITTI camera 0..3 (P0..P3) in a KITTI calib.txt.")
-    points: Path | None = Field(None, description="3D points (PLY) in the trajectory's world, for hidden "
-                                "footsteps and off-ground pixels; `egotrav poses` writes points.ply.")
-    depth: Path | None = Field(None, description="Folder of depth images aligned with the frames, one per frame "
-                               "in name order (16-bit, scene.depth_scale units per metre, or float metres), for "
-                               "hidden footsteps.")
+    points: Path | None = Field(
+        None,
+        description="3D points (PLY) in the trajectory's world, for hidden "
+        "footsteps and off-ground pixels; `egotrav poses` writes points.ply.",
+    )
+    depth: Path | None = Field(
+        None,
+        description="Folder of depth images aligned with the frames, one per frame "
+        "in name order (16-bit, scene.depth_scale units per metre, or float metres), for "
+        "hidden footsteps.",
+    )
 
     @model_validator(mode="before")
     @classmethod
@@ -64,8 +80,11 @@ class Recording(BaseModel):
         """`path` may be a list of files: one is the recording, several are a GoPro recording's chapters."""
         if isinstance(values, dict) and isinstance(values.get("path"), (list, tuple)):
             files = list(values["path"])
-            values = {**values, "path": files[0] if files else None,
-                      "chapters": tuple(files) if len(files) > 1 else None}
+            values = {
+                **values,
+                "path": files[0] if files else None,
+                "chapters": tuple(files) if len(files) > 1 else None,
+            }
         return values
 
     @property
@@ -98,8 +117,14 @@ class Recording(BaseModel):
         """Only where the frames and their clock come from, with absolute paths: what poses.json keeps."""
         files = self.video_files() if self.path.is_file() else [self.path]
         chapters = tuple(f.resolve() for f in files) if len(files) > 1 else None
-        return Recording(path=files[0].resolve(), chapters=chapters, times=self.times.resolve() if self.times else None,
-                         fps=self.fps, image_topic=self.image_topic, imu_topic=self.imu_topic)
+        return Recording(
+            path=files[0].resolve(),
+            chapters=chapters,
+            times=self.times.resolve() if self.times else None,
+            fps=self.fps,
+            image_topic=self.image_topic,
+            imu_topic=self.imu_topic,
+        )
 
     def same_source(self, other: Recording) -> bool:
         mine, theirs = self.clock(), other.clock()

@@ -75,12 +75,19 @@ def _image(msgtype: str, message, where: str) -> np.ndarray:
         raise InputError(f"image encoding {message.encoding!r} is not supported ({', '.join(channels)})")
     height, width, step, row = message.height, message.width, message.step, message.width * channels[message.encoding]
     if height < 1 or width < 1 or step < row or len(message.data) < height * step:
-        raise InputError(f"{where} is not a whole {message.encoding} image: {width}x{height} pixels need rows (step) "
-                         f"of at least {row} bytes and {height} of them, but its step is {step} and it holds "
-                         f"{len(message.data)} bytes")
+        raise InputError(
+            f"{where} is not a whole {message.encoding} image: {width}x{height} pixels need rows (step) "
+            f"of at least {row} bytes and {height} of them, but its step is {step} and it holds "
+            f"{len(message.data)} bytes"
+        )
     rows = np.asarray(message.data[: height * step], dtype=np.uint8).reshape(height, step)
     pixels = rows[:, :row].reshape(height, width, -1)
-    convert = {"mono8": cv2.COLOR_GRAY2BGR, "rgb8": cv2.COLOR_RGB2BGR, "bgra8": cv2.COLOR_BGRA2BGR, "rgba8": cv2.COLOR_RGBA2BGR}
+    convert = {
+        "mono8": cv2.COLOR_GRAY2BGR,
+        "rgb8": cv2.COLOR_RGB2BGR,
+        "bgra8": cv2.COLOR_BGRA2BGR,
+        "rgba8": cv2.COLOR_RGBA2BGR,
+    }
     return cv2.cvtColor(pixels, convert[message.encoding]) if message.encoding in convert else pixels.copy()
 
 
@@ -101,8 +108,10 @@ class BagFrames:
         for index, (msgtype, message) in enumerate(_messages(self.path, self.topic, IMAGE_TYPES)):
             image = _image(msgtype, message, f"image {index} of {self.topic} in {self.path}")
             if self.width is not None and image.shape[:2] != (self.height, self.width):
-                raise InputError(f"image {index} of {self.topic} in {self.path} is {image.shape[1]}x{image.shape[0]}, "
-                                 f"but the first is {self.width}x{self.height}: one topic's images must be one size")
+                raise InputError(
+                    f"image {index} of {self.topic} in {self.path} is {image.shape[1]}x{image.shape[0]}, "
+                    f"but the first is {self.width}x{self.height}: one topic's images must be one size"
+                )
             yield Frame(index, _stamp(message), image)
 
     def timestamps(self) -> np.ndarray:
@@ -164,8 +173,10 @@ def _depth(message, depth_scale: float, topic: str) -> np.ndarray:
     dtype = np.dtype(DEPTH_ENCODINGS[message.encoding]).newbyteorder(">" if message.is_bigendian else "<")
     data = np.asarray(message.data, dtype=np.uint8)
     if message.step < message.width * dtype.itemsize or data.size != message.height * message.step:
-        raise InputError(f"a depth image on {topic} holds {data.size} bytes, not {message.height} rows of "
-                         f"{message.width} {message.encoding} pixels")
+        raise InputError(
+            f"a depth image on {topic} holds {data.size} bytes, not {message.height} rows of "
+            f"{message.width} {message.encoding} pixels"
+        )
     rows = data.reshape(message.height, message.step)
     raw = np.ascontiguousarray(rows[:, : message.width * dtype.itemsize]).view(dtype)
     return depth_in_metres(raw.astype(dtype.newbyteorder("=")), depth_scale, f"depth on {topic}")
@@ -189,7 +200,9 @@ class BagRGBD:
         following = next(depths, None)
         for index, (msgtype, message) in enumerate(_messages(self.path, self.rgb_topic, IMAGE_TYPES)):
             stamp = _stamp(message)
-            while following is not None and current is not None and abs(following[0] - stamp) <= abs(current[0] - stamp):
+            while (
+                following is not None and current is not None and abs(following[0] - stamp) <= abs(current[0] - stamp)
+            ):
                 current, following = following, next(depths, None)
             if current is None or abs(current[0] - stamp) > self.tolerance:
                 self.skipped += 1
@@ -219,8 +232,10 @@ def read_bag_trajectory(path: str | Path, topic: str, camera_frame: str) -> Traj
         return trajectory
     body_from_camera = static_transform(path, child, camera_frame)
     if body_from_camera is None:
-        raise InputError(f"{topic} in {path} tracks {child!r}, and no /tf_static in the bag links it to the "
-                         f"camera's frame {camera_frame!r}")
+        raise InputError(
+            f"{topic} in {path} tracks {child!r}, and no /tf_static in the bag links it to the "
+            f"camera's frame {camera_frame!r}"
+        )
     return trajectory.with_body_from_camera(body_from_camera)
 
 
@@ -254,8 +269,9 @@ class MapBagWriter:
         msgtype = message.__msgtype__
         if topic not in self._connections:
             self._connections[topic] = self._writer.add_connection(topic, msgtype, typestore=self.store)
-        self._writer.write(self._connections[topic], int(round(stamp * 1e9)),
-                           self.store.serialize_cdr(message, msgtype))
+        self._writer.write(
+            self._connections[topic], int(round(stamp * 1e9)), self.store.serialize_cdr(message, msgtype)
+        )
 
     def _header(self, stamp: float, frame_id: str):
         return self.store.types["std_msgs/msg/Header"](stamp=_time(self.store, stamp), frame_id=frame_id)
@@ -264,15 +280,30 @@ class MapBagWriter:
         """One H x W traversability image in [0, 1]."""
         pixels = np.round(255 * np.clip(traversability, 0, 1)).astype(np.uint8)
         height, width = pixels.shape
-        self._write(topic, self.store.types["sensor_msgs/msg/Image"](
-            header=self._header(stamp, frame_id), height=height, width=width, encoding="mono8", is_bigendian=0,
-            step=width, data=pixels.ravel()), stamp)
+        self._write(
+            topic,
+            self.store.types["sensor_msgs/msg/Image"](
+                header=self._header(stamp, frame_id),
+                height=height,
+                width=width,
+                encoding="mono8",
+                is_bigendian=0,
+                step=width,
+                data=pixels.ravel(),
+            ),
+            stamp,
+        )
 
     def colour_image(self, topic: str, stamp: float, frame_id: str, image: np.ndarray) -> None:
         """One BGR camera image as sensor_msgs/CompressedImage (JPEG, quality 95: a long recording stays small)."""
         ok, data = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, 95])
-        self._write(topic, self.store.types["sensor_msgs/msg/CompressedImage"](
-            header=self._header(stamp, frame_id), format="jpeg", data=data.ravel()), stamp)
+        self._write(
+            topic,
+            self.store.types["sensor_msgs/msg/CompressedImage"](
+                header=self._header(stamp, frame_id), format="jpeg", data=data.ravel()
+            ),
+            stamp,
+        )
 
     def imu(self, topic: str, samples: ImuSamples, frame_id: str) -> None:
         """IMU samples as sensor_msgs/Imu (no orientation: its covariance's first entry -1, as the message says)."""
@@ -280,27 +311,48 @@ class MapBagWriter:
         vector, unknown = types["geometry_msgs/msg/Vector3"], np.zeros(9)
         identity = types["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)
         for t, a, w in zip(samples.t, samples.accel, samples.gyro, strict=True):
-            self._write(topic, types["sensor_msgs/msg/Imu"](
-                header=self._header(t, frame_id), orientation=identity,
-                orientation_covariance=np.array([-1.0, *unknown[1:]]), angular_velocity=vector(x=w[0], y=w[1], z=w[2]),
-                angular_velocity_covariance=unknown, linear_acceleration=vector(x=a[0], y=a[1], z=a[2]),
-                linear_acceleration_covariance=unknown), t)
+            self._write(
+                topic,
+                types["sensor_msgs/msg/Imu"](
+                    header=self._header(t, frame_id),
+                    orientation=identity,
+                    orientation_covariance=np.array([-1.0, *unknown[1:]]),
+                    angular_velocity=vector(x=w[0], y=w[1], z=w[2]),
+                    angular_velocity_covariance=unknown,
+                    linear_acceleration=vector(x=a[0], y=a[1], z=a[2]),
+                    linear_acceleration_covariance=unknown,
+                ),
+                t,
+            )
 
-    def transform(self, stamp: float, parent: str, child: str, parent_from_child: np.ndarray,
-                  topic: str = "/tf") -> None:
+    def transform(
+        self, stamp: float, parent: str, child: str, parent_from_child: np.ndarray, topic: str = "/tf"
+    ) -> None:
         """One transform on /tf (where the camera was in the map when a frame was taken), or on /tf_static
         (how a sensor is mounted)."""
         types = self.store.types
         x, y, z, w = Rotation.from_matrix(parent_from_child[:3, :3]).as_quat()
         t = parent_from_child[:3, 3]
         stamped = types["geometry_msgs/msg/TransformStamped"](
-            header=self._header(stamp, parent), child_frame_id=child, transform=types["geometry_msgs/msg/Transform"](
+            header=self._header(stamp, parent),
+            child_frame_id=child,
+            transform=types["geometry_msgs/msg/Transform"](
                 translation=types["geometry_msgs/msg/Vector3"](x=float(t[0]), y=float(t[1]), z=float(t[2])),
-                rotation=types["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w)))
+                rotation=types["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w),
+            ),
+        )
         self._write(topic, types[TF_TYPE](transforms=[stamped]), stamp)
 
-    def occupancy(self, topic: str, stamp: float, frame_id: str, traversability: np.ndarray, known: np.ndarray,
-                  resolution: float, corner: np.ndarray) -> None:
+    def occupancy(
+        self,
+        topic: str,
+        stamp: float,
+        frame_id: str,
+        traversability: np.ndarray,
+        known: np.ndarray,
+        resolution: float,
+        corner: np.ndarray,
+    ) -> None:
         """A layer in [0, 1] whose rows run along y and columns along x (OccupancyGrid's order); `corner` is
         the world x, y of the first cell's outer corner."""
         types = self.store.types
@@ -308,11 +360,20 @@ class MapBagWriter:
         rows, columns = values.shape
         origin = types["geometry_msgs/msg/Pose"](
             position=types["geometry_msgs/msg/Point"](x=float(corner[0]), y=float(corner[1]), z=0.0),
-            orientation=types["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0))
-        info = types["nav_msgs/msg/MapMetaData"](map_load_time=_time(self.store, stamp), resolution=float(resolution),
-                                                 width=columns, height=rows, origin=origin)
-        self._write(topic, types["nav_msgs/msg/OccupancyGrid"](header=self._header(stamp, frame_id), info=info,
-                                                               data=values.ravel()), stamp)
+            orientation=types["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+        )
+        info = types["nav_msgs/msg/MapMetaData"](
+            map_load_time=_time(self.store, stamp),
+            resolution=float(resolution),
+            width=columns,
+            height=rows,
+            origin=origin,
+        )
+        self._write(
+            topic,
+            types["nav_msgs/msg/OccupancyGrid"](header=self._header(stamp, frame_id), info=info, data=values.ravel()),
+            stamp,
+        )
 
     def close(self) -> Path:
         self._writer.close()

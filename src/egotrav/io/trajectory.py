@@ -85,7 +85,9 @@ class Trajectory:
         return Trajectory(self.timestamps, self.poses @ body_from_camera, self.up, self.source)
 
 
-def up_from_gravity(trajectory: Trajectory, times: np.ndarray, gravity_in_camera: np.ndarray) -> tuple[np.ndarray, float]:
+def up_from_gravity(
+    trajectory: Trajectory, times: np.ndarray, gravity_in_camera: np.ndarray
+) -> tuple[np.ndarray, float]:
     """The world's up direction from gravity measured in the camera (e.g. GoPro's GRAV), and its spread.
 
     Each sample gives up = -R_wc(t) g_c(t); the samples inside the trajectory are averaged. The spread (the

@@ -39,8 +39,11 @@ class VideoFrames:
         self.declared_frames = stream.frames or None
         self.metadata = dict(container.metadata)  # container tags, e.g. a GoPro's firmware version
         # Where the video's clock ends (its last frame's end): the offset of a GoPro chapter that follows it.
-        self.duration = (float(((stream.start_time or 0) + stream.duration) * stream.time_base) if stream.duration
-                         else (container.duration or 0) / av.time_base)
+        self.duration = (
+            float(((stream.start_time or 0) + stream.duration) * stream.time_base)
+            if stream.duration
+            else (container.duration or 0) / av.time_base
+        )
         container.close()
 
     def __iter__(self) -> Iterator[Frame]:
@@ -51,17 +54,23 @@ class VideoFrames:
             stream.thread_type = "AUTO"
             for decoded in container.decode(stream):
                 if decoded.pts is None:
-                    raise InputError(f"frame {index} of {self.path} has no timestamp: re-encode the video, or give "
-                                     "its frames as an image folder with --fps")
+                    raise InputError(
+                        f"frame {index} of {self.path} has no timestamp: re-encode the video, or give "
+                        "its frames as an image folder with --fps"
+                    )
                 yield Frame(index, float(decoded.pts * stream.time_base), decoded.to_ndarray(format="bgr24"))
                 index += 1
         except av.FFmpegError as error:
-            raise InputError(f"{self.path} is damaged: decoding stopped after {index} frames ({error.strerror})") from None
+            raise InputError(
+                f"{self.path} is damaged: decoding stopped after {index} frames ({error.strerror})"
+            ) from None
         finally:
             container.close()
         if self.declared_frames and index < self.declared_frames - 1:
-            raise InputError(f"{self.path} is damaged: it declares {self.declared_frames} frames but decoding ended "
-                             f"after {index} (cut short?)")
+            raise InputError(
+                f"{self.path} is damaged: it declares {self.declared_frames} frames but decoding ended "
+                f"after {index} (cut short?)"
+            )
 
     def timestamps(self) -> np.ndarray:
         """Presentation times of every frame, read from the packets without decoding any image; a video whose
@@ -77,8 +86,9 @@ class VideoFrames:
             container.close()
         times = np.sort(np.array(pts, dtype=float)) * time_base
         if self.declared_frames and len(times) < self.declared_frames - 1:
-            raise InputError(f"{self.path} is damaged: it declares {self.declared_frames} frames but holds "
-                             f"{len(times)} (cut short?)")
+            raise InputError(
+                f"{self.path} is damaged: it declares {self.declared_frames} frames but holds {len(times)} (cut short?)"
+            )
         check_clock(times, str(self.path))
         return times
 
@@ -90,12 +100,16 @@ def write_video(images, path: str | Path, fps: float, crf: int = 23) -> Path:
 
     path = Path(path)
     with av.open(str(path), "w") as container:
-        stream = container.add_stream("libx264", rate=Fraction(fps).limit_denominator(10_000), options={"crf": str(crf)})
+        stream = container.add_stream(
+            "libx264", rate=Fraction(fps).limit_denominator(10_000), options={"crf": str(crf)}
+        )
         for index, image in enumerate(images):
             if index == 0:
                 stream.height, stream.width = image.shape[0] // 2 * 2, image.shape[1] // 2 * 2
                 stream.pix_fmt = "yuv420p"
-            frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(image[: stream.height, : stream.width]), format="bgr24")
+            frame = av.VideoFrame.from_ndarray(
+                np.ascontiguousarray(image[: stream.height, : stream.width]), format="bgr24"
+            )
             container.mux(stream.encode(frame))
         container.mux(stream.encode())
     return path
@@ -117,17 +131,24 @@ def _open_video(path: Path) -> av.container.InputContainer:
 class ImageFolderFrames:
     """Images of a folder sorted by file name; timestamps from a times file (one per image) or a fixed fps."""
 
-    def __init__(self, folder: str | Path, times: str | Path | None = None, fps: float | None = None,
-                 tolerant: bool = False):
+    def __init__(
+        self, folder: str | Path, times: str | Path | None = None, fps: float | None = None, tolerant: bool = False
+    ):
         self.path, self.tolerant = Path(folder), tolerant
         self.files = sorted(p for p in self.path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
         if not self.files:
             raise InputError(f"{self.path} holds no images ({', '.join(IMAGE_SUFFIXES)})")
-        times = Path(times) if times is not None else (self.path / "times.txt" if (self.path / "times.txt").is_file() else None)
+        times = (
+            Path(times)
+            if times is not None
+            else (self.path / "times.txt" if (self.path / "times.txt").is_file() else None)
+        )
         if times is not None:
             self._timestamps = _read_times(times)
             if len(self._timestamps) != len(self.files):
-                raise InputError(f"{times} has {len(self._timestamps)} timestamps for {len(self.files)} images in {self.path}")
+                raise InputError(
+                    f"{times} has {len(self._timestamps)} timestamps for {len(self.files)} images in {self.path}"
+                )
             check_clock(self._timestamps, str(times))
         elif fps is not None:
             if not (np.isfinite(fps) and fps > 0):
@@ -146,8 +167,10 @@ class ImageFolderFrames:
         if image is None:
             raise InputError(f"{self.files[index]} is not a readable image")
         if self.width is not None and image.shape[:2] != (self.height, self.width):
-            raise InputError(f"{self.files[index]} is {image.shape[1]}x{image.shape[0]}, but {self.files[0].name} is "
-                             f"{self.width}x{self.height}: a folder's images must be one camera's frames of one size")
+            raise InputError(
+                f"{self.files[index]} is {image.shape[1]}x{image.shape[0]}, but {self.files[0].name} is "
+                f"{self.width}x{self.height}: a folder's images must be one camera's frames of one size"
+            )
         return image
 
     def timestamps(self) -> np.ndarray:
@@ -183,8 +206,10 @@ def _check_one_size(files: list[Path]) -> None:
                 continue
             if len(sizes) > 1:
                 (w0, h0), first = next(iter(sizes.items()))
-                raise InputError(f"{path} is {image.size[0]}x{image.size[1]}, but {first.name} is {w0}x{h0}: a "
-                                 "folder's images must be one camera's frames of one size")
+                raise InputError(
+                    f"{path} is {image.size[0]}x{image.size[1]}, but {first.name} is {w0}x{h0}: a "
+                    "folder's images must be one camera's frames of one size"
+                )
 
 
 def check_clock(times: np.ndarray, source: str) -> None:
@@ -192,15 +217,21 @@ def check_clock(times: np.ndarray, source: str) -> None:
     steps = np.diff(times)
     if not np.all(np.isfinite(times)) or np.any(steps <= 0):
         bad = int(np.sum(steps <= 0)) if np.all(np.isfinite(times)) else int(np.sum(~np.isfinite(times)))
-        raise InputError(f"the frame times of {source} are not strictly increasing ({bad} of {len(times)} repeat, "
-                         "go back or are not numbers): give a times file with one increasing time per frame, or --fps")
+        raise InputError(
+            f"the frame times of {source} are not strictly increasing ({bad} of {len(times)} repeat, "
+            "go back or are not numbers): give a times file with one increasing time per frame, or --fps"
+        )
 
 
 def _read_times(path: Path) -> np.ndarray:
     if not path.is_file():
         raise InputError(f"times file {path} does not exist")
     try:
-        values = [float(line.split()[0]) for line in path.read_text().splitlines() if line.strip() and not line.startswith("#")]
+        values = [
+            float(line.split()[0])
+            for line in path.read_text().splitlines()
+            if line.strip() and not line.startswith("#")
+        ]
     except ValueError:
         raise InputError(f"{path} holds a line that is not a timestamp in seconds") from None
     return np.array(values)

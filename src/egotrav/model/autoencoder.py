@@ -36,8 +36,12 @@ class DenoisingAutoencoder(nn.Module):
             return nn.Sequential(nn.ConvTranspose2d(c_in, c_out, 4, stride=2, padding=1), nn.ReLU(inplace=True))
 
         self.encoder = nn.Sequential(down(3, width), down(width, 2 * width), down(2 * width, 4 * width))
-        self.decoder = nn.Sequential(up(4 * width, 2 * width), up(2 * width, width),
-                                     nn.ConvTranspose2d(width, 3, 4, stride=2, padding=1), nn.Sigmoid())
+        self.decoder = nn.Sequential(
+            up(4 * width, 2 * width),
+            up(2 * width, width),
+            nn.ConvTranspose2d(width, 3, 4, stride=2, padding=1),
+            nn.Sigmoid(),
+        )
 
     def forward(self, rgb01: torch.Tensor) -> torch.Tensor:
         height, width = rgb01.shape[-2:]
@@ -68,8 +72,10 @@ class AutoencoderRuntime:
     def predict(self, frame_bgr: np.ndarray) -> np.ndarray:
         height, width = frame_bgr.shape[:2]
         scale = self.image_size / min(height, width)
-        rgb = cv2.cvtColor(cv2.resize(frame_bgr, (round(width * scale), round(height * scale)),
-                                      interpolation=cv2.INTER_AREA), cv2.COLOR_BGR2RGB)
+        rgb = cv2.cvtColor(
+            cv2.resize(frame_bgr, (round(width * scale), round(height * scale)), interpolation=cv2.INTER_AREA),
+            cv2.COLOR_BGR2RGB,
+        )
         clean = torch.from_numpy(rgb).permute(2, 0, 1).float()[None] / 255
         with torch.no_grad():
             error = ((self.model(clean) - clean) ** 2).mean(dim=1)[0].numpy()

@@ -34,14 +34,19 @@ class HeuristicBaseline:
         # one is for another label set.
         known = len(set(table) & set(names))
         if not known:
-            raise InputError(f"the value table {values!r} names no class of {model}: choose the table of the "
-                             "model's label set")
-        matched = {path.stem: len(set(read_values(str(path))) & set(names)) for path in sorted(VALUE_TABLES.glob("*.yaml"))}
+            raise InputError(
+                f"the value table {values!r} names no class of {model}: choose the table of the model's label set"
+            )
+        matched = {
+            path.stem: len(set(read_values(str(path))) & set(names)) for path in sorted(VALUE_TABLES.glob("*.yaml"))
+        }
         best = max(matched, key=lambda stem: matched[stem])
         if matched[best] > known:
-            raise InputError(f"the value table {values!r} knows {known} of the classes of "
-                             f"{model}, the shipped table {best!r} {matched[best]}: choose the table of the "
-                             "model's label set")
+            raise InputError(
+                f"the value table {values!r} knows {known} of the classes of "
+                f"{model}, the shipped table {best!r} {matched[best]}: choose the table of the "
+                "model's label set"
+            )
         self.lookup = np.array([table.get(n, 0.0) for n in names], dtype=np.float32)
 
     def predict(self, frame_bgr: np.ndarray) -> np.ndarray:
@@ -76,8 +81,17 @@ def save_random_semantic_model(kind: str, folder: Path, names: list[str], size: 
 def _save_random_segformer(folder: Path, labels: dict, size: str) -> None:
     from transformers import SegformerConfig, SegformerForSemanticSegmentation, SegformerImageProcessor
 
-    tiny = dict(num_encoder_blocks=2, depths=[1, 1], sr_ratios=[2, 1], hidden_sizes=[8, 16], patch_sizes=[7, 3],
-                strides=[4, 2], num_attention_heads=[1, 1], mlp_ratios=[2, 2], decoder_hidden_size=16)
+    tiny = dict(
+        num_encoder_blocks=2,
+        depths=[1, 1],
+        sr_ratios=[2, 1],
+        hidden_sizes=[8, 16],
+        patch_sizes=[7, 3],
+        strides=[4, 2],
+        num_attention_heads=[1, 1],
+        mlp_ratios=[2, 2],
+        decoder_hidden_size=16,
+    )
     config = SegformerConfig(num_labels=len(labels["id2label"]), **labels, **(tiny if size == "tiny" else {}))
     SegformerForSemanticSegmentation(config).save_pretrained(folder)
     side = 64 if size == "tiny" else 512
@@ -85,18 +99,43 @@ def _save_random_segformer(folder: Path, labels: dict, size: str) -> None:
 
 
 def _save_random_mask2former(folder: Path, labels: dict, size: str) -> None:
-    from transformers import Mask2FormerConfig, Mask2FormerForUniversalSegmentation, Mask2FormerImageProcessor, SwinConfig
+    from transformers import (
+        Mask2FormerConfig,
+        Mask2FormerForUniversalSegmentation,
+        Mask2FormerImageProcessor,
+        SwinConfig,
+    )
 
     if size == "tiny":
-        swin = SwinConfig(image_size=64, patch_size=4, embed_dim=16, depths=[1, 1, 1, 1], num_heads=[1, 1, 1, 1],
-                          window_size=4, out_features=["stage1", "stage2", "stage3", "stage4"])
-        extra = dict(feature_size=32, mask_feature_size=32, hidden_dim=32, encoder_feedforward_dim=64,
-                     dim_feedforward=64, encoder_layers=1, decoder_layers=2, num_attention_heads=2, num_queries=8,
-                     common_stride=4)
+        swin = SwinConfig(
+            image_size=64,
+            patch_size=4,
+            embed_dim=16,
+            depths=[1, 1, 1, 1],
+            num_heads=[1, 1, 1, 1],
+            window_size=4,
+            out_features=["stage1", "stage2", "stage3", "stage4"],
+        )
+        extra = dict(
+            feature_size=32,
+            mask_feature_size=32,
+            hidden_dim=32,
+            encoder_feedforward_dim=64,
+            dim_feedforward=64,
+            encoder_layers=1,
+            decoder_layers=2,
+            num_attention_heads=2,
+            num_queries=8,
+            common_stride=4,
+        )
         processor = {"shortest_edge": 64, "longest_edge": 128}
     else:
-        swin = SwinConfig(embed_dim=96, depths=[2, 2, 6, 2], num_heads=[3, 6, 12, 24],
-                          out_features=["stage1", "stage2", "stage3", "stage4"])
+        swin = SwinConfig(
+            embed_dim=96,
+            depths=[2, 2, 6, 2],
+            num_heads=[3, 6, 12, 24],
+            out_features=["stage1", "stage2", "stage3", "stage4"],
+        )
         extra, processor = {}, {"shortest_edge": 360, "longest_edge": 640}
     config = Mask2FormerConfig(backbone_config=swin.to_dict(), use_pretrained_backbone=False, **labels, **extra)
     Mask2FormerForUniversalSegmentation(config).save_pretrained(folder)

@@ -41,8 +41,15 @@ transformers_logging.disable_progress_bar()  # a progress bar per checkpoint wri
 class EstimatorConfig(PretrainedConfig):
     model_type = "egotrav-traversability"
 
-    def __init__(self, segformer: dict | None = None, adaptor: str = "conv1x1", image_size: int = 512,
-                 backbone: str = "segformer", sam: dict | None = None, **kwargs):
+    def __init__(
+        self,
+        segformer: dict | None = None,
+        adaptor: str = "conv1x1",
+        image_size: int = 512,
+        backbone: str = "segformer",
+        sam: dict | None = None,
+        **kwargs,
+    ):
         super().__init__(**kwargs)
         self.segformer = segformer or SegformerConfig(num_labels=ADE20K_CLASSES).to_dict()
         self.backbone = backbone
@@ -118,37 +125,59 @@ class TraversabilityEstimator(PreTrainedModel):
 
     def forward(self, pixel_values: torch.Tensor) -> torch.Tensor:
         """Normalised images (B x 3 x H x W) to traversability in [0, 1] (B x 1 x H x W)."""
-        upsampled = nn.functional.interpolate(self.traversability_logits(pixel_values), size=pixel_values.shape[-2:],
-                                              mode="bilinear", align_corners=False)
+        upsampled = nn.functional.interpolate(
+            self.traversability_logits(pixel_values), size=pixel_values.shape[-2:], mode="bilinear", align_corners=False
+        )
         return torch.sigmoid(upsampled)
 
 
 def mobilesam_sized(image_size: int) -> dict:
     """A SAM ViT encoder config with MobileSAM's encoder size (5.7 M parameters) for a square input."""
     side = max(64, 16 * round(image_size / 16))
-    return SamVisionConfig(hidden_size=256, num_hidden_layers=6, num_attention_heads=8, mlp_dim=1024,
-                           image_size=side, patch_size=16, output_channels=256, window_size=8,
-                           global_attn_indexes=[1, 3, 5]).to_dict()
+    return SamVisionConfig(
+        hidden_size=256,
+        num_hidden_layers=6,
+        num_attention_heads=8,
+        mlp_dim=1024,
+        image_size=side,
+        patch_size=16,
+        output_channels=256,
+        window_size=8,
+        global_attn_indexes=[1, 3, 5],
+    ).to_dict()
 
 
 def _sam_estimator(init: str, adaptor: str, image_size: int) -> TraversabilityEstimator:
     if init == "scratch":
-        return TraversabilityEstimator(EstimatorConfig(backbone="sam", sam=mobilesam_sized(image_size), adaptor=adaptor,
-                                                       image_size=image_size))
+        return TraversabilityEstimator(
+            EstimatorConfig(backbone="sam", sam=mobilesam_sized(image_size), adaptor=adaptor, image_size=image_size)
+        )
     from transformers import SamModel
 
     # Only the image encoder is used: a checkpoint without SAM's prompt encoder or mask decoder is fine.
-    encoder = weights.load(SamModel, init, "SAM checkpoint for --init",
-                           may_lack=("prompt_encoder.", "mask_decoder.", "shared_image_embedding.")).vision_encoder
-    model = TraversabilityEstimator(EstimatorConfig(backbone="sam", sam=encoder.config.to_dict(), adaptor=adaptor,
-                                                    image_size=image_size))
+    encoder = weights.load(
+        SamModel,
+        init,
+        "SAM checkpoint for --init",
+        may_lack=("prompt_encoder.", "mask_decoder.", "shared_image_embedding."),
+    ).vision_encoder
+    model = TraversabilityEstimator(
+        EstimatorConfig(backbone="sam", sam=encoder.config.to_dict(), adaptor=adaptor, image_size=image_size)
+    )
     model.sam.vision_encoder.load_state_dict(encoder.state_dict())
     return model
 
 
-def create_estimator(init: str = "scratch", adaptor: str = "conv1x1", freeze_backbone: bool = False,
-                     image_size: int = 512, seed: int = 0, dropout: bool = True,
-                     backbone: str = "segformer", decoder_width: int | None = None) -> TraversabilityEstimator:
+def create_estimator(
+    init: str = "scratch",
+    adaptor: str = "conv1x1",
+    freeze_backbone: bool = False,
+    image_size: int = 512,
+    seed: int = 0,
+    dropout: bool = True,
+    backbone: str = "segformer",
+    decoder_width: int | None = None,
+) -> TraversabilityEstimator:
     """A new estimator: random mit-b0 (`scratch`) or a Segformer checkpoint's weights under the adaptor
     (or, with backbone="sam", a SAM ViT encoder). `decoder_width`: the Segformer decode head's hidden size
     (None: a checkpoint's own, mit-b0's 256 from scratch); a checkpoint whose head is another width gives
@@ -158,19 +187,34 @@ def create_estimator(init: str = "scratch", adaptor: str = "conv1x1", freeze_bac
         model = _sam_estimator(init, adaptor, image_size)
         model.backbone.requires_grad_(not freeze_backbone)
         return model
-    off = {} if dropout else {"hidden_dropout_prob": 0.0, "attention_probs_dropout_prob": 0.0,
-                              "classifier_dropout_prob": 0.0, "drop_path_rate": 0.0}
+    off = (
+        {}
+        if dropout
+        else {
+            "hidden_dropout_prob": 0.0,
+            "attention_probs_dropout_prob": 0.0,
+            "classifier_dropout_prob": 0.0,
+            "drop_path_rate": 0.0,
+        }
+    )
     if init == "scratch":
-        segformer = SegformerConfig(num_labels=ADE20K_CLASSES, decoder_hidden_size=decoder_width or 256, **off).to_dict()
+        segformer = SegformerConfig(
+            num_labels=ADE20K_CLASSES, decoder_hidden_size=decoder_width or 256, **off
+        ).to_dict()
         model = TraversabilityEstimator(EstimatorConfig(segformer=segformer, adaptor=adaptor, image_size=image_size))
     else:
         # An encoder-only checkpoint (nvidia/mit-b0) is fine: the decode head is trained here either way.
-        segformer = weights.load(SegformerForSemanticSegmentation, init, "Segformer for --init",
-                                 may_lack=("decode_head.",))
+        segformer = weights.load(
+            SegformerForSemanticSegmentation, init, "Segformer for --init", may_lack=("decode_head.",)
+        )
         width = decoder_width or segformer.config.decoder_hidden_size
-        model = TraversabilityEstimator(EstimatorConfig(
-            segformer={**segformer.config.to_dict(), "decoder_hidden_size": width, **off}, adaptor=adaptor,
-            image_size=image_size))
+        model = TraversabilityEstimator(
+            EstimatorConfig(
+                segformer={**segformer.config.to_dict(), "decoder_hidden_size": width, **off},
+                adaptor=adaptor,
+                image_size=image_size,
+            )
+        )
         if segformer.config.decoder_hidden_size == width:
             model.segformer.load_state_dict(segformer.state_dict())
         else:
@@ -187,8 +231,10 @@ def model_folder(path: Path) -> Path:
     for candidate in (path / "best", path / "last", path):
         if (candidate / "config.json").is_file():
             if candidate.name == "last" and candidate.parent == path:
-                print(f"egotrav: {path} has no best/ checkpoint (no validation ran), so its last/ is used",
-                      file=sys.stderr)
+                print(
+                    f"egotrav: {path} has no best/ checkpoint (no validation ran), so its last/ is used",
+                    file=sys.stderr,
+                )
             return candidate
     raise InputError(f"{path} is neither a training run nor a model folder (no config.json)")
 

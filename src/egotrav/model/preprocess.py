@@ -26,8 +26,9 @@ def resize_shorter(image: np.ndarray, side: int, interpolation: int) -> np.ndarr
     return cv2.resize(image, (max(1, round(width * scale)), max(1, round(height * scale))), interpolation=interpolation)
 
 
-def preprocess(image_bgr: np.ndarray, shorter_side: int, mean=IMAGE_MEAN, std=IMAGE_STD,
-               channels: str = CHANNELS) -> np.ndarray:
+def preprocess(
+    image_bgr: np.ndarray, shorter_side: int, mean=IMAGE_MEAN, std=IMAGE_STD, channels: str = CHANNELS
+) -> np.ndarray:
     """A BGR uint8 frame to the model's input: 3 x H x W float32, resized, reordered and normalised."""
     pixels = cv2.cvtColor(image_bgr, cv2.COLOR_BGR2RGB) if channels == "RGB" else image_bgr
     pixels = resize_shorter(pixels, shorter_side, cv2.INTER_AREA).astype(np.float32) / 255

@@ -48,8 +48,9 @@ def keyframe_rate(timestamps: np.ndarray, per_second: float, min_keyframes: int)
     return per_second if duration <= 0 else max(per_second, min_keyframes / duration)
 
 
-def select_keyframes(frames, out: Path, per_second: float, min_parallax_px: float,
-                     progress: Progress | None = None) -> list[Keyframe]:
+def select_keyframes(
+    frames, out: Path, per_second: float, min_parallax_px: float, progress: Progress | None = None
+) -> list[Keyframe]:
     """Write keyframe images to `out` (PNG, named by frame index) and return them in time order.
 
     A frame is a candidate once 1 / per_second has passed since the last keyframe; it is kept if the
@@ -57,8 +58,13 @@ def select_keyframes(frames, out: Path, per_second: float, min_parallax_px: floa
     saved last as keyframes.json, so a finished selection with the same settings is reused, not redone.
     """
     index_file = out / "keyframes.json"
-    settings = {"source": str(frames.path), "per_second": per_second, "min_parallax_px": min_parallax_px,
-                "frames": int(len(frames.timestamps())), "flow": True}
+    settings = {
+        "source": str(frames.path),
+        "per_second": per_second,
+        "min_parallax_px": min_parallax_px,
+        "frames": int(len(frames.timestamps())),
+        "flow": True,
+    }
     if index_file.is_file():
         saved = json.loads(index_file.read_text())
         saved_keyframes = [Keyframe(**k) for k in saved["keyframes"]]

@@ -77,10 +77,20 @@ class Clip:
     scale: str
 
 
-def run_poses(recording: Recording, out: Path, config: PosesConfig, *, calib: Path | None = None,
-              calib_format: str | None = None, camera_index: int = 0, height: float | None = None,
-              scale: str = "auto", up: np.ndarray | None = None, backend: str = "local",
-              ray_address: str | None = None) -> PosesReport:
+def run_poses(
+    recording: Recording,
+    out: Path,
+    config: PosesConfig,
+    *,
+    calib: Path | None = None,
+    calib_format: str | None = None,
+    camera_index: int = 0,
+    height: float | None = None,
+    scale: str = "auto",
+    up: np.ndarray | None = None,
+    backend: str = "local",
+    ray_address: str | None = None,
+) -> PosesReport:
     """Poses of `recording` into `out`; returns the report also written as poses.json (with its checks).
 
     Keyframes are chosen once for the whole recording; one no longer than `chunk_seconds` is mapped as one
@@ -98,17 +108,23 @@ def run_poses(recording: Recording, out: Path, config: PosesConfig, *, calib: Pa
     frames = recording.frames()
     camera = None
     if calib is not None:
-        camera = check_image_size(read_calibration(calib, calib_format, camera_index).camera, frames.width,
-                                  frames.height, str(calib))
+        camera = check_image_size(
+            read_calibration(calib, calib_format, camera_index).camera, frames.width, frames.height, str(calib)
+        )
     frame_times = frames.timestamps()
     if len(frame_times) < config.min_model_size:
-        raise InputError(f"{recording.path} has {len(frame_times)} frame(s); a reconstruction needs at least "
-                         f"{config.min_model_size} (min_model_size) seen from different places")
+        raise InputError(
+            f"{recording.path} has {len(frame_times)} frame(s); a reconstruction needs at least "
+            f"{config.min_model_size} (min_model_size) seen from different places"
+        )
     rate = keyframe_rate(frame_times, config.keyframes_per_second, config.min_keyframes)
     gopro, imu_unused = _gopro_motion(frames)
     # Refuse before any work when no scale source can come out of it.
-    possible = {"height": height is not None, "imu": gopro is not None or recording.imu_topic is not None,
-                "gps": gopro is not None and gopro.gps is not None and gopro.gps.fix >= 2}
+    possible = {
+        "height": height is not None,
+        "imu": gopro is not None or recording.imu_topic is not None,
+        "gps": gopro is not None and gopro.gps is not None and gopro.gps.fix >= 2,
+    }
     _choose(scale, {source: 1.0 for source, available in possible.items() if available})
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -135,8 +151,17 @@ def chunk_spans(times: np.ndarray, chunk_seconds: float, overlap_seconds: float)
     return [(start + k * step, end if k == count - 1 else start + k * step + chunk_seconds) for k in range(count)]
 
 
-def map_clip(clip: Clip, keyframes: list, rate: float, images: Path, out: Path, config: PosesConfig,
-             seconds_before: dict, started: float, stage: str = "poses") -> PosesReport:
+def map_clip(
+    clip: Clip,
+    keyframes: list,
+    rate: float,
+    images: Path,
+    out: Path,
+    config: PosesConfig,
+    seconds_before: dict,
+    started: float,
+    stage: str = "poses",
+) -> PosesReport:
     """One clip's (or chunk's) keyframes in `images` -> COLMAP -> up -> ground -> scale -> files and checks in
     `out`; returns the report written as out/poses.json."""
     out.mkdir(parents=True, exist_ok=True)
@@ -148,13 +173,19 @@ def map_clip(clip: Clip, keyframes: list, rate: float, images: Path, out: Path, 
     write_orbslam3(out / "camera.yaml", Calibration(sfm.camera), fps=clip.fps)
     write_ply(out / "points.ply", metric.points, sfm.colors)
     checks = evaluate_checks(_measured(clip, sfm, track, motion, gravity, plane, metric, keyframes), config)
-    report = {"recording": clip.recording.clock().model_dump(mode="json", exclude_defaults=True), **gravity,
-              **_clip_numbers(clip, sfm, motion, plane, metric, rate, config), "checks": checks,
-              "seconds": time.perf_counter() - started,
-              "seconds_by_step": {step: round(value, 2) for step, value in {**seconds_before, **seconds}.items()}}
+    report = {
+        "recording": clip.recording.clock().model_dump(mode="json", exclude_defaults=True),
+        **gravity,
+        **_clip_numbers(clip, sfm, motion, plane, metric, rate, config),
+        "checks": checks,
+        "seconds": time.perf_counter() - started,
+        "seconds_by_step": {step: round(value, 2) for step, value in {**seconds_before, **seconds}.items()},
+    }
     if sfm.registered < sfm.total:
-        report["warning"] = (f"only {sfm.registered} of {sfm.total} keyframes registered: the largest model is kept "
-                             "and the trajectory covers its part of the clip")
+        report["warning"] = (
+            f"only {sfm.registered} of {sfm.total} keyframes registered: the largest model is kept "
+            "and the trajectory covers its part of the clip"
+        )
     written = _write_report(report, out, config)
     from egotrav.viz import plot_trajectory
 
@@ -163,8 +194,7 @@ def map_clip(clip: Clip, keyframes: list, rate: float, images: Path, out: Path, 
     return written
 
 
-def _reconstructed(clip: Clip, keyframes: list, rate: float, images: Path, out: Path, config: PosesConfig,
-                   stage: str):
+def _reconstructed(clip: Clip, keyframes: list, rate: float, images: Path, out: Path, config: PosesConfig, stage: str):
     """COLMAP's reconstruction of the keyframes (chosen again, denser, when the first attempt is not
     acceptable), its camera track, the keyframes it ended with, and the seconds of each step."""
 
@@ -181,14 +211,25 @@ def _reconstructed(clip: Clip, keyframes: list, rate: float, images: Path, out: 
         last keyframe: what the mapping then goes on with."""
         nonlocal keyframes
         span = _Span(clip.recording.frames(), keyframes[0].timestamp, keyframes[-1].timestamp)
-        keyframes = select_keyframes(span, out / "keyframes_denser", rate * config.retry_keyframe_factor,
-                                     config.min_parallax_px)
+        keyframes = select_keyframes(
+            span, out / "keyframes_denser", rate * config.retry_keyframe_factor, config.min_parallax_px
+        )
         return out / "keyframes_denser", [k.name for k in keyframes]
 
     retry = config.retry_keyframe_factor > 1 and rate < clip.fps * (1 - 1e-6)  # not every frame a keyframe yet
     with Progress(stage) as progress:
-        sfm = reconstruct(images, [k.name for k in keyframes], out / "colmap", config, clip.width, clip.height,
-                          clip.camera, badness, progress, denser if retry else None)
+        sfm = reconstruct(
+            images,
+            [k.name for k in keyframes],
+            out / "colmap",
+            config,
+            clip.width,
+            clip.height,
+            clip.camera,
+            badness,
+            progress,
+            denser if retry else None,
+        )
     return sfm, as_trajectory(sfm), keyframes, progress.seconds
 
 
@@ -206,11 +247,17 @@ def _levelled(clip: Clip, sfm, track: Trajectory, motion: Motion | None, config:
         up_vector = track_up(track.timestamps, track.poses, config.track_up_prior_weight, config.track_up_span_s)
         gravity["gravity_source"] = "the camera track (level motion, the images' up), refined by the ground plane"
     try:
-        plane = fit_ground_plane(sfm.points[sfm.ground_candidate], cameras, up_vector, config.ground_inlier_fraction,
-                                 config.max_ground_tilt_deg)
+        plane = fit_ground_plane(
+            sfm.points[sfm.ground_candidate],
+            cameras,
+            up_vector,
+            config.ground_inlier_fraction,
+            config.max_ground_tilt_deg,
+        )
     except InputError as error:
-        raise InputError(f"{error} within {config.max_ground_tilt_deg} degrees of the up direction "
-                         f"({gravity['gravity_source']})") from None
+        raise InputError(
+            f"{error} within {config.max_ground_tilt_deg} degrees of the up direction ({gravity['gravity_source']})"
+        ) from None
     gravity["gravity_vs_ground_deg"] = float(np.degrees(np.arccos(np.clip(plane.normal @ up_vector, -1, 1))))
     if clip.up is None and motion is None:
         up_vector = plane.normal  # the track gave the direction; the ground's many points make it precise
@@ -255,10 +302,17 @@ def _metric(clip: Clip, sfm, track: Trajectory, motion: Motion | None, up_vector
     chosen = _choose(clip.scale, estimates)
     factor = estimates[chosen]
     heights = plane.height(cameras)
-    trajectory = Trajectory(track.timestamps, make_pose(rotations, factor * positions), np.array([0.0, 0.0, 1.0]),
-                            "egotrav poses")
-    return _Metric(estimates, chosen, heights, factor * float(np.median(heights)), trajectory,
-                   factor * (sfm.points @ to_up.T - origin))
+    trajectory = Trajectory(
+        track.timestamps, make_pose(rotations, factor * positions), np.array([0.0, 0.0, 1.0]), "egotrav poses"
+    )
+    return _Metric(
+        estimates,
+        chosen,
+        heights,
+        factor * float(np.median(heights)),
+        trajectory,
+        factor * (sfm.points @ to_up.T - origin),
+    )
 
 
 def _footsteps_height(clip: Clip, metric: _Metric) -> float:
@@ -267,13 +321,16 @@ def _footsteps_height(clip: Clip, metric: _Metric) -> float:
     return given if metric.chosen == "height" and given is not None else metric.camera_height
 
 
-def _measured(clip: Clip, sfm, track: Trajectory, motion: Motion | None, gravity: dict, plane, metric: _Metric,
-              keyframes: list) -> dict:
+def _measured(
+    clip: Clip, sfm, track: Trajectory, motion: Motion | None, gravity: dict, plane, metric: _Metric, keyframes: list
+) -> dict:
     """The numbers the self-checks judge (see evaluate_checks)."""
     values = list(metric.estimates.values())
     return {
-        "registered_fraction": sfm.registered / sfm.total, "reprojection_error": sfm.reprojection_error,
-        "gravity_spread": gravity["gravity_spread_deg"], "ground_vs_up": gravity["gravity_vs_ground_deg"],
+        "registered_fraction": sfm.registered / sfm.total,
+        "reprojection_error": sfm.reprojection_error,
+        "gravity_spread": gravity["gravity_spread_deg"],
+        "ground_vs_up": gravity["gravity_vs_ground_deg"],
         "camera_height": _footsteps_height(clip, metric),
         "scale_sources": max(values) / min(values) - 1 if len(values) > 1 else None,
         "track_level": track_slope_deg(track.positions, metric.heights),
@@ -285,12 +342,16 @@ def _measured(clip: Clip, sfm, track: Trajectory, motion: Motion | None, gravity
     }
 
 
-def _clip_numbers(clip: Clip, sfm, motion: Motion | None, plane, metric: _Metric, rate: float,
-                  config: PosesConfig) -> dict:
+def _clip_numbers(
+    clip: Clip, sfm, motion: Motion | None, plane, metric: _Metric, rate: float, config: PosesConfig
+) -> dict:
     """poses.json's entries for scale, height, path, mapping and camera of one mapped clip."""
     values, factor, path_length = list(metric.estimates.values()), metric.factor, metric.path_length
-    refined = {} if sfm.refinement is None else {"focal_change": sfm.refinement.focal_change,
-                                                 "refinement_gain": sfm.refinement.error_gain}
+    refined = (
+        {}
+        if sfm.refinement is None
+        else {"focal_change": sfm.refinement.focal_change, "refinement_gain": sfm.refinement.error_gain}
+    )
     return {
         "scale_source": metric.chosen,
         "scale_m_per_unit": factor,
@@ -306,15 +367,23 @@ def _clip_numbers(clip: Clip, sfm, motion: Motion | None, plane, metric: _Metric
         "mapper": sfm.mapper,
         "mapper_reason": sfm.mapper_reason,
         "mapping_attempts": sfm.attempts,
-        "keyframe_retry": None if sfm.keyframe_retry is None else {
-            "reason": sfm.keyframe_retry, "keyframes_per_second": rate * config.retry_keyframe_factor},
+        "keyframe_retry": None
+        if sfm.keyframe_retry is None
+        else {"reason": sfm.keyframe_retry, "keyframes_per_second": rate * config.retry_keyframe_factor},
         "keyframes_per_second": rate,
         "registered_keyframes": sfm.registered,
         "total_keyframes": sfm.total,
         "imu": "unused: " + clip.imu_unused if clip.imu_unused else ("none" if motion is None else motion.source),
-        "camera": {"model": sfm.camera.model, "fx": sfm.camera.fx, "fy": sfm.camera.fy, "cx": sfm.camera.cx,
-                   "cy": sfm.camera.cy, "distortion": list(sfm.camera.distortion), "estimated": clip.camera is None,
-                   **refined},
+        "camera": {
+            "model": sfm.camera.model,
+            "fx": sfm.camera.fx,
+            "fy": sfm.camera.fy,
+            "cx": sfm.camera.cx,
+            "cy": sfm.camera.cy,
+            "distortion": list(sfm.camera.distortion),
+            "estimated": clip.camera is None,
+            **refined,
+        },
         "points": int(len(metric.points)),
         "ground_inliers": plane.inliers,
         "ground_candidates": int(sfm.ground_candidate.sum()),
@@ -323,17 +392,27 @@ def _clip_numbers(clip: Clip, sfm, motion: Motion | None, plane, metric: _Metric
 
 def _write_report(report: dict, out: Path, config: PosesConfig) -> PosesReport:
     """poses.json (with the sentence naming the failed checks) and the config beside it."""
-    report["failed_checks"] = failed_sentence(report["checks"], out, "results written; footsteps and annotate "
-                                                                     "refuse them unless given --accept-failed-checks")
+    report["failed_checks"] = failed_sentence(
+        report["checks"], out, "results written; footsteps and annotate refuse them unless given --accept-failed-checks"
+    )
     written = PosesReport.model_validate(report)
     written.write(out)
     dump_config(config, out / "poses.config.yaml")
     return written
 
 
-def map_chunks(clip: Clip, keyframes: list, rate: float, spans: list[tuple[float, float]], out: Path,
-               config: PosesConfig, seconds_before: dict, started: float, backend: str = "local",
-               ray_address: str | None = None) -> PosesReport:
+def map_chunks(
+    clip: Clip,
+    keyframes: list,
+    rate: float,
+    spans: list[tuple[float, float]],
+    out: Path,
+    config: PosesConfig,
+    seconds_before: dict,
+    started: float,
+    backend: str = "local",
+    ray_address: str | None = None,
+) -> PosesReport:
     """A long recording chunk by chunk: each span's keyframes mapped on their own into chunks/NNN/ (a poses
     folder of its own: COLMAP database, scale sources, checks), so memory is that of one chunk; then one
     trajectory.tum with each chunk chained onto the one before by the similarity (Umeyama) fitted on the
@@ -383,8 +462,16 @@ def map_chunks(clip: Clip, keyframes: list, rate: float, spans: list[tuple[float
     return written
 
 
-def _mapped_chunks(clip: Clip, keyframes: list, rate: float, spans: list[tuple[float, float]], out: Path,
-                   config: PosesConfig, backend: str, ray_address: str | None) -> list[PosesReport]:
+def _mapped_chunks(
+    clip: Clip,
+    keyframes: list,
+    rate: float,
+    spans: list[tuple[float, float]],
+    out: Path,
+    config: PosesConfig,
+    backend: str,
+    ray_address: str | None,
+) -> list[PosesReport]:
     """Each span's report, mapped in this process or as Ray tasks; without a calibration the lens is estimated
     on the first chunk, then held fixed (estimated in each, three 6 s chunks of the bundled walk's copy gave
     focal lengths of 284, 287 and 300 px; the whole clip: 287)."""
@@ -413,38 +500,58 @@ def _merged(tracks: list[Trajectory], chain: list, spans: list[tuple[float, floa
         poses[:, :3, :3] = rotation @ poses[:, :3, :3]
         poses[:, :3, 3] = scale * poses[:, :3, 3] @ rotation.T + shift
         parts.append((track.timestamps[own], poses))
-    merged = Trajectory(np.concatenate([t for t, _ in parts]), np.concatenate([p for _, p in parts]),
-                        np.array([0.0, 0.0, 1.0]), "egotrav poses (chunks)")
+    merged = Trajectory(
+        np.concatenate([t for t, _ in parts]),
+        np.concatenate([p for _, p in parts]),
+        np.array([0.0, 0.0, 1.0]),
+        "egotrav poses (chunks)",
+    )
     write_tum(out / "trajectory.tum", merged)
     # The chunks' points (write_ply's own ASCII rows under its 10 header lines) in the merged world, to look at.
-    clouds = [np.loadtxt(out / _chunk_folder(index) / "points.ply", skiprows=10, ndmin=2).reshape(-1, 6)
-              for index in range(len(spans))]
-    write_ply(out / "points.ply", np.concatenate([s * c[:, :3] @ r.T + t for c, (s, r, t) in zip(clouds, chain, strict=True)]),
-              np.concatenate([c[:, 3:] for c in clouds]).astype(np.uint8))
+    clouds = [
+        np.loadtxt(out / _chunk_folder(index) / "points.ply", skiprows=10, ndmin=2).reshape(-1, 6)
+        for index in range(len(spans))
+    ]
+    write_ply(
+        out / "points.ply",
+        np.concatenate([s * c[:, :3] @ r.T + t for c, (s, r, t) in zip(clouds, chain, strict=True)]),
+        np.concatenate([c[:, 3:] for c in clouds]).astype(np.uint8),
+    )
     shutil.copyfile(out / _chunk_folder(0) / "camera.yaml", out / "camera.yaml")
     return merged
 
 
 def _chunk_entry(index: int, span: tuple[float, float], r: PosesReport) -> dict:
     """A chunk's entry in the chunked recording's poses.json."""
-    return {"folder": _chunk_folder(index), "span_s": [round(span[0], 6), round(span[1], 6)],
-            "keyframes": r.total_keyframes, "registered_keyframes": r.registered_keyframes,
-            "mapper": r.mapper, "keyframe_retry": r.keyframe_retry,
-            "scale_source": r.scale_source, "scale_m_per_unit": r.scale_m_per_unit,
-            "camera_height_m": r.camera_height_m, "path_length_m": r.path_length_m,
-            "seconds": r.seconds, "failed_checks": r.failed_checks,
-            "checks": {name: check.model_dump() for name, check in r.checks.items()}}
+    return {
+        "folder": _chunk_folder(index),
+        "span_s": [round(span[0], 6), round(span[1], 6)],
+        "keyframes": r.total_keyframes,
+        "registered_keyframes": r.registered_keyframes,
+        "mapper": r.mapper,
+        "keyframe_retry": r.keyframe_retry,
+        "scale_source": r.scale_source,
+        "scale_m_per_unit": r.scale_m_per_unit,
+        "camera_height_m": r.camera_height_m,
+        "path_length_m": r.path_length_m,
+        "seconds": r.seconds,
+        "failed_checks": r.failed_checks,
+        "checks": {name: check.model_dump() for name, check in r.checks.items()},
+    }
 
 
-def _chunks_checks(reports: list[PosesReport], junctions: list[dict], chain: list,
-                   config: PosesConfig) -> dict[str, Check]:
+def _chunks_checks(
+    reports: list[PosesReport], junctions: list[dict], chain: list, config: PosesConfig
+) -> dict[str, Check]:
     """Every chunk's checks, each junction's residual, and the scales' agreement along the track."""
     checks = {f"chunk {index:03d} {name}": check for index, r in enumerate(reports) for name, check in r.checks.items()}
     for junction in junctions:
         value = junction["residual_fraction"]
         checks["junction " + "-".join(f"{k:03d}" for k in junction["chunks"])] = Check(
-            value=round(value, 4), limit=f"<= {config.max_junction_residual} of the shared path",
-            passed=bool(value <= config.max_junction_residual))
+            value=round(value, 4),
+            limit=f"<= {config.max_junction_residual} of the shared path",
+            passed=bool(value <= config.max_junction_residual),
+        )
     checks["scale_along_track"] = scale_along_track(chain, config.scale_tolerance)
     return checks
 
@@ -473,23 +580,41 @@ def scale_along_track(chain: list[tuple[float, np.ndarray, np.ndarray]], toleran
 ChunkJob = tuple[Clip, list, float, Path, int, int, PosesConfig]
 
 
-def map_chunk(clip: Clip, keyframes: list, rate: float, out: Path, index: int, count: int,
-              config: PosesConfig) -> PosesReport:
+def map_chunk(
+    clip: Clip, keyframes: list, rate: float, out: Path, index: int, count: int, config: PosesConfig
+) -> PosesReport:
     """One chunk's report: read back when its folder holds a finished mapping of the same keyframes with the
     same settings (a resumed run never maps a chunk twice), else mapped into chunks/NNN/ by map_clip."""
     folder = out / _chunk_folder(index)
-    settings = json.loads(json.dumps({  # as read back: tuples become lists
-        "keyframes": [k.name for k in keyframes], "config": config.model_dump(mode="json"),
-        "camera": None if clip.camera is None else dataclasses.asdict(clip.camera),
-        "up": None if clip.up is None else [float(v) for v in clip.up], "height": clip.camera_height,
-        "scale": clip.scale, "recording": str(clip.recording.path.resolve())}))
+    settings = json.loads(
+        json.dumps(
+            {  # as read back: tuples become lists
+                "keyframes": [k.name for k in keyframes],
+                "config": config.model_dump(mode="json"),
+                "camera": None if clip.camera is None else dataclasses.asdict(clip.camera),
+                "up": None if clip.up is None else [float(v) for v in clip.up],
+                "height": clip.camera_height,
+                "scale": clip.scale,
+                "recording": str(clip.recording.path.resolve()),
+            }
+        )
+    )
     done = folder / "chunk.json"
     if done.is_file() and (folder / REPORT).is_file() and json.loads(done.read_text()) == settings:
         return PosesReport.read(folder)
     done.unlink(missing_ok=True)
     try:
-        report = map_clip(clip, keyframes, rate, out / "keyframes", folder, config, {}, time.perf_counter(),
-                          f"poses chunk {index + 1} of {count}")
+        report = map_clip(
+            clip,
+            keyframes,
+            rate,
+            out / "keyframes",
+            folder,
+            config,
+            {},
+            time.perf_counter(),
+            f"poses chunk {index + 1} of {count}",
+        )
     except InputError as error:
         span = f"{keyframes[0].timestamp:.1f} to {keyframes[-1].timestamp:.1f} s" if keyframes else "no keyframes"
         raise InputError(f"chunk {index:03d} ({span}): {error}") from None
@@ -550,19 +675,26 @@ def _junction(previous: Trajectory, current: Trajectory, index: int) -> tuple[tu
     the shared keyframes span, and the scale ratio: how far the two chunks' metric scales disagree)."""
     _, here, there = np.intersect1d(previous.timestamps, current.timestamps, return_indices=True)
     if len(here) < 3:
-        raise InputError(f"chunks {index - 1:03d} and {index:03d} share {len(here)} registered keyframes, and "
-                         "chaining them needs at least 3: give a longer poses.chunk_overlap_seconds")
+        raise InputError(
+            f"chunks {index - 1:03d} and {index:03d} share {len(here)} registered keyframes, and "
+            "chaining them needs at least 3: give a longer poses.chunk_overlap_seconds"
+        )
     target, source = previous.positions[here], current.positions[there]
     scale, rotation, shift = similarity(source, target)
     residual = float(np.sqrt(np.mean(np.sum((scale * source @ rotation.T + shift - target) ** 2, axis=1))))
     span = float(np.sum(np.linalg.norm(np.diff(target, axis=0), axis=1)))
-    return (scale, rotation, shift), {"chunks": [index - 1, index], "shared_keyframes": int(len(here)),
-                                      "residual_m": residual, "residual_fraction": residual / max(span, 1e-12),
-                                      "scale_ratio": scale}
+    return (scale, rotation, shift), {
+        "chunks": [index - 1, index],
+        "shared_keyframes": int(len(here)),
+        "residual_m": residual,
+        "residual_fraction": residual / max(span, 1e-12),
+        "scale_ratio": scale,
+    }
 
 
-def _badness(result, track: Trajectory, up: np.ndarray | None, gravity: Motion | None, keyframes,
-             config: PosesConfig) -> float:
+def _badness(
+    result, track: Trajectory, up: np.ndarray | None, gravity: Motion | None, keyframes, config: PosesConfig
+) -> float:
     """What the checks that judge a reconstruction's shape would say of it, in units of their limits: the
     gravity spread (with gravity data), and against the ground found within max_ground_tilt_deg of up (the
     given one, gravity's, or the track's) the cameras' slope, the ground's support and the step consistency.
@@ -575,14 +707,22 @@ def _badness(result, track: Trajectory, up: np.ndarray | None, gravity: Motion |
     try:
         if up is None:
             up = track_up(track.timestamps, track.poses, config.track_up_prior_weight, config.track_up_span_s)
-        plane = fit_ground_plane(result.points[result.ground_candidate], cameras, up, config.ground_inlier_fraction,
-                                 config.max_ground_tilt_deg)
+        plane = fit_ground_plane(
+            result.points[result.ground_candidate],
+            cameras,
+            up,
+            config.ground_inlier_fraction,
+            config.max_ground_tilt_deg,
+        )
     except InputError:
         return math.inf
     support = plane.inliers / max(1, int(result.ground_candidate.sum()))
     steps = _step_consistency(result.names, cameras, keyframes)
-    scores += [track_slope_deg(cameras, plane.height(cameras)) / config.max_track_slope_deg,
-               config.min_ground_support / max(support, 1e-9), (steps or 0.0) / config.max_step_ratio]
+    scores += [
+        track_slope_deg(cameras, plane.height(cameras)) / config.max_track_slope_deg,
+        config.min_ground_support / max(support, 1e-9),
+        (steps or 0.0) / config.max_step_ratio,
+    ]
     return max(scores)
 
 
@@ -591,9 +731,11 @@ def _step_consistency(names: list[str], cameras: np.ndarray, keyframes) -> float
     median step per pixel: a step the images do not show (a broken reconstruction) stands out by far."""
     flow = {k.name: k.flow_px for k in keyframes}
     order = {k.name: i for i, k in enumerate(keyframes)}
-    ratios = [float(np.linalg.norm(cameras[i + 1] - cameras[i])) / flow[b]
-              for i, (a, b) in enumerate(zip(names[:-1], names[1:], strict=False))
-              if order[b] == order[a] + 1 and flow[b] and flow[b] > 0]
+    ratios = [
+        float(np.linalg.norm(cameras[i + 1] - cameras[i])) / flow[b]
+        for i, (a, b) in enumerate(zip(names[:-1], names[1:], strict=False))
+        if order[b] == order[a] + 1 and flow[b] and flow[b] > 0
+    ]
     if len(ratios) < 3:
         return None
     return float(max(ratios) / np.median(ratios))
@@ -635,22 +777,32 @@ def _bag_motion(recording: Recording, track: Trajectory) -> Motion | None:
         (rotation, residual), axes = camera_from_imu(track.timestamps, track.poses, raw), "from its gyroscope"
     imu = ImuSamples(raw.t, raw.accel @ rotation.T, raw.gyro @ rotation.T)
     gravity_t, gravity = gravity_from_accelerometer(imu)
-    return Motion(imu, gravity_t, gravity, f"{recording.imu_topic} accelerometer (averaged; axes {axes})",
-                  rotation_residual_deg=residual)
+    return Motion(
+        imu,
+        gravity_t,
+        gravity,
+        f"{recording.imu_topic} accelerometer (averaged; axes {axes})",
+        rotation_residual_deg=residual,
+    )
 
 
 def _choose(requested: str, estimates: dict) -> str:
     if requested != "auto":
         if requested not in estimates:
-            needs = {"height": "--height H", "imu": "IMU data (a GoPro video, or a bag with --imu-topic)",
-                     "gps": "a video with a GPS fix"}
+            needs = {
+                "height": "--height H",
+                "imu": "IMU data (a GoPro video, or a bag with --imu-topic)",
+                "gps": "a video with a GPS fix",
+            }
             raise InputError(f"--scale {requested} needs {needs[requested]}")
         return requested
     for source in ("imu", "gps", "height"):
         if source in estimates:
             return source
-    raise InputError("no metric scale available: pass --height H (the camera's height above the ground) "
-                     "or use a recording with IMU or GPS data")
+    raise InputError(
+        "no metric scale available: pass --height H (the camera's height above the ground) "
+        "or use a recording with IMU or GPS data"
+    )
 
 
 def _gps_length(gps: GpsTrack | None, times: np.ndarray) -> float | None:

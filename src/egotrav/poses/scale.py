@@ -63,8 +63,9 @@ def track_slope_deg(positions: np.ndarray, heights: np.ndarray) -> float:
     return float(np.degrees(np.arctan(abs(slope))))
 
 
-def camera_from_imu(times: np.ndarray, world_from_camera: np.ndarray, imu: ImuSamples, span_s: float = 1.0,
-                    min_turn_deg: float = 2.0) -> tuple[np.ndarray, float]:
+def camera_from_imu(
+    times: np.ndarray, world_from_camera: np.ndarray, imu: ImuSamples, span_s: float = 1.0, min_turn_deg: float = 2.0
+) -> tuple[np.ndarray, float]:
     """The rotation taking an IMU's axes to the camera's, from its gyroscope against the video's turning, and
     the mean angle (degrees) per interval that it leaves unexplained.
 
@@ -76,16 +77,19 @@ def camera_from_imu(times: np.ndarray, world_from_camera: np.ndarray, imu: ImuSa
     vision, inertial = turn_pairs(times, world_from_camera, imu, span_s)
     second_axis = np.degrees(np.linalg.svd(vision, compute_uv=False)[1]) / np.sqrt(len(vision))
     if second_axis < min_turn_deg:
-        raise InputError(f"the recording turns too little ({second_axis:.1f} degrees rms about its second axis) to "
-                         "find how its IMU is mounted from the gyroscope: give the bag a /tf_static linking the IMU's "
-                         "frame to the camera's")
+        raise InputError(
+            f"the recording turns too little ({second_axis:.1f} degrees rms about its second axis) to "
+            "find how its IMU is mounted from the gyroscope: give the bag a /tf_static linking the IMU's "
+            "frame to the camera's"
+        )
     u, _, vt = np.linalg.svd(vision.T @ inertial)
     rotation = u @ np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))]) @ vt
     return rotation, rotation_residual_deg(vision, inertial, rotation)
 
 
-def turn_pairs(times: np.ndarray, world_from_camera: np.ndarray, imu: ImuSamples,
-               span_s: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+def turn_pairs(
+    times: np.ndarray, world_from_camera: np.ndarray, imu: ImuSamples, span_s: float = 1.0
+) -> tuple[np.ndarray, np.ndarray]:
     """Rotation vectors of the camera's turn (in its own axes) and of the gyroscope's (in the IMU's) over each
     interval of about `span_s` seconds between keyframes: N x 3 each."""
     vision, inertial = [], []
@@ -136,8 +140,9 @@ def similarity(source: np.ndarray, target: np.ndarray) -> tuple[float, np.ndarra
     return scale, rotation, mean_t - scale * rotation @ mean_s
 
 
-def scale_from_gps(times: np.ndarray, positions: np.ndarray, gps_t: np.ndarray, lat: np.ndarray,
-                   lon: np.ndarray) -> float:
+def scale_from_gps(
+    times: np.ndarray, positions: np.ndarray, gps_t: np.ndarray, lat: np.ndarray, lon: np.ndarray
+) -> float:
     """Metres per unit from the horizontal shape of the path (positions in a z-up world) against GPS."""
     inside = (times >= gps_t[0]) & (times <= gps_t[-1])
     if inside.sum() < 3:
@@ -189,14 +194,14 @@ def scale_from_imu(times: np.ndarray, world_from_camera: np.ndarray, imu: ImuSam
         # Position equation.
         block = np.zeros((3, unknowns))
         block[:, 0] = positions[k + 1] - positions[k]
-        block[:, 1 + 3 * k:4 + 3 * k] = -dt * np.eye(3)
+        block[:, 1 + 3 * k : 4 + 3 * k] = -dt * np.eye(3)
         block[:, -3:] = rot_double  # + double integral of R b moves to the left
         rows.append(block)
         rhs.append(0.5 * gravity * dt**2 + double)
         # Velocity equation.
         block = np.zeros((3, unknowns))
-        block[:, 1 + 3 * (k + 1):4 + 3 * (k + 1)] = np.eye(3)
-        block[:, 1 + 3 * k:4 + 3 * k] = -np.eye(3)
+        block[:, 1 + 3 * (k + 1) : 4 + 3 * (k + 1)] = np.eye(3)
+        block[:, 1 + 3 * k : 4 + 3 * k] = -np.eye(3)
         block[:, -3:] = rot_single
         rows.append(block)
         rhs.append(gravity * dt + single)

@@ -92,9 +92,13 @@ def prior_camera(model: str, width: int, height: int, focal_fraction: float) -> 
     """Starting parameters for an estimated camera: focal from the prior, centred, no distortion."""
     f, cx, cy = focal_fraction * width, width / 2, height / 2
     params = {
-        "SIMPLE_PINHOLE": (f, cx, cy), "PINHOLE": (f, f, cx, cy), "SIMPLE_RADIAL": (f, cx, cy, 0.0),
-        "RADIAL": (f, cx, cy, 0.0, 0.0), "OPENCV": (f, f, cx, cy, 0.0, 0.0, 0.0, 0.0),
-        "SIMPLE_RADIAL_FISHEYE": (f, cx, cy, 0.0), "RADIAL_FISHEYE": (f, cx, cy, 0.0, 0.0),
+        "SIMPLE_PINHOLE": (f, cx, cy),
+        "PINHOLE": (f, f, cx, cy),
+        "SIMPLE_RADIAL": (f, cx, cy, 0.0),
+        "RADIAL": (f, cx, cy, 0.0, 0.0),
+        "OPENCV": (f, f, cx, cy, 0.0, 0.0, 0.0, 0.0),
+        "SIMPLE_RADIAL_FISHEYE": (f, cx, cy, 0.0),
+        "RADIAL_FISHEYE": (f, cx, cy, 0.0, 0.0),
         "OPENCV_FISHEYE": (f, f, cx, cy, 0.0, 0.0, 0.0, 0.0),
     }
     if model not in params:
@@ -125,9 +129,18 @@ def egotrav_camera(camera: pycolmap.Camera) -> CameraModel:
     return CameraModel(fx, fy, cx, cy, "kannala_brandt", tuple(k[:4]), width=width, height=height)
 
 
-def reconstruct(images: Path, names: list[str], work: Path, config: PosesConfig, width: int, height: int,
-                calibration: CameraModel | None, badness: Callable[[SfmResult], float] | None,
-                progress: Progress, denser: Callable[[], tuple[Path, list[str]]] | None = None) -> SfmResult:
+def reconstruct(
+    images: Path,
+    names: list[str],
+    work: Path,
+    config: PosesConfig,
+    width: int,
+    height: int,
+    calibration: CameraModel | None,
+    badness: Callable[[SfmResult], float] | None,
+    progress: Progress,
+    denser: Callable[[], tuple[Path, list[str]]] | None = None,
+) -> SfmResult:
     """Run COLMAP on the keyframe images; with `calibration` the intrinsics stay fixed throughout.
 
     A reconstruction is acceptable when it registers `min_registered_fraction` of the keyframes and its
@@ -141,8 +154,10 @@ def reconstruct(images: Path, names: list[str], work: Path, config: PosesConfig,
     mapper made it, why, and what the denser retry found. COLMAP's log goes to work/colmap.log.
     """
     if len(names) < config.min_model_size:
-        raise InputError(f"only {len(names)} keyframes: a reconstruction needs at least {config.min_model_size} "
-                         "(the clip is too short or the camera does not move)")
+        raise InputError(
+            f"only {len(names)} keyframes: a reconstruction needs at least {config.min_model_size} "
+            "(the clip is too short or the camera does not move)"
+        )
     if work.exists():
         shutil.rmtree(work)
     work.mkdir(parents=True)
@@ -155,8 +170,9 @@ def reconstruct(images: Path, names: list[str], work: Path, config: PosesConfig,
             before = _counts(tried, judge, len(names))
             images, names = denser()
             retry = f"{before}; retried on {len(names)} denser keyframes"
-            judge, tried = _mappings(images, names, work / "denser", config, (width, height), calibration, badness,
-                                     progress, first)
+            judge, tried = _mappings(
+                images, names, work / "denser", config, (width, height), calibration, badness, progress, first
+            )
         if config.mapper == "auto" and not judge.acceptable(tried["incremental"]):
             progress.phase("COLMAP global mapping")
             tried["global"] = _global(images, work / "denser" if retry else work, config, calibration, len(names))
@@ -167,22 +183,39 @@ def _best(tried: dict, judge, keyframes: int, config: PosesConfig, retry: str | 
     """The best of the mappers' reconstructions (`tried`: None for one that failed), saying which and why."""
     done = {name: result for name, result in tried.items() if result is not None}
     if not done:
-        raise InputError(f"COLMAP could not reconstruct the {keyframes} keyframes with the "
-                         f"{' or the '.join(tried)} mapper (too little motion or texture, or too dark)"
-                         + (f" ({retry})" if retry else ""))
+        raise InputError(
+            f"COLMAP could not reconstruct the {keyframes} keyframes with the "
+            f"{' or the '.join(tried)} mapper (too little motion or texture, or too dark)"
+            + (f" ({retry})" if retry else "")
+        )
     name = max(done, key=lambda n: judge.key(done[n]))
     if len(tried) == 1:
-        why = f"the {name} mapper was asked for" if config.mapper == name else "the incremental reconstruction was acceptable"
+        why = (
+            f"the {name} mapper was asked for"
+            if config.mapper == name
+            else "the incremental reconstruction was acceptable"
+        )
     else:
         why = "the incremental reconstruction was not acceptable, so the global mapper ran too"
-    return dataclasses.replace(done[name], mapper=name, keyframe_retry=retry,
-                               mapper_reason=f"{why} (registered and disagreement in units of its limit: "
-                                             f"{_counts(tried, judge, keyframes)})")
+    return dataclasses.replace(
+        done[name],
+        mapper=name,
+        keyframe_retry=retry,
+        mapper_reason=f"{why} (registered and disagreement in units of its limit: {_counts(tried, judge, keyframes)})",
+    )
 
 
-def _mappings(images: Path, names: list[str], work: Path, config: PosesConfig, size: tuple[int, int],
-              calibration: CameraModel | None, badness: Callable[[SfmResult], float] | None, progress: Progress,
-              mapper: str) -> tuple[_Judge, dict[str, SfmResult | None]]:
+def _mappings(
+    images: Path,
+    names: list[str],
+    work: Path,
+    config: PosesConfig,
+    size: tuple[int, int],
+    calibration: CameraModel | None,
+    badness: Callable[[SfmResult], float] | None,
+    progress: Progress,
+    mapper: str,
+) -> tuple[_Judge, dict[str, SfmResult | None]]:
     """Features, matches and `mapper` ("incremental" or "global") on one set of keyframes, in `work`."""
     work.mkdir(parents=True, exist_ok=True)
     judge = _Judge(math.ceil(config.min_registered_fraction * len(names)), badness)
@@ -199,8 +232,10 @@ def _mappings(images: Path, names: list[str], work: Path, config: PosesConfig, s
 
 
 def _counts(tried: dict[str, SfmResult | None], judge: _Judge, total: int) -> str:
-    return "; ".join(f"{n} {r.registered if r else 0}/{total}, disagreement "
-                     f"{'-' if r is None else f'{judge.badness(r):.2f}'}" for n, r in tried.items())
+    return "; ".join(
+        f"{n} {r.registered if r else 0}/{total}, disagreement {'-' if r is None else f'{judge.badness(r):.2f}'}"
+        for n, r in tried.items()
+    )
 
 
 class _Judge:
@@ -223,8 +258,15 @@ class _Judge:
         return self.acceptable(result), result.registered, -self.badness(result)
 
 
-def _features(images: Path, names: list[str], database: Path, config: PosesConfig, width: int, height: int,
-              calibration: CameraModel | None) -> None:
+def _features(
+    images: Path,
+    names: list[str],
+    database: Path,
+    config: PosesConfig,
+    width: int,
+    height: int,
+    calibration: CameraModel | None,
+) -> None:
     reader = pycolmap.ImageReaderOptions()
     if calibration is not None:
         reader.camera_model, reader.camera_params = colmap_camera(calibration)
@@ -233,8 +275,15 @@ def _features(images: Path, names: list[str], database: Path, config: PosesConfi
         reader.camera_params = prior_camera(config.camera_model, width, height, config.focal_prior)
     extraction = pycolmap.FeatureExtractionOptions()
     extraction.use_gpu, extraction.num_threads = False, -1
-    pycolmap.extract_features(database, images, image_names=names, camera_mode=pycolmap.CameraMode.SINGLE,
-                              reader_options=reader, extraction_options=extraction, device=pycolmap.Device.cpu)
+    pycolmap.extract_features(
+        database,
+        images,
+        image_names=names,
+        camera_mode=pycolmap.CameraMode.SINGLE,
+        reader_options=reader,
+        extraction_options=extraction,
+        device=pycolmap.Device.cpu,
+    )
     _number_images_by_name(database)
 
 
@@ -253,8 +302,10 @@ def _number_images_by_name(database: Path) -> None:
         shift = max(ids, default=0) + 1  # out of the way first, so no two rows share an id mid-way
         for table in ("images", "keypoints", "descriptors"):
             db.execute(f"UPDATE {table} SET image_id = image_id + ?", (shift,))
-            db.executemany(f"UPDATE {table} SET image_id = ? WHERE image_id = ?",
-                           [(new, old + shift) for old, new in new_id.items()])
+            db.executemany(
+                f"UPDATE {table} SET image_id = ? WHERE image_id = ?",
+                [(new, old + shift) for old, new in new_id.items()],
+            )
 
 
 def _matches(database: Path, config: PosesConfig) -> None:
@@ -266,12 +317,24 @@ def _matches(database: Path, config: PosesConfig) -> None:
     # it from the clock, and the inliers (and everything after them) then differ from run to run.
     verification = pycolmap.TwoViewGeometryOptions()
     verification.ransac.random_seed = 0
-    pycolmap.match_sequential(database, matching_options=matching, pairing_options=pairing,
-                              verification_options=verification, device=pycolmap.Device.cpu)
+    pycolmap.match_sequential(
+        database,
+        matching_options=matching,
+        pairing_options=pairing,
+        verification_options=verification,
+        device=pycolmap.Device.cpu,
+    )
 
 
-def _incremental(images: Path, work: Path, config: PosesConfig, calibration: CameraModel | None, total: int,
-                 judge: _Judge, progress: Progress) -> SfmResult | None:
+def _incremental(
+    images: Path,
+    work: Path,
+    config: PosesConfig,
+    calibration: CameraModel | None,
+    total: int,
+    judge: _Judge,
+    progress: Progress,
+) -> SfmResult | None:
     """Seeded incremental mappings, retried with the next seed while not acceptable: the best of them."""
     best: SfmResult | None = None
     for seed in range(config.mapping_attempts):
@@ -284,8 +347,13 @@ def _incremental(images: Path, work: Path, config: PosesConfig, calibration: Cam
         output = work / f"incremental_{seed}"
         output.mkdir()
         registered = itertools.count(3)  # the initial pair registers two images before the first callback
-        models = pycolmap.incremental_mapping(work / "database.db", images, output, mapping,
-                                              next_image_callback=lambda counter=registered: progress.update(next(counter)))
+        models = pycolmap.incremental_mapping(
+            work / "database.db",
+            images,
+            output,
+            mapping,
+            next_image_callback=lambda counter=registered: progress.update(next(counter)),
+        )
         if not models:
             continue
         reconstruction = max(models.values(), key=lambda r: r.num_reg_images())
@@ -298,8 +366,9 @@ def _incremental(images: Path, work: Path, config: PosesConfig, calibration: Cam
     return best
 
 
-def _global(images: Path, work: Path, config: PosesConfig, calibration: CameraModel | None,
-            total: int) -> SfmResult | None:
+def _global(
+    images: Path, work: Path, config: PosesConfig, calibration: CameraModel | None, total: int
+) -> SfmResult | None:
     """One seeded global mapping (GLOMAP: rotation averaging, then positions and points at once)."""
     pycolmap.set_random_seed(0)
     mapping = pycolmap.GlobalPipelineOptions()
@@ -335,8 +404,13 @@ def _refine_intrinsics(reconstruction: pycolmap.Reconstruction, calibration: Cam
     return Refinement(abs(focal / prior_focal - 1), 1 - error / prior_error if prior_error > 0 else 0.0)
 
 
-def _result(reconstruction: pycolmap.Reconstruction, total: int, config: PosesConfig, attempts: int,
-            refinement: Refinement | None) -> SfmResult:
+def _result(
+    reconstruction: pycolmap.Reconstruction,
+    total: int,
+    config: PosesConfig,
+    attempts: int,
+    refinement: Refinement | None,
+) -> SfmResult:
     images = sorted(reconstruction.images.values(), key=lambda image: image.name)
     camera = egotrav_camera(next(iter(reconstruction.cameras.values())))
     assert camera.width is not None and camera.height is not None  # egotrav_camera always gives the size
@@ -356,6 +430,16 @@ def _result(reconstruction: pycolmap.Reconstruction, total: int, config: PosesCo
         for point in image.points2D:
             if point.has_point3D() and point.xy[1] >= bottom and abs(point.xy[0] - camera.width / 2) <= half_band:
                 ground[position[point.point3D_id]] = True
-    return SfmResult([i.name for i in images], np.array(poses), camera, points, colors, ground,
-                     float(reconstruction.compute_mean_reprojection_error()), len(images), total, attempts,
-                     refinement=refinement)
+    return SfmResult(
+        [i.name for i in images],
+        np.array(poses),
+        camera,
+        points,
+        colors,
+        ground,
+        float(reconstruction.compute_mean_reprojection_error()),
+        len(images),
+        total,
+        attempts,
+        refinement=refinement,
+    )

@@ -38,8 +38,11 @@ REVIEW_NAME = "review.jsonl"
 DecisionValue = Literal["rejected", "kept"]
 DECISIONS: tuple[DecisionValue, ...] = ("rejected", "kept")
 STATIC = Path(__file__).with_name("static")
-PAGES = {"/": ("index.html", "text/html"), "/review.js": ("review.js", "text/javascript"),
-         "/review.css": ("review.css", "text/css")}
+PAGES = {
+    "/": ("index.html", "text/html"),
+    "/review.js": ("review.js", "text/javascript"),
+    "/review.css": ("review.css", "text/css"),
+}
 IMAGE_FOLDERS = ("images", "masks", "labels")
 #: The names a request may address the server by (DNS rebinding gives any other name the server's address).
 LOCAL_NAMES = ("127.0.0.1", "localhost", "[::1]")
@@ -70,9 +73,15 @@ def review_entries(dataset: str | Path) -> list[dict]:
             entry = json.loads(line)
         except json.JSONDecodeError:
             entry = None
-        if not isinstance(entry, dict) or not isinstance(entry.get("id"), str) or entry.get("decision") not in DECISIONS:
-            raise InputError(f"{path} line {number} is not a decision (a JSON object with an id and a decision of "
-                             f"{' or '.join(DECISIONS)}): repair or delete that line")
+        if (
+            not isinstance(entry, dict)
+            or not isinstance(entry.get("id"), str)
+            or entry.get("decision") not in DECISIONS
+        ):
+            raise InputError(
+                f"{path} line {number} is not a decision (a JSON object with an id and a decision of "
+                f"{' or '.join(DECISIONS)}): repair or delete that line"
+            )
         entries.append(entry)
     return entries
 
@@ -86,7 +95,9 @@ def run_review(dataset: Path, port: int = 8000, host: str = "127.0.0.1", open_br
     """Serve the review page of `dataset` on host:port until interrupted (Ctrl-C)."""
     server = ReviewServer(dataset, port, host)
     try:
-        print(f"Reviewing {len(server.samples)} samples of {server.dataset} at {server.url} (Ctrl-C to stop)", flush=True)
+        print(
+            f"Reviewing {len(server.samples)} samples of {server.dataset} at {server.url} (Ctrl-C to stop)", flush=True
+        )
         if open_browser:
             webbrowser.open(server.url)
         server.httpd.serve_forever()
@@ -124,8 +135,10 @@ class ReviewServer:
             except FileNotFoundError:
                 found = None
             if found is not None and (not stat.S_ISREG(found.st_mode) or found.st_nlink != 1):
-                raise InputError(f"{self.review_file} is not a regular file of its own (it is a link, a hard link or "
-                                 "a folder): the page writes its decisions there, so copy it to a plain file or move it")
+                raise InputError(
+                    f"{self.review_file} is not a regular file of its own (it is a link, a hard link or "
+                    "a folder): the page writes its decisions there, so copy it to a plain file or move it"
+                )
             review_entries(self.dataset)  # a hand-edited line is one sentence now, not a page that cannot load
             self._root = self.dataset.resolve()
             self._saving = threading.Lock()
@@ -151,8 +164,12 @@ class ReviewServer:
         is a regular file inside the dataset once every link is followed (a shared dataset may hold links)."""
         folder, _, name = path.removeprefix("/files/").partition("/")
         sample_id = name.removesuffix(".png")
-        if not (path.startswith("/files/") and folder in IMAGE_FOLDERS and name.endswith(".png")
-                and sample_id in self.samples):
+        if not (
+            path.startswith("/files/")
+            and folder in IMAGE_FOLDERS
+            and name.endswith(".png")
+            and sample_id in self.samples
+        ):
             return None
         file = (self.dataset / folder / f"{sample_id}.png").resolve()
         return file if file.is_relative_to(self._root) and file.is_file() else None
@@ -251,8 +268,11 @@ class _Handler(BaseHTTPRequestHandler):
         except ValidationError as error:
             problem = error.errors()[0]
             where = ".".join(map(str, problem["loc"])) or "the body"
-            return self._refuse(HTTPStatus.BAD_REQUEST, f"a decision is a JSON object with a string id and a "
-                                f"decision of {' or '.join(DECISIONS)} ({where}: {problem['msg']})")
+            return self._refuse(
+                HTTPStatus.BAD_REQUEST,
+                f"a decision is a JSON object with a string id and a "
+                f"decision of {' or '.join(DECISIONS)} ({where}: {problem['msg']})",
+            )
         if decision.id not in review.samples:
             return self._refuse(HTTPStatus.NOT_FOUND, f"{decision.id!r} is not a sample of this dataset")
         try:
@@ -264,8 +284,11 @@ class _Handler(BaseHTTPRequestHandler):
         """Whether the request names this server as its host; otherwise it is refused here."""
         if (self.headers.get("Host") or "").lower() in self.server.review.local_names():
             return True
-        self._refuse(HTTPStatus.FORBIDDEN, "the review page answers requests addressed to "
-                     f"{' or '.join(sorted(self.server.review.local_names()))} only")
+        self._refuse(
+            HTTPStatus.FORBIDDEN,
+            "the review page answers requests addressed to "
+            f"{' or '.join(sorted(self.server.review.local_names()))} only",
+        )
         return False
 
     def _refuse(self, status: HTTPStatus, sentence: str) -> None:

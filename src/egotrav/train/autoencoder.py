@@ -15,16 +15,21 @@ from egotrav.model.autoencoder import DenoisingAutoencoder, to_unit
 from egotrav.train.data import TraversabilityDataset
 
 
-def train_autoencoder(samples: list, out: Path, image_size: int, config: AutoencoderConfig | None = None,
-                      seed: int = 0) -> dict:
+def train_autoencoder(
+    samples: list, out: Path, image_size: int, config: AutoencoderConfig | None = None, seed: int = 0
+) -> dict:
     """Train on the walked areas (label >= config.walked_label) of `samples` for config.time_budget_s seconds;
     save to `out`."""
     config = config or AutoencoderConfig()
     torch.manual_seed(seed)
     model = DenoisingAutoencoder()
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
-    loader = DataLoader(TraversabilityDataset(samples, image_size), batch_size=config.batch_size, shuffle=True,
-                        generator=torch.Generator().manual_seed(seed))
+    loader = DataLoader(
+        TraversabilityDataset(samples, image_size),
+        batch_size=config.batch_size,
+        shuffle=True,
+        generator=torch.Generator().manual_seed(seed),
+    )
     started, epochs, loss = time.perf_counter(), 0, float("nan")
     while time.perf_counter() - started < config.time_budget_s:
         for images, labels, _ in loader:

@@ -46,8 +46,9 @@ def training_recordings(folders: list[Path]) -> tuple[list[TrainingRecording], d
         listed = read_json(campaign, "campaign")
         entries = listed.get("recordings") if isinstance(listed, dict) else None
         if not isinstance(entries, list) or not all(isinstance(e, dict) for e in entries):
-            raise InputError(f"{campaign} lists no recordings (a 'recordings' list of objects): it is not a campaign "
-                             "egotrav wrote")
+            raise InputError(
+                f"{campaign} lists no recordings (a 'recordings' list of objects): it is not a campaign egotrav wrote"
+            )
         labelled = []
         for number, entry in enumerate(entries, start=1):
             name = checked_id(entry.get("name"), f"recording {number} of {campaign}")
@@ -58,15 +59,19 @@ def training_recordings(folders: list[Path]) -> tuple[list[TrainingRecording], d
             else:
                 labelled.append(TrainingRecording(name, folder / entry["dataset"]))
         if not labelled:
-            raise InputError(f"no recording of the campaign {folder} is labelled, so none can be trained on "
-                             f"(left out: {'; '.join(f'{k}: {v}' for k, v in left_out.items()) or 'none listed'})")
+            raise InputError(
+                f"no recording of the campaign {folder} is labelled, so none can be trained on "
+                f"(left out: {'; '.join(f'{k}: {v}' for k, v in left_out.items()) or 'none listed'})"
+            )
         recordings += labelled
     names = [r.name for r in recordings]
     twice = next((n for n in names if names.count(n) > 1), None)
     if twice is not None:
-        raise InputError(f"two of the recordings given are named {twice} "
-                         f"({' and '.join(str(r.dataset) for r in recordings if r.name == twice)}): a sample's name "
-                         "begins with its recording's, so each recording needs a name of its own")
+        raise InputError(
+            f"two of the recordings given are named {twice} "
+            f"({' and '.join(str(r.dataset) for r in recordings if r.name == twice)}): a sample's name "
+            "begins with its recording's, so each recording needs a name of its own"
+        )
     return recordings, left_out
 
 
@@ -79,8 +84,9 @@ class TrainingSample:
     weight: float = 1.0  # the sample's share of the loss beside the others (a teacher's label: teacher_weight)
 
 
-def list_samples(folders: list[Path], min_confidence: float | None = None,
-                 by_confidence: bool = False) -> tuple[list[TrainingSample], dict]:
+def list_samples(
+    folders: list[Path], min_confidence: float | None = None, by_confidence: bool = False
+) -> tuple[list[TrainingSample], dict]:
     """The samples of the dataset (or campaign) folders to train on, in manifest order, and how many were left out:
     those a person rejected in `egotrav review`, and those below `min_confidence`. With a threshold or
     `by_confidence` (a loss weighted by it) every sample kept must have a confidence."""
@@ -92,8 +98,10 @@ def list_samples(folders: list[Path], min_confidence: float | None = None,
         unknown = [s.id for s in reader.samples if s.record.get("confidence") is None and s.id not in rejected]
         if unknown and (min_confidence is not None or by_confidence):
             flag = "--min-confidence" if min_confidence is not None else "--weight-by-confidence"
-            raise InputError(f"{len(unknown)} of the {len(reader.samples)} samples of {folder} record no label "
-                             f"confidence (first {unknown[0]}): annotate it again, or train without {flag}")
+            raise InputError(
+                f"{len(unknown)} of the {len(reader.samples)} samples of {folder} record no label "
+                f"confidence (first {unknown[0]}): annotate it again, or train without {flag}"
+            )
         for sample in reader.samples:
             confidence = sample.record.get("confidence")
             if sample.id in rejected:
@@ -126,8 +134,9 @@ def _read(sample: TrainingSample) -> tuple[np.ndarray, np.ndarray]:
         if pixels is None:
             raise InputError(f"{path} is not a readable PNG (damaged or cut short): annotate the dataset again")
     if image.shape[:2] != label.shape:
-        raise InputError(f"{sample.label} is {label.shape[1]}x{label.shape[0]}, but its image is "
-                         f"{image.shape[1]}x{image.shape[0]}")
+        raise InputError(
+            f"{sample.label} is {label.shape[1]}x{label.shape[0]}, but its image is {image.shape[1]}x{image.shape[0]}"
+        )
     return image, label
 
 
@@ -146,12 +155,16 @@ def split_by_recording(names: list[str], count: int, seed: int) -> dict[str, Any
     recording = {name: name.split("/", 1)[0] for name in names}
     recordings = sorted(set(recording.values()))
     if count >= len(recordings):
-        raise InputError(f"--val-recordings {count} would hold out every one of the {len(recordings)} recordings with "
-                         f"samples ({', '.join(recordings)}), leaving none to train on: give at most {len(recordings) - 1}")
+        raise InputError(
+            f"--val-recordings {count} would hold out every one of the {len(recordings)} recordings with "
+            f"samples ({', '.join(recordings)}), leaving none to train on: give at most {len(recordings) - 1}"
+        )
     held = {recordings[i] for i in np.random.default_rng(seed).permutation(len(recordings))[:count]}
-    return {"train": sorted(n for n in names if recording[n] not in held),
-            "val": sorted(n for n in names if recording[n] in held),
-            "recordings": {"train": sorted(set(recordings) - held), "val": sorted(held)}}
+    return {
+        "train": sorted(n for n in names if recording[n] not in held),
+        "val": sorted(n for n in names if recording[n] in held),
+        "recordings": {"train": sorted(set(recordings) - held), "val": sorted(held)},
+    }
 
 
 class TraversabilityDataset(Dataset):

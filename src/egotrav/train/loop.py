@@ -52,8 +52,20 @@ if TYPE_CHECKING:
 METRICS_HEADER = ["epoch", "train_loss", "val_loss", "val_iou", "val_rmse", "seconds"]
 #: Settings a resumed run may change: it may train longer.
 RESUMABLE_CHANGES = ("epochs", "steps", "time_budget_s")
-RUN_FILES = ("split.json", "config.yaml", "metrics.csv", "curve.png", "tensorboard", "last", "best", "last.old",
-             "best.old", "last.tmp", "best.tmp", "teacher")
+RUN_FILES = (
+    "split.json",
+    "config.yaml",
+    "metrics.csv",
+    "curve.png",
+    "tensorboard",
+    "last",
+    "best",
+    "last.old",
+    "best.old",
+    "last.tmp",
+    "best.tmp",
+    "teacher",
+)
 
 
 def _distributed() -> tuple[int, int]:
@@ -68,8 +80,11 @@ def _distributed() -> tuple[int, int]:
 def save_training_state(folder: Path, optimizer: torch.optim.Optimizer, state: dict) -> None:
     """Optimizer tensors and the random state in safetensors, the rest in JSON: resumable without pickles."""
     saved = optimizer.state_dict()
-    tensors = {f"{index}.{name}": value.contiguous() for index, slots in saved["state"].items()
-               for name, value in slots.items()}
+    tensors = {
+        f"{index}.{name}": value.contiguous()
+        for index, slots in saved["state"].items()
+        for name, value in slots.items()
+    }
     tensors["rng.cpu"] = torch.get_rng_state()
     if torch.cuda.is_available():
         tensors.update({f"rng.cuda{i}": s for i, s in enumerate(torch.cuda.get_rng_state_all())})
@@ -137,8 +152,9 @@ def saved_config(out: Path) -> TrainConfig | None:
     return read_yaml(saved, TrainConfig, "training run config") if saved.is_file() else None
 
 
-def run_train(datasets: list[Path], out: Path, config: TrainConfig, resume: bool = False,
-              fresh: bool = False) -> TrainReport:
+def run_train(
+    datasets: list[Path], out: Path, config: TrainConfig, resume: bool = False, fresh: bool = False
+) -> TrainReport:
     """Train into the run folder `out`; returns what a person checks first (epochs run, best loss, samples)."""
     rank, world = _distributed()
     out = Path(out)
@@ -159,8 +175,16 @@ def run_train(datasets: list[Path], out: Path, config: TrainConfig, resume: bool
             if config.freeze_backbone:
                 model.backbone.requires_grad_(False)
         else:
-            model = create_estimator(config.init, config.adaptor, config.freeze_backbone, config.image_size,
-                                     config.seed, config.dropout, config.backbone, config.decoder_width)
+            model = create_estimator(
+                config.init,
+                config.adaptor,
+                config.freeze_backbone,
+                config.image_size,
+                config.seed,
+                config.dropout,
+                config.backbone,
+                config.decoder_width,
+            )
         if rank == 0 and fresh:
             _clear_run(out)
         if dist.is_initialized():
@@ -172,13 +196,26 @@ def _split(samples, left_out: dict, recordings_left_out: dict, config: TrainConf
     """What split.json holds: whole recordings held out (val_recordings), else a fraction of the samples at random,
     and what was left out (samples, and a campaign's recordings with their reasons)."""
     names = [sample.name for sample in samples]
-    parts = (split_by_recording(names, config.val_recordings, config.seed) if config.val_recordings is not None
-             else split(names, config.val_fraction, config.seed))
+    parts = (
+        split_by_recording(names, config.val_recordings, config.seed)
+        if config.val_recordings is not None
+        else split(names, config.val_fraction, config.seed)
+    )
     return parts | {"left_out": left_out, "recordings_left_out": recordings_left_out}
 
 
-def _train(model, samples, left_out: dict, new_split: dict | None, out: Path, config: TrainConfig, resume: bool,
-           rank: int, world: int, teaching: tuple) -> TrainReport:
+def _train(
+    model,
+    samples,
+    left_out: dict,
+    new_split: dict | None,
+    out: Path,
+    config: TrainConfig,
+    resume: bool,
+    rank: int,
+    world: int,
+    teaching: tuple,
+) -> TrainReport:
     by_name = {sample.name: sample for sample in samples}
     parts = _checked_split(out, new_split, by_name)
     if rank == 0:
@@ -192,8 +229,12 @@ def _train(model, samples, left_out: dict, new_split: dict | None, out: Path, co
     if world > 1 and device.type == "cuda":
         model = torch.nn.SyncBatchNorm.convert_sync_batchnorm(model)  # batch statistics over every GPU's share
     network = torch.nn.parallel.DistributedDataParallel(model) if world > 1 else model
-    train_set = TraversabilityDataset([by_name[n] for n in parts["train"]] + taught, config.image_size,
-                                      Augment(config) if config.augment else None, config.weight_by_confidence)
+    train_set = TraversabilityDataset(
+        [by_name[n] for n in parts["train"]] + taught,
+        config.image_size,
+        Augment(config) if config.augment else None,
+        config.weight_by_confidence,
+    )
     val_set = TraversabilityDataset([by_name[n] for n in parts["val"]], config.image_size)
     writer = None
     if rank == 0:
@@ -209,18 +250,27 @@ def _train(model, samples, left_out: dict, new_split: dict | None, out: Path, co
         plot_training_curve(out / "metrics.csv", out / "curve.png")
     if dist.is_initialized():
         dist.barrier()
-    return TrainReport(epochs_run=epochs_run, steps=state["steps"], stopped_by="time_budget" if capped else
-                       "steps" if _steps_done(state, config) else "epochs", best_val_loss=state["best_val_loss"],
-                       train_samples=len(train_set), teacher_samples=len(taught), val_samples=len(val_set),
-                       left_out=sum(left_out.values()),
-                       **({"val_recordings": parts["recordings"]["val"]} if "recordings" in parts else {}),
-                       world_size=world)
+    return TrainReport(
+        epochs_run=epochs_run,
+        steps=state["steps"],
+        stopped_by="time_budget" if capped else "steps" if _steps_done(state, config) else "epochs",
+        best_val_loss=state["best_val_loss"],
+        train_samples=len(train_set),
+        teacher_samples=len(taught),
+        val_samples=len(val_set),
+        left_out=sum(left_out.values()),
+        **({"val_recordings": parts["recordings"]["val"]} if "recordings" in parts else {}),
+        world_size=world,
+    )
 
 
 def _starting_state(out: Path, optimizer: torch.optim.Optimizer, resume: bool) -> dict:
     """The training state to go on from: the last checkpoint's when resuming, else a new run's."""
-    state: dict = load_training_state(out / "last", optimizer) if resume else {
-        "epoch": 0, "batches_done": 0, "steps": 0, "epoch_losses": [], "best_val_loss": None, "history": []}
+    state: dict = (
+        load_training_state(out / "last", optimizer)
+        if resume
+        else {"epoch": 0, "batches_done": 0, "steps": 0, "epoch_losses": [], "best_val_loss": None, "history": []}
+    )
     state.setdefault("steps", 0)  # a checkpoint from before steps were counted
     return state
 
@@ -267,8 +317,10 @@ def _checked_split(out: Path, new_split: dict | None, by_name: dict) -> dict:
     parts = read_json(out / "split.json", "split") if new_split is None else new_split
     missing = [name for name in parts["train"] + parts["val"] if name not in by_name]
     if missing:
-        raise InputError(f"the run in {out} trained on {missing[0]}, which the datasets no longer hold: train with "
-                         "the same datasets, or --fresh")
+        raise InputError(
+            f"the run in {out} trained on {missing[0]}, which the datasets no longer hold: train with "
+            "the same datasets, or --fresh"
+        )
     return parts
 
 
@@ -312,7 +364,7 @@ def _run_epoch(run: _Run, train_set, state: dict, progress) -> None:
     batches = global_batches(order, config.batch_size, run.rank, run.world)
     _show(progress, config, epoch, len(batches), state, run.started)
     run.network.train()
-    for batch in DataLoader(train_set, batch_sampler=batches[state["batches_done"]:]):
+    for batch in DataLoader(train_set, batch_sampler=batches[state["batches_done"] :]):
         images, labels, loss_weights = (t.to(run.device) for t in batch)
         state["epoch_losses"].append(_step(run.network, run.optimizer, images, labels, loss_weights, config))
         state["batches_done"] += 1
@@ -323,15 +375,21 @@ def _run_epoch(run: _Run, train_set, state: dict, progress) -> None:
         if run.stop.requested(run.world) and state["batches_done"] < len(batches):
             if run.rank == 0:
                 _checkpoint(run.out, run.model, run.optimizer, state, best=False)
-            raise Interrupted(f"training stopped in epoch {epoch + 1} after {state['batches_done']} of "
-                              f"{len(batches)} batches; continue with --resume")
+            raise Interrupted(
+                f"training stopped in epoch {epoch + 1} after {state['batches_done']} of "
+                f"{len(batches)} batches; continue with --resume"
+            )
 
 
 def _end_epoch(run: _Run, val_set, state: dict, validated: bool) -> None:
     """The epoch's row of metrics (validation included), its checkpoint, and TensorBoard's scalars."""
     losses = state["epoch_losses"]
-    row = {"epoch": state["epoch"] + 1, "train_loss": sum(losses) / max(1, len(losses)),
-           **_validate(run.model, val_set, run.config, run.device), "seconds": round(time.perf_counter() - run.started, 2)}
+    row = {
+        "epoch": state["epoch"] + 1,
+        "train_loss": sum(losses) / max(1, len(losses)),
+        **_validate(run.model, val_set, run.config, run.device),
+        "seconds": round(time.perf_counter() - run.started, 2),
+    }
     state.update(epoch=state["epoch"] + 1, batches_done=0, epoch_losses=[], history=state["history"] + [row])
     best = state["best_val_loss"] is None or not validated or row["val_loss"] < state["best_val_loss"]
     if best:
@@ -350,6 +408,7 @@ def _steps_done(state: dict, config: TrainConfig) -> bool:
 
 def _checkpoint(out: Path, model, optimizer, state: dict, best: bool) -> None:
     """last/ (and best/ when this epoch is the best so far) written whole; metrics.csv from the history."""
+
     def last(folder: Path) -> None:
         model.save_pretrained(folder)
         save_training_state(folder, optimizer, state)
@@ -409,8 +468,9 @@ class _StopOnInterrupt:
         return bool(flag.item())
 
 
-def _step(network, optimizer, images: torch.Tensor, labels: torch.Tensor, weights: torch.Tensor,
-          config: TrainConfig) -> float:
+def _step(
+    network, optimizer, images: torch.Tensor, labels: torch.Tensor, weights: torch.Tensor, config: TrainConfig
+) -> float:
     """One optimizer step over a batch, as micro-batches whose gradients add up to the batch mean's."""
     optimizer.zero_grad()
     size = config.micro_batch_size or len(images)
@@ -418,8 +478,11 @@ def _step(network, optimizer, images: torch.Tensor, labels: torch.Tensor, weight
     total = 0.0
     for number, (part_images, part_labels, part_weights) in enumerate(parts):
         last = number == len(parts) - 1
-        synced = network.no_sync() if isinstance(network, torch.nn.parallel.DistributedDataParallel) and not last \
+        synced = (
+            network.no_sync()
+            if isinstance(network, torch.nn.parallel.DistributedDataParallel) and not last
             else contextlib.nullcontext()
+        )
         with synced:
             loss = (per_sample_loss(network(part_images), part_labels, config) * part_weights).sum() / len(images)
             loss.backward()

@@ -45,7 +45,7 @@ class Teacher:
         with torch.no_grad():
             logits = self.model.traversability_logits(pixels)[0, 0].numpy()
         height, width = frame_bgr.shape[:2]
-        return (1 / (1 + np.exp(-cv2.resize(logits, (width, height), interpolation=cv2.INTER_LINEAR))))
+        return 1 / (1 + np.exp(-cv2.resize(logits, (width, height), interpolation=cv2.INTER_LINEAR)))
 
 
 def load_teacher(path: str, datasets: list[Path]) -> Teacher:
@@ -55,8 +55,10 @@ def load_teacher(path: str, datasets: list[Path]) -> Teacher:
         raise InputError(f"--teacher {path} does not exist: give a trained run or a model folder")
     for source in frames_to_teach(datasets, set()):
         if not Path(source).exists():
-            raise InputError(f"the recording {source} is not there: --teacher labels every frame of the "
-                             "recordings the datasets were annotated from")
+            raise InputError(
+                f"the recording {source} is not there: --teacher labels every frame of the "
+                "recordings the datasets were annotated from"
+            )
         if is_bag(Path(source)):
             raise InputError(f"{source} is a ROS bag: --teacher reads the frames of videos and image folders")
     return Teacher(Path(path))
@@ -70,8 +72,10 @@ def frames_to_teach(datasets: list[Path], train: set[str]) -> dict[str, list[int
         for sample in DatasetReader(folder).samples:
             source, frame = sample.record.get("source"), sample.record.get("frame")
             if source is None or frame is None:
-                raise InputError(f"{folder}'s manifest records no recording or frame for {sample.id}: --teacher "
-                                 "needs datasets from egotrav annotate, which record both")
+                raise InputError(
+                    f"{folder}'s manifest records no recording or frame for {sample.id}: --teacher "
+                    "needs datasets from egotrav annotate, which record both"
+                )
             name = f"{Path(folder).name}/{sample.id}"
             samples[source][frame] = samples[source].get(frame, False) or name in train
     taught = {}
@@ -87,8 +91,7 @@ def frames_to_teach(datasets: list[Path], train: set[str]) -> dict[str, list[int
         left = np.maximum(right - 1, 0)
         to_left, to_right = np.abs(candidates - frames[left]), np.abs(frames[right] - candidates)
         nearest = np.minimum(to_left, to_right)
-        keep = ((nearest <= reach) & ((to_left > nearest) | is_train[left])
-                & ((to_right > nearest) | is_train[right]))
+        keep = (nearest <= reach) & ((to_left > nearest) | is_train[left]) & ((to_right > nearest) | is_train[right])
         taught[source] = candidates[keep].tolist()
     return taught
 
@@ -96,16 +99,21 @@ def frames_to_teach(datasets: list[Path], train: set[str]) -> dict[str, list[int
 def _ids(datasets: list[Path], train: set[str]) -> dict[str, dict[int, str]]:
     """Per recording, frame index -> the id of its teacher-labelled sample."""
     wanted = frames_to_teach(datasets, train)
-    return {source: {frame: f"r{number}_frame_{frame:06d}" for frame in frames}
-            for number, (source, frames) in enumerate(sorted(wanted.items()))}
+    return {
+        source: {frame: f"r{number}_frame_{frame:06d}" for frame in frames}
+        for number, (source, frames) in enumerate(sorted(wanted.items()))
+    }
 
 
 def teacher_samples(datasets: list[Path], train: set[str], folder: Path, weight: float) -> list[TrainingSample]:
     """The teacher-labelled frames `label_frames` wrote into `folder`, as training samples of `weight`."""
     held = {sample.id: sample for sample in DatasetReader(folder).samples}
     names = [name for frames in _ids(datasets, train).values() for name in frames.values()]
-    return [TrainingSample(f"{folder.name}/{name}", held[name].image, held[name].label, None, weight)
-            for name in names if name in held]
+    return [
+        TrainingSample(f"{folder.name}/{name}", held[name].image, held[name].label, None, weight)
+        for name in names
+        if name in held
+    ]
 
 
 def label_frames(teacher, datasets: list[Path], train: set[str], folder: Path, image_size: int) -> None:
@@ -121,8 +129,12 @@ def label_frames(teacher, datasets: list[Path], train: set[str], folder: Path, i
             for frame in Recording(path=path, fps=1.0).frames():  # the fps only numbers an image folder's frames
                 if frame.index in todo:
                     label = resize_shorter(teacher.predict(frame.image), image_size, cv2.INTER_LINEAR)
-                    writer.add(todo[frame.index], resize_shorter(frame.image, image_size, cv2.INTER_AREA), label,
-                               {"source": source, "frame": frame.index})
+                    writer.add(
+                        todo[frame.index],
+                        resize_shorter(frame.image, image_size, cv2.INTER_AREA),
+                        label,
+                        {"source": source, "frame": frame.index},
+                    )
                     progress.advance()
                 if frame.index >= max(todo):
                     break
