@@ -121,10 +121,9 @@ def posed_recording(
     camera height given against the measured one, PosedRecording decides)."""
     from egotrav.io.posed import PosedRecording
 
-    given = (
-        None
-        if source is None
-        else make_recording(
+    given = None
+    if source is not None:
+        given = make_recording(
             source,
             flags.times,
             flags.fps,
@@ -135,7 +134,6 @@ def posed_recording(
             calibration_format=flags.calib_format,
             camera=flags.camera,
         )
-    )
     return PosedRecording.open(
         given,
         flags.poses,
