@@ -1,7 +1,7 @@
 """Every flag of the `egotrav` command line, declared once: its type, its name where that is not the
 parameter's, and its help (a config field's own description where the flag sets one, with the urban
 profile's value). A flag that means the same in several verbs is one declaration they share; the verbs
-in egotrav.cli and egotrav.cli_robot name them as `opt.Calib`, `opt.Profile`, ..."""
+(egotrav.cli, egotrav.cli_robot, egotrav.cli_evaluate) name them as `opt.Calib`, `opt.Profile`, ..."""
 
 from __future__ import annotations
 
