@@ -1,12 +1,12 @@
-"""What every verb of the `egotrav` command line shares: the options that mean the same in every verb, a
-stage's config from the profile and the flags, the printed summary, and the entry point's handling of bad
-input (one sentence, never a traceback)."""
+"""What every verb of the `egotrav` command line shares: a stage's config from the profile and the flags, the
+recording a verb reads, the printed summary, and the entry point's handling of bad input (one sentence, never
+a traceback). The flags themselves are declared in egotrav.cli_options."""
 
 from __future__ import annotations
 
 import sys
+from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Annotated, Optional
 
 import typer
 from rich.console import Console
@@ -17,54 +17,6 @@ from egotrav.errors import Failed, InputError, Interrupted
 console = Console(stderr=True)
 #: The flags whose names are not those of the values they give (see InputError.value).
 FLAGS = {"calibration": "calib"}
-
-
-def described(model_name: str, field: str, stage: str | None = None, extra: str = "") -> str:
-    """A flag's help: the config field's description, and the urban profile's value when it has a stage."""
-    from egotrav import config
-
-    model = getattr(config, model_name)
-    text = model.model_fields[field].description or ""
-    if stage is not None:
-        value = getattr(getattr(config.load_profile("urban"), stage), field)
-        text += f" [profile default: {value}]"
-    return text + extra
-
-
-# --- the options every verb that reads a recording shares (help from egotrav.io.recording.Recording) --------
-
-def recording_help(field: str) -> str:
-    from egotrav.io.recording import Recording
-
-    return Recording.model_fields[field].description
-
-
-Times = Annotated[Optional[Path], typer.Option(help=recording_help("times"))]
-Fps = Annotated[Optional[float], typer.Option(help=recording_help("fps"))]
-ImageTopic = Annotated[Optional[str], typer.Option(help=recording_help("image_topic"))]
-ImuTopic = Annotated[Optional[str], typer.Option(help=recording_help("imu_topic"))]
-Trajectory = Annotated[Optional[Path], typer.Option(help="Camera trajectory file (instead of --poses).")]
-TrajectoryFormat = Annotated[str, typer.Option(help="tum | kitti (with --times) | orbslam3")]
-Calib = Annotated[Optional[Path], typer.Option(help="Calibration file: ORB-SLAM3 or OpenCV YAML, KITTI calib.txt, "
-                                                    "a 'fx fy cx cy' line, ORFD cam_K.")]
-CalibFormat = Annotated[Optional[str], typer.Option(help="orbslam3 | opencv | kitti | intrinsics | orfd (default: from content).")]
-CameraIndex = Annotated[int, typer.Option("--camera", help=recording_help("camera"))]
-PosesDir = Annotated[Optional[Path], typer.Option("--poses", help="An `egotrav poses` folder: trajectory, camera, "
-                                                                  "height and the recording's clock.")]
-AcceptFailed = Annotated[bool, typer.Option("--accept-failed-checks", help="Use a --poses folder whose self-checks "
-                                             "failed, or a --height far from the one it measured.")]
-Profile = Annotated[str, typer.Option(help="Config profile: urban, field, or a YAML file of the same shape.")]
-RecordingArg = Annotated[Optional[list[Path]], typer.Argument(metavar="[RECORDING]", help="Video, image folder or ROS "
-                                                   "bag, or a GoPro recording's chapter files (default with --poses: "
-                                                   "the one it was made from).")]
-FootstepHeight = Annotated[Optional[float], typer.Option(help=described("FootstepsConfig", "height",
-                                                                          extra=" Default with --poses: the height it measured."))]
-Backend = Annotated[str, typer.Option(help="Estimator runtime: auto | pytorch | onnxruntime | openvino (auto: PyTorch "
-                                      "for a run or model folder; for an exported file the fastest measured at "
-                                      "its first load on this CPU, kept in MODEL.auto.json beside it).")]
-Precision = Annotated[str, typer.Option(help="auto | fp32 | bf16 | int8 (int8 needs a file exported with --int8; bf16 "
-                                        "needs OpenVINO on a CPU with AMX or AVX512-BF16).")]
-Frames = Annotated[Optional[Path], typer.Option("--frames", hidden=True)]  # the recording's older spelling
 
 
 def table(title: str, numbers) -> None:
@@ -119,26 +71,93 @@ def validated(model_type, values: dict, flags: dict | None = None):
         raise InputError(f"{flag} {problem['msg'].lower()} (got {problem.get('input')!r})") from None
 
 
-def make_recording(path: Path, times: Path | None = None, fps: float | None = None, image_topic: str | None = None,
-               imu_topic: str | None = None, **more):
+def make_recording(
+    path: Path | list[Path],
+    times: Path | None = None,
+    fps: float | None = None,
+    image_topic: str | None = None,
+    imu_topic: str | None = None,
+    **more,
+):
     from egotrav.io.recording import Recording
 
-    return validated(Recording, {"path": path, "times": times, "fps": fps, "image_topic": image_topic,
-                                  "imu_topic": imu_topic, **more},
-                      {"calibration": "calib", "calibration_format": "calib-format"})
+    return validated(
+        Recording,
+        {"path": path, "times": times, "fps": fps, "image_topic": image_topic, "imu_topic": imu_topic, **more},
+        {"calibration": "calib", "calibration_format": "calib-format"},
+    )
 
 
-def posed_recording(source, poses, trajectory, calib, trajectory_format, times, calib_format, camera, fps,
-                    image_topic, height, up, accept_failed_checks, points=None, depth=None):
-    """The PosedRecording of a verb after poses: from --poses DIR, or from --trajectory with --calib (which of
-    them, and the camera height given against the measured one, PosedRecording decides)."""
+@dataclass(frozen=True)
+class PosedFlags:
+    """The flags every verb that reads a recording with its poses takes (footsteps, annotate), under the same
+    names in each: the recording's clock, and where its poses come from: --poses DIR, or --trajectory with
+    --calib. `of` picks them from the verb's parsed flags (none is a list, so click's value of each is the
+    one the verb gets)."""
+
+    poses: Path | None
+    trajectory: Path | None
+    trajectory_format: str
+    calib: Path | None
+    calib_format: str | None
+    camera: int
+    times: Path | None
+    fps: float | None
+    image_topic: str | None
+    height: float | None
+    accept_failed_checks: bool
+
+    @classmethod
+    def of(cls, params: dict) -> PosedFlags:
+        """From a verb's parsed flags by name (typer.Context.params)."""
+        return cls(**{flag.name: params[flag.name] for flag in fields(cls)})
+
+
+def posed_recording(
+    source: list[Path] | None, flags: PosedFlags, up, points: Path | None = None, depth: Path | None = None
+):
+    """The PosedRecording of a verb after poses: the recording `source` (default with --poses: the one it was
+    made from) with its poses from --poses DIR, or from --trajectory with --calib (which of them, and the
+    camera height given against the measured one, PosedRecording decides)."""
     from egotrav.io.posed import PosedRecording
 
-    given = None if source is None else make_recording(source, times, fps, image_topic, trajectory=trajectory,
-                                                  trajectory_format=trajectory_format, calibration=calib,
-                                                  calibration_format=calib_format, camera=camera)
-    return PosedRecording.open(given, poses, height=height, up=up, accept_failed_checks=accept_failed_checks,
-                               points=points, depth=depth)
+    given = None
+    if source is not None:
+        given = make_recording(
+            source,
+            flags.times,
+            flags.fps,
+            flags.image_topic,
+            trajectory=flags.trajectory,
+            trajectory_format=flags.trajectory_format,
+            calibration=flags.calib,
+            calibration_format=flags.calib_format,
+            camera=flags.camera,
+        )
+    return PosedRecording.open(
+        given,
+        flags.poses,
+        height=flags.height,
+        up=up,
+        accept_failed_checks=flags.accept_failed_checks,
+        points=points,
+        depth=depth,
+    )
+
+
+def annotate_profile(
+    profile: str, up: str | None, prompt_model: str | None, semantic_model: str | None, class_map: str | None
+):
+    """The profile annotate runs with: its footsteps, prompt and refine stages with the flags given."""
+    from egotrav.config import load_profile
+
+    return load_profile(profile).model_copy(
+        update={
+            "footsteps": stage_config(profile, "footsteps", up=up_vector(up)),
+            "prompt": stage_config(profile, "prompt", model=prompt_model),
+            "refine": stage_config(profile, "refine", semantic_model=semantic_model, class_map=class_map),
+        }
+    )
 
 
 def one_of(name: str, new, old, old_name: str):
@@ -165,7 +184,7 @@ _OLD_VALUED_FLAGS = {("footsteps", "--overlays"): "--overlays-dir"}
 def with_old_spellings(argv: list[str]) -> list[str]:
     """`footsteps --overlays DIR` (the older form) becomes `--overlays-dir DIR`; a recording file after the
     switch stays the recording."""
-    verb = next((a for a in argv if not a.startswith("-")), None)
+    verb = next((a for a in argv if not a.startswith("-")), "")
     rewritten = list(argv)
     for index, arg in enumerate(argv[:-1]):
         new = _OLD_VALUED_FLAGS.get((verb, arg))
@@ -176,9 +195,9 @@ def with_old_spellings(argv: list[str]) -> list[str]:
 
 
 def run(app: typer.Typer) -> None:
-    """The command line's entry point: bad input, usage errors included, ends with one sentence on stderr and exit status 2, never
-    a traceback; a result that fails its check (`Failed`) with one sentence and status 1; Ctrl-C during
-    training saves a resumable checkpoint and exits with status 130."""
+    """The command line's entry point: bad input, usage errors included, ends with one sentence on stderr and
+    exit status 2, never a traceback; a result that fails its check (`Failed`) with one sentence and status 1;
+    Ctrl-C during training saves a resumable checkpoint and exits with status 130."""
     import os
 
     from typer._click.exceptions import ClickException, NoArgsIsHelpError, UsageError
@@ -216,7 +235,6 @@ def say(sentence: str) -> None:
     """One error sentence on stderr, printed literally (a path like a[/x] is not markup)."""
     from rich.text import Text
 
-    console.print(Text.assemble(("egotrav: ", "bold red"), sentence.replace("\n", " ")), highlight=False,
-                  soft_wrap=True)
-
-
+    console.print(
+        Text.assemble(("egotrav: ", "bold red"), sentence.replace("\n", " ")), highlight=False, soft_wrap=True
+    )

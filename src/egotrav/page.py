@@ -13,10 +13,14 @@ from pathlib import Path
 
 from egotrav.files import write_text
 
-STYLE = """body{font-family:system-ui,sans-serif;max-width:980px;margin:2em auto;padding:0 1em;line-height:1.5;color:#222}
-img{max-width:100%;border:1px solid #ddd;margin:.3em 0}figure{margin:1em 0}figcaption{color:#555;font-size:.9em}
-table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #ccc;padding:.25em .6em;text-align:left}
-th{background:#f4f4f4}code,pre{background:#f6f6f6;border-radius:3px}pre{padding:.8em;overflow-x:auto}"""
+#: The style sheet of every page, one line per group of rules.
+_STYLE_LINES = (
+    "body{font-family:system-ui,sans-serif;max-width:980px;margin:2em auto;padding:0 1em;line-height:1.5;color:#222}",
+    "img{max-width:100%;border:1px solid #ddd;margin:.3em 0}figure{margin:1em 0}figcaption{color:#555;font-size:.9em}",
+    "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #ccc;padding:.25em .6em;text-align:left}",
+    "th{background:#f4f4f4}code,pre{background:#f6f6f6;border-radius:3px}pre{padding:.8em;overflow-x:auto}",
+)
+STYLE = "\n".join(_STYLE_LINES)
 
 
 def _inline_html(text: str) -> str:
@@ -53,17 +57,23 @@ def to_html(blocks: list[tuple], title: str) -> str:
             body.append(f"<p>{_inline_html(content[0])}</p>")
         elif kind == "img":
             path, caption = content
-            body.append(f'<figure><img src="{html.escape(str(path))}" alt="{html.escape(caption)}">'
-                        f"<figcaption>{_inline_html(caption)}</figcaption></figure>")
+            body.append(
+                f'<figure><img src="{html.escape(str(path))}" alt="{html.escape(caption)}">'
+                f"<figcaption>{_inline_html(caption)}</figcaption></figure>"
+            )
         elif kind == "table":
             header, rows = content
             head = "".join(f"<th>{_inline_html(cell)}</th>" for cell in header)
-            cells = "".join("<tr>" + "".join(f"<td>{_inline_html(cell)}</td>" for cell in row) + "</tr>" for row in rows)
+            cells = "".join(
+                "<tr>" + "".join(f"<td>{_inline_html(cell)}</td>" for cell in row) + "</tr>" for row in rows
+            )
             body.append(f"<table><tr>{head}</tr>{cells}</table>")
         elif kind == "code":
             body.append(f"<pre><code>{html.escape(content[0])}</code></pre>")
-    return (f"<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{html.escape(title)}</title>"
-            f"<style>{STYLE}</style></head><body>\n" + "\n".join(body) + "\n</body></html>\n")
+    return (
+        f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>'
+        f"<style>{STYLE}</style></head><body>\n" + "\n".join(body) + "\n</body></html>\n"
+    )
 
 
 def write_report(blocks: list[tuple], folder: Path, title: str) -> tuple[Path, Path]:

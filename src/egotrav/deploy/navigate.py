@@ -6,7 +6,9 @@ import functools
 import math
 import sys
 import time
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
@@ -14,13 +16,13 @@ import numpy as np
 
 from egotrav.config import MapConfig, PlanConfig, dump_config
 from egotrav.deploy.gridmap import LAYERS, GridMap, level_camera_pose
-from egotrav.io.depth import read_depth
 from egotrav.deploy.gridmap import ground_up as ground_up_of
 from egotrav.deploy.mapfile import MapFile
 from egotrav.deploy.planner import goal_ahead, plan_path
 from egotrav.errors import InputError
-from egotrav.geometry import invert_pose
 from egotrav.files import write_json
+from egotrav.geometry import invert_pose
+from egotrav.io.depth import read_depth
 from egotrav.io.imu import write_csv
 from egotrav.io.posed import RGBDPoses
 from egotrav.io.recording import Recording
@@ -40,7 +42,9 @@ def rgbd_pairs(folder: Path) -> list[tuple[str, Path, Path]]:
         raise InputError(f"{rgb_dir} holds no images")
     pairs = []
     for rgb in rgbs:
-        depth = next((p for p in (depth_dir / f"{rgb.stem}{s}" for s in (".png", ".tiff", ".tif", ".npy")) if p.is_file()), None)
+        depth = next(
+            (p for p in (depth_dir / f"{rgb.stem}{s}" for s in (".png", ".tiff", ".tif", ".npy")) if p.is_file()), None
+        )
         if depth is None:
             raise InputError(f"{rgb.name} has no depth image {rgb.stem}.png in {depth_dir}")
         pairs.append((rgb.stem, rgb, depth))
@@ -53,10 +57,10 @@ def _folder_frames(rgbd: Recording, depth_scale: float):
     (one per frame, in name order); the depth camera; and how many frames there are."""
     pairs = rgbd_pairs(rgbd.path)
     opened = RGBDPoses.open(rgbd, len(pairs))
-    poses = opened.poses or [None] * len(pairs)
+    poses: Sequence[np.ndarray | None] = opened.poses if opened.poses else [None] * len(pairs)
 
     def frames():
-        for index, ((stem, rgb_path, depth_path), pose) in enumerate(zip(pairs, poses)):
+        for index, ((stem, rgb_path, depth_path), pose) in enumerate(zip(pairs, poses, strict=True)):
             image = cv2.imread(str(rgb_path), cv2.IMREAD_COLOR)
             if image is None:
                 raise InputError(f"{rgb_path} is not a readable image")
@@ -137,16 +141,29 @@ def _write_grids(bag, saved: MapFile, config: MapConfig, plan: PlanConfig, stamp
     known = {"geometric": np.isfinite(saved["slope"]), "semantic": box(saved["semantic_count"]) > 0}
     known["combined"] = known["geometric"] & known["semantic"]
     costs, weights = CostField(saved, plan), plan.w_geometric + plan.w_semantic
-    layers = {"geometric": saved["geometric"], "semantic": saved["semantic"],
-              "combined": np.where(costs.valid, 1 - costs.per_metre / weights if weights else 1.0, 0.0)}
+    layers = {
+        "geometric": saved["geometric"],
+        "semantic": saved["semantic"],
+        "combined": np.where(costs.valid, 1 - costs.per_metre / weights if weights else 1.0, 0.0),
+    }
     corner = saved.grid.bounds[0]
     for name, values in layers.items():  # rows along x here, along y in an OccupancyGrid: transposed
         bag.occupancy(GRID_TOPIC.format(name), stamp, MAP_FRAME, values.T, known[name].T, saved.grid.resolution, corner)
 
 
-def run_map(rgbd: Recording, out: Path, config: MapConfig, *, model: Path | None = None,
-            traversability: Path | None = None, up=None, backend: str = "auto", precision: str = "auto",
-            bag_out: Path | None = None, plan: PlanConfig | None = None) -> dict:
+def run_map(
+    rgbd: Recording,
+    out: Path,
+    config: MapConfig,
+    *,
+    model: Path | None = None,
+    traversability: Path | None = None,
+    up=None,
+    backend: str = "auto",
+    precision: str = "auto",
+    bag_out: Path | None = None,
+    plan: PlanConfig | None = None,
+) -> dict:
     """Integrate every RGB-D frame of `rgbd` (a folder of rgb/ and depth/ with, for several frames, its
     trajectory or poses folder; or a ROS bag's colour, depth and pose topics) into one robot-centric map;
     write map.npz, pictures, map.json, and with `bag_out` a ROS 2 bag of the run (see MapBagWriter; `plan`
@@ -167,8 +184,9 @@ def run_map(rgbd: Recording, out: Path, config: MapConfig, *, model: Path | None
         from egotrav.deploy.runtime import TraversabilityRuntime
 
         runtime = TraversabilityRuntime(model, backend, precision)
-    estimate = functools.partial(_estimate, camera=camera, calibration=rgbd.calibration, runtime=runtime,
-                                 traversability=traversability)
+    estimate = functools.partial(
+        _estimate, camera=camera, calibration=rgbd.calibration, runtime=runtime, traversability=traversability
+    )
     bag = None
     if bag_out is not None:
         from egotrav.io.rosbag import MapBagWriter
@@ -182,8 +200,9 @@ def run_map(rgbd: Recording, out: Path, config: MapConfig, *, model: Path | None
         raise
     if bag is not None:
         summary["bag"] = str(bag.close())
-    summary["semantic"] = (f"model ({runtime.backend} {runtime.precision})" if runtime
-                           else ("images" if traversability else "none"))
+    summary["semantic"] = (
+        f"model ({runtime.backend} {runtime.precision})" if runtime else ("images" if traversability else "none")
+    )
     if summary["semantic"] == "none":
         del summary["estimator_hz"]  # nothing was estimated
     if left_out is not None:
@@ -197,29 +216,36 @@ def _frames(rgbd: Recording, config: MapConfig):
     function counting the frames left out (None for a folder)."""
     if is_bag(rgbd.path):
         if rgbd.trajectory is not None:
-            raise InputError("a bag's poses come from its --pose-topic or --odom-topic: --poses and --trajectory are "
-                             "for an RGB-D folder")
+            raise InputError(
+                "a bag's poses come from its --pose-topic or --odom-topic: --poses and --trajectory are "
+                "for an RGB-D folder"
+            )
         frames, frame_id, left_out = _bag_frames(rgbd, config)
         return frames, RGBDPoses.open(rgbd, 0).camera, None, frame_id, left_out
     if rgbd.image_topic or rgbd.depth_topic or rgbd.pose_topic:
         raise InputError(f"{rgbd.path} is not a ROS bag: --rgb-topic, --depth-topic and --pose-topic are for one")
     frames, camera, count = _folder_frames(rgbd, config.depth_scale)
     if count > 1 and rgbd.trajectory is None:
-        raise InputError(f"{count} RGB-D frames need --poses (an egotrav poses folder, or a trajectory file "
-                         "with one camera pose per frame, in name order)")
+        raise InputError(
+            f"{count} RGB-D frames need --poses (an egotrav poses folder, or a trajectory file "
+            "with one camera pose per frame, in name order)"
+        )
     return frames, camera, count, "camera", None
 
 
-def _estimate(frame, camera, calibration: Path, runtime, traversability: Path | None):
+def _estimate(frame, camera, calibration: Path | None, runtime, traversability: Path | None):
     """A frame, its traversability (the model's or the folder's, at the depth's size, or None) and the
     milliseconds it took; images and depth of other sizes than each other or the camera are one sentence."""
     stem, _, image, depth, _ = frame
     if image.shape[:2] != depth.shape:
-        raise InputError(f"{stem}: the RGB image is {image.shape[1]}x{image.shape[0]} but the depth image is "
-                         f"{depth.shape[1]}x{depth.shape[0]}; they must be pixel-aligned")
+        raise InputError(
+            f"{stem}: the RGB image is {image.shape[1]}x{image.shape[0]} but the depth image is "
+            f"{depth.shape[1]}x{depth.shape[0]}; they must be pixel-aligned"
+        )
     if camera.width is not None and (camera.width, camera.height) != (image.shape[1], image.shape[0]):
-        raise InputError(f"{calibration} is for {camera.width}x{camera.height} images, {stem} is "
-                         f"{image.shape[1]}x{image.shape[0]}")
+        raise InputError(
+            f"{calibration} is for {camera.width}x{camera.height} images, {stem} is {image.shape[1]}x{image.shape[0]}"
+        )
     began = time.perf_counter()
     semantic = _traversability(stem, image, runtime, traversability)
     if semantic is not None and semantic.shape != depth.shape:
@@ -227,61 +253,105 @@ def _estimate(frame, camera, calibration: Path, runtime, traversability: Path | 
     return frame, semantic, 1000 * (time.perf_counter() - began)
 
 
-def _integrate(frames, count: int | None, estimate, rgbd: Recording, out: Path, config: MapConfig, camera, up,
-               bag, frame_id: str, plan: PlanConfig | None) -> dict:
+@dataclass
+class _Mapped:
+    """What run_map's loop leaves: the map, the first and last camera poses in its frame, the last frame's image
+    and stamp, the depth points integrated, and each frame's estimator and update milliseconds and end time."""
+
+    grid: GridMap
+    map_from_world: np.ndarray  # the map frame: level, at the first camera
+    first: np.ndarray
+    last: np.ndarray
+    image: np.ndarray
+    stamp: float
+    points: int = 0
+    estimator_ms: list[float] = field(default_factory=list)
+    update_ms: list[float] = field(default_factory=list)
+    updated: list[float] = field(default_factory=list)
+
+
+def _integrate(
+    frames,
+    count: int | None,
+    estimate,
+    rgbd: Recording,
+    out: Path,
+    config: MapConfig,
+    camera,
+    up,
+    bag,
+    frame_id: str,
+    plan: PlanConfig | None,
+) -> dict:
     """run_map's loop and its map files: the frames read and estimated `_ahead` of the map update."""
     read = _ahead(frames, lambda frame: frame, config.pipeline)  # the sensor's side, one frame ahead
-    grid, map_from_world, first, last, image, stamp = None, None, None, None, None, 0.0
-    points, estimator_ms, update_ms, updated = 0, [], [], []
-    for index, ((stem, stamp, image, depth, world), semantic, milliseconds) in enumerate(
-            tracked(_ahead(read, estimate, config.pipeline), "map", count)):
-        if index == 0:
+    mapped = None
+    for (_, stamp, image, depth, world), semantic, milliseconds in tracked(
+        _ahead(read, estimate, config.pipeline), "map", count
+    ):
+        if mapped is None:
             if isinstance(up, str) and up == "ground":
                 up = ground_up_of(depth, camera, config)
             level = level_camera_pose(None if up is None else np.asarray(up, float))
             map_from_world = level if world is None else level @ invert_pose(world)  # the first camera: level
-            grid = GridMap(config, center=tuple(level[:2, 3]))
+            first = map_from_world if world is None else map_from_world @ world
+            mapped = _Mapped(GridMap(config, center=tuple(level[:2, 3])), map_from_world, first, first, image, stamp)
         elif world is None:
-            raise InputError(f"{rgbd.path} has several RGB-D frames: they need poses (--pose-topic or --odom-topic "
-                             "for a bag)")
-        last = map_from_world if world is None else map_from_world @ world
-        first = last if first is None else first
+            raise InputError(
+                f"{rgbd.path} has several RGB-D frames: they need poses (--pose-topic or --odom-topic for a bag)"
+            )
+        mapped.last = mapped.map_from_world if world is None else mapped.map_from_world @ world
+        mapped.image, mapped.stamp = image, stamp
         began = time.perf_counter()
-        grid.move_to(tuple(last[:2, 3]))
-        points += grid.integrate(depth, camera, last, semantic)
-        update_ms.append(1000 * (time.perf_counter() - began))
-        estimator_ms.append(milliseconds)
+        mapped.grid.move_to(tuple(mapped.last[:2, 3]))
+        mapped.points += mapped.grid.integrate(depth, camera, mapped.last, semantic)
+        mapped.update_ms.append(1000 * (time.perf_counter() - began))
+        mapped.estimator_ms.append(milliseconds)
         if bag is not None:
-            bag.transform(stamp, MAP_FRAME, frame_id, last)
+            bag.transform(stamp, MAP_FRAME, frame_id, mapped.last)
             if semantic is not None:
                 bag.image(IMAGE_TOPIC, stamp, frame_id, semantic)
-        updated.append(time.perf_counter())
-    if grid is None:
+        mapped.updated.append(time.perf_counter())
+    if mapped is None:
         raise InputError(f"{rgbd.path} gave no RGB-D frame to map")
-    if points == 0:
-        raise InputError(f"no valid depth fell inside the {config.size} m map (check --depth-scale, now "
-                         f"{config.depth_scale} units per metre, and --size)")
+    return _map_files(mapped, out, config, bag, plan)
+
+
+def _map_files(mapped: _Mapped, out: Path, config: MapConfig, bag, plan: PlanConfig | None) -> dict:
+    """The map, its pictures and config (and the bag's grids) in `out`; the summary run_map returns."""
+    if mapped.points == 0:
+        raise InputError(
+            f"no valid depth fell inside the {config.size} m map (check --depth-scale, now "
+            f"{config.depth_scale} units per metre, and --size)"
+        )
+    last = mapped.last
     heading = math.atan2(last[1, 2], last[0, 2])  # the optical axis (camera z) seen from above
     out.mkdir(parents=True, exist_ok=True)
-    saved = grid.save(out / "map.npz", robot=np.array([last[0, 3], last[1, 3], heading]))
+    saved = mapped.grid.save(out / "map.npz", robot=np.array([last[0, 3], last[1, 3], heading]))
     if bag is not None:
-        _write_grids(bag, saved, config, plan or PlanConfig(), stamp)
+        _write_grids(bag, saved, config, plan or PlanConfig(), mapped.stamp)
     from egotrav.viz import plot_layer, plot_map
 
     for name in LAYERS:
         plot_layer(saved, name, out / f"{name}.png")
-    plot_map(saved, image, out / "map.png")
+    plot_map(saved, mapped.image, out / "map.png")
     dump_config(config, out / "config.yaml")
     layers = saved.layers
     observed = layers["observed"] > 0
-    loop_ms = 1000 * np.diff(updated) if len(updated) > 1 else [estimator_ms[0] + update_ms[0]]
+    estimator_ms, update_ms = mapped.estimator_ms, mapped.update_ms
+    loop_ms = 1000 * np.diff(mapped.updated) if len(mapped.updated) > 1 else [estimator_ms[0] + update_ms[0]]
     return {
-        "frames": len(updated), "points": points, "cells": int(saved.grid.cells), "resolution": saved.grid.resolution,
-        "observed_cells": int(observed.sum()), "up_in_first_camera": np.round(first[2, :3], 4).tolist(),
+        "frames": len(mapped.updated),
+        "points": mapped.points,
+        "cells": int(saved.grid.cells),
+        "resolution": saved.grid.resolution,
+        "observed_cells": int(observed.sum()),
+        "up_in_first_camera": np.round(mapped.first[2, :3], 4).tolist(),
         "median_ground_elevation": round(float(np.nanmedian(layers["elevation_mean"])), 3),
         "integrate_ms_mean": round(float(np.mean(update_ms)), 2),
         "estimator_hz": round(1000 / max(float(np.median(estimator_ms)), 1e-3), 1),
-        "loop_hz": round(1000 / max(float(np.median(loop_ms)), 1e-3), 1), "pipeline": config.pipeline,
+        "loop_hz": round(1000 / max(float(np.median(loop_ms)), 1e-3), 1),
+        "pipeline": config.pipeline,
         "layers": list(LAYERS),
     }
 
@@ -299,8 +369,14 @@ def parse_goal(text: str | None) -> tuple[float, float] | None:
     return goal
 
 
-def run_navigate(map_dir: Path, out: Path, config: PlanConfig, goal: tuple[float, float] | None = None,
-                 ahead: float | None = None, yaw_deg: float = 0.0) -> dict:
+def run_navigate(
+    map_dir: Path,
+    out: Path,
+    config: PlanConfig,
+    goal: tuple[float, float] | None = None,
+    ahead: float | None = None,
+    yaw_deg: float = 0.0,
+) -> dict:
     """Plan from the map's robot pose to `goal` (map frame) or to the point `ahead` metres away at `yaw_deg`;
     write path.csv, plan.json and plan.png. A failed plan is written too, then reported as an error."""
     if goal is not None and ahead is not None:
@@ -313,23 +389,35 @@ def run_navigate(map_dir: Path, out: Path, config: PlanConfig, goal: tuple[float
     saved = MapFile.read(map_dir)
     robot = saved.robot
     start = robot[:2]
-    target = np.asarray(goal, float) if goal is not None else goal_ahead(
-        start, float(robot[2]), ahead if ahead is not None else config.ahead, math.radians(yaw_deg))
+    target = (
+        np.asarray(goal, float)
+        if goal is not None
+        else goal_ahead(start, float(robot[2]), ahead if ahead is not None else config.ahead, math.radians(yaw_deg))
+    )
     plan = plan_path(saved, start, target, config)
     out.mkdir(parents=True, exist_ok=True)
     write_csv(out / "path.csv", "x,y", plan.path.reshape(-1, 2), "%.4f")
-    result = {"start": np.round(start, 3).tolist(), "goal": np.round(target, 3).tolist(), **plan.summary(),
-              "weights": {"length": config.w_length, "geometric": config.w_geometric, "semantic": config.w_semantic},
-              "time_budget_s": config.time_budget_s}
+    result = {
+        "start": np.round(start, 3).tolist(),
+        "goal": np.round(target, 3).tolist(),
+        **plan.summary(),
+        "weights": {"length": config.w_length, "geometric": config.w_geometric, "semantic": config.w_semantic},
+        "time_budget_s": config.time_budget_s,
+    }
     if plan.cut_short:
-        print(f"the time cap of {config.time_budget_s} s stopped RRT* after {plan.iterations} of its "
-              f"{config.iterations} iterations: this plan depends on the machine's speed and load", file=sys.stderr)
+        print(
+            f"the time cap of {config.time_budget_s} s stopped RRT* after {plan.iterations} of its "
+            f"{config.iterations} iterations: this plan depends on the machine's speed and load",
+            file=sys.stderr,
+        )
     write_json(out / "plan.json", result)  # an unsolved plan's infinite cost becomes null
     from egotrav.viz import plot_map
 
     plot_map(saved, None, out / "plan.png", plan.path, target)
     dump_config(config, out / "config.yaml")
     if not plan.solved:
-        raise InputError(f"no path from ({start[0]:.2f}, {start[1]:.2f}) to ({target[0]:.2f}, {target[1]:.2f}) m "
-                         f"found in {plan.iterations} RRT* iterations (written to {out / 'plan.json'} as unsolved)")
+        raise InputError(
+            f"no path from ({start[0]:.2f}, {start[1]:.2f}) to ({target[0]:.2f}, {target[1]:.2f}) m "
+            f"found in {plan.iterations} RRT* iterations (written to {out / 'plan.json'} as unsolved)"
+        )
     return result

@@ -14,8 +14,8 @@ import cv2
 import numpy as np
 
 from egotrav.errors import InputError
-from egotrav.files import write_json, write_text
 from egotrav.evaluate.metrics import IGNORE, NON_TRAVERSABLE, TRAVERSABLE, Counts
+from egotrav.files import write_json, write_text
 from egotrav.io.dataset import write_png
 from egotrav.io.video import IMAGE_SUFFIXES
 
@@ -28,16 +28,26 @@ def labelled_pairs(data: Path) -> list[tuple[str, Path, Path]]:
         raise InputError(f"labelled set {data} does not exist")
     if not images.is_dir() or not labels.is_dir():
         raise InputError(f"{data} is not a labelled set (images/ and labels/)")
-    pairs = [(p.stem, p, labels / f"{p.stem}.png") for p in sorted(images.iterdir()) if p.suffix.lower() in IMAGE_SUFFIXES]
+    pairs = [
+        (p.stem, p, labels / f"{p.stem}.png") for p in sorted(images.iterdir()) if p.suffix.lower() in IMAGE_SUFFIXES
+    ]
     pairs = [pair for pair in pairs if pair[2].is_file()]
     if not pairs:
         raise InputError(f"no image in {images} has a label in {labels}")
     return pairs
 
 
-def run_evaluate(data: Path, out: Path, model: Path | None = None, predictions: Path | None = None,
-             threshold: float = 0.5, group_by: Path | None = None, semantic_model: str | None = None,
-             values: str = "ade20k", runtime=None) -> dict:
+def run_evaluate(
+    data: Path,
+    out: Path,
+    model: Path | None = None,
+    predictions: Path | None = None,
+    threshold: float = 0.5,
+    group_by: Path | None = None,
+    semantic_model: str | None = None,
+    values: str = "ade20k",
+    runtime=None,
+) -> dict:
     """Score a model (run, model folder, ONNX, or `heuristic` with a semantic model and a value table),
     saved prediction PNGs (matched by stem), or any `runtime` with a `predict(frame_bgr)` method."""
     if (model is None) + (predictions is None) + (runtime is None) != 2:
@@ -54,14 +64,7 @@ def run_evaluate(data: Path, out: Path, model: Path | None = None, predictions: 
         if image is None:
             raise InputError(f"{image_path} is not a readable image")
         label = read_human_label(label_path)
-        if runtime is not None:
-            prediction = runtime.predict(image)
-        else:
-            assert predictions is not None  # one of model, predictions and runtime is given (checked above)
-            saved = cv2.imread(str(Path(predictions) / f"{stem}.png"), cv2.IMREAD_GRAYSCALE)
-            if saved is None:
-                raise InputError(f"no prediction {stem}.png in {predictions}")
-            prediction = saved.astype(np.float32) / 255
+        prediction = runtime.predict(image) if runtime is not None else _saved_prediction(stem, predictions)
         if prediction.shape != label.shape:
             raise InputError(f"the prediction for {stem} is {prediction.shape[::-1]} but its label {label.shape[::-1]}")
         counts = Counts().add(prediction, label, threshold)
@@ -70,23 +73,44 @@ def run_evaluate(data: Path, out: Path, model: Path | None = None, predictions: 
         if group is not None:
             by_group.setdefault(group, Counts())
             by_group[group] += counts
-        rows.append({"image": stem, "group": group or "", **{k: counts.summary()[k] for k in ("iou", "precision", "recall", "rmse")}})
+        rows.append(
+            {
+                "image": stem,
+                "group": group or "",
+                **{k: counts.summary()[k] for k in ("iou", "precision", "recall", "rmse")},
+            }
+        )
         pictures[stem] = _picture(image, label, prediction, threshold)
     summary = total.summary()
     if by_group:
         summary["groups"] = {name: counts.summary() for name, counts in sorted(by_group.items())}
     write_json(out / "metrics.json", summary)
-    table = io.StringIO()
-    writer = csv.DictWriter(table, ["image", "group", "iou", "precision", "recall", "rmse"])
-    writer.writeheader()
-    writer.writerows(rows)
-    write_text(out / "per_image.csv", table.getvalue())
+    _write_per_image(out / "per_image.csv", rows)
     ranked = sorted(rows, key=lambda r: (np.nan_to_num(r["iou"], nan=-1.0), r["image"]))
     shown = {r["image"] for r in ranked[:SHOWN] + ranked[-SHOWN:]}
     for stem in shown:
         write_png(out / "pictures" / f"{stem}.png", pictures[stem])
-    write_text(out / "report.md", _report(summary, ranked, model or predictions or type(runtime).__name__, data, threshold))
+    write_text(
+        out / "report.md", _report(summary, ranked, model or predictions or type(runtime).__name__, data, threshold)
+    )
     return summary
+
+
+def _saved_prediction(stem: str, predictions: Path | None) -> np.ndarray:
+    """The prediction PNG of `stem` in the folder `predictions`, as probabilities."""
+    assert predictions is not None  # one of model, predictions and runtime is given (run_evaluate checks)
+    saved = cv2.imread(str(Path(predictions) / f"{stem}.png"), cv2.IMREAD_GRAYSCALE)
+    if saved is None:
+        raise InputError(f"no prediction {stem}.png in {predictions}")
+    return saved.astype(np.float32) / 255
+
+
+def _write_per_image(path: Path, rows: list[dict]) -> None:
+    table = io.StringIO()
+    writer = csv.DictWriter(table, ["image", "group", "iou", "precision", "recall", "rmse"])
+    writer.writeheader()
+    writer.writerows(rows)
+    write_text(path, table.getvalue())
 
 
 def read_human_label(path: Path) -> np.ndarray:
@@ -96,13 +120,17 @@ def read_human_label(path: Path) -> np.ndarray:
     if label is None:
         raise InputError(f"{path} is not a readable label image")
     if label.ndim != 2 or label.dtype != np.uint8:
-        raise InputError(f"{path} is a {label.dtype} image with {1 if label.ndim == 2 else label.shape[2]} channels; "
-                         "labels are single-channel 8-bit (0, 255, 128 = ignore)")
+        raise InputError(
+            f"{path} is a {label.dtype} image with {1 if label.ndim == 2 else label.shape[2]} channels; "
+            "labels are single-channel 8-bit (0, 255, 128 = ignore)"
+        )
     found = set(np.unique(label).tolist()) - {NON_TRAVERSABLE, TRAVERSABLE, IGNORE}
     if found:
         shown = ", ".join(map(str, sorted(found)[:6])) + (" ..." if len(found) > 6 else "")
-        raise InputError(f"{path} holds the values {shown} besides 0, 255 and 128: class-index labels need "
-                         "`egotrav labels convert` first")
+        raise InputError(
+            f"{path} holds the values {shown} besides 0, 255 and 128: class-index labels need "
+            "`egotrav labels convert` first"
+        )
     return label
 
 
@@ -142,7 +170,9 @@ def _picture(image: np.ndarray, label: np.ndarray, prediction: np.ndarray, thres
     truth[label == IGNORE] = 128
     heat = cv2.applyColorMap(np.round(255 * np.clip(prediction, 0, 1)).astype(np.uint8), cv2.COLORMAP_VIRIDIS)
     predicted = cv2.addWeighted(image, 0.45, heat, 0.55, 0)
-    contours, _ = cv2.findContours((prediction >= threshold).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    contours, _ = cv2.findContours(
+        (prediction >= threshold).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE
+    )
     cv2.drawContours(predicted, contours, -1, (255, 255, 255), 1)
     return np.concatenate([image, truth, predicted], axis=1)
 
@@ -151,20 +181,42 @@ def _report(summary: dict, ranked: list[dict], source, data: Path, threshold: fl
     def number(value):
         return "-" if value != value else f"{value:.3f}"
 
-    lines = [f"# Evaluation of {source}", "", f"Labelled set: `{data}`, {summary['images']} images, "
-             f"{summary['pixels']} pixels scored; traversable at or above {threshold}.", "",
-             "| set | precision (trav. / non-trav.) | recall (trav. / non-trav.) | IoU | RMSE |", "| --- | --- | --- | --- | --- |"]
+    lines = [
+        f"# Evaluation of {source}",
+        "",
+        f"Labelled set: `{data}`, {summary['images']} images, "
+        f"{summary['pixels']} pixels scored; traversable at or above {threshold}.",
+        "",
+        "| set | precision (trav. / non-trav.) | recall (trav. / non-trav.) | IoU | RMSE |",
+        "| --- | --- | --- | --- | --- |",
+    ]
     blocks = [("all", summary)] + list(summary.get("groups", {}).items())
     for name, s in blocks:
-        lines.append(f"| {name} | {number(s['precision'])} ({number(s['precision_traversable'])} / "
-                     f"{number(s['precision_non_traversable'])}) | {number(s['recall'])} ({number(s['recall_traversable'])} / "
-                     f"{number(s['recall_non_traversable'])}) | {number(s['iou'])} | {number(s['rmse'])} |")
-    lines += ["", "Precision and recall are the mean of the two classes, as in the paper; IoU is the traversable class's.",
-              "", "## Worst images", ""]
+        lines.append(
+            f"| {name} | {number(s['precision'])} ({number(s['precision_traversable'])} / "
+            f"{number(s['precision_non_traversable'])}) | {number(s['recall'])} ({number(s['recall_traversable'])} / "
+            f"{number(s['recall_non_traversable'])}) | {number(s['iou'])} | {number(s['rmse'])} |"
+        )
+    lines += [
+        "",
+        "Precision and recall are the mean of the two classes, as in the paper; IoU is the traversable class's.",
+        "",
+        "## Worst images",
+        "",
+    ]
     for row in ranked[:SHOWN]:
-        lines += [f"IoU {number(row['iou'])}: `{row['image']}` (image, human label, prediction)", "",
-                  f"![{row['image']}](pictures/{row['image']}.png)", ""]
+        lines += [
+            f"IoU {number(row['iou'])}: `{row['image']}` (image, human label, prediction)",
+            "",
+            f"![{row['image']}](pictures/{row['image']}.png)",
+            "",
+        ]
     lines += ["## Best images", ""]
     for row in reversed(ranked[-SHOWN:]):
-        lines += [f"IoU {number(row['iou'])}: `{row['image']}`", "", f"![{row['image']}](pictures/{row['image']}.png)", ""]
+        lines += [
+            f"IoU {number(row['iou'])}: `{row['image']}`",
+            "",
+            f"![{row['image']}](pictures/{row['image']}.png)",
+            "",
+        ]
     return "\n".join(lines)

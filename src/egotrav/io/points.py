@@ -13,16 +13,63 @@ from egotrav.files import write_text
 
 def write_ply(path: Path, points: np.ndarray, colors: np.ndarray) -> None:
     """ASCII PLY with x y z and RGB per point, readable by MeshLab, CloudCompare and Open3D."""
-    header = ["ply", "format ascii 1.0", f"element vertex {len(points)}", "property float x", "property float y",
-              "property float z", "property uchar red", "property uchar green", "property uchar blue", "end_header"]
-    body = [f"{x:.5f} {y:.5f} {z:.5f} {r} {g} {b}" for (x, y, z), (r, g, b) in zip(points, colors)]
+    header = [
+        "ply",
+        "format ascii 1.0",
+        f"element vertex {len(points)}",
+        "property float x",
+        "property float y",
+        "property float z",
+        "property uchar red",
+        "property uchar green",
+        "property uchar blue",
+        "end_header",
+    ]
+    body = [f"{x:.5f} {y:.5f} {z:.5f} {r} {g} {b}" for (x, y, z), (r, g, b) in zip(points, colors, strict=True)]
     write_text(path, "\n".join(header + body) + "\n")
 
 
 #: PLY property types and their numpy types.
-_PLY_TYPES = {"char": "i1", "uchar": "u1", "short": "i2", "ushort": "u2", "int": "i4", "uint": "u4",
-              "float": "f4", "double": "f8", "int8": "i1", "uint8": "u1", "int16": "i2", "uint16": "u2",
-              "int32": "i4", "uint32": "u4", "float32": "f4", "float64": "f8"}
+_PLY_TYPES = {
+    "char": "i1",
+    "uchar": "u1",
+    "short": "i2",
+    "ushort": "u2",
+    "int": "i4",
+    "uint": "u4",
+    "float": "f4",
+    "double": "f8",
+    "int8": "i1",
+    "uint8": "u1",
+    "int16": "i2",
+    "uint16": "u2",
+    "int32": "i4",
+    "uint32": "u4",
+    "float32": "f4",
+    "float64": "f8",
+}
+
+
+def _vertex_header(path: Path, header: list[str]) -> tuple[int, list[tuple[str, str]], list[str | None]]:
+    """A PLY header's vertex count, the vertices' (name, numpy type) properties, and every element's name;
+    a header without a first vertex element of x, y and z numbers is one sentence."""
+    count, properties, element, elements = None, [], None, []
+    for line in header:
+        words = line.split()
+        if words[:1] == ["element"]:
+            element = words[1] if len(words) > 1 else None
+            elements.append(element)
+            if element == "vertex" and len(words) == 3 and words[2].isdigit():
+                count = int(words[2])
+            elif count is None:
+                raise InputError(f"{path}: the vertex element (element vertex N) must come first")
+        elif words[:1] == ["property"] and element == "vertex":
+            if len(words) != 3 or words[1] not in _PLY_TYPES:
+                raise InputError(f"{path}: vertex property {' '.join(words[1:])!r} is not a plain number")
+            properties.append((words[2], _PLY_TYPES[words[1]]))
+    if count is None or not {"x", "y", "z"} <= {name for name, _ in properties}:
+        raise InputError(f"{path} has no vertex element with x, y and z")
+    return count, properties, elements
 
 
 def read_points(path: str | Path) -> np.ndarray:
@@ -38,25 +85,10 @@ def read_points(path: str | Path) -> np.ndarray:
         raise InputError(f"{path} is not a PLY point cloud (it must start with 'ply' and have an end_header line)")
     header = data[:end].decode("ascii", errors="replace").splitlines()
     newline = data.find(b"\n", end)
-    body = data[newline + 1:] if newline >= 0 else b""
+    body = data[newline + 1 :] if newline >= 0 else b""
     fmt = next((line.split()[1] for line in header if line.startswith("format ") and len(line.split()) > 1), "")
-    count, properties, element, elements = None, [], None, []
-    for line in header:
-        words = line.split()
-        if words[:1] == ["element"]:
-            element = words[1] if len(words) > 1 else None
-            elements.append(element)
-            if element == "vertex" and len(words) == 3 and words[2].isdigit():
-                count = int(words[2])
-            elif count is None:
-                raise InputError(f"{path}: the vertex element (element vertex N) must come first")
-        elif words[:1] == ["property"] and element == "vertex":
-            if len(words) != 3 or words[1] not in _PLY_TYPES:
-                raise InputError(f"{path}: vertex property {' '.join(words[1:])!r} is not a plain number")
-            properties.append((words[2], _PLY_TYPES[words[1]]))
+    count, properties, elements = _vertex_header(path, header)
     names = [name for name, _ in properties]
-    if count is None or not {"x", "y", "z"} <= set(names):
-        raise InputError(f"{path} has no vertex element with x, y and z")
     # With the vertices alone in the file, what follows them can only be vertices the header does not count.
     alone = elements == ["vertex"]
     try:
@@ -70,8 +102,10 @@ def read_points(path: str | Path) -> np.ndarray:
             order = "<" if fmt == "binary_little_endian" else ">"
             vertex = np.dtype([(n, order + t) for n, t in properties])
             if alone and len(body) > count * vertex.itemsize:
-                raise InputError(f"{path} holds {len(body) - count * vertex.itemsize} bytes after the {count} vertices "
-                                 "its header says: repair its header")
+                raise InputError(
+                    f"{path} holds {len(body) - count * vertex.itemsize} bytes after the {count} vertices "
+                    "its header says: repair its header"
+                )
             records: Any = np.frombuffer(body, vertex, count=count)  # a structured array, indexed by field name
             columns = {name: records[name].astype(float) for name in names}
         else:

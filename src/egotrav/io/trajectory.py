@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from egotrav.errors import InputError
 from egotrav.files import write_text
@@ -61,12 +62,12 @@ class Trajectory:
     def positions(self) -> np.ndarray:
         return self.poses[:, :3, 3]
 
-    def covers(self, times: np.ndarray) -> np.ndarray:
+    def covers(self, times: ArrayLike) -> np.ndarray:
         """Which query times lie inside the trajectory's time span (where interpolation is allowed)."""
         times = np.asarray(times, dtype=float)
         return (times >= self.timestamps[0]) & (times <= self.timestamps[-1])
 
-    def interpolate(self, times: np.ndarray) -> np.ndarray:
+    def interpolate(self, times: ArrayLike) -> np.ndarray:
         """Poses at the given times (linear position, SLERP rotation); refuses to extrapolate."""
         times = np.atleast_1d(np.asarray(times, dtype=float))
         if not np.all(self.covers(times)):
@@ -84,7 +85,9 @@ class Trajectory:
         return Trajectory(self.timestamps, self.poses @ body_from_camera, self.up, self.source)
 
 
-def up_from_gravity(trajectory: Trajectory, times: np.ndarray, gravity_in_camera: np.ndarray) -> tuple[np.ndarray, float]:
+def up_from_gravity(
+    trajectory: Trajectory, times: np.ndarray, gravity_in_camera: np.ndarray
+) -> tuple[np.ndarray, float]:
     """The world's up direction from gravity measured in the camera (e.g. GoPro's GRAV), and its spread.
 
     Each sample gives up = -R_wc(t) g_c(t); the samples inside the trajectory are averaged. The spread (the
@@ -191,6 +194,6 @@ def write_tum(path: str | Path, trajectory: Trajectory) -> None:
     """Write TUM text with full float precision, so a write-read round trip is exact to 1e-12."""
     quat = rotations_to_quaternions(trajectory.poses[:, :3, :3])
     lines = ["# timestamp tx ty tz qx qy qz qw (camera-to-world, metres, seconds)"]
-    for t, position, q in zip(trajectory.timestamps, trajectory.positions, quat):
+    for t, position, q in zip(trajectory.timestamps, trajectory.positions, quat, strict=True):
         lines.append(" ".join(repr(float(v)) for v in (t, *position, *q)))
     write_text(path, "\n".join(lines) + "\n")
