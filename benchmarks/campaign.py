@@ -32,6 +32,7 @@ from egotrav.camera import CameraModel
 from egotrav.campaign import stages
 from egotrav.campaign.plan import read_plan
 from egotrav.campaign.run import run_campaign
+from egotrav.errors import InputError
 from egotrav.io.calibration import Calibration, write_orbslam3
 from egotrav.io.video import VideoFrames, write_video
 from egotrav.synthetic import SyntheticWalk
@@ -115,9 +116,9 @@ def stages_alone(plan: Path, out: Path) -> float:
         try:
             stages.duration(item.path, item.settings)
             report = stages.poses(item.path, item.settings, out / "poses" / item.name)
-            if not report["failed_checks"]:
+            if not report.failed_checks:
                 stages.annotate(item.name, item.settings, out / "poses" / item.name, out / "datasets" / item.name)
-        except Exception as error:  # noqa: BLE001 - as the campaign does: one recording's failure, the others go on
+        except InputError as error:  # as the campaign does: one recording's bad input, the others go on
             print(f"{item.name}: {error}")
         total += time.perf_counter() - started
     return total

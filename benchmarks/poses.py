@@ -74,12 +74,12 @@ def summary(report: dict) -> dict:
 def kitti(name: str, out: Path) -> dict:
     folder = DATA / name
     report = run_poses(Recording(path=folder / "image_0", times=folder / "times.txt"), out, PosesConfig(),
-                       calib=folder / "calib.txt", height=1.65)
+                       calib=folder / "calib.txt", height=1.65).to_json()
     return {**summary(report), **rigid_ate_and_scale(out, folder)}
 
 
 def gopro(out: Path) -> tuple[dict, dict]:
-    report = run_poses(Recording(path=WALK), out, PosesConfig())
+    report = run_poses(Recording(path=WALK), out, PosesConfig()).to_json()
     lengths = report["path_length_m_by_source"]
     return report, {**summary(report), "length_m": round(report["path_length_m"], 2),
                     "imu_vs_gps_fit_pct": round(100 * (lengths["imu"] / lengths["gps"] - 1), 1),
@@ -99,7 +99,8 @@ def no_telemetry(out: Path, imu_run: dict) -> dict:
     results = {}
     for name, recording in (("video", Recording(path=out / "walk_640x360.mp4")),
                             ("image folder", Recording(path=out / "frames", fps=video.fps))):
-        report = run_poses(recording, out / name.replace(" ", "_"), PosesConfig(), height=imu_run["camera_height_m"])
+        report = run_poses(recording, out / name.replace(" ", "_"), PosesConfig(),
+                           height=imu_run["camera_height_m"]).to_json()
         results[name] = {**summary(report), "length_m": round(report["path_length_m"], 2),
                          "vs_imu_run_pct": round(100 * (report["path_length_m"] / imu_run["path_length_m"] - 1), 1)}
     return results
@@ -122,7 +123,8 @@ def growth(out: Path, height: float) -> list[dict]:
             if not target.exists():
                 os.link(frames / f"{index:06d}.png", target)
         started = time.perf_counter()
-        report = run_poses(Recording(path=prefix / "images", fps=video.fps), prefix / "poses", PosesConfig(), height=height)
+        report = run_poses(Recording(path=prefix / "images", fps=video.fps), prefix / "poses", PosesConfig(),
+                           height=height).to_json()
         seconds = time.perf_counter() - started
         rows.append({"frames": count, "keyframes": report["total_keyframes"], "seconds": round(seconds, 1),
                      "seconds_per_keyframe": round(seconds / report["total_keyframes"], 2),

@@ -5,6 +5,7 @@ a traceback). The flags themselves are declared in egotrav.cli_options."""
 from __future__ import annotations
 
 import sys
+from contextlib import contextmanager
 from dataclasses import dataclass, fields
 from pathlib import Path
 
@@ -50,25 +51,33 @@ def shown(value) -> str:
 def stage_config(profile: str, stage: str, base=None, **flags):
     """A stage's config from the profile (or `base`), with every flag the user gave (not None) taking
     precedence."""
-    from egotrav.config import load_profile
+    from egotrav.config import load_profile, with_values
 
-    base = base if base is not None else getattr(load_profile(profile), stage)
-    return validated(type(base), {**base.model_dump(), **{k: v for k, v in flags.items() if v is not None}})
+    with flag_named():
+        return with_values(base if base is not None else getattr(load_profile(profile), stage), **flags)
 
 
 def validated(model_type, values: dict, flags: dict | None = None):
     """The model, or one sentence naming the flag that is out of range."""
-    from pydantic import ValidationError
+    from egotrav.config import validated
+
+    with flag_named(flags):
+        return validated(model_type, values)
+
+
+@contextmanager
+def flag_named(flags: dict | None = None):
+    """A config value refused inside, named by its flag: --name, or the flag `flags` gives the field."""
+    from egotrav.config import InvalidValue
 
     try:
-        return model_type.model_validate(values)
-    except ValidationError as error:
-        problem = error.errors()[0]
-        if not problem["loc"]:  # a rule across fields: its own sentence says what is wrong
-            raise InputError(problem["msg"].removeprefix("Value error, ")) from None
-        name = str(problem["loc"][0])
+        yield
+    except InvalidValue as error:
+        if not error.field:
+            raise
+        name = error.field.split(".")[0]
         flag = "--" + (flags or {}).get(name, name).replace("_", "-")
-        raise InputError(f"{flag} {problem['msg'].lower()} (got {problem.get('input')!r})") from None
+        raise InputError(f"{flag} {error.problem} (got {error.got!r})") from None
 
 
 def make_recording(

@@ -974,6 +974,35 @@ def shipped_file(name_or_path: str | Path, folder: Path, what: str) -> Path:
     return path
 
 
+class InvalidValue(InputError):
+    """A value a config model refused, under its field's dotted path (`field`; empty for a rule across fields),
+    so that each caller names it its own way: the CLI by its flag, a campaign plan by its entry."""
+
+    def __init__(self, field: str, problem: str, got: object = None):
+        self.field, self.problem, self.got = field, problem, got
+        super().__init__(f"{field} {problem} (got {got!r})" if field else problem, field.split(".")[0] or None)
+
+    def __reduce__(self):  # raised in a Ray task, it comes back whole
+        return InvalidValue, (self.field, self.problem, self.got)
+
+
+def validated(model_type, values: dict):
+    """`model_type` made from `values`, or an InvalidValue for the first problem pydantic found."""
+    try:
+        return model_type.model_validate(values)
+    except ValidationError as error:
+        problem = error.errors()[0]
+        if not problem["loc"]:  # a rule across fields: its own sentence says what is wrong
+            raise InvalidValue("", problem["msg"].removeprefix("Value error, ")) from None
+        field = ".".join(map(str, problem["loc"]))
+        raise InvalidValue(field, problem["msg"].lower(), problem.get("input")) from None
+
+
+def with_values(base: BaseModel, **values):
+    """A stage's config `base` with each of `values` that is set (not None) in its place, validated."""
+    return validated(type(base), {**base.model_dump(), **{k: v for k, v in values.items() if v is not None}})
+
+
 def read_yaml(path: str | Path, shape, what: str):
     """A YAML file validated as `shape` (a pydantic model or a type such as dict[str, list[str]]), or one
     sentence naming the file and its first problem."""

@@ -22,7 +22,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from egotrav.config import read_yaml
+from egotrav.config import InvalidValue, read_yaml, validated
 from egotrav.errors import InputError
 
 #: The plan keys that are paths, made relative to the YAML file's folder.
@@ -109,15 +109,12 @@ def read_plan(plan: Path) -> list[Planned]:
 
 
 def _validated(plan: Path, index: int, values: dict) -> Entry:
-    from pydantic import ValidationError
-
     try:
-        return Entry.model_validate(values)
-    except ValidationError as error:
-        problem = error.errors()[0]
-        key = ".".join(map(str, problem["loc"])) or "the entry"
+        return validated(Entry, values)
+    except InvalidValue as error:
         raise InputError(
-            f"{plan}: recordings.{index} ({values.get('path', 'no path')}): {key}: {problem['msg'].lower()}"
+            f"{plan}: recordings.{index} ({values.get('path', 'no path')}): {error.field or 'the entry'}: "
+            f"{error.problem}"
         ) from None
 
 

@@ -7,8 +7,7 @@ from pathlib import Path
 
 from egotrav.annotate.pipeline import AnnotateReport, run_annotate
 from egotrav.campaign.plan import Settings
-from egotrav.config import load_profile
-from egotrav.errors import InputError
+from egotrav.config import load_profile, with_values
 from egotrav.io.posed import PosedRecording
 from egotrav.io.poses_report import PosesReport
 from egotrav.io.recording import Recording
@@ -80,13 +79,4 @@ def annotate(
 
 def section(profile: str, stage: str, **given):
     """A stage's config from the profile, with the plan's values that are set (not None) in its place."""
-    from pydantic import ValidationError
-
-    base = getattr(load_profile(profile), stage)
-    try:
-        return type(base).model_validate({**base.model_dump(), **{k: v for k, v in given.items() if v is not None}})
-    except ValidationError as error:
-        problem = error.errors()[0]
-        raise InputError(
-            f"{'.'.join(map(str, problem['loc']))} {problem['msg'].lower()} (got {problem.get('input')!r})"
-        ) from None
+    return with_values(getattr(load_profile(profile), stage), **given)
