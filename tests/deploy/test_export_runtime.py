@@ -119,7 +119,7 @@ def test_files_exported_before_the_logits_output_still_serve(run, tmp_path):
 
 def test_predict_writes_pngs_and_overlays(run, synthetic_dataset, tmp_path):
     summary = run_predict(run, synthetic_dataset / "images", tmp_path / "out", threshold=0.5)
-    assert summary["frames"] == 8 and (summary["backend"], summary["precision"]) == ("pytorch", "fp32")
+    assert summary.frames == 8 and (summary.backend, summary.precision) == ("pytorch", "fp32")
     png = cv2.imread(str(tmp_path / "out" / "frame_000000.png"), cv2.IMREAD_UNCHANGED)
     assert png.dtype == np.uint8 and png.shape == (96, 128)
     assert cv2.imread(str(tmp_path / "out" / "overlays" / "frame_000000.png")).shape == (96, 256, 3)
@@ -134,7 +134,7 @@ def test_predict_again_into_its_folder_replaces_the_earlier_predictions(run, syn
         shutil.copy(image, fewer / image.name)
     run_predict(run, synthetic_dataset / "images", tmp_path / "out", threshold=0.5)
     cv2.imwrite(str(tmp_path / "out" / "my_own.png"), np.zeros((4, 4), np.uint8))  # a person's file: left alone
-    assert run_predict(run, fewer, tmp_path / "out", threshold=0.5)["frames"] == 2
+    assert run_predict(run, fewer, tmp_path / "out", threshold=0.5).frames == 2
     assert sorted(p.name for p in (tmp_path / "out").glob("*.png")) == sorted([p.name for p in fewer.iterdir()] + ["my_own.png"])
     assert len(list((tmp_path / "out" / "overlays").glob("*.png"))) == 2
     with pytest.raises(InputError, match="did not write"):

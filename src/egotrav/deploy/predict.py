@@ -14,9 +14,20 @@ from egotrav.io.dataset import label_to_png, write_png
 from egotrav.io.recording import Recording
 from egotrav.io.video import IMAGE_SUFFIXES, VideoFrames
 from egotrav.logs import tracked
+from egotrav.results import StageReport
 
 #: What marks a folder as predict's own: only there are earlier predictions replaced (never a user's PNGs).
 MARKER = "predict.json"
+
+
+class PredictReport(StageReport):
+    """What predict did: the frames predicted, their mean traversable share (at or above the threshold), and
+    the backend and precision the runtime chose."""
+
+    frames: int
+    mean_traversable_fraction: float
+    backend: str
+    precision: str
 
 
 def run_predict(
@@ -27,7 +38,7 @@ def run_predict(
     fps: float = 1.0,
     backend: str = "auto",
     precision: str = "auto",
-) -> dict:
+) -> PredictReport:
     """Predict every image of a folder (named by file stem) or every frame of a video (frame_NNNNNN); the
     summary's traversable share counts predictions at or above `threshold`. `backend` and `precision` are
     TraversabilityRuntime's."""
@@ -67,12 +78,12 @@ def run_predict(
         for path in (out / f"{stale}.png", out / "overlays" / f"{stale}.png"):
             path.unlink(missing_ok=True)
     write_json(out / MARKER, {"model": str(model), "source": str(source), "files": sorted(written)})
-    return {
-        "frames": count,
-        "mean_traversable_fraction": round(float(np.mean(traversable)), 4) if traversable else 0.0,
-        "backend": runtime.backend,
-        "precision": runtime.precision,
-    }
+    return PredictReport(
+        frames=count,
+        mean_traversable_fraction=round(float(np.mean(traversable)), 4) if traversable else 0.0,
+        backend=runtime.backend,
+        precision=runtime.precision,
+    )
 
 
 def _earlier_predictions(out: Path) -> list[str]:
