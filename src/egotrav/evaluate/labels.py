@@ -18,6 +18,7 @@ from egotrav.errors import InputError
 from egotrav.evaluate.metrics import IGNORE, NON_TRAVERSABLE, TRAVERSABLE
 from egotrav.io.dataset import write_png
 from egotrav.io.video import IMAGE_SUFFIXES
+from egotrav.results import StageReport
 
 LABEL_MAPS = Path(__file__).resolve().parents[1] / "configs" / "labelmaps"
 
@@ -43,7 +44,14 @@ def binary_label(classes: np.ndarray, label_map: dict[str, list[int]]) -> np.nda
     return label
 
 
-def run_labels_convert(source: Path, destination: Path, classes: str) -> dict:
+class LabelsReport(StageReport):
+    """What labels convert did: the images converted, and those left out for want of a label."""
+
+    converted: int
+    without_label: int
+
+
+def run_labels_convert(source: Path, destination: Path, classes: str) -> LabelsReport:
     """SRC/images + SRC/labels (class indices, same stems) to DST/images + DST/labels (0/255/128)."""
     label_map = read_label_map(classes)
     images, labels = Path(source) / "images", Path(source) / "labels"
@@ -66,4 +74,4 @@ def run_labels_convert(source: Path, destination: Path, classes: str) -> dict:
         converted += 1
     if converted == 0:
         raise InputError(f"no image in {images} has a label in {labels}")
-    return {"converted": converted, "without_label": len(missing)}
+    return LabelsReport(converted=converted, without_label=len(missing))
