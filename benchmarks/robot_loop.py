@@ -126,10 +126,10 @@ def main() -> None:
                                               model=model))
                 shutil.rmtree(out)
         print(f"\nMap loop, {args.frames} frames of {WIDTH}x{HEIGHT} into a {config.size} m map of {config.resolution} m "
-              f"cells ({runs[True][0]['semantic']}), medians of {args.map_runs} runs each, interleaved\n")
+              f"cells ({runs[True][0].semantic}), medians of {args.map_runs} runs each, interleaved\n")
         print("| loop | loop Hz | estimator Hz | map update ms |\n| --- | ---: | ---: | ---: |")
         for pipeline, summaries in runs.items():
-            median = {key: statistics.median(s[key] for s in summaries)
+            median = {key: statistics.median(getattr(s, key) for s in summaries)
                       for key in ("loop_hz", "estimator_hz", "integrate_ms_mean")}
             print(f"| {'pipelined' if pipeline else 'sequential'} | {median['loop_hz']:.1f} | {median['estimator_hz']:.1f} | "
                   f"{median['integrate_ms_mean']:.1f} |")

@@ -99,7 +99,7 @@ def map_command(
             bag_out=bag_out,
             plan=plan,
         )
-    table(f"map -> {out}", {k: v for k, v in summary.items() if k != "layers"})
+    table(f"map -> {out}", summary.model_dump(exclude_unset=True, exclude={"layers"}))
 
 
 def navigate(
@@ -118,4 +118,4 @@ def navigate(
     config = stage_config(profile, "plan", iterations=iterations, time_budget_s=time_budget)
     with claimed(out, "this plan", keep_written=True):  # a failed plan is written, then reported
         result = run_navigate(map_dir, out, config, goal=parse_goal(goal), ahead=ahead, yaw_deg=yaw)
-    table(f"navigate -> {out}", {k: v for k, v in result.items() if k != "weights"})
+    table(f"navigate -> {out}", result.model_dump(exclude_unset=True, exclude={"weights"}))

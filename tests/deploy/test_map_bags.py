@@ -71,11 +71,11 @@ def test_the_pipelined_loop_makes_the_sequential_map(walk, onnx, tmp_path):  # n
                                       backend="onnxruntime")
     assert_same_map(tmp_path / "True", tmp_path / "False")
     for pipeline, summary in summaries.items():
-        assert summary["frames"] == FRAMES and summary["pipeline"] is pipeline
-        assert 0 < summary["loop_hz"] < 1000  # no frame goes through the estimator and the map in a millisecond
+        assert summary.frames == FRAMES and summary.pipeline is pipeline
+        assert 0 < summary.loop_hz < 1000  # no frame goes through the estimator and the map in a millisecond
     # In sequence each interval between map updates holds a whole estimate, so with 3 frames the median
     # interval is at least half the median estimate.
-    assert summaries[False]["loop_hz"] <= 2 * summaries[False]["estimator_hz"]
+    assert summaries[False].loop_hz <= 2 * summaries[False].estimator_hz
     semantic = layers(tmp_path / "True")["semantic"]
     assert semantic.std() > 0.01  # the model's varied output did reach the semantic layer
 
@@ -89,8 +89,8 @@ def test_a_bag_of_the_frames_maps_as_their_folder(walk, tmp_path, poses):
     summary = run_map(Recording(path=bag, image_topic=RGB, depth_topic=DEPTH, pose_topic=ODOM if odometry else POSE,
                                 calibration=root / "intrinsics.txt"),
                       tmp_path / "from_bag", CONFIG, traversability=root / "traversability")
-    assert summary["frames"] == FRAMES
-    assert summary["left_out_frames"] == {"without depth": 0, "outside the poses": 0}
+    assert summary.frames == FRAMES
+    assert summary.left_out_frames == {"without depth": 0, "outside the poses": 0}
     assert_same_map(tmp_path / "folder", tmp_path / "from_bag", exact=not odometry)
 
 
@@ -103,7 +103,7 @@ def test_frames_without_depth_near_in_time_are_left_out_and_counted(walk, tmp_pa
     summary = run_map(Recording(path=bag, image_topic=RGB, depth_topic=DEPTH, pose_topic=POSE,
                                 calibration=root / "intrinsics.txt"), tmp_path / "map",
                       CONFIG.model_copy(update={"sync_tolerance": 0.06}))
-    assert summary["frames"] == FRAMES and summary["left_out_frames"]["without depth"] == 0
+    assert summary.frames == FRAMES and summary.left_out_frames["without depth"] == 0
 
 
 def test_the_run_is_written_as_a_ros2_mcap_bag_of_standard_messages(walk, tmp_path):
@@ -115,7 +115,7 @@ def test_the_run_is_written_as_a_ros2_mcap_bag_of_standard_messages(walk, tmp_pa
     summary = run_map(Recording(path=bag, image_topic=RGB, depth_topic=DEPTH, pose_topic=POSE,
                                 calibration=root / "intrinsics.txt"), tmp_path / "map", CONFIG,
                       traversability=root / "traversability", bag_out=tmp_path / "run")
-    assert summary["bag"] == str(tmp_path / "run")
+    assert summary.bag == str(tmp_path / "run")
     assert [p.suffix for p in (tmp_path / "run").iterdir() if p.name != "metadata.yaml"] == [".mcap"]
     assert "storage_identifier: mcap" in (tmp_path / "run" / "metadata.yaml").read_text()
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary folder left

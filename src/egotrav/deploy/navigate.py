@@ -20,7 +20,6 @@ from egotrav.deploy.gridmap import ground_up as ground_up_of
 from egotrav.deploy.mapfile import MapFile
 from egotrav.deploy.planner import goal_ahead, plan_path
 from egotrav.errors import InputError
-from egotrav.files import write_json
 from egotrav.geometry import invert_pose
 from egotrav.io.depth import read_depth
 from egotrav.io.imu import write_csv
@@ -29,6 +28,7 @@ from egotrav.io.recording import Recording
 from egotrav.io.rosbag import is_bag
 from egotrav.io.video import IMAGE_SUFFIXES
 from egotrav.logs import tracked
+from egotrav.results import StageReport
 
 
 def rgbd_pairs(folder: Path) -> list[tuple[str, Path, Path]]:
@@ -151,6 +151,29 @@ def _write_grids(bag, saved: MapFile, config: MapConfig, plan: PlanConfig, stamp
         bag.occupancy(GRID_TOPIC.format(name), stamp, MAP_FRAME, values.T, known[name].T, saved.grid.resolution, corner)
 
 
+class MapReport(StageReport):
+    """map.json: the frames mapped, the depth points integrated, the map's cells (those observed), the first
+    camera's up, the ground's median elevation (NaN, null in JSON, when no cell has one), the rates (see
+    run_map; `estimator_hz` only where something was estimated), whether the loop was pipelined, the layers,
+    the bag written (only with one), what gave the semantic layer, and the frames a bag's run left out."""
+
+    frames: int
+    points: int
+    cells: int
+    resolution: float
+    observed_cells: int
+    up_in_first_camera: list[float]
+    median_ground_elevation: float | None
+    integrate_ms_mean: float
+    estimator_hz: float | None = None
+    loop_hz: float
+    pipeline: bool
+    layers: list[str]
+    bag: str | None = None
+    semantic: str
+    left_out_frames: dict[str, int] | None = None
+
+
 def run_map(
     rgbd: Recording,
     out: Path,
@@ -163,7 +186,7 @@ def run_map(
     precision: str = "auto",
     bag_out: Path | None = None,
     plan: PlanConfig | None = None,
-) -> dict:
+) -> MapReport:
     """Integrate every RGB-D frame of `rgbd` (a folder of rgb/ and depth/ with, for several frames, its
     trajectory or poses folder; or a ROS bag's colour, depth and pose topics) into one robot-centric map;
     write map.npz, pictures, map.json, and with `bag_out` a ROS 2 bag of the run (see MapBagWriter; `plan`
@@ -207,8 +230,9 @@ def run_map(
         del summary["estimator_hz"]  # nothing was estimated
     if left_out is not None:
         summary["left_out_frames"] = left_out()
-    write_json(out / "map.json", summary)
-    return summary
+    report = MapReport(**summary)
+    report.write(out / "map.json")
+    return report
 
 
 def _frames(rgbd: Recording, config: MapConfig):
@@ -369,6 +393,25 @@ def parse_goal(text: str | None) -> tuple[float, float] | None:
     return goal
 
 
+class PlanReport(StageReport):
+    """plan.json: start and goal (map frame, metres), the plan's numbers (see Plan; an unsolved plan's cost is
+    infinite, null in JSON), the cost's weights and RRT*'s time cap."""
+
+    start: list[float]
+    goal: list[float]
+    solved: bool
+    cost: float | None
+    length: float
+    geometric_cost: float
+    semantic_cost: float
+    time_s: float
+    planner: str
+    iterations: int
+    cut_short: bool
+    weights: dict[str, float]
+    time_budget_s: float | None
+
+
 def run_navigate(
     map_dir: Path,
     out: Path,
@@ -376,7 +419,7 @@ def run_navigate(
     goal: tuple[float, float] | None = None,
     ahead: float | None = None,
     yaw_deg: float = 0.0,
-) -> dict:
+) -> PlanReport:
     """Plan from the map's robot pose to `goal` (map frame) or to the point `ahead` metres away at `yaw_deg`;
     write path.csv, plan.json and plan.png. A failed plan is written too, then reported as an error."""
     if goal is not None and ahead is not None:
@@ -397,20 +440,20 @@ def run_navigate(
     plan = plan_path(saved, start, target, config)
     out.mkdir(parents=True, exist_ok=True)
     write_csv(out / "path.csv", "x,y", plan.path.reshape(-1, 2), "%.4f")
-    result = {
-        "start": np.round(start, 3).tolist(),
-        "goal": np.round(target, 3).tolist(),
+    result = PlanReport(
+        start=np.round(start, 3).tolist(),
+        goal=np.round(target, 3).tolist(),
         **plan.summary(),
-        "weights": {"length": config.w_length, "geometric": config.w_geometric, "semantic": config.w_semantic},
-        "time_budget_s": config.time_budget_s,
-    }
+        weights={"length": config.w_length, "geometric": config.w_geometric, "semantic": config.w_semantic},
+        time_budget_s=config.time_budget_s,
+    )
     if plan.cut_short:
         print(
             f"the time cap of {config.time_budget_s} s stopped RRT* after {plan.iterations} of its "
             f"{config.iterations} iterations: this plan depends on the machine's speed and load",
             file=sys.stderr,
         )
-    write_json(out / "plan.json", result)  # an unsolved plan's infinite cost becomes null
+    result.write(out / "plan.json")  # an unsolved plan's infinite cost becomes null
     from egotrav.viz import plot_map
 
     plot_map(saved, None, out / "plan.png", plan.path, target)
