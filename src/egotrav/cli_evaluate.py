@@ -50,7 +50,7 @@ def evaluate(
             semantic_model=semantic_model,
             values=values,
         )
-    table(f"evaluate -> {out}", {k: v for k, v in summary.items() if k != "groups"})
+    table(f"evaluate -> {out}", summary.model_dump(exclude={"groups"}))  # NaN printed as nan, as always
 
 
 def benchmark(

@@ -13,7 +13,7 @@ from egotrav.evaluate.report import run_evaluate
 @pytest.fixture(scope="module")
 def camvid(data_dir, tmp_path_factory):
     out = tmp_path_factory.mktemp("camvid")
-    assert run_labels_convert(data_dir / "camvid", out, "camvid") == {"converted": 5, "without_label": 0}
+    assert run_labels_convert(data_dir / "camvid", out, "camvid").to_json() == {"converted": 5, "without_label": 0}
     return out
 
 
@@ -36,8 +36,8 @@ def test_perfect_predictions_score_perfectly_and_the_report_shows_them(camvid, t
     groups = tmp_path / "groups.txt"
     groups.write_text("0001TP_008550 same\n0001TP_008640 same\nSeq05VD_f00000 different\n")
     summary = run_evaluate(camvid, tmp_path / "report", predictions=predictions, group_by=groups)
-    assert summary["iou"] == 1.0 and summary["rmse"] == 0.0 and summary["precision"] == 1.0 and summary["images"] == 5
-    assert set(summary["groups"]) == {"same", "different"} and summary["groups"]["same"]["images"] == 2
+    assert summary.iou == 1.0 and summary.rmse == 0.0 and summary.precision == 1.0 and summary.images == 5
+    assert set(summary.groups) == {"same", "different"} and summary.groups["same"].images == 2
     saved = json.loads((tmp_path / "report/metrics.json").read_text())
     for key in ("precision", "recall", "iou", "rmse", "precision_traversable", "precision_non_traversable",
                 "recall_traversable", "recall_non_traversable", "images", "pixels"):
@@ -54,8 +54,8 @@ def test_evaluate_a_model_and_refuse_bad_input(camvid, synthetic_dataset, tmp_pa
 
     run_train([synthetic_dataset], tmp_path / "run", TrainConfig(epochs=1, batch_size=4, lr=1e-3, image_size=64))
     summary = run_evaluate(camvid, tmp_path / "report", model=tmp_path / "run")
-    assert summary["images"] == 5 and 0 <= summary["rmse"] <= 1
-    assert "null" in (tmp_path / "report/metrics.json").read_text() or summary["precision"] == summary["precision"]
+    assert summary.images == 5 and 0 <= summary.rmse <= 1
+    assert "null" in (tmp_path / "report/metrics.json").read_text() or summary.precision == summary.precision
     with pytest.raises(InputError, match="not both"):
         run_evaluate(camvid, tmp_path / "x")
     with pytest.raises(InputError, match="no prediction"):

@@ -34,7 +34,7 @@ def test_evaluate_scores_the_heuristic(tmp_path, data_dir):
     run_labels_convert(data_dir / "camvid", tmp_path / "camvid", "camvid")
     folder = save_tiny_segformer(tmp_path / "segformer", ["road", "sidewalk", "grass", "sky"])
     summary = run_evaluate(tmp_path / "camvid", tmp_path / "report", model="heuristic", semantic_model=str(folder))
-    assert summary["images"] == 5
+    assert summary.images == 5
     with pytest.raises(InputError, match="--semantic-model"):
         run_evaluate(tmp_path / "camvid", tmp_path / "r2", model="heuristic")
 

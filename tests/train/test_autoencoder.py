@@ -24,4 +24,4 @@ def test_evaluate_takes_an_autoencoder_folder(synthetic_dataset, tmp_path, data_
 
     train_autoencoder(list_samples([synthetic_dataset])[0], tmp_path / "model", 64, AutoencoderConfig(time_budget_s=0.5))
     summary = run_evaluate(data_dir / "gopro_max_walk" / "labels", tmp_path / "eval", model=tmp_path / "model")
-    assert summary["images"] == 2 and 0 <= summary["rmse"] <= 1
+    assert summary.images == 2 and 0 <= summary.rmse <= 1

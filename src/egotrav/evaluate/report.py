@@ -15,11 +15,35 @@ import numpy as np
 
 from egotrav.errors import InputError
 from egotrav.evaluate.metrics import IGNORE, NON_TRAVERSABLE, TRAVERSABLE, Counts
-from egotrav.files import write_json, write_text
+from egotrav.files import write_text
 from egotrav.io.dataset import write_png
 from egotrav.io.video import IMAGE_SUFFIXES
+from egotrav.results import StageReport
 
 SHOWN = 3  # best and worst images pictured in the report
+
+
+class Scores(StageReport):
+    """The paper's scores of a set of images (see egotrav.evaluate.metrics): NaN where a ratio has no pixel to
+    count (null in JSON), the images and pixels scored, and the pixels predicted traversable."""
+
+    precision: float | None
+    recall: float | None
+    iou: float | None
+    rmse: float | None
+    precision_traversable: float | None
+    precision_non_traversable: float | None
+    recall_traversable: float | None
+    recall_non_traversable: float | None
+    images: int
+    pixels: int
+    predicted_traversable: int
+
+
+class EvaluateReport(Scores):
+    """metrics.json: the scores of the whole set, and (with --group-by only) each group's."""
+
+    groups: dict[str, Scores] = {}
 
 
 def labelled_pairs(data: Path) -> list[tuple[str, Path, Path]]:
@@ -47,7 +71,7 @@ def run_evaluate(
     semantic_model: str | None = None,
     values: str = "ade20k",
     runtime=None,
-) -> dict:
+) -> EvaluateReport:
     """Score a model (run, model folder, ONNX, or `heuristic` with a semantic model and a value table),
     saved prediction PNGs (matched by stem), or any `runtime` with a `predict(frame_bgr)` method."""
     if (model is None) + (predictions is None) + (runtime is None) != 2:
@@ -81,10 +105,11 @@ def run_evaluate(
             }
         )
         pictures[stem] = _picture(image, label, prediction, threshold)
-    summary = total.summary()
+    scores = total.summary()
     if by_group:
-        summary["groups"] = {name: counts.summary() for name, counts in sorted(by_group.items())}
-    write_json(out / "metrics.json", summary)
+        scores["groups"] = {name: counts.summary() for name, counts in sorted(by_group.items())}
+    summary = EvaluateReport(**scores)
+    summary.write(out / "metrics.json")
     _write_per_image(out / "per_image.csv", rows)
     ranked = sorted(rows, key=lambda r: (np.nan_to_num(r["iou"], nan=-1.0), r["image"]))
     shown = {r["image"] for r in ranked[:SHOWN] + ranked[-SHOWN:]}
@@ -177,25 +202,25 @@ def _picture(image: np.ndarray, label: np.ndarray, prediction: np.ndarray, thres
     return np.concatenate([image, truth, predicted], axis=1)
 
 
-def _report(summary: dict, ranked: list[dict], source, data: Path, threshold: float) -> str:
+def _report(summary: EvaluateReport, ranked: list[dict], source, data: Path, threshold: float) -> str:
     def number(value):
         return "-" if value != value else f"{value:.3f}"
 
     lines = [
         f"# Evaluation of {source}",
         "",
-        f"Labelled set: `{data}`, {summary['images']} images, "
-        f"{summary['pixels']} pixels scored; traversable at or above {threshold}.",
+        f"Labelled set: `{data}`, {summary.images} images, "
+        f"{summary.pixels} pixels scored; traversable at or above {threshold}.",
         "",
         "| set | precision (trav. / non-trav.) | recall (trav. / non-trav.) | IoU | RMSE |",
         "| --- | --- | --- | --- | --- |",
     ]
-    blocks = [("all", summary)] + list(summary.get("groups", {}).items())
+    blocks: list[tuple[str, Scores]] = [("all", summary), *summary.groups.items()]
     for name, s in blocks:
         lines.append(
-            f"| {name} | {number(s['precision'])} ({number(s['precision_traversable'])} / "
-            f"{number(s['precision_non_traversable'])}) | {number(s['recall'])} ({number(s['recall_traversable'])} / "
-            f"{number(s['recall_non_traversable'])}) | {number(s['iou'])} | {number(s['rmse'])} |"
+            f"| {name} | {number(s.precision)} ({number(s.precision_traversable)} / "
+            f"{number(s.precision_non_traversable)}) | {number(s.recall)} ({number(s.recall_traversable)} / "
+            f"{number(s.recall_non_traversable)}) | {number(s.iou)} | {number(s.rmse)} |"
         )
     lines += [
         "",

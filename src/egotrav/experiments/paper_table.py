@@ -231,9 +231,11 @@ class _Bench:
         return self._heuristic(row, folder)
 
     def _scores(self, runtime, folder: Path) -> dict:
-        return run_evaluate(
+        """The row's scores, as the keys of its row (NaN kept: the table prints it as such)."""
+        report = run_evaluate(
             self.config.labelled, folder / "eval", runtime=runtime, threshold=self.config.evaluate.threshold
         )
+        return report.model_dump(exclude_unset=True)
 
     def _trained(self, row: Row, folder: Path) -> dict:
         from egotrav.deploy.runtime import TraversabilityRuntime
