@@ -242,7 +242,7 @@ def telemetry(
 
     with claimed(out, "this telemetry"):
         summary = run_telemetry(recording, out, imu_topic, image_topic)
-    table(f"telemetry of {recording.name}", summary)
+    table(f"telemetry of {recording.name}", summary.model_dump(exclude_unset=True))  # NaN printed as nan
 
 
 @app.command()

@@ -12,16 +12,50 @@ from pathlib import Path
 import numpy as np
 
 from egotrav.errors import InputError
-from egotrav.files import write_json
 from egotrav.geometry import gps_to_local
 from egotrav.io.chapters import ChapterFrames, chapters_beside
 from egotrav.io.gopro import GoProTelemetry, gyro_gravity_residual, read_gopro_telemetry, read_recording_telemetry
 from egotrav.io.imu import timed_columns, write_csv, write_imu_csv
 from egotrav.io.rosbag import BagFrames, is_bag, read_bag_imu
+from egotrav.results import StageReport
 from egotrav.viz import plot_telemetry
 
 
-def write_telemetry(telemetry: GoProTelemetry, out: str | Path) -> dict:
+class TelemetryReport(StageReport):
+    """telemetry.json of a GoPro recording: the numbers a person checks first (duration, frame rate, IMU rate,
+    the IMU's axes, gravity, GPS fix and distance walked); the GPS entries after `gps_samples` only with GPS."""
+
+    duration_s: float
+    frames: int
+    fps: float
+    imu_samples: int
+    imu_rate_hz: float
+    camera: str
+    imu_axes: str
+    gravity_samples: int
+    mean_gravity_camera: list[float] | None
+    gyro_gravity_residual: float | None
+    gps_samples: int
+    gps_rate_hz: float | None = None
+    gps_fix: str | None = None
+    gps_dop: float | None = None
+    gps_path_m: float | None = None
+    gps_mean_speed_mps: float | None = None
+
+
+class BagTelemetryReport(StageReport):
+    """telemetry.json of a ROS bag: its IMU's samples, rate, axes and duration, and (given an image topic) its
+    frames and their rate."""
+
+    imu_samples: int
+    imu_rate_hz: float
+    imu_axes: str
+    duration_s: float
+    frames: int | None = None
+    fps: float | None = None
+
+
+def write_telemetry(telemetry: GoProTelemetry, out: str | Path) -> TelemetryReport:
     """Write imu.csv, gps.csv, frames.csv, gravity.csv, orientation.csv (CORI) and image_orientation.csv
     (IORI), all in the camera's own axes; return the summary numbers."""
     out = Path(out)
@@ -45,7 +79,7 @@ def write_telemetry(telemetry: GoProTelemetry, out: str | Path) -> dict:
     return summarise(telemetry)
 
 
-def summarise(telemetry: GoProTelemetry) -> dict:
+def summarise(telemetry: GoProTelemetry) -> TelemetryReport:
     """The numbers a person checks first: duration, frame rate, IMU rate, GPS fix and distance walked."""
     imu, gps = telemetry.imu, telemetry.gps
     summary = {
@@ -80,12 +114,12 @@ def summarise(telemetry: GoProTelemetry) -> dict:
                 "gps_mean_speed_mps": round(float(np.mean(gps.speed)), 2),
             }
         )
-    return summary
+    return TelemetryReport(**summary)
 
 
 def run_telemetry(
     video: str | Path, out: str | Path, imu_topic: str | None = None, image_topic: str | None = None
-) -> dict:
+) -> TelemetryReport | BagTelemetryReport:
     """The telemetry stage: CSV files, a summary (telemetry.json) and a picture (telemetry.png) in `out`; given
     one chapter of a GoPro recording, every chapter's, joined on the recording's clock. A ROS bag's IMU topic
     (and image topic for frames.csv) are read instead (see run_bag_telemetry)."""
@@ -98,17 +132,19 @@ def run_telemetry(
     telemetry = read_recording_telemetry(ChapterFrames(files)) if len(files) > 1 else read_gopro_telemetry(video)
     summary = write_telemetry(telemetry, out)
     plot_telemetry(telemetry, out / "telemetry.png")
-    write_json(out / "telemetry.json", summary)
+    summary.write(out / "telemetry.json")
     return summary
 
 
-def run_bag_telemetry(bag: str | Path, out: str | Path, imu_topic: str, image_topic: str | None = None) -> dict:
+def run_bag_telemetry(
+    bag: str | Path, out: str | Path, imu_topic: str, image_topic: str | None = None
+) -> BagTelemetryReport:
     """imu.csv (in the IMU's own axes) and, given an image topic, frames.csv from a bag; returns a summary."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     imu = read_bag_imu(bag, imu_topic)
     write_imu_csv(out / "imu.csv", imu)
-    summary = {
+    summary: dict = {
         "imu_samples": int(len(imu.t)),
         "imu_rate_hz": round(imu.rate, 1),
         "imu_axes": imu.frame,
@@ -125,5 +161,6 @@ def run_bag_telemetry(bag: str | Path, out: str | Path, imu_topic: str, image_to
                 "fps": round((len(times) - 1) / (times[-1] - times[0]), 3) if len(times) > 1 else 0.0,
             }
         )
-    write_json(out / "telemetry.json", summary)
-    return summary
+    report = BagTelemetryReport(**summary)
+    report.write(out / "telemetry.json")
+    return report
