@@ -12,6 +12,7 @@ from egotrav.config import DemoConfig, PosesConfig
 from egotrav.demo import HELD_OUT, DemoResult, run_demo
 from egotrav.errors import Failed
 from egotrav.evaluate.metrics import Counts
+from egotrav.evaluate.report import EvaluateReport, Scores
 from egotrav.io.poses_report import PosesReport
 from egotrav.train.loop import TrainReport
 
@@ -72,7 +73,7 @@ def test_demo_report_opens_with_every_picture_a_rerun_reuses_the_stages_and_a_bl
 
     # The same run scored as a model that calls nothing traversable: an error, not a row of zeros.
     (tmp_path / "demo" / "stages" / "evaluate.json").unlink()
-    blind = Counts().add(np.zeros((4, 4)), np.full((4, 4), 255, np.uint8)).summary()
+    blind = EvaluateReport(**Counts().add(np.zeros((4, 4)), np.full((4, 4), 255, np.uint8)).summary())
     monkeypatch.setattr(demo, "run_evaluate", lambda *args, **kwargs: blind)
     with pytest.raises(Failed, match="no traversable pixel"):
         run_demo(tmp_path / "demo", steps=STEPS)
@@ -83,16 +84,17 @@ def test_demo_report_opens_with_every_picture_a_rerun_reuses_the_stages_and_a_bl
 
 
 def test_a_time_budget_that_cut_training_short_is_a_note_and_a_blind_model_an_error():
-    scores = {HELD_OUT: {"predicted_traversable": 0, "images": 2}}
+    image, label = np.zeros((2, 2)), np.full((2, 2), 255, np.uint8)
+    blind = Scores(**Counts().add(image, label).add(image, label).summary())  # 2 images, none seen traversable
     training = TrainReport(epochs_run=1, steps=12, stopped_by="time_budget", best_val_loss=None, train_samples=8,
                            teacher_samples=0, val_samples=2, left_out=0, world_size=1)
     config = DemoConfig(train=DemoConfig().train.model_copy(update={"time_budget_s": 30.0}))
-    notes, error = demo._verdict(training, scores[HELD_OUT], config)
+    notes, error = demo._verdict(training, blind, config)
     assert notes == [f"the time budget of 30 s cut training short after 12 of {config.train.steps} steps: this "
                      "model is not the one another machine trains"]
     assert error.startswith("the estimator predicts no traversable pixel on the 2 held-out")
-    scores[HELD_OUT]["predicted_traversable"] = 1
-    assert demo._verdict(training.model_copy(update={"stopped_by": "steps"}), scores[HELD_OUT], config) == ([], None)
+    seeing = blind.model_copy(update={"predicted_traversable": 1})
+    assert demo._verdict(training.model_copy(update={"stopped_by": "steps"}), seeing, config) == ([], None)
 
 
 @pytest.mark.parametrize("outcome", ["note", "failed"])

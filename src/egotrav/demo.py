@@ -26,11 +26,11 @@ from egotrav.annotate.footsteps import FootstepsReport, run_footsteps
 from egotrav.annotate.pipeline import AnnotateReport, run_annotate
 from egotrav.config import DemoConfig, EvaluateConfig, FootstepsConfig, PosesConfig, load_profile
 from egotrav.deploy.export import run_export
-from egotrav.deploy.navigate import run_map, run_navigate
-from egotrav.deploy.predict import run_predict
+from egotrav.deploy.navigate import MapReport, PlanReport, run_map, run_navigate
+from egotrav.deploy.predict import PredictReport, run_predict
 from egotrav.errors import Failed, InputError
 from egotrav.evaluate.labels import run_labels_convert
-from egotrav.evaluate.report import run_evaluate
+from egotrav.evaluate.report import EvaluateReport, Scores, run_evaluate
 from egotrav.files import finite, read_json, write_json
 from egotrav.io.dataset import copy_subset
 from egotrav.io.posed import PosedRecording
@@ -40,13 +40,14 @@ from egotrav.io.video import VideoFrames
 from egotrav.page import write_report
 from egotrav.poses.pipeline import run_poses
 from egotrav.results import StageReport
-from egotrav.telemetry import run_telemetry
+from egotrav.telemetry import TelemetryReport, run_telemetry
 from egotrav.train.loop import TrainReport, run_train
 
 #: The repository's bundled sample data (see data/README.md for sources and licences).
 DEFAULT_DATA = Path(__file__).resolve().parents[2] / "data"
 #: The evaluation set of frames from the training walk that training left out.
 HELD_OUT = "GoPro hand labels (same walk, unseen frames)"
+CAMVID = "CamVid (another city, a car's viewpoint)"
 
 
 @dataclass(frozen=True)
@@ -64,6 +65,11 @@ class DemoTraining(TrainReport):
     train_data_samples: int
 
 
+#: A stage's typed result: one type, a dict of them by key (for a stage returning a dict of typed results), or
+#: None (a plain dict).
+Kind = type[StageReport] | dict[str, type[StageReport]] | None
+
+
 class _Stages:
     """Runs each stage at most once: its JSON result is kept, and reused while nothing before it changed and
     it would run on the same data with the same settings."""
@@ -76,15 +82,15 @@ class _Stages:
         self.timings: list[tuple[str, float, bool]] = []
         self.reusing, self.data = True, str(data)
 
-    def run(self, key: str, title: str, work, settings: dict | None = None, kind: type[StageReport] | None = None):
+    def run(self, key: str, title: str, work, settings: dict | None = None, kind: Kind = None):
         """`work()`'s result, or the saved one; `settings`: the demo settings the stage depends on; `kind`: the
-        stage's typed result (None: a plain dict)."""
+        stage's typed result (a dict of them by key for a dict of typed results; None: a plain dict)."""
         record = self.folder / f"{key}.json"
         inputs = {"data": self.data, "settings": settings}
         saved = read_json(record, "stage record") if self.reusing and record.is_file() else {}
         if saved.get("inputs") == inputs:
             self.timings.append((title, saved["seconds"], True))
-            return saved["result"] if kind is None else kind.from_json(saved["result"], f"stage record {record}")
+            return _typed(saved["result"], kind, f"stage record {record}")
         self.reusing = False  # every later stage depends on this one's fresh output
         started = time.perf_counter()
         result = work()
@@ -92,6 +98,15 @@ class _Stages:
         write_json(record, {"result": _json(result), "seconds": seconds, "inputs": inputs})
         self.timings.append((title, seconds, False))
         return result
+
+
+def _typed(saved, kind: Kind, what: str):
+    """A saved result read back as `kind` (see _Stages.run)."""
+    if kind is None:
+        return saved
+    if isinstance(kind, dict):
+        return {key: _typed(saved[key], item, what) for key, item in kind.items()}
+    return kind.from_json(saved, what)
 
 
 def _json(value):
@@ -205,7 +220,10 @@ def _labelling_stages(stages: _Stages, samples: _Samples) -> dict:
             FootstepsReport,
         ),
         "telemetry": stages.run(
-            "telemetry", "telemetry (GoPro walk)", lambda: run_telemetry(samples.gopro, out / "gopro" / "telemetry")
+            "telemetry",
+            "telemetry (GoPro walk)",
+            lambda: run_telemetry(samples.gopro, out / "gopro" / "telemetry"),
+            kind=TelemetryReport,
         ),
         "poses": stages.run(
             "poses",
@@ -251,9 +269,7 @@ def _estimator_stages(stages: _Stages, samples: _Samples) -> dict:
         run_labels_convert(samples.data / "camvid", out / "camvid_eval", "camvid")
         return {
             HELD_OUT: run_evaluate(hand, out / "eval_gopro", model=out / "run"),
-            "CamVid (another city, a car's viewpoint)": run_evaluate(
-                out / "camvid_eval", out / "eval_camvid", model=out / "run"
-            ),
+            CAMVID: run_evaluate(out / "camvid_eval", out / "eval_camvid", model=out / "run"),
         }
 
     cap = f", capped at {config.train.time_budget_s:.0f} s" if config.train.time_budget_s is not None else ""
@@ -271,8 +287,14 @@ def _estimator_stages(stages: _Stages, samples: _Samples) -> dict:
             lambda: run_predict(
                 out / "run", hand / "images", out / "predictions", threshold=EvaluateConfig().threshold
             ),
+            kind=PredictReport,
         ),
-        "scores": stages.run("evaluate", "evaluation (GoPro hand labels, CamVid)", scores),
+        "scores": stages.run(
+            "evaluate",
+            "evaluation (GoPro hand labels, CamVid)",
+            scores,
+            kind={HELD_OUT: EvaluateReport, CAMVID: EvaluateReport},
+        ),
     }
 
 
@@ -297,11 +319,12 @@ def _robot_stages(stages: _Stages, samples: _Samples) -> dict:
             "grid map and RRT* path (KITTI RGB-D frame)",
             mapping,
             config.model_dump(mode="json", include={"map", "goal", "plan"}),
+            kind={"map": MapReport, "plan": PlanReport},
         ),
     }
 
 
-def _verdict(training: TrainReport, held_out: dict, config: DemoConfig) -> tuple[list[str], str | None]:
+def _verdict(training: TrainReport, held_out: Scores, config: DemoConfig) -> tuple[list[str], str | None]:
     """What the reader must be told: a time budget that cut training short, and a model that predicts no
     traversable pixel on the held-out frames (an error: its scores would read as a result)."""
     notes = []
@@ -312,9 +335,9 @@ def _verdict(training: TrainReport, held_out: dict, config: DemoConfig) -> tuple
             "machine trains"
         )
     error = None
-    if held_out["predicted_traversable"] == 0:
+    if held_out.predicted_traversable == 0:
         error = (
-            f"the estimator predicts no traversable pixel on the {held_out['images']} held-out hand-labelled "
+            f"the estimator predicts no traversable pixel on the {held_out.images} held-out hand-labelled "
             f"frames after {training.steps} training steps, so its scores mean nothing"
         )
     return notes, error
@@ -382,7 +405,11 @@ def _walk_section(results: dict, out: Path) -> list[tuple]:
     lengths = ", ".join(f"{k} {v:.2f} m" for k, v in poses.path_length_m_by_source.items())
     return [
         ("h2", "GoPro walk telemetry"),
-        ("table", ["quantity", "value"], [[key, value] for key, value in telemetry.items()]),
+        (
+            "table",
+            ["quantity", "value"],
+            [[key, value] for key, value in telemetry.model_dump(exclude_unset=True).items()],
+        ),
         ("img", "gopro/telemetry/telemetry.png", "accelerometer, gyroscope and GPS track of the walk"),
         ("h2", "GoPro walk: poses from the raw video, and its footsteps"),
         (
@@ -441,11 +468,11 @@ def _estimator_section(results: dict, out: Path, config: DemoConfig) -> list[tup
             [
                 [
                     name,
-                    s["images"],
+                    s.images,
                     *(
                         ["no pixel predicted traversable"] + [""] * 3
-                        if s["predicted_traversable"] == 0
-                        else [_number(s[k]) for k in ("precision", "recall", "iou", "rmse")]
+                        if s.predicted_traversable == 0
+                        else [_number(v) for v in (s.precision, s.recall, s.iou, s.rmse)]
                     ),
                 ]
                 for name, s in results["scores"].items()
@@ -512,10 +539,10 @@ def _robot(results: dict, config: DemoConfig) -> list[tuple]:
             "p",
             f"The bundled KITTI RGB-D frame (LiDAR depth) in a {config.map.size:.0f} m map of "
             f"{config.map.resolution} m cells, levelled by its ground plane (ground at "
-            f"{built['median_ground_elevation']} m), with the ONNX "
+            f"{built.median_ground_elevation} m), with the ONNX "
             f"estimator's traversability as the semantic layer; RRT* to the goal {list(config.goal)} m in "
-            f"{plan['time_s']} s: length {plan['length']} m, cost {plan['cost']} (geometric term "
-            f"{plan['geometric_cost']}, semantic term {plan['semantic_cost']}). A model trained on one sidewalk "
+            f"{plan.time_s} s: length {plan.length} m, cost {plan.cost} (geometric term "
+            f"{plan.geometric_cost}, semantic term {plan.semantic_cost}). A model trained on one sidewalk "
             "walk judges a car's view of a city street: its semantic layer is this demo's weakest link.",
         ),
         ("img", "map/map.png", "camera frame, elevation, geometric and semantic traversability"),
