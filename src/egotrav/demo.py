@@ -184,23 +184,26 @@ def run_demo(
     return DemoResult(page, tuple(results["notes"]))
 
 
+def _kitti_footsteps(samples: _Samples) -> FootstepsReport:
+    """Footsteps on the KITTI frames with their ground-truth poses."""
+    kitti, out = samples.kitti, samples.out
+    recording = Recording(
+        path=kitti / "image_0",
+        times=kitti / "times.txt",
+        trajectory=kitti / "poses.txt",
+        trajectory_format="kitti",
+        calibration=kitti / "calib.txt",
+        calibration_format="kitti",
+    )
+    posed = PosedRecording.open(recording, height=samples.config.kitti_camera_height_m, up=(0.0, -1.0, 0.0))
+    return run_footsteps(
+        posed, out / "kitti" / "footsteps.jsonl", FootstepsConfig(), overlays=out / "kitti" / "overlays"
+    )
+
+
 def _labelling_stages(stages: _Stages, samples: _Samples) -> dict:
     """Footsteps on KITTI; the walk's telemetry, poses, footsteps and automatic labels."""
-    out, kitti, config = samples.out, samples.kitti, samples.config
-
-    def kitti_footsteps():
-        recording = Recording(
-            path=kitti / "image_0",
-            times=kitti / "times.txt",
-            trajectory=kitti / "poses.txt",
-            trajectory_format="kitti",
-            calibration=kitti / "calib.txt",
-            calibration_format="kitti",
-        )
-        posed = PosedRecording.open(recording, height=config.kitti_camera_height_m, up=(0.0, -1.0, 0.0))
-        return run_footsteps(
-            posed, out / "kitti" / "footsteps.jsonl", FootstepsConfig(), overlays=out / "kitti" / "overlays"
-        )
+    out, config = samples.out, samples.config
 
     def labels():
         shutil.rmtree(out / "gopro" / "dataset", ignore_errors=True)  # labels from other poses would be stale
@@ -215,7 +218,7 @@ def _labelling_stages(stages: _Stages, samples: _Samples) -> dict:
         "footsteps_kitti": stages.run(
             "footsteps_kitti",
             "footsteps (KITTI, 11 frames)",
-            kitti_footsteps,
+            lambda: _kitti_footsteps(samples),
             config.model_dump(mode="json", include={"kitti_camera_height_m"}),
             FootstepsReport,
         ),
