@@ -174,19 +174,7 @@ STAGE_FIGURES = {
     "annotate": ("labels_written", "labels_skipped", "confidence_histogram"),
 }
 #: Per-recording figures kept from an earlier run of the same campaign when a stage is not run again.
-FIGURES = (
-    "duration_s",
-    "keyframes",
-    "registered_fraction",
-    "path_length_m",
-    "scale_source",
-    "checks",
-    "failed_checks",
-    "labels_written",
-    "labels_skipped",
-    "confidence_histogram",
-    "seconds",
-)
+FIGURES = (*STAGE_FIGURES["poses"], *STAGE_FIGURES["annotate"], "seconds")
 
 
 def _state(fingerprint: str, outcome: dict) -> dict:
