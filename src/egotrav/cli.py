@@ -336,9 +336,7 @@ def demo(
     defaults = DemoConfig()
     seconds = 60 * budget_minutes if budget_minutes is not None else time_budget
     given = {key: value for key, value in (("steps", steps), ("time_budget_s", seconds)) if value is not None}
-    training = validated(
-        type(defaults.train), {**defaults.train.model_dump(), **given}, {"time_budget_s": "time_budget"}
-    )
+    training = validated(type(defaults.train), {**defaults.train.model_dump(), **given})
     with claimed(out, "this demo", keep_written=True):  # a rerun reuses the stages a refused run finished
         result = run_demo(out, data, fresh=fresh, config=defaults.model_copy(update={"train": training}))
     for note in result.notes:

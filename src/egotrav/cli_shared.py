@@ -16,8 +16,8 @@ from rich.table import Table
 from egotrav.errors import Failed, InputError, Interrupted
 
 console = Console(stderr=True)
-#: The flags whose names are not those of the values they give (see InputError.value).
-FLAGS = {"calibration": "calib"}
+#: The flags whose names are not those of the values they give (see InputError.value and flag_named).
+FLAGS = {"calibration": "calib", "calibration_format": "calib_format", "time_budget_s": "time_budget"}
 
 
 def table(title: str, numbers) -> None:
@@ -57,17 +57,17 @@ def stage_config(profile: str, stage: str, base=None, **flags):
         return with_values(base if base is not None else getattr(load_profile(profile), stage), **flags)
 
 
-def validated(model_type, values: dict, flags: dict | None = None):
+def validated(model_type, values: dict):
     """The model, or one sentence naming the flag that is out of range."""
     from egotrav.config import validated
 
-    with flag_named(flags):
+    with flag_named():
         return validated(model_type, values)
 
 
 @contextmanager
-def flag_named(flags: dict | None = None):
-    """A config value refused inside, named by its flag: --name, or the flag `flags` gives the field."""
+def flag_named():
+    """A config value refused inside, named by its flag: --name, or the one FLAGS gives the field."""
     from egotrav.config import InvalidValue
 
     try:
@@ -76,7 +76,7 @@ def flag_named(flags: dict | None = None):
         if not error.field:
             raise
         name = error.field.split(".")[0]
-        flag = "--" + (flags or {}).get(name, name).replace("_", "-")
+        flag = "--" + FLAGS.get(name, name).replace("_", "-")
         raise InputError(f"{flag} {error.problem} (got {error.got!r})") from None
 
 
@@ -93,7 +93,6 @@ def make_recording(
     return validated(
         Recording,
         {"path": path, "times": times, "fps": fps, "image_topic": image_topic, "imu_topic": imu_topic, **more},
-        {"calibration": "calib", "calibration_format": "calib-format"},
     )
 
 
