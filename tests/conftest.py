@@ -48,13 +48,13 @@ def run_once(tmp_path_factory, name: str, make) -> Path:
     return out
 
 
-def poses_command(video: Path, out: Path) -> None:
-    """`egotrav poses VIDEO --out OUT` in a process of its own, as a user runs it: an in-process run in a
+def poses_command(out: Path, *arguments) -> None:
+    """`egotrav poses ARGUMENTS --out OUT` in a process of its own, as a user runs it: an in-process run in a
     worker that ran other tests first gave another trajectory (not yet explained), while fresh processes
     repeat it byte for byte."""
     from .test_cli import egotrav
 
-    result = egotrav("poses", video, "--out", out)
+    result = egotrav("poses", *arguments, "--out", out)
     assert result.returncode == 0, result.stderr
 
 
@@ -62,8 +62,35 @@ def poses_command(video: Path, out: Path) -> None:
 def gopro_poses(gopro_video, tmp_path_factory):
     """`egotrav poses` of the bundled GoPro walk at default flags (the output folder and its report): run
     once, read by the poses, annotation and README tests."""
-    out = run_once(tmp_path_factory, "gopro_poses", lambda folder: poses_command(gopro_video, folder))
+    out = run_once(tmp_path_factory, "gopro_poses", lambda folder: poses_command(folder, gopro_video))
     return out, json.loads((out / "poses.json").read_text())
+
+
+#: The bag's span: the walk's first 5 s are enough for the incremental mapper, the IMU's scale and its mounting
+#: (mapped in 16 s on a quiet 2-core machine; the whole walk's video takes 110 s).
+BAG_SECONDS = 5.0
+
+
+@pytest.fixture(scope="session")
+def walk_bag(gopro_video, tmp_path_factory):
+    """A ROS 2 bag of the walk's first BAG_SECONDS (424x240 images, an IMU mounted at an angle, /tf_static)."""
+    from .poses.bags import write_walk_bag
+
+    return run_once(tmp_path_factory, "walk_bag", lambda folder: write_walk_bag(
+        gopro_video, folder / "walk", tf_static=True, seconds=BAG_SECONDS)) / "walk"
+
+
+#: The bag's topics, as `egotrav poses` is given them.
+BAG_TOPICS = ("--image-topic", "/camera/image_raw", "--imu-topic", "/imu/data")
+
+
+@pytest.fixture(scope="session")
+def bag_poses(walk_bag, tmp_path_factory):
+    """`egotrav poses` of the walk's bag at default flags, run once: its folder and report."""
+    from egotrav.io.poses_report import PosesReport
+
+    out = run_once(tmp_path_factory, "bag_poses", lambda folder: poses_command(folder, walk_bag, *BAG_TOPICS))
+    return out, PosesReport.read(out)
 
 
 @pytest.fixture(scope="session")
@@ -94,14 +121,8 @@ def kitti_poses(tmp_path_factory):
     run once, read by the poses and README tests."""
     from egotrav.io.poses_report import PosesReport
 
-    from .test_cli import egotrav
-
-    def make(folder):
-        arguments = [DATA.parent / word if word.startswith("data/") else word for word in KITTI_POSES]
-        result = egotrav("poses", *arguments, "--out", folder)
-        assert result.returncode == 0, result.stderr
-
-    out = run_once(tmp_path_factory, "kitti_poses", make)
+    arguments = [DATA.parent / word if word.startswith("data/") else word for word in KITTI_POSES]
+    out = run_once(tmp_path_factory, "kitti_poses", lambda folder: poses_command(folder, *arguments))
     return out, PosesReport.read(out)
 
 

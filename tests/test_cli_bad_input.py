@@ -631,7 +631,7 @@ def truncated_video(w: World, tmp: Path) -> Path:
 def bag(tmp: Path) -> Path:
     from .poses.bags import write_walk_bag
 
-    return write_walk_bag(GOPRO, tmp / "walk.bag", tf_static=False)
+    return write_walk_bag(GOPRO, tmp / "walk.bag", tf_static=False, seconds=1.0)
 
 
 def mixed_sizes(w: World, tmp: Path) -> Path:

@@ -17,7 +17,8 @@ EPOCH = 1.7e9  # a bag's clock: seconds since 1970
 MOUNT = Rotation.from_euler("xyz", [90, 0, -90], degrees=True).as_matrix()
 
 
-def write_walk_bag(video: Path, path: Path, tf_static: bool, size=(424, 240)) -> Path:
+def write_walk_bag(video: Path, path: Path, tf_static: bool, size=(424, 240), seconds: float = float("inf")) -> Path:
+    """The walk's first `seconds` (all of it by default) as a bag at `path`."""
     store = get_typestore(Stores.ROS2_HUMBLE)
     types = store.types
     header_type, time_type = types["std_msgs/msg/Header"], types["builtin_interfaces/msg/Time"]
@@ -41,7 +42,7 @@ def write_walk_bag(video: Path, path: Path, tf_static: bool, size=(424, 240)) ->
                                                                       rotation=quaternion(x=x, y=y, z=z, w=w)))])
             connection = writer.add_connection("/tf_static", tf_type.__msgtype__, typestore=store)
             writer.write(connection, int(EPOCH * 1e9), store.serialize_cdr(message, tf_type.__msgtype__))
-        for t, a, g in zip(telemetry.imu.t, accel, gyro):
+        for t, a, g in zip(*(values[telemetry.imu.t < seconds] for values in (telemetry.imu.t, accel, gyro))):
             message = imu_type(header=header(EPOCH + t, "imu_link"), orientation=quaternion(x=0.0, y=0.0, z=0.0, w=1.0),
                                orientation_covariance=np.zeros(9), angular_velocity=vector(x=g[0], y=g[1], z=g[2]),
                                angular_velocity_covariance=np.zeros(9),
@@ -49,6 +50,8 @@ def write_walk_bag(video: Path, path: Path, tf_static: bool, size=(424, 240)) ->
                                linear_acceleration_covariance=np.zeros(9))
             writer.write(imu, int((EPOCH + t) * 1e9), store.serialize_cdr(message, imu_type.__msgtype__))
         for frame in VideoFrames(video):
+            if frame.timestamp >= seconds:
+                break
             pixels = cv2.resize(frame.image, size, interpolation=cv2.INTER_AREA)
             message = image_type(header=header(EPOCH + frame.timestamp, "camera_optical"), height=size[1], width=size[0],
                                  encoding="bgr8", is_bigendian=0, step=3 * size[0], data=pixels.ravel())

@@ -200,20 +200,19 @@ def test_other_frames_with_the_poses_must_keep_their_clock(phone_walk, gopro_pos
         PosesReport.read(out).applied_to(Recording(path=folder / "frames", fps=2 * fps))
 
 
-def test_a_bag_gives_frames_imu_and_its_mounting(gopro_video, gopro_poses, tmp_path):
-    from .bags import write_walk_bag
+def test_a_bag_gives_frames_imu_and_its_mounting(bag_poses, gopro_poses, tmp_path):
+    from .bags import EPOCH
 
-    _, gopro = gopro_poses
-    bag = write_walk_bag(gopro_video, tmp_path / "walk", tf_static=True)
-    result = egotrav("poses", bag, "--image-topic", "/camera/image_raw", "--imu-topic", "/imu/data",
-                     "--out", tmp_path / "poses")
-    assert result.returncode == 0, result.stderr
-    report = PosesReport.read(tmp_path / "poses")
+    out, report = bag_poses
     assert report.scale_source == "imu" and "/tf_static imu_link -> camera_optical" in report.imu
-    assert report.path_length_m == pytest.approx(gopro["path_length_m"], rel=0.05)
+    # Against the GoPro run over the same span of the walk: measured -1.8 % (5.92 m against 6.02 m).
+    ours, gopro = read_tum(out / "trajectory.tum"), read_tum(gopro_poses[0] / "trajectory.tum")
+    span = (gopro.timestamps >= ours.timestamps[0] - EPOCH - 1e-3) & (gopro.timestamps <= ours.timestamps[-1] - EPOCH + 1e-3)
+    assert report.path_length_m == pytest.approx(np.linalg.norm(np.diff(gopro.positions[span], axis=0), axis=1).sum(),
+                                                 rel=0.05)
     assert report.recording.image_topic == "/camera/image_raw"
     # The topics are remembered: footsteps read the bag from the poses folder alone.
-    footsteps = egotrav("footsteps", "--poses", tmp_path / "poses", "--out", tmp_path / "f.jsonl")
+    footsteps = egotrav("footsteps", "--poses", out, "--out", tmp_path / "f.jsonl")
     assert footsteps.returncode == 0, footsteps.stderr
 
 

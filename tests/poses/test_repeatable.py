@@ -12,7 +12,7 @@ from egotrav.io.recording import Recording
 from egotrav.poses.pipeline import run_poses
 from egotrav.io.posed import PosedRecording
 
-from ..conftest import poses_command
+from ..conftest import BAG_TOPICS, poses_command
 
 
 @contextmanager
@@ -52,13 +52,15 @@ def test_the_global_mapper_repeats_beside_a_busy_cpu(kitti_dir, tmp_path):
         assert (tmp_path / "first" / name).read_bytes() == (tmp_path / "again" / name).read_bytes(), name
 
 
-def test_poses_footsteps_and_labels_repeat_beside_a_busy_cpu(gopro_poses, gopro_video, tmp_path):
-    first, _ = gopro_poses  # the session's run, made beside whatever else the suite runs
+def test_poses_footsteps_and_labels_repeat_beside_a_busy_cpu(bag_poses, walk_bag, tmp_path):
+    # The walk's first seconds as a bag: the incremental mapper, the lens estimate, the IMU's scale and
+    # gravity, as on the GoPro walk, in a fifth of its time.
+    first, _ = bag_poses  # the session's run, made beside whatever else the suite runs
     with busy_cpu():
-        poses_command(gopro_video, tmp_path / "again")
+        poses_command(tmp_path / "again", walk_bag, *BAG_TOPICS)
     for name in ("trajectory.tum", "camera.yaml", "points.ply"):
         assert (first / name).read_bytes() == (tmp_path / "again" / name).read_bytes(), name
-    (tmp_path / "frames.txt").write_text("60\n200\n")
+    (tmp_path / "frames.txt").write_text("30\n75\n")
     expected = labels_of(first, tmp_path / "first", tmp_path / "frames.txt")
     with busy_cpu():
         again = labels_of(tmp_path / "again", tmp_path / "second", tmp_path / "frames.txt")
