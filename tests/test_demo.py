@@ -18,6 +18,8 @@ from egotrav.train.loop import TrainReport
 
 #: Enough optimiser steps from scratch for a model that finds the sidewalk (fewer predict nothing traversable).
 STEPS = 20
+#: The demo's config with 128 px training crops instead of 240 px: training was most of this test's time.
+SMALLER = DemoConfig(train=DemoConfig().train.model_copy(update={"image_size": 128}))
 
 
 class References(HTMLParser):
@@ -48,7 +50,7 @@ def test_demo_report_opens_with_every_picture_a_rerun_reuses_the_stages_and_a_bl
         return PosesReport.read(out)
 
     monkeypatch.setattr(demo, "run_poses", the_session_poses)
-    result = run_demo(tmp_path / "demo", steps=STEPS)
+    result = run_demo(tmp_path / "demo", steps=STEPS, config=SMALLER)
     page = result.page
     assert page.name == "report.html" and result.notes == ()
     references = References()
@@ -67,7 +69,7 @@ def test_demo_report_opens_with_every_picture_a_rerun_reuses_the_stages_and_a_bl
     assert (page.parent / "model.onnx").stat().st_size > 1_000_000
     assert (page.parent / "plan" / "path.csv").is_file() and (page.parent / "map" / "map.npz").is_file()
 
-    again = run_demo(tmp_path / "demo", steps=STEPS).page  # every stage read back, none run again
+    again = run_demo(tmp_path / "demo", steps=STEPS, config=SMALLER).page  # every stage read back, none run again
     assert "| reused |" in (again.parent / "report.md").read_text()
     assert "| ran |" not in (again.parent / "report.md").read_text()
 
@@ -76,7 +78,7 @@ def test_demo_report_opens_with_every_picture_a_rerun_reuses_the_stages_and_a_bl
     blind = EvaluateReport(**Counts().add(np.zeros((4, 4)), np.full((4, 4), 255, np.uint8)).summary())
     monkeypatch.setattr(demo, "run_evaluate", lambda *args, **kwargs: blind)
     with pytest.raises(Failed, match="no traversable pixel"):
-        run_demo(tmp_path / "demo", steps=STEPS)
+        run_demo(tmp_path / "demo", steps=STEPS, config=SMALLER)
     markdown = (page.parent / "report.md").read_text()
     assert "Error: the estimator predicts no traversable pixel" in markdown
     assert f"| {HELD_OUT} | 1 | no pixel predicted traversable |" in markdown  # not a row of 0.000
