@@ -162,11 +162,12 @@ def test_gopro_walk_gets_an_imu_scaled_gravity_aligned_trajectory(gopro_poses):
 
 @pytest.fixture(scope="module")
 def phone_walk(gopro_video, tmp_path_factory):
-    """The walk as a phone or an editor would hand it over: 640x360, re-encoded, no telemetry track; and
-    the same frames as an image folder."""
+    """The walk as a phone or an editor would hand it over: 424x240, re-encoded, no telemetry track; and
+    the same frames as an image folder. (At 640x360 its mapping took 88 s of the suite, at 424x240 42 s on
+    a quiet 2-core machine.)"""
     folder = tmp_path_factory.mktemp("phone_walk")
     video = VideoFrames(gopro_video)
-    images = [cv2.resize(frame.image, (640, 360), interpolation=cv2.INTER_AREA) for frame in video]
+    images = [cv2.resize(frame.image, (424, 240), interpolation=cv2.INTER_AREA) for frame in video]
     write_video(images, folder / "walk.mp4", video.fps)
     (folder / "frames").mkdir()
     for index, image in enumerate(images):
@@ -175,14 +176,14 @@ def phone_walk(gopro_video, tmp_path_factory):
 
 
 def test_a_walk_without_telemetry_gets_the_imu_runs_length_from_its_height(phone_walk, gopro_poses, tmp_path):
-    # The same walk as an image folder measured +1.3 %; image folders are mapped by the KITTI tests, so the
-    # folder copy is not mapped again here (92 s of the suite).
+    # The same walk as an image folder (at 640x360) measured +1.3 %; image folders are mapped by the KITTI
+    # tests, so the folder copy is not mapped again here (92 s of the suite).
     folder, _ = phone_walk
     _, imu_run = gopro_poses
     report = run_poses(Recording(path=folder / "walk.mp4"), tmp_path, PosesConfig(), height=imu_run["camera_height_m"])
     assert report.registered_keyframes >= 0.95 * report.total_keyframes
-    # Measured +2.6 % against the IMU run: another encoding gives other features, so the lengths differ by
-    # more than the repeatability of one input.
+    # Measured +0.6 % against the IMU run (+2.6 % at 640x360): another encoding gives other features, so the
+    # lengths differ by more than the repeatability of one input.
     assert report.path_length_m == pytest.approx(imu_run["path_length_m"], rel=0.05)
     assert report.failed_checks is None and report.imu == "none"
     ours = read_tum(tmp_path / "trajectory.tum")
