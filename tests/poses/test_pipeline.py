@@ -86,16 +86,6 @@ def test_kitti_turn_at_default_flags(data_dir, tmp_path):
     assert report.failed_checks is None
 
 
-def test_the_global_mapper_takes_over_when_the_incremental_one_cannot_start(kitti_dir, tmp_path):
-    # Six keyframes of a straight drive: the incremental mapper finds no initial pair, the global one maps them.
-    config = PosesConfig(min_keyframes=3, retry_keyframe_factor=1)
-    report = run_poses(kitti_recording(kitti_dir), tmp_path, config, calib=kitti_dir / "calib.txt", height=KITTI_HEIGHT)
-    assert report.total_keyframes == 6 and report.registered_keyframes == 6
-    assert report.mapper == "global" and "not acceptable" in report.mapper_reason
-    assert report.keyframe_retry is None
-    assert errors_against_truth(tmp_path, kitti_dir)[2] < 0.01  # the shape; six frames give a weaker scale (5 %)
-
-
 def test_denser_keyframes_are_tried_before_another_mapper(kitti_dir, tmp_path):
     # The same six keyframes, but the retry takes every frame (10 a second, twice the 5 asked for) first
     # (one seed each: the six fail with every seed).

@@ -13,6 +13,7 @@ from egotrav.poses.pipeline import run_poses
 from egotrav.io.posed import PosedRecording
 
 from ..conftest import BAG_TOPICS, poses_command
+from .test_pipeline import errors_against_truth
 
 
 @contextmanager
@@ -40,14 +41,17 @@ def labels_of(poses, out, frames):
                          *sorted((out / "data").glob("masks/*.png"))]}
 
 
-def test_the_global_mapper_repeats_beside_a_busy_cpu(kitti_dir, tmp_path):
+def test_the_global_mapper_takes_over_when_the_incremental_one_cannot_start_and_repeats(kitti_dir, tmp_path):
     # Six keyframes of a straight drive: the incremental mapper finds no initial pair, GLOMAP maps them.
     recording = Recording(path=kitti_dir / "image_0", times=kitti_dir / "times.txt")
     config, calib = PosesConfig(min_keyframes=3, retry_keyframe_factor=1), kitti_dir / "calib.txt"
     first = run_poses(recording, tmp_path / "first", config, calib=calib, height=1.65)
+    assert first.total_keyframes == 6 and first.registered_keyframes == 6
+    assert first.mapper == "global" and "not acceptable" in first.mapper_reason
+    assert first.keyframe_retry is None
+    assert errors_against_truth(tmp_path / "first", kitti_dir)[2] < 0.01  # the shape; six frames give a weaker scale (5 %)
     with busy_cpu():
         run_poses(recording, tmp_path / "again", config, calib=calib, height=1.65)
-    assert first.mapper == "global"
     for name in ("trajectory.tum", "points.ply"):
         assert (tmp_path / "first" / name).read_bytes() == (tmp_path / "again" / name).read_bytes(), name
 
