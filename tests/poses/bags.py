@@ -42,7 +42,8 @@ def write_walk_bag(video: Path, path: Path, tf_static: bool, size=(424, 240), se
                                                                       rotation=quaternion(x=x, y=y, z=z, w=w)))])
             connection = writer.add_connection("/tf_static", tf_type.__msgtype__, typestore=store)
             writer.write(connection, int(EPOCH * 1e9), store.serialize_cdr(message, tf_type.__msgtype__))
-        for t, a, g in zip(*(values[telemetry.imu.t < seconds] for values in (telemetry.imu.t, accel, gyro))):
+        kept = telemetry.imu.t < seconds
+        for t, a, g in zip(telemetry.imu.t[kept], accel[kept], gyro[kept]):
             message = imu_type(header=header(EPOCH + t, "imu_link"), orientation=quaternion(x=0.0, y=0.0, z=0.0, w=1.0),
                                orientation_covariance=np.zeros(9), angular_velocity=vector(x=g[0], y=g[1], z=g[2]),
                                angular_velocity_covariance=np.zeros(9),

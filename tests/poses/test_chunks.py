@@ -22,7 +22,6 @@ SMALL_CHUNKS = {"chunk_seconds": 8.0, "chunk_overlap_seconds": 3.5}  # two chunk
 #: No denser-keyframe retry: on this copy every mapping retried at twice the keyframes and the fixture took
 #: 941 s; what is measured here is what the chunking changes, the same settings on both sides.
 NO_RETRY = {"retry_keyframe_factor": 1}
-SIZE = (424, 240)
 
 
 def test_chunks_overlap_by_the_overlap_and_the_last_runs_to_the_end():
@@ -53,26 +52,24 @@ def test_a_frame_takes_the_first_chunk_that_holds_its_horizon():
 
 
 @pytest.fixture(scope="module")
-def walk_poses(gopro_video, tmp_path_factory):
-    """The bundled walk as a 424x240 copy without telemetry, mapped whole and in two chunks, both with the
-    lens `egotrav poses` estimated on a 640x360 copy, scaled, held fixed: a 6 s chunk alone does not pin the
-    lens down (estimated per chunk at 640x360, the footsteps moved 4-5 px from the whole run's, and two runs of
-    the same chunk differed by 2 px), so the lens is given to measure what the chunking itself changes. At
-    424x240 both take 173 s on a quiet 2-core machine (512 s of the suite at 640x360); the whole walk and the
-    first chunk are then mapped by the global mapper (the incremental one's disagreement 1.9 of its limit),
-    the second chunk by the incremental one."""
-    import cv2
-
+def walk_poses(phone_walk, tmp_path_factory):
+    """The bundled walk as a 424x240 copy without telemetry (the session's phone copy), mapped whole and in two
+    chunks, both with the lens `egotrav poses` estimated on a 640x360 copy, scaled, held fixed: a 6 s chunk
+    alone does not pin the lens down (estimated per chunk at 640x360, the footsteps moved 4-5 px from the whole
+    run's, and two runs of the same chunk differed by 2 px), so the lens is given to measure what the chunking
+    itself changes. At 424x240 both take 173 s on a quiet 2-core machine (512 s of the suite at 640x360); the
+    whole walk and the first chunk are then mapped by the global mapper (the incremental one's disagreement 1.9
+    of its limit), the second chunk by the incremental one."""
     from egotrav.io.calibration import Calibration, write_orbslam3
-    from egotrav.io.video import VideoFrames, write_video
 
-    folder = tmp_path_factory.mktemp("chunked_walk")
-    video = VideoFrames(gopro_video)
-    write_video([cv2.resize(f.image, SIZE, interpolation=cv2.INTER_AREA) for f in video], folder / "walk.mp4", video.fps)
-    f, cx, cy = (value * SIZE[0] / 640 for value in (286.67, 320.0, 180.0))
-    lens = CameraModel(f, f, cx, cy, "kannala_brandt", (0.0577, -0.0015, 0.0, 0.0), width=SIZE[0], height=SIZE[1])
-    write_orbslam3(folder / "camera.yaml", Calibration(lens), fps=video.fps)
-    recording, given = Recording(path=folder / "walk.mp4"), {"height": HEIGHT, "calib": folder / "camera.yaml"}
+    from ..conftest import PHONE_SIZE
+
+    (walk, fps), folder = phone_walk, tmp_path_factory.mktemp("chunked_walk")
+    width, height = PHONE_SIZE
+    f, cx, cy = (value * width / 640 for value in (286.67, 320.0, 180.0))
+    lens = CameraModel(f, f, cx, cy, "kannala_brandt", (0.0577, -0.0015, 0.0, 0.0), width=width, height=height)
+    write_orbslam3(folder / "camera.yaml", Calibration(lens), fps=fps)
+    recording, given = Recording(path=walk / "walk.mp4"), {"height": HEIGHT, "calib": folder / "camera.yaml"}
     whole = run_poses(recording, folder / "whole", PosesConfig(**NO_RETRY), **given)
     chunked = run_poses(recording, folder / "chunked", PosesConfig(**SMALL_CHUNKS, **NO_RETRY), **given)
     return folder, whole, chunked

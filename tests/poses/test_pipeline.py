@@ -18,7 +18,6 @@ from egotrav.errors import InputError
 from egotrav.io.calibration import read_calibration
 from egotrav.io.recording import Recording
 from egotrav.io.trajectory import read_kitti, read_tum
-from egotrav.io.video import VideoFrames, write_video
 from egotrav.poses.pipeline import run_poses
 from egotrav.io.posed import PosedRecording
 from egotrav.io.poses_report import PosesReport
@@ -87,7 +86,7 @@ def test_kitti_turn_at_default_flags(data_dir, tmp_path):
 
 
 def test_denser_keyframes_are_tried_before_another_mapper(kitti_dir, tmp_path):
-    # The same six keyframes, but the retry takes every frame (10 a second, twice the 5 asked for) first
+    # The six keyframes the global mapper takes over (test_repeatable.py), but the retry takes every frame (10 a second, twice the 5 asked for) first
     # (one seed each: the six fail with every seed).
     config = PosesConfig(min_keyframes=3, mapping_attempts=1)
     report = run_poses(kitti_recording(kitti_dir), tmp_path, config, calib=kitti_dir / "calib.txt", height=KITTI_HEIGHT)
@@ -148,21 +147,6 @@ def test_gopro_walk_gets_an_imu_scaled_gravity_aligned_trajectory(gopro_poses):
     assert report["failed_checks"] is None
     camera = read_calibration(out / "camera.yaml").camera
     assert camera.model == "kannala_brandt" and 340 < camera.fx < 410  # measured 374 px
-
-
-@pytest.fixture(scope="module")
-def phone_walk(gopro_video, tmp_path_factory):
-    """The walk as a phone or an editor would hand it over: 424x240, re-encoded, no telemetry track; and
-    the same frames as an image folder. (At 640x360 its mapping took 88 s of the suite, at 424x240 42 s on
-    a quiet 2-core machine.)"""
-    folder = tmp_path_factory.mktemp("phone_walk")
-    video = VideoFrames(gopro_video)
-    images = [cv2.resize(frame.image, (424, 240), interpolation=cv2.INTER_AREA) for frame in video]
-    write_video(images, folder / "walk.mp4", video.fps)
-    (folder / "frames").mkdir()
-    for index, image in enumerate(images):
-        cv2.imwrite(str(folder / "frames" / f"{index:06d}.png"), image)
-    return folder, video.fps
 
 
 def test_a_walk_without_telemetry_gets_the_imu_runs_length_from_its_height(phone_walk, gopro_poses, tmp_path):
