@@ -9,10 +9,12 @@ STAMP := $(VENV)/.installed
 venv: $(STAMP)
 
 # Re-install only when the project's dependencies change, so repeated runs are quick. Every extra, at the
-# exact versions of requirements.lock (pyproject.toml gives the compatible ranges).
+# exact versions of requirements.lock (pyproject.toml gives the compatible ranges). --no-compile: Python
+# compiles a module when it is first imported instead; byte-compiling all 3 GB up front took the install from
+# 2:55 to 5:05 on a 2-core machine, and the modules egotrav imports then compiled in about 10 s.
 $(STAMP): pyproject.toml requirements.lock
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet -c requirements.lock -e '.[all,dev]'
+	$(BIN)/python -m pip install --quiet --no-compile -c requirements.lock -e '.[all,dev]'
 	touch $(STAMP)
 
 demo: venv
