@@ -20,11 +20,27 @@ def egotrav(*args, cwd=None):
     return subprocess.run([sys.executable, "-m", "egotrav.cli", *map(str, args)], capture_output=True, text=True, cwd=cwd)
 
 
-@pytest.mark.parametrize("verb", VERBS)
-def test_every_verb_has_help(verb):
-    result = egotrav(verb, "--help")
-    assert result.returncode == 0
-    assert "--out" in result.stdout
+def test_every_verb_has_help():
+    """In this process (a fresh one per verb took 2.4 s each); test_the_version_and_help_in_a_fresh_process
+    runs one as a user does."""
+    from typer.testing import CliRunner
+
+    from egotrav.cli import app
+
+    for verb in VERBS:
+        result = CliRunner().invoke(app, [verb, "--help"], terminal_width=200)
+        assert result.exit_code == 0 and "--out" in result.output, verb
+    result = CliRunner().invoke(app, ["labels", "convert", "--help"], terminal_width=200)
+    assert result.exit_code == 0 and "--classes" in result.output
+
+
+def test_the_version_and_help_in_a_fresh_process():
+    from egotrav import __version__
+
+    version = egotrav("--version")
+    assert version.returncode == 0 and version.stdout.strip() == f"egotrav {__version__}"
+    help_ = egotrav("poses", "--help")
+    assert help_.returncode == 0 and "--out" in help_.stdout and "--height" in help_.stdout
 
 
 def test_footsteps_on_kitti(kitti_dir, tmp_path):
@@ -102,6 +118,3 @@ def test_prompt_writes_a_mask(data_dir, tmp_path):
     assert set(np.unique(mask)) == {0, 255} and mask[470, 424] == 255
 
 
-def test_labels_convert_has_help():
-    result = egotrav("labels", "convert", "--help")
-    assert result.returncode == 0 and "--classes" in result.stdout

@@ -1,12 +1,13 @@
 """The README's commands work as written.
 
-Every `sh` block runs, in the README's order, in a fresh folder that holds the bundled `data/`, with
-smaller training settings (a few seconds, 64 px) so the suite stays short. Three commands are not run again
-here because a session fixture ran the very same one: the GoPro walk's and KITTI's `egotrav poses` (their
-folders are copied in) and the quick benchmark (its rows are copied in, and the README's benchmark commands then
-resume them). `egotrav demo` is run by tests/test_demo.py. `egotrav review` is started, asked for its page
-and stopped. `text` blocks (your own files, hub weights) are parsed: the verb exists and every option is
-one of its own.
+Every `sh` block runs, in the README's order, in one fresh interpreter (tests/scratch.py) whose working
+folder holds the bundled `data/` and whose HOME and TMPDIR are scratch folders, with smaller training
+settings (a few seconds, 64 px) so the suite stays short; nothing may appear outside out/ and egotrav's cache,
+and the data must be left as it was. Three commands are not run again here because a session fixture ran the
+very same one: the GoPro walk's and KITTI's `egotrav poses` (their folders are copied in) and the quick
+benchmark (its rows are copied in, and the README's benchmark commands then resume them). `egotrav demo` is
+run by tests/test_demo.py. `egotrav review` is started, asked for its page and stopped. `text` blocks (your
+own files, hub weights) are parsed: the verb exists and every option is one of its own.
 """
 
 import re
@@ -26,6 +27,7 @@ import typer
 from egotrav.cli import app
 
 from .conftest import KITTI_POSES
+from .scratch import files, run_verbs, scratch_env, written_outside
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
@@ -86,11 +88,12 @@ def free_port() -> int:
         return probe.getsockname()[1]
 
 
-def serve_once(words: list[str], folder: Path) -> None:
+def serve_once(words: list[str], folder: Path, env: dict) -> None:
     """`egotrav review ...` on another free port: its page answers, then it is stopped."""
     port = free_port()
     words = [*words[: words.index("--port")], "--port", str(port), *words[words.index("--port") + 2 :]]
-    server = subprocess.Popen([sys.executable, "-m", "egotrav.cli", *words], cwd=folder, stderr=subprocess.PIPE, text=True)
+    server = subprocess.Popen([sys.executable, "-m", "egotrav.cli", *words], cwd=folder, env=env,
+                              stderr=subprocess.PIPE, text=True)
     try:
         for _ in range(100):
             try:
@@ -107,27 +110,31 @@ def serve_once(words: list[str], folder: Path) -> None:
 
 
 def test_every_sh_command_runs_as_written(tmp_path, gopro_poses, kitti_poses, benchmark_table):
-    (tmp_path / "data").symlink_to(ROOT / "data")
-    ran = []
+    scratch = tmp_path / "scratch"
+    cwd, env = scratch / "cwd", scratch_env(scratch)
+    (cwd / "data").symlink_to(ROOT / "data")
+    data = files(ROOT / "data")
+    verbs, review = [], None
     for words in commands("sh"):
         verb = words[0]
         if verb == "demo":
             continue  # tests/test_demo.py runs it
         if verb == "poses" and words[1:2] == ["data/gopro_max_walk/max-heromode.mp4"] and len(words) == 4:
-            shutil.copytree(gopro_poses[0], tmp_path / option(words, "--out"))  # the fixture ran this command
+            shutil.copytree(gopro_poses[0], cwd / option(words, "--out"))  # the fixture ran this command
             continue
         if verb == "poses" and words[1:-2] == KITTI_POSES:
-            shutil.copytree(kitti_poses[0], tmp_path / option(words, "--out"))  # so did this one's
+            shutil.copytree(kitti_poses[0], cwd / option(words, "--out"))  # so did this one's
             continue
         if verb == "benchmark":
-            shutil.copytree(benchmark_table, tmp_path / option(words, "--out"))  # the rows resume from here
+            shutil.copytree(benchmark_table, cwd / option(words, "--out"))  # the rows resume from here
             words = [*words, "--quick"] if "--quick" not in words else words
         if verb == "review":
-            serve_once(words, tmp_path)
+            review = words  # started once the dataset it shows is written
             continue
-        started = time.perf_counter()
-        result = subprocess.run([sys.executable, "-m", "egotrav.cli", *smaller(words)], cwd=tmp_path,
-                                capture_output=True, text=True, timeout=600)
-        assert result.returncode == 0, f"egotrav {shlex.join(words)}\n{result.stderr}"
-        ran.append((shlex.join(words), round(time.perf_counter() - started, 1)))
-    assert len(ran) >= 14, ran
+        verbs.append(smaller(words))
+    ran = run_verbs(verbs, scratch)
+    print("\n".join(ran))
+    assert len(ran) == len(verbs) >= 14, ran
+    serve_once(review, cwd, env)
+    assert not written_outside(scratch, "cwd/out", "cwd/data"), written_outside(scratch, "cwd/out", "cwd/data")
+    assert files(ROOT / "data") == data, "the bundled data was changed"

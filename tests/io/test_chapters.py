@@ -1,5 +1,5 @@
 """GoPro chapters: found beside one another, ordered, refused with a chapter missing, joined on one clock; the
-bundled walk cut into three chapters gives the whole walk's path and labels."""
+bundled walk cut into three chapters plays the whole walk's frames and telemetry, and gets its labels."""
 
 import json
 
@@ -10,11 +10,12 @@ import pytest
 from egotrav.config import load_profile
 from egotrav.errors import InputError
 from egotrav.io.chapters import ChapterFrames, chapter_of, chapters_beside, checked_chapters, write_chapters
-from egotrav.io.gopro import GoProTelemetry, join_chapters, read_gopro_telemetry, read_recording_telemetry
+from egotrav.io.gopro import (GoProTelemetry, image_axes_telemetry, join_chapters, read_gopro_telemetry,
+                              read_recording_telemetry)
 from egotrav.io.imu import ImuSamples
 from egotrav.io.recording import Recording
+from egotrav.io.video import VideoFrames
 
-from ..conftest import run_once
 from ..test_cli import egotrav
 from .test_video import write_plain_video
 
@@ -91,27 +92,25 @@ def test_joined_telemetry_runs_on_and_a_gap_or_an_overlap_is_refused():
         join_chapters([chapter, chapter], [0.0, 1.5], ["GX010001.MP4", "GX020001.MP4"])
 
 
-# --- the bundled walk in three chapters ----------------------------------------------------------------------
-
-#: One frame in each chapter (the walk is cut at 3.003 s and 7.007 s: frames 90 and 210).
-LABELLED_FRAMES = (60, 150, 250)
+# --- the bundled walk in chapters ---------------------------------------------------------------------------
 
 
 @pytest.fixture(scope="module")
 def walk_chapters(gopro_video, tmp_path_factory):
+    """The walk in three chapters, cut at 3.003 s and 7.007 s (frames 90 and 210)."""
     return write_chapters(gopro_video, tmp_path_factory.mktemp("chapters"), [3.0, 7.0])
 
 
-@pytest.fixture(scope="module")
-def chapter_poses(walk_chapters, tmp_path_factory):
-    """`egotrav poses GX020042.MP4`: the middle chapter, whose siblings are found and joined."""
-    def make(folder):
-        result = egotrav("poses", walk_chapters[1], "--out", folder)
-        assert result.returncode == 0, result.stderr
-        (folder / "stderr.txt").write_text(result.stderr)
+def test_chapters_play_the_whole_walks_frames_on_its_clock(walk_chapters, gopro_video):
+    whole, chapters = list(VideoFrames(gopro_video)), list(Recording(path=walk_chapters[1]).frames())
+    assert len(chapters) == len(whole) == 315
+    for ours, theirs in zip(chapters, whole, strict=True):  # decoded from each chapter's first keyframe on
+        assert ours.index == theirs.index and ours.timestamp == pytest.approx(theirs.timestamp, abs=1e-9)
+        assert np.array_equal(ours.image, theirs.image), ours.index
 
-    out = run_once(tmp_path_factory, "chapter_poses", make)
-    return out, json.loads((out / "poses.json").read_text())
+
+#: One frame in each chapter.
+LABELLED_FRAMES = (60, 150, 250)
 
 
 def test_each_chapter_keeps_its_telemetry_and_they_join_into_the_walks(walk_chapters, gopro_video):
@@ -124,29 +123,34 @@ def test_each_chapter_keeps_its_telemetry_and_they_join_into_the_walks(walk_chap
     # GoPro's parser times a chapter's samples from that chapter's payloads alone: within a millisecond or two.
     assert np.abs(joined.imu.t - whole.imu.t).max() < 0.003
     assert np.abs(joined.frame_times - whole.frame_times).max() < 1e-9
+    # What `egotrav poses` reads of them, in the image's axes: the same gravity; the image's turning rate is
+    # the same but where a sample's 2 ms moves it across a step of the stabilisation's rate (30 Hz IORI): measured
+    # 99 of 2082 samples off by more than 0.01 rad/s.
+    ours, theirs = (image_axes_telemetry(frames) for frames in (Recording(path=walk_chapters[2]).frames(),
+                                                                VideoFrames(gopro_video)))
+    assert np.array_equal(ours.gravity, theirs.gravity)
+    assert np.mean(np.abs(ours.imu.gyro - theirs.imu.gyro).max(axis=1) > 0.01) < 0.06
 
 
-def test_the_walk_in_chapters_has_the_whole_walks_path_and_labels(chapter_poses, gopro_poses, walk_chapters, tmp_path):
+def test_the_walk_in_chapters_gets_the_whole_walks_labels(walk_chapters, gopro_poses, tmp_path):
+    """The walk's poses with the chapters' frames, against the walk itself: the same labels, bit for bit. The
+    chapters' frames, clock and telemetry are the walk's (above; the IMU's samples timed within 3 ms), which is
+    what `egotrav poses` maps: mapping them again took 143 s of the suite."""
     from egotrav.annotate.pipeline import run_annotate
     from egotrav.io.posed import PosedRecording
 
-    (chapters, report), (whole, whole_report) = chapter_poses, gopro_poses
-    assert "joining GX010042.MP4, GX020042.MP4, GX030042.MP4" in (chapters / "stderr.txt").read_text()
-    assert [p.rsplit("/", 1)[1] for p in report["recording"]["chapters"]] == [p.name for p in walk_chapters]
-    assert report["path_length_m"] == pytest.approx(whole_report["path_length_m"], rel=0.01)
+    whole, _ = gopro_poses
     (tmp_path / "frames.txt").write_text("".join(f"{i}\n" for i in LABELLED_FRAMES))
     labels = {}
-    for name, poses in (("chapters", chapters), ("whole", whole)):
-        summary = run_annotate(PosedRecording.open(poses=poses), tmp_path / name, load_profile("urban"),
+    for name, recording in (("chapters", Recording(path=walk_chapters[1])), ("whole", None)):
+        summary = run_annotate(PosedRecording.open(recording, poses=whole), tmp_path / name, load_profile("urban"),
                                select=f"list:{tmp_path / 'frames.txt'}")
         assert summary.written == len(LABELLED_FRAMES)
         records = [json.loads(line) for line in (tmp_path / name / "manifest.jsonl").read_text().splitlines()]
         labels[name] = {r["frame"]: (r, cv2.imread(str(tmp_path / name / "labels" / f"{r['id']}.png"), 0))
                         for r in records}
         assert {r["recording"] for r in records} == {"GX0042" if name == "chapters" else "max-heromode"}
-    for frame in LABELLED_FRAMES:  # measured: the same footsteps to 0.01 px, label IoU 0.9999 to 1
+    for frame in LABELLED_FRAMES:
         (ours, mine), (whole_record, theirs) = labels["chapters"][frame], labels["whole"][frame]
         assert ours["timestamp"] == pytest.approx(whole_record["timestamp"], abs=1e-9)
-        assert np.allclose(ours["footsteps"], whole_record["footsteps"], atol=0.5), frame
-        mine, theirs = mine > 127, theirs > 127
-        assert (mine & theirs).sum() / (mine | theirs).sum() > 0.99, frame
+        assert ours["footsteps"] == whole_record["footsteps"] and np.array_equal(mine, theirs), frame

@@ -17,11 +17,8 @@ from egotrav.poses.pipeline import chunk_spans, run_poses
 from egotrav.io.posed import PosedRecording
 from egotrav.io.poses_report import PosesReport
 
-HEIGHT = 1.67  # the walk's camera height, as the issue measured it with
-SMALL_CHUNKS = {"chunk_seconds": 8.0, "chunk_overlap_seconds": 3.5}  # two chunks on the 10.5 s walk
-#: No denser-keyframe retry: on this copy every mapping retried at twice the keyframes and the fixture took
-#: 941 s; what is measured here is what the chunking changes, the same settings on both sides.
-NO_RETRY = {"retry_keyframe_factor": 1}
+#: Two chunks on the walk's 5 s bag (conftest.BAG_SECONDS): 0-4.5 s and 1-5 s.
+SMALL_CHUNKS = {"chunk_seconds": 4.5, "chunk_overlap_seconds": 3.5}
 
 
 def test_chunks_overlap_by_the_overlap_and_the_last_runs_to_the_end():
@@ -52,37 +49,25 @@ def test_a_frame_takes_the_first_chunk_that_holds_its_horizon():
 
 
 @pytest.fixture(scope="module")
-def walk_poses(phone_walk, tmp_path_factory):
-    """The bundled walk as a 424x240 copy without telemetry (the session's phone copy), mapped whole and in two
-    chunks, both with the lens `egotrav poses` estimated on a 640x360 copy, scaled, held fixed: a 6 s chunk
-    alone does not pin the lens down (estimated per chunk at 640x360, the footsteps moved 4-5 px from the whole
-    run's, and two runs of the same chunk differed by 2 px), so the lens is given to measure what the chunking
-    itself changes. At 424x240 both take 173 s on a quiet 2-core machine (512 s of the suite at 640x360); the
-    whole walk and the first chunk are then mapped by the global mapper (the incremental one's disagreement 1.9
-    of its limit), the second chunk by the incremental one."""
-    from egotrav.io.calibration import Calibration, write_orbslam3
-
-    from ..conftest import PHONE_SIZE
-
-    (walk, fps), folder = phone_walk, tmp_path_factory.mktemp("chunked_walk")
-    width, height = PHONE_SIZE
-    f, cx, cy = (value * width / 640 for value in (286.67, 320.0, 180.0))
-    lens = CameraModel(f, f, cx, cy, "kannala_brandt", (0.0577, -0.0015, 0.0, 0.0), width=width, height=height)
-    write_orbslam3(folder / "camera.yaml", Calibration(lens), fps=fps)
-    recording, given = Recording(path=walk / "walk.mp4"), {"height": HEIGHT, "calib": folder / "camera.yaml"}
-    whole = run_poses(recording, folder / "whole", PosesConfig(**NO_RETRY), **given)
-    chunked = run_poses(recording, folder / "chunked", PosesConfig(**SMALL_CHUNKS, **NO_RETRY), **given)
-    return folder, whole, chunked
+def walk_poses(walk_bag, bag_poses, tmp_path_factory):
+    """The walk's 5 s bag (424x240, IMU) mapped whole (the session's run at default flags) and in two chunks
+    given the lens the whole run estimated: a chunk of a few seconds alone does not pin the lens down
+    (estimated per 6 s chunk of the walk at 640x360, the footsteps moved 4-5 px from the whole run's, and two
+    runs of the same chunk differed by 2 px), so what is measured here is what the chunking itself changes."""
+    (whole, report), chunked = bag_poses, tmp_path_factory.mktemp("chunked_bag")
+    return {"whole": whole, "chunked": chunked}, report, run_poses(
+        bag_recording(walk_bag), chunked, PosesConfig(**SMALL_CHUNKS), calib=whole / "camera.yaml")
 
 
 def test_a_long_recording_is_mapped_in_chunks_and_merged(walk_poses):
-    folder, whole, report = walk_poses
+    folders, whole, report = walk_poses
     assert not whole.chunks and len(report.chunks) == 2
-    saved = json.loads((folder / "chunked/poses.json").read_text())
-    assert [c["span_s"][0] for c in saved["chunks"]] == [0.0, 4.5]
+    saved = json.loads((folders["chunked"] / "poses.json").read_text())
+    starts = [c["span_s"][0] for c in saved["chunks"]]  # on the bag's clock
+    assert np.subtract(starts, starts[0]) == pytest.approx([0.0, 1.0])
     for index, chunk in enumerate(saved["chunks"]):
-        own = PosesReport.read(folder / "chunked" / chunk["folder"])  # each chunk is a poses folder of its own
-        assert (folder / "chunked" / chunk["folder"] / "colmap/database.db").is_file()
+        own = PosesReport.read(folders["chunked"] / chunk["folder"])  # each chunk is a poses folder of its own
+        assert (own.folder / "colmap/database.db").is_file()
         assert chunk["checks"] == json.loads((own.folder / "poses.json").read_text())["checks"]
         assert f"chunk {index:03d} registered_fraction" in saved["checks"]
     assert [j["chunks"] for j in saved["junctions"]] == [[0, 1]]
@@ -90,7 +75,7 @@ def test_a_long_recording_is_mapped_in_chunks_and_merged(walk_poses):
         assert junction["shared_keyframes"] >= 10 and junction["residual_fraction"] < 0.05
         assert abs(junction["scale_ratio"] - 1) < 0.1  # each chunk's own height scale agrees with the next
     assert saved["checks"]["scale_along_track"]["passed"] and saved["failed_checks"] is None
-    merged = read_tum(folder / "chunked/trajectory.tum")
+    merged = read_tum(folders["chunked"] / "trajectory.tum")
     assert len(merged.timestamps) == report.registered_keyframes == whole.registered_keyframes
     assert report.path_length_m == pytest.approx(whole.path_length_m, rel=0.05)
 
@@ -98,11 +83,11 @@ def test_a_long_recording_is_mapped_in_chunks_and_merged(walk_poses):
 def test_chunked_footsteps_match_the_unchunked_ones(walk_poses, tmp_path):
     from egotrav.annotate.footsteps import read_footsteps, run_footsteps
 
-    folder, _, _ = walk_poses
+    folders, _, _ = walk_poses
     differences, counts = [], {}
     steps = {}
     for name in ("whole", "chunked"):
-        posed = PosedRecording.open(poses=folder / name)
+        posed = PosedRecording.open(poses=folders[name])
         config = FootstepsConfig(horizon=3.0)
         counts[name] = run_footsteps(posed, tmp_path / f"{name}.jsonl", config)
         chunks = pose_chunks(posed, for_poses(config, posed))
@@ -111,7 +96,7 @@ def test_chunked_footsteps_match_the_unchunked_ones(walk_poses, tmp_path):
             chunk = chunks.at(t)
             if chunk is not None:
                 steps[name][index] = footsteps_in_frame(chunk.track, chunk.camera, index, t, chunk.config)
-    assert counts["chunked"].with_pose == counts["whole"].with_pose > 300
+    assert counts["chunked"].with_pose == counts["whole"].with_pose > 100
     assert len(read_footsteps(tmp_path / "chunked.jsonl")) == counts["chunked"].with_pose
     for index, whole in steps["whole"].items():
         chunked = steps["chunked"][index]
@@ -119,12 +104,12 @@ def test_chunked_footsteps_match_the_unchunked_ones(walk_poses, tmp_path):
         differences += list(np.linalg.norm(whole.pixels[here] - chunked.pixels[there], axis=1))
     print(f"footsteps chunked vs whole: median {np.median(differences):.2f} px, 90th percentile "
           f"{np.percentile(differences, 90):.2f} px over {len(differences)} footsteps")
-    assert len(differences) > 1000 and np.median(differences) < 2.0
+    assert len(differences) > 500 and np.median(differences) < 2.0
 
 
 def test_a_horizon_longer_than_the_overlap_is_refused(walk_poses):
-    folder, _, _ = walk_poses
-    posed = PosedRecording.open(poses=folder / "chunked")
+    folders, _, _ = walk_poses
+    posed = PosedRecording.open(poses=folders["chunked"])
     config = FootstepsConfig(height=posed.height, horizon=4.5)
     with pytest.raises(InputError, match="overlapping by 3.5 s, shorter than the footsteps' horizon of 4.5 s"):
         pose_chunks(posed, config)
@@ -136,66 +121,64 @@ def test_chunked_labels_match_the_unchunked_ones(walk_poses, tmp_path):
     from egotrav.annotate.pipeline import run_annotate
     from egotrav.config import load_profile
 
-    folder, _, _ = walk_poses
-    (tmp_path / "frames.txt").write_text("60\n200\n")  # one in each chunk
+    folders, _, _ = walk_poses
+    (tmp_path / "frames.txt").write_text("15\n90\n")  # one in each chunk
     labels = {}
     for name in ("whole", "chunked"):
-        summary = run_annotate(PosedRecording.open(poses=folder / name), tmp_path / name, load_profile("urban"),
+        summary = run_annotate(PosedRecording.open(poses=folders[name]), tmp_path / name, load_profile("urban"),
                                select=f"list:{tmp_path / 'frames.txt'}")
         assert summary.written == 2
         labels[name] = [cv2.imread(str(tmp_path / name / f"labels/frame_{frame:06d}.png"), cv2.IMREAD_GRAYSCALE) > 127
-                        for frame in (60, 200)]
+                        for frame in (15, 90)]
     for whole, chunked in zip(labels["whole"], labels["chunked"]):
         assert (whole & chunked).sum() / (whole | chunked).sum() > 0.9
 
 
-@pytest.fixture(scope="module")
-def kitti_chunks(data_dir, tmp_path_factory):
-    """The 5 s KITTI turn in three chunks of 3 s (calibrated camera, given height), mapped in this process."""
-    folder = data_dir / "kitti_turn"
-    recording = Recording(path=folder / "image_0", times=folder / "times.txt")
-    out = tmp_path_factory.mktemp("kitti_chunks")
-    config = PosesConfig(chunk_seconds=3.0, chunk_overlap_seconds=1.5)
-    arguments = {"calib": folder / "calib.txt", "height": 1.65}
-    report = run_poses(recording, out / "local", config, **arguments)
-    return recording, config, arguments, out, report
+def bag_recording(walk_bag) -> Recording:
+    from ..conftest import BAG_TOPICS
+
+    return Recording(path=walk_bag, image_topic=BAG_TOPICS[1], imu_topic=BAG_TOPICS[3])
 
 
-def test_a_finished_chunk_is_never_mapped_again(kitti_chunks):
-    recording, config, arguments, out, report = kitti_chunks
-    assert len(report.chunks) == 3 and report.failed_checks is None
-    logs = sorted((out / "local/chunks").glob("*/colmap/colmap.log"))
+def test_a_finished_chunk_is_never_mapped_again(walk_poses, walk_bag, tmp_path):
+    import shutil
+
+    folders, _, report = walk_poses
+    out, config, calib = tmp_path / "chunked", PosesConfig(**SMALL_CHUNKS), folders["whole"] / "camera.yaml"
+    shutil.copytree(folders["chunked"], out)
+    logs = sorted(out.glob("chunks/*/colmap/colmap.log"))
     stamps = [log.stat().st_mtime_ns for log in logs]
-    again = run_poses(recording, out / "local", config, **arguments)
-    assert [log.stat().st_mtime_ns for log in logs] == stamps and len(stamps) == 3
+    again = run_poses(bag_recording(walk_bag), out, config, calib=calib)
+    assert [log.stat().st_mtime_ns for log in logs] == stamps and len(stamps) == 2
     assert again.chunks == report.chunks and again.junctions == report.junctions
     # A chunk whose record of its settings does not match is mapped again, and only that one.
-    (out / "local/chunks/002/chunk.json").write_text("{}")
-    run_poses(recording, out / "local", config, **arguments)
-    assert [log.stat().st_mtime_ns == stamp for log, stamp in zip(logs, stamps)] == [True, True, False]
+    (out / "chunks/001/chunk.json").write_text("{}")
+    run_poses(bag_recording(walk_bag), out, config, calib=calib)
+    assert [log.stat().st_mtime_ns == stamp for log, stamp in zip(logs, stamps)] == [True, False]
 
 
-def test_ray_maps_the_same_chunks(kitti_chunks):
+def test_ray_maps_the_same_chunks(walk_poses, walk_bag, tmp_path):
     import shutil
 
     import ray
 
-    recording, config, arguments, out, report = kitti_chunks
-    # The first two chunks finished already (copied from the local run): Ray maps the last one and the
-    # merge reads all three. Mapping all three took 167 s of the suite.
-    for chunk in report.chunks[:2]:
-        shutil.copytree(out / "local" / chunk["folder"], out / "ray" / chunk["folder"])
+    folders, _, report = walk_poses
+    # The first chunk finished already (copied from the local run): Ray maps the second and the merge reads
+    # both.
+    shutil.copytree(folders["chunked"] / report.chunks[0]["folder"], tmp_path / report.chunks[0]["folder"])
     ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
     try:
-        on_ray = run_poses(recording, out / "ray", config, backend="ray", **arguments)
+        on_ray = run_poses(bag_recording(walk_bag), tmp_path, PosesConfig(**SMALL_CHUNKS), backend="ray",
+                           calib=folders["whole"] / "camera.yaml")
     finally:
         ray.shutdown()
     assert [c["registered_keyframes"] for c in on_ray.chunks] == [c["registered_keyframes"] for c in report.chunks]
-    assert (out / "ray" / report.chunks[2]["folder"] / "colmap/colmap.log").is_file()  # mapped in a Ray task
+    assert (tmp_path / report.chunks[1]["folder"] / "colmap/colmap.log").is_file()  # mapped in a Ray task
     for chunk in report.chunks:  # poses repeat byte for byte (test_repeatable.py), in a Ray worker too
-        local, remote = ((out / name / chunk["folder"] / "trajectory.tum").read_bytes() for name in ("local", "ray"))
+        local, remote = ((root / chunk["folder"] / "trajectory.tum").read_bytes()
+                         for root in (folders["chunked"], tmp_path))
         assert local == remote, chunk["folder"]
-    assert (out / "local/trajectory.tum").read_bytes() == (out / "ray/trajectory.tum").read_bytes()
+    assert (folders["chunked"] / "trajectory.tum").read_bytes() == (tmp_path / "trajectory.tum").read_bytes()
 
 
 def made_up_chunks(scale_errors: list[float]) -> list[Trajectory]:

@@ -116,10 +116,14 @@ def test_refusals_are_one_sentence(kitti_dir, tmp_path):
         run_poses(recording.model_copy(update={"imu_topic": "/imu"}), tmp_path / "e", PosesConfig(), height=1.65)
 
 
-def test_a_failed_check_is_written_said_and_refused_downstream(kitti_dir, tmp_path):
-    # A camera 3 m up is no walker's: the result is written, one sentence names the check, exit status 2.
-    result = egotrav("poses", kitti_dir / "image_0", "--times", kitti_dir / "times.txt", "--calib",
-                     kitti_dir / "calib.txt", "--height", 3, "--out", tmp_path / "poses")
+def test_a_failed_check_is_written_said_and_refused_downstream(tmp_path):
+    # A camera 3 m up is no walker's: the result is written, one sentence names the check, exit status 2. On the
+    # synthetic walk (3 s, 320x240, 15 frames): KITTI 06 took twice as long.
+    from egotrav.synthetic import SyntheticWalk
+
+    walk = SyntheticWalk(duration=3.0, fps=5.0).write(tmp_path / "walk")
+    result = egotrav("poses", walk / "images", "--times", walk / "times.txt", "--calib", walk / "camera.yaml",
+                     "--height", 3, "--out", tmp_path / "poses")
     assert_one_sentence(result, "camera_height 3 m", "0.8-2.2 m")
     assert (tmp_path / "poses/trajectory.tum").is_file()
     assert PosesReport.read(tmp_path / "poses").checks["camera_height"].passed is False
@@ -129,7 +133,7 @@ def test_a_failed_check_is_written_said_and_refused_downstream(kitti_dir, tmp_pa
                         "failed 1 self-check")
     accepted = egotrav(*footsteps, "--accept-failed-checks")
     assert accepted.returncode == 0, accepted.stderr
-    assert len((tmp_path / "f.jsonl").read_text().splitlines()) == 11
+    assert len((tmp_path / "f.jsonl").read_text().splitlines()) == 15
 
 
 def test_gopro_walk_gets_an_imu_scaled_gravity_aligned_trajectory(gopro_poses):
