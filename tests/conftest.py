@@ -166,10 +166,10 @@ def synthetic_dataset(tmp_path_factory):
 #: The suite's slowest files, slowest first (minutes each, measured in the suite): `make test` hands files to
 #: its two workers in collection order (--no-loadscope-reorder), and a long file begun last kept one worker
 #: busy for minutes after the other had finished.
-SLOWEST_FIRST = ("test_readme.py", "poses/test_chunks.py", "poses/test_pipeline.py", "test_demo.py",
-                 "poses/test_repeatable.py", "train/test_loop.py", "io/test_chapters.py", "campaign/test_campaign.py",
-                 "deploy/test_runtime_backends.py", "deploy/test_export_runtime.py", "test_no_writes_outside.py",
-                 "test_cli.py")
+SLOWEST_FIRST = ("test_readme.py", "poses/test_pipeline.py", "test_demo.py", "train/test_loop.py",
+                 "poses/test_repeatable.py", "campaign/test_campaign.py", "poses/test_chunks.py",
+                 "deploy/test_export_runtime.py", "deploy/test_runtime_backends.py", "test_no_writes_outside.py",
+                 "io/test_chapters.py", "test_cli.py")
 
 
 def pytest_collection_modifyitems(items):
