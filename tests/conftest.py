@@ -9,6 +9,9 @@ from pathlib import Path
 # Tests never touch the network: Hugging Face loaders must fail at once on anything not on disk.
 os.environ["HF_HUB_OFFLINE"] = "1"
 os.environ["TRANSFORMERS_OFFLINE"] = "1"
+# OpenMP threads (torch's, COLMAP's) wait for work by spinning: with both pytest workers running them, two
+# trainings side by side took 48 s each against 11 s when waiting threads sleep instead (2-core AMD EPYC).
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 # Ray starts its workers at niceness 15, so beside the other pytest worker (niceness 0) a Ray task got a few
 # percent of a core: the chunked KITTI turn took 1078 s on Ray against 246 s in-process. Tests run them level.
 os.environ["RAY_worker_niceness"] = "0"
