@@ -61,5 +61,6 @@ def test_poses_campaign_and_review_write_nothing_outside_their_output(tmp_path):
     dataset = next((out / "campaign" / "datasets").iterdir())
     review_once(dataset, scratch / "cwd", scratch_env(scratch))
     assert (out / "poses" / "trajectory.tum").is_file() and (dataset / "review.jsonl").is_file()
-    assert not written_outside(scratch, "out"), f"written outside --out: {written_outside(scratch, 'out')}"
+    elsewhere = written_outside(scratch, "out")
+    assert not elsewhere, f"written outside --out: {elsewhere}"
     assert files(walk) == inputs, "an input was changed"

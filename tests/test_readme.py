@@ -136,5 +136,6 @@ def test_every_sh_command_runs_as_written(tmp_path, gopro_poses, kitti_poses, be
     print("\n".join(ran))
     assert len(ran) == len(verbs) >= 14, ran
     serve_once(review, cwd, env)
-    assert not written_outside(scratch, "cwd/out", "cwd/data"), written_outside(scratch, "cwd/out", "cwd/data")
+    elsewhere = written_outside(scratch, "cwd/out", "cwd/data")
+    assert not elsewhere, f"written outside out/: {elsewhere}"
     assert files(ROOT / "data") == data, "the bundled data was changed"

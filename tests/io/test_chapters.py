@@ -16,7 +16,6 @@ from egotrav.io.imu import ImuSamples
 from egotrav.io.recording import Recording
 from egotrav.io.video import VideoFrames
 
-from ..test_cli import egotrav
 from .test_video import write_plain_video
 
 
