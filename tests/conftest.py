@@ -55,9 +55,9 @@ def poses_command(out: Path, *arguments) -> None:
     """`egotrav poses ARGUMENTS --out OUT` in a process of its own, as a user runs it: an in-process run in a
     worker that ran other tests first gave another trajectory (not yet explained), while fresh processes
     repeat it byte for byte."""
-    from .test_cli import egotrav
+    from .test_cli import egotrav_process
 
-    result = egotrav("poses", *arguments, "--out", out)
+    result = egotrav_process("poses", *arguments, "--out", out)
     assert result.returncode == 0, result.stderr
 
 

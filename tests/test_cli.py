@@ -16,8 +16,41 @@ VERBS = ["poses", "footsteps", "annotate", "campaign", "prompt", "train", "predi
          "map", "navigate", "benchmark"]
 
 
-def egotrav(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "egotrav.cli", *map(str, args)], capture_output=True, text=True, cwd=cwd)
+def egotrav(*args) -> subprocess.CompletedProcess:
+    """`egotrav ARGS` through the real entry point in this process (a fresh interpreter costs 3-10 s of
+    imports on a 2-core machine): its exit status, stdout and stderr, taken at the file descriptors so that
+    what libraries print from C counts too."""
+    import os
+    import tempfile
+
+    from egotrav.cli import main
+
+    saved_argv, args = sys.argv, [str(arg) for arg in args]
+    sys.argv = ["egotrav", *args]
+    with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
+        sys.stdout.flush(), sys.stderr.flush()
+        saved = os.dup(1), os.dup(2)
+        saved_streams = sys.stdout, sys.stderr
+        os.dup2(out.fileno(), 1), os.dup2(err.fileno(), 2)
+        sys.stdout, sys.stderr = out, err
+        try:
+            main()
+            status = 0
+        except SystemExit as stop:
+            status = stop.code if isinstance(stop.code, int) else (0 if stop.code is None else 1)
+        finally:
+            out.flush(), err.flush()
+            sys.stdout, sys.stderr = saved_streams
+            os.dup2(saved[0], 1), os.dup2(saved[1], 2)
+            os.close(saved[0]), os.close(saved[1])
+            sys.argv = saved_argv
+        out.seek(0), err.seek(0)
+        return subprocess.CompletedProcess(args, status, out.read(), err.read())
+
+
+def egotrav_process(*args) -> subprocess.CompletedProcess:
+    """`egotrav ARGS` in a fresh interpreter, as a user runs it."""
+    return subprocess.run([sys.executable, "-m", "egotrav.cli", *map(str, args)], capture_output=True, text=True)
 
 
 def test_every_verb_has_help():
@@ -37,9 +70,9 @@ def test_every_verb_has_help():
 def test_the_version_and_help_in_a_fresh_process():
     from egotrav import __version__
 
-    version = egotrav("--version")
+    version = egotrav_process("--version")
     assert version.returncode == 0 and version.stdout.strip() == f"egotrav {__version__}"
-    help_ = egotrav("poses", "--help")
+    help_ = egotrav_process("poses", "--help")
     assert help_.returncode == 0 and "--out" in help_.stdout and "--height" in help_.stdout
 
 

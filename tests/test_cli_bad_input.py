@@ -18,12 +18,11 @@ import cv2
 import numpy as np
 import pytest
 
-from egotrav.cli import main
 from egotrav.config import TrainConfig
 from egotrav.io.lock import LOCK_NAME, exclusive
 from egotrav.synthetic import SyntheticWalk
 
-from .test_cli import PROGRESS
+from .test_cli import PROGRESS, egotrav
 
 
 @dataclass
@@ -710,41 +709,12 @@ def colour_labels(w: World, tmp: Path) -> Path:
 def annotate_twice(w: World, tmp: Path, *changed) -> list:
     """An annotate run that finished into tmp/out, then the same command with other settings."""
     first = annotate(w, tmp, "--select", "every:3")
-    status, _, err = run_in_process(first)
-    assert status == 0, err
+    result = egotrav(*first)
+    assert result.returncode == 0, result.stderr
     return first + list(changed)
 
 
 # --- running a case -------------------------------------------------------------------------------------------
-
-def run_in_process(args) -> tuple[int, str, str]:
-    """`egotrav ARGS` through the real entry point, in this process: (exit status, stdout, stderr). Output
-    is taken at the file descriptors, so what libraries print from C counts too."""
-    import os
-    import tempfile
-
-    saved_argv = sys.argv
-    sys.argv = ["egotrav", *map(str, args)]
-    with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
-        sys.stdout.flush(), sys.stderr.flush()
-        saved = os.dup(1), os.dup(2)
-        saved_streams = sys.stdout, sys.stderr
-        os.dup2(out.fileno(), 1), os.dup2(err.fileno(), 2)
-        sys.stdout, sys.stderr = out, err
-        try:
-            main()
-            status = 0
-        except SystemExit as stop:
-            status = stop.code if isinstance(stop.code, int) else (0 if stop.code is None else 1)
-        finally:
-            out.flush(), err.flush()
-            sys.stdout, sys.stderr = saved_streams
-            os.dup2(saved[0], 1), os.dup2(saved[1], 2)
-            os.close(saved[0]), os.close(saved[1])
-            sys.argv = saved_argv
-        out.seek(0), err.seek(0)
-        return status, out.read(), err.read()
-
 
 def snapshot(folder: Path) -> dict:
     """Every file under the folder but the lock files (.lock): path -> (size, modification time)."""
@@ -758,7 +728,8 @@ def test_bad_input_is_one_sentence(name, world, tmp_path):
     try:
         args = build(world, tmp_path)
         before = snapshot(tmp_path)
-        status, stdout, stderr = run_in_process(args)
+        result = egotrav(*args)
+        status, stdout, stderr = result.returncode, result.stdout, result.stderr
     finally:
         while HELD:
             HELD.pop().__exit__(None, None, None)
