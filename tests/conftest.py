@@ -69,6 +69,25 @@ def gopro_poses(gopro_video, tmp_path_factory):
     return out, json.loads((out / "poses.json").read_text())
 
 
+@pytest.fixture(scope="session")
+def walk_dataset(gopro_poses, tmp_path_factory):
+    """The automatic labels of the walk's keyframes from the session's poses, with overlays: what the README's
+    `egotrav annotate --poses out/poses --out out/dataset --overlays` and the demo's labels stage both run
+    (about 50 s of the suite each). Its dataset folder and the run's AnnotateReport."""
+    from egotrav.annotate.pipeline import AnnotateReport, run_annotate
+    from egotrav.config import load_profile
+    from egotrav.io.posed import PosedRecording
+
+    def make(folder):
+        dataset = folder / "dataset"
+        report = run_annotate(PosedRecording.open(poses=gopro_poses[0]), dataset, load_profile("urban"),
+                              overlays=dataset / "overlays")
+        (folder / "report.json").write_text(json.dumps(report.to_json()))
+
+    folder = run_once(tmp_path_factory, "walk_dataset", make)
+    return folder / "dataset", AnnotateReport.from_json(json.loads((folder / "report.json").read_text()))
+
+
 #: The re-encoded copies' size: at 640x360 the phone copy's mapping took 88 s of the suite, at 424x240 42 s on
 #: a quiet 2-core machine.
 PHONE_SIZE = (424, 240)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from egotrav import cli, demo
-from egotrav.config import DemoConfig, PosesConfig
+from egotrav.config import DemoConfig, PosesConfig, load_profile
 from egotrav.demo import HELD_OUT, DemoResult, run_demo
 from egotrav.errors import Failed
 from egotrav.evaluate.metrics import Counts
@@ -39,17 +39,26 @@ class References(HTMLParser):
 
 def test_demo_report_opens_with_every_picture_a_rerun_reuses_the_stages_and_a_blind_model_fails(tmp_path,
                                                                                                   monkeypatch,
-                                                                                                  gopro_poses):
-    # The demo's poses stage is `egotrav poses` of the walk at default flags: the session ran that very
-    # command already (a minute and a half of the suite), so its folder stands in for the stage here.
+                                                                                                  gopro_poses,
+                                                                                                  walk_dataset):
+    # The demo's poses stage is `egotrav poses` of the walk at default flags and its labels stage annotates
+    # the walk's keyframes from those poses: the session ran both already (two and a half minutes of the
+    # suite), so their folders stand in for the stages here.
     session_poses, _ = gopro_poses
+    walk = demo.DEFAULT_DATA / "gopro_max_walk" / "max-heromode.mp4"
 
     def the_session_poses(recording, out, config):
-        assert recording.path == demo.DEFAULT_DATA / "gopro_max_walk" / "max-heromode.mp4" and config == PosesConfig()
+        assert recording.path == walk and config == PosesConfig()
         shutil.copytree(session_poses, out)
         return PosesReport.read(out)
 
+    def the_session_labels(posed, out, profile, *, overlays):
+        assert posed.recording.path == walk and profile == load_profile("urban") and overlays == out / "overlays"
+        shutil.copytree(walk_dataset[0], out)
+        return walk_dataset[1]
+
     monkeypatch.setattr(demo, "run_poses", the_session_poses)
+    monkeypatch.setattr(demo, "run_annotate", the_session_labels)
     result = run_demo(tmp_path / "demo", steps=STEPS, config=SMALLER)
     page = result.page
     assert page.name == "report.html" and result.notes == ()

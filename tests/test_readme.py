@@ -3,9 +3,11 @@
 Every `sh` block runs, in the README's order, in one fresh interpreter (tests/scratch.py) whose working
 folder holds the bundled `data/` and whose HOME and TMPDIR are scratch folders, with smaller training
 settings (a few seconds, 64 px) so the suite stays short; nothing may appear outside out/ and egotrav's cache,
-and the data must be left as it was. Three commands are not run again here because a session fixture ran the
-very same one: the GoPro walk's and KITTI's `egotrav poses` (their folders are copied in) and the quick
-benchmark (its rows are copied in, and the README's benchmark commands then resume them). `egotrav demo` is
+and the data must be left as it was. Four commands are not run again here because a session fixture ran the
+very same one: the GoPro walk's and KITTI's `egotrav poses` and the walk's `egotrav annotate` (their folders
+are copied in; the annotate fixture calls the library as the verb does, and tests/test_cli_bad_input.py runs
+the verb itself), and the quick benchmark (its rows are copied in, and the README's benchmark commands then
+resume them). `egotrav demo` is
 run by tests/test_demo.py. `egotrav review` is started, asked for its page and stopped. `text` blocks (your
 own files, hub weights) are parsed: the verb exists and every option is one of its own.
 """
@@ -109,7 +111,7 @@ def serve_once(words: list[str], folder: Path, env: dict) -> None:
         server.wait(timeout=10)
 
 
-def test_every_sh_command_runs_as_written(tmp_path, gopro_poses, kitti_poses, benchmark_table):
+def test_every_sh_command_runs_as_written(tmp_path, gopro_poses, kitti_poses, walk_dataset, benchmark_table):
     scratch = tmp_path / "scratch"
     cwd, env = scratch / "cwd", scratch_env(scratch)
     (cwd / "data").symlink_to(ROOT / "data")
@@ -124,6 +126,9 @@ def test_every_sh_command_runs_as_written(tmp_path, gopro_poses, kitti_poses, be
             continue
         if verb == "poses" and words[1:-2] == KITTI_POSES:
             shutil.copytree(kitti_poses[0], cwd / option(words, "--out"))  # so did this one's
+            continue
+        if words == ["annotate", "--poses", "out/poses", "--out", "out/dataset", "--overlays"]:
+            shutil.copytree(walk_dataset[0], cwd / "out/dataset")  # the fixture's run of the same
             continue
         if verb == "benchmark":
             shutil.copytree(benchmark_table, cwd / option(words, "--out"))  # the rows resume from here
