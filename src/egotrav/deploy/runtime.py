@@ -29,7 +29,7 @@ import numpy as np
 
 from egotrav.errors import InputError
 from egotrav.files import user_cache, write_json
-from egotrav.model.preprocess import CHANNELS, IMAGE_MEAN, IMAGE_STD, preprocess
+from egotrav.model.preprocess import CHANNELS, IMAGE_MEAN, IMAGE_STD, logits_to_frame, preprocess
 
 #: Metadata keys of an exported model: the preprocessing (image_size, image_mean, image_std, channels) and
 #: the precision of its weights ("fp32" or "int8").
@@ -179,10 +179,6 @@ def checked_preprocessing(path: Path, settings: dict) -> dict:
     else:
         return settings
     raise InputError(f"{path} records {problem}: egotrav did not write it so (train or export the model again)")
-
-
-def sigmoid(x: np.ndarray) -> np.ndarray:
-    return 0.5 + 0.5 * np.tanh(0.5 * x)  # no overflow for large logits, unlike 1 / (1 + exp(-x))
 
 
 class TraversabilityRuntime:
@@ -465,5 +461,6 @@ class TraversabilityRuntime:
         pixels = preprocess(frame_bgr, self.image_size, self.mean, self.std, self.channels)[None]
         output = np.asarray(self._infer(pixels), np.float32)[0, 0]
         height, width = frame_bgr.shape[:2]
-        output = cv2.resize(output, (width, height), interpolation=cv2.INTER_LINEAR)
-        return (sigmoid(output) if self.logits else output.clip(0, 1)).astype(np.float32)
+        if self.logits:
+            return logits_to_frame(output, height, width)
+        return cv2.resize(output, (width, height), interpolation=cv2.INTER_LINEAR).clip(0, 1).astype(np.float32)

@@ -1,5 +1,7 @@
 """What every estimator sees: a BGR uint8 frame resized so its shorter side is the training size, in the
-channel order the model was trained on, normalised by the model's mean and standard deviation.
+channel order the model was trained on, normalised by the model's mean and standard deviation; and what
+becomes of what it gives back: its low-resolution logits resized once, straight to the frame's size, then
+the sigmoid.
 
 NumPy and OpenCV only, so a runtime serving an exported model needs neither torch nor transformers; the
 training data loader wraps the same arrays in tensors.
@@ -34,3 +36,12 @@ def preprocess(
     pixels = resize_shorter(pixels, shorter_side, cv2.INTER_AREA).astype(np.float32) / 255
     pixels = (pixels - np.asarray(mean, np.float32)) / np.asarray(std, np.float32)
     return np.ascontiguousarray(pixels.transpose(2, 0, 1))
+
+
+def sigmoid(x: np.ndarray) -> np.ndarray:
+    return 0.5 + 0.5 * np.tanh(0.5 * x)  # no overflow for large logits, unlike 1 / (1 + exp(-x))
+
+
+def logits_to_frame(logits: np.ndarray, height: int, width: int) -> np.ndarray:
+    """An h x w logit map to H x W float32 traversability in [0, 1]."""
+    return sigmoid(cv2.resize(logits, (width, height), interpolation=cv2.INTER_LINEAR)).astype(np.float32)

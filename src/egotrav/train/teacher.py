@@ -25,7 +25,7 @@ from egotrav.io.recording import Recording
 from egotrav.io.rosbag import is_bag
 from egotrav.logs import Progress
 from egotrav.model.estimator import load_estimator
-from egotrav.model.preprocess import CHANNELS, preprocess, resize_shorter
+from egotrav.model.preprocess import CHANNELS, logits_to_frame, preprocess, resize_shorter
 from egotrav.train.data import TrainingSample
 
 
@@ -44,8 +44,7 @@ class Teacher:
         pixels = torch.from_numpy(preprocess(frame_bgr, *self.settings)[None])
         with torch.no_grad():
             logits = self.model.traversability_logits(pixels)[0, 0].numpy()
-        height, width = frame_bgr.shape[:2]
-        return 1 / (1 + np.exp(-cv2.resize(logits, (width, height), interpolation=cv2.INTER_LINEAR)))
+        return logits_to_frame(logits, *frame_bgr.shape[:2])
 
 
 def load_teacher(path: str, datasets: list[Path]) -> Teacher:
