@@ -162,20 +162,20 @@ def reconstruct(
         shutil.rmtree(work)
     work.mkdir(parents=True)
     log = work / "colmap.log"
-    retry = None
+    retry, mapped = None, work  # the folder of the mapping that counts
     with output_to(log), counting_log(log, progress):
         first = "global" if config.mapper == "global" else "incremental"  # "auto" starts incremental
         judge, tried = _mappings(images, names, work, config, (width, height), calibration, badness, progress, first)
         if denser is not None and not any(judge.acceptable(r) for r in tried.values()):
             before = _counts(tried, judge, len(names))
             images, names = denser()
-            retry = f"{before}; retried on {len(names)} denser keyframes"
+            retry, mapped = f"{before}; retried on {len(names)} denser keyframes", work / "denser"
             judge, tried = _mappings(
-                images, names, work / "denser", config, (width, height), calibration, badness, progress, first
+                images, names, mapped, config, (width, height), calibration, badness, progress, first
             )
         if config.mapper == "auto" and not judge.acceptable(tried["incremental"]):
             progress.phase("COLMAP global mapping")
-            tried["global"] = _global(images, work / "denser" if retry else work, config, calibration, len(names))
+            tried["global"] = _global(images, mapped, config, calibration, len(names))
     return _best(tried, judge, len(names), config, retry)
 
 
