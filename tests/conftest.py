@@ -88,31 +88,6 @@ def walk_dataset(gopro_poses, tmp_path_factory):
     return folder / "dataset", AnnotateReport.from_json(json.loads((folder / "report.json").read_text()))
 
 
-#: The re-encoded copies' size: at 640x360 the phone copy's mapping took 88 s of the suite, at 424x240 42 s on
-#: a quiet 2-core machine.
-PHONE_SIZE = (424, 240)
-
-
-@pytest.fixture(scope="session")
-def phone_walk(gopro_video, tmp_path_factory):
-    """The walk as a phone or an editor would hand it over: PHONE_SIZE, re-encoded, no telemetry track
-    (walk.mp4); and the same frames as an image folder (frames/). Its folder and frame rate."""
-    import cv2
-
-    from egotrav.io.video import VideoFrames, write_video
-
-    video = VideoFrames(gopro_video)
-
-    def make(folder):
-        images = [cv2.resize(frame.image, PHONE_SIZE, interpolation=cv2.INTER_AREA) for frame in video]
-        write_video(images, folder / "walk.mp4", video.fps)
-        (folder / "frames").mkdir()
-        for index, image in enumerate(images):
-            cv2.imwrite(str(folder / "frames" / f"{index:06d}.png"), image)
-
-    return run_once(tmp_path_factory, "phone_walk", make), video.fps
-
-
 #: The bag's span: the walk's first 5 s are enough for the incremental mapper, the IMU's scale and its mounting
 #: (mapped in 16 s on a quiet 2-core machine; the whole walk's video takes 110 s).
 BAG_SECONDS = 5.0

@@ -27,6 +27,26 @@ from ..test_cli import assert_one_sentence, egotrav
 KITTI_HEIGHT = 1.65  # camera 0 above the road (KITTI's set-up)
 
 
+#: The re-encoded copies' size: at 640x360 the phone copy's mapping took 88 s of the suite, at 424x240 42 s on
+#: a quiet 2-core machine.
+PHONE_SIZE = (424, 240)
+
+
+@pytest.fixture(scope="module")
+def phone_walk(gopro_video, tmp_path_factory):
+    """The walk as a phone or an editor would hand it over: PHONE_SIZE, re-encoded, no telemetry track
+    (walk.mp4); and the same frames as an image folder (frames/). Its folder and frame rate."""
+    from egotrav.io.video import VideoFrames, write_video
+
+    video, folder = VideoFrames(gopro_video), tmp_path_factory.mktemp("phone_walk")
+    images = [cv2.resize(frame.image, PHONE_SIZE, interpolation=cv2.INTER_AREA) for frame in video]
+    write_video(images, folder / "walk.mp4", video.fps)
+    (folder / "frames").mkdir()
+    for index, image in enumerate(images):
+        cv2.imwrite(str(folder / "frames" / f"{index:06d}.png"), image)
+    return folder, video.fps
+
+
 def kitti_recording(folder):
     return Recording(path=folder / "image_0", times=folder / "times.txt")
 
