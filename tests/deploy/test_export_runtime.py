@@ -26,6 +26,14 @@ def run(synthetic_dataset, tmp_path_factory):
     return out
 
 
+@pytest.fixture(scope="module")
+def exported(run, synthetic_dataset, tmp_path_factory):
+    """The run's fp32 export and its int8 export (calibrated on the dataset, checked against fp32 on export)."""
+    folder = tmp_path_factory.mktemp("exported")
+    return (run_export(run, folder / "model.onnx"),
+            run_export(run, folder / "model_int8.onnx", int8=True, calibration=synthetic_dataset))
+
+
 def test_the_saved_model_reloads_bit_exactly(run):
     import torch
 
@@ -36,15 +44,14 @@ def test_the_saved_model_reloads_bit_exactly(run):
     assert not list(run.rglob("*.pt")) and not list(run.rglob("*.bin"))
 
 
-def test_onnx_matches_pytorch_at_any_size(run, synthetic_dataset, tmp_path):
+def test_onnx_matches_pytorch_at_any_size(run, exported):
     import onnxruntime
     import torch
 
     pytorch = TraversabilityRuntime(run)
-    fp32 = TraversabilityRuntime(run_export(run, tmp_path / "model.onnx"))
-    int8 = TraversabilityRuntime(run_export(run, tmp_path / "model_int8.onnx", int8=True, calibration=synthetic_dataset))
+    fp32, int8 = (TraversabilityRuntime(path) for path in exported)
     model = TraversabilityEstimator.from_pretrained(run / "best").eval()
-    session = onnxruntime.InferenceSession(str(tmp_path / "model.onnx"), providers=["CPUExecutionProvider"])
+    session = onnxruntime.InferenceSession(str(exported[0]), providers=["CPUExecutionProvider"])
     rng = np.random.default_rng(0)
     for size in ((96, 128), (360, 640), (77, 201)):
         x = torch.randn(1, 3, *size)
@@ -58,17 +65,17 @@ def test_onnx_matches_pytorch_at_any_size(run, synthetic_dataset, tmp_path):
         assert np.abs(int8.predict(frame) - reference).max() < INT8_TOLERANCE
 
 
-def test_an_int8_graph_that_strays_from_fp32_is_refused(run, synthetic_dataset, tmp_path):
+def test_an_int8_graph_that_strays_from_fp32_is_refused(exported, synthetic_dataset):
     """check_int8 passes the real int8 graph and refuses one whose probabilities are turned around."""
     import onnx
 
-    from egotrav.deploy.quantize import calibration_frames, check_int8, quantize_int8
+    from egotrav.deploy.quantize import calibration_frames, check_int8
     from egotrav.deploy.runtime import PREPROCESSING_KEY
 
-    graph = onnx.load(str(run_export(run, tmp_path / "model.onnx")))
+    graph, int8 = (onnx.load(str(path)) for path in exported)
     preprocessing = json.loads({p.key: p.value for p in graph.metadata_props}[PREPROCESSING_KEY])
     frames = calibration_frames(synthetic_dataset, preprocessing)
-    assert check_int8(graph, quantize_int8(graph, frames), frames) < 0.02
+    assert check_int8(graph, int8, frames) < 0.02
     flipped = onnx.ModelProto()
     flipped.CopyFrom(graph)
     output = flipped.graph.output[0].name

@@ -22,7 +22,7 @@ import numpy as np
 from egotrav.errors import InputError
 from egotrav.io.lock import refuse_in_use
 from egotrav.io.video import IMAGE_SUFFIXES
-from egotrav.model.preprocess import preprocess
+from egotrav.model.preprocess import preprocess, sigmoid
 
 #: At most this many calibration frames, evenly spaced over the dataset.
 CALIBRATION_FRAMES = 300
@@ -98,7 +98,7 @@ def check_int8(float_graph, int8_graph, frames: list[np.ndarray]) -> float:
     ]
     differences = []
     for pixels in evenly_spaced(frames, CHECK_FRAMES):
-        fp32, int8 = (1 / (1 + np.exp(-s.run(None, {"pixel_values": pixels})[0])) for s in sessions)
+        fp32, int8 = (sigmoid(s.run(None, {"pixel_values": pixels})[0]) for s in sessions)
         differences.append(float(np.abs(fp32 - int8).mean()))
     difference = float(np.mean(differences))
     if difference > INT8_TOLERANCE:
