@@ -15,11 +15,10 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from egotrav.errors import InputError
 from egotrav.files import move_folder
-from egotrav.geometry import make_pose
+from egotrav.geometry import make_pose, quaternions_to_rotations, rotations_to_quaternions
 from egotrav.io.depth import depth_in_metres
 from egotrav.io.imu import ImuSamples
 from egotrav.io.trajectory import Trajectory
@@ -137,7 +136,7 @@ def static_transform(path: str | Path, target: str, source: str) -> np.ndarray |
         for stamped in message.transforms:
             t, q = stamped.transform.translation, stamped.transform.rotation
             parent_from_child = np.eye(4)
-            parent_from_child[:3, :3] = Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix()
+            parent_from_child[:3, :3] = quaternions_to_rotations(np.array([q.x, q.y, q.z, q.w]))
             parent_from_child[:3, 3] = [t.x, t.y, t.z]
             parent, child = stamped.header.frame_id, stamped.child_frame_id
             edges.setdefault(child, []).append((parent, parent_from_child))
@@ -224,7 +223,7 @@ def read_bag_trajectory(path: str | Path, topic: str, camera_frame: str) -> Traj
         q, t = pose.orientation, pose.position
         if not times or _stamp(message) > times[-1]:  # a repeated stamp adds nothing
             times.append(_stamp(message))
-            poses.append(make_pose(Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix(), np.array([t.x, t.y, t.z])))
+            poses.append(make_pose(quaternions_to_rotations(np.array([q.x, q.y, q.z, q.w])), np.array([t.x, t.y, t.z])))
     if not times:
         raise InputError(f"{topic} in {path} holds no poses")
     trajectory = Trajectory(np.array(times), np.array(poses), source=f"{topic} in {path}")
@@ -331,7 +330,7 @@ class MapBagWriter:
         """One transform on /tf (where the camera was in the map when a frame was taken), or on /tf_static
         (how a sensor is mounted)."""
         types = self.store.types
-        x, y, z, w = Rotation.from_matrix(parent_from_child[:3, :3]).as_quat()
+        x, y, z, w = rotations_to_quaternions(parent_from_child[:3, :3])
         t = parent_from_child[:3, 3]
         stamped = types["geometry_msgs/msg/TransformStamped"](
             header=self._header(stamp, parent),
