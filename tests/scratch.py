@@ -5,8 +5,13 @@ of once per verb."""
 
 import json
 import os
+import socket
 import subprocess
 import sys
+import time
+import urllib.request
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 #: What a verb may leave outside its --out folder: egotrav's cache (OpenVINO's compiled models, torch's
@@ -64,3 +69,30 @@ def files(folder: Path) -> dict[str, tuple[int, int]]:
     """Every file under `folder` with its size and modification time: to see that an input was left alone."""
     return {str(p.relative_to(folder)): (p.stat().st_size, p.stat().st_mtime_ns)
             for p in folder.rglob("*") if p.is_file()}
+
+
+@contextmanager
+def review_server(args: list, cwd: Path, env: dict, attempts: int = 150) -> Iterator[str]:
+    """`egotrav review ARGS --port P` in a process of its own on a free port of 127.0.0.1, once its page has
+    answered (polled every 0.2 s, `attempts` times): its URL. Stopped on leaving."""
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    url = f"http://127.0.0.1:{port}"
+    server = subprocess.Popen([sys.executable, "-m", "egotrav.cli", "review", *map(str, args), "--port", str(port)],
+                              cwd=cwd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        for _ in range(attempts):
+            try:
+                with urllib.request.urlopen(f"{url}/", timeout=2) as page:
+                    assert page.status == 200
+                    break
+            except OSError:
+                assert server.poll() is None, server.stderr.read()
+                time.sleep(0.2)
+        else:
+            raise AssertionError(f"egotrav review did not answer within {attempts * 0.2:.0f} s")
+        yield url
+    finally:
+        server.terminate()
+        server.wait(timeout=10)

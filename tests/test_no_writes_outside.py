@@ -6,42 +6,23 @@ runs the two whose README commands it does not run, `poses` (copied in there fro
 the scratch folder outside the outputs fails the test."""
 
 import json
-import socket
-import subprocess
-import sys
-import time
 import urllib.request
 from pathlib import Path
 
 from egotrav.synthetic import SyntheticWalk
 
-from .scratch import files, run_verbs, scratch_env, written_outside
+from .scratch import files, review_server, run_verbs, scratch_env, written_outside
 
 
 def review_once(dataset: Path, cwd: Path, env: dict) -> None:
     """`egotrav review DATASET` in its own process: one decision posted from its page's origin, then stopped."""
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        port = probe.getsockname()[1]
-    url = f"http://127.0.0.1:{port}"
-    server = subprocess.Popen([sys.executable, "-m", "egotrav.cli", "review", dataset, "--port", str(port)], cwd=cwd,
-                              env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    try:
-        for _ in range(150):
-            try:
-                with urllib.request.urlopen(f"{url}/api/dataset", timeout=2) as answer:
-                    sample = json.loads(answer.read())["samples"][0]["id"]
-                break
-            except OSError:
-                assert server.poll() is None, server.stderr.read()
-                time.sleep(0.2)
+    with review_server([dataset], cwd, env) as url:
+        with urllib.request.urlopen(f"{url}/api/dataset", timeout=2) as answer:
+            sample = json.loads(answer.read())["samples"][0]["id"]
         request = urllib.request.Request(f"{url}/api/decision", json.dumps({"id": sample, "decision": "kept"}).encode(),
                                          {"Content-Type": "application/json", "Origin": url})
         with urllib.request.urlopen(request, timeout=5) as answer:
             assert answer.status == 200
-    finally:
-        server.terminate()
-        server.wait(timeout=10)
 
 
 def test_poses_campaign_and_review_write_nothing_outside_their_output(tmp_path):

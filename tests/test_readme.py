@@ -7,18 +7,14 @@ and the data must be left as it was. Four commands are not run again here becaus
 very same one: the GoPro walk's and KITTI's `egotrav poses` and the walk's `egotrav annotate` (their folders
 are copied in; the annotate fixture calls the library as the verb does, and tests/test_cli_bad_input.py runs
 the verb itself), and the quick benchmark (its rows are copied in, and the README's benchmark commands then
-resume them). `egotrav demo` is
-run by tests/test_demo.py. `egotrav review` is started, asked for its page and stopped. `text` blocks (your
-own files, hub weights) are parsed: the verb exists and every option is one of its own.
+resume them). `egotrav demo` is run by tests/test_demo.py. `egotrav review` is started, asked for its page
+and stopped. `text` blocks (your own files, hub weights) are parsed: the verb exists and every option is one
+of its own.
 """
 
 import re
 import shlex
 import shutil
-import socket
-import subprocess
-import sys
-import time
 import urllib.request
 from pathlib import Path
 
@@ -29,7 +25,7 @@ import typer
 from egotrav.cli import app
 
 from .conftest import KITTI_POSES
-from .scratch import files, run_verbs, scratch_env, written_outside
+from .scratch import files, review_server, run_verbs, scratch_env, written_outside
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
@@ -84,31 +80,11 @@ def smaller(words: list[str]) -> list[str]:
     return words
 
 
-def free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
-
-
 def serve_once(words: list[str], folder: Path, env: dict) -> None:
     """`egotrav review ...` on another free port: its page answers, then it is stopped."""
-    port = free_port()
-    words = [*words[: words.index("--port")], "--port", str(port), *words[words.index("--port") + 2 :]]
-    server = subprocess.Popen([sys.executable, "-m", "egotrav.cli", *words], cwd=folder, env=env,
-                              stderr=subprocess.PIPE, text=True)
-    try:
-        for _ in range(100):
-            try:
-                with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=2) as page:
-                    assert page.status == 200 and b"<html" in page.read().lower()
-                    return
-            except OSError:
-                assert server.poll() is None, server.stderr.read()
-                time.sleep(0.2)
-        raise AssertionError("egotrav review did not answer within 20 s")
-    finally:
-        server.terminate()
-        server.wait(timeout=10)
+    args = [*words[1 : words.index("--port")], *words[words.index("--port") + 2 :]]
+    with review_server(args, folder, env, attempts=100) as url, urllib.request.urlopen(f"{url}/", timeout=2) as page:
+        assert page.status == 200 and b"<html" in page.read().lower()
 
 
 def test_every_sh_command_runs_as_written(tmp_path, gopro_poses, kitti_poses, walk_dataset, benchmark_table):
