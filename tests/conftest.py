@@ -160,6 +160,33 @@ def synthetic_dataset(tmp_path_factory):
     return root
 
 
+@pytest.fixture(scope="session")
+def trained_model(synthetic_dataset, tmp_path_factory) -> dict:
+    """A briefly trained estimator (random weights predict nearly one value everywhere, which would hide int8's
+    error) and its fp32 and static int8 exports, each with OpenVINO IR beside it: made once, read by the deploy
+    tests, which write nothing into it but the runtime's `auto` choice beside a model. `int8_files` lists the
+    int8 export's folder as the export left it."""
+    from egotrav.config import TrainConfig
+    from egotrav.deploy.export import run_export
+    from egotrav.train.loop import run_train
+
+    def make(folder):
+        run_train([synthetic_dataset], folder / "run", TrainConfig(epochs=2, batch_size=4, lr=1e-3, image_size=64,
+                                                               val_fraction=0.25, loss="bce"))
+        run_export(folder / "run", folder / "fp32" / "model.onnx", format="openvino")
+        run_export(folder / "run", folder / "int8" / "model.onnx", int8=True, calibration=synthetic_dataset,
+                   format="openvino")
+        (folder / "int8_files.json").write_text(json.dumps(sorted(p.name for p in (folder / "int8").iterdir())))
+
+    folder = run_once(tmp_path_factory, "trained_model", make)
+    return {"model": folder / "run", "fp32": folder / "fp32" / "model.onnx", "int8": folder / "int8" / "model.onnx",
+            "int8_files": json.loads((folder / "int8_files.json").read_text())}
+
+
+#: Measured: static int8 moves the briefly trained model's predictions by about 0.004.
+INT8_TOLERANCE = 0.02
+
+
 #: The suite's slowest files, slowest first (minutes each, measured in the suite): `make test` hands files to
 #: its two workers in collection order (--no-loadscope-reorder), and a long file begun last kept one worker
 #: busy for minutes after the other had finished.

@@ -7,31 +7,23 @@ import cv2
 import numpy as np
 import pytest
 
-from egotrav.config import TrainConfig
-from egotrav.deploy.export import run_export
 from egotrav.deploy.predict import run_predict
 from egotrav.deploy.runtime import TraversabilityRuntime
 from egotrav.errors import InputError
 from egotrav.model.estimator import TraversabilityEstimator
-from egotrav.train.loop import run_train
 
-#: Measured: static int8 moves predictions of the briefly trained test model by about 0.004.
-INT8_TOLERANCE = 0.02
+from ..conftest import INT8_TOLERANCE
 
 
 @pytest.fixture(scope="module")
-def run(synthetic_dataset, tmp_path_factory):
-    out = tmp_path_factory.mktemp("run")
-    run_train([synthetic_dataset], out, TrainConfig(epochs=2, batch_size=4, lr=1e-3, image_size=64, val_fraction=0.25, loss="bce"))
-    return out
+def run(trained_model):
+    return trained_model["model"]
 
 
 @pytest.fixture(scope="module")
-def exported(run, synthetic_dataset, tmp_path_factory):
+def exported(trained_model):
     """The run's fp32 export and its int8 export (calibrated on the dataset, checked against fp32 on export)."""
-    folder = tmp_path_factory.mktemp("exported")
-    return (run_export(run, folder / "model.onnx"),
-            run_export(run, folder / "model_int8.onnx", int8=True, calibration=synthetic_dataset))
+    return trained_model["fp32"], trained_model["int8"]
 
 
 def test_the_saved_model_reloads_bit_exactly(run):

@@ -9,15 +9,13 @@ import pytest
 import torch
 from transformers import SegformerConfig
 
-from egotrav.config import TrainConfig
 from egotrav.deploy.export import FoldedSegformer, run_export
 from egotrav.deploy.runtime import TraversabilityRuntime
 from egotrav.errors import InputError
 from egotrav.model.estimator import EstimatorConfig, TraversabilityEstimator
-from egotrav.train.loop import run_train
 
-#: Measured: static int8 moves the briefly trained model's predictions by about 0.004.
-INT8_TOLERANCE = 0.02
+from ..conftest import INT8_TOLERANCE
+
 
 
 @pytest.fixture(autouse=True)
@@ -38,19 +36,6 @@ def tiny_estimator(adaptor: str = "conv1x1") -> TraversabilityEstimator:
     return model.eval()
 
 
-@pytest.fixture(scope="module")
-def exports(tmp_path_factory, synthetic_dataset):
-    """A briefly trained run (random weights predict nearly one value everywhere, which would hide int8's
-    error) and its fp32 and int8 exports, each with OpenVINO IR beside it."""
-    folder = tmp_path_factory.mktemp("exports")
-    run_train([synthetic_dataset], folder / "run", TrainConfig(epochs=2, batch_size=4, lr=1e-3, image_size=64,
-                                                           val_fraction=0.25, loss="bce"))
-    fp32 = run_export(folder / "run", folder / "fp32" / "model.onnx", format="openvino")
-    int8 = run_export(folder / "run", folder / "int8" / "model.onnx", int8=True, calibration=synthetic_dataset,
-                       format="openvino")
-    return {"model": folder / "run", "fp32": fp32, "int8": int8}
-
-
 def frames():
     rng = np.random.default_rng(0)
     return [rng.integers(0, 255, (*size, 3), dtype=np.uint8) for size in ((96, 128), (77, 201))]
@@ -68,33 +53,33 @@ def test_the_folded_decode_head_computes_the_models_logits(adaptor):
             assert (FoldedSegformer(model)(x) - logits).abs().max() < 1e-5
 
 
-def test_openvino_agrees_with_onnxruntime_from_onnx_and_from_ir(exports):
-    reference = TraversabilityRuntime(exports["model"])
-    runtimes = [TraversabilityRuntime(exports["fp32"], "onnxruntime", "fp32"),
-                TraversabilityRuntime(exports["fp32"], "openvino", "fp32"),
-                TraversabilityRuntime(exports["fp32"].with_suffix(".xml"), "openvino", "fp32")]
+def test_openvino_agrees_with_onnxruntime_from_onnx_and_from_ir(trained_model):
+    reference = TraversabilityRuntime(trained_model["model"])
+    runtimes = [TraversabilityRuntime(trained_model["fp32"], "onnxruntime", "fp32"),
+                TraversabilityRuntime(trained_model["fp32"], "openvino", "fp32"),
+                TraversabilityRuntime(trained_model["fp32"].with_suffix(".xml"), "openvino", "fp32")]
     for frame in frames():
         expected = reference.predict(frame)
         for runtime in runtimes:
             assert np.abs(runtime.predict(frame) - expected).max() < 1e-4, runtime.backend
 
 
-def test_int8_is_static_quantisation_close_to_fp32_and_leaves_no_stray_file(exports):
+def test_int8_is_static_quantisation_close_to_fp32_and_leaves_no_stray_file(trained_model):
     import onnx
 
-    assert sorted(p.name for p in exports["int8"].parent.iterdir()) == ["model.bin", "model.onnx", "model.xml"]
-    ops = {node.op_type for node in onnx.load(str(exports["int8"])).graph.node}
+    assert trained_model["int8_files"] == ["model.bin", "model.onnx", "model.xml"]
+    ops = {node.op_type for node in onnx.load(str(trained_model["int8"])).graph.node}
     assert {"QuantizeLinear", "DequantizeLinear"} <= ops
-    fp32 = TraversabilityRuntime(exports["fp32"], "onnxruntime")
-    for runtime in (TraversabilityRuntime(exports["int8"], "onnxruntime"), TraversabilityRuntime(exports["int8"], "openvino"),
-                    TraversabilityRuntime(exports["int8"].with_suffix(".xml"), precision="int8")):
+    fp32 = TraversabilityRuntime(trained_model["fp32"], "onnxruntime")
+    for runtime in (TraversabilityRuntime(trained_model["int8"], "onnxruntime"), TraversabilityRuntime(trained_model["int8"], "openvino"),
+                    TraversabilityRuntime(trained_model["int8"].with_suffix(".xml"), precision="int8")):
         assert runtime.precision == "int8"
         for frame in frames():
             assert np.abs(runtime.predict(frame) - fp32.predict(frame)).max() < INT8_TOLERANCE
 
 
-def test_exported_models_are_served_without_torch_or_transformers(exports):
-    for path, backend in ((exports["fp32"], "onnxruntime"), (exports["fp32"], "openvino"), (exports["int8"].with_suffix(".xml"), "auto")):
+def test_exported_models_are_served_without_torch_or_transformers(trained_model):
+    for path, backend in ((trained_model["fp32"], "onnxruntime"), (trained_model["fp32"], "openvino"), (trained_model["int8"].with_suffix(".xml"), "auto")):
         code = ("import sys, numpy; from egotrav.deploy.runtime import TraversabilityRuntime; "
                 f"TraversabilityRuntime({str(path)!r}, {backend!r}).predict(numpy.zeros((48, 64, 3), numpy.uint8)); "
                 "print(sorted(m for m in ('torch', 'transformers') if m in sys.modules))")
@@ -102,21 +87,21 @@ def test_exported_models_are_served_without_torch_or_transformers(exports):
         assert result.stdout.strip() == "[]", result.stderr
 
 
-def test_bad_choices_are_one_sentence(exports, tmp_path):
+def test_bad_choices_are_one_sentence(trained_model, tmp_path):
     refusals = [
-        (lambda: TraversabilityRuntime(exports["fp32"], backend="tensorflow"), "--backend must be one of"),
-        (lambda: TraversabilityRuntime(exports["fp32"], precision="fp16"), "--precision must be one of"),
-        (lambda: TraversabilityRuntime(exports["fp32"], "onnxruntime", "bf16"), "bf16 needs the openvino backend"),
-        (lambda: TraversabilityRuntime(exports["fp32"], precision="int8"), "export it with --int8"),
-        (lambda: TraversabilityRuntime(exports["int8"], precision="fp32"), "int8 weights"),
-        (lambda: TraversabilityRuntime(exports["fp32"].with_suffix(".xml"), "onnxruntime"), "is OpenVINO IR"),
-        (lambda: TraversabilityRuntime(exports["model"], "openvino"), "is a PyTorch model"),
-        (lambda: TraversabilityRuntime(exports["fp32"], "onnxruntime").predict(np.zeros((8, 8), np.uint8)), "H x W x 3"),
-        (lambda: run_export(exports["model"], tmp_path / "m.onnx", int8=True), "--int8 needs --calibration"),
-        (lambda: run_export(exports["model"], tmp_path / "m.onnx", int8=True, calibration=tmp_path), "holds no images"),
-        (lambda: run_export(exports["model"], tmp_path / "m.onnx", calibration=tmp_path), "--calibration is for --int8"),
-        (lambda: run_export(exports["model"], tmp_path / "m.onnx", format="tflite"), "--format must be one of"),
-        (lambda: run_export(exports["model"], tmp_path / "m.xml"), "--out must name an .onnx file"),
+        (lambda: TraversabilityRuntime(trained_model["fp32"], backend="tensorflow"), "--backend must be one of"),
+        (lambda: TraversabilityRuntime(trained_model["fp32"], precision="fp16"), "--precision must be one of"),
+        (lambda: TraversabilityRuntime(trained_model["fp32"], "onnxruntime", "bf16"), "bf16 needs the openvino backend"),
+        (lambda: TraversabilityRuntime(trained_model["fp32"], precision="int8"), "export it with --int8"),
+        (lambda: TraversabilityRuntime(trained_model["int8"], precision="fp32"), "int8 weights"),
+        (lambda: TraversabilityRuntime(trained_model["fp32"].with_suffix(".xml"), "onnxruntime"), "is OpenVINO IR"),
+        (lambda: TraversabilityRuntime(trained_model["model"], "openvino"), "is a PyTorch model"),
+        (lambda: TraversabilityRuntime(trained_model["fp32"], "onnxruntime").predict(np.zeros((8, 8), np.uint8)), "H x W x 3"),
+        (lambda: run_export(trained_model["model"], tmp_path / "m.onnx", int8=True), "--int8 needs --calibration"),
+        (lambda: run_export(trained_model["model"], tmp_path / "m.onnx", int8=True, calibration=tmp_path), "holds no images"),
+        (lambda: run_export(trained_model["model"], tmp_path / "m.onnx", calibration=tmp_path), "--calibration is for --int8"),
+        (lambda: run_export(trained_model["model"], tmp_path / "m.onnx", format="tflite"), "--format must be one of"),
+        (lambda: run_export(trained_model["model"], tmp_path / "m.xml"), "--out must name an .onnx file"),
     ]
     for call, message in refusals:
         with pytest.raises(InputError, match=message):
@@ -124,7 +109,7 @@ def test_bad_choices_are_one_sentence(exports, tmp_path):
     assert not list(tmp_path.iterdir())
 
 
-def test_the_cli_exports_ir_and_predicts_and_maps_with_the_chosen_backend(exports, data_dir, tmp_path):
+def test_the_cli_exports_ir_and_predicts_and_maps_with_the_chosen_backend(trained_model, data_dir, tmp_path):
     """`export --format openvino`, then `predict` and `map --model` with --backend/--precision: the outputs
     name the runtime that served them, and the map reports its loop rate."""
     import json
@@ -132,7 +117,7 @@ def test_the_cli_exports_ir_and_predicts_and_maps_with_the_chosen_backend(export
     from ..test_cli import egotrav
 
     onnx = tmp_path / "export" / "model.onnx"
-    result = egotrav("export", exports["model"], "--out", onnx, "--format", "openvino")
+    result = egotrav("export", trained_model["model"], "--out", onnx, "--format", "openvino")
     assert result.returncode == 0, result.stderr
     assert onnx.is_file() and onnx.with_suffix(".xml").is_file() and onnx.with_suffix(".bin").is_file()
     folder = data_dir / "kitti_depth"
@@ -141,7 +126,7 @@ def test_the_cli_exports_ir_and_predicts_and_maps_with_the_chosen_backend(export
     assert result.returncode == 0, result.stderr
     assert len(list((tmp_path / "pred").glob("*.png"))) == len(list((folder / "rgb").iterdir()))
     result = egotrav("map", folder, "--calib", folder / "intrinsics.txt", "--depth-scale", 256, "--size", 20,
-                     "--resolution", 0.2, "--model", exports["int8"], "--backend", "onnxruntime",
+                     "--resolution", 0.2, "--model", trained_model["int8"], "--backend", "onnxruntime",
                      "--precision", "int8", "--out", tmp_path / "map")
     assert result.returncode == 0, result.stderr
     summary = json.loads((tmp_path / "map" / "map.json").read_text())
