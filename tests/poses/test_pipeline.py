@@ -5,7 +5,10 @@ The bounds on measured quality: poses repeat byte for byte on this machine (test
 input has one value here, written beside its bound. Before that (COLMAP numbering images by thread and
 seeding RANSAC from the clock), four runs of the GoPro walk gave camera heights of 1.663-1.681 m and paths
 of 12.41-12.47 m. The bounds leave room for another CPU's floating point or another COLMAP build, which
-move the same input by about that much, and sit far from what a broken reconstruction gives."""
+move the same input by about that much, and sit far from what a broken reconstruction gives.
+
+kitti_turn (51 frames, a 98-degree turn) at default flags is measured by benchmarks/poses.py instead (54 s of
+COLMAP here, where CI's 20 minutes are spent): KITTI 06 and the walk keep default flags gated in the suite."""
 
 import json
 
@@ -94,15 +97,6 @@ def test_a_poses_folder_says_how_it_was_made(kitti_poses, kitti_dir):
     # A later verb needs only the folder: the frames, their clock and the height come with it.
     posed = PosedRecording.open(poses=out)
     assert posed.recording.times == (kitti_dir / "times.txt").resolve() and posed.height == KITTI_HEIGHT
-
-
-def test_kitti_turn_at_default_flags(data_dir, tmp_path):
-    folder = data_dir / "kitti_turn"
-    report = run_poses(kitti_recording(folder), tmp_path, PosesConfig(), calib=folder / "calib.txt", height=KITTI_HEIGHT)
-    assert report.registered_keyframes >= 0.95 * report.total_keyframes
-    ate, scale_error, _ = errors_against_truth(tmp_path, folder)
-    assert ate < 0.01 and abs(scale_error) < 0.03  # measured 0.69 % of the path and -0.28 %
-    assert report.failed_checks is None
 
 
 def test_denser_keyframes_are_tried_before_another_mapper(kitti_dir, tmp_path):
