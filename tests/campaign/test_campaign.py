@@ -23,9 +23,9 @@ from egotrav.train.data import list_samples, training_recordings
 from ..review.test_review import CHROMIUM, CHROMIUM_FLAGS
 
 #: Two chunks of the 4 s walk, and a reprojection limit no reconstruction meets: a check that fails. The
-#: global mapper is named: with no attempt acceptable, `auto` sometimes kept an incremental mapping of chunk
-#: 000 whose path was 35.7 m (the walk is 4.5 m) when mapped in a Ray worker beside other work, and the
-#: junction check then failed (an open defect, see the issue notes); the good runs were global for both.
+#: global mapper is named, as `auto` ends with it here after three incremental attempts. (`auto` once kept an
+#: incremental mapping of chunk 000 whose path was 35.7 m, the walk being 4.5 m, beside other work: the
+#: mapper's judge had taken the global reconstruction for a freed incremental one, see tests/poses/test_sfm.py.)
 STRICT = {"poses": {"chunk_seconds": 3.4, "chunk_overlap_seconds": 3.0, "max_reprojection_error_px": 0.01,
                     "mapper": "global"}}
 

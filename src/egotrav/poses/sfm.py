@@ -244,12 +244,18 @@ class _Judge:
 
     def __init__(self, enough: int, badness: Callable[[SfmResult], float] | None):
         self.enough, self._badness = enough, badness
-        self._known: dict[int, float] = {}
+        # Each result judged, with its badness, found by identity. Not a dict by id(): a result made after
+        # another was freed can get its id, and so its badness (under load, the global reconstruction of a
+        # walk was once judged with a freed incremental one's, and the worse one kept).
+        self._known: list[tuple[SfmResult, float]] = []
 
     def badness(self, result: SfmResult) -> float:
-        if id(result) not in self._known:
-            self._known[id(result)] = 0.0 if self._badness is None else float(self._badness(result))
-        return self._known[id(result)]
+        for known, value in self._known:
+            if known is result:
+                return value
+        value = 0.0 if self._badness is None else float(self._badness(result))
+        self._known.append((result, value))
+        return value
 
     def acceptable(self, result: SfmResult | None) -> bool:
         return result is not None and result.registered >= self.enough and self.badness(result) <= 1.0
