@@ -154,16 +154,16 @@ def main() -> None:
           "| peak memory GB |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
     for name, wall, result, peak in rows:
-        own = "-" if result is None else f"{result['totals']['this_run']['egotrav_s'] / count:.2f}"
-        labelled = "-" if result is None else f"{result['totals']['labelled']} of {count}"
-        labels = "-" if result is None else str(result["totals"]["labels_written"])
+        own = "-" if result is None else f"{result.totals.this_run.egotrav_s / count:.2f}"
+        labelled = "-" if result is None else f"{result.totals.labelled} of {count}"
+        labels = "-" if result is None else str(result.totals.labels_written)
         against = "-" if alone is None else f"{wall / alone:.2f} x"
         print(f"| {name} | {wall:.0f} | {against} | {own} | {labelled} | {labels} | {peak / 1e9:.2f} |")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
     print(f"peak resident memory of this process alone: {peak:.2f} GB")
     for name, _, result, _ in rows:
         if result is not None:
-            left_out = {r["name"]: r["reason"] for r in result["recordings"] if r["status"] != "labelled"}
+            left_out = {r.name: r.reason for r in result.recordings if r.status != "labelled"}
             print(f"{name}, left out: {json.dumps(left_out)}")
 
 

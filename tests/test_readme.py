@@ -2,7 +2,7 @@
 
 Every `sh` block runs, in the README's order, in one fresh interpreter (tests/scratch.py) whose working
 folder holds the bundled `data/` and whose HOME and TMPDIR are scratch folders, with smaller training
-settings (a few seconds, 64 px) so the suite stays short; nothing may appear outside out/ and egotrav's cache,
+settings (a few steps, 64 px) so the suite stays short; nothing may appear outside out/ and egotrav's cache,
 and the data must be left as it was. Four commands are not run again here because a session fixture ran the
 very same one: the GoPro walk's and KITTI's `egotrav poses` and the walk's `egotrav annotate` (their folders
 are copied in; the annotate fixture calls the library as the verb does, and tests/test_cli_bad_input.py runs
@@ -29,8 +29,8 @@ from .scratch import files, review_server, run_verbs, scratch_env, written_outsi
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
-#: Training in the README takes minutes; here the same commands train for seconds at 64 px.
-SMALL_TRAINING = {"--time-budget": "3", "--image-size": "64"}
+#: Training in the README takes minutes; here the same commands train a few steps at 64 px.
+SMALL_TRAINING = {"--steps": "6", "--image-size": "64"}
 
 
 def commands(kind: str) -> list[list[str]]:

@@ -10,4 +10,4 @@ train:
   batch_size: 8
   lr: 0.001
   image_size: 240
-  time_budget_s: 60
+  steps: 60  # optimiser steps per trained row and for the autoencoder: the same model on every machine

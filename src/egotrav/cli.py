@@ -204,13 +204,13 @@ def campaign(
     ray_address: opt.RayAddress = None,
 ) -> None:
     """Poses then labels for every recording of PLAN, resumable; exit 1 names each recording left out and why."""
-    from egotrav.campaign.report import left_out_sentence
     from egotrav.campaign.run import run_campaign
 
     result = run_campaign(plan, out, backend=backend, ray_address=ray_address)
-    table(f"campaign -> {out}", {k: v for k, v in result["totals"].items() if k != "labels_skipped"})
-    if left_out_sentence(result):
-        raise Failed(left_out_sentence(result))
+    table(f"campaign -> {out}", result.totals.model_dump(exclude={"labels_skipped"}))
+    left_out = result.left_out_sentence()
+    if left_out:
+        raise Failed(left_out)
 
 
 @app.command()

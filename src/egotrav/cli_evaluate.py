@@ -69,4 +69,4 @@ def benchmark(
     settings = settings.model_copy(update={**updates, **semantic_overrides(semantic_model or [])})
     table = run_benchmark(settings, out, quick=quick, fresh=fresh)
     Console().print((out / "table.md").read_text())
-    Console().print(f"table: {out / 'table.md'} ({len(table['rows'])} rows)")
+    Console().print(f"table: {out / 'table.md'} ({len(table.rows)} rows)")

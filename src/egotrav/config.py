@@ -833,10 +833,11 @@ class AutoencoderConfig(BaseModel):
     threshold: float = Field(
         0.05, gt=0, description="Reconstruction MSE below which a pixel is traversable (paper: 0.05)."
     )
-    time_budget_s: float = Field(
-        60.0,
-        gt=0,
-        description="Seconds of training when the trained rows have no time budget of their own (else it gets theirs).",
+    steps: int | None = Field(
+        None,
+        ge=1,
+        description="Optimiser steps. None: the trained rows' `train.steps` (or their `train.epochs` "
+        "when those are not set); their time budget, if any, caps it as it caps them.",
     )
     noise: float = Field(
         0.1,

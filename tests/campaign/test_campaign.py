@@ -183,14 +183,14 @@ def test_ray_gives_the_same_bytes_and_a_failed_check_is_left_out_until_accepted(
         result = run_campaign(write_plan(tmp_path / "plan.yaml", recordings), tmp_path / "ray", backend="ray")
     finally:
         ray.shutdown()
-    walk_result, strict = result["recordings"]
-    assert walk_result["status"] == "labelled"
+    walk_result, strict = result.recordings
+    assert walk_result.status == "labelled"
     assert samples(tmp_path / "ray/datasets/walk") == samples(out / "datasets/walk")
     assert (tmp_path / "ray/poses/walk/trajectory.tum").read_bytes() == (out / "poses/walk/trajectory.tum").read_bytes()
-    assert strict["status"] == "left out" and "chunk 001 reprojection_error" in strict["reason"]
+    assert strict.status == "left out" and "chunk 001 reprojection_error" in strict.reason
     junctions = json.loads((tmp_path / "ray/poses/strict/poses.json").read_text())["junctions"]
-    assert strict["checks"]["chunk 000 reprojection_error"] is False
-    assert strict["checks"]["junction 000-001"], junctions  # the residual, shared keyframes and scales, if not
+    assert strict.checks["chunk 000 reprojection_error"] is False
+    assert strict.checks["junction 000-001"], junctions  # the residual, shared keyframes and scales, if not
     assert not (tmp_path / "ray/datasets/strict").exists()
 
     log = tmp_path / "ray/poses/strict/chunks/001/colmap/colmap.log"

@@ -8,7 +8,8 @@ import pytest
 
 from egotrav.config import BENCHMARK_ROWS
 from egotrav.errors import InputError
-from egotrav.experiments.paper_table import load_benchmark_config, markdown_table, run_benchmark
+from egotrav.experiments.paper_table import (BenchmarkRow, BenchmarkTable, load_benchmark_config, markdown_table,
+                                             run_benchmark)
 
 
 def strict_json(path):
@@ -34,6 +35,9 @@ def test_every_row_of_table_one_is_measured(table):
     assert by_name["frozen_unet"]["parameters_m"] > by_name["frozen_conv1x1"]["parameters_m"]
     assert by_name["scratch"]["same_as"] == "ours"  # no pretrained init offline: said, not trained twice
     assert "random weights" in by_name["segformer_heuristic"]["note"]
+    # Trained for steps, not seconds, so the table is the same on a busy machine as on a quiet one.
+    assert {by_name[name]["steps"] for name in ("ours", "point_labels", "autoencoder", "frozen_unet", "mobilesam")} == {8}
+    assert not any("cut training short" in row["note"] for row in rows)
 
 
 def test_the_markdown_is_the_papers_layout(table):
@@ -41,6 +45,7 @@ def test_the_markdown_is_the_papers_layout(table):
     assert "| Method | Time (ms) | Params (M) | Precision (trav. / non-trav.) | Recall (trav. / non-trav.) | IoU | RMSE |" in text
     assert text.count("\n| [") + text.count("\n| Autoencoder") + text.count("Heuristic |") == len(BENCHMARK_ROWS)
     assert "--quick" in text and "x86_64" in text or "aarch64" in text
+    assert "Training per row: 8 optimiser steps of 8 at 96 px" in text
 
 
 def test_point_labels_are_discs_at_the_footsteps(table, data_dir):
@@ -60,7 +65,7 @@ def test_a_rerun_resumes_from_the_rows_done(table, data_dir):
     config = load_benchmark_config(data_dir / "benchmark" / "benchmark.yaml")
     again = run_benchmark(config, table, quick=True)
     assert len(results) == len(before["rows"]) and [path.stat().st_mtime_ns for path in results] == stamps
-    assert [r["iou"] for r in again["rows"]] == [r["iou"] for r in before["rows"]]
+    assert [r.iou for r in again.rows] == [r["iou"] for r in before["rows"]]
 
 
 def test_bad_configs_are_one_sentence(tmp_path, data_dir):
@@ -76,10 +81,11 @@ def test_bad_configs_are_one_sentence(tmp_path, data_dir):
 
 
 def test_skipped_rows_say_why():
-    table = {"dataset": "d", "labelled": "l", "train_samples": 1, "labelled_images": 1, "machine": "m", "quick": False,
-             "training": {"time_budget_s": 1, "image_size": 8, "loss": "bce"}, "latency_frame": "640x360",
-             "rows": [{"row": "no_refinement", "method": "M", "skipped": "no masks"}]}
+    table = BenchmarkTable(dataset="d", labelled="l", train_samples=1, labelled_images=1, machine="m", quick=False,
+                           training={"epochs": 3, "time_budget_s": 1, "image_size": 8, "loss": "bce"},
+                           latency_frame="640x360", rows=[BenchmarkRow(row="no_refinement", method="M", skipped="no masks")])
     assert "| M | - | - | - | - | - | - | not run: no masks |" in markdown_table(table)
+    assert "Training per row: 3 epochs (capped at 1 s) at 8 px" in markdown_table(table)
 
 
 def test_semantic_models_go_to_the_row_of_their_architecture(tmp_path):
@@ -98,6 +104,15 @@ def test_semantic_models_go_to_the_row_of_their_architecture(tmp_path):
 
 def test_changed_settings_rerun_a_row_instead_of_reusing_it(data_dir, tmp_path):
     config = load_benchmark_config(data_dir / "benchmark" / "benchmark.yaml").model_copy(update={"rows": ["autoencoder"]})
-    first = run_benchmark(config, tmp_path, quick=True)["rows"][0]
-    changed = run_benchmark(config.model_copy(update={"autoencoder": config.autoencoder.model_copy(update={"threshold": 0.08})}), tmp_path, quick=True)["rows"][0]
-    assert changed["config"] != first["config"] and "0.08" in changed["note"]
+    first = run_benchmark(config, tmp_path, quick=True).rows[0]
+    changed = run_benchmark(config.model_copy(update={"autoencoder": config.autoencoder.model_copy(update={"threshold": 0.08})}), tmp_path, quick=True).rows[0]
+    assert changed.config != first.config and "0.08" in changed.note
+
+
+def test_a_time_budget_that_cuts_a_row_short_says_so(data_dir, tmp_path):
+    config = load_benchmark_config(data_dir / "benchmark" / "benchmark.yaml")
+    train = config.train.model_copy(update={"image_size": 64, "steps": 10**6, "time_budget_s": 0.5})
+    row = run_benchmark(config.model_copy(update={"rows": ["autoencoder"], "train": train, "latency_repeats": 1}),
+                        tmp_path).rows[0]
+    assert 0 < row.steps < 10**6 and f"cut training short after {row.steps} steps" in row.note
+    assert "(capped at 0.5 s)" in (tmp_path / "table.md").read_text()

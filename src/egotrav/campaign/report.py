@@ -14,6 +14,7 @@ import sys
 import time
 from collections import Counter
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
@@ -21,11 +22,75 @@ from egotrav.campaign.plan import Planned
 from egotrav.files import read_json, write_json
 from egotrav.io.dataset import read_lines
 from egotrav.page import write_report
+from egotrav.results import StageReport
 
 RECORD = "campaign.json"
 #: The confidence histogram's bins: tenths of [0, 1].
 CONFIDENCE_BINS = np.linspace(0.0, 1.0, 11)
 NOT_DONE = "not labelled yet: the campaign stopped before it (run the same command again)"
+
+
+class RecordingOutcome(StageReport):
+    """One recording of campaign.json: where its outputs are, what its stages gave (a figure is absent until
+    its stage has run), and `stages`, the record a rerun reads to know what is done."""
+
+    name: str
+    path: str
+    status: Literal["labelled", "left out"]
+    reason: str | None
+    poses: str
+    dataset: str
+    settings: dict
+    duration_s: float | None = None
+    keyframes: int | None = None
+    registered_fraction: float | None = None
+    path_length_m: float | None = None
+    scale_source: str | None = None
+    checks: dict[str, bool | None] | None = None
+    failed_checks: str | None = None
+    labels_written: int | None = None
+    labels_skipped: dict[str, int] = {}
+    confidence_histogram: dict | None = None
+    seconds: dict[str, float] = {}
+    stages: dict[str, dict]
+
+
+class ThisRun(StageReport):
+    """This invocation's wall time, the part of it spent in (or waiting for) the stages, and the rest:
+    egotrav's own overhead."""
+
+    wall_s: float
+    stages_s: float
+    egotrav_s: float
+
+
+class CampaignTotals(StageReport):
+    recordings: int
+    labelled: int
+    left_out: int
+    duration_s: float
+    labelled_duration_s: float
+    keyframes: int
+    labels_written: int
+    labels_skipped: dict[str, int]
+    seconds_by_stage: dict[str, float]
+    this_run: ThisRun
+
+
+class CampaignReport(StageReport):
+    """campaign.json, as `run_campaign` returns it."""
+
+    recordings: list[RecordingOutcome]
+    totals: CampaignTotals
+
+    def left_out_sentence(self) -> str | None:
+        """The recordings left out of the training set, each with its reason, in one sentence (None: none)."""
+        left_out = [r for r in self.recordings if r.status != "labelled"]
+        if not left_out:
+            return None
+        return f"{len(left_out)} of {len(self.recordings)} recordings left out of the training set: " + "; ".join(
+            f"{r.name} ({r.reason})" for r in left_out
+        )
 
 
 class Book:
@@ -294,16 +359,6 @@ def _table_row(r: dict) -> list[str]:
         _figure(seconds.get("poses"), "{:.0f}"),
         _figure(seconds.get("annotate"), "{:.0f}"),
     ]
-
-
-def left_out_sentence(document: dict) -> str | None:
-    """The recordings left out of the training set, each with its reason, in one sentence (None: none)."""
-    left_out = [r for r in document["recordings"] if r["status"] != "labelled"]
-    if not left_out:
-        return None
-    return f"{len(left_out)} of {len(document['recordings'])} recordings left out of the training set: " + "; ".join(
-        f"{r['name']} ({r['reason']})" for r in left_out
-    )
 
 
 def _figure(value, form: str = "{}") -> str:

@@ -26,7 +26,7 @@ from pathlib import Path
 
 from egotrav.campaign import stages
 from egotrav.campaign.plan import Planned, read_plan
-from egotrav.campaign.report import Book
+from egotrav.campaign.report import Book, CampaignReport
 from egotrav.config import load_profile
 from egotrav.errors import Failed, InputError
 from egotrav.io.lock import claimed
@@ -51,7 +51,7 @@ POSES_KEYS = (
 KILL_POINT = "EGOTRAV_CAMPAIGN_KILL"
 
 
-def run_campaign(plan: Path, out: Path, backend: str = "local", ray_address: str | None = None) -> dict:
+def run_campaign(plan: Path, out: Path, backend: str = "local", ray_address: str | None = None) -> CampaignReport:
     """Every recording of `plan` into `out` (poses/NAME/, datasets/NAME/, campaign.json, report.html); returns
     campaign.json's content. Bad plans are one sentence before anything is written."""
     if backend not in BACKENDS:
@@ -74,7 +74,7 @@ def run_campaign(plan: Path, out: Path, backend: str = "local", ray_address: str
         else:
             _on_ray(book, planned, ray_address)
         book.finish()
-    return book.document()
+    return CampaignReport.from_json(book.document(), "campaign record")
 
 
 def _on_ray(book: Book, planned: list[Planned], address: str | None) -> None:

@@ -29,12 +29,14 @@ import torch
 from egotrav.config import BENCHMARK_ROWS, BenchmarkConfig, dump_config, read_yaml, require_same_settings
 from egotrav.errors import InputError
 from egotrav.evaluate.report import labelled_pairs, run_evaluate
-from egotrav.files import write_json, write_text
+from egotrav.files import write_text
 from egotrav.io.dataset import DatasetReader, DatasetWriter, write_sample
 from egotrav.io.lock import exclusive
+from egotrav.results import StageReport
 
-#: --quick: seconds of training per trained row, training size and timing repeats (CI-sized).
-QUICK_TRAIN = {"time_budget_s": 8.0, "image_size": 96, "epochs": 1000, "batch_size": 8, "lr": 1e-3}
+#: --quick: optimiser steps per trained row (and for the autoencoder), training size and timing repeats
+#: (CI-sized). Steps, not seconds, so every machine trains the same rows.
+QUICK_TRAIN = {"steps": 8, "time_budget_s": None, "image_size": 96, "epochs": 1000, "batch_size": 8, "lr": 1e-3}
 QUICK_REPEATS = 2
 
 
@@ -75,6 +77,49 @@ ROWS = {
     )
 }
 assert tuple(ROWS) == BENCHMARK_ROWS
+
+
+class BenchmarkRow(StageReport):
+    """One row's result (rows/<row>/result.json and a row of table.json): its scores as `evaluate` gives them
+    (null where a ratio has no pixel), time and size; or why it was not run. `config` fingerprints the
+    settings it was made with, so a changed config runs it again."""
+
+    row: str
+    method: str
+    skipped: str | None = None
+    precision: float | None = None
+    recall: float | None = None
+    iou: float | None = None
+    rmse: float | None = None
+    precision_traversable: float | None = None
+    precision_non_traversable: float | None = None
+    recall_traversable: float | None = None
+    recall_non_traversable: float | None = None
+    images: int | None = None
+    pixels: int | None = None
+    predicted_traversable: int | None = None
+    time_ms: float | None = None
+    parameters_m: float | None = None
+    epochs: int | None = None
+    steps: int | None = None
+    note: str = ""
+    same_as: str | None = None
+    wall_s: float | None = None
+    config: str | None = None
+
+
+class BenchmarkTable(StageReport):
+    """table.json: what the rows were trained and scored on, on which machine, and the rows in order."""
+
+    machine: str
+    quick: bool
+    dataset: str
+    labelled: str
+    train_samples: int
+    labelled_images: int
+    training: dict
+    latency_frame: str
+    rows: list[BenchmarkRow]
 
 
 def load_benchmark_config(path: Path) -> BenchmarkConfig:
@@ -119,13 +164,14 @@ def median_ms(run, repeats: int, warmup: int = 1) -> float:
     return 1000 * statistics.median(times)
 
 
-def run_benchmark(config: BenchmarkConfig, out: Path, quick: bool = False, fresh: bool = False) -> dict:
+def run_benchmark(config: BenchmarkConfig, out: Path, quick: bool = False, fresh: bool = False) -> BenchmarkTable:
     """Run the configured rows (skipping those done unless `fresh`); write table.md and table.json."""
     if quick:
         config = config.model_copy(
             update={
                 "train": config.train.model_copy(update=QUICK_TRAIN),
                 "latency_repeats": min(config.latency_repeats, QUICK_REPEATS),
+                "autoencoder": config.autoencoder.model_copy(update={"steps": None}),
             }
         )
     DatasetReader(config.dataset)  # one sentence now if the dataset is not one
@@ -135,52 +181,60 @@ def run_benchmark(config: BenchmarkConfig, out: Path, quick: bool = False, fresh
         return _run_rows(config, out, quick, fresh)
 
 
-def _run_rows(config: BenchmarkConfig, out: Path, quick: bool, fresh: bool) -> dict:
+def _run_rows(config: BenchmarkConfig, out: Path, quick: bool, fresh: bool) -> BenchmarkTable:
     dump_config(config, out / "config.yaml")
     bench = _Bench(config, out, quick)
     fingerprint = hashlib.sha256(config.model_dump_json(exclude={"rows"}).encode()).hexdigest()[:16]
-    results: dict[str, dict] = {}
+    results: dict[str, BenchmarkRow] = {}
     for name in config.rows:
         done = out / "rows" / name / "result.json"
-        if done.is_file() and not fresh:
-            saved = _saved_row(done)
-            if saved.get("config") == fingerprint:  # done with these settings: resume past it
-                results[name] = saved
-                continue
+        saved = _saved_row(done) if done.is_file() and not fresh else None
+        if saved is not None and saved.config == fingerprint:  # done with these settings: resume past it
+            results[name] = saved
+            continue
         row = ROWS[name]
         started = time.perf_counter()
         twin = bench.identical_to(row)
         if twin is not None and twin[0] in results:
-            result = {**results[twin[0]], "row": name, "method": row.method, "note": twin[1], "same_as": twin[0]}
+            made = {
+                **results[twin[0]].to_json(),
+                "row": name,
+                "method": row.method,
+                "note": twin[1],
+                "same_as": twin[0],
+            }
         else:
-            result = {"row": name, "method": row.method, **bench.run(row)}
-        result.update(wall_s=round(time.perf_counter() - started, 1), config=fingerprint)
-        done.parent.mkdir(parents=True, exist_ok=True)
-        write_json(done, result)
+            made = {"row": name, "method": row.method, **bench.run(row)}
+        result = BenchmarkRow.from_json(
+            {**made, "wall_s": round(time.perf_counter() - started, 1), "config": fingerprint}
+        )
+        result.write(done)
         results[name] = result
-    table = {
-        "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, torch {torch.__version__}",
-        "quick": quick,
-        "dataset": _shown(config.dataset),
-        "labelled": _shown(config.labelled),
-        "train_samples": bench.samples,
-        "labelled_images": len(labelled_pairs(config.labelled)),
-        "training": {key: getattr(config.train, key) for key in ("time_budget_s", "image_size", "epochs", "loss")},
-        "latency_frame": f"{config.latency_width}x{config.latency_height}",
-        "rows": [results[name] for name in config.rows],
-    }
-    write_json(out / "table.json", table)
+    table = BenchmarkTable(
+        machine=f"{platform.machine()}, {os.cpu_count()} CPUs, torch {torch.__version__}",
+        quick=quick,
+        dataset=_shown(config.dataset),
+        labelled=_shown(config.labelled),
+        train_samples=bench.samples,
+        labelled_images=len(labelled_pairs(config.labelled)),
+        training={
+            key: getattr(config.train, key)
+            for key in ("steps", "epochs", "batch_size", "time_budget_s", "image_size", "loss")
+        },
+        latency_frame=f"{config.latency_width}x{config.latency_height}",
+        rows=[results[name] for name in config.rows],
+    )
+    table.write(out / "table.json")
     write_text(out / "table.md", markdown_table(table))
     return table
 
 
-def _saved_row(path: Path) -> dict:
-    """A finished row's result, or nothing (the row runs again) when the file is damaged."""
+def _saved_row(path: Path) -> BenchmarkRow | None:
+    """A finished row's result, or None (the row runs again) when the file is damaged or from another version."""
     try:
-        saved = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError, OSError):
-        return {}
-    return saved if isinstance(saved, dict) else {}
+        return BenchmarkRow.from_json(json.loads(path.read_text()))
+    except (json.JSONDecodeError, UnicodeDecodeError, OSError, InputError):
+        return None
 
 
 def _shown(path: Path) -> str:
@@ -200,6 +254,14 @@ def _same(settings, run: Path) -> bool:
     except InputError:
         return False
     return True
+
+
+def _cut_short(stopped_by: str, steps: int, settings) -> list[str]:
+    """A note when the time budget, not the steps, ended a row's training: its model then depends on the
+    machine's speed."""
+    if stopped_by != "time_budget":
+        return []
+    return [f"the time budget of {settings.time_budget_s:g} s cut training short after {steps} steps"]
 
 
 class _Bench:
@@ -269,7 +331,8 @@ class _Bench:
             "time_ms": round(ms, 1),
             "parameters_m": round(sum(p.numel() for p in model.parameters()) / 1e6, 2),
             "epochs": training.epochs_run,
-            "note": "; ".join(notes),
+            "steps": training.steps,
+            "note": "; ".join([*notes, *_cut_short(training.stopped_by, training.steps, settings)]),
         }
 
     def _autoencoder(self, folder: Path) -> dict:
@@ -277,17 +340,9 @@ class _Bench:
         from egotrav.train.autoencoder import train_autoencoder
         from egotrav.train.data import list_samples
 
-        settings = self.config.train
-        autoencoder = self.config.autoencoder
-        if settings.time_budget_s is not None:
-            autoencoder = autoencoder.model_copy(update={"time_budget_s": settings.time_budget_s})
-        training = train_autoencoder(
-            list_samples([Path(self.config.dataset)])[0],
-            folder / "model",
-            settings.image_size,
-            autoencoder,
-            seed=settings.seed,
-        )
+        settings, autoencoder = self.config.train, self.config.autoencoder
+        samples = list_samples([Path(self.config.dataset)])[0]
+        training = train_autoencoder(samples, folder / "model", autoencoder, settings)
         runtime = AutoencoderRuntime(folder / "model")
         frame = torch.from_numpy(cv2.cvtColor(self.frame, cv2.COLOR_BGR2RGB)).permute(2, 0, 1).float()[None] / 255
         with torch.no_grad():
@@ -295,9 +350,15 @@ class _Bench:
         return {
             **self._scores(runtime, folder),
             "time_ms": round(ms, 1),
-            "parameters_m": round(training["parameters"] / 1e6, 2),
-            "epochs": training["epochs"],
-            "note": f"reconstruction MSE < {autoencoder.threshold} is traversable",
+            "parameters_m": round(training.parameters / 1e6, 2),
+            "epochs": training.epochs,
+            "steps": training.steps,
+            "note": "; ".join(
+                [
+                    f"reconstruction MSE < {autoencoder.threshold} is traversable",
+                    *_cut_short(training.stopped_by, training.steps, settings),
+                ]
+            ),
         }
 
     def _heuristic(self, row: Row, folder: Path) -> dict:
@@ -357,35 +418,46 @@ class _Bench:
         return destination
 
 
-def markdown_table(table: dict) -> str:
+def _training_length(training: dict) -> str:
+    """How long each row trained, as the table's settings say: steps, else epochs; and the cap, if any."""
+    batch = f" of {training['batch_size']}" if "batch_size" in training else ""
+    length = f"{training['steps']} optimiser steps{batch}" if training.get("steps") else f"{training['epochs']} epochs"
+    if training.get("time_budget_s") is not None:
+        length += f" (capped at {training['time_budget_s']:g} s)"
+    return length
+
+
+def markdown_table(table: BenchmarkTable) -> str:
     """The paper's layout: time, parameters, precision and recall (traversable / non-traversable), IoU, RMSE."""
 
     def number(value) -> str:
         return "-" if value is None or (isinstance(value, float) and not np.isfinite(value)) else f"{value:.3f}"
 
-    def pair(row: dict, key: str) -> str:
-        traversable, non_traversable = number(row.get(key + "_traversable")), number(row.get(key + "_non_traversable"))
-        return f"{number(row.get(key))} ({traversable} / {non_traversable})"
+    def pair(row: BenchmarkRow, key: str) -> str:
+        traversable, non_traversable = (
+            number(getattr(row, f"{key}_{kind}")) for kind in ("traversable", "non_traversable")
+        )
+        return f"{number(getattr(row, key))} ({traversable} / {non_traversable})"
 
     lines = [
         "# Semantic traversability: the paper's Table I, measured by egotrav",
         "",
-        f"Trained on `{table['dataset']}` ({table['train_samples']} automatically labelled samples), scored on "
-        f"`{table['labelled']}` ({table['labelled_images']} human-labelled images). Machine: {table['machine']}. "
-        f"Training per row: {table['training']['time_budget_s']} s at {table['training']['image_size']} px, "
-        f"loss {table['training']['loss']}{' (--quick)' if table['quick'] else ''}. Time: median ms of one "
-        f"{table['latency_frame']} frame on this machine.",
+        f"Trained on `{table.dataset}` ({table.train_samples} automatically labelled samples), scored on "
+        f"`{table.labelled}` ({table.labelled_images} human-labelled images). Machine: {table.machine}. "
+        f"Training per row: {_training_length(table.training)} at {table.training['image_size']} px, "
+        f"loss {table.training['loss']}{' (--quick)' if table.quick else ''}. Time: median ms of one "
+        f"{table.latency_frame} frame on this machine.",
         "",
         "| Method | Time (ms) | Params (M) | Precision (trav. / non-trav.) | Recall (trav. / non-trav.) "
         "| IoU | RMSE | Note |",
         "| --- | ---: | ---: | --- | --- | ---: | ---: | --- |",
     ]
-    for row in table["rows"]:
-        if "skipped" in row:
-            lines.append(f"| {row['method']} | - | - | - | - | - | - | not run: {row['skipped']} |")
+    for row in table.rows:
+        if row.skipped is not None or row.time_ms is None or row.parameters_m is None:
+            lines.append(f"| {row.method} | - | - | - | - | - | - | not run: {row.skipped} |")
             continue
         lines.append(
-            f"| {row['method']} | {row['time_ms']:.1f} | {row['parameters_m']:.2f} | {pair(row, 'precision')} | "
-            f"{pair(row, 'recall')} | {number(row.get('iou'))} | {number(row.get('rmse'))} | {row.get('note', '')} |"
+            f"| {row.method} | {row.time_ms:.1f} | {row.parameters_m:.2f} | {pair(row, 'precision')} | "
+            f"{pair(row, 'recall')} | {number(row.iou)} | {number(row.rmse)} | {row.note} |"
         )
     return "\n".join(lines) + "\n"
