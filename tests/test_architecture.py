@@ -73,12 +73,16 @@ def test_there_is_no_import_cycle():
     assert not cycles, cycles
 
 
-def test_the_runtime_needs_no_torch_for_an_onnx_file():
+def test_the_robot_verbs_import_nothing_the_robot_install_lacks():
+    """The runtime, the map and the planner, and the command line around them, load neither torch nor what the
+    `robot` extra leaves out (SciPy, PyAV, matplotlib): tests/test_packaging.py's install test runs them in
+    such an environment, this guards every change in seconds."""
     import subprocess
     import sys
 
-    code = ("import sys, egotrav.deploy.runtime; "
-            "print(sorted(m for m in ('torch', 'transformers') if m in sys.modules))")
+    code = ("import sys, egotrav.cli, egotrav.cli_robot, egotrav.deploy.runtime, egotrav.deploy.navigate, "
+            "egotrav.deploy.predict; print(sorted(m for m in ('torch', 'transformers', 'scipy', 'av', "
+            "'matplotlib') if m in sys.modules))")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert result.stdout.strip() == "[]", result.stderr
 

@@ -1,14 +1,51 @@
 import numpy as np
-from scipy.spatial.transform import Rotation
+import pytest
+from scipy.spatial.transform import Rotation, Slerp
 
+from egotrav.errors import InputError
 from egotrav.geometry import (
     farthest_point_sampling,
     interpolate_poses,
+    interpolate_rotations,
     invert_pose,
     make_pose,
+    quaternions_to_rotations,
     rotation_between,
     rotations_to_quaternions,
+    rotations_to_rotvecs,
+    rotvecs_to_rotations,
 )
+
+#: Random rotations, and those where the formulas change branch: half turns about each axis and between axes,
+#: the identity, and turns too small for the plain formulas.
+ROTATIONS = Rotation.concatenate([
+    Rotation.random(500, random_state=1),
+    Rotation.from_rotvec(np.array([[np.pi, 0, 0], [0, np.pi, 0], [0, 0, np.pi], [np.pi / 2**0.5, -np.pi / 2**0.5, 0],
+                                   [3.14159, 0, 0], [0, 0, 0], [1e-9, 0, 0], [0, 3e-5, -2e-5], [0.2, -0.1, 0.05]])),
+])
+
+
+def test_quaternions_rotation_vectors_and_slerp_agree_with_scipy():
+    """egotrav's numpy rotations (a robot's install has no SciPy) against SciPy's own, to rounding."""
+    matrices, quat, rotvec = ROTATIONS.as_matrix(), ROTATIONS.as_quat(), ROTATIONS.as_rotvec()
+    assert np.abs(quaternions_to_rotations(quat) - matrices).max() < 1e-14
+    assert np.abs(quaternions_to_rotations(3 * quat) - matrices).max() < 1e-14  # normalised first
+    assert np.abs(rotations_to_quaternions(matrices) - np.where(quat[:, 3:] < 0, -quat, quat)).max() < 1e-14
+    assert np.abs(rotvecs_to_rotations(rotvec) - matrices).max() < 1e-14
+    assert np.abs(rotations_to_rotvecs(matrices) - rotvec).max() < 1e-12
+    times = np.cumsum(np.random.default_rng(0).uniform(0.01, 1.0, len(matrices)))
+    query = np.concatenate([times[:1], np.random.default_rng(1).uniform(times[0], times[-1], 2000), times[-1:]])
+    expected = Slerp(times, ROTATIONS)(query).as_matrix()
+    assert np.abs(interpolate_rotations(times, matrices, query) - expected).max() < 1e-12
+
+
+def test_rotations_refuse_what_names_no_rotation():
+    with pytest.raises(InputError, match="zero length or is not a number"):
+        quaternions_to_rotations(np.array([[0.0, 0.0, 0.0, 1.0], [0.0, 0.0, 0.0, 0.0]]))
+    with pytest.raises(InputError, match="zero length or is not a number"):
+        quaternions_to_rotations(np.array([np.nan, 0.0, 0.0, 1.0]))
+    with pytest.raises(InputError, match="strictly increasing"):
+        interpolate_rotations(np.array([0.0, 1.0, 1.0]), ROTATIONS[:3].as_matrix(), np.array([0.5]))
 
 
 def test_invert_pose_is_the_matrix_inverse():

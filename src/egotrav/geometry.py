@@ -1,12 +1,15 @@
-"""Geometry shared by every stage: poses, quaternions, SLERP, up-vector alignment, the ground plane under a
-set of cameras, farthest point sampling, GPS to local metres."""
+"""Geometry shared by every stage: poses, quaternions, rotation vectors, SLERP, up-vector alignment, the ground
+plane under a set of cameras, farthest point sampling, GPS to local metres.
+
+Rotations are plain numpy (3 x 3 matrices, and the standard formulas between them and quaternions or rotation
+vectors) rather than SciPy's Rotation, so that a robot's install, which maps and plans with these, needs no
+SciPy (142 MB); tests/test_geometry.py holds them to SciPy's results."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
 
 from egotrav.errors import InputError
 
@@ -35,21 +38,92 @@ def transform_points(pose: np.ndarray, points: np.ndarray) -> np.ndarray:
 
 
 def quaternions_to_rotations(quat_xyzw: np.ndarray) -> np.ndarray:
-    """Unit quaternions in (x, y, z, w) order, as TUM files store them, to rotation matrices."""
-    return Rotation.from_quat(quat_xyzw).as_matrix()
+    """Quaternions in (x, y, z, w) order, as TUM files and ROS messages store them, to rotation matrices
+    (normalised first). A quaternion of zero length, or not a number, has no rotation: one sentence."""
+    quat = np.asarray(quat_xyzw, dtype=float)
+    norms = np.linalg.norm(quat, axis=-1, keepdims=True)
+    if not np.all(np.isfinite(norms) & (norms > 0)):
+        raise InputError("a rotation quaternion has zero length or is not a number, so it names no rotation")
+    x, y, z, w = np.moveaxis(quat / norms, -1, 0)
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], axis=-1),
+            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], axis=-1),
+            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=-1),
+        ],
+        axis=-2,
+    )
 
 
 def rotations_to_quaternions(rotation: np.ndarray) -> np.ndarray:
-    """Rotation matrices to (x, y, z, w) quaternions with w >= 0, so written files are canonical."""
-    quat = Rotation.from_matrix(rotation).as_quat()
+    """Rotation matrices to (x, y, z, w) unit quaternions with w >= 0, so written files are canonical.
+
+    Shepperd's method: the largest of the four components comes from the diagonal, the other three from the
+    off-diagonal sums and differences divided by it, which keeps every rotation, a half turn included, exact."""
+    m = np.asarray(rotation, dtype=float)
+    trace = m[..., 0, 0] + m[..., 1, 1] + m[..., 2, 2]
+    candidates = np.stack(
+        [
+            # x largest, y largest, z largest, w largest: each row (x, y, z, w), 4 x the largest component
+            np.stack([1 + 2 * m[..., 0, 0] - trace, m[..., 0, 1] + m[..., 1, 0], m[..., 0, 2] + m[..., 2, 0],
+                      m[..., 2, 1] - m[..., 1, 2]], axis=-1),
+            np.stack([m[..., 0, 1] + m[..., 1, 0], 1 + 2 * m[..., 1, 1] - trace, m[..., 1, 2] + m[..., 2, 1],
+                      m[..., 0, 2] - m[..., 2, 0]], axis=-1),
+            np.stack([m[..., 0, 2] + m[..., 2, 0], m[..., 1, 2] + m[..., 2, 1], 1 + 2 * m[..., 2, 2] - trace,
+                      m[..., 1, 0] - m[..., 0, 1]], axis=-1),
+            np.stack([m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0], m[..., 1, 0] - m[..., 0, 1],
+                      1 + trace], axis=-1),
+        ],
+        axis=-2,
+    )
+    largest = np.argmax(np.stack([m[..., 0, 0], m[..., 1, 1], m[..., 2, 2], trace], axis=-1), axis=-1)
+    quat = np.take_along_axis(candidates, largest[..., None, None], axis=-2)[..., 0, :]
+    quat /= np.linalg.norm(quat, axis=-1, keepdims=True)
     return np.where(quat[..., 3:4] < 0, -quat, quat)
+
+
+def rotvecs_to_rotations(rotvec: np.ndarray) -> np.ndarray:
+    """Rotation vectors (axis times angle, radians) to rotation matrices: Rodrigues' formula, with its series
+    near the identity where sin(a) / a and (1 - cos(a)) / a^2 lose precision."""
+    rotvec = np.asarray(rotvec, dtype=float)
+    angle = np.linalg.norm(rotvec, axis=-1)[..., None, None]
+    small = angle < 1e-4
+    safe = np.where(small, 1.0, angle)
+    sin_term = np.where(small, 1 - angle**2 / 6, np.sin(safe) / safe)
+    cos_term = np.where(small, 0.5 - angle**2 / 24, (1 - np.cos(safe)) / safe**2)
+    x, y, z = np.moveaxis(rotvec, -1, 0)
+    zero = np.zeros_like(x)
+    cross = np.stack([np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1), np.stack([-y, x, zero], -1)], -2)
+    return np.eye(3) + sin_term * cross + cos_term * (cross @ cross)
+
+
+def rotations_to_rotvecs(rotation: np.ndarray) -> np.ndarray:
+    """Rotation matrices to rotation vectors (the shortest turn: angles in [0, pi]), through the quaternion."""
+    quat = rotations_to_quaternions(rotation)  # w >= 0: the turn of pi or less
+    vector, w = quat[..., :3], quat[..., 3:]
+    sin_half = np.linalg.norm(vector, axis=-1, keepdims=True)
+    angle = 2 * np.arctan2(sin_half, w)
+    small = sin_half < 1e-8
+    return vector * np.where(small, 2 / np.where(w > 0, w, 1.0), angle / np.where(small, 1.0, sin_half))
+
+
+def interpolate_rotations(times: np.ndarray, rotations: np.ndarray, query: np.ndarray) -> np.ndarray:
+    """Rotations at `query` times by SLERP between the two neighbouring ones (a constant rate of turn between
+    them). `times` must increase; `query` must lie inside them."""
+    times, query = np.asarray(times, dtype=float), np.asarray(query, dtype=float)
+    if len(times) < 2 or np.any(np.diff(times) <= 0):
+        raise InputError("rotations are interpolated between two or more at strictly increasing times")
+    before = np.clip(np.searchsorted(times, query, side="right") - 1, 0, len(times) - 2)
+    fraction = (query - times[before]) / (times[before + 1] - times[before])
+    start = rotations[before]
+    step = rotations_to_rotvecs(np.swapaxes(start, -1, -2) @ rotations[before + 1])
+    return start @ rotvecs_to_rotations(fraction[..., None] * step)
 
 
 def interpolate_poses(times: np.ndarray, poses: np.ndarray, query: np.ndarray) -> np.ndarray:
     """Poses at `query` times: positions linear, rotations by SLERP. `query` must lie inside `times`."""
-    slerp = Slerp(times, Rotation.from_matrix(poses[:, :3, :3]))
     positions = np.stack([np.interp(query, times, poses[:, i, 3]) for i in range(3)], axis=-1)
-    return make_pose(slerp(query).as_matrix(), positions)
+    return make_pose(interpolate_rotations(times, poses[:, :3, :3], query), positions)
 
 
 def rotation_between(a: np.ndarray | list[float], b: np.ndarray | list[float]) -> np.ndarray:
@@ -63,8 +137,8 @@ def rotation_between(a: np.ndarray | list[float], b: np.ndarray | list[float]) -
             return np.eye(3)
         # Opposite directions: turn half a circle about any axis perpendicular to a.
         perpendicular = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
-        return Rotation.from_rotvec(np.pi * perpendicular / np.linalg.norm(perpendicular)).as_matrix()
-    return Rotation.from_rotvec(axis / sin * np.arctan2(sin, cos)).as_matrix()
+        return rotvecs_to_rotations(np.pi * perpendicular / np.linalg.norm(perpendicular))
+    return rotvecs_to_rotations(axis / sin * np.arctan2(sin, cos))
 
 
 def farthest_point_sampling(points: np.ndarray, count: int) -> np.ndarray:

@@ -15,10 +15,9 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from egotrav.camera import CameraModel
-from egotrav.geometry import make_pose
+from egotrav.geometry import make_pose, rotations_to_rotvecs
 from egotrav.io.imu import ImuSamples, write_imu_csv
 from egotrav.io.trajectory import Trajectory, write_tum
 
@@ -151,8 +150,8 @@ class SyntheticWalk:
         rotation = self.rotation(t)
         accel = np.einsum("nji,nj->ni", rotation, self.acceleration(t) + np.array([0.0, 0.0, GRAVITY]))
         h = 1e-5
-        step = Rotation.from_matrix(self.rotation(t - h)).inv() * Rotation.from_matrix(self.rotation(t + h))
-        return ImuSamples(t, accel, step.as_rotvec() / (2 * h))
+        step = np.swapaxes(self.rotation(t - h), -1, -2) @ self.rotation(t + h)
+        return ImuSamples(t, accel, rotations_to_rotvecs(step) / (2 * h))
 
     def boxes(self, origin: np.ndarray) -> tuple[Box, ...]:
         """The boxes a camera at `origin` may see."""

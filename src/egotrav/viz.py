@@ -1,13 +1,30 @@
-"""Pictures shared by every stage: overlays of footsteps (and later labels) on frames."""
+"""Pictures shared by every stage: overlays of footsteps and labels on frames (OpenCV), and plots of
+telemetry, trajectories, training and maps (matplotlib).
+
+A robot's install (the `robot` extra) has no matplotlib: it maps and plans without their pictures, and says so."""
 
 from __future__ import annotations
+
+import importlib.util
 
 import cv2
 import numpy as np
 
+from egotrav.errors import InputError
+
+#: What a map or plan says when matplotlib is not there to draw its pictures.
+NO_PLOTS = "its pictures are left out: matplotlib is not installed (pip install matplotlib draws them)"
+
+
+def can_plot() -> bool:
+    """Whether matplotlib is installed: the plots need it, a robot's install leaves it out."""
+    return importlib.util.find_spec("matplotlib") is not None
+
 
 def _pyplot():
     """matplotlib's pyplot on the file-only Agg backend (no screen on servers and CI)."""
+    if not can_plot():
+        raise InputError("this picture needs matplotlib, which this environment lacks: pip install matplotlib")
     import matplotlib
 
     matplotlib.use("Agg")

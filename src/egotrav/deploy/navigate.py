@@ -169,6 +169,7 @@ class MapReport(StageReport):
     loop_hz: float
     pipeline: bool
     layers: list[str]
+    pictures: bool = True  # False: matplotlib was not there to draw them (a robot's install)
     bag: str | None = None
     semantic: str
     left_out_frames: dict[str, int] | None = None
@@ -354,11 +355,14 @@ def _map_files(mapped: _Mapped, out: Path, config: MapConfig, bag, plan: PlanCon
     saved = mapped.grid.save(out / "map.npz", robot=np.array([last[0, 3], last[1, 3], heading]))
     if bag is not None:
         _write_grids(bag, saved, config, plan or PlanConfig(), mapped.stamp)
-    from egotrav.viz import plot_layer, plot_map
+    from egotrav.viz import NO_PLOTS, can_plot, plot_layer, plot_map
 
-    for name in LAYERS:
-        plot_layer(saved, name, out / f"{name}.png")
-    plot_map(saved, mapped.image, out / "map.png")
+    if can_plot():
+        for name in LAYERS:
+            plot_layer(saved, name, out / f"{name}.png")
+        plot_map(saved, mapped.image, out / "map.png")
+    else:
+        print(f"egotrav map: {NO_PLOTS}", file=sys.stderr)
     dump_config(config, out / "config.yaml")
     layers = saved.layers
     observed = layers["observed"] > 0
@@ -377,6 +381,7 @@ def _map_files(mapped: _Mapped, out: Path, config: MapConfig, bag, plan: PlanCon
         "loop_hz": round(1000 / max(float(np.median(loop_ms)), 1e-3), 1),
         "pipeline": config.pipeline,
         "layers": list(LAYERS),
+        "pictures": can_plot(),
     }
 
 
@@ -454,9 +459,12 @@ def run_navigate(
             file=sys.stderr,
         )
     result.write(out / "plan.json")  # an unsolved plan's infinite cost becomes null
-    from egotrav.viz import plot_map
+    from egotrav.viz import NO_PLOTS, can_plot, plot_map
 
-    plot_map(saved, None, out / "plan.png", plan.path, target)
+    if can_plot():
+        plot_map(saved, None, out / "plan.png", plan.path, target)
+    else:
+        print(f"egotrav navigate: {NO_PLOTS}", file=sys.stderr)
     dump_config(config, out / "config.yaml")
     if not plan.solved:
         raise InputError(

@@ -18,8 +18,8 @@ import time
 from dataclasses import asdict, dataclass
 from functools import lru_cache
 
+import cv2
 import numpy as np
-from scipy import ndimage
 
 from egotrav.config import PlanConfig
 from egotrav.deploy.mapfile import MapFile
@@ -59,7 +59,9 @@ class CostField:
         # States the planner may use: cells whose 8 neighbours are valid too. OMPL checks a motion every half
         # cell, so any point of a motion is within a quarter cell of a checked state, in its cell or a
         # neighbour: a motion between clear states never enters an obstacle cell, not even at a corner.
-        self.clear = ndimage.binary_erosion(self.valid, np.ones((3, 3), bool), border_value=1)
+        self.clear = cv2.erode(
+            self.valid.astype(np.uint8), np.ones((3, 3), np.uint8), borderType=cv2.BORDER_CONSTANT, borderValue=1
+        ).astype(bool)  # beyond the map's edge counts as valid: the bounds, not the erosion, keep states inside
         self.endpoints: set[tuple[int, int]] = set()  # start and goal cells, allowed when merely valid
         self.per_metre = config.w_geometric * self.geometric_penalty + config.w_semantic * self.semantic_penalty
         self.bounds = self.grid.bounds
@@ -211,7 +213,8 @@ def _plane(ob, field: CostField):
 
 
 def grid_optimum(saved: MapFile, start: np.ndarray, goal: np.ndarray, config: PlanConfig) -> Plan:
-    """The cheapest 8-connected grid path under the same cost (Dijkstra, scipy): the benchmark's reference.
+    """The cheapest 8-connected grid path under the same cost (Dijkstra, SciPy's: not in a robot's install, as
+    only the benchmark and the tests need it): the reference RRT* is held against.
 
     An edge between neighbouring cells costs its length times (w_length + the mean of the two cells'
     per-metre costs), the same integrand RRT* samples.

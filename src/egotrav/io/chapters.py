@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from egotrav.errors import InputError
-from egotrav.io.video import Frame, VideoFrames, check_clock
+from egotrav.io.video import Frame, VideoFrames, check_clock, pyav
 
 _NEW = re.compile(r"(G[HX])(\d{2})(\d{4})\.mp4", re.IGNORECASE)  # GX010042.MP4: chapter 01 of recording 0042
 _OLD_FIRST = re.compile(r"GOPR(\d{4})\.mp4", re.IGNORECASE)  # GOPR0042.MP4: chapter 1
@@ -164,8 +164,7 @@ def write_chapters(
     k+1 starts at the first moment at or after `starts_s[k]` where a video keyframe and a telemetry payload both
     start, as a GoPro's chapters do; a video without a telemetry track is cut at keyframes. For tests and
     benchmarks of long recordings made from short ones."""
-    import av
-
+    av = pyav()
     with av.open(str(video)) as source:
         streams = [
             source.streams.video[0],

@@ -24,9 +24,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
 
 from egotrav.errors import InputError
+from egotrav.geometry import interpolate_rotations, quaternions_to_rotations, rotations_to_rotvecs
 from egotrav.io.imu import ImuSamples, gravity_from_accelerometer
 from egotrav.io.video import VideoFrames
 from egotrav.logs import output_to
@@ -284,16 +284,20 @@ def in_image_axes(telemetry: GoProTelemetry) -> GoProTelemetry:
     degrees of the reconstruction's turning unexplained, Q w alone 2.9 (the turning itself is 2.2)."""
     if len(telemetry.image_orientation) < 2:
         return telemetry
-    slerp = Slerp(telemetry.image_orientation_t, Rotation.from_quat(telemetry.image_orientation[:, [1, 2, 3, 0]]))
-    first, last = telemetry.image_orientation_t[0], telemetry.image_orientation_t[-1]
+    key_times = telemetry.image_orientation_t
+    keys = quaternions_to_rotations(telemetry.image_orientation[:, [1, 2, 3, 0]])  # IORI is (w, x, y, z)
+    first, last = key_times[0], key_times[-1]
+
+    def orientation(times: np.ndarray) -> np.ndarray:
+        return interpolate_rotations(key_times, keys, np.clip(times, first, last))
 
     def turn(times: np.ndarray, vectors: np.ndarray) -> np.ndarray:
-        return slerp(np.clip(times, first, last)).apply(vectors)
+        return np.einsum("nij,nj->ni", orientation(times), vectors)
 
     imu, h = telemetry.imu, 1e-3
     t = np.clip(imu.t, first + h, last - h)
-    stabilisation_rate = (slerp(t + h) * slerp(t - h).inv()).as_rotvec() / (2 * h)
-    gyro = slerp(t).apply(imu.gyro) - stabilisation_rate
+    stabilisation_rate = rotations_to_rotvecs(orientation(t + h) @ np.swapaxes(orientation(t - h), -1, -2)) / (2 * h)
+    gyro = turn(t, imu.gyro) - stabilisation_rate
     turned = ImuSamples(imu.t, turn(imu.t, imu.accel), gyro, "stabilised image (OpenCV axes)")
     gravity = turn(telemetry.gravity_t, telemetry.gravity) if len(telemetry.gravity) else telemetry.gravity
     return dataclasses.replace(telemetry, imu=turned, gravity=gravity)

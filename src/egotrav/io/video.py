@@ -8,12 +8,15 @@ from __future__ import annotations
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import av
 import cv2
 import numpy as np
 
 from egotrav.errors import InputError
+
+if TYPE_CHECKING:
+    import av
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 
@@ -27,10 +30,24 @@ class Frame:
     image: np.ndarray | None  # None only from a tolerant source, for a frame that could not be decoded
 
 
+def pyav():
+    """PyAV, which decodes and encodes video: in the extras that read walks (poses, label), not in a robot's
+    install, which reads its camera's frames as images or from a bag."""
+    try:
+        import av
+    except ImportError:
+        raise InputError(
+            "reading or writing a video needs PyAV, which this environment lacks: pip install av (egotrav's "
+            "poses and label extras include it), or give the frames as an image folder"
+        ) from None
+    return av
+
+
 class VideoFrames:
     """Frames of a video file decoded by PyAV (FFmpeg); timestamps are presentation times on the video clock."""
 
     def __init__(self, path: str | Path):
+        av = pyav()
         self.path = Path(path)
         container = _open_video(self.path)
         stream = container.streams.video[0]
@@ -47,6 +64,7 @@ class VideoFrames:
         container.close()
 
     def __iter__(self) -> Iterator[Frame]:
+        av = pyav()
         container = _open_video(self.path)
         index = 0
         try:
@@ -75,6 +93,7 @@ class VideoFrames:
     def timestamps(self) -> np.ndarray:
         """Presentation times of every frame, read from the packets without decoding any image; a video whose
         frames share times, or that holds fewer frames than it declares (cut short), is one sentence."""
+        av = pyav()
         container = _open_video(self.path)
         try:
             stream = container.streams.video[0]
@@ -98,7 +117,7 @@ def write_video(images, path: str | Path, fps: float, crf: int = 23) -> Path:
     phone or an editor writes it; `crf` is x264's quality (higher: smaller and blurrier)."""
     from fractions import Fraction
 
-    path = Path(path)
+    av, path = pyav(), Path(path)
     with av.open(str(path), "w") as container:
         stream = container.add_stream(
             "libx264", rate=Fraction(fps).limit_denominator(10_000), options={"crf": str(crf)}
@@ -116,6 +135,7 @@ def write_video(images, path: str | Path, fps: float, crf: int = 23) -> Path:
 
 
 def _open_video(path: Path) -> av.container.InputContainer:
+    av = pyav()
     if not path.is_file():
         raise InputError(f"video {path} does not exist")
     try:

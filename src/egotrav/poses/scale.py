@@ -14,10 +14,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
 
 from egotrav.errors import InputError
-from egotrav.geometry import Plane, gps_to_local
+from egotrav.geometry import Plane, gps_to_local, interpolate_rotations, rotations_to_rotvecs, rotvecs_to_rotations
 from egotrav.io.imu import ImuSamples
 
 GRAVITY = 9.81
@@ -98,23 +97,23 @@ def turn_pairs(
         if j >= len(times):
             break
         relative = world_from_camera[k, :3, :3].T @ world_from_camera[j, :3, :3]
-        vision.append(Rotation.from_matrix(relative).as_rotvec())
-        inertial.append(gyro_turn(imu, times[k], times[j]).as_rotvec())
+        vision.append(rotations_to_rotvecs(relative))
+        inertial.append(rotations_to_rotvecs(gyro_turn(imu, times[k], times[j])))
     if len(vision) < 3:
         raise InputError("the IMU samples do not cover the trajectory")
     return np.array(vision), np.array(inertial)
 
 
-def gyro_turn(imu: ImuSamples, start: float, end: float) -> Rotation:
+def gyro_turn(imu: ImuSamples, start: float, end: float) -> np.ndarray:
     """The body's turn from `start` to `end`: the product of the gyroscope's small turns (trapezoid rule)."""
     window = (imu.t >= start) & (imu.t <= end)
     if window.sum() < 1:
         raise InputError(f"the IMU has no samples between {start:.3f} and {end:.3f} s")
     t = np.concatenate([[start], imu.t[window], [end]])
     rates = np.vstack([imu.gyro[window][:1], imu.gyro[window], imu.gyro[window][-1:]])
-    turn = Rotation.identity()
-    for step in Rotation.from_rotvec(0.5 * (rates[1:] + rates[:-1]) * np.diff(t)[:, None]):
-        turn = turn * step
+    turn = np.eye(3)
+    for step in rotvecs_to_rotations(0.5 * (rates[1:] + rates[:-1]) * np.diff(t)[:, None]):
+        turn = turn @ step
     return turn
 
 
@@ -173,7 +172,7 @@ def scale_from_imu(times: np.ndarray, world_from_camera: np.ndarray, imu: ImuSam
     if inside.sum() < 10 or len(times) < 3:
         raise InputError("the IMU samples do not cover the trajectory")
     t = imu.t[inside]
-    rotations = Slerp(times, Rotation.from_matrix(world_from_camera[:, :3, :3]))(t).as_matrix()
+    rotations = interpolate_rotations(times, world_from_camera[:, :3, :3], t)
     world_force = np.einsum("nij,nj->ni", rotations, imu.accel[inside])
     positions = world_from_camera[:, :3, 3]
     gravity = np.array([0.0, 0.0, -GRAVITY])
