@@ -59,24 +59,21 @@ def rotations_to_quaternions(rotation: np.ndarray) -> np.ndarray:
     """Rotation matrices to (x, y, z, w) unit quaternions with w >= 0, so written files are canonical.
 
     Shepperd's method: the largest of the four components comes from the diagonal, the other three from the
-    off-diagonal sums and differences divided by it, which keeps every rotation, a half turn included, exact."""
+    off-diagonal sums and differences divided by it, which stays accurate for every rotation, half turns too."""
     m = np.asarray(rotation, dtype=float)
-    trace = m[..., 0, 0] + m[..., 1, 1] + m[..., 2, 2]
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = (np.moveaxis(row, -1, 0) for row in np.moveaxis(m, -2, 0))
+    trace = m00 + m11 + m22
+    # For each component that may be the largest (x, y, z, w): the quaternion (x, y, z, w) times 4 x that one.
     candidates = np.stack(
         [
-            # x largest, y largest, z largest, w largest: each row (x, y, z, w), 4 x the largest component
-            np.stack([1 + 2 * m[..., 0, 0] - trace, m[..., 0, 1] + m[..., 1, 0], m[..., 0, 2] + m[..., 2, 0],
-                      m[..., 2, 1] - m[..., 1, 2]], axis=-1),
-            np.stack([m[..., 0, 1] + m[..., 1, 0], 1 + 2 * m[..., 1, 1] - trace, m[..., 1, 2] + m[..., 2, 1],
-                      m[..., 0, 2] - m[..., 2, 0]], axis=-1),
-            np.stack([m[..., 0, 2] + m[..., 2, 0], m[..., 1, 2] + m[..., 2, 1], 1 + 2 * m[..., 2, 2] - trace,
-                      m[..., 1, 0] - m[..., 0, 1]], axis=-1),
-            np.stack([m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0], m[..., 1, 0] - m[..., 0, 1],
-                      1 + trace], axis=-1),
+            np.stack([1 + 2 * m00 - trace, m01 + m10, m02 + m20, m21 - m12], axis=-1),
+            np.stack([m01 + m10, 1 + 2 * m11 - trace, m12 + m21, m02 - m20], axis=-1),
+            np.stack([m02 + m20, m12 + m21, 1 + 2 * m22 - trace, m10 - m01], axis=-1),
+            np.stack([m21 - m12, m02 - m20, m10 - m01, 1 + trace], axis=-1),
         ],
         axis=-2,
     )
-    largest = np.argmax(np.stack([m[..., 0, 0], m[..., 1, 1], m[..., 2, 2], trace], axis=-1), axis=-1)
+    largest = np.argmax(np.stack([m00, m11, m22, trace], axis=-1), axis=-1)
     quat = np.take_along_axis(candidates, largest[..., None, None], axis=-2)[..., 0, :]
     quat /= np.linalg.norm(quat, axis=-1, keepdims=True)
     return np.where(quat[..., 3:4] < 0, -quat, quat)
