@@ -20,10 +20,10 @@ ROOT = Path(__file__).resolve().parents[1]
 INSTALLED = {key: value for key, value in os.environ.items() if key != "PYTHONPATH"}
 #: What a robot must not need to install.
 HEAVY = ("torch", "transformers", "ray", "pycolmap", "tensorboard", "kornia", "nncf", "onnx")
-#: A bound on the robot's environment, in MB of files (measured 895 MB: OpenVINO 185, OpenCV 180, SciPy 142,
-#: PyAV 137, ONNX Runtime 80, numpy 71, matplotlib with fonttools and pillow 97); issue 23's goal of 600 MB
-#: needs some of these out of the robot's install.
-ROBOT_ENVIRONMENT_MB = 950
+#: A bound on the robot's environment, in MB of files: issue 23's goal. Measured 573 MB (OpenVINO 178, OpenCV
+#: 172, ONNX Runtime 73, numpy 59, pillow 21, OMPL 16); 895 MB while SciPy (142), PyAV (137) and matplotlib
+#: (75 with its fonts) were in the core.
+ROBOT_ENVIRONMENT_MB = 600
 
 
 def build_wheel(tmp_path: Path) -> Path:

@@ -100,11 +100,16 @@ def channels_to_camera(order: str) -> np.ndarray:
 
 def read_gopro_telemetry(path: str | Path) -> GoProTelemetry:
     """Read IMU, gravity, orientation and GPS from a GoPro MP4, all timed on the video clock."""
-    from py_gpmf_parser import pgfp
-    from py_gpmf_parser.gopro_telemetry_extractor import GoProTelemetryExtractor
-
     path = Path(path)
     video = VideoFrames(path)  # validates that the file is a readable video first
+    try:
+        from py_gpmf_parser import pgfp
+        from py_gpmf_parser.gopro_telemetry_extractor import GoProTelemetryExtractor
+    except ImportError:
+        raise InputError(
+            "reading a GoPro's telemetry needs py-gpmf-parser, which this environment lacks: pip install "
+            "py-gpmf-parser (in egotrav's video extra), or give the world's up direction"
+        ) from None
     extractor = GoProTelemetryExtractor(str(path))
     extractor.open_source()
     if not extractor.handle:
