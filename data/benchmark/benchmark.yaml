@@ -10,4 +10,6 @@ train:
   batch_size: 8
   lr: 0.001
   image_size: 240
-  steps: 60  # optimiser steps per trained row and for the autoencoder: the same model on every machine
+  steps: 16  # optimiser steps per trained row and for the autoencoder (a minute each here): the same model on every machine
+autoencoder:
+  steps: 60  # its steps are cheap: 60 of them take about the minute the trained rows' 16 take here

@@ -112,7 +112,8 @@ def test_changed_settings_rerun_a_row_instead_of_reusing_it(data_dir, tmp_path):
 def test_a_time_budget_that_cuts_a_row_short_says_so(data_dir, tmp_path):
     config = load_benchmark_config(data_dir / "benchmark" / "benchmark.yaml")
     train = config.train.model_copy(update={"image_size": 64, "steps": 10**6, "time_budget_s": 0.5})
-    row = run_benchmark(config.model_copy(update={"rows": ["autoencoder"], "train": train, "latency_repeats": 1}),
-                        tmp_path).rows[0]
+    autoencoder = config.autoencoder.model_copy(update={"steps": None})  # the rows' million steps
+    row = run_benchmark(config.model_copy(update={"rows": ["autoencoder"], "train": train, "autoencoder": autoencoder,
+                                                  "latency_repeats": 1}), tmp_path).rows[0]
     assert 0 < row.steps < 10**6 and f"cut training short after {row.steps} steps" in row.note
     assert "(capped at 0.5 s)" in (tmp_path / "table.md").read_text()

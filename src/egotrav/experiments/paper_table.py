@@ -208,6 +208,7 @@ def _run_rows(config: BenchmarkConfig, out: Path, quick: bool, fresh: bool) -> B
         result = BenchmarkRow.from_json(
             {**made, "wall_s": round(time.perf_counter() - started, 1), "config": fingerprint}
         )
+        done.parent.mkdir(parents=True, exist_ok=True)  # a row that reuses another's made no folder of its own
         result.write(done)
         results[name] = result
     table = BenchmarkTable(
