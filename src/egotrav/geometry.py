@@ -106,10 +106,13 @@ def rotations_to_rotvecs(rotation: np.ndarray) -> np.ndarray:
 
 def interpolate_rotations(times: np.ndarray, rotations: np.ndarray, query: np.ndarray) -> np.ndarray:
     """Rotations at `query` times by SLERP between the two neighbouring ones (a constant rate of turn between
-    them). `times` must increase; `query` must lie inside them."""
+    them). `times` must increase; `query` must lie inside them. Matrices read from files with a few digits
+    (KITTI's poses) are not quite orthonormal: each is taken as its nearest rotation first, through its
+    normalised quaternion, as SciPy's Rotation.from_matrix does."""
     times, query = np.asarray(times, dtype=float), np.asarray(query, dtype=float)
     if len(times) < 2 or np.any(np.diff(times) <= 0):
         raise InputError("rotations are interpolated between two or more at strictly increasing times")
+    rotations = quaternions_to_rotations(rotations_to_quaternions(rotations))
     before = np.clip(np.searchsorted(times, query, side="right") - 1, 0, len(times) - 2)
     fraction = (query - times[before]) / (times[before + 1] - times[before])
     start = rotations[before]

@@ -155,7 +155,8 @@ class MapReport(StageReport):
     """map.json: the frames mapped, the depth points integrated, the map's cells (those observed), the first
     camera's up, the ground's median elevation (NaN, null in JSON, when no cell has one), the rates (see
     run_map; `estimator_hz` only where something was estimated), whether the loop was pipelined, the layers,
-    the bag written (only with one), what gave the semantic layer, and the frames a bag's run left out."""
+    whether their pictures were drawn (not without matplotlib), the bag written (only with one), what gave the
+    semantic layer, and the frames a bag's run left out."""
 
     frames: int
     points: int

@@ -98,10 +98,8 @@ def channels_to_camera(order: str) -> np.ndarray:
     return matrix
 
 
-def read_gopro_telemetry(path: str | Path) -> GoProTelemetry:
-    """Read IMU, gravity, orientation and GPS from a GoPro MP4, all timed on the video clock."""
-    path = Path(path)
-    video = VideoFrames(path)  # validates that the file is a readable video first
+def _gpmf_parser():
+    """py-gpmf-parser's module and extractor: in the video extra, not in a robot's install."""
     try:
         from py_gpmf_parser import pgfp
         from py_gpmf_parser.gopro_telemetry_extractor import GoProTelemetryExtractor
@@ -110,6 +108,14 @@ def read_gopro_telemetry(path: str | Path) -> GoProTelemetry:
             "reading a GoPro's telemetry needs py-gpmf-parser, which this environment lacks: pip install "
             "py-gpmf-parser (in egotrav's video extra), or give the world's up direction"
         ) from None
+    return pgfp, GoProTelemetryExtractor
+
+
+def read_gopro_telemetry(path: str | Path) -> GoProTelemetry:
+    """Read IMU, gravity, orientation and GPS from a GoPro MP4, all timed on the video clock."""
+    path = Path(path)
+    video = VideoFrames(path)  # validates that the file is a readable video first
+    pgfp, GoProTelemetryExtractor = _gpmf_parser()
     extractor = GoProTelemetryExtractor(str(path))
     extractor.open_source()
     if not extractor.handle:
