@@ -29,8 +29,9 @@ from .scratch import files, review_server, run_verbs, scratch_env, written_outsi
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
-#: Training in the README takes minutes; here the same commands train a few steps at 64 px.
-SMALL_TRAINING = {"--steps": "6", "--image-size": "64"}
+#: Training in the README takes minutes; here the same commands train two steps of 8 at 64 px (6 steps of the
+#: default 48 took 35 s of this test's 120 alone).
+SMALL_TRAINING = {"--steps": "2", "--batch-size": "8", "--image-size": "64"}
 
 
 def commands(kind: str) -> list[list[str]]:
