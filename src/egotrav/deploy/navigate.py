@@ -358,7 +358,8 @@ def _map_files(mapped: _Mapped, out: Path, config: MapConfig, bag, plan: PlanCon
         _write_grids(bag, saved, config, plan or PlanConfig(), mapped.stamp)
     from egotrav.viz import NO_PLOTS, can_plot, plot_layer, plot_map
 
-    if can_plot():
+    pictures = can_plot()
+    if pictures:
         for name in LAYERS:
             plot_layer(saved, name, out / f"{name}.png")
         plot_map(saved, mapped.image, out / "map.png")
@@ -382,7 +383,7 @@ def _map_files(mapped: _Mapped, out: Path, config: MapConfig, bag, plan: PlanCon
         "loop_hz": round(1000 / max(float(np.median(loop_ms)), 1e-3), 1),
         "pipeline": config.pipeline,
         "layers": list(LAYERS),
-        "pictures": can_plot(),
+        "pictures": pictures,
     }
 
 

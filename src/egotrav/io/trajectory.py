@@ -157,7 +157,7 @@ def read_tum(path: str | Path, up: np.ndarray | None = None) -> Trajectory:
     if np.any(~np.isfinite(norms)) or np.any(norms < 1e-6):
         bad = int(np.flatnonzero(~np.isfinite(norms) | (norms < 1e-6))[0])
         raise InputError(f"{path} has an invalid quaternion (NaN or zero) in pose {bad + 1}")
-    rotations = quaternions_to_rotations(quat / norms[:, None])
+    rotations = quaternions_to_rotations(quat)  # normalised there
     up = np.array([0.0, 0.0, 1.0]) if up is None else up
     return Trajectory(rows[:, 0], make_pose(rotations, rows[:, 1:4]), up, str(path))
 
