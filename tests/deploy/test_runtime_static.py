@@ -3,6 +3,8 @@ network serves; the choice is measured once per file and CPU and kept beside the
 
 import json
 import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -89,6 +91,23 @@ def test_auto_measures_once_per_file_and_cpu_and_keeps_the_choice_beside_the_mod
     os.utime(model, ns=(model.stat().st_atime_ns, model.stat().st_mtime_ns + 10**9))
     TraversabilityRuntime(model)
     assert json.loads(cache.read_text())["key"]["mtime_ns"] == model.stat().st_mtime_ns
+
+
+def test_a_cached_openvino_choice_never_imports_onnx_runtime(onnx, tmp_path):
+    """A cold start (a new process) that `auto` serves with OpenVINO from its cached choice reads the ONNX file
+    with OpenVINO alone; ONNX Runtime's import and session are time a robot waits for nothing."""
+    model = tmp_path / "model.onnx"
+    model.write_bytes(onnx.read_bytes())
+    TraversabilityRuntime(model)  # measures and keeps the choice
+    cache = model.with_name("model.onnx.auto.json")
+    cache.write_text(json.dumps({**json.loads(cache.read_text()), "choice": ["openvino", "fp32"]}))
+    code = (
+        "import sys, numpy; from egotrav.deploy.runtime import TraversabilityRuntime; "
+        f"r = TraversabilityRuntime({str(model)!r}); r.predict(numpy.zeros((64, 96, 3), numpy.uint8)); "
+        "print(r.backend, 'onnxruntime' in sys.modules)"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=os.environ)
+    assert done.stdout.split() == ["openvino", "False"], done.stderr
 
 
 def test_auto_measures_only_what_can_serve_the_file(onnx, monkeypatch):

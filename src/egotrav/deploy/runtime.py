@@ -211,7 +211,7 @@ class TraversabilityRuntime:
         self.model = None  # the PyTorch module, for a run or model folder only
         self._compiled: dict[tuple, Callable[[np.ndarray], np.ndarray]] = {}  # an inference per static input shape
         self.static_shapes, self._threads = static_shapes, threads
-        self.backend = ("openvino" if path.suffix == ".xml" else "onnxruntime") if backend == "auto" else backend
+        self.backend = self._reader(path) if backend == "auto" else backend
         metadata = self._load_onnxruntime(path) if self.backend == "onnxruntime" else self._read_openvino(path)
         settings = exported_settings(path, metadata, self._graph)
         self.image_size, self.mean, self.std = settings["image_size"], settings["image_mean"], settings["image_std"]
@@ -235,6 +235,12 @@ class TraversabilityRuntime:
         if not candidates:
             raise refusal or InputError(f"no backend can serve {path}")
         return candidates
+
+    @staticmethod
+    def _reader(path: Path) -> str:
+        """The backend that reads the file for `auto`: OpenVINO where installed (it reads ONNX too), so a load
+        whose cached choice is OpenVINO never imports ONNX Runtime (0.1-0.2 s of a cold start here)."""
+        return "openvino" if path.suffix == ".xml" or importlib.util.find_spec("openvino") else "onnxruntime"
 
     @staticmethod
     def _backends(path: Path, asked: str) -> list[str]:
@@ -346,9 +352,14 @@ class TraversabilityRuntime:
             )
         self._core = openvino.Core()
         try:
-            self._network = self._core.read_model(str(path))
-        except Exception as error:  # OpenVINO raises RuntimeError with a multi-line report
-            raise InputError(f"{path} is not a loadable model ({str(error).strip().splitlines()[0]})") from None
+            if path.suffix == ".onnx":  # its ONNX reader alone: read_model would try every format's on a bad file
+                reader = openvino.frontend.FrontEndManager().load_by_framework("onnx")
+                self._network = reader.convert(reader.load(str(path)))
+            else:
+                self._network = self._core.read_model(str(path))
+        except Exception as error:  # OpenVINO raises RuntimeError with a multi-line report; its last line says why
+            kind = "ONNX" if path.suffix == ".onnx" else "OpenVINO IR"
+            raise InputError(f"{path} is not a loadable {kind} model ({str(error).strip().splitlines()[-1]})") from None
 
         def names(ports) -> list[str]:  # a tensor may have several names, or none
             known = (INPUT_NAME, *OUTPUT_NAMES)
