@@ -157,7 +157,8 @@ def run_export(run: Path, out: Path, int8: bool = False, calibration: Path | Non
     write_file(out, lambda temporary: onnx.save(graph, str(temporary)))
     if format == "openvino":
         import openvino
+        from openvino.tools.ovc import convert_model  # by name: the runtime imports openvino without it
 
         # the ONNX metadata travels into the IR; fp32 weights stay fp32
-        openvino.save_model(openvino.convert_model(str(out)), str(out.with_suffix(".xml")), compress_to_fp16=False)
+        openvino.save_model(convert_model(str(out)), str(out.with_suffix(".xml")), compress_to_fp16=False)
     return out

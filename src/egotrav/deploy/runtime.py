@@ -20,6 +20,7 @@ import importlib.util
 import json
 import os
 import statistics
+import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -104,6 +105,22 @@ class AutoChoice:
             write_json(self.file, {"key": self.key, "choice": list(choice), "ms": milliseconds})
         except OSError:
             pass
+
+
+def import_openvino():
+    """The openvino module, imported without its model converter (ovc) where openvino was not imported yet:
+    the runtime reads ONNX and IR itself, and ovc's import (its telemetry's with it) was a sixth of a cold
+    start here. openvino's `__init__` skips `convert_model` when ovc fails to import; ovc stays importable by
+    name (`from openvino.tools.ovc import convert_model`, as export does)."""
+    blocked = "openvino" not in sys.modules and "openvino.tools.ovc" not in sys.modules
+    if blocked:
+        sys.modules["openvino.tools.ovc"] = None  # type: ignore[assignment]  # makes its import fail at once
+    try:
+        import openvino
+    finally:
+        if blocked:
+            del sys.modules["openvino.tools.ovc"]
+    return openvino
 
 
 def openvino_cache() -> dict:
@@ -343,8 +360,7 @@ class TraversabilityRuntime:
     def _read_openvino(self, path: Path) -> dict:
         if not importlib.util.find_spec("openvino"):
             raise InputError("--backend openvino needs the openvino package (pip install openvino)")
-        import openvino
-
+        openvino = import_openvino()
         if path.suffix == ".xml" and not path.with_suffix(".bin").is_file():
             raise InputError(
                 f"{path.with_suffix('.bin')}, the weights of {path.name}, is missing: keep the .xml and "
