@@ -612,13 +612,12 @@ class TrainConfig(BaseModel):
         "whose gradients add up (less memory, same step). None: no split.",
     )
     image_size: int = Field(
-        240,
+        160,
         ge=32,
         description="Training crops are image_size squared; frames are resized "
-        "so their shorter side is this long, in training and at prediction. 240 (the paper: "
-        "512, about 5x slower per frame here), the demo's: in benchmarks/estimator_front.py "
-        "no smaller size or narrower decoder kept the IoU within 0.01 on both held-out sets "
-        "(see the README).",
+        "so their shorter side is this long, in training and at prediction. 160 (the paper: "
+        "512), the demo's: in benchmarks/estimator_front.py at the demo's 80 steps it scored within "
+        "0.01 of 240 px on both held-out sets at under half the pixels (see the README).",
     )
     decoder_width: int | None = Field(
         None,
@@ -927,7 +926,7 @@ class DemoConfig(BaseModel):
     train: TrainConfig = Field(
         TrainConfig(loss="bce", epochs=1000, steps=80, batch_size=8, lr=1e-3),
         description="Training from scratch for a fixed number of steps, so every machine "
-        "trains the same model, at the training default's 240 px (the walk is "
+        "trains the same model, at the training default's 160 px (the walk is "
         "848x480): 80 steps, 40 "
         "epochs of the walk's 22 training samples (a quiet 2-core CPU trained 38 "
         "in 2 minutes). A time budget, if set, is only a cap.",
