@@ -1,17 +1,17 @@
-"""The robot's loop on this CPU: the estimator through `TraversabilityRuntime` with dynamic shapes (the
-runtime before #22) and with static shapes, in the same run, and `egotrav map`'s loop (estimator plus map
-update) pipelined and in sequence.
+"""The robot's loop on this CPU: the estimator's default before #22 (240 px, ONNX Runtime with dynamic
+shapes) against today's default (`TrainConfig`'s image size and decoder width, `auto` with static shapes), in
+the same run, and `egotrav map`'s loop (estimator plus map update) pipelined and in sequence.
 
-The estimator is the demo's architecture, Segformer-b0 with 150 ADE20K classes and the 1x1 head at 240 px
-(the demo's training size), randomly initialised (latency does not depend on the weights), exported to
-ONNX. The frame is the bundled ORFD frame at 640x360 (depth resized with nearest neighbours). Estimator
-rows: the whole `predict` (resize, normalise, network, one resize of the logits, sigmoid), timed in
-interleaved rounds after a warm-up, each round in a rotated order (ONNX Runtime's threads spin for a while
-after a run, slowing whichever row comes next), medians. Cold start: a fresh interpreter importing the runtime,
-loading the file with `auto` and predicting one frame, with and without the measured choice cached beside
-the model. Loop: `run_map` over `--frames` copies of the frame along a straight track, a 20 m map of 0.05 m cells
-(the frame's depths start at 5.5 m; 400 x 400 cells, as the paper's 10 m at 0.025 m), its `loop_hz` and
-`estimator_hz`, pipelined and sequential runs interleaved.
+The estimators are the demo's architecture, Segformer-b0 with 150 ADE20K classes and the 1x1 head,
+randomly initialised (latency does not depend on the weights), exported to ONNX. The frame is the bundled
+ORFD frame at 640x360 (depth resized with nearest neighbours). Estimator rows: the whole `predict` (resize,
+normalise, network, one resize of the logits, sigmoid), timed round-robin after a warm-up round with a
+pause before each call (each backend's threads spin for a while after a run), medians. Cold start: a fresh
+interpreter importing the runtime, loading the default's file with `auto` and predicting one frame, with and
+without the measured choice cached beside the model. Loop: `run_map` with the default over `--frames`
+copies of the frame along a straight track, a 20 m map of 0.05 m cells (the frame's depths start at 5.5 m;
+400 x 400 cells, as the paper's 10 m at 0.025 m), its `loop_hz` and `estimator_hz`, pipelined and
+sequential runs interleaved.
 
     .venv/bin/python benchmarks/robot_loop.py
 """
@@ -19,6 +19,8 @@ the model. Loop: `run_map` over `--frames` copies of the frame along a straight 
 from __future__ import annotations
 
 import argparse
+import functools
+import os
 import platform
 import shutil
 import statistics
@@ -29,9 +31,9 @@ import time
 from pathlib import Path
 
 import cv2
-import numpy as np
+from estimator_latency import interleaved_ms
 
-from egotrav.config import MapConfig
+from egotrav.config import MapConfig, TrainConfig
 from egotrav.deploy.export import run_export
 from egotrav.deploy.navigate import run_map
 from egotrav.deploy.runtime import TraversabilityRuntime, cpu_name
@@ -39,18 +41,23 @@ from egotrav.io.recording import Recording
 
 ORFD = Path(__file__).resolve().parents[1] / "data" / "orfd"
 WIDTH, HEIGHT = 640, 360
+#: The estimator's default before #22: 240 px, the full decoder (256), run by ONNX Runtime with dynamic shapes.
+BEFORE = (240, None)
 
 
-def demo_like_model(folder: Path) -> Path:
+def estimator_file(folder: Path, image_size: int, decoder_width: int | None) -> Path:
+    """A randomly initialised estimator of the demo's architecture at `image_size` px, exported to ONNX."""
     import torch
     from transformers import SegformerConfig
 
     from egotrav.model.estimator import EstimatorConfig, TraversabilityEstimator
 
     torch.manual_seed(0)
-    config = EstimatorConfig(segformer=SegformerConfig(num_labels=150).to_dict(), image_size=240)
-    TraversabilityEstimator(config).eval().save_pretrained(folder / "model")
-    return run_export(folder / "model", folder / "model.onnx")
+    segformer = SegformerConfig(num_labels=150, decoder_hidden_size=decoder_width or 256).to_dict()
+    name = f"model_{image_size}x{decoder_width or 256}"
+    TraversabilityEstimator(EstimatorConfig(segformer=segformer, image_size=image_size)).eval().save_pretrained(
+        folder / name)
+    return run_export(folder / name, folder / f"{name}.onnx")
 
 
 def rgbd_walk(folder: Path, frames: int) -> Recording:
@@ -83,34 +90,32 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=60, help="RGB-D frames per map run.")
     parser.add_argument("--map-runs", type=int, default=3, help="Map runs each, pipelined and sequential.")
     args = parser.parse_args()
-    print(f"# {cpu_name()}, {platform.machine()}, Python {platform.python_version()}")
+    default = TrainConfig()
+    print(f"# {cpu_name()}, {os.cpu_count()} cores, {platform.machine()}, Python {platform.python_version()}")
     with tempfile.TemporaryDirectory() as scratch:
         scratch = Path(scratch)
-        model = demo_like_model(scratch)
-        frame = cv2.resize(cv2.imread(str(next((ORFD / "rgb").glob("*.png")))), (WIDTH, HEIGHT), interpolation=cv2.INTER_AREA)
-        rows = {f"{backend}, {kind}": TraversabilityRuntime(model, backend, "fp32", static_shapes=shapes)
-                for backend in ("onnxruntime", "openvino") for kind, shapes in (("dynamic", 0), ("static", 4))}
+        before = estimator_file(scratch, *BEFORE)
+        model = estimator_file(scratch, default.image_size, default.decoder_width)
+        shown = f"{default.image_size} px / {default.decoder_width or 256}"
+        frame = cv2.resize(cv2.imread(str(next((ORFD / "rgb").glob("*.png")))), (WIDTH, HEIGHT),
+                           interpolation=cv2.INTER_AREA)
+        rows = {f"{BEFORE[0]} px, onnxruntime dynamic (the default before #22)": TraversabilityRuntime(
+                    before, "onnxruntime", "fp32", static_shapes=0),
+                f"{BEFORE[0]} px, openvino static": TraversabilityRuntime(before, "openvino", "fp32")}
+        rows.update({f"default {shown}, {backend} static": TraversabilityRuntime(model, backend, "fp32")
+                     for backend in ("onnxruntime", "openvino")})
         began = time.perf_counter()
         auto = TraversabilityRuntime(model)
-        rows[f"auto ({auto.backend} {auto.precision}), static"] = auto
         auto_load = time.perf_counter() - began
-        times = {name: [] for name in rows}
-        for name, runtime in rows.items():  # warm-up: compiles the frame's size
-            runtime.predict(frame)
-        names = list(rows)
-        for round in range(args.rounds):  # each round starts one row later: no row always follows the same one
-            for name in names[round % len(names):] + names[:round % len(names)]:
-                runtime = rows[name]
-                began = time.perf_counter()
-                runtime.predict(frame)
-                times[name].append(1000 * (time.perf_counter() - began))
-        baseline = statistics.median(times["onnxruntime, dynamic"])
+        rows[f"default {shown}, auto ({auto.backend} {auto.precision})"] = auto
+        ms = interleaved_ms({name: functools.partial(runtime.predict, frame) for name, runtime in rows.items()},
+                            args.rounds)
+        baseline = ms[next(iter(rows))]
         print(f"\nEstimator, whole predict of a {WIDTH}x{HEIGHT} frame, medians of {args.rounds} interleaved rounds\n")
-        print("| runtime | ms | Hz | speed-up over ONNX Runtime dynamic |\n| --- | ---: | ---: | ---: |")
-        for name, values in times.items():
-            ms = statistics.median(values)
-            print(f"| {name} | {ms:.1f} | {1000 / ms:.1f} | {baseline / ms:.2f}x |")
-        print(f"\nauto's first load (measuring every candidate): {auto_load:.2f} s")
+        print("| runtime | ms | Hz | speed-up over the default before #22 |\n| --- | ---: | ---: | ---: |")
+        for name, value in ms.items():
+            print(f"| {name} | {value:.1f} | {1000 / value:.1f} | {baseline / value:.2f}x |")
+        print(f"\nauto's first load of the default (measuring every candidate): {auto_load:.2f} s")
         print(f"cold start to the first prediction, fresh interpreter, auto with its choice cached: "
               f"{cold_start(model):.2f} s", end="")
         model.with_name(f"{model.name}.auto.json").unlink()
@@ -125,14 +130,15 @@ def main() -> None:
                 runs[pipeline].append(run_map(recording, out, config.model_copy(update={"pipeline": pipeline}),
                                               model=model))
                 shutil.rmtree(out)
-        print(f"\nMap loop, {args.frames} frames of {WIDTH}x{HEIGHT} into a {config.size} m map of {config.resolution} m "
-              f"cells ({runs[True][0].semantic}), medians of {args.map_runs} runs each, interleaved\n")
+        print(f"\nMap loop, {args.frames} frames of {WIDTH}x{HEIGHT} into a {config.size} m map of "
+              f"{config.resolution} m cells, the default {shown} ({runs[True][0].semantic}), medians of "
+              f"{args.map_runs} runs each, interleaved\n")
         print("| loop | loop Hz | estimator Hz | map update ms |\n| --- | ---: | ---: | ---: |")
         for pipeline, summaries in runs.items():
             median = {key: statistics.median(getattr(s, key) for s in summaries)
                       for key in ("loop_hz", "estimator_hz", "integrate_ms_mean")}
-            print(f"| {'pipelined' if pipeline else 'sequential'} | {median['loop_hz']:.1f} | {median['estimator_hz']:.1f} | "
-                  f"{median['integrate_ms_mean']:.1f} |")
+            print(f"| {'pipelined' if pipeline else 'sequential'} | {median['loop_hz']:.1f} | "
+                  f"{median['estimator_hz']:.1f} | {median['integrate_ms_mean']:.1f} |")
 
 
 if __name__ == "__main__":
