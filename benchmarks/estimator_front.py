@@ -44,7 +44,7 @@ from estimator_latency import interleaved_ms
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "gopro_max_walk"
 HAND = DATA / "labels"
-SIZES, WIDTHS = (144, 180, 240, 360), (256, 128, 64)
+SIZES, WIDTHS = (144, 160, 180, 240, 360), (256, 128, 64)
 WALK = SyntheticWalk(duration=12.0, fps=9.0, width=640, height=360)
 TRAIN_UNTIL_S, TEST_FROM_S, KEYFRAME_EVERY = 8.0, 9.0, 3
 HEIGHT, WIDTH = 360, 640
