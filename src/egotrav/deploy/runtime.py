@@ -53,8 +53,14 @@ PRECISIONS = ("auto", "fp32", "bf16", "int8")
 #: size, a folder of mixed images a few; each compiled size holds its own buffers.
 STATIC_SHAPES = 4
 #: `auto`'s measurement: forward passes per candidate (the first a warm-up, the median of the rest counts),
-#: on a 16:9 frame at the training size (a 640x360 frame at 240 px runs at 240x427).
+#: on a 16:9 frame at the training size (a 640x360 frame at 240 px runs at 240x427), the candidates taking
+#: turns, so a change in the machine's speed during the measurement slows both alike, with a pause before
+#: each pass: ONNX Runtime's threads spin on after a run. Measured on the 2-core EPYC with the 160 px
+#: default: after a 0.05 s pause OpenVINO took 49-68 ms and lost to ONNX Runtime's 46-55 in 5 of 5 loads;
+#: after 0.15 s it took 35-45 ms and won in 5 of 5 (and 2 of 2 after 0.3 s), as in robot_loop.py, where
+#: measured one candidate after the other `auto` had once picked ONNX Runtime at 58 ms against 44.
 AUTO_PASSES = 6
+AUTO_PAUSE_S = 0.15
 AUTO_ASPECT = 16 / 9
 
 
@@ -411,16 +417,20 @@ class TraversabilityRuntime:
             self._select(path, *known)
             return
         pixels = np.zeros((1, 3, self.image_size, round(self.image_size * AUTO_ASPECT)), np.float32)
-        milliseconds, served = {}, {}
+        served, runs = {}, {}
         for candidate in candidates:
             self._select(path, *candidate)
-            times = []
-            for _ in range(AUTO_PASSES):
-                began = time.perf_counter()
-                self._infer(pixels)
-                times.append(1000 * (time.perf_counter() - began))
-            milliseconds[" ".join(candidate)] = round(statistics.median(times[1:]), 2)
+            self._infer(pixels)  # compiles the size and warms it up
             served[candidate] = self._compile, self._compiled, self._infer
+            runs[candidate] = self._compiled.get(pixels.shape, self._infer)  # this candidate's network itself
+        times: dict[tuple[str, str], list[float]] = {candidate: [] for candidate in candidates}
+        for _ in range(AUTO_PASSES - 1):
+            for candidate, run in runs.items():
+                time.sleep(AUTO_PAUSE_S)
+                began = time.perf_counter()
+                run(pixels)
+                times[candidate].append(1000 * (time.perf_counter() - began))
+        milliseconds = {" ".join(c): round(statistics.median(values), 2) for c, values in times.items()}
         best = min(candidates, key=lambda candidate: milliseconds[" ".join(candidate)])
         (self.backend, self.precision), (self._compile, self._compiled, self._infer) = best, served[best]
         cache.write(best, milliseconds)
