@@ -262,7 +262,8 @@ class TraversabilityRuntime:
     @staticmethod
     def _reader(path: Path) -> str:
         """The backend that reads the file for `auto`: OpenVINO where installed (it reads ONNX too), so a load
-        whose cached choice is OpenVINO never imports ONNX Runtime (0.1-0.2 s of a cold start here)."""
+        whose cached choice is OpenVINO never imports ONNX Runtime nor opens a session of it (0.19-0.24 s of a
+        cold start here: the import 0.06-0.07 s, the session 0.13-0.17 s)."""
         return "openvino" if path.suffix == ".xml" or importlib.util.find_spec("openvino") else "onnxruntime"
 
     @staticmethod
