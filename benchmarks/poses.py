@@ -40,7 +40,7 @@ from egotrav.config import PosesConfig
 from egotrav.io.recording import Recording
 from egotrav.io.trajectory import Trajectory, read_kitti, read_tum
 from egotrav.io.video import VideoFrames, write_video
-from egotrav.poses.pipeline import run_poses
+from egotrav.poses.pipeline import chunk_spans, run_poses
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 WALK = DATA / "gopro_max_walk" / "max-heromode.mp4"
@@ -189,7 +189,7 @@ def hour_estimate(report: dict, duration: float, chunk_seconds: float) -> dict:
     overlap = PosesConfig().chunk_overlap_seconds
     per_span_second = np.mean([c["seconds"] / max(c["span_s"][1] - c["span_s"][0], 1e-9) for c in chunks])
     chunk_time = per_span_second * chunk_seconds
-    count = math.ceil((3600 - overlap) / (chunk_seconds - overlap))
+    count = len(chunk_spans(np.array([0.0, 3600.0]), chunk_seconds, overlap))
     merge = max(report["seconds"] - selection - sum(c["seconds"] for c in chunks), 0.0) / len(chunks) * count
     return {f"{m} machine{'s' if m > 1 else ''}": round(selection / duration * 3600 + merge
                                                         + chunk_time * (1 + math.ceil((count - 1) / m)))

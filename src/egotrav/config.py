@@ -69,8 +69,8 @@ class PosesConfig(BaseModel):
     )
     mapper: Literal["auto", "incremental", "global"] = Field(
         "auto",
-        description="COLMAP's mapper. 'auto': incremental (retried with mapping_attempts seeds, then on "
-        "denser keyframes: retry_keyframe_factor), and the global one (GLOMAP) as well when no incremental "
+        description="COLMAP's mapper. 'auto': incremental (retried with mapping_attempts seeds, then, when too few "
+        "keyframes register, on denser keyframes: retry_keyframe_factor), and the global one (GLOMAP) as well when no incremental "
         "reconstruction is acceptable (it registers less than "
         "min_registered_fraction, or disagrees with the gravity vector or a level track beyond its check's "
         "limit), keeping the better. Measured "
@@ -81,8 +81,8 @@ class PosesConfig(BaseModel):
     retry_keyframe_factor: float = Field(
         2.0,
         ge=1,
-        description="A clip (or chunk) with no acceptable "
-        "incremental reconstruction is mapped once more on keyframes chosen at "
+        description="A clip (or chunk) whose incremental reconstructions all "
+        "register fewer than min_registered_fraction of its keyframes is mapped once more on keyframes chosen at "
         "this many times keyframes_per_second (up to every frame) before any "
         "other mapper is tried; poses.json's keyframe_retry says so. 1: no "
         "retry. Measured: KITTI 06 at 6 keyframes gave the incremental mapper no "

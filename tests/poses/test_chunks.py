@@ -17,8 +17,8 @@ from egotrav.poses.pipeline import chunk_spans, run_poses
 from egotrav.io.posed import PosedRecording
 from egotrav.io.poses_report import PosesReport
 
-#: Two chunks on the walk's 5 s bag (conftest.BAG_SECONDS): 0-4.5 s and 1-5 s.
-SMALL_CHUNKS = {"chunk_seconds": 4.5, "chunk_overlap_seconds": 3.5}
+#: Two chunks on the walk's 5 s bag (conftest.BAG_SECONDS): 0-4.4 s and 1-5 s.
+SMALL_CHUNKS = {"chunk_seconds": 4.4, "chunk_overlap_seconds": 3.4}
 
 
 def test_chunks_overlap_by_the_overlap_and_the_last_runs_to_the_end():
@@ -29,6 +29,14 @@ def test_chunks_overlap_by_the_overlap_and_the_last_runs_to_the_end():
     # Every frame's next 3.5 s (or what is left of the recording) lies whole inside one chunk.
     for t in times:
         assert any(start <= t and min(t + 3.5, times[-1]) <= end for start, end in spans)
+
+
+def test_a_short_tail_is_mapped_with_the_chunk_before_it():
+    # The 4x walk (42 s) in 20 s chunks: 2 s past the third chunk's end made a 12 s fourth chunk of its own.
+    walk = np.arange(0.0, 42.0 + 1e-9, 1 / 30)
+    assert chunk_spans(walk, 20.0, 10.0) == [(0.0, 20.0), (10.0, 30.0), (20.0, walk[-1])]
+    assert len(chunk_spans(walk[walk <= 22.0], 20.0, 10.0)) == 1  # 2 s past one chunk: still one
+    assert chunk_spans(walk[walk <= 25.0], 20.0, 10.0)[-1] == (10.0, 25.0)  # half a step past: a chunk of its own
 
 
 def test_a_frame_takes_the_first_chunk_that_holds_its_horizon():
@@ -111,7 +119,7 @@ def test_a_horizon_longer_than_the_overlap_is_refused(walk_poses):
     folders, _, _ = walk_poses
     posed = PosedRecording.open(poses=folders["chunked"])
     config = FootstepsConfig(height=posed.height, horizon=4.5)
-    with pytest.raises(InputError, match="overlapping by 3.5 s, shorter than the footsteps' horizon of 4.5 s"):
+    with pytest.raises(InputError, match="overlapping by 3.4 s, shorter than the footsteps' horizon of 4.5 s"):
         pose_chunks(posed, config)
 
 

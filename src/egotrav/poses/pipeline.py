@@ -141,13 +141,13 @@ def run_poses(
 
 def chunk_spans(times: np.ndarray, chunk_seconds: float, overlap_seconds: float) -> list[tuple[float, float]]:
     """The time spans of a recording's chunks: `chunk_seconds` long, each starting `chunk_seconds -
-    overlap_seconds` after the one before, the last one running to the end (longer than the overlap, at most
-    a chunk). A recording no longer than a chunk is one span."""
+    overlap_seconds` after the one before, the last one running to the end: at least the overlap plus half
+    a step and at most a chunk plus half a step, so that no short tail is mapped on its own (the 4x walk's
+    12 s last chunk of 20 s chunks, 2 s beyond the one before, failed every incremental mapping). A
+    recording up to half a step longer than a chunk is one span."""
     start, end = float(times[0]), float(times[-1])
-    if end - start <= chunk_seconds:
-        return [(start, end)]
     step = chunk_seconds - overlap_seconds
-    count = math.ceil((end - start - overlap_seconds) / step)
+    count = max(1, math.floor((end - start - overlap_seconds) / step + 0.5))
     return [(start + k * step, end if k == count - 1 else start + k * step + chunk_seconds) for k in range(count)]
 
 

@@ -146,10 +146,13 @@ def reconstruct(
     A reconstruction is acceptable when it registers `min_registered_fraction` of the keyframes and its
     `badness` (how far it disagrees with what else is known of the world's up: the recording's gravity, or a
     level track; in units of the allowed disagreement) is at most 1. Incremental mapping is seeded (a run
-    repeats exactly) and retried with the next seed while not acceptable. Then, given `denser` (which
-    chooses denser keyframes and returns their folder and names), the whole mapping runs once more on those
-    before any other mapper is tried: keyframes too far apart is the cheaper thing to rule out (KITTI 06's 6
-    keyframes give the incremental mapper no initial pair; its 11 frames map). `config.mapper`
+    repeats exactly) and retried with the next seed while not acceptable. Then, when no reconstruction
+    registered enough keyframes and given `denser` (which chooses denser keyframes and returns their folder
+    and names), the whole mapping runs once more on those before any other mapper is tried: keyframes too
+    far apart is the cheaper thing to rule out (KITTI 06's 6 keyframes give the incremental mapper no
+    initial pair; its 11 frames map). A reconstruction that registers enough but disagrees with the up is
+    not retried denser: on the 4x walk's last chunk that took 1580 s of incremental mapping for a
+    disagreement of 1.61 instead of 1.71, where the global mapper then gave 0.44 in 95 s. `config.mapper`
     "auto" then runs the global mapper (GLOMAP) and keeps the better reconstruction. The result says which
     mapper made it, why, and what the denser retry found. COLMAP's log goes to work/colmap.log.
     """
@@ -166,7 +169,7 @@ def reconstruct(
     with output_to(log), counting_log(log, progress):
         first = "global" if config.mapper == "global" else "incremental"  # "auto" starts incremental
         judge, tried = _mappings(images, names, work, config, (width, height), calibration, badness, progress, first)
-        if denser is not None and not any(judge.acceptable(r) for r in tried.values()):
+        if denser is not None and not any(judge.registers_enough(r) for r in tried.values()):
             before = _counts(tried, judge, len(names))
             images, names = denser()
             retry, mapped = f"{before}; retried on {len(names)} denser keyframes", work / "denser"
@@ -257,8 +260,11 @@ class _Judge:
         self._known.append((result, value))
         return value
 
+    def registers_enough(self, result: SfmResult | None) -> bool:
+        return result is not None and result.registered >= self.enough
+
     def acceptable(self, result: SfmResult | None) -> bool:
-        return result is not None and result.registered >= self.enough and self.badness(result) <= 1.0
+        return self.registers_enough(result) and self.badness(result) <= 1.0
 
     def key(self, result: SfmResult) -> tuple:
         return self.acceptable(result), result.registered, -self.badness(result)
