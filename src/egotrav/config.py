@@ -69,9 +69,9 @@ class PosesConfig(BaseModel):
     )
     mapper: Literal["auto", "incremental", "global"] = Field(
         "auto",
-        description="COLMAP's mapper. 'auto': incremental (retried with mapping_attempts seeds, then, when too few "
-        "keyframes register, on denser keyframes: retry_keyframe_factor), and the global one (GLOMAP) as well when no incremental "
-        "reconstruction is acceptable (it registers less than "
+        description="COLMAP's mapper. 'auto': incremental (retried with mapping_attempts seeds, then, when too "
+        "few keyframes register, on denser keyframes: retry_keyframe_factor), and the global one (GLOMAP) as "
+        "well when no incremental reconstruction is acceptable (it registers less than "
         "min_registered_fraction, or disagrees with the gravity vector or a level track beyond its check's "
         "limit), keeping the better. Measured "
         "here at default flags: both registered every keyframe of the GoPro walk, its re-encoded copy and "

@@ -264,7 +264,7 @@ class _Judge:
         return result is not None and result.registered >= self.enough
 
     def acceptable(self, result: SfmResult | None) -> bool:
-        return self.registers_enough(result) and self.badness(result) <= 1.0
+        return result is not None and self.registers_enough(result) and self.badness(result) <= 1.0
 
     def key(self, result: SfmResult) -> tuple:
         return self.acceptable(result), result.registered, -self.badness(result)
