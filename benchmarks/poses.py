@@ -11,14 +11,16 @@ nothing), and how its time grows with the number of keyframes.
 - Long walks (issue 20), each `egotrav poses` in a process of its own with chunks forced through a profile
   (`poses: {chunk_seconds: 20}` by default): the walk's 640x360 copy played forward and back 1x, 4x, 8x
   and 16x (--height 1.67), and the synthetic loop around a city block (egotrav.synthetic.CityBlockLoop,
-  --height its exact camera height). For each: keyframes, seconds, seconds per keyframe by phase, peak
+  --height its exact camera height; its lens given as the walk's camera.yaml unless --loop-lens
+  estimated, so that the row measures the mapping and not the lens estimate). For each: keyframes, seconds, seconds per keyframe by phase, peak
   memory, per-chunk trajectory and scale error against ground truth (the loop) or the path against n times
   the 1x path (the ping-pong clips), the merged trajectory's end-to-end drift, and the wall time an hour of
   walking would take on 1, 4 and 16 machines from the measured chunk times. Each row is also written to
   OUT/long/<row>.json as soon as it is done.
 
     .venv/bin/python benchmarks/poses.py [--out out/benchmarks/poses] [--skip-growth]
-    .venv/bin/python benchmarks/poses.py --long 1x,4x,8x,loop [--chunk-seconds 20] [--loop-minutes 10]
+    .venv/bin/python benchmarks/poses.py --long 1x,4x,8x,loop [--chunk-seconds 20] [--loop-minutes 10] \
+        [--loop-start 0] [--loop-lens given|estimated]
 """
 
 from __future__ import annotations
@@ -222,7 +224,8 @@ def pingpong_drift(merged: Trajectory, fps: float, frames: int) -> float:
     return float(np.linalg.norm(merged.positions[-1] - merged.positions[match]))
 
 
-def long_walks(rows: list[str], out: Path, chunk_seconds: float, loop_minutes: float, loop_start: float = 0.0) -> dict:
+def long_walks(rows: list[str], out: Path, chunk_seconds: float, loop_minutes: float, loop_start: float = 0.0,
+               loop_lens: str = "given") -> dict:
     """The issue-20 rows, each written to out/<row>.json when done."""
     out.mkdir(parents=True, exist_ok=True)
     profile = out / f"chunk{chunk_seconds:g}.yaml"
@@ -251,6 +254,8 @@ def long_walks(rows: list[str], out: Path, chunk_seconds: float, loop_minutes: f
             walk = CityBlockLoop(duration=60 * loop_minutes, start=loop_start)
             piece = f"loop_{loop_minutes:g}min" + (f"_from_{loop_start:g}s" if loop_start else "")
             folder = out / piece
+            lens = ["--calib", str(folder / "camera.yaml")] if loop_lens == "given" else []
+            piece += "_lens_estimated" if loop_lens == "estimated" else ""
             if not (folder / "walk.mp4").is_file():
                 started = time.perf_counter()
                 walk.write(folder, video=True)
@@ -258,7 +263,7 @@ def long_walks(rows: list[str], out: Path, chunk_seconds: float, loop_minutes: f
             else:
                 render = None
             row, report, merged = long_row(folder / "walk.mp4", out / f"{piece}_c{chunk_seconds:g}",
-                                           ["--height", f"{walk.camera_height}", "--profile", str(profile)],
+                                           ["--height", f"{walk.camera_height}", "--profile", str(profile), *lens],
                                            walk.duration, chunk_seconds)
             row["render_seconds_per_frame"] = None if render is None else round(render / len(walk.frame_times), 4)
             row["per_chunk_vs_truth"] = {}
@@ -307,12 +312,14 @@ def main() -> None:
     parser.add_argument("--loop-minutes", type=float, default=10.0, help="Length of the synthetic loop.")
     parser.add_argument("--loop-start", type=float, default=0.0, help="Seconds into the loop its piece starts "
                         "(70: the first corner comes 16 s in).")
+    parser.add_argument("--loop-lens", choices=["given", "estimated"], default="given",
+                        help="The loop's lens: its camera.yaml given with --calib, or estimated by COLMAP.")
     args = parser.parse_args()
     results = {"machine": f"{platform.machine()}, {os.cpu_count()} cores"}
     if args.quick or args.long:
         rows = ["1x", "4x"] if args.quick else [*PINGPONG, "loop"] if args.long == "all" else args.long.split(",")
         results["long walks"] = long_walks(rows, args.out / "long", args.chunk_seconds, args.loop_minutes,
-                                           args.loop_start)
+                                           args.loop_start, args.loop_lens)
         print(json.dumps(results, indent=2))
         return
     results["kitti06"] = kitti("kitti06", args.out / "kitti06")
