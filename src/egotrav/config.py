@@ -212,6 +212,21 @@ class PosesConfig(BaseModel):
         "blurred re-encoding, every third frame: the reconstruction or its ground was "
         "wrong).",
     )
+    height_windows: int = Field(
+        3,
+        ge=2,
+        description="The height_along_track check splits the keyframes into this many runs of consecutive ones.",
+    )
+    max_height_spread: float = Field(
+        0.15,
+        gt=0,
+        description="The height_along_track check: the camera's height above the ground under it, measured in "
+        "each run of keyframes (height_windows), its largest over its smallest less 1. The height does not change "
+        "along a walk, so a spread is the map's scale changing along the track, which one height scale hides. "
+        "Measured on the 640x360 walk with a scale drift put in (lengths and heights scaled from 1 at the start "
+        "to 1 + k at the end): 0.04 at k = 0, 0.10 at 0.1, 0.19 at 0.2, 0.27 at 0.3; 0.04-0.08 on its 20 s "
+        "chunks as mapped.",
+    )
     max_step_ratio: float = Field(
         6.0,
         gt=1,

@@ -8,8 +8,10 @@ from egotrav.errors import InputError
 from egotrav.geometry import fit_ground_plane, make_pose
 from egotrav.geometry import EARTH_RADIUS, gps_to_local
 from egotrav.io.imu import ImuSamples
+from egotrav.config import PosesConfig
 from egotrav.poses.scale import (
     camera_from_imu,
+    height_spread,
     scale_from_gps,
     scale_from_height,
     scale_from_imu,
@@ -44,6 +46,25 @@ def test_ground_plane_and_height_scale_are_exact(walk):
     assert scale_from_height(walk.camera_height, plane, cameras) == pytest.approx(
         walk.camera_height / (SCALE * np.median(heights)), rel=1e-9)
     assert scale_from_height(walk.camera_height, plane, cameras) == pytest.approx(1 / SCALE, rel=0.01)
+
+
+def test_the_height_along_the_track_sees_a_scale_that_changes_along_it(walk):
+    tilt = Rotation.from_rotvec([0.2, -0.5, 0.9]).as_matrix()
+    points, walked = sidewalk_points(2000), walk.trajectory().positions
+    limit, windows = PosesConfig().max_height_spread, PosesConfig().height_windows
+
+    def spread(cameras):
+        mapped = SCALE * cameras @ tilt.T
+        return height_spread(mapped, SCALE * points @ tilt.T, fit_ground_plane(SCALE * points @ tilt.T, mapped),
+                             windows)
+
+    assert spread(walked) < 0.03  # the 2 cm bob and the random ground points
+    along = (walked[:, 0] - walked[0, 0]) / np.ptp(walked[:, 0])
+    for drift, seen in ((0.1, False), (0.4, True)):  # the map's scale grows by `drift` from start to end
+        drifted = walked.copy()
+        drifted[:, 2] = SIDEWALK_TOP + (walked[:, 2] - SIDEWALK_TOP) * (1 + drift * along)
+        assert (spread(drifted) > limit) == seen
+    assert height_spread(walked, points[:10], fit_ground_plane(points, walked), windows) is None  # too few points
 
 
 def test_ground_plane_refuses_without_points():

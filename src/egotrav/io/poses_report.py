@@ -59,6 +59,7 @@ def evaluate_checks(measured: dict[str, float | None], config: PosesConfig) -> d
         "track_level": (lambda v: v <= config.max_track_slope_deg, f"<= {config.max_track_slope_deg} deg", " deg"),
         "ground_support": (lambda v: v >= config.min_ground_support, f">= {config.min_ground_support}", ""),
         "step_consistency": (lambda v: v <= config.max_step_ratio, f"<= {config.max_step_ratio}", ""),
+        "height_along_track": (lambda v: v <= config.max_height_spread, f"<= {config.max_height_spread}", ""),
         "camera_estimate": (
             lambda v: (
                 v <= config.max_focal_change or (measured.get("refinement_gain") or 0.0) >= config.min_refinement_gain

@@ -34,6 +34,7 @@ from egotrav.logs import Progress
 from egotrav.poses.keyframes import keyframe_rate, select_keyframes
 from egotrav.poses.scale import (
     camera_from_imu,
+    height_spread,
     rotation_residual_deg,
     scale_from_gps,
     scale_from_height,
@@ -172,7 +173,7 @@ def map_clip(
     write_tum(out / "trajectory.tum", metric.trajectory)
     write_orbslam3(out / "camera.yaml", Calibration(sfm.camera), fps=clip.fps)
     write_ply(out / "points.ply", metric.points, sfm.colors)
-    checks = evaluate_checks(_measured(clip, sfm, track, motion, gravity, plane, metric, keyframes), config)
+    checks = evaluate_checks(_measured(clip, sfm, track, motion, gravity, plane, metric, keyframes, config), config)
     report = {
         "recording": clip.recording.clock().model_dump(mode="json", exclude_defaults=True),
         **gravity,
@@ -322,7 +323,15 @@ def _footsteps_height(clip: Clip, metric: _Metric) -> float:
 
 
 def _measured(
-    clip: Clip, sfm, track: Trajectory, motion: Motion | None, gravity: dict, plane, metric: _Metric, keyframes: list
+    clip: Clip,
+    sfm,
+    track: Trajectory,
+    motion: Motion | None,
+    gravity: dict,
+    plane,
+    metric: _Metric,
+    keyframes: list,
+    config: PosesConfig,
 ) -> dict:
     """The numbers the self-checks judge (see evaluate_checks)."""
     values = list(metric.estimates.values())
@@ -336,6 +345,9 @@ def _measured(
         "track_level": track_slope_deg(track.positions, metric.heights),
         "ground_support": plane.inliers / max(1, int(sfm.ground_candidate.sum())),
         "step_consistency": _step_consistency(sfm.names, track.positions, keyframes),
+        "height_along_track": height_spread(
+            track.positions, sfm.points[sfm.ground_candidate], plane, config.height_windows
+        ),
         "camera_estimate": None if sfm.refinement is None else sfm.refinement.focal_change,
         "refinement_gain": None if sfm.refinement is None else sfm.refinement.error_gain,
         "imu_vs_video": None if motion is None else motion.rotation_residual_deg,

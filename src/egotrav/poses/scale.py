@@ -122,6 +122,51 @@ def rotation_residual_deg(vision: np.ndarray, inertial: np.ndarray, camera_from_
     return float(np.degrees(np.linalg.norm(vision - inertial @ camera_from_imu_rotation.T, axis=1).mean()))
 
 
+def height_spread(
+    cameras: np.ndarray,
+    points: np.ndarray,
+    plane: Plane,
+    windows: int,
+    band: float = 0.3,
+    reach: float = 2.0,
+    min_points: int = 20,
+) -> float | None:
+    """How much the camera's height above the ground under it varies along the track: the cameras split
+    into `windows` runs of consecutive keyframes, each run's median height above the local ground (the
+    median height of the ground `points` nearest, across the ground, to one of its cameras), and the largest
+    of those heights over the smallest, less 1. The height is the walker's (or the car's) and does not
+    change, so a spread says the reconstruction's scale does: a map that stretches along the track gives a
+    path of the wrong length whose one height scale every other check accepts. Ground points are those
+    within `band` camera heights of the plane and within `reach` camera heights of the track; a run with
+    fewer than `min_points` of them is left out. None when fewer than two runs are measured."""
+    heights = plane.height(cameras)
+    median = float(np.median(heights))
+    ground = points[np.abs(plane.height(points)) <= band * median]
+    if not len(ground):
+        return None
+    if len(ground) > 20000:  # a regular subsample: the medians need no more, and the distances stay small
+        ground = ground[:: len(ground) // 20000 + 1]
+
+    def across(x: np.ndarray) -> np.ndarray:  # positions in the ground plane
+        return x - np.outer(x @ plane.normal, plane.normal)
+
+    flat_cameras, nearest, distance = across(cameras), [], []
+    for block in np.array_split(across(ground), max(1, len(ground) // 2048)):
+        gaps = np.linalg.norm(block[:, None, :] - flat_cameras[None, :, :], axis=2)
+        nearest.append(gaps.argmin(axis=1))
+        distance.append(gaps.min(axis=1))
+    closest, near = np.concatenate(nearest), np.concatenate(distance) <= reach * median
+    ground_heights = plane.height(ground)
+    local = []
+    for run in np.array_split(np.arange(len(cameras)), windows):
+        mine = near & np.isin(closest, run)
+        if len(run) and mine.sum() >= min_points:
+            local.append(float(np.median(heights[run])) - float(np.median(ground_heights[mine])))
+    if len(local) < 2 or min(local) <= 0:
+        return None
+    return max(local) / min(local) - 1
+
+
 def scale_from_height(height: float, plane: Plane, cameras: np.ndarray) -> float:
     """Metres per unit: the known camera height over the cameras' median height above the plane."""
     return height / float(np.median(plane.height(cameras)))
