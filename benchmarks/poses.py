@@ -12,11 +12,12 @@ nothing), and how its time grows with the number of keyframes.
   (`poses: {chunk_seconds: 20}` by default): the walk's 640x360 copy played forward and back 1x, 4x, 8x
   and 16x (--height 1.67), and the synthetic loop around a city block (egotrav.synthetic.CityBlockLoop,
   --height its exact camera height; its lens given as the walk's camera.yaml unless --loop-lens
-  estimated, so that the row measures the mapping and not the lens estimate). For each: keyframes, seconds, seconds per keyframe by phase, peak
-  memory, per-chunk trajectory and scale error against ground truth (the loop) or the path against n times
-  the 1x path (the ping-pong clips), the merged trajectory's end-to-end drift, and the wall time an hour of
-  walking would take on 1, 4 and 16 machines from the measured chunk times. Each row is also written to
-  OUT/long/<row>.json as soon as it is done.
+  estimated, so that the row measures the mapping and not the lens estimate). For each: keyframes,
+  seconds, seconds per keyframe by phase, peak memory (of the largest process, and of all its processes
+  together), per-chunk trajectory and scale error against ground truth (the loop) or the path against n
+  times the 1x path (the ping-pong clips), the merged trajectory's end-to-end drift, and the wall time an
+  hour of walking would take on 1, 4 and 16 machines from the measured chunk times. Each row is also
+  written to OUT/long/<row>.json as soon as it is done.
 
     .venv/bin/python benchmarks/poses.py [--out out/benchmarks/poses] [--skip-growth]
     .venv/bin/python benchmarks/poses.py --long 1x,4x,8x,loop [--chunk-seconds 20] [--loop-minutes 10] \
@@ -32,6 +33,7 @@ import os
 import platform
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -152,25 +154,71 @@ def pingpong(images: list[np.ndarray], fps: float, passes: int, path: Path) -> P
     return path
 
 
-def poses_process(recording: Path, out: Path, flags: list[str]) -> tuple[dict, float, float, int]:
-    """`egotrav poses` in a process of its own: its report, wall seconds, peak resident memory (MB) and exit
-    status (2 when a check failed: the report is still written). A finished run's measurement (in
+def poses_process(recording: Path, out: Path, flags: list[str]) -> tuple[dict, float, float, int, float | None]:
+    """`egotrav poses` in a process of its own: its report, wall seconds, peak resident memory (MB) of its
+    largest process, exit status (2 when a check failed: the report is still written) and the peak of the
+    whole process tree's proportional set size (MB, sampled every 0.2 s: the command maps each chunk in a
+    child process, so the tree's sum is what the machine must hold). A finished run's measurement (in
     out/measured.json) is read back instead of being run again."""
     measured = out / "measured.json"
     if measured.is_file() and (out / "poses.json").is_file():
-        seconds, peak, code = json.loads(measured.read_text())
-        return json.loads((out / "poses.json").read_text()), seconds, peak, code
+        seconds, peak, code, *tree = json.loads(measured.read_text())
+        return json.loads((out / "poses.json").read_text()), seconds, peak, code, (tree or [None])[0]
     command = [sys.executable, "-m", "egotrav.cli", "poses", str(recording), "--out", str(out), *flags]
     started = time.perf_counter()
     with open(out.parent / f"{out.name}.log", "w") as log:
         process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)
+        tree = TreeMemory(process.pid)
         _, status, usage = os.wait4(process.pid, 0)
+        tree_peak = tree.stop()
     seconds = time.perf_counter() - started
     code = os.waitstatus_to_exitcode(status)
     if not (out / "poses.json").is_file():
         raise SystemExit(f"poses failed on {recording} (exit {code}): see {out.parent / (out.name + '.log')}")
-    measured.write_text(json.dumps([seconds, usage.ru_maxrss / 1024, code]))
-    return json.loads((out / "poses.json").read_text()), seconds, usage.ru_maxrss / 1024, code
+    measured.write_text(json.dumps([seconds, usage.ru_maxrss / 1024, code, tree_peak]))
+    return json.loads((out / "poses.json").read_text()), seconds, usage.ru_maxrss / 1024, code, tree_peak
+
+
+class TreeMemory:
+    """The peak over time of the summed proportional set size (shared pages split between their users) of a
+    process and all its descendants, sampled in a thread."""
+
+    def __init__(self, root: int, interval_s: float = 0.2):
+        self.root, self.peak, self._done = root, 0.0, threading.Event()
+        self._thread = threading.Thread(target=self._sample, args=(interval_s,), daemon=True)
+        self._thread.start()
+
+    def _sample(self, interval_s: float) -> None:
+        while not self._done.wait(interval_s):
+            self.peak = max(self.peak, sum(map(pss_mb, descendants(self.root) | {self.root})))
+
+    def stop(self) -> float:
+        self._done.set()
+        self._thread.join()
+        return round(self.peak)
+
+
+def descendants(root: int) -> set[int]:
+    parents = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        parents[int(stat.parent.name)] = int(fields[1])
+    found, frontier = set(), {root}
+    while frontier:
+        frontier = {pid for pid, parent in parents.items() if parent in frontier} - found
+        found |= frontier
+    return found
+
+
+def pss_mb(pid: int) -> float:
+    try:
+        lines = Path(f"/proc/{pid}/smaps_rollup").read_text().splitlines()
+    except OSError:  # gone, or a zombie
+        return 0.0
+    return next((int(line.split()[1]) / 1024 for line in lines if line.startswith("Pss:")), 0.0)
 
 
 def chunk_tracks(out: Path, report: dict) -> list[tuple[str, Trajectory]]:
@@ -200,7 +248,7 @@ def hour_estimate(report: dict, duration: float, chunk_seconds: float) -> dict:
 
 def long_row(recording: Path, out: Path, flags: list[str], duration: float,
              chunk_seconds: float) -> tuple[dict, dict, Trajectory]:
-    report, seconds, peak, code = poses_process(recording, out, flags)
+    report, seconds, peak, code, tree = poses_process(recording, out, flags)
     keyframes = report["total_keyframes"]
     merged = read_tum(out / "trajectory.tum")
     row = {"keyframes": keyframes, "registered": report["registered_keyframes"],
@@ -208,7 +256,7 @@ def long_row(recording: Path, out: Path, flags: list[str], duration: float,
            "seconds": round(seconds, 1), "seconds_per_keyframe": round(seconds / keyframes, 3),
            "seconds_per_keyframe_by_phase": {step: round(value / keyframes, 3)
                                              for step, value in report["seconds_by_step"].items()},
-           "peak_memory_mb": round(peak), "path_m": round(report["path_length_m"], 2), "exit_status": code,
+           "peak_memory_mb": round(peak), "peak_memory_all_processes_mb": tree, "path_m": round(report["path_length_m"], 2), "exit_status": code,
            "failed_checks": report["failed_checks"], "process_start_and_exit_s": round(seconds - report["seconds"], 1),
            "hour_of_walking_wall_s": hour_estimate(report, duration, chunk_seconds)}
     return row, report, merged

@@ -7,11 +7,17 @@ and self-checks (poses.json's `checks`) that say when the result should not be t
 
 from __future__ import annotations
 
+import ctypes
 import dataclasses
 import json
 import math
+import multiprocessing
 import shutil
+import signal
+import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -494,11 +500,33 @@ def _mapped_chunks(
 
     reports, first = [], 0
     if clip.camera is None:
-        reports.append(map_chunk(*job(0, clip)))
+        reports.append(_in_own_process(job(0, clip)))
         clip = dataclasses.replace(clip, camera=read_calibration(out / _chunk_folder(0) / "camera.yaml").camera)
         first = 1
     jobs = [job(index, clip) for index in range(first, len(spans))]
-    return reports + (_ray_chunks(jobs, ray_address) if backend == "ray" else [map_chunk(*job) for job in jobs])
+    return reports + (_ray_chunks(jobs, ray_address) if backend == "ray" else [_in_own_process(job) for job in jobs])
+
+
+def _in_own_process(job: ChunkJob) -> PosesReport:
+    """map_chunk in a process of its own, which exits after it: COLMAP's memory is not all given back within
+    a process (the walk's 5 s clip mapped 6 times in one process peaked at 302, then 384, 414, 427 and 505
+    MB; its 8x copy in 20 s chunks peaked at 707 MB against 544 for 4x), so a long recording's peak stays
+    one chunk's. The process dies with this one (a killed run leaves no chunk being written behind it)."""
+    context = multiprocessing.get_context("spawn")  # not fork: Ray, torch or COLMAP may hold threads here
+    with ProcessPoolExecutor(1, mp_context=context, initializer=_die_with_parent) as pool:
+        try:
+            return pool.submit(map_chunk, *job).result()
+        except BrokenProcessPool:
+            raise InputError(
+                f"the process mapping chunk {job[4]:03d} died (out of memory, or killed): "
+                "a shorter poses.chunk_seconds needs less"
+            ) from None
+
+
+def _die_with_parent() -> None:
+    """Linux: the kernel kills this process when its parent exits (prctl PR_SET_PDEATHSIG)."""
+    if sys.platform.startswith("linux"):
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)
 
 
 def _merged(tracks: list[Trajectory], chain: list, spans: list[tuple[float, float]], out: Path) -> Trajectory:
@@ -643,7 +671,7 @@ def _ray_chunks(jobs: list[ChunkJob], address: str | None) -> list[PosesReport]:
     if started_here:
         ray.init(address=address, include_dashboard=False, log_to_driver=False)
     try:
-        task = ray.remote(num_cpus=1)(map_chunk)
+        task = ray.remote(num_cpus=1, max_calls=1)(map_chunk)  # a fresh worker per chunk: see _in_own_process
         pending = [task.remote(*job) for job in jobs]
         reports = []
         for result in pending:
