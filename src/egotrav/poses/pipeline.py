@@ -500,26 +500,31 @@ def _mapped_chunks(
 
     reports, first = [], 0
     if clip.camera is None:
-        reports.append(_in_own_process(job(0, clip)))
+        reports.append(_in_own_process("chunk 000", map_chunk, *job(0, clip)))
         clip = dataclasses.replace(clip, camera=read_calibration(out / _chunk_folder(0) / "camera.yaml").camera)
         first = 1
     jobs = [job(index, clip) for index in range(first, len(spans))]
-    return reports + (_ray_chunks(jobs, ray_address) if backend == "ray" else [_in_own_process(job) for job in jobs])
+    return reports + (
+        _ray_chunks(jobs, ray_address)
+        if backend == "ray"
+        else [_in_own_process(f"chunk {job[4]:03d}", map_chunk, *job) for job in jobs]
+    )
 
 
-def _in_own_process(job: ChunkJob) -> PosesReport:
-    """map_chunk in a process of its own, which exits after it: COLMAP's memory is not all given back within
-    a process (the walk's 5 s clip mapped 6 times in one process peaked at 302, then 384, 414, 427 and 505
-    MB; its 8x copy in 20 s chunks peaked at 707 MB against 544 for 4x), so a long recording's peak stays
-    one chunk's. The process dies with this one (a killed run leaves no chunk being written behind it)."""
+def _in_own_process(what: str, function, *args):
+    """`function(*args)` in a process of its own, which exits after it: COLMAP's memory is not all given back
+    within a process (the walk's 5 s clip mapped 6 times in one process peaked at 302, then 384, 414, 427
+    and 505 MB; its 8x copy in 20 s chunks peaked at 707 MB against 544 for 4x), so a long recording's peak
+    stays one chunk's. The process dies with this one (a killed run leaves nothing being written behind it).
+    `what` names the work in the sentence said when the process dies."""
     context = multiprocessing.get_context("spawn")  # not fork: Ray, torch or COLMAP may hold threads here
     with ProcessPoolExecutor(1, mp_context=context, initializer=_die_with_parent) as pool:
         try:
-            return pool.submit(map_chunk, *job).result()
+            return pool.submit(function, *args).result()
         except BrokenProcessPool:
             raise InputError(
-                f"the process mapping chunk {job[4]:03d} died (out of memory, or killed): "
-                "a shorter poses.chunk_seconds needs less"
+                f"the process mapping {what} died (out of memory, or killed): a shorter poses.chunk_seconds "
+                "needs less memory"
             ) from None
 
 
