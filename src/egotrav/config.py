@@ -256,13 +256,19 @@ class PosesConfig(BaseModel):
         "which the imu_vs_video check fails (wrong axes or clock).",
     )
     chunk_seconds: float = Field(
-        120.0,
+        60.0,
         gt=0,
         description="A recording longer than this is mapped in chunks of "
         "this many seconds, each on its own (its own COLMAP database, scale and checks, "
         "in chunks/NNN/), chained into one trajectory by a similarity fitted on their "
         "shared keyframes; memory and time per keyframe then stay those of a chunk. "
-        "Provisional: not yet chosen by measurement on long walks.",
+        "Measured (2-core EPYC, the 640x360 walk played forward and back): 60 s chunks mapped "
+        "the 16x copy (168 s, 840 keyframes) at 1.44 s per keyframe, 659 MB in the largest "
+        "process and 740 MB in all; 20 s chunks the 8x copy at 1.88 s (each keyframe mapped "
+        "1.7 times). Longer chunks map fewer keyframes twice but cost more per keyframe "
+        "(incremental mapping 0.37 s per keyframe of a 100-keyframe chunk, 0.50 of a "
+        "300-340 one): on that line 120 s chunks (not measured) would be about as fast, with "
+        "twice the memory and half the chunks to spread over machines.",
     )
     chunk_overlap_seconds: float = Field(
         10.0,
