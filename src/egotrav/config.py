@@ -223,9 +223,9 @@ class PosesConfig(BaseModel):
         description="The height_along_track check: the camera's height above the ground under it, measured in "
         "each run of keyframes (height_windows), its largest over its smallest less 1. The height does not change "
         "along a walk, so a spread is the map's scale changing along the track, which one height scale hides. "
-        "Measured on the 640x360 walk with a scale drift put in (lengths and heights scaled from 1 at the start "
-        "to 1 + k at the end): 0.04 at k = 0, 0.10 at 0.1, 0.19 at 0.2, 0.27 at 0.3; 0.04-0.08 on its 20 s "
-        "chunks as mapped.",
+        "Measured: 0.007-0.014 on the 640x360 walk's 60 s chunks as mapped; on the synthetic walk with the "
+        "map's scale growing by k from start to end, 0.004 at k = 0, 0.07 at 0.1, 0.14 at 0.2, 0.21 at 0.3 "
+        "and 0.27 at 0.4 (the runs' medians sit at a sixth, a half and five sixths of the track).",
     )
     max_step_ratio: float = Field(
         6.0,
