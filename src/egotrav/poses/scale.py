@@ -135,8 +135,9 @@ def height_spread(
     into `windows` runs of consecutive keyframes, each run's median height above the local ground (the
     median height of the ground `points` nearest, across the ground, to one of its cameras), and the largest
     of those heights over the smallest, less 1. The height is the walker's (or the car's) and does not
-    change, so a spread says the reconstruction's scale does: a map that stretches along the track gives a
-    path of the wrong length whose one height scale every other check accepts. Ground points are those
+    change, so a spread says the reconstruction's scale does: a map whose scale changes along the track
+    gives a path of the wrong length that its one height scale, and every other check, let through (a
+    stretch along the track alone, heights kept, does not show here). Ground points are those
     within `band` camera heights of the plane and within `reach` camera heights of the track; a run with
     fewer than `min_points` of them is left out. None when fewer than two runs are measured."""
     heights = plane.height(cameras)
