@@ -101,6 +101,8 @@ class Progress:
             now = time.monotonic()
             if now - self._last_line >= self.interval_s:
                 with self._lock:
+                    if self._closed.is_set():  # closed while this waited for the lock: the stream is gone
+                        return
                     count = f" {self._done}/{self._total}" if self._total else (f" {self._done}" if self._done else "")
                     self._stream.write(f"egotrav {self.stage}: {self._label}{count} ({now - self._started:.0f} s)\n")
                 self._last_line = now
@@ -115,7 +117,7 @@ class Progress:
         with self._lock:
             self._close_phase()
             self._label = self.stage
-        self._closed.set()
+            self._closed.set()  # the heartbeat writes only under the lock, and not once this is set
         if self._bar is not None:
             self._bar.stop()
         self._stream.close()

@@ -88,8 +88,10 @@ def test_a_poses_folder_says_how_it_was_made(kitti_poses, kitti_dir):
     assert saved["recording"] == {"path": str((kitti_dir / "image_0").resolve()),
                                   "times": str((kitti_dir / "times.txt").resolve())}
     assert "acceptable" in saved["mapper_reason"]
+    # No gravity, one scale, a given camera; and 11 keyframes over 1 s: the ground under the first ones is never
+    # in view (the runs of keyframes had 0, 11 and 230 ground points near them, 20 needed in two).
     assert {name for name, check in saved["checks"].items() if check["passed"] is None} == {
-        "gravity_spread", "scale_sources", "camera_estimate", "imu_vs_video"}  # no gravity, one scale, given camera
+        "gravity_spread", "scale_sources", "camera_estimate", "imu_vs_video", "height_along_track"}
     assert saved["gravity_source"].startswith("the camera track")
     assert read_calibration(out / "camera.yaml").camera.fx == pytest.approx(707.0912)
     assert (out / "points.ply").read_text().startswith("ply\nformat ascii 1.0\nelement vertex")
