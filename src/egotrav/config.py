@@ -223,7 +223,8 @@ class PosesConfig(BaseModel):
         description="The height_along_track check: the camera's height above the ground under it, measured in "
         "each run of keyframes (height_windows), its largest over its smallest less 1. The height does not change "
         "along a walk, so a spread is the map's scale changing along the track, which one height scale hides. "
-        "Measured: 0.007-0.014 on the 640x360 walk's 60 s chunks as mapped; on the synthetic walk with the "
+        "Measured: 0.003-0.014 on the 640x360 walk's 60 s chunks as mapped, 0.011-0.039 on 20 s ones; on the "
+        "synthetic walk with the "
         "map's scale growing by k from start to end, 0.004 at k = 0, 0.07 at 0.1, 0.14 at 0.2, 0.21 at 0.3 "
         "and 0.27 at 0.4 (the runs' medians sit at a sixth, a half and five sixths of the track).",
     )
