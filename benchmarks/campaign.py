@@ -20,12 +20,10 @@ import os
 import platform
 import resource
 import tempfile
-import threading
 import time
 from pathlib import Path
 
 import cv2
-import psutil
 import yaml
 
 from egotrav.camera import CameraModel
@@ -36,6 +34,7 @@ from egotrav.errors import InputError
 from egotrav.io.calibration import Calibration, write_orbslam3
 from egotrav.io.video import VideoFrames, write_video
 from egotrav.synthetic import SyntheticWalk
+from memory import PeakMemory
 
 VIDEO = Path(__file__).resolve().parents[1] / "data" / "gopro_max_walk" / "max-heromode.mp4"
 HEIGHT = 1.67  # the walk's camera height, as the poses measure it
@@ -80,32 +79,6 @@ def make_recordings(work: Path, quick: bool, count: int = 10) -> Path:
     plan = work / "plan.yaml"
     plan.write_text(yaml.safe_dump({"recordings": mixed[:count]}))
     return plan
-
-
-class PeakMemory:
-    """The largest resident memory of this process and all its descendants (Ray's workers too), sampled."""
-
-    def __init__(self, every_s: float = 0.5):
-        self.peak, self._stop, self.every_s = 0, threading.Event(), every_s
-
-    def __enter__(self):
-        def sample():
-            me = psutil.Process()
-            while not self._stop.wait(self.every_s):
-                total = 0
-                for process in [me, *me.children(recursive=True)]:
-                    try:
-                        total += process.memory_info().rss
-                    except psutil.Error:
-                        pass
-                self.peak = max(self.peak, total)
-        self._thread = threading.Thread(target=sample, daemon=True)
-        self._thread.start()
-        return self
-
-    def __exit__(self, *exc):
-        self._stop.set()
-        self._thread.join()
 
 
 def stages_alone(plan: Path, out: Path) -> float:

@@ -33,7 +33,6 @@ import os
 import platform
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -45,6 +44,7 @@ from egotrav.io.recording import Recording
 from egotrav.io.trajectory import Trajectory, read_kitti, read_tum
 from egotrav.io.video import VideoFrames, write_video
 from egotrav.poses.pipeline import chunk_spans, run_poses
+from memory import PeakMemory
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 WALK = DATA / "gopro_max_walk" / "max-heromode.mp4"
@@ -168,57 +168,15 @@ def poses_process(recording: Path, out: Path, flags: list[str]) -> tuple[dict, f
     started = time.perf_counter()
     with open(out.parent / f"{out.name}.log", "w") as log:
         process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)
-        tree = TreeMemory(process.pid)
-        _, status, usage = os.wait4(process.pid, 0)
-        tree_peak = tree.stop()
+        with PeakMemory(process.pid, every_s=0.2, pss=True) as tree:
+            _, status, usage = os.wait4(process.pid, 0)
+    tree_peak = round(tree.peak / 2**20)
     seconds = time.perf_counter() - started
     code = os.waitstatus_to_exitcode(status)
     if not (out / "poses.json").is_file():
         raise SystemExit(f"poses failed on {recording} (exit {code}): see {out.parent / (out.name + '.log')}")
     measured.write_text(json.dumps([seconds, usage.ru_maxrss / 1024, code, tree_peak]))
     return json.loads((out / "poses.json").read_text()), seconds, usage.ru_maxrss / 1024, code, tree_peak
-
-
-class TreeMemory:
-    """The peak over time of the summed proportional set size (shared pages split between their users) of a
-    process and all its descendants, sampled in a thread."""
-
-    def __init__(self, root: int, interval_s: float = 0.2):
-        self.root, self.peak, self._done = root, 0.0, threading.Event()
-        self._thread = threading.Thread(target=self._sample, args=(interval_s,), daemon=True)
-        self._thread.start()
-
-    def _sample(self, interval_s: float) -> None:
-        while not self._done.wait(interval_s):
-            self.peak = max(self.peak, sum(map(pss_mb, descendants(self.root) | {self.root})))
-
-    def stop(self) -> float:
-        self._done.set()
-        self._thread.join()
-        return round(self.peak)
-
-
-def descendants(root: int) -> set[int]:
-    parents = {}
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        parents[int(stat.parent.name)] = int(fields[1])
-    found, frontier = set(), {root}
-    while frontier:
-        frontier = {pid for pid, parent in parents.items() if parent in frontier} - found
-        found |= frontier
-    return found
-
-
-def pss_mb(pid: int) -> float:
-    try:
-        lines = Path(f"/proc/{pid}/smaps_rollup").read_text().splitlines()
-    except OSError:  # gone, or a zombie
-        return 0.0
-    return next((int(line.split()[1]) / 1024 for line in lines if line.startswith("Pss:")), 0.0)
 
 
 def chunk_tracks(out: Path, report: dict) -> list[tuple[str, Trajectory]]:
