@@ -142,11 +142,14 @@ def height_spread(
     fewer than `min_points` of them is left out. None when fewer than two runs are measured."""
     heights = plane.height(cameras)
     median = float(np.median(heights))
-    ground = points[np.abs(plane.height(points)) <= band * median]
+    point_heights = plane.height(points)
+    low = np.abs(point_heights) <= band * median
+    ground, ground_heights = points[low], point_heights[low]
     if not len(ground):
         return None
     if len(ground) > 20000:  # a regular subsample: the medians need no more, and the distances stay small
-        ground = ground[:: len(ground) // 20000 + 1]
+        every = len(ground) // 20000 + 1
+        ground, ground_heights = ground[::every], ground_heights[::every]
 
     def across(x: np.ndarray) -> np.ndarray:  # positions in the ground plane
         return x - np.outer(x @ plane.normal, plane.normal)
@@ -157,7 +160,6 @@ def height_spread(
         nearest.append(gaps.argmin(axis=1))
         distance.append(gaps.min(axis=1))
     closest, near = np.concatenate(nearest), np.concatenate(distance) <= reach * median
-    ground_heights = plane.height(ground)
     local = []
     for run in np.array_split(np.arange(len(cameras)), windows):
         mine = near & np.isin(closest, run)
