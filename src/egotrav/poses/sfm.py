@@ -18,6 +18,7 @@ import sqlite3
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeGuard
 
 import cv2  # noqa: F401  OpenCV's image libraries must load before pycolmap's: the other order crashes PNG writes
 import numpy as np
@@ -260,11 +261,11 @@ class _Judge:
         self._known.append((result, value))
         return value
 
-    def registers_enough(self, result: SfmResult | None) -> bool:
+    def registers_enough(self, result: SfmResult | None) -> TypeGuard[SfmResult]:
         return result is not None and result.registered >= self.enough
 
     def acceptable(self, result: SfmResult | None) -> bool:
-        return result is not None and self.registers_enough(result) and self.badness(result) <= 1.0
+        return self.registers_enough(result) and self.badness(result) <= 1.0
 
     def key(self, result: SfmResult) -> tuple:
         return self.acceptable(result), result.registered, -self.badness(result)
