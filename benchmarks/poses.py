@@ -21,7 +21,7 @@ nothing), and how its time grows with the number of keyframes.
 
     .venv/bin/python benchmarks/poses.py [--out out/benchmarks/poses] [--skip-growth]
     .venv/bin/python benchmarks/poses.py --long 1x,4x,8x,loop [--chunk-seconds 20] [--loop-minutes 10] \
-        [--loop-start 0] [--loop-lens given|estimated]
+        [--overlap-seconds 10] [--loop-start 0] [--loop-lens given|estimated]
 """
 
 from __future__ import annotations
@@ -185,7 +185,7 @@ def chunk_tracks(out: Path, report: dict) -> list[tuple[str, Trajectory]]:
     return [(folder, read_tum(out / folder / "trajectory.tum")) for folder in folders]
 
 
-def hour_estimate(report: dict, duration: float, chunk_seconds: float) -> dict:
+def hour_estimate(report: dict, duration: float, chunk_seconds: float, overlap: float) -> dict:
     """Wall seconds an hour of walking would take on 1, 4 and 16 machines, from this run's own times (in
     run_poses, without the process's start): keyframe selection runs once over the whole recording (its
     measured seconds per second of video), chunk 0 alone (it estimates the camera the others hold fixed),
@@ -194,7 +194,6 @@ def hour_estimate(report: dict, duration: float, chunk_seconds: float) -> dict:
     chunk's, in chunks of `chunk_seconds`."""
     selection = report["seconds_by_step"].get("keyframes", 0.0)
     chunks = report.get("chunks") or [{"span_s": [0.0, duration], "seconds": report["seconds"] - selection}]
-    overlap = PosesConfig().chunk_overlap_seconds
     per_span_second = np.mean([c["seconds"] / max(c["span_s"][1] - c["span_s"][0], 1e-9) for c in chunks])
     chunk_time = per_span_second * chunk_seconds
     count = len(chunk_spans(np.array([0.0, 3600.0]), chunk_seconds, overlap))
@@ -205,7 +204,7 @@ def hour_estimate(report: dict, duration: float, chunk_seconds: float) -> dict:
 
 
 def long_row(recording: Path, out: Path, flags: list[str], duration: float,
-             chunk_seconds: float) -> tuple[dict, dict, Trajectory]:
+             chunk_seconds: float, overlap: float) -> tuple[dict, dict, Trajectory]:
     report, seconds, peak, code, tree = poses_process(recording, out, flags)
     keyframes = report["total_keyframes"]
     merged = read_tum(out / "trajectory.tum")
@@ -216,7 +215,11 @@ def long_row(recording: Path, out: Path, flags: list[str], duration: float,
                                              for step, value in report["seconds_by_step"].items()},
            "peak_memory_mb": round(peak), "peak_memory_all_processes_mb": tree, "path_m": round(report["path_length_m"], 2), "exit_status": code,
            "failed_checks": report["failed_checks"], "process_start_and_exit_s": round(seconds - report["seconds"], 1),
-           "hour_of_walking_wall_s": hour_estimate(report, duration, chunk_seconds)}
+           "hour_of_walking_wall_s": hour_estimate(report, duration, chunk_seconds, overlap)}
+    if report.get("junctions"):
+        row["worst_junction_residual_pct"] = round(100 * max(j["residual_fraction"] for j in report["junctions"]), 3)
+        row["worst_junction_scale_ratio_off_pct"] = round(100 * max(abs(j["scale_ratio"] - 1)
+                                                                    for j in report["junctions"]), 2)
     return row, report, merged
 
 
@@ -231,11 +234,14 @@ def pingpong_drift(merged: Trajectory, fps: float, frames: int) -> float:
 
 
 def long_walks(rows: list[str], out: Path, chunk_seconds: float, loop_minutes: float, loop_start: float = 0.0,
-               loop_lens: str = "given") -> dict:
+               loop_lens: str = "given", overlap: float | None = None) -> dict:
     """The issue-20 rows, each written to out/<row>.json when done."""
     out.mkdir(parents=True, exist_ok=True)
-    profile = out / f"chunk{chunk_seconds:g}.yaml"
-    profile.write_text(f"name: chunk{chunk_seconds:g}\nposes:\n  chunk_seconds: {chunk_seconds}\n")
+    overlap = PosesConfig().chunk_overlap_seconds if overlap is None else overlap
+    tag = f"c{chunk_seconds:g}o{overlap:g}"
+    profile = out / f"chunk{tag}.yaml"
+    profile.write_text(f"name: chunk{tag}\nposes:\n  chunk_seconds: {chunk_seconds}\n"
+                       f"  chunk_overlap_seconds: {overlap}\n")
     results, images = {}, None
     for name in rows:
         target = out / f"{name}.json"
@@ -244,9 +250,9 @@ def long_walks(rows: list[str], out: Path, chunk_seconds: float, loop_minutes: f
                 images, fps = walk_frames()
             passes = PINGPONG[name]
             clip = pingpong(images, fps, passes, out / "clips" / f"walk_640x360_{name}.mp4")
-            row, _, merged = long_row(clip, out / f"{name}_c{chunk_seconds:g}",
+            row, _, merged = long_row(clip, out / f"{name}_{tag}",
                                       ["--height", "1.67", "--profile", str(profile)], passes * len(images) / fps,
-                                      chunk_seconds)
+                                      chunk_seconds, overlap)
             saved = out / "1x.json"
             one = results.get("1x") or (json.loads(saved.read_text()) if saved.is_file() else None)
             if one is not None:
@@ -268,13 +274,13 @@ def long_walks(rows: list[str], out: Path, chunk_seconds: float, loop_minutes: f
                 render = time.perf_counter() - started
             else:
                 render = None
-            row, report, merged = long_row(folder / "walk.mp4", out / f"{piece}_c{chunk_seconds:g}",
+            row, report, merged = long_row(folder / "walk.mp4", out / f"{piece}_{tag}",
                                            ["--height", f"{walk.camera_height}", "--profile", str(profile), *lens],
-                                           walk.duration, chunk_seconds)
+                                           walk.duration, chunk_seconds, overlap)
             row["render_seconds_per_frame"] = None if render is None else round(render / len(walk.frame_times), 4)
             row["per_chunk_vs_truth"] = {}
             # The video's clock starts at 0, the walk's at its start.
-            for folder_name, track in chunk_tracks(out / f"{piece}_c{chunk_seconds:g}", report):
+            for folder_name, track in chunk_tracks(out / f"{piece}_{tag}", report):
                 truth = Trajectory(track.timestamps, walk.poses(track.timestamps + walk.start))
                 row["per_chunk_vs_truth"][folder_name] = ate_and_scale(track, truth)
             errors = [v["ate_pct_of_path"] for v in row["per_chunk_vs_truth"].values()]
@@ -315,6 +321,8 @@ def main() -> None:
                         "(the others are then skipped); 'all' for every one.")
     parser.add_argument("--quick", action="store_true", help="Only the long-walk rows 1x and 4x.")
     parser.add_argument("--chunk-seconds", type=float, default=20.0, help="poses.chunk_seconds forced by a profile.")
+    parser.add_argument("--overlap-seconds", type=float, help="poses.chunk_overlap_seconds forced by the "
+                        "profile (default: the config's).")
     parser.add_argument("--loop-minutes", type=float, default=10.0, help="Length of the synthetic loop.")
     parser.add_argument("--loop-start", type=float, default=0.0, help="Seconds into the loop its piece starts "
                         "(70: the first corner comes 16 s in).")
@@ -325,7 +333,7 @@ def main() -> None:
     if args.quick or args.long:
         rows = ["1x", "4x"] if args.quick else [*PINGPONG, "loop"] if args.long == "all" else args.long.split(",")
         results["long walks"] = long_walks(rows, args.out / "long", args.chunk_seconds, args.loop_minutes,
-                                           args.loop_start, args.loop_lens)
+                                           args.loop_start, args.loop_lens, args.overlap_seconds)
         print(json.dumps(results, indent=2))
         return
     results["kitti06"] = kitti("kitti06", args.out / "kitti06")
