@@ -10,7 +10,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "src" / "egotrav"
 #: Stages of one rank stand side by side and import neither each other (train and deploy both build on
 #: model; poses and annotate are not side by side: annotate reads what poses writes).
 STAGES = {
-    "egotrav": 0, "errors": 0, "files": 0, "results": 0, "weights": 0, "config": 0, "logs": 0, "geometry": 0, "camera": 0, "page": 0, "viz": 0,
+    "egotrav": 0, "errors": 0, "files": 0, "results": 0, "weights": 0, "config": 0, "logs": 0, "geometry": 0, "camera": 0, "page": 0, "viz": 0, "processes": 0,
     "io": 1, "synthetic": 2, "telemetry": 2, "poses": 3, "annotate": 4, "campaign": 5, "model": 5, "review": 5, "train": 6, "deploy": 6,
     "evaluate": 7, "experiments": 8, "demo": 9, "reference": 9, "cli_options": 10, "cli_shared": 10, "cli_robot": 11,
     "cli_evaluate": 11, "cli": 12,

@@ -170,6 +170,19 @@ def test_a_kill_at_any_stage_then_the_same_command_loses_and_duplicates_no_sampl
     assert entries["walk"]["status"] == "labelled" and entries["broken"]["status"] == "left out"
 
 
+def test_a_recording_whose_poses_process_dies_is_left_out_and_the_others_go_on(walk, tmp_path):
+    """Each recording's poses run in a process of its own (COLMAP's memory then goes back after each); one
+    that dies is that recording's failure, tried again by the next run, not the campaign's."""
+    (tmp_path / "broken.mp4").write_bytes(b"\x00\x01 not a video" * 100)
+    plan = write_plan(tmp_path / "plan.yaml", [walk_entry(walk, "walk"), {"path": "broken.mp4"}])
+    died = campaign(plan, tmp_path / "out", "walk:poses:process")
+    assert died.returncode == 1 and "Traceback" not in died.stderr, died.stderr
+    walk_poses = record(tmp_path / "out")["walk"]["stages"]["poses"]
+    assert walk_poses["error"] == "the process making walk's poses died (out of memory, or killed)"
+    assert not walk_poses["finished"]  # so the same command tries it again
+    assert "not a readable video" in record(tmp_path / "out")["broken"]["reason"]
+
+
 def test_ray_gives_the_same_bytes_and_a_failed_check_is_left_out_until_accepted(finished, walk, tmp_path):
     """On Ray, the walk, and the walk in two chunks (Ray tasks of the poses task) under a profile whose
     reprojection limit no reconstruction meets; then, accepted, the latter is labelled, its poses kept."""

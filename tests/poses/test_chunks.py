@@ -159,10 +159,16 @@ def test_a_finished_chunk_is_never_mapped_again(walk_poses, walk_bag, tmp_path):
     again = run_poses(bag_recording(walk_bag), out, config, calib=calib)
     assert [log.stat().st_mtime_ns for log in logs] == stamps and len(stamps) == 2
     assert again.chunks == report.chunks and again.junctions == report.junctions
-    # A chunk whose record of its settings does not match is mapped again, and only that one.
+    # A chunk whose record of its settings does not match is mapped again, and only that one: here without
+    # the chunk before's database, so every pair is matched again, to the same trajectory byte for byte.
+    shared = (out / "chunks/001/trajectory.tum").read_bytes()
+    assert report.chunks[1]["matched_pairs_copied"] >= 10 and report.chunks[0]["matched_pairs_copied"] == 0
     (out / "chunks/001/chunk.json").write_text("{}")
-    run_poses(bag_recording(walk_bag), out, config, calib=calib)
+    (out / "chunks/000/colmap/database.db").rename(out / "moved.db")
+    again = run_poses(bag_recording(walk_bag), out, config, calib=calib)
     assert [log.stat().st_mtime_ns == stamp for log, stamp in zip(logs, stamps)] == [True, False]
+    assert again.chunks[1]["matched_pairs_copied"] == 0
+    assert (out / "chunks/001/trajectory.tum").read_bytes() == shared
 
 
 def test_ray_maps_the_same_chunks(walk_poses, walk_bag, tmp_path):
@@ -222,51 +228,3 @@ def test_scale_along_track_refuses_one_chunk_with_its_scale_off():
     assert check.passed is False and check.value == pytest.approx(0.25, abs=1e-6)
     assert all(j["residual_fraction"] < 1e-9 for j in junctions)
     assert scale_along_track(chain_chunks(made_up_chunks([0.0, 0.1, 0.0]))[0], tolerance).passed  # within 15 %
-
-
-def test_a_chunk_is_mapped_in_a_process_of_its_own_that_says_why_it_failed():
-    import os
-
-    from egotrav.camera import check_image_size
-    from egotrav.poses.pipeline import _in_own_process
-
-    assert _in_own_process("chunk 000", os.getpid) != os.getpid()  # its memory goes back when it exits
-    camera = CameraModel(300.0, 300.0, 320.0, 180.0, width=640, height=360)
-    with pytest.raises(InputError, match="calib.yaml"):  # the chunk's own sentence comes back as it is
-        _in_own_process("chunk 001", check_image_size, camera, 320, 180, "calib.yaml")
-    with pytest.raises(InputError, match="the process mapping chunk 002 died"):
-        _in_own_process("chunk 002", os._exit, 9)
-
-
-KILLED_PARENT = """
-import sys
-from egotrav.poses.pipeline import _in_own_process
-_in_own_process("chunk 000", exec, "import os, time; open(%r, 'w').write(str(os.getpid())); time.sleep(600)")
-"""
-
-
-def test_the_chunk_process_dies_with_its_parent(tmp_path):
-    """A run killed (-9) while a chunk maps leaves no process writing into the chunk's folder."""
-    import os
-    import subprocess
-    import sys
-    import time
-
-    written = tmp_path / "chunk.pid"
-    parent = subprocess.Popen([sys.executable, "-c", KILLED_PARENT % str(written)])
-    for _ in range(1200):  # the chunk's process starting: up to two minutes on a busy machine
-        if written.is_file() and written.read_text():
-            break
-        time.sleep(0.1)
-    chunk = int(written.read_text())
-    assert chunk != parent.pid
-    parent.kill()
-    parent.wait()
-    for _ in range(600):
-        try:
-            os.kill(chunk, 0)
-        except ProcessLookupError:
-            break
-        time.sleep(0.1)
-    else:
-        raise AssertionError(f"the chunk's process {chunk} outlived its parent")

@@ -30,6 +30,7 @@ from egotrav.campaign.report import Book, CampaignReport
 from egotrav.config import load_profile
 from egotrav.errors import Failed, InputError
 from egotrav.io.lock import claimed
+from egotrav.processes import in_own_process
 
 BACKENDS = ("local", "ray")
 #: The plan keys that change a recording's poses (with the profile's poses section); the others change its labels.
@@ -47,7 +48,8 @@ POSES_KEYS = (
     "mapper",
 )
 #: Tests set this to NAME:STAGE (killed when the stage returns, before it is recorded) or NAME:STAGE:recorded
-#: (killed right after it is recorded), to check that a kill -9 there loses and duplicates nothing.
+#: (killed right after it is recorded), to check that a kill -9 there loses and duplicates nothing; or to
+#: NAME:poses:process (the process making the poses killed as it starts).
 KILL_POINT = "EGOTRAV_CAMPAIGN_KILL"
 
 
@@ -69,7 +71,7 @@ def run_campaign(plan: Path, out: Path, backend: str = "local", ray_address: str
             for item in planned:
                 job = _poses_job(book, item)
                 if job is not None:
-                    _poses_done(book, item, job, _poses(item, out, "local", None))
+                    _poses_done(book, item, job, _poses_apart(item, out))
                 _annotate(book, item, "local")
         else:
             _on_ray(book, planned, ray_address)
@@ -86,7 +88,7 @@ def _on_ray(book: Book, planned: list[Planned], address: str | None) -> None:
     if started_here:
         ray.init(address=address, include_dashboard=False, log_to_driver=False)
     try:
-        task = ray.remote(num_cpus=1)(_poses)
+        task = ray.remote(num_cpus=1, max_calls=1)(_poses)  # a fresh worker per recording: see _poses_apart
         pending, ready = {}, []
         for item in planned:
             job = _poses_job(book, item)
@@ -130,6 +132,7 @@ def _poses(item: Planned, out: Path, backend: str, address: str | None) -> dict:
     {"seconds", "duration_s", "report"} or {"seconds", "error", "final"} (final: bad input that the same
     settings would meet again, so it is not retried)."""
     started = time.perf_counter()
+    _kill_point(item.name, "poses:process")
     try:
         length = stages.duration(item.path, item.settings)
         report = stages.poses(item.path, item.settings, out / "poses" / item.name, backend, address)
@@ -138,6 +141,17 @@ def _poses(item: Planned, out: Path, backend: str, address: str | None) -> dict:
     except Exception as error:  # noqa: BLE001 - one recording's failure never stops the others
         return {"seconds": time.perf_counter() - started, "error": f"{type(error).__name__}: {error}", "final": False}
     return {"seconds": time.perf_counter() - started, "duration_s": length, "report": report}
+
+
+def _poses_apart(item: Planned, out: Path) -> dict:
+    """_poses in a process of its own (see egotrav.processes): COLMAP keeps memory a process gave it, so a
+    campaign of many recordings would otherwise grow with each one. A process that dies (out of memory,
+    killed) is an outcome like any other failure, tried again by the next run."""
+    started = time.perf_counter()
+    try:
+        return in_own_process(f"making {item.name}'s poses", _poses, item, out, "local", None)
+    except InputError as error:
+        return {"seconds": time.perf_counter() - started, "error": str(error), "final": False}
 
 
 def _poses_done(book: Book, item: Planned, fingerprint: str, outcome: dict, in_driver: bool = True) -> None:

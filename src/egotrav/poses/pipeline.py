@@ -7,17 +7,11 @@ and self-checks (poses.json's `checks`) that say when the result should not be t
 
 from __future__ import annotations
 
-import ctypes
 import dataclasses
 import json
 import math
-import multiprocessing
 import shutil
-import signal
-import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -51,6 +45,7 @@ from egotrav.poses.scale import (
     turn_pairs,
 )
 from egotrav.poses.sfm import reconstruct
+from egotrav.processes import in_own_process
 
 SCALE_SOURCES = ("auto", "height", "imu", "gps")
 BACKENDS = ("local", "ray")
@@ -168,11 +163,13 @@ def map_clip(
     seconds_before: dict,
     started: float,
     stage: str = "poses",
+    earlier: Path | None = None,
 ) -> PosesReport:
     """One clip's (or chunk's) keyframes in `images` -> COLMAP -> up -> ground -> scale -> files and checks in
-    `out`; returns the report written as out/poses.json."""
+    `out`; returns the report written as out/poses.json. `earlier`: the COLMAP database of the chunk before,
+    finished, whose matched pairs are copied (see sfm.reconstruct)."""
     out.mkdir(parents=True, exist_ok=True)
-    sfm, track, keyframes, seconds = _reconstructed(clip, keyframes, rate, images, out, config, stage)
+    sfm, track, keyframes, seconds = _reconstructed(clip, keyframes, rate, images, out, config, stage, earlier)
     motion = _with_rotation_check(clip.gopro, track) if clip.gopro is not None else _bag_motion(clip.recording, track)
     gravity, up_vector, plane = _levelled(clip, sfm, track, motion, config)
     metric = _metric(clip, sfm, track, motion, up_vector, plane)
@@ -201,7 +198,16 @@ def map_clip(
     return written
 
 
-def _reconstructed(clip: Clip, keyframes: list, rate: float, images: Path, out: Path, config: PosesConfig, stage: str):
+def _reconstructed(
+    clip: Clip,
+    keyframes: list,
+    rate: float,
+    images: Path,
+    out: Path,
+    config: PosesConfig,
+    stage: str,
+    earlier: Path | None,
+):
     """COLMAP's reconstruction of the keyframes (chosen again, denser, when the first attempt is not
     acceptable), its camera track, the keyframes it ended with, and the seconds of each step."""
 
@@ -236,6 +242,7 @@ def _reconstructed(clip: Clip, keyframes: list, rate: float, images: Path, out: 
             badness,
             progress,
             denser if retry else None,
+            earlier,
         )
     return sfm, as_trajectory(sfm), keyframes, progress.seconds
 
@@ -385,6 +392,7 @@ def _clip_numbers(
         "mapper": sfm.mapper,
         "mapper_reason": sfm.mapper_reason,
         "mapping_attempts": sfm.attempts,
+        "matched_pairs_copied": sfm.copied_pairs,
         "keyframe_retry": None
         if sfm.keyframe_retry is None
         else {"reason": sfm.keyframe_retry, "keyframes_per_second": rate * config.retry_keyframe_factor},
@@ -500,38 +508,20 @@ def _mapped_chunks(
 
     reports, first = [], 0
     if clip.camera is None:
-        reports.append(_in_own_process("chunk 000", map_chunk, *job(0, clip)))
+        reports.append(_chunk_apart(0, job(0, clip)))
         clip = dataclasses.replace(clip, camera=read_calibration(out / _chunk_folder(0) / "camera.yaml").camera)
         first = 1
-    jobs = [job(index, clip) for index in range(first, len(spans))]
-    return reports + (
-        _ray_chunks(jobs, ray_address)
-        if backend == "ray"
-        else [_in_own_process(f"chunk {job[4]:03d}", map_chunk, *job) for job in jobs]
+    indices = range(first, len(spans))
+    if backend == "ray":
+        return reports + _ray_chunks([job(index, clip) for index in indices], ray_address)
+    return reports + [_chunk_apart(index, job(index, clip)) for index in indices]
+
+
+def _chunk_apart(index: int, job: ChunkJob) -> PosesReport:
+    """map_chunk in a process of its own (see egotrav.processes: COLMAP keeps memory a process gave it)."""
+    return in_own_process(
+        f"mapping chunk {index:03d}", map_chunk, *job, hint="a shorter poses.chunk_seconds needs less memory"
     )
-
-
-def _in_own_process(what: str, function, *args):
-    """`function(*args)` in a process of its own, which exits after it: COLMAP's memory is not all given back
-    within a process (the walk's 5 s clip mapped 6 times in one process peaked at 302, then 384, 414, 427
-    and 505 MB; its 8x copy in 20 s chunks peaked at 707 MB against 544 for 4x), so a long recording's peak
-    stays one chunk's. The process dies with this one (a killed run leaves nothing being written behind it).
-    `what` names the work in the sentence said when the process dies."""
-    context = multiprocessing.get_context("spawn")  # not fork: Ray, torch or COLMAP may hold threads here
-    with ProcessPoolExecutor(1, mp_context=context, initializer=_die_with_parent) as pool:
-        try:
-            return pool.submit(function, *args).result()
-        except BrokenProcessPool:
-            raise InputError(
-                f"the process mapping {what} died (out of memory, or killed): a shorter poses.chunk_seconds "
-                "needs less memory"
-            ) from None
-
-
-def _die_with_parent() -> None:
-    """Linux: the kernel kills this process when its parent exits (prctl PR_SET_PDEATHSIG)."""
-    if sys.platform.startswith("linux"):
-        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)
 
 
 def _merged(tracks: list[Trajectory], chain: list, spans: list[tuple[float, float]], out: Path) -> Trajectory:
@@ -575,6 +565,7 @@ def _chunk_entry(index: int, span: tuple[float, float], r: PosesReport) -> dict:
         "registered_keyframes": r.registered_keyframes,
         "mapper": r.mapper,
         "keyframe_retry": r.keyframe_retry,
+        "matched_pairs_copied": r.matched_pairs_copied,
         "scale_source": r.scale_source,
         "scale_m_per_unit": r.scale_m_per_unit,
         "camera_height_m": r.camera_height_m,
@@ -648,6 +639,8 @@ def map_chunk(
     if done.is_file() and (folder / REPORT).is_file() and json.loads(done.read_text()) == settings:
         return PosesReport.read(folder)
     done.unlink(missing_ok=True)
+    before = out / _chunk_folder(index - 1)
+    earlier = before / "colmap" / "database.db"  # used once that chunk finished (in order, or resumed)
     try:
         report = map_clip(
             clip,
@@ -659,6 +652,7 @@ def map_chunk(
             {},
             time.perf_counter(),
             f"poses chunk {index + 1} of {count}",
+            earlier if index > 0 and (before / "chunk.json").is_file() and earlier.is_file() else None,
         )
     except InputError as error:
         span = f"{keyframes[0].timestamp:.1f} to {keyframes[-1].timestamp:.1f} s" if keyframes else "no keyframes"
@@ -676,7 +670,7 @@ def _ray_chunks(jobs: list[ChunkJob], address: str | None) -> list[PosesReport]:
     if started_here:
         ray.init(address=address, include_dashboard=False, log_to_driver=False)
     try:
-        task = ray.remote(num_cpus=1, max_calls=1)(map_chunk)  # a fresh worker per chunk: see _in_own_process
+        task = ray.remote(num_cpus=1, max_calls=1)(map_chunk)  # a fresh worker per chunk: see egotrav.processes
         pending = [task.remote(*job) for job in jobs]
         reports = []
         for result in pending:

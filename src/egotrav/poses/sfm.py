@@ -72,6 +72,7 @@ class SfmResult:
     mapper_reason: str = ""
     keyframe_retry: str | None = None  # why the keyframes were made denser and what the first ones gave
     refinement: Refinement | None = None  # None when the camera was given
+    copied_pairs: int = 0  # matched pairs copied from an overlapping chunk's database, not matched again
 
 
 def colmap_camera(camera: CameraModel) -> tuple[str, str]:
@@ -141,6 +142,7 @@ def reconstruct(
     badness: Callable[[SfmResult], float] | None,
     progress: Progress,
     denser: Callable[[], tuple[Path, list[str]]] | None = None,
+    earlier: Path | None = None,
 ) -> SfmResult:
     """Run COLMAP on the keyframe images; with `calibration` the intrinsics stay fixed throughout.
 
@@ -155,7 +157,9 @@ def reconstruct(
     not retried denser: on the 4x walk's last chunk that took 1580 s of incremental mapping for a
     disagreement of 1.61 instead of 1.71, where the global mapper then gave 0.44 in 95 s. `config.mapper`
     "auto" then runs the global mapper (GLOMAP) and keeps the better reconstruction. The result says which
-    mapper made it, why, and what the denser retry found. COLMAP's log goes to work/colmap.log.
+    mapper made it, why, and what the denser retry found. COLMAP's log goes to work/colmap.log. `earlier`: an
+    overlapping chunk's finished database, whose matched pairs of the same keyframes are copied, not matched
+    again (see _copy_matches).
     """
     if len(names) < config.min_model_size:
         raise InputError(
@@ -169,18 +173,20 @@ def reconstruct(
     retry, mapped = None, work  # the folder of the mapping that counts
     with output_to(log), counting_log(log, progress):
         first = "global" if config.mapper == "global" else "incremental"  # "auto" starts incremental
-        judge, tried = _mappings(images, names, work, config, (width, height), calibration, badness, progress, first)
+        judge, tried, copied = _mappings(
+            images, names, work, config, (width, height), calibration, badness, progress, first, earlier
+        )
         if denser is not None and not any(judge.registers_enough(r) for r in tried.values()):
             before = _counts(tried, judge, len(names))
             images, names = denser()
             retry, mapped = f"{before}; retried on {len(names)} denser keyframes", work / "denser"
-            judge, tried = _mappings(
+            judge, tried, _ = _mappings(
                 images, names, mapped, config, (width, height), calibration, badness, progress, first
             )
         if config.mapper == "auto" and not judge.acceptable(tried["incremental"]):
             progress.phase("COLMAP global mapping")
             tried["global"] = _global(images, mapped, config, calibration, len(names))
-    return _best(tried, judge, len(names), config, retry)
+    return dataclasses.replace(_best(tried, judge, len(names), config, retry), copied_pairs=copied)
 
 
 def _best(tried: dict, judge, keyframes: int, config: PosesConfig, retry: str | None) -> SfmResult:
@@ -219,20 +225,24 @@ def _mappings(
     badness: Callable[[SfmResult], float] | None,
     progress: Progress,
     mapper: str,
-) -> tuple[_Judge, dict[str, SfmResult | None]]:
-    """Features, matches and `mapper` ("incremental" or "global") on one set of keyframes, in `work`."""
+    earlier: Path | None = None,
+) -> tuple[_Judge, dict[str, SfmResult | None], int]:
+    """Features, matches and `mapper` ("incremental" or "global") on one set of keyframes, in `work`; and the
+    number of matched pairs copied from the `earlier` database."""
     work.mkdir(parents=True, exist_ok=True)
     judge = _Judge(math.ceil(config.min_registered_fraction * len(names)), badness)
     pycolmap.set_random_seed(0)  # matching's RANSAC draws random numbers too: a rerun must repeat
     progress.phase("COLMAP features", len(names))
     _features(images, names, work / "database.db", config, *size, calibration)
     progress.phase("COLMAP matching", len(names))
+    copied = 0 if earlier is None else _copy_matches(earlier, work / "database.db")
     _matches(work / "database.db", config)
     if mapper == "incremental":
         progress.phase("COLMAP incremental mapping", len(names))
-        return judge, {"incremental": _incremental(images, work, config, calibration, len(names), judge, progress)}
+        made = _incremental(images, work, config, calibration, len(names), judge, progress)
+        return judge, {"incremental": made}, copied
     progress.phase("COLMAP global mapping")
-    return judge, {"global": _global(images, work, config, calibration, len(names))}
+    return judge, {"global": _global(images, work, config, calibration, len(names))}, copied
 
 
 def _counts(tried: dict[str, SfmResult | None], judge: _Judge, total: int) -> str:
@@ -319,6 +329,47 @@ def _number_images_by_name(database: Path) -> None:
                 f"UPDATE {table} SET image_id = ? WHERE image_id = ?",
                 [(new, old + shift) for old, new in new_id.items()],
             )
+
+
+#: COLMAP's pair id of images id1 < id2 (its kMaxNumImages).
+_PAIR = 2147483647
+
+
+def _copy_matches(earlier: Path, database: Path) -> int:
+    """Copy into `database` the matches and verified geometries of every pair the `earlier` database (an
+    overlapping chunk's, finished) already has, for images whose keypoints, descriptors and camera are the same
+    bytes in both (the same keyframe file, the same extraction and lens); the matcher then skips those pairs.
+    Matching is the costliest step before mapping, and each pair's verification is seeded, so a copied pair is
+    the one this chunk would have made. Returns the number of pairs copied."""
+    with sqlite3.connect(database) as db:
+        db.execute("ATTACH DATABASE ? AS earlier", (str(earlier),))
+        same = db.execute(
+            "SELECT old.image_id, new.image_id FROM earlier.images old JOIN images new ON old.name = new.name "
+            "JOIN earlier.cameras oc ON oc.camera_id = old.camera_id JOIN cameras nc ON nc.camera_id = new.camera_id "
+            "JOIN earlier.keypoints ok ON ok.image_id = old.image_id JOIN keypoints nk ON nk.image_id = new.image_id "
+            "JOIN earlier.descriptors od ON od.image_id = old.image_id "
+            "JOIN descriptors nd ON nd.image_id = new.image_id "
+            "WHERE ok.data = nk.data AND od.data = nd.data AND od.type = nd.type "
+            "AND (oc.model, oc.width, oc.height, oc.params, oc.prior_focal_length) "
+            "= (nc.model, nc.width, nc.height, nc.params, nc.prior_focal_length)"
+        ).fetchall()
+        new_id = dict(same)
+        pairs = {}  # earlier pair id -> this database's, where both images are the same and keep their order
+        for (pair_id,) in db.execute("SELECT pair_id FROM earlier.matches"):
+            first, second = new_id.get(pair_id // _PAIR), new_id.get(pair_id % _PAIR)
+            if first is not None and second is not None and first < second:
+                pairs[pair_id] = first * _PAIR + second
+        for table, columns in (
+            ("matches", "rows, cols, data"),
+            ("two_view_geometries", "rows, cols, data, config, F, E, H, qvec, tvec, camera1, camera2"),
+        ):
+            rows = db.execute(f"SELECT pair_id, {columns} FROM earlier.{table}").fetchall()
+            marks = ", ".join("?" * (columns.count(",") + 2))
+            db.executemany(
+                f"INSERT INTO {table} (pair_id, {columns}) VALUES ({marks})",
+                [(pairs[row[0]], *row[1:]) for row in rows if row[0] in pairs],
+            )
+    return len(pairs)
 
 
 def _matches(database: Path, config: PosesConfig) -> None:
