@@ -167,7 +167,7 @@ def map_clip(
 ) -> PosesReport:
     """One clip's (or chunk's) keyframes in `images` -> COLMAP -> up -> ground -> scale -> files and checks in
     `out`; returns the report written as out/poses.json. `earlier`: the COLMAP database of the chunk before,
-    finished, whose matched pairs are copied (see sfm.reconstruct)."""
+    finished, whose features and matched pairs are copied (see sfm.reconstruct)."""
     out.mkdir(parents=True, exist_ok=True)
     sfm, track, keyframes, seconds = _reconstructed(clip, keyframes, rate, images, out, config, stage, earlier)
     motion = _with_rotation_check(clip.gopro, track) if clip.gopro is not None else _bag_motion(clip.recording, track)

@@ -158,8 +158,8 @@ def reconstruct(
     disagreement of 1.61 instead of 1.71, where the global mapper then gave 0.44 in 95 s. `config.mapper`
     "auto" then runs the global mapper (GLOMAP) and keeps the better reconstruction. The result says which
     mapper made it, why, and what the denser retry found. COLMAP's log goes to work/colmap.log. `earlier`: an
-    overlapping chunk's finished database, whose matched pairs of the same keyframes are copied, not matched
-    again (see _copy_matches).
+    overlapping chunk's finished database, whose features and matched pairs of the same keyframes are copied,
+    not made again (see _copy_features and _copy_matches): the database is the same, in less time.
     """
     if len(names) < config.min_model_size:
         raise InputError(
@@ -233,7 +233,7 @@ def _mappings(
     judge = _Judge(math.ceil(config.min_registered_fraction * len(names)), badness)
     pycolmap.set_random_seed(0)  # matching's RANSAC draws random numbers too: a rerun must repeat
     progress.phase("COLMAP features", len(names))
-    _features(images, names, work / "database.db", config, *size, calibration)
+    _features(images, names, work / "database.db", config, *size, calibration, earlier)
     progress.phase("COLMAP matching", len(names))
     copied = 0 if earlier is None else _copy_matches(earlier, work / "database.db")
     _matches(work / "database.db", config)
@@ -289,7 +289,16 @@ def _features(
     width: int,
     height: int,
     calibration: CameraModel | None,
+    earlier: Path | None = None,
 ) -> None:
+    """SIFT features of the keyframes into a new `database`, those the `earlier` database (an overlapping
+    chunk's) has for the same names copied from it rather than extracted again; images numbered by name."""
+    known = set()
+    if earlier is not None:
+        with sqlite3.connect(earlier) as db:
+            known = {n for (n,) in db.execute("SELECT name FROM images JOIN descriptors USING (image_id)")}
+    new = [name for name in names if name not in known]
+    copied = [name for name in names if name in known] if new else []  # none new: nothing made the camera
     reader = pycolmap.ImageReaderOptions()
     if calibration is not None:
         reader.camera_model, reader.camera_params = colmap_camera(calibration)
@@ -301,13 +310,41 @@ def _features(
     pycolmap.extract_features(
         database,
         images,
-        image_names=names,
+        image_names=new or names,
         camera_mode=pycolmap.CameraMode.SINGLE,
         reader_options=reader,
         extraction_options=extraction,
         device=pycolmap.Device.cpu,
     )
+    if earlier is not None and copied:
+        _copy_features(earlier, database, copied)
     _number_images_by_name(database)
+
+
+def _copy_features(earlier: Path, database: Path, names: list[str]) -> None:
+    """The keypoints and descriptors of `names` from `earlier` into `database`, each image added as the
+    extractor adds one (its camera, and a frame of its own with the same id in the one rig): extraction is the
+    same on the same image file, so the database is the one extracting them all would have made."""
+    with sqlite3.connect(database) as db:
+        db.execute("ATTACH DATABASE ? AS earlier", (str(earlier),))
+        (camera, rig, sensor_type), *others = db.execute(
+            "SELECT camera_id, rig_id, sensor_type FROM images JOIN frame_data ON data_id = image_id "
+            "JOIN frames USING (frame_id) GROUP BY camera_id, rig_id, sensor_type"
+        ).fetchall()
+        if others:
+            raise RuntimeError(f"{database} has more than one camera, rig or sensor type")
+        (last,) = db.execute("SELECT max(image_id) FROM images").fetchone()
+        for image_id, name in enumerate(names, start=last + 1):
+            (old,) = db.execute("SELECT image_id FROM earlier.images WHERE name = ?", (name,)).fetchone()
+            db.execute("INSERT INTO images (image_id, name, camera_id) VALUES (?, ?, ?)", (image_id, name, camera))
+            db.execute("INSERT INTO frames (frame_id, rig_id) VALUES (?, ?)", (image_id, rig))
+            db.execute("INSERT INTO frame_data VALUES (?, ?, ?, ?)", (image_id, image_id, camera, sensor_type))
+            for table, columns in (("keypoints", "rows, cols, data"), ("descriptors", "type, rows, cols, data")):
+                db.execute(
+                    f"INSERT INTO {table} (image_id, {columns}) SELECT ?, {columns} FROM earlier.{table} "
+                    "WHERE image_id = ?",
+                    (image_id, old),
+                )
 
 
 def _number_images_by_name(database: Path) -> None:
