@@ -17,7 +17,7 @@ from egotrav.poses.pipeline import chunk_spans, run_poses
 from egotrav.io.posed import PosedRecording
 from egotrav.io.poses_report import PosesReport
 
-#: Two chunks on the walk's 5 s bag (conftest.BAG_SECONDS): 0-4.4 s and 1-5 s.
+#: Two chunks on the walk's 5 s bag (conftest.BAG_SECONDS): 0-4.4 s and 0.6-5 s.
 SMALL_CHUNKS = {"chunk_seconds": 4.4, "chunk_overlap_seconds": 3.4}
 
 
@@ -25,7 +25,7 @@ def test_chunks_overlap_by_the_overlap_and_the_last_runs_to_the_end():
     times = np.arange(0.0, 10.5, 1 / 30)
     assert chunk_spans(times, 120.0, 10.0) == [(0.0, times[-1])]  # a short clip stays one chunk
     spans = chunk_spans(times, 6.0, 3.5)
-    assert spans[:2] == [(0.0, 6.0), (2.5, 8.5)] and spans[2] == (5.0, times[-1])
+    assert spans[:2] == [(0.0, 6.0), (2.5, 8.5)] and spans[2] == (times[-1] - 6.0, times[-1])  # a whole chunk
     # Every frame's next 3.5 s (or what is left of the recording) lies whole inside one chunk.
     for t in times:
         assert any(start <= t and min(t + 3.5, times[-1]) <= end for start, end in spans)
@@ -36,7 +36,10 @@ def test_a_short_tail_is_mapped_with_the_chunk_before_it():
     walk = np.arange(0.0, 42.0 + 1e-9, 1 / 30)
     assert chunk_spans(walk, 20.0, 10.0) == [(0.0, 20.0), (10.0, 30.0), (20.0, walk[-1])]
     assert len(chunk_spans(walk[walk <= 22.0], 20.0, 10.0)) == 1  # 2 s past one chunk: still one
-    assert chunk_spans(walk[walk <= 25.0], 20.0, 10.0)[-1] == (10.0, 25.0)  # half a step past: a chunk of its own
+    assert chunk_spans(walk[walk <= 25.0], 20.0, 10.0)[-1] == (5.0, 25.0)  # half a step past: a chunk of its own
+    # The 8x walk (84 s) in 20 s chunks overlapping 6 s: the last is 64-84 s, not a 14 s chunk from 70 s.
+    walk = np.arange(0.0, 84.0 + 1e-9, 1 / 30)
+    assert chunk_spans(walk, 20.0, 6.0)[-2:] == [(56.0, 76.0), (walk[-1] - 20.0, walk[-1])]
 
 
 def test_a_frame_takes_the_first_chunk_that_holds_its_horizon():
@@ -72,7 +75,7 @@ def test_a_long_recording_is_mapped_in_chunks_and_merged(walk_poses):
     assert not whole.chunks and len(report.chunks) == 2
     saved = json.loads((folders["chunked"] / "poses.json").read_text())
     starts = [c["span_s"][0] for c in saved["chunks"]]  # on the bag's clock
-    assert np.subtract(starts, starts[0]) == pytest.approx([0.0, 1.0])
+    assert np.subtract(starts, starts[0]) == pytest.approx([0.0, 0.6], abs=0.05)
     for index, chunk in enumerate(saved["chunks"]):
         own = PosesReport.read(folders["chunked"] / chunk["folder"])  # each chunk is a poses folder of its own
         assert (own.folder / "colmap/database.db").is_file()

@@ -143,14 +143,19 @@ def run_poses(
 
 def chunk_spans(times: np.ndarray, chunk_seconds: float, overlap_seconds: float) -> list[tuple[float, float]]:
     """The time spans of a recording's chunks: `chunk_seconds` long, each starting `chunk_seconds -
-    overlap_seconds` after the one before, the last one running to the end: at least the overlap plus half
-    a step and at most a chunk plus half a step, so that no short tail is mapped on its own (the 4x walk's
-    12 s last chunk of 20 s chunks, 2 s beyond the one before, failed every incremental mapping). A
-    recording up to half a step longer than a chunk is one span."""
+    overlap_seconds` after the one before; the last one runs to the end and is at least a chunk long (it then
+    overlaps the one before by more) and at most a chunk plus half a step. No short chunk is mapped: the 4x
+    walk's 12 s tail of 20 s chunks failed every incremental mapping, and the 8x walk's 14 s tail (20 s chunks
+    overlapping 6 s) was mapped 17 % long, its checks passing, and only its junction refused it. A recording
+    up to half a step longer than a chunk is one span."""
     start, end = float(times[0]), float(times[-1])
     step = chunk_seconds - overlap_seconds
     count = max(1, math.floor((end - start - overlap_seconds) / step + 0.5))
-    return [(start + k * step, end if k == count - 1 else start + k * step + chunk_seconds) for k in range(count)]
+    if count == 1:
+        return [(start, end)]
+    return [(start + k * step, start + k * step + chunk_seconds) for k in range(count - 1)] + [
+        (min(start + (count - 1) * step, end - chunk_seconds), end)
+    ]
 
 
 def map_clip(
