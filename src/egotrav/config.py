@@ -272,12 +272,16 @@ class PosesConfig(BaseModel):
         "twice the memory and half the chunks to spread over machines.",
     )
     chunk_overlap_seconds: float = Field(
-        10.0,
+        6.0,
         gt=0,
         description="Seconds consecutive chunks share: every frame's "
         "footstep horizon must lie whole inside one chunk, so at least the "
         "longest profile's horizon (4.5 s field) plus a margin for keyframes "
-        "that do not register at a chunk's ends.",
+        "that do not register at a chunk's ends. Each keyframe of an overlap is mapped twice "
+        "(its features and matches are copied): measured on the 8x walk in 20 s chunks, "
+        "6 s gave 1.46 times the 1x clip's seconds per keyframe and 10 s 1.76 times, "
+        "every check passing and the junction residuals at most 0.05 % and 0.11 % of "
+        "the shared path.",
     )
     max_junction_residual: float = Field(
         0.05,
