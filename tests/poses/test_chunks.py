@@ -231,3 +231,38 @@ def test_scale_along_track_refuses_one_chunk_with_its_scale_off():
     assert check.passed is False and check.value == pytest.approx(0.25, abs=1e-6)
     assert all(j["residual_fraction"] < 1e-9 for j in junctions)
     assert scale_along_track(chain_chunks(made_up_chunks([0.0, 0.1, 0.0]))[0], tolerance).passed  # within 15 %
+
+
+def test_a_chunk_makes_the_database_it_would_make_without_copying(walk_poses, tmp_path):
+    """Features and matched pairs copied from an overlapping chunk's database give the same database as
+    making them all, table by table; where the first chunk estimated its own lens, the copied matches are
+    verified again with this chunk's (chunk 001 of a run without --calib)."""
+    import sqlite3
+
+    from egotrav.io.calibration import read_calibration
+    from egotrav.poses import sfm
+
+    folders, _, _ = walk_poses
+    images = folders["chunked"] / "keyframes"
+    names = sorted(p.name for p in images.glob("*.png"))[:12]
+    camera = read_calibration(folders["whole"] / "camera.yaml").camera
+    config = PosesConfig()
+
+    def database(name: str, keyframes: list[str], lens, earlier=None) -> tuple[dict, int]:
+        path = tmp_path / f"{name}.db"
+        sfm._features(images, keyframes, path, config, 424, 240, lens, earlier)
+        copied = 0 if earlier is None else sfm._copy_matches(earlier, path)
+        sfm._matches(path, config)
+        with sqlite3.connect(path) as db:
+            tables = ("images", "keypoints", "descriptors", "frames", "frame_data", "cameras", "matches",
+                      "two_view_geometries")
+            return {t: db.execute(f"SELECT * FROM {t} ORDER BY 1").fetchall() for t in tables}, copied
+
+    database("first", names[:8], None)  # its lens a prior, as chunk 000's without --calib
+    made, _ = database("made", names[4:], camera)
+    copied, pairs = database("copied", names[4:], camera, tmp_path / "first.db")
+    assert pairs == 6 and made["two_view_geometries"]  # the 4 shared keyframes' pairs
+    assert copied == made
+    database("second", names[:8], camera)  # the same lens: the verified geometries are copied too
+    again, pairs = database("again", names[4:], camera, tmp_path / "second.db")
+    assert pairs == 6 and again == made

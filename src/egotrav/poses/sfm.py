@@ -373,33 +373,38 @@ _PAIR = 2147483647
 
 
 def _copy_matches(earlier: Path, database: Path) -> int:
-    """Copy into `database` the matches and verified geometries of every pair the `earlier` database (an
-    overlapping chunk's, finished) already has, for images whose keypoints, descriptors and camera are the same
-    bytes in both (the same keyframe file, the same extraction and lens); the matcher then skips those pairs.
-    Matching is the costliest step before mapping, and each pair's verification is seeded, so a copied pair is
+    """Copy into `database` the matches of every pair the `earlier` database (an overlapping chunk's, finished)
+    already has, for images whose keypoints and descriptors are the same bytes in both (the same keyframe
+    file and extraction), and their verified geometries where the lens is the same too; the matcher then
+    skips those pairs, or only verifies them where the lens differs (the first chunk estimated its own).
+    Matching is the costliest step before mapping and each pair's verification is seeded, so a copied pair is
     the one this chunk would have made. Returns the number of pairs copied."""
     with sqlite3.connect(database) as db:
         db.execute("ATTACH DATABASE ? AS earlier", (str(earlier),))
-        same = db.execute(
-            "SELECT old.image_id, new.image_id FROM earlier.images old JOIN images new ON old.name = new.name "
-            "JOIN earlier.cameras oc ON oc.camera_id = old.camera_id JOIN cameras nc ON nc.camera_id = new.camera_id "
-            "JOIN earlier.keypoints ok ON ok.image_id = old.image_id JOIN keypoints nk ON nk.image_id = new.image_id "
-            "JOIN earlier.descriptors od ON od.image_id = old.image_id "
-            "JOIN descriptors nd ON nd.image_id = new.image_id "
-            "WHERE ok.data = nk.data AND od.data = nd.data AND od.type = nd.type "
-            "AND (oc.model, oc.width, oc.height, oc.params, oc.prior_focal_length) "
-            "= (nc.model, nc.width, nc.height, nc.params, nc.prior_focal_length)"
-        ).fetchall()
-        new_id = dict(same)
+        same_lens = db.execute(
+            "SELECT count(*) = 0 FROM earlier.cameras oc JOIN cameras nc "
+            "WHERE (oc.model, oc.width, oc.height, oc.params, oc.prior_focal_length) "
+            "!= (nc.model, nc.width, nc.height, nc.params, nc.prior_focal_length)"
+        ).fetchone()[0]
+        new_id = dict(
+            db.execute(
+                "SELECT old.image_id, new.image_id FROM earlier.images old JOIN images new ON old.name = new.name "
+                "JOIN earlier.keypoints ok ON ok.image_id = old.image_id "
+                "JOIN keypoints nk ON nk.image_id = new.image_id "
+                "JOIN earlier.descriptors od ON od.image_id = old.image_id "
+                "JOIN descriptors nd ON nd.image_id = new.image_id "
+                "WHERE ok.data = nk.data AND od.data = nd.data AND od.type = nd.type"
+            ).fetchall()
+        )
         pairs = {}  # earlier pair id -> this database's, where both images are the same and keep their order
         for (pair_id,) in db.execute("SELECT pair_id FROM earlier.matches"):
             first, second = new_id.get(pair_id // _PAIR), new_id.get(pair_id % _PAIR)
             if first is not None and second is not None and first < second:
                 pairs[pair_id] = first * _PAIR + second
-        for table, columns in (
-            ("matches", "rows, cols, data"),
-            ("two_view_geometries", "rows, cols, data, config, F, E, H, qvec, tvec, camera1, camera2"),
-        ):
+        tables = [("matches", "rows, cols, data")]
+        if same_lens:
+            tables.append(("two_view_geometries", "rows, cols, data, config, F, E, H, qvec, tvec, camera1, camera2"))
+        for table, columns in tables:
             rows = db.execute(f"SELECT pair_id, {columns} FROM earlier.{table}").fetchall()
             marks = ", ".join("?" * (columns.count(",") + 2))
             db.executemany(
