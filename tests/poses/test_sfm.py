@@ -69,10 +69,10 @@ def reconstruct_with(monkeypatch, tmp_path, incremental, denser_incremental=None
 
     mapped_sets = []
 
-    def mappings(images, names, work, config, size, calibration, badness, progress, mapper):
+    def mappings(images, names, work, config, size, calibration, badness, progress, mapper, earlier=None):
         mapped_sets.append(len(names))
         result = incremental if len(mapped_sets) == 1 else denser_incremental
-        return sfm._Judge(8, badness), {"incremental": result}
+        return sfm._Judge(8, badness), {"incremental": result}, 0
 
     monkeypatch.setattr(sfm, "_mappings", mappings)
     monkeypatch.setattr(sfm, "_global", lambda *args: mapped(10, 0.4))
