@@ -123,7 +123,7 @@ class PosesReport(StageReport):
     mapper: str = ""
     mapper_reason: str | None = None
     mapping_attempts: int | None = None
-    matched_pairs_copied: int = 0  # from the chunk before, whose keyframes and lens were the same
+    matched_pairs_copied: int = 0  # from the chunk before (same keyframe bytes; verified again if its lens differs)
     keyframe_retry: dict | None = None
     keyframes_per_second: float | None = None
     registered_keyframes: int = 0

@@ -72,7 +72,7 @@ class SfmResult:
     mapper_reason: str = ""
     keyframe_retry: str | None = None  # why the keyframes were made denser and what the first ones gave
     refinement: Refinement | None = None  # None when the camera was given
-    copied_pairs: int = 0  # matched pairs copied from an overlapping chunk's database, not matched again
+    copied_pairs: int = 0  # matched pairs copied from an overlapping chunk (verified again if its lens differs)
 
 
 def colmap_camera(camera: CameraModel) -> tuple[str, str]:
@@ -401,15 +401,15 @@ def _copy_matches(earlier: Path, database: Path) -> int:
             first, second = new_id.get(pair_id // _PAIR), new_id.get(pair_id % _PAIR)
             if first is not None and second is not None and first < second:
                 pairs[pair_id] = first * _PAIR + second
+        db.execute("CREATE TEMP TABLE copied (old INTEGER PRIMARY KEY, new INTEGER)")
+        db.executemany("INSERT INTO copied VALUES (?, ?)", pairs.items())
         tables = [("matches", "rows, cols, data")]
         if same_lens:
             tables.append(("two_view_geometries", "rows, cols, data, config, F, E, H, qvec, tvec, camera1, camera2"))
-        for table, columns in tables:
-            rows = db.execute(f"SELECT pair_id, {columns} FROM earlier.{table}").fetchall()
-            marks = ", ".join("?" * (columns.count(",") + 2))
-            db.executemany(
-                f"INSERT INTO {table} (pair_id, {columns}) VALUES ({marks})",
-                [(pairs[row[0]], *row[1:]) for row in rows if row[0] in pairs],
+        for table, columns in tables:  # in SQL: the earlier chunk's blobs never pass through Python
+            db.execute(
+                f"INSERT INTO {table} (pair_id, {columns}) SELECT copied.new, {columns} "
+                f"FROM earlier.{table} JOIN copied ON pair_id = copied.old"
             )
     return len(pairs)
 
