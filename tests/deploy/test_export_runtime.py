@@ -41,7 +41,8 @@ def test_onnx_matches_pytorch_at_any_size(run, exported):
     import torch
 
     pytorch = TraversabilityRuntime(run)
-    fp32, int8 = (TraversabilityRuntime(path) for path in exported)
+    # fp32 named: where the CPU has bf16 natively `auto` may pick it, whose numbers are another network's
+    fp32, int8 = TraversabilityRuntime(exported[0], precision="fp32"), TraversabilityRuntime(exported[1])
     model = TraversabilityEstimator.from_pretrained(run / "best").eval()
     session = onnxruntime.InferenceSession(str(exported[0]), providers=["CPUExecutionProvider"])
     rng = np.random.default_rng(0)

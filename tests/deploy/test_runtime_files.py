@@ -5,7 +5,7 @@ a model folder's config.json out of range are each one sentence, before any fram
 import numpy as np
 import pytest
 
-from egotrav.deploy.runtime import TraversabilityRuntime
+from egotrav.deploy.runtime import TraversabilityRuntime, native_bf16
 from egotrav.errors import InputError
 
 from .tiny_onnx import GOOD, write_tiny_onnx
@@ -38,7 +38,9 @@ def openvino_cache_in_tmp(tmp_path, monkeypatch):
 @pytest.mark.parametrize("backend", ["onnxruntime", "openvino"])
 def test_a_good_tiny_file_serves(tmp_path, backend):
     runtime = TraversabilityRuntime(write_tiny_onnx(tmp_path / "m.onnx"), backend)
-    assert (runtime.image_size, runtime.channels, runtime.precision) == (32, "RGB", "fp32")
+    assert (runtime.image_size, runtime.channels) == (32, "RGB")
+    # `auto` precision: the file's fp32, or bf16 on OpenVINO where the CPU has it natively and it ran faster
+    assert runtime.precision == "fp32" or (backend == "openvino" and native_bf16() and runtime.precision == "bf16")
     assert runtime.predict(np.zeros((40, 50, 3), np.uint8)).shape == (40, 50)
 
 

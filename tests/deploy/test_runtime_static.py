@@ -49,7 +49,9 @@ def counting_compiles(runtime):
 
 @pytest.mark.parametrize("backend", ["onnxruntime", "openvino"])
 def test_each_size_is_compiled_once_and_agrees_with_the_dynamic_network(onnx, backend):
-    static, dynamic = TraversabilityRuntime(onnx, backend), TraversabilityRuntime(onnx, backend, static_shapes=0)
+    # fp32 named: where the CPU has bf16 natively, `auto` precision measures bf16 too (compiling for that)
+    static = TraversabilityRuntime(onnx, backend, "fp32")
+    dynamic = TraversabilityRuntime(onnx, backend, "fp32", static_shapes=0)
     compiled = counting_compiles(static)
     for size in (SIZES[0], SIZES[1], SIZES[0], SIZES[1]):
         expected = dynamic.predict(frame(size))
