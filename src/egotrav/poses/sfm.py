@@ -445,11 +445,7 @@ def _incremental(
     best: SfmResult | None = None
     for seed in range(config.mapping_attempts):
         pycolmap.set_random_seed(seed)
-        mapping = pycolmap.IncrementalPipelineOptions()
-        mapping.random_seed, mapping.num_threads = seed, MAPPING_THREADS
-        mapping.min_model_size = config.min_model_size
-        mapping.mapper.init_min_tri_angle = config.init_min_tri_angle
-        mapping.ba_refine_focal_length = mapping.ba_refine_extra_params = mapping.ba_refine_principal_point = False
+        mapping = incremental_options(config, seed)
         output = work / f"incremental_{seed}"
         output.mkdir()
         registered = itertools.count(3)  # the initial pair registers two images before the first callback
@@ -470,6 +466,17 @@ def _incremental(
         if judge.acceptable(result):
             break
     return best
+
+
+def incremental_options(config: PosesConfig, seed: int) -> pycolmap.IncrementalPipelineOptions:
+    """COLMAP's incremental mapping as egotrav runs it: seeded, on MAPPING_THREADS, a short clip's initial
+    pair and model size, and the intrinsics held while mapping (see the module's docstring)."""
+    mapping = pycolmap.IncrementalPipelineOptions()
+    mapping.random_seed, mapping.num_threads = seed, MAPPING_THREADS
+    mapping.min_model_size = config.min_model_size
+    mapping.mapper.init_min_tri_angle = config.init_min_tri_angle
+    mapping.ba_refine_focal_length = mapping.ba_refine_extra_params = mapping.ba_refine_principal_point = False
+    return mapping
 
 
 def _global(
