@@ -844,8 +844,8 @@ def _choose(requested: str, estimates: dict) -> str:
         if source in estimates:
             return source
     raise InputError(
-        "no metric scale available: pass --height H (the camera's height above the ground) "
-        "or use a recording with IMU or GPS data"
+        "no metric scale available: pass --height H (the camera's height above the ground; in a campaign, "
+        "height: H for the recording in a YAML plan) or use a recording with IMU or GPS data"
     )
 
 
