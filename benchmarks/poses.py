@@ -14,10 +14,11 @@ nothing), and how its time grows with the number of keyframes.
   --height its exact camera height; its lens given as the walk's camera.yaml unless --loop-lens
   estimated, so that the row measures the mapping and not the lens estimate). For each: keyframes,
   seconds, seconds per keyframe by phase, peak memory (of the largest process, and of all its processes
-  together), per-chunk trajectory and scale error against ground truth (the loop) or the path against n
-  times the 1x path (the ping-pong clips), the merged trajectory's end-to-end drift, and the wall time an
-  hour of walking would take on 1, 4 and 16 machines from the measured chunk times. Each row is also
-  written to OUT/long/<row>.json as soon as it is done.
+  together), per-chunk trajectory and scale error against ground truth (the loop) or, for the ping-pong
+  clips, the path against n times the 1x path and each chunk's pass gap (its passes' cameras at the same
+  frame of the walk, which are in one place, apart by this % of a pass's path), the merged trajectory's
+  end-to-end drift, and the wall time an hour of walking would take on 1, 4 and 16 machines from the
+  measured chunk times. Each row is also written to OUT/long/<row>.json as soon as it is done.
 
     .venv/bin/python benchmarks/poses.py [--out out/benchmarks/poses] [--skip-growth]
     .venv/bin/python benchmarks/poses.py --long 1x,4x,8x,loop [--chunk-seconds 20] [--loop-minutes 10] \
@@ -44,6 +45,7 @@ from egotrav.io.recording import Recording
 from egotrav.io.trajectory import Trajectory, read_kitti, read_tum
 from egotrav.io.video import VideoFrames, write_video
 from egotrav.poses.pipeline import chunk_spans, run_poses
+from mapping_options import pass_gap_pct, walk_frame
 from memory import PeakMemory
 
 DATA = Path(__file__).resolve().parents[1] / "data"
@@ -223,11 +225,22 @@ def long_row(recording: Path, out: Path, flags: list[str], duration: float,
     return row, report, merged
 
 
+def chunk_pass_gaps(out: Path, report: dict, fps: float, frames: int) -> dict:
+    """Each chunk's own error where the clip is its truth: the distance between its passes' cameras at the
+    same frame of the walk, % of a pass's path (see mapping_options.pass_gap_pct; None for a chunk of one
+    pass)."""
+    gaps = {}
+    for folder, track in chunk_tracks(out, report):
+        gap = pass_gap_pct(np.round(track.timestamps * fps).astype(int), track.positions, frames)
+        gaps[folder] = None if gap is None else round(gap, 3)
+    return gaps
+
+
 def pingpong_drift(merged: Trajectory, fps: float, frames: int) -> float:
     """Metres between the last keyframe and the first pass's keyframe showing the same frame of the walk
     (the same place): what the chained chunks drifted over the clip."""
     index = np.round(merged.timestamps * fps).astype(int)
-    source = np.where((index // frames) % 2 == 0, index % frames, frames - 1 - index % frames)
+    source = walk_frame(index, frames)
     first = np.nonzero(index < frames)[0]
     match = first[np.argmin(np.abs(source[first] - source[-1]))]
     return float(np.linalg.norm(merged.positions[-1] - merged.positions[match]))
@@ -250,9 +263,10 @@ def long_walks(rows: list[str], out: Path, chunk_seconds: float, loop_minutes: f
                 images, fps = walk_frames()
             passes = PINGPONG[name]
             clip = pingpong(images, fps, passes, out / "clips" / f"walk_640x360_{name}.mp4")
-            row, _, merged = long_row(clip, out / f"{name}_{tag}",
-                                      ["--height", "1.67", "--profile", str(profile)], passes * len(images) / fps,
-                                      chunk_seconds, overlap)
+            row, report, merged = long_row(clip, out / f"{name}_{tag}",
+                                           ["--height", "1.67", "--profile", str(profile)],
+                                           passes * len(images) / fps, chunk_seconds, overlap)
+            row["per_chunk_pass_gap_pct"] = chunk_pass_gaps(out / f"{name}_{tag}", report, fps, len(images))
             saved = out / "1x.json"
             one = results.get("1x") or (json.loads(saved.read_text()) if saved.is_file() else None)
             if one is not None:
