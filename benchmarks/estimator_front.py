@@ -6,8 +6,9 @@ demo's `held_out_s` of a hand-labelled frame left out) and the synthetic walk's 
 every third frame of a 9 fps walk, its frames written as an image folder so a teacher can see them all).
 Scores: IoU on the hand-labelled GoPro frames (data/gopro_max_walk/labels) and on the synthetic walk's
 frames from 9 s on (a stretch of street not in training). Speed: the row's ONNX export through the runtime
-on one 640x360 frame, ONNX Runtime and OpenVINO, medians of interleaved rounds (a load on the machine slows
-every row alike), Hz the faster backend's.
+on one 640x360 frame, ONNX Runtime and OpenVINO (and OpenVINO at bf16 where the CPU computes it natively,
+scored too, since bf16 is another network's numbers), medians of interleaved rounds (a load on the machine
+slows every row alike), Hz the fastest's.
 
 Each row is kept in OUT/rows/NAME-STEPS.json, so a second run only adds rows (and times every row again); a
 row's training killed midway resumes from its last checkpoint (the same weights as a run not killed), and
@@ -33,7 +34,7 @@ import numpy as np
 
 from egotrav.config import DemoConfig, TrainConfig
 from egotrav.deploy.export import run_export
-from egotrav.deploy.runtime import TraversabilityRuntime
+from egotrav.deploy.runtime import TraversabilityRuntime, native_bf16
 from egotrav.evaluate.metrics import Counts
 from egotrav.files import read_json, write_json
 from egotrav.io.dataset import DatasetWriter, copy_subset
@@ -48,6 +49,9 @@ SIZES, WIDTHS = (144, 160, 180, 240, 360), (256, 128, 64)
 WALK = SyntheticWalk(duration=12.0, fps=9.0, width=640, height=360)
 TRAIN_UNTIL_S, TEST_FROM_S, KEYFRAME_EVERY = 8.0, 9.0, 3
 HEIGHT, WIDTH = 360, 640
+#: What each row is timed on (backend, precision, the name of its column): bf16 only where it is native.
+SERVED = [("onnxruntime", "fp32", "ms_onnxruntime"), ("openvino", "fp32", "ms_openvino")] + (
+    [("openvino", "bf16", "ms_openvino_bf16")] if native_bf16() else [])
 
 
 def gopro_train_data(dataset: Path, work: Path) -> Path:
@@ -114,6 +118,9 @@ def run_row(name: str, config: TrainConfig, datasets: list[Path], work: Path, te
     row = {"name": name, "image_size": config.image_size, "decoder_width": config.decoder_width,
            "teacher": config.teacher, "steps": summary.steps, "train_samples": summary.train_samples,
            **{f"iou_{key}": round(iou(runtime, pairs), 4) for key, pairs in tests.items()}}
+    if native_bf16():
+        bf16 = TraversabilityRuntime(model, "openvino", "bf16")
+        row.update({f"iou_{key}_bf16": round(iou(bf16, pairs), 4) for key, pairs in tests.items()})
     record.parent.mkdir(exist_ok=True)
     write_json(record, row)
     print(row, flush=True)
@@ -125,14 +132,13 @@ def time_rows(rows: list[dict], work: Path, repeats: int) -> None:
     frame = cv2.resize(cv2.imread(str(sorted((HAND / "images").glob("*.png"))[0])), (WIDTH, HEIGHT),
                        interpolation=cv2.INTER_AREA)
     calls = {}
-    for row, backend in itertools.product(rows, ("onnxruntime", "openvino")):
-        runtime = TraversabilityRuntime(work / "runs" / row["name"] / "model.onnx", backend, "fp32")
-        calls[(row["name"], backend)] = lambda r=runtime: r.predict(frame)
+    for row, (backend, precision, column) in itertools.product(rows, SERVED):
+        runtime = TraversabilityRuntime(work / "runs" / row["name"] / "model.onnx", backend, precision)
+        calls[(row["name"], column)] = lambda r=runtime: r.predict(frame)
     ms = interleaved_ms(calls, repeats)
     for row in rows:
-        row["ms_onnxruntime"] = round(ms[(row["name"], "onnxruntime")], 1)
-        row["ms_openvino"] = round(ms[(row["name"], "openvino")], 1)
-        row["hz"] = round(1000 / min(row["ms_onnxruntime"], row["ms_openvino"]), 1)
+        row.update({column: round(ms[(row["name"], column)], 1) for _, _, column in SERVED})
+        row["hz"] = round(1000 / min(row[column] for _, _, column in SERVED), 1)
 
 
 def plot(rows: list[dict], path: Path, title: str) -> None:
@@ -155,7 +161,7 @@ def plot(rows: list[dict], path: Path, title: str) -> None:
         for r in (r for r in rows if r["teacher"]):
             axis.plot([r["hz"]], [r[key]], marker="*", markersize=12, linestyle="none", color="black",
                       label=f"{r['image_size']} px / {r['decoder_width']}, with teacher")
-        axis.set_xlabel("Hz, 640x360 frame, TraversabilityRuntime (faster backend)")
+        axis.set_xlabel("Hz, 640x360 frame, TraversabilityRuntime (the fastest of the rows' backends)")
         axis.set_ylabel(label)
         axis.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
@@ -199,8 +205,9 @@ def main() -> None:
     cpu = next((line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
                 if line.startswith("model name")), platform.processor())
     machine = f"{cpu}, {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at the end"
+    bf16 = ["iou_gopro_bf16", "iou_synthetic_bf16"] if native_bf16() else []
     fields = ["name", "image_size", "decoder_width", "teacher", "steps", "train_samples", "iou_gopro",
-              "iou_synthetic", "ms_onnxruntime", "ms_openvino", "hz"]
+              "iou_synthetic", *bf16, *(column for _, _, column in SERVED), "hz"]
     with (work / "front.csv").open("w", newline="") as stream:
         writer = csv.DictWriter(stream, fields)
         writer.writeheader()
