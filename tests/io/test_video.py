@@ -7,7 +7,8 @@ import pytest
 
 from egotrav.errors import InputError
 from egotrav.io.recording import Recording
-from egotrav.io.video import ImageFolderFrames, VideoFrames
+from egotrav.io.video import ImageFolderFrames, VideoFrames, write_video
+from egotrav.synthetic import CityBlockLoop
 
 
 def test_gopro_video_frames_have_exact_presentation_times(gopro_video):
@@ -97,3 +98,11 @@ def test_an_image_folder_of_several_sizes_is_one_sentence(tmp_path):
     cv2.imwrite(str(frames.files[1]), np.zeros((60, 40, 3), np.uint8))
     with pytest.raises(InputError, match=r"b_turned.png is 40x60, but a.png is 60x40"):
         list(frames)
+
+
+def test_the_same_frames_encode_to_the_same_bytes(tmp_path):
+    """A clip written twice is one clip: benchmarks and tests compare what COLMAP makes of it."""
+    walk = CityBlockLoop(duration=3.0, start=70.0)
+    frames = [walk.render(t).rgb for t in walk.frame_times]
+    first, second = (write_video(frames, tmp_path / f"{name}.mp4", 10.0) for name in ("a", "b"))
+    assert first.read_bytes() == second.read_bytes()

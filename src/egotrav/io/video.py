@@ -114,13 +114,18 @@ class VideoFrames:
 
 def write_video(images, path: str | Path, fps: float, crf: int = 23) -> Path:
     """Encode BGR uint8 images (an iterable of same-sized frames) as an H.264 MP4 with no other track, as a
-    phone or an editor writes it; `crf` is x264's quality (higher: smaller and blurrier)."""
+    phone or an editor writes it; `crf` is x264's quality (higher: smaller and blurrier). x264's
+    macroblock tree is off and its threads fixed: with the tree on, the same images came out different from
+    one encode to the next (by up to 65 grey levels; it depends on what the process did before), so a
+    benchmark's clip, and what COLMAP made of it, did not repeat, and the thread count changes the stream."""
     from fractions import Fraction
 
     av, path = pyav(), Path(path)
     with av.open(str(path), "w") as container:
         stream = container.add_stream(
-            "libx264", rate=Fraction(fps).limit_denominator(10_000), options={"crf": str(crf)}
+            "libx264",
+            rate=Fraction(fps).limit_denominator(10_000),
+            options={"crf": str(crf), "x264-params": "mbtree=0:threads=2"},
         )
         for index, image in enumerate(images):
             if index == 0:
@@ -129,6 +134,7 @@ def write_video(images, path: str | Path, fps: float, crf: int = 23) -> Path:
             frame = av.VideoFrame.from_ndarray(
                 np.ascontiguousarray(image[: stream.height, : stream.width]), format="bgr24"
             )
+            frame.pts = index
             container.mux(stream.encode(frame))
         container.mux(stream.encode())
     return path
