@@ -228,6 +228,22 @@ class PosesConfig(BaseModel):
         "map's scale growing by k from start to end, 0.004 at k = 0, 0.07 at 0.1, 0.14 at 0.2, 0.21 at 0.3 "
         "and 0.27 at 0.4 (the runs' medians sit at a sixth, a half and five sixths of the track).",
     )
+    height_excursion_window_s: float = Field(
+        5.0,
+        gt=0,
+        description="The height_excursion check compares each keyframe's camera height with the median of the "
+        "keyframes within half this many seconds of it.",
+    )
+    max_height_excursion: float = Field(
+        0.5,
+        gt=0,
+        description="The height_excursion check: the farthest a keyframe's camera height strays from its "
+        "neighbours' (height_excursion_window_s), as a fraction of the camera height; above it mapping tries "
+        "another seed, then the check fails. Measured: 0.02-0.06 on good reconstructions (the 640x360 walk, its "
+        "20 s chunks played forward and back, the synthetic loop's corner); 1.57 on a chunk the mapper folded "
+        "(ten cameras 2.6 m below the rest, its path 20 % long, every other check passing); a stair climbed "
+        "at 0.3 m/s for 4 s, 0.01 (the running median follows it).",
+    )
     max_step_ratio: float = Field(
         6.0,
         gt=1,

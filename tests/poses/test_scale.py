@@ -11,6 +11,7 @@ from egotrav.io.imu import ImuSamples
 from egotrav.config import PosesConfig
 from egotrav.poses.scale import (
     camera_from_imu,
+    height_excursion,
     height_spread,
     scale_from_gps,
     scale_from_height,
@@ -65,6 +66,22 @@ def test_the_height_along_the_track_sees_a_scale_that_changes_along_it(walk):
         drifted[:, 2] = SIDEWALK_TOP + (walked[:, 2] - SIDEWALK_TOP) * (1 + drift * along)
         assert (spread(drifted) > limit) == seen
     assert height_spread(walked, points[:10], fit_ground_plane(points, walked), windows) is None  # too few points
+
+
+def test_the_height_excursion_sees_a_folded_stretch_and_not_a_stair(walk):
+    """Heights in any unit: the check is a fraction of the camera height."""
+    config = PosesConfig()
+    times = np.arange(0.0, 20.0, 0.2)
+    bob = SCALE * (walk.camera_height + 0.02 * np.sin(2 * np.pi * 2 * times))
+    assert height_excursion(times, bob, config.height_excursion_window_s) < 0.05
+    stair = bob + SCALE * 0.3 * np.clip(times - 8, 0, 4)  # 1.2 m climbed in 4 s, then level again
+    assert height_excursion(times, stair, config.height_excursion_window_s) < config.max_height_excursion
+    folded = bob.copy()
+    folded[50:60] -= SCALE * 2.6 * np.sin(np.linspace(0, np.pi, 10))  # ten cameras dipping 2.6 m, as mapped
+    assert height_excursion(times, folded, config.height_excursion_window_s) > config.max_height_excursion
+    order = np.random.default_rng(0).permutation(len(times))  # the keyframes in any order
+    assert height_excursion(times[order], folded[order], 5.0) == height_excursion(times, folded, 5.0)
+    assert height_excursion(times[:2], bob[:2], 5.0) is None
 
 
 def test_ground_plane_refuses_without_points():

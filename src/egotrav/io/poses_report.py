@@ -60,6 +60,7 @@ def evaluate_checks(measured: dict[str, float | None], config: PosesConfig) -> d
         "ground_support": (lambda v: v >= config.min_ground_support, f">= {config.min_ground_support}", ""),
         "step_consistency": (lambda v: v <= config.max_step_ratio, f"<= {config.max_step_ratio}", ""),
         "height_along_track": (lambda v: v <= config.max_height_spread, f"<= {config.max_height_spread}", ""),
+        "height_excursion": (lambda v: v <= config.max_height_excursion, f"<= {config.max_height_excursion}", ""),
         "camera_estimate": (
             lambda v: (
                 v <= config.max_focal_change or (measured.get("refinement_gain") or 0.0) >= config.min_refinement_gain

@@ -34,6 +34,7 @@ from egotrav.logs import Progress
 from egotrav.poses.keyframes import keyframe_rate, select_keyframes
 from egotrav.poses.scale import (
     camera_from_imu,
+    height_excursion,
     height_spread,
     rotation_residual_deg,
     scale_from_gps,
@@ -366,6 +367,7 @@ def _measured(
         "height_along_track": height_spread(
             track.positions, sfm.points[sfm.ground_candidate], plane, config.height_windows
         ),
+        "height_excursion": height_excursion(track.timestamps, metric.heights, config.height_excursion_window_s),
         "camera_estimate": None if sfm.refinement is None else sfm.refinement.focal_change,
         "refinement_gain": None if sfm.refinement is None else sfm.refinement.error_gain,
         "imu_vs_video": None if motion is None else motion.rotation_residual_deg,
@@ -741,7 +743,8 @@ def _badness(
 ) -> float:
     """What the checks that judge a reconstruction's shape would say of it, in units of their limits: the
     gravity spread (with gravity data), and against the ground found within max_ground_tilt_deg of up (the
-    given one, gravity's, or the track's) the cameras' slope, the ground's support and the step consistency.
+    given one, gravity's, or the track's) the cameras' slope, the ground's support, the step consistency and
+    the height excursion.
     Above 1, mapping tries another seed or the other mapper."""
     cameras = track.positions
     scores = [0.0]
@@ -762,10 +765,12 @@ def _badness(
         return math.inf
     support = plane.inliers / max(1, int(result.ground_candidate.sum()))
     steps = _step_consistency(result.names, cameras, keyframes)
+    excursion = height_excursion(track.timestamps, plane.height(cameras), config.height_excursion_window_s)
     scores += [
         track_slope_deg(cameras, plane.height(cameras)) / config.max_track_slope_deg,
         config.min_ground_support / max(support, 1e-9),
         (steps or 0.0) / config.max_step_ratio,
+        (excursion or 0.0) / config.max_height_excursion,
     ]
     return max(scores)
 

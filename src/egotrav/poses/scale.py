@@ -170,6 +170,24 @@ def height_spread(
     return max(local) / min(local) - 1
 
 
+def height_excursion(times: np.ndarray, heights: np.ndarray, window_s: float) -> float | None:
+    """The farthest one keyframe's camera height above the ground strays from the median height of the
+    keyframes within window_s / 2 of it, as a fraction of the track's median height. A walker's camera
+    bobs by centimetres and climbs a stair or a slope smoothly, which the running median follows; a stretch
+    of keyframes the mapper folded away from the rest (seen on a 20 s chunk: ten cameras 2.6 m below the
+    others, the path 20 % long, every other check passing) stands out by whole camera heights. None with
+    fewer than three keyframes or a track at or below the ground."""
+    median = float(np.median(heights)) if len(heights) >= 3 else 0.0
+    if median <= 0:
+        return None
+    order = np.argsort(times)
+    times, heights = times[order], heights[order]
+    first = np.searchsorted(times, times - window_s / 2)
+    last = np.searchsorted(times, times + window_s / 2, side="right")
+    local = np.array([np.median(heights[a:b]) for a, b in zip(first, last, strict=True)])
+    return float(np.max(np.abs(heights - local)) / median)
+
+
 def scale_from_height(height: float, plane: Plane, cameras: np.ndarray) -> float:
     """Metres per unit: the known camera height over the cameras' median height above the plane."""
     return height / float(np.median(plane.height(cameras)))
