@@ -101,6 +101,36 @@ def test_a_poses_folder_says_how_it_was_made(kitti_poses, kitti_dir):
     assert posed.recording.times == (kitti_dir / "times.txt").resolve() and posed.height == KITTI_HEIGHT
 
 
+def test_a_stretch_of_cameras_folded_below_the_rest_makes_mapping_try_again():
+    """What mapping judges a reconstruction by (its badness, above 1: the next seed) sees a fold that the
+    slope, the ground's support and the step consistency let through: 100 keyframes walked 0.25 m apart at
+    1.6 m over a ground of points, then ten of them dipping 2.6 m, as mapped on a chunk of the 8x walk."""
+    from egotrav.camera import CameraModel
+    from egotrav.geometry import make_pose
+    from egotrav.io.trajectory import Trajectory
+    from egotrav.poses.keyframes import Keyframe
+    from egotrav.poses.pipeline import _badness
+    from egotrav.poses.sfm import SfmResult
+
+    config, rng, count = PosesConfig(), np.random.default_rng(0), 100
+    ground = np.column_stack([rng.uniform(-2, 27, 3000), rng.uniform(-3, 3, 3000), np.zeros(3000)])
+    keyframes = [Keyframe(i, 0.2 * i, f"{i:06d}.png", 20.0) for i in range(count)]
+
+    def badness(heights: np.ndarray) -> float:
+        cameras = np.column_stack([0.25 * np.arange(count), np.zeros(count), heights])
+        result = SfmResult([k.name for k in keyframes], make_pose(np.tile(np.eye(3), (count, 1, 1)), cameras),
+                           CameraModel(300, 300, 320, 180, "pinhole", width=640, height=360), ground, np.zeros((3000, 3), np.uint8),
+                           np.ones(3000, bool), 0.5, count, count)
+        track = Trajectory(0.2 * np.arange(count), result.world_from_camera, source="COLMAP")
+        return _badness(result, track, np.array([0.0, 0.0, 1.0]), None, keyframes, config)
+
+    level = np.full(count, 1.6)
+    folded = level.copy()
+    folded[50:60] -= 2.6 * np.sin(np.linspace(0, np.pi, 10))
+    assert badness(level) < 0.5
+    assert badness(folded) > 1
+
+
 def test_denser_keyframes_are_tried_before_another_mapper(kitti_dir, tmp_path):
     # The six keyframes the global mapper takes over (test_repeatable.py), but the retry takes every frame (10 a second, twice the 5 asked for) first
     # (one seed each: the six fail with every seed).
