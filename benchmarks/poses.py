@@ -13,7 +13,7 @@ nothing), and how its time grows with the number of keyframes.
   and 16x (--height 1.67), and the synthetic loop around a city block (egotrav.synthetic.CityBlockLoop,
   --height its exact camera height; its lens given as the walk's camera.yaml unless --loop-lens
   estimated, so that the row measures the mapping and not the lens estimate). For each: keyframes,
-  seconds, seconds per keyframe by phase, peak memory (of the largest process, and of all its processes
+  seconds, seconds per keyframe by phase, CPU seconds per keyframe (the process tree's), peak memory (of the largest process, and of all its processes
   together), per-chunk trajectory and scale error against ground truth (the loop) or, for the ping-pong
   clips, the path against n times the 1x path and each chunk's pass gap (its passes' cameras at the same
   frame of the walk, which are in one place, apart by this % of a pass's path), the merged trajectory's
@@ -156,16 +156,19 @@ def pingpong(images: list[np.ndarray], fps: float, passes: int, path: Path) -> P
     return path
 
 
-def poses_process(recording: Path, out: Path, flags: list[str]) -> tuple[dict, float, float, int, float | None]:
+def poses_process(recording: Path, out: Path, flags: list[str]) -> tuple[dict, float, float, int, float | None,
+                                                                          float | None]:
     """`egotrav poses` in a process of its own: its report, wall seconds, peak resident memory (MB) of its
-    largest process, exit status (2 when a check failed: the report is still written) and the peak of the
+    largest process, exit status (2 when a check failed: the report is still written), the peak of the
     whole process tree's proportional set size (MB, sampled every 0.2 s: the command maps each chunk in a
-    child process, so the tree's sum is what the machine must hold). A finished run's measurement (in
-    out/measured.json) is read back instead of being run again."""
+    child process, so the tree's sum is what the machine must hold) and the CPU seconds of the whole tree
+    (user and system: steadier than wall seconds on a VM whose speed drifts, though not immune). A finished
+    run's measurement (in out/measured.json) is read back instead of being run again."""
     measured = out / "measured.json"
     if measured.is_file() and (out / "poses.json").is_file():
-        seconds, peak, code, *tree = json.loads(measured.read_text())
-        return json.loads((out / "poses.json").read_text()), seconds, peak, code, (tree or [None])[0]
+        seconds, peak, code, *rest = json.loads(measured.read_text())
+        tree, cpu = (rest + [None, None])[:2]
+        return json.loads((out / "poses.json").read_text()), seconds, peak, code, tree, cpu
     command = [sys.executable, "-m", "egotrav.cli", "poses", str(recording), "--out", str(out), *flags]
     started = time.perf_counter()
     with open(out.parent / f"{out.name}.log", "w") as log:
@@ -177,8 +180,9 @@ def poses_process(recording: Path, out: Path, flags: list[str]) -> tuple[dict, f
     code = os.waitstatus_to_exitcode(status)
     if not (out / "poses.json").is_file():
         raise SystemExit(f"poses failed on {recording} (exit {code}): see {out.parent / (out.name + '.log')}")
-    measured.write_text(json.dumps([seconds, usage.ru_maxrss / 1024, code, tree_peak]))
-    return json.loads((out / "poses.json").read_text()), seconds, usage.ru_maxrss / 1024, code, tree_peak
+    cpu = usage.ru_utime + usage.ru_stime  # wait4's usage holds the children it waited for: every chunk's
+    measured.write_text(json.dumps([seconds, usage.ru_maxrss / 1024, code, tree_peak, cpu]))
+    return json.loads((out / "poses.json").read_text()), seconds, usage.ru_maxrss / 1024, code, tree_peak, cpu
 
 
 def chunk_tracks(out: Path, report: dict) -> list[tuple[str, Trajectory]]:
@@ -207,12 +211,13 @@ def hour_estimate(report: dict, duration: float, chunk_seconds: float, overlap: 
 
 def long_row(recording: Path, out: Path, flags: list[str], duration: float,
              chunk_seconds: float, overlap: float) -> tuple[dict, dict, Trajectory]:
-    report, seconds, peak, code, tree = poses_process(recording, out, flags)
+    report, seconds, peak, code, tree, cpu = poses_process(recording, out, flags)
     keyframes = report["total_keyframes"]
     merged = read_tum(out / "trajectory.tum")
     row = {"keyframes": keyframes, "registered": report["registered_keyframes"],
            "chunks": len(report.get("chunks", [])) or 1,
            "seconds": round(seconds, 1), "seconds_per_keyframe": round(seconds / keyframes, 3),
+           "cpu_seconds_per_keyframe": None if cpu is None else round(cpu / keyframes, 3),
            "seconds_per_keyframe_by_phase": {step: round(value / keyframes, 3)
                                              for step, value in report["seconds_by_step"].items()},
            "peak_memory_mb": round(peak), "peak_memory_all_processes_mb": tree, "path_m": round(report["path_length_m"], 2), "exit_status": code,
