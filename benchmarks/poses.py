@@ -13,8 +13,8 @@ nothing), and how its time grows with the number of keyframes.
   and 16x (--height 1.67), and the synthetic loop around a city block (egotrav.synthetic.CityBlockLoop,
   --height its exact camera height; its lens given as the walk's camera.yaml unless --loop-lens
   estimated, so that the row measures the mapping and not the lens estimate). For each: keyframes,
-  seconds, seconds per keyframe by phase, CPU seconds per keyframe (the process tree's), peak memory (of the largest process, and of all its processes
-  together), per-chunk trajectory and scale error against ground truth (the loop) or, for the ping-pong
+  seconds, seconds per keyframe by phase, CPU seconds per keyframe (the process tree's), peak memory (of
+  the largest process, and of all its processes together), per-chunk trajectory and scale error against ground truth (the loop) or, for the ping-pong
   clips, the path against n times the 1x path and each chunk's pass gap (its passes' cameras at the same
   frame of the walk, which are in one place, apart by this % of a pass's path), the merged trajectory's
   end-to-end drift, and the wall time an hour of walking would take on 1, 4 and 16 machines from the

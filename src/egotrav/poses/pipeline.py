@@ -765,9 +765,10 @@ def _badness(
         return math.inf
     support = plane.inliers / max(1, int(result.ground_candidate.sum()))
     steps = _step_consistency(result.names, cameras, keyframes)
-    excursion = height_excursion(track.timestamps, plane.height(cameras), config.height_excursion_window_s)
+    heights = plane.height(cameras)
+    excursion = height_excursion(track.timestamps, heights, config.height_excursion_window_s)
     scores += [
-        track_slope_deg(cameras, plane.height(cameras)) / config.max_track_slope_deg,
+        track_slope_deg(cameras, heights) / config.max_track_slope_deg,
         config.min_ground_support / max(support, 1e-9),
         (steps or 0.0) / config.max_step_ratio,
         (excursion or 0.0) / config.max_height_excursion,
